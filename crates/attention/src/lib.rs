@@ -1,0 +1,1 @@
+//! bipose-attention (grows in its own issue; see docs/architecture.md).

@@ -1,0 +1,162 @@
+//! Rigid poses with their frames in the type.
+//!
+//! `ModelToCamera` maps model coordinates into the camera frame:
+//! `x_cam = cam_r_model · x_model + cam_t_model`. Its inverse maps camera to
+//! model; composition follows the usual matrix order `(a ∘ b)(x) = a(b(x))`.
+//!
+//! ```
+//! use bipose_geom::ModelToCamera;
+//! use nalgebra::{Rotation3, Vector3};
+//! let r = *Rotation3::from_euler_angles(0.1, 0.2, 0.3).matrix();
+//! let pose = ModelToCamera::new(r, Vector3::new(0.0, 0.0, 1.0));
+//! let x = Vector3::new(0.01, 0.02, 0.03);
+//! let back = pose.inverse().apply(&pose.apply(&x));
+//! assert!((back - x).norm() < 1e-12);
+//! ```
+
+use nalgebra::{Matrix3, Matrix4, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A rigid transform from the model frame to the camera frame (BOP `cam_R_m2c`, `cam_t_m2c`).
+/// Translation in metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ModelToCamera {
+    /// Rotation, model → camera.
+    pub cam_r_model: Matrix3<f64>,
+    /// Translation of the model origin in the camera frame, metres.
+    pub cam_t_model: Vector3<f64>,
+}
+
+impl Default for ModelToCamera {
+    fn default() -> Self {
+        Self::identity()
+    }
+}
+
+impl ModelToCamera {
+    /// A pose from a rotation and a translation (metres).
+    pub fn new(cam_r_model: Matrix3<f64>, cam_t_model: Vector3<f64>) -> Self {
+        Self { cam_r_model, cam_t_model }
+    }
+
+    /// The identity pose.
+    pub fn identity() -> Self {
+        Self::new(Matrix3::identity(), Vector3::zeros())
+    }
+
+    /// From a row-major 3×3 rotation and a translation in millimetres (BOP files).
+    pub fn from_bop_mm(r_row_major: &[f64; 9], t_mm: &[f64; 3]) -> Self {
+        Self::new(
+            Matrix3::from_row_slice(r_row_major),
+            Vector3::new(t_mm[0], t_mm[1], t_mm[2]) / 1000.0,
+        )
+    }
+
+    /// Row-major rotation and translation in millimetres (BOP files).
+    pub fn to_bop_mm(&self) -> ([f64; 9], [f64; 3]) {
+        let r = &self.cam_r_model;
+        let mut out = [0.0; 9];
+        for i in 0..3 {
+            for j in 0..3 {
+                out[3 * i + j] = r[(i, j)];
+            }
+        }
+        let t = self.cam_t_model * 1000.0;
+        (out, [t.x, t.y, t.z])
+    }
+
+    /// Maps a model-frame point into the camera frame.
+    pub fn apply(&self, x_model: &Vector3<f64>) -> Vector3<f64> {
+        self.cam_r_model * x_model + self.cam_t_model
+    }
+
+    /// Rotates a model-frame direction (normal) into the camera frame.
+    pub fn rotate(&self, n_model: &Vector3<f64>) -> Vector3<f64> {
+        self.cam_r_model * n_model
+    }
+
+    /// The inverse transform, as a `ModelToCamera` whose "model" is the camera
+    /// (camera → model). `p.inverse().apply(&p.apply(&x)) == x`.
+    pub fn inverse(&self) -> ModelToCamera {
+        let rt = self.cam_r_model.transpose();
+        ModelToCamera::new(rt, -(rt * self.cam_t_model))
+    }
+
+    /// Maps a camera-frame point into the model frame: `Rᵀ(x − t)`.
+    pub fn camera_to_model(&self, x_cam: &Vector3<f64>) -> Vector3<f64> {
+        self.cam_r_model.transpose() * (x_cam - self.cam_t_model)
+    }
+
+    /// Composition `self ∘ other`: first `other`, then `self`.
+    pub fn compose(&self, other: &ModelToCamera) -> ModelToCamera {
+        ModelToCamera::new(
+            self.cam_r_model * other.cam_r_model,
+            self.cam_r_model * other.cam_t_model + self.cam_t_model,
+        )
+    }
+
+    /// The 4×4 homogeneous matrix.
+    pub fn to_homogeneous(&self) -> Matrix4<f64> {
+        let mut m = Matrix4::identity();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.cam_r_model);
+        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.cam_t_model);
+        m
+    }
+
+    /// From a 4×4 homogeneous matrix (the last row is ignored).
+    pub fn from_homogeneous(m: &Matrix4<f64>) -> Self {
+        Self::new(
+            m.fixed_view::<3, 3>(0, 0).into_owned(),
+            m.fixed_view::<3, 1>(0, 3).into_owned(),
+        )
+    }
+
+    /// True when every entry is finite.
+    pub fn is_finite(&self) -> bool {
+        self.cam_r_model.iter().all(|v| v.is_finite()) && self.cam_t_model.iter().all(|v| v.is_finite())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    fn pose(a: f64) -> ModelToCamera {
+        ModelToCamera::new(
+            *Rotation3::from_euler_angles(a, 2.0 * a, -a).matrix(),
+            Vector3::new(a, -0.5 * a, 1.0),
+        )
+    }
+
+    #[test]
+    fn inverse_of_inverse_is_identity_map() {
+        let p = pose(0.7);
+        let q = p.inverse().inverse();
+        assert!((p.cam_r_model - q.cam_r_model).norm() < 1e-12);
+        assert!((p.cam_t_model - q.cam_t_model).norm() < 1e-12);
+        let id = p.compose(&p.inverse());
+        assert!((id.cam_r_model - Matrix3::identity()).norm() < 1e-12);
+        assert!(id.cam_t_model.norm() < 1e-12);
+    }
+
+    #[test]
+    fn compose_applies_right_first() {
+        let (a, b) = (pose(0.3), pose(-1.1));
+        let x = Vector3::new(0.1, 0.2, 0.3);
+        let lhs = a.compose(&b).apply(&x);
+        let rhs = a.apply(&b.apply(&x));
+        assert!((lhs - rhs).norm() < 1e-12);
+    }
+
+    #[test]
+    fn bop_mm_round_trip() {
+        let p = pose(0.4);
+        let (r, t) = p.to_bop_mm();
+        let q = ModelToCamera::from_bop_mm(&r, &t);
+        assert!((p.cam_r_model - q.cam_r_model).norm() < 1e-12);
+        assert!((p.cam_t_model - q.cam_t_model).norm() < 1e-12);
+        let h = ModelToCamera::from_homogeneous(&p.to_homogeneous());
+        assert!((h.cam_t_model - p.cam_t_model).norm() < 1e-12);
+    }
+}

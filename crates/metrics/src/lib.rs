@@ -1,0 +1,1 @@
+//! bipose-metrics (grows in its own issue; see docs/architecture.md).

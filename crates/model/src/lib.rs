@@ -1,0 +1,1 @@
+//! bipose-model (grows in its own issue; see docs/architecture.md).

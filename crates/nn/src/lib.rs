@@ -1,0 +1,1 @@
+//! bipose-nn (grows in its own issue; see docs/architecture.md).

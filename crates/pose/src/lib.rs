@@ -1,0 +1,1 @@
+//! bipose-pose (grows in its own issue; see docs/architecture.md).

@@ -1,0 +1,1 @@
+//! bipose-ppf (grows in its own issue; see docs/architecture.md).

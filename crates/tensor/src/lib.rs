@@ -1,0 +1,1 @@
+//! bipose-tensor (grows in its own issue; see docs/architecture.md).
