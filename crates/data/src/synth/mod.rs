@@ -1,0 +1,1 @@
+//! The synthetic BOP-format generator (issue W4).
