@@ -1,1 +1,19 @@
-//! bipose-attention (grows in its own issue; see docs/architecture.md).
+//! Point-wise attention between the scene and the model point sets, supervised by the PPF target.
+//!
+//! - [`psn`]: the pseudo-siamese network (two branches with the same layout and separate weights)
+//!   producing L2-normalised per-point features `F_sa` (scene) and `F_ma` (model);
+//! - [`attention_map`]: `M = softmax_rows(F_sa·F_maᵀ / τ)` with τ fixed or learnable;
+//! - [`gccn`]: the GCCN-style variant, the attention computed from the encoders' own features;
+//! - [`loss`]: `L_att = mean (M − W)²` against the PPF target `W`.
+
+pub mod attention_map;
+pub mod error;
+pub mod gccn;
+pub mod loss;
+pub mod psn;
+
+pub use attention_map::{AttentionMap, AttentionMapConfig, Temperature};
+pub use error::{AttentionError, Result};
+pub use gccn::gccn_features;
+pub use loss::{attention_loss, check_target};
+pub use psn::{Psn, PsnBranch, PsnConfig, PsnLocal};

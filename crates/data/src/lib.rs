@@ -2,9 +2,15 @@
 //! BOP-format generator for bipose.
 
 pub mod bop;
+pub mod error;
+pub mod frame;
 pub mod mesh;
+pub mod object_model;
 pub mod sample;
 pub mod synth;
 
+pub use bop::{BopDataset, BopScene, InstanceRef, ModelInfo};
+pub use error::DataError;
+pub use frame::{Frame, Mask, MaskRule};
 pub use mesh::Mesh;
 pub use sample::{ObjectModel, Sample, SampleOrigin};

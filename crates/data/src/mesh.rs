@@ -2,9 +2,22 @@
 //! per-vertex normals and colours, triangle faces.
 //!
 //! Readers (PLY, OBJ, points.xyz) fill this type; the synthetic renderer and
-//! the model-point sampler consume it.
+//! the model-point sampler consume it. [`load_mesh`] picks the reader by file
+//! extension and multiplies positions by `scale_to_metres` (0.001 for the
+//! millimetre BOP / LineMOD models, 1 for YCB-Video `points.xyz`); normals are
+//! renormalised to unit length (zero normals stay zero).
+
+pub mod obj;
+pub mod ply;
+pub mod sampling;
+pub mod xyz;
+
+use std::path::Path;
 
 use nalgebra::Vector3;
+
+use crate::error::DataError;
+pub use sampling::{sample_surface, SurfacePoints};
 
 /// A triangle mesh (or a bare point set when `faces` is empty).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -17,4 +30,70 @@ pub struct Mesh {
     pub colors: Vec<Vector3<f64>>,
     /// Triangles as vertex indices.
     pub faces: Vec<[u32; 3]>,
+}
+
+impl Mesh {
+    /// Largest distance between two vertices (O(n²); metres).
+    pub fn diameter(&self) -> f64 {
+        let p = &self.positions;
+        let mut best = 0.0f64;
+        for i in 0..p.len() {
+            for j in i + 1..p.len() {
+                best = best.max((p[i] - p[j]).norm_squared());
+            }
+        }
+        best.sqrt()
+    }
+
+    /// Axis-aligned bounding box `(min, max)`; `None` for an empty mesh.
+    pub fn bounds(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let first = *self.positions.first()?;
+        Some(self.positions.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
+    }
+}
+
+/// Normalises each non-zero vector in place.
+pub(crate) fn normalise_all(v: &mut [Vector3<f64>]) {
+    for n in v {
+        let l = n.norm();
+        if l > 1e-12 {
+            *n /= l;
+        }
+    }
+}
+
+/// Loads a mesh by extension: `.ply` ([`ply::read_ply`]), `.obj` (tobj,
+/// [`obj::read_obj`]) or `.xyz` ([`xyz::read_xyz`]). Positions are multiplied by
+/// `scale_to_metres`; normals are renormalised.
+pub fn load_mesh(path: &Path, scale_to_metres: f64) -> Result<Mesh, DataError> {
+    if !(scale_to_metres.is_finite() && scale_to_metres > 0.0) {
+        return Err(DataError::invalid("scale_to_metres", format!("{scale_to_metres} (loading {})", path.display())));
+    }
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    let mut mesh = match ext.as_str() {
+        "ply" => {
+            let p = ply::read_ply(path)?;
+            Mesh { positions: p.positions, normals: p.normals, colors: p.colors, faces: p.faces }
+        }
+        "obj" => obj::read_obj(path)?,
+        "xyz" => xyz::read_xyz(path)?,
+        other => {
+            return Err(DataError::invalid(
+                "mesh file",
+                format!("{}: unknown extension `{other}` (expected ply, obj or xyz)", path.display()),
+            ))
+        }
+    };
+    for p in &mut mesh.positions {
+        *p *= scale_to_metres;
+    }
+    normalise_all(&mut mesh.normals);
+    Ok(mesh)
+}
+
+/// Writes `mesh` as PLY (positions times `scale_from_metres`), binary little
+/// endian when `binary`, else ASCII. Atomic (temporary file, then rename).
+pub fn write_ply(path: &Path, mesh: &Mesh, scale_from_metres: f64, binary: bool) -> Result<(), DataError> {
+    let format = if binary { ply::PlyFormat::BinaryLittleEndian } else { ply::PlyFormat::Ascii };
+    ply::write_ply_format(path, mesh, scale_from_metres, format)
 }

@@ -27,22 +27,50 @@ pub struct CameraIntrinsics {
 impl CameraIntrinsics {
     /// The LineMOD / LM-O camera (BOP `lm`, `lmo`), 640×480.
     pub fn linemod() -> Self {
-        Self { fx: 572.4114, fy: 573.57043, cx: 325.2611, cy: 242.04899, width: 640, height: 480 }
+        Self {
+            fx: 572.4114,
+            fy: 573.57043,
+            cx: 325.2611,
+            cy: 242.04899,
+            width: 640,
+            height: 480,
+        }
     }
 
     /// The YCB-Video camera of videos < 60 and data_syn (BOP `ycbv` "uw"), 640×480.
     pub fn ycbv_uw() -> Self {
-        Self { fx: 1066.778, fy: 1067.487, cx: 312.9869, cy: 241.3109, width: 640, height: 480 }
+        Self {
+            fx: 1066.778,
+            fy: 1067.487,
+            cx: 312.9869,
+            cy: 241.3109,
+            width: 640,
+            height: 480,
+        }
     }
 
     /// The YCB-Video camera of videos ≥ 60, 640×480.
     pub fn ycbv_cmu() -> Self {
-        Self { fx: 1077.836, fy: 1078.189, cx: 323.7872, cy: 279.6921, width: 640, height: 480 }
+        Self {
+            fx: 1077.836,
+            fy: 1078.189,
+            cx: 323.7872,
+            cy: 279.6921,
+            width: 640,
+            height: 480,
+        }
     }
 
     /// From a row-major 3×3 K (BOP `cam_K`) and an image size.
     pub fn from_k_row_major(k: &[f64; 9], width: u32, height: u32) -> Self {
-        Self { fx: k[0], fy: k[4], cx: k[2], cy: k[5], width, height }
+        Self {
+            fx: k[0],
+            fy: k[4],
+            cx: k[2],
+            cy: k[5],
+            width,
+            height,
+        }
     }
 
     /// The 3×3 matrix K.
@@ -55,7 +83,10 @@ impl CameraIntrinsics {
         if x_cam.z <= 0.0 {
             return None;
         }
-        Some(Vector2::new(self.fx * x_cam.x / x_cam.z + self.cx, self.fy * x_cam.y / x_cam.z + self.cy))
+        Some(Vector2::new(
+            self.fx * x_cam.x / x_cam.z + self.cx,
+            self.fy * x_cam.y / x_cam.z + self.cy,
+        ))
     }
 
     /// Back-projects pixel (u, v) at depth `z` (same unit as the result).

@@ -4,11 +4,20 @@
 //! (`cam_R_m2c`, `cam_t_m2c`). Inside bipose translations are in **metres**;
 //! readers convert millimetres on the way in and writers convert back.
 //! Quaternions are (w, x, y, z).
+//!
+//! Modules: [`pose`] (the `ModelToCamera` type), [`camera`] (pinhole intrinsics),
+//! [`rotation`] (random rotations, quaternions, angular error), [`symmetry`]
+//! (BOP object symmetries), [`kdtree`] (nearest neighbours).
 
 pub mod camera;
 pub mod error;
+pub mod kdtree;
 pub mod pose;
+pub mod rotation;
+pub mod symmetry;
 
 pub use camera::CameraIntrinsics;
 pub use error::GeomError;
+pub use kdtree::KdTree3;
 pub use pose::ModelToCamera;
+pub use symmetry::{ContinuousSymmetry, Symmetries, SymmetryTransform};

@@ -36,7 +36,10 @@ impl Default for ModelToCamera {
 impl ModelToCamera {
     /// A pose from a rotation and a translation (metres).
     pub fn new(cam_r_model: Matrix3<f64>, cam_t_model: Vector3<f64>) -> Self {
-        Self { cam_r_model, cam_t_model }
+        Self {
+            cam_r_model,
+            cam_t_model,
+        }
     }
 
     /// The identity pose.
@@ -111,9 +114,22 @@ impl ModelToCamera {
         )
     }
 
+    /// Rotation angle between the two poses' rotations, degrees (bop_toolkit `re`):
+    /// `acos((tr(R_self·R_otherᵀ) − 1) / 2)`.
+    pub fn rotation_error_deg(&self, other: &ModelToCamera) -> f64 {
+        crate::rotation::rotation_error_deg(&self.cam_r_model, &other.cam_r_model)
+    }
+
+    /// Euclidean distance between the two translations, metres (bop_toolkit `te`,
+    /// which works in the files' millimetres).
+    pub fn translation_error_m(&self, other: &ModelToCamera) -> f64 {
+        (self.cam_t_model - other.cam_t_model).norm()
+    }
+
     /// True when every entry is finite.
     pub fn is_finite(&self) -> bool {
-        self.cam_r_model.iter().all(|v| v.is_finite()) && self.cam_t_model.iter().all(|v| v.is_finite())
+        self.cam_r_model.iter().all(|v| v.is_finite())
+            && self.cam_t_model.iter().all(|v| v.is_finite())
     }
 }
 
@@ -147,6 +163,56 @@ mod tests {
         let lhs = a.compose(&b).apply(&x);
         let rhs = a.apply(&b.apply(&x));
         assert!((lhs - rhs).norm() < 1e-12);
+    }
+
+    #[test]
+    fn identities_hold_for_random_poses() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+        let random_pose = |rng: &mut rand_chacha::ChaCha8Rng| {
+            let t = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(0.3..2.0),
+            );
+            ModelToCamera::new(crate::rotation::random_rotation(rng), t)
+        };
+        for _ in 0..2000 {
+            let (a, b, c) = (
+                random_pose(&mut rng),
+                random_pose(&mut rng),
+                random_pose(&mut rng),
+            );
+            let x = Vector3::new(
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+                rng.random_range(-0.1..0.1),
+            );
+            // inverse(inverse(T)) = T
+            let ii = a.inverse().inverse();
+            assert!((ii.cam_r_model - a.cam_r_model).abs().max() < 1e-12);
+            assert!((ii.cam_t_model - a.cam_t_model).norm() < 1e-12);
+            // T⁻¹ ∘ T = id, and camera_to_model agrees with the inverse
+            let id = a.inverse().compose(&a);
+            assert!(
+                (id.cam_r_model - Matrix3::identity()).abs().max() < 1e-12
+                    && id.cam_t_model.norm() < 1e-12
+            );
+            assert!((a.camera_to_model(&a.apply(&x)) - x).norm() < 1e-12);
+            // (a ∘ b) ∘ c = a ∘ (b ∘ c) and (a ∘ b)⁻¹ = b⁻¹ ∘ a⁻¹
+            let l = a.compose(&b).compose(&c);
+            let r = a.compose(&b.compose(&c));
+            assert!(
+                (l.cam_r_model - r.cam_r_model).abs().max() < 1e-12
+                    && (l.cam_t_model - r.cam_t_model).norm() < 1e-12
+            );
+            let inv = a.compose(&b).inverse();
+            let inv2 = b.inverse().compose(&a.inverse());
+            assert!((inv.cam_t_model - inv2.cam_t_model).norm() < 1e-12);
+            // errors are zero on themselves and symmetric
+            assert!(a.rotation_error_deg(&a) < 1e-5 && a.translation_error_m(&a) == 0.0);
+            assert!((a.rotation_error_deg(&b) - b.rotation_error_deg(&a)).abs() < 1e-9);
+        }
     }
 
     #[test]

@@ -1,1 +1,19 @@
-//! bipose-ppf (grows in its own issue; see docs/architecture.md).
+//! Point pair features for bipose: farthest point sampling, PCA normals, the
+//! PPF attention target W(i, j) and the Drost point-pair pose.
+//!
+//! All geometry is f64 on nalgebra, tensor-free, parallel with rayon.
+//! Units are metres and radians.
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
+pub mod error;
+pub mod fps;
+pub mod grid;
+pub mod normals;
+pub mod pair_pose;
+pub mod target;
+
+pub use error::PpfError;
+pub use fps::farthest_point_sampling;
+pub use normals::{estimate_normals, normals_from_depth, NormalParams};
+pub use pair_pose::{pair_pose, OrientedPoint};
+pub use target::{ppf_target, ppf_target_f32, try_ppf_target, PpfTargetParams};

@@ -1,0 +1,179 @@
+//! Errors of the data crate. Every variant names the file it concerns and
+//! what was wrong with it (field, element, line; expected vs got), so a bad
+//! dataset can be fixed from the message alone.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while reading, writing or preprocessing data.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    /// The operating system refused to read or write a file.
+    #[error("{path}: {op}: {source}")]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What was attempted ("read", "write", "rename", "list").
+        op: &'static str,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file or folder that the layout requires is not there.
+    #[error("{path}: missing {what}")]
+    Missing {
+        /// The path that was looked for.
+        path: PathBuf,
+        /// What it should have been (e.g. "rgb image of im_id 3").
+        what: String,
+    },
+    /// A PLY file that does not parse. `line` is the 1-based text line for
+    /// the header and ASCII bodies, or the 0-based record index for binary bodies.
+    #[error("{path}: PLY {element} {location} {line}: {detail}")]
+    Ply {
+        /// The PLY file.
+        path: PathBuf,
+        /// The header or element being read ("header", "vertex", "face", ...).
+        element: String,
+        /// "line" (text) or "record" (binary).
+        location: &'static str,
+        /// The line number or record index.
+        line: usize,
+        /// What was wrong.
+        detail: String,
+    },
+    /// A text file (OBJ, xyz, list file) that does not parse.
+    #[error("{path}: line {line}: {detail}")]
+    Text {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number (0 when the whole file is concerned).
+        line: usize,
+        /// What was wrong.
+        detail: String,
+    },
+    /// Malformed JSON, or JSON whose shape does not match the format.
+    #[error("{path}: JSON: {source}")]
+    Json {
+        /// The JSON file.
+        path: PathBuf,
+        /// The parser's message (it carries line and column).
+        #[source]
+        source: serde_json::Error,
+    },
+    /// Malformed YAML, or YAML whose shape does not match the format.
+    #[error("{path}: YAML: {detail}")]
+    Yaml {
+        /// The YAML file.
+        path: PathBuf,
+        /// The parser's message.
+        detail: String,
+    },
+    /// An image that cannot be decoded.
+    #[error("{path}: image: {detail}")]
+    Image {
+        /// The image file.
+        path: PathBuf,
+        /// The decoder's message.
+        detail: String,
+    },
+    /// An image of the wrong kind (bit depth, channels, size).
+    #[error("{path}: expected {expected}, got {got}")]
+    ImageFormat {
+        /// The image file.
+        path: PathBuf,
+        /// What the format requires (e.g. "16-bit grey depth PNG").
+        expected: String,
+        /// What the file holds.
+        got: String,
+    },
+    /// A field with a wrong value, shape or type in a structured file
+    /// (JSON, YAML, `.mat`).
+    #[error("{path}: field `{field}`: expected {expected}, got {got}")]
+    Field {
+        /// The file.
+        path: PathBuf,
+        /// The field (with its key path, e.g. `"3"[1].cam_R_m2c`).
+        field: String,
+        /// What was expected.
+        expected: String,
+        /// What was found.
+        got: String,
+    },
+    /// A MATLAB `.mat` file that the reader rejects.
+    #[error("{path}: MAT: {detail}")]
+    Mat {
+        /// The `.mat` file.
+        path: PathBuf,
+        /// What was wrong.
+        detail: String,
+    },
+    /// A mask with no usable pixel (none set, or none with valid depth).
+    #[error("{what}: empty mask: {detail}")]
+    EmptyMask {
+        /// Which instance (file or scene/image/instance ids).
+        what: String,
+        /// Details (pixel counts).
+        detail: String,
+    },
+    /// An argument or in-memory value that cannot be used.
+    #[error("invalid {what}: {detail}")]
+    Invalid {
+        /// What was checked.
+        what: String,
+        /// What was wrong.
+        detail: String,
+    },
+}
+
+impl DataError {
+    /// An `Io` error for `path`.
+    pub(crate) fn io(path: impl Into<PathBuf>, op: &'static str, source: std::io::Error) -> Self {
+        Self::Io { path: path.into(), op, source }
+    }
+
+    /// An `Invalid` error.
+    pub(crate) fn invalid(what: impl Into<String>, detail: impl Into<String>) -> Self {
+        Self::Invalid { what: what.into(), detail: detail.into() }
+    }
+}
+
+/// Reads a whole file, mapping the error to [`DataError::Io`] (or
+/// [`DataError::Missing`] when it does not exist).
+pub(crate) fn read_bytes(path: &std::path::Path, what: &str) -> Result<Vec<u8>, DataError> {
+    std::fs::read(path).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            DataError::Missing { path: path.to_path_buf(), what: what.to_string() }
+        } else {
+            DataError::io(path, "read", e)
+        }
+    })
+}
+
+/// Reads a whole UTF-8 text file (see [`read_bytes`]).
+pub(crate) fn read_text(path: &std::path::Path, what: &str) -> Result<String, DataError> {
+    let bytes = read_bytes(path, what)?;
+    String::from_utf8(bytes).map_err(|e| DataError::Text {
+        path: path.to_path_buf(),
+        line: 0,
+        detail: format!("not UTF-8 ({e})"),
+    })
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder,
+/// then a rename over the target.
+pub(crate) fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), DataError> {
+    use std::io::Write;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let k = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp{}-{k}", std::process::id()));
+    let mut f = std::fs::File::create(&tmp).map_err(|e| DataError::io(&tmp, "create", e))?;
+    f.write_all(bytes).map_err(|e| DataError::io(&tmp, "write", e))?;
+    f.sync_all().map_err(|e| DataError::io(&tmp, "sync", e))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, "rename", e))
+}

@@ -1,0 +1,60 @@
+//! Wavefront OBJ through `tobj` (triangulated, single index per vertex), e.g.
+//! YCB-Video `textured.obj`. All models of the file are merged into one mesh;
+//! per-vertex colours are read when the file carries `v x y z r g b`.
+//! Texture images are not sampled.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+
+use crate::error::DataError;
+use crate::mesh::Mesh;
+
+/// Reads an OBJ file into a [`Mesh`] (positions in file units).
+pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
+    if !path.exists() {
+        return Err(DataError::Missing { path: path.to_path_buf(), what: "OBJ mesh".into() });
+    }
+    let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
+    let (models, _materials) = tobj::load_obj(path, &opts)
+        .map_err(|e| DataError::Text { path: path.to_path_buf(), line: 0, detail: format!("OBJ: {e}") })?;
+    let mut mesh = Mesh::default();
+    let mut all_normals = true;
+    let mut all_colors = true;
+    for m in &models {
+        let mm = &m.mesh;
+        let nv = mm.positions.len() / 3;
+        let base = mesh.positions.len() as u32;
+        mesh.positions.extend(mm.positions.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)));
+        if mm.normals.len() == 3 * nv {
+            mesh.normals.extend(mm.normals.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)));
+        } else {
+            all_normals = false;
+        }
+        if mm.vertex_color.len() == 3 * nv {
+            mesh.colors.extend(mm.vertex_color.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)));
+        } else {
+            all_colors = false;
+        }
+        for (fi, f) in mm.indices.chunks_exact(3).enumerate() {
+            if f.iter().any(|&i| i as usize >= nv) {
+                return Err(DataError::Text {
+                    path: path.to_path_buf(),
+                    line: 0,
+                    detail: format!("model `{}` face {fi} indexes past its {nv} vertices", m.name),
+                });
+            }
+            mesh.faces.push([f[0] + base, f[1] + base, f[2] + base]);
+        }
+    }
+    if mesh.positions.is_empty() {
+        return Err(DataError::Text { path: path.to_path_buf(), line: 0, detail: "OBJ holds no vertices".into() });
+    }
+    if !all_normals {
+        mesh.normals.clear();
+    }
+    if !all_colors {
+        mesh.colors.clear();
+    }
+    Ok(mesh)
+}

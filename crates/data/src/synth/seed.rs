@@ -1,0 +1,64 @@
+//! Per-frame seeds: `seed_frame = mix(mix(mix(mix(seed) ⊕ domain) ⊕ scene) ⊕ frame)`
+//! with the SplitMix64 finaliser `mix` (Steele, Lea, Flood 2014).
+//!
+//! Every frame draws all its randomness from a `ChaCha8Rng` seeded with its own
+//! `seed_frame`, so frames can be rendered in any order, on any number of
+//! threads, and give the same bytes. The `domain` separates the stored `train`
+//! and `test` splits from the on-the-fly training stream, so their random
+//! streams never coincide (see [`SeedDomain`]).
+//!
+//! ```
+//! use bipose_data::synth::seed::{frame_seed, SeedDomain};
+//! let a = frame_seed(7, SeedDomain::Test, 1, 0);
+//! assert_eq!(a, frame_seed(7, SeedDomain::Test, 1, 0));
+//! assert_ne!(a, frame_seed(7, SeedDomain::Train, 1, 0));
+//! assert_ne!(a, frame_seed(7, SeedDomain::Test, 1, 1));
+//! ```
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Which random stream a frame belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SeedDomain {
+    /// Frames written to `train/`.
+    Train,
+    /// Frames written to `test/`.
+    Test,
+    /// Frames rendered in memory during training ([`super::render_training_sample`]).
+    Online,
+    /// Frames rendered by the examples and benchmarks.
+    Bench,
+}
+
+impl SeedDomain {
+    fn tag(self) -> u64 {
+        match self {
+            SeedDomain::Train => 0x7472_6169_6e00_0001,
+            SeedDomain::Test => 0x7465_7374_0000_0002,
+            SeedDomain::Online => 0x6f6e_6c69_6e65_0003,
+            SeedDomain::Bench => 0x6265_6e63_6800_0004,
+        }
+    }
+}
+
+/// The SplitMix64 finaliser, a bijection on `u64` with good avalanche.
+pub fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of frame `frame` of scene `scene` in `domain` for the dataset seed `seed`.
+pub fn frame_seed(seed: u64, domain: SeedDomain, scene: u64, frame: u64) -> u64 {
+    let mut h = mix64(seed);
+    h = mix64(h ^ domain.tag());
+    h = mix64(h ^ scene);
+    mix64(h ^ frame)
+}
+
+/// The random generator of one frame.
+pub fn frame_rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}

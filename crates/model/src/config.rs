@@ -1,0 +1,474 @@
+//! The network configuration: every size of architecture.md §3 and every **[choice]** as a field,
+//! with the named presets `paper`, `cpu` and `tiny`.
+//!
+//! Configs are plain serde structs (`deny_unknown_fields`), so a misspelt key in a JSON file is an
+//! error naming the key; [`ModelConfig::validate`] checks the values and names the offending key.
+
+use crate::error::{ModelError, Result};
+use bipose_attention::{AttentionMapConfig, PsnConfig, Temperature};
+use bipose_nn::{ColourCnnConfig, PointNetFusionConfig};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Where the attention map comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AttentionSource {
+    /// The pseudo-siamese network on `[xyz, normal]` (the paper).
+    Psn,
+    /// The encoders' own features, L2-normalised (GCCN-style, paper Table VI).
+    Gccn,
+    /// No attention at all (BiCo-Net): no `L_att`, no attention features.
+    None,
+}
+
+/// How the N×N map enters the heads (architecture §3.8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AttentionMode {
+    /// Paper-literal: `a_s = M[i, :]`, `a_m = M[:, j]` (N extra channels).
+    Rows,
+    /// **[choice]** `a_s = M·[X_m, N_m, F_m]`, `a_m = M̃ᵀ·[X_s, N_s, F_s]` with `M̃` column-normalised.
+    Weighted,
+}
+
+/// The attention switches.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttentionConfig {
+    /// PSN, GCCN-style or none.
+    pub source: AttentionSource,
+    /// PSN sizes (used when `source = psn`).
+    pub psn: PsnConfig,
+    /// The softmax temperature.
+    pub map: AttentionMapConfig,
+    /// Rows or weighted attention features.
+    pub mode: AttentionMode,
+    /// Attention features fed to the two matching heads (paper Table IV).
+    pub for_matching: bool,
+    /// Attention features fed to the regression head (paper Table IV).
+    pub for_regression: bool,
+}
+
+/// Widths of the three pooled global features (architecture §3.7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GlobalConfig {
+    /// `g1 = pool(F_s → h → out)`: `[h, out]` = `[512, 1024]`.
+    pub g1: [usize; 2],
+    /// `gp = pool(F_s → h → out)`: `[512, 1024]`.
+    pub gp: [usize; 2],
+    /// `g2 = pool(F_m → h → out)`: `[512, 512]`.
+    pub g2: [usize; 2],
+}
+
+/// Hidden widths of the heads (`in → 1024 → 512 → 128 → num_obj·k`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeadsConfig {
+    /// The three hidden widths.
+    pub hidden: [usize; 3],
+}
+
+/// The PPF target `W = 1 / (1 + γ₁·d + γ₂·θ_d + γ₃·θ)` (architecture §5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpfConfig {
+    /// `(γ₁, γ₂, γ₃)` = (100, 50, 50); d in metres, angles in radians.
+    pub gamma: [f32; 3],
+    /// Use the distance term.
+    pub use_d: bool,
+    /// Use the normal-to-direction angle term.
+    pub use_theta_d: bool,
+    /// Use the normal-to-normal angle term.
+    pub use_theta: bool,
+    /// Treat normals as unoriented (angles folded into `[0, π/2]`).
+    pub unoriented_normals: bool,
+}
+
+/// How symmetric objects get their correspondence targets after the first epochs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SymmetricTargets {
+    /// BiCo-Net: the network's own detached regression pose (mean of the per-point poses).
+    SelfPose,
+    /// **[choice]** the symmetry-equivalent GT pose nearest to the network's regression pose.
+    NearestSymmetry,
+}
+
+/// The loss weights and switches (architecture §4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossConfig {
+    /// `(φ₁, φ₂, φ₃, φ₄)` for `(L_d, L_s, L_m, L_att)` = (1, 1, 1, 0.01).
+    pub phi: [f32; 4],
+    /// Weight ε of the normal term inside `L_s` and `L_m` (0.05).
+    pub normal_weight: f32,
+    /// Model points used by `L_d` (≤ 500); the first ones of the fixed FPS order.
+    pub loss_points: usize,
+    /// Target rule for symmetric objects.
+    pub symmetric_targets: SymmetricTargets,
+    /// First epoch (0-based) at which symmetric objects use ADD-S and the symmetric targets (1).
+    pub symmetric_from_epoch: usize,
+}
+
+/// Fusion of the pose candidates (architecture §6).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FusionMode {
+    /// Mean of all rotations and translations (BiCo-Net).
+    Mean,
+    /// Cluster by rotation and average the largest cluster.
+    Cluster,
+}
+
+/// The pose step (architecture §6).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseConfig {
+    /// Points of each of the two farthest-point samples per matching branch (100).
+    pub num_fps: usize,
+    /// Share of the pair candidates kept after scoring (0.1).
+    pub keep_fraction: f32,
+    /// Mean or cluster fusion.
+    pub fusion: FusionMode,
+    /// **[choice]** project the mean rotation onto SO(3).
+    pub project_so3: bool,
+    /// Point-to-plane ICP refinement on the scene points.
+    pub icp: bool,
+    /// Seed of the farthest-point samples.
+    pub seed: u64,
+}
+
+/// The whole network configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Name of the preset this config started from (informational).
+    pub name: String,
+    /// Scene points N, also the number of model points.
+    pub n_points: usize,
+    /// Side of the square colour crop (multiple of 8).
+    pub crop_size: usize,
+    /// Dataset object ids; the class index of an object is its position here.
+    pub object_ids: Vec<u32>,
+    /// The colour CNN.
+    pub cnn: ColourCnnConfig,
+    /// The scene encoder (`col_in` = `cnn.emb`).
+    pub scene_encoder: PointNetFusionConfig,
+    /// The model encoder (`col_in` = 3).
+    pub model_encoder: PointNetFusionConfig,
+    /// The attention.
+    pub attention: AttentionConfig,
+    /// The pooled global features.
+    pub global: GlobalConfig,
+    /// The heads.
+    pub heads: HeadsConfig,
+    /// The PPF target.
+    pub ppf: PpfConfig,
+    /// The losses.
+    pub loss: LossConfig,
+    /// The pose step.
+    pub pose: PoseConfig,
+    /// **[choice]** compute broadcast vectors before a linear layer as a per-sample bias (fast,
+    /// same parameters and result); `false` is the paper-literal concatenation.
+    pub broadcast_as_bias: bool,
+    /// Samples per optimiser step (gradient accumulation; 8).
+    pub accumulate: usize,
+}
+
+fn scale(v: usize, d: usize) -> usize {
+    (v / d).max(1)
+}
+
+impl ModelConfig {
+    /// The paper's sizes: N = 1000, crop 128, LineMOD's 13 objects, widths of architecture.md.
+    pub fn paper() -> Self {
+        Self {
+            name: "paper".into(),
+            n_points: 1000,
+            crop_size: 128,
+            object_ids: vec![1, 2, 4, 5, 6, 8, 9, 10, 11, 12, 13, 14, 15],
+            cnn: ColourCnnConfig::paper(),
+            scene_encoder: PointNetFusionConfig::paper(32),
+            model_encoder: PointNetFusionConfig::paper(3),
+            attention: AttentionConfig {
+                source: AttentionSource::Psn,
+                psn: PsnConfig::paper(),
+                map: AttentionMapConfig { temperature: Temperature::Fixed { tau: 1.0 } },
+                mode: AttentionMode::Rows,
+                for_matching: true,
+                for_regression: true,
+            },
+            global: GlobalConfig { g1: [512, 1024], gp: [512, 1024], g2: [512, 512] },
+            heads: HeadsConfig { hidden: [1024, 512, 128] },
+            ppf: PpfConfig { gamma: [100.0, 50.0, 50.0], use_d: true, use_theta_d: true, use_theta: true, unoriented_normals: true },
+            loss: LossConfig {
+                phi: [1.0, 1.0, 1.0, 0.01],
+                normal_weight: 0.05,
+                loss_points: 500,
+                symmetric_targets: SymmetricTargets::SelfPose,
+                symmetric_from_epoch: 1,
+            },
+            pose: PoseConfig { num_fps: 100, keep_fraction: 0.1, fusion: FusionMode::Mean, project_so3: true, icp: false, seed: 0 },
+            broadcast_as_bias: true,
+            accumulate: 8,
+        }
+    }
+
+    /// The paper network with every width divided by `d` (N, crop and point counts unchanged).
+    fn widths_divided(d: usize) -> Self {
+        let p = Self::paper();
+        let s = |v| scale(v, d);
+        let enc = |e: PointNetFusionConfig, col_in| PointNetFusionConfig {
+            geo_in: 6,
+            col_in,
+            w1: s(e.w1),
+            w2: s(e.w2),
+            w3: s(e.w3),
+            w4: s(e.w4),
+            out: s(e.out),
+        };
+        let emb = s(p.cnn.emb);
+        let q = p.attention.psn;
+        Self {
+            cnn: ColourCnnConfig { c1: s(p.cnn.c1), c2: s(p.cnn.c2), emb, ..p.cnn },
+            scene_encoder: enc(p.scene_encoder, emb),
+            model_encoder: enc(p.model_encoder, 3),
+            attention: AttentionConfig {
+                psn: PsnConfig { in_dim: 6, l1: s(q.l1), l2: s(q.l2), l3: s(q.l3), l4: s(q.l4), l5: s(q.l5), out: s(q.out) },
+                ..p.attention
+            },
+            global: GlobalConfig {
+                g1: p.global.g1.map(s),
+                gp: p.global.gp.map(s),
+                g2: p.global.g2.map(s),
+            },
+            heads: HeadsConfig { hidden: p.heads.hidden.map(s) },
+            ..p
+        }
+    }
+
+    /// CPU preset: N = 500, every width halved, crop 96.
+    pub fn cpu() -> Self {
+        Self { name: "cpu".into(), n_points: 500, crop_size: 96, ..Self::widths_divided(2) }
+    }
+
+    /// Tiny preset for tests and the demo: N = 128, widths / 8, crop 32, one ConvNeXt block per
+    /// stage, two objects, 128 loss points, learnable τ.
+    pub fn tiny() -> Self {
+        let mut c = Self::widths_divided(8);
+        c.name = "tiny".into();
+        c.n_points = 128;
+        c.crop_size = 32;
+        c.object_ids = vec![1, 2];
+        c.cnn.blocks = 1;
+        c.cnn.layer_scale_init = 0.1;
+        c.loss.loss_points = 128;
+        c.pose.num_fps = 24;
+        c.pose.keep_fraction = 0.2;
+        c.accumulate = 4;
+        c
+    }
+
+    /// A preset by name (`paper`, `cpu`, `tiny`).
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "paper" => Ok(Self::paper()),
+            "cpu" => Ok(Self::cpu()),
+            "tiny" => Ok(Self::tiny()),
+            other => Err(ModelError::Config { key: "preset".into(), detail: format!("unknown preset `{other}` (paper, cpu, tiny)") }),
+        }
+    }
+
+    /// Number of object classes.
+    pub fn num_obj(&self) -> usize {
+        self.object_ids.len()
+    }
+
+    /// The class index of a dataset object id.
+    pub fn class_of(&self, obj_id: u32) -> Result<usize> {
+        self.object_ids.iter().position(|&o| o == obj_id).ok_or_else(|| ModelError::Input {
+            field: "obj_id",
+            expected: format!("one of {:?}", self.object_ids),
+            got: obj_id.to_string(),
+        })
+    }
+
+    /// Whether the network has an attention map.
+    pub fn has_attention(&self) -> bool {
+        self.attention.source != AttentionSource::None
+    }
+
+    /// Width of the attention feature `a_s` (0 when unused by every head).
+    pub fn attention_width_scene(&self) -> usize {
+        match self.attention.mode {
+            AttentionMode::Rows => self.n_points,
+            AttentionMode::Weighted => 6 + self.model_encoder.out,
+        }
+    }
+
+    /// Width of the attention feature `a_m`.
+    pub fn attention_width_model(&self) -> usize {
+        match self.attention.mode {
+            AttentionMode::Rows => self.n_points,
+            AttentionMode::Weighted => 6 + self.scene_encoder.out,
+        }
+    }
+
+    /// Input widths of the heads `(s2m, reg, m2s)`.
+    pub fn head_inputs(&self) -> (usize, usize, usize) {
+        let att = self.has_attention();
+        let a_s_m = if att && self.attention.for_matching { self.attention_width_scene() } else { 0 };
+        let a_s_r = if att && self.attention.for_regression { self.attention_width_scene() } else { 0 };
+        let a_m = if att && self.attention.for_matching { self.attention_width_model() } else { 0 };
+        let (fs, fm) = (self.scene_encoder.out, self.model_encoder.out);
+        (fs + self.global.g1[1] + a_s_m, fs + self.global.g2[1] + self.global.gp[1] + a_s_r, fm + self.global.gp[1] + a_m)
+    }
+
+    /// Checks the values; the error names the offending key.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &str, detail: String| Err(ModelError::Config { key: key.into(), detail });
+        if self.n_points < 8 {
+            return bad("n_points", format!("must be ≥ 8, got {}", self.n_points));
+        }
+        if self.crop_size == 0 || self.crop_size % 8 != 0 {
+            return bad("crop_size", format!("must be a positive multiple of 8, got {}", self.crop_size));
+        }
+        if self.object_ids.is_empty() {
+            return bad("object_ids", "must list at least one object".into());
+        }
+        let mut ids = self.object_ids.clone();
+        ids.sort_unstable();
+        ids.dedup();
+        if ids.len() != self.object_ids.len() {
+            return bad("object_ids", format!("duplicate ids in {:?}", self.object_ids));
+        }
+        if self.scene_encoder.col_in != self.cnn.emb {
+            return bad("scene_encoder.col_in", format!("must equal cnn.emb = {}, got {}", self.cnn.emb, self.scene_encoder.col_in));
+        }
+        if self.model_encoder.col_in != 3 {
+            return bad("model_encoder.col_in", format!("must be 3 (vertex RGB), got {}", self.model_encoder.col_in));
+        }
+        if self.scene_encoder.geo_in != 6 || self.model_encoder.geo_in != 6 || self.attention.psn.in_dim != 6 {
+            return bad("scene_encoder.geo_in", "geometry inputs are [xyz, normal] = 6 channels".into());
+        }
+        if self.attention.source == AttentionSource::Gccn && self.scene_encoder.out != self.model_encoder.out {
+            return bad("attention.source", "gccn needs scene_encoder.out == model_encoder.out".into());
+        }
+        match self.attention.map.temperature {
+            Temperature::Fixed { tau } if !(tau > 0.0 && tau.is_finite()) => return bad("attention.map.temperature.tau", format!("must be positive, got {tau}")),
+            Temperature::Learnable { init } if !(init > 0.0 && init.is_finite()) => return bad("attention.map.temperature.init", format!("must be positive, got {init}")),
+            _ => {}
+        }
+        for (k, v) in [("global.g1", self.global.g1), ("global.gp", self.global.gp), ("global.g2", self.global.g2)] {
+            if v.contains(&0) {
+                return bad(k, format!("widths must be positive, got {v:?}"));
+            }
+        }
+        if self.heads.hidden.contains(&0) {
+            return bad("heads.hidden", format!("widths must be positive, got {:?}", self.heads.hidden));
+        }
+        if self.ppf.gamma.iter().any(|g| !(g.is_finite() && *g >= 0.0)) {
+            return bad("ppf.gamma", format!("must be finite and ≥ 0, got {:?}", self.ppf.gamma));
+        }
+        if self.loss.phi.iter().any(|g| !(g.is_finite() && *g >= 0.0)) {
+            return bad("loss.phi", format!("must be finite and ≥ 0, got {:?}", self.loss.phi));
+        }
+        if !(self.loss.normal_weight.is_finite() && self.loss.normal_weight >= 0.0) {
+            return bad("loss.normal_weight", format!("must be ≥ 0, got {}", self.loss.normal_weight));
+        }
+        if self.loss.loss_points == 0 || self.loss.loss_points > self.n_points {
+            return bad("loss.loss_points", format!("must be in 1..={}, got {}", self.n_points, self.loss.loss_points));
+        }
+        if self.pose.num_fps < 2 || self.pose.num_fps > self.n_points {
+            return bad("pose.num_fps", format!("must be in 2..={}, got {}", self.n_points, self.pose.num_fps));
+        }
+        if !(self.pose.keep_fraction > 0.0 && self.pose.keep_fraction <= 1.0) {
+            return bad("pose.keep_fraction", format!("must be in (0, 1], got {}", self.pose.keep_fraction));
+        }
+        if self.accumulate == 0 {
+            return bad("accumulate", "must be ≥ 1".into());
+        }
+        Ok(())
+    }
+
+    /// Parses and validates a JSON config (unknown keys are errors).
+    pub fn from_json(text: &str, path: &Path) -> Result<Self> {
+        let cfg: Self = serde_json::from_str(text).map_err(|e| ModelError::ConfigFile { path: path.to_path_buf(), detail: e.to_string() })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a JSON config file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
+        Self::from_json(&text, path)
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        // Serialising plain structs of numbers, strings and enums cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Writes the config as JSON, atomically (temp file + rename).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        crate::atomic::write_atomic(path, self.to_json().as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_round_trip() {
+        for name in ["paper", "cpu", "tiny"] {
+            let c = ModelConfig::preset(name).unwrap();
+            c.validate().unwrap();
+            let back = ModelConfig::from_json(&c.to_json(), Path::new("mem")).unwrap();
+            assert_eq!(back, c);
+        }
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let mut v: serde_json::Value = serde_json::from_str(&ModelConfig::tiny().to_json()).unwrap();
+        v["loss"]["phii"] = serde_json::json!(1.0);
+        let err = ModelConfig::from_json(&v.to_string(), Path::new("x.json")).unwrap_err().to_string();
+        assert!(err.contains("phii"), "{err}");
+    }
+
+    #[test]
+    fn bad_value_is_named() {
+        let mut c = ModelConfig::tiny();
+        c.crop_size = 30;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("crop_size"), "{err}");
+        let mut c = ModelConfig::tiny();
+        c.scene_encoder.col_in = 5;
+        assert!(c.validate().unwrap_err().to_string().contains("scene_encoder.col_in"));
+    }
+
+    #[test]
+    fn cpu_halves_paper_widths() {
+        let (p, c) = (ModelConfig::paper(), ModelConfig::cpu());
+        assert_eq!(c.scene_encoder.w4 * 2, p.scene_encoder.w4);
+        assert_eq!(c.attention.psn.l5 * 2, p.attention.psn.l5);
+        assert_eq!(c.heads.hidden[0] * 2, p.heads.hidden[0]);
+        assert_eq!(c.cnn.emb * 2, p.cnn.emb);
+        assert_eq!(c.n_points, 500);
+        assert_eq!(c.crop_size, 96);
+    }
+
+    #[test]
+    fn paper_head_inputs_match_architecture() {
+        // rows mode: 512 + 1024 + 1000; 512 + 512 + 1024 + 1000; 512 + 1024 + 1000.
+        assert_eq!(ModelConfig::paper().head_inputs(), (2536, 3048, 2536));
+        let mut c = ModelConfig::paper();
+        c.attention.source = AttentionSource::None;
+        // BiCo-Net's 1536 / 2048 / 1536 (reference-bico-net.md §1.5).
+        assert_eq!(c.head_inputs(), (1536, 2048, 1536));
+    }
+}

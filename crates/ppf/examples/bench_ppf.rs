@@ -1,0 +1,50 @@
+//! Timing of the PPF target W for N_s = N_m = 1000 (and of FPS and normals).
+//!
+//! Run: `cargo run --release -p bipose-ppf --example bench_ppf`
+//! Prints the median over repeated runs, in milliseconds.
+
+use std::time::Instant;
+
+use bipose_ppf::{estimate_normals, farthest_point_sampling, ppf_target, NormalParams, PpfTargetParams};
+use nalgebra::Vector3;
+
+fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(|a, b| a.total_cmp(b));
+    t[reps / 2]
+}
+
+fn main() {
+    let mut s = 99u64;
+    let mut r = move || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
+    };
+    let n = 1000;
+    // Points on a 10 cm sphere (an object-sized cloud) with radial normals.
+    let mut sphere = |k: usize| -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        let nrm: Vec<Vector3<f64>> = (0..k).map(|_| Vector3::new(r(), r(), r()).normalize()).collect();
+        (nrm.iter().map(|v| v * 0.1).collect(), nrm)
+    };
+    let (xs, ns) = sphere(n);
+    let (xm, nm) = sphere(n);
+    let p = PpfTargetParams::default();
+    let mut sink = 0f32;
+    let t_ppf = median_ms(51, || sink += ppf_target(&xs, &ns, &xm, &nm, &p)[7]);
+    let t_fps = median_ms(51, || sink += farthest_point_sampling(&xs, 100, 0).map(|v| v[3] as f32).unwrap_or(0.0));
+    let t_nrm = median_ms(21, || sink += estimate_normals(&xs, &NormalParams::default(), &Vector3::zeros())[5].x as f32);
+    println!("threads: {}", rayon::current_num_threads());
+    println!("| operation | size | median ms |");
+    println!("|---|---|---|");
+    println!("| ppf_target (all terms) | 1000 x 1000 | {t_ppf:.2} |");
+    println!("| farthest_point_sampling | 100 of 1000 | {t_fps:.3} |");
+    println!("| estimate_normals (2 cm, 30 nn) | 1000 | {t_nrm:.3} |");
+    eprintln!("(checksum {sink})");
+}

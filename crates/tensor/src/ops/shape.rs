@@ -1,0 +1,188 @@
+//! Shape ops: reshape, permute/transpose, slice, concat, broadcast, index-select.
+//!
+//! All are linear maps `y = P x` that only move elements, so `∂L/∂x = Pᵀ ∂L/∂y`:
+//! reshape/permute apply the inverse reshape/permutation, slice writes the gradient into the sliced
+//! window, concat splits it, broadcast sums it over the broadcast axes, and index-select
+//! (gather) scatter-adds it back to the selected indices (repeated indices accumulate).
+
+use ndarray::{Axis, IxDyn, Slice};
+
+use crate::error::{check_axis, shape_err};
+use crate::{Result, TensorError, Var};
+
+impl<'g> Var<'g> {
+    /// Same elements in row-major order, new shape.
+    ///
+    /// # Shapes
+    /// `[..]` → `shape`; the element counts must agree.
+    pub fn reshape(&self, shape: &[usize]) -> Result<Var<'g>> {
+        let x = self.value();
+        let in_shape = x.shape().to_vec();
+        if shape.iter().product::<usize>() != x.len() {
+            return Err(shape_err("reshape", &in_shape, shape, "element counts differ"));
+        }
+        let y = (*x)
+            .clone()
+            .into_shape_with_order(IxDyn(shape))
+            .map_err(|e| shape_err("reshape", &in_shape, shape, e.to_string()))?;
+        let id = self.id;
+        Ok(self.g.push_op(y, &[id], move |g, s| {
+            if let Ok(v) = g.view().into_shape_with_order(IxDyn(&in_shape)) {
+                s.acc_view(id, v);
+            }
+        }))
+    }
+
+    /// Reorders axes: output axis `i` is input axis `perm[i]`.
+    ///
+    /// # Shapes
+    /// `[d_0, …]` → `[d_perm[0], …]`.
+    pub fn permute(&self, perm: &[usize]) -> Result<Var<'g>> {
+        let x = self.value();
+        let nd = x.ndim();
+        let mut seen = vec![false; nd];
+        if perm.len() != nd || perm.iter().any(|&p| p >= nd || std::mem::replace(&mut seen[p], true)) {
+            return Err(shape_err("permute", x.shape(), perm, "not a permutation of the axes"));
+        }
+        let y = x.view().permuted_axes(IxDyn(perm)).as_standard_layout().into_owned();
+        let mut inv = vec![0; nd];
+        for (i, &p) in perm.iter().enumerate() {
+            inv[p] = i;
+        }
+        let id = self.id;
+        Ok(self.g.push_op(y, &[id], move |g, s| {
+            s.acc_view(id, g.view().permuted_axes(IxDyn(&inv)));
+        }))
+    }
+
+    /// Swaps axes `a` and `b`.
+    ///
+    /// # Shapes
+    /// `[…, d_a, …, d_b, …]` → `[…, d_b, …, d_a, …]`.
+    pub fn transpose(&self, a: usize, b: usize) -> Result<Var<'g>> {
+        let shape = self.shape();
+        check_axis("transpose", a, &shape)?;
+        check_axis("transpose", b, &shape)?;
+        let mut perm: Vec<usize> = (0..shape.len()).collect();
+        perm.swap(a, b);
+        self.permute(&perm)
+    }
+
+    /// `x[.., start..end, ..]` along `axis`.
+    ///
+    /// # Shapes
+    /// `[…, d, …]` → `[…, end − start, …]`; needs `start ≤ end ≤ d`.
+    pub fn slice(&self, axis: usize, start: usize, end: usize) -> Result<Var<'g>> {
+        let x = self.value();
+        let in_shape = x.shape().to_vec();
+        check_axis("slice", axis, &in_shape)?;
+        if start > end || end > in_shape[axis] {
+            return Err(shape_err(
+                "slice",
+                &in_shape,
+                &[start, end],
+                format!("need start <= end <= {} on axis {axis}", in_shape[axis]),
+            ));
+        }
+        let sl = Slice::from(start..end);
+        let y = x.slice_axis(Axis(axis), sl).to_owned();
+        let id = self.id;
+        Ok(self.g.push_op(y, &[id], move |g, s| {
+            if !s.wants(id) {
+                return;
+            }
+            let (slot, _) = s.slot(id, &in_shape);
+            let mut w = slot.slice_axis_mut(Axis(axis), sl);
+            w += g;
+        }))
+    }
+
+    /// Broadcasts to `shape` (numpy rules: `self`'s shape right-aligned, dims equal or 1).
+    ///
+    /// # Shapes
+    /// `[..]` → `shape`.
+    pub fn broadcast_to(&self, shape: &[usize]) -> Result<Var<'g>> {
+        let x = self.value();
+        let in_shape = x.shape().to_vec();
+        let b = super::broadcast_shape("broadcast_to", &in_shape, shape)?;
+        if b != shape {
+            return Err(shape_err("broadcast_to", &in_shape, shape, "target is not the broadcast shape"));
+        }
+        let y = x
+            .broadcast(IxDyn(shape))
+            .ok_or_else(|| shape_err("broadcast_to", &in_shape, shape, "broadcast failed"))?
+            .to_owned();
+        let id = self.id;
+        Ok(self.g.push_op(y, &[id], move |g, s| {
+            if s.wants(id) {
+                s.acc(id, super::reduce_to(g.clone(), &in_shape));
+            }
+        }))
+    }
+
+    /// Gathers entries `idx` along `axis` (indices may repeat).
+    ///
+    /// # Shapes
+    /// `[…, d, …]` → `[…, idx.len(), …]`; every index `< d`.
+    pub fn index_select(&self, axis: usize, idx: &[usize]) -> Result<Var<'g>> {
+        let x = self.value();
+        let in_shape = x.shape().to_vec();
+        check_axis("index_select", axis, &in_shape)?;
+        if let Some(&bad) = idx.iter().find(|&&i| i >= in_shape[axis]) {
+            return Err(TensorError::Invalid {
+                op: "index_select",
+                detail: format!("index {bad} out of range for axis {axis} of shape {in_shape:?}"),
+            });
+        }
+        let y = x.select(Axis(axis), idx);
+        let idx = idx.to_vec();
+        let id = self.id;
+        Ok(self.g.push_op(y, &[id], move |g, s| {
+            if !s.wants(id) {
+                return;
+            }
+            let (slot, _) = s.slot(id, &in_shape);
+            for (k, &i) in idx.iter().enumerate() {
+                let mut dst = slot.index_axis_mut(Axis(axis), i);
+                dst += &g.index_axis(Axis(axis), k);
+            }
+        }))
+    }
+}
+
+/// Concatenates along `axis`.
+///
+/// # Shapes
+/// Every input has the same rank and the same dims except `axis` → dims summed on `axis`.
+pub fn concat<'g>(xs: &[Var<'g>], axis: usize) -> Result<Var<'g>> {
+    let first = xs.first().ok_or(TensorError::Invalid {
+        op: "concat",
+        detail: "no inputs".into(),
+    })?;
+    let vals: Vec<_> = xs.iter().map(|v| v.value()).collect();
+    let s0 = vals[0].shape().to_vec();
+    check_axis("concat", axis, &s0)?;
+    for (v, x) in vals.iter().zip(xs) {
+        first.same_graph("concat", x)?;
+        let s = v.shape();
+        let ok = s.len() == s0.len() && s.iter().zip(&s0).enumerate().all(|(i, (a, b))| i == axis || a == b);
+        if !ok {
+            return Err(shape_err("concat", &s0, s, format!("dims must agree except on axis {axis}")));
+        }
+    }
+    let views: Vec<_> = vals.iter().map(|v| v.view()).collect();
+    let y = ndarray::concatenate(Axis(axis), &views)
+        .map_err(|e| shape_err("concat", &s0, vals[vals.len() - 1].shape(), e.to_string()))?;
+    let ids: Vec<usize> = xs.iter().map(|v| v.id).collect();
+    let lens: Vec<usize> = vals.iter().map(|v| v.shape()[axis]).collect();
+    let g0 = first.g;
+    Ok(g0.push_op(y, &ids.clone(), move |g, s| {
+        let mut off = 0;
+        for (&id, &len) in ids.iter().zip(&lens) {
+            if s.wants(id) {
+                s.acc_view(id, g.slice_axis(Axis(axis), Slice::from(off..off + len)));
+            }
+            off += len;
+        }
+    }))
+}

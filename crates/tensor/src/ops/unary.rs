@@ -1,0 +1,226 @@
+//! Elementwise unary ops. For `y = f(x)` the backward rule is `∂L/∂x = ∂L/∂y · f'(x)`:
+//!
+//! | op | f(x) | f'(x) |
+//! |---|---|---|
+//! | neg | −x | −1 |
+//! | exp | eˣ | y |
+//! | log | ln x | 1/x |
+//! | sqrt | √x | 1/(2y) |
+//! | abs | \|x\| | sign x (0 at 0) |
+//! | powf(p) | xᵖ | p·xᵖ⁻¹ |
+//! | clamp(lo, hi) | min(max(x, lo), hi) | 1 on [lo, hi], else 0 |
+//! | acos | acos(clamp(x, −1+1e-6, 1−1e-6)) | −1/√(1−x²) inside the clamp range, else 0 |
+//! | relu | max(x, 0) | 1 if x > 0 else 0 |
+//! | gelu (exact, erf form: PyTorch's default) | x·Φ(x) = ½x(1+erf(x/√2)) | Φ(x) + x·φ(x) |
+//! | sigmoid | 1/(1+e⁻ˣ) | y(1−y) |
+//! | tanh | tanh x | 1−y² |
+//! | prelu(a) | x if x > 0 else a·x | 1 or a; ∂/∂a = x if x ≤ 0 |
+//!
+//! `erf` uses Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7, below f32 resolution near 1).
+
+use ndarray::Zip;
+
+use crate::{Array, Result, TensorError, Var};
+
+/// Clamp bound used by [`Var::acos`].
+pub const ACOS_EPS: f32 = 1e-6;
+
+/// The error function, Abramowitz & Stegun 7.1.26 (max abs error 1.5e-7), evaluated in f64.
+pub fn erf(x: f32) -> f32 {
+    let xd = x as f64;
+    let s = xd.signum();
+    let a = xd.abs();
+    let t = 1.0 / (1.0 + 0.327_591_1 * a);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    (s * (1.0 - poly * (-a * a).exp())) as f32
+}
+
+fn gelu_f(x: f32) -> f32 {
+    0.5 * x * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2))
+}
+
+fn gelu_df(x: f32) -> f32 {
+    let cdf = 0.5 * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2));
+    let pdf = (-0.5 * x * x).exp() * 0.398_942_3; // 1/sqrt(2π)
+    cdf + x * pdf
+}
+
+impl<'g> Var<'g> {
+    /// Elementwise `y = f(x)` with backward `g · df(x, y)`.
+    pub(crate) fn map_unary(
+        &self,
+        f: impl Fn(f32) -> f32 + Sync + Send,
+        df: impl Fn(f32, f32) -> f32 + Sync + Send + 'static,
+    ) -> Var<'g> {
+        let x = self.value();
+        let mut y = Array::zeros(x.raw_dim());
+        let n = y.len();
+        crate::par::zip2(Zip::from(&mut y).and(&*x), n, |y, &x| *y = f(x));
+        let id = self.id;
+        if !self.g.needs_grad(&[id]) {
+            return self.g.push_op_boxed(y, false, None);
+        }
+        let out = std::sync::Arc::new(y);
+        let yv = std::sync::Arc::clone(&out);
+        self.g.push_op_arc(out, &[id], move |g, s| {
+            s.acc_map3(id, g, &x, &yv, |g, x, y| g * df(x, y));
+        })
+    }
+
+    /// `−x`.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn neg(&self) -> Var<'g> {
+        self.map_unary(|x| -x, |_, _| -1.0)
+    }
+    /// `eˣ`.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn exp(&self) -> Var<'g> {
+        self.map_unary(f32::exp, |_, y| y)
+    }
+    /// `ln x`.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn log(&self) -> Var<'g> {
+        self.map_unary(f32::ln, |x, _| 1.0 / x)
+    }
+    /// `√x`.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn sqrt(&self) -> Var<'g> {
+        self.map_unary(f32::sqrt, |_, y| 0.5 / y)
+    }
+    /// `|x|`.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn abs(&self) -> Var<'g> {
+        self.map_unary(f32::abs, |x, _| {
+            if x > 0.0 {
+                1.0
+            } else if x < 0.0 {
+                -1.0
+            } else {
+                0.0
+            }
+        })
+    }
+    /// `xᵖ` (NaN for negative x and non-integer p, as `f32::powf`).
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn powf(&self, p: f32) -> Var<'g> {
+        self.map_unary(move |x| x.powf(p), move |x, _| p * x.powf(p - 1.0))
+    }
+    /// `min(max(x, lo), hi)`; gradient 1 on `[lo, hi]`, 0 outside.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn clamp(&self, lo: f32, hi: f32) -> Var<'g> {
+        self.map_unary(
+            move |x| x.max(lo).min(hi),
+            move |x, _| if x >= lo && x <= hi { 1.0 } else { 0.0 },
+        )
+    }
+    /// `acos(clamp(x, −1+1e-6, 1−1e-6))` (finite gradient everywhere).
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn acos(&self) -> Var<'g> {
+        let lo = -1.0 + ACOS_EPS;
+        let hi = 1.0 - ACOS_EPS;
+        self.map_unary(
+            move |x| x.max(lo).min(hi).acos(),
+            move |x, _| {
+                if x >= lo && x <= hi {
+                    -1.0 / (1.0 - x * x).sqrt()
+                } else {
+                    0.0
+                }
+            },
+        )
+    }
+    /// `max(x, 0)`.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn relu(&self) -> Var<'g> {
+        self.map_unary(|x| x.max(0.0), |x, _| if x > 0.0 { 1.0 } else { 0.0 })
+    }
+    /// GELU, exact erf form `½x(1+erf(x/√2))` (PyTorch `approximate='none'`).
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn gelu(&self) -> Var<'g> {
+        self.map_unary(gelu_f, |x, _| gelu_df(x))
+    }
+    /// `1/(1+e⁻ˣ)`, evaluated stably for large |x|.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn sigmoid(&self) -> Var<'g> {
+        self.map_unary(
+            |x| {
+                if x >= 0.0 {
+                    1.0 / (1.0 + (-x).exp())
+                } else {
+                    let e = x.exp();
+                    e / (1.0 + e)
+                }
+            },
+            |_, y| y * (1.0 - y),
+        )
+    }
+    /// `tanh x`.
+    ///
+    /// # Shapes
+    /// Any; same shape out.
+    pub fn tanh(&self) -> Var<'g> {
+        self.map_unary(f32::tanh, |_, y| 1.0 - y * y)
+    }
+
+    /// PReLU with one shared slope (PyTorch `num_parameters=1`): `x if x > 0 else a·x`.
+    ///
+    /// # Shapes
+    /// `self`: any; `slope`: exactly one element; output as `self`.
+    pub fn prelu(&self, slope: Var<'g>) -> Result<Var<'g>> {
+        self.same_graph("prelu", &slope)?;
+        let av = slope.value();
+        if av.len() != 1 {
+            return Err(crate::error::shape_err(
+                "prelu",
+                self.value().shape(),
+                av.shape(),
+                "slope must have exactly one element",
+            ));
+        }
+        let a = av.iter().next().copied().ok_or(TensorError::Invalid {
+            op: "prelu",
+            detail: "empty slope".into(),
+        })?;
+        let x = self.value();
+        let mut y = Array::zeros(x.raw_dim());
+        let n = y.len();
+        crate::par::zip2(Zip::from(&mut y).and(&*x), n, |y, &x| {
+            *y = if x > 0.0 { x } else { a * x }
+        });
+        let (ix, ia) = (self.id, slope.id);
+        let ashape = av.shape().to_vec();
+        Ok(self.g.push_op(y, &[ix, ia], move |g, s| {
+            s.acc_map2(ix, g, &x, |g, x| if x > 0.0 { g } else { a * g });
+            if s.wants(ia) {
+                let d: f32 = Zip::from(g)
+                    .and(&*x)
+                    .fold(0.0f32, |acc, &g, &x| if x > 0.0 { acc } else { acc + g * x });
+                s.acc(ia, Array::from_elem(ashape.clone(), d));
+            }
+        }))
+    }
+}
