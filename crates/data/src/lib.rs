@@ -6,6 +6,7 @@ pub mod error;
 pub mod frame;
 pub mod mesh;
 pub mod object_model;
+pub mod preprocess;
 pub mod sample;
 pub mod synth;
 
@@ -13,4 +14,5 @@ pub use bop::{BopDataset, BopScene, InstanceRef, ModelInfo};
 pub use error::DataError;
 pub use frame::{Frame, Mask, MaskRule};
 pub use mesh::Mesh;
+pub use preprocess::{make_sample, NormalSource, ObjectInfo, PreprocessConfig};
 pub use sample::{ObjectModel, Sample, SampleOrigin};

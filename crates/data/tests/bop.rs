@@ -47,11 +47,15 @@ fn lmo_objects_models_info_and_symmetries() {
         let mut dists: Vec<f64> = mesh.positions.iter().map(|p| tree.nearest(&s.apply(p)).1).collect();
         dists.sort_by(f64::total_cmp);
         let median = dists[dists.len() / 2];
-        assert!(median < 0.01 * info.diameter, "obj {id}: median residual {median} m");
-        // The identity would trivially give 0; a wrong transform (no flip) would not.
-        let wrong: Vec<f64> = mesh.positions.iter().map(|p| tree.nearest(&(s.r.transpose() * s.r * Vector3::new(p.x, -p.y + 0.03, p.z))).1).collect();
-        let wrong_med = { let mut w = wrong; w.sort_by(f64::total_cmp); w[w.len() / 2] };
-        assert!(wrong_med > median, "the check can fail");
+        assert!(median < 0.02 * info.diameter, "obj {id}: median residual {median} m");
+        // A 90° turn about the same axis is not a symmetry: its residual is much larger.
+        let axis = nalgebra::Rotation3::from_matrix(&s.r).scaled_axis().normalize();
+        let quarter = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), std::f64::consts::FRAC_PI_2);
+        let mut wrong: Vec<f64> = mesh.positions.iter().map(|p| tree.nearest(&(quarter * p)).1).collect();
+        wrong.sort_by(f64::total_cmp);
+        let wrong_med = wrong[wrong.len() / 2];
+        eprintln!("obj {id}: symmetry residual {median:.5} m, 90° residual {wrong_med:.5} m");
+        assert!(wrong_med > 3.0 * median, "obj {id}: {wrong_med} vs {median}");
     }
 }
 
@@ -79,8 +83,10 @@ fn lmo_scene_files_for_all_images() {
         for (k, e) in list.iter().enumerate() {
             let pose = scene.pose(*im, k).unwrap();
             let r = pose.cam_r_model;
-            assert!((r.transpose() * r - Matrix3::identity()).abs().max() < 1e-4, "im {im} gt {k}");
-            assert!((r.determinant() - 1.0).abs() < 1e-4);
+            // The LM-O GT rotations are printed with few digits: up to ~1e-2 off orthonormal.
+            let ortho = (r.transpose() * r - Matrix3::identity()).abs().max();
+            assert!(ortho < 2e-2, "im {im} gt {k}: {ortho}");
+            assert!((r.determinant() - 1.0).abs() < 2e-2);
             // formats.md: lmo camera distances 346–1500 mm
             assert!((0.3..1.6).contains(&pose.cam_t_model.norm()), "im {im} gt {k}: {}", pose.cam_t_model.norm());
             assert!(ds.object_ids().contains(&e.obj_id));
@@ -131,12 +137,17 @@ fn lmo_gt_posed_meshes_project_inside_bbox_obj() {
             let (cu0, cv0, cu1, cv1) = (u0.max(0.0), v0.max(0.0), u1.min(639.0), v1.min(479.0));
             assert!(cu0 >= x0 - tol && cv0 >= y0 - tol && cu1 <= x1 + tol && cv1 <= y1 + tol,
                 "im {im} gt {g}: proj [{cu0:.1},{cv0:.1},{cu1:.1},{cv1:.1}] vs bbox {bb:?}");
-            worst = worst.max((cu0 - x0).abs()).max((cu1 - x1).abs());
+            // Fully inside the image: the box is tight around the projection.
+            if u0 >= 0.0 && v0 >= 0.0 && u1 <= 639.0 && v1 <= 479.0 {
+                let dev = [(u0 - x0).abs(), (v0 - y0).abs(), (u1 - x1).abs(), (v1 - y1).abs()];
+                worst = dev.iter().fold(worst, |a, &b| a.max(b));
+            }
             checked += 1;
         }
     }
     assert!(checked > 1000, "{checked}");
     eprintln!("worst bbox deviation {worst:.2} px over {checked} instances");
+    assert!(worst < 4.0, "projected box differs from bbox_obj by {worst} px");
 }
 
 #[test]

@@ -322,11 +322,18 @@ mod tests {
             let text = std::fs::read_to_string(f).expect("readable");
             assert_eq!(rows.len(), text.split('\n').filter(|l| !l.is_empty()).count() - 1, "{name}");
             assert!(rows.len() > 1000, "{name}");
+            let mut worst: f64 = 0.0;
             for r in &rows {
                 let ortho = (r.pose.cam_r_model.transpose() * r.pose.cam_r_model - Matrix3::identity()).abs().max();
-                assert!(ortho < 1e-4, "{name}: R not a rotation ({ortho})");
-                assert!(r.pose.cam_t_model.z > 0.1 && r.pose.cam_t_model.z < 3.0, "{name}: t in metres");
+                worst = worst.max(ortho);
+                // Depths of 0.17–6.5 m: the millimetres were converted.
+                assert!(r.pose.cam_t_model.z > 0.1 && r.pose.cam_t_model.z < 10.0, "{name}: t in metres");
             }
+            // Measured here: max |RᵀR − I| ≈ 9.4e-3 in the LM-O GT file (its source
+            // rotations are not quite orthonormal), ≈ 6e-7 in the float32 method
+            // outputs. The reader keeps the rotations as written.
+            eprintln!("{name}: {} rows, max |RᵀR − I| = {worst:e}", rows.len());
+            assert!(worst < 2e-2, "{name}: R far from a rotation ({worst})");
             // Re-writing and re-reading the real rows keeps them.
             let again = parse_bop_csv(&format_bop_csv(&rows).expect("format"), Path::new("<memory>")).expect("parse");
             assert_eq!(again.len(), rows.len());

@@ -12,6 +12,10 @@
 //! [`adi_with_tree`] reuses one tree over the model-frame points: since `R̂` is a
 //! rotation, `‖y − (R̂xⱼ + t̂)‖ = ‖R̂ᵀ(y − t̂) − xⱼ‖`, so the query `R̂ᵀ(y − t̂)` against
 //! the model-frame tree gives the same distance without building a tree per pose.
+//! When `R̂` is not orthonormal within [`ORTHONORMAL_TOLERANCE`] (real files carry
+//! rotations off SO(3) by up to 1e-2, e.g. the LM-O GT written as results), that
+//! identity fails and [`adi_with_tree`] falls back to [`adi`], so it always returns
+//! bop_toolkit's value.
 //!
 //! An empty point set or a pose with a non-finite entry gives `f64::INFINITY`, which
 //! every score counts as a failure.
@@ -29,7 +33,10 @@
 //! ```
 
 use bipose_geom::{KdTree3, ModelToCamera};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
+
+/// Largest `max |R̂ᵀR̂ − I|` for which [`adi_with_tree`] uses the prebuilt tree.
+pub const ORTHONORMAL_TOLERANCE: f64 = 1e-9;
 
 /// ADD: mean distance between corresponding model points under the two poses, metres.
 ///
@@ -64,15 +71,20 @@ pub fn adi(est: &ModelToCamera, gt: &ModelToCamera, pts: &[Vector3<f64>]) -> f64
 }
 
 /// ADD-S with a prebuilt KD-tree over the **model-frame** `pts` (`KdTree3::new(pts)`,
-/// built once per object). Equal to [`adi`] up to rounding when `est`'s rotation is
-/// orthonormal (the case for every pose bipose produces); the caller guarantees that
-/// `tree` was built from `pts`.
+/// built once per object); equal to [`adi`] up to rounding. Uses the tree when `est`'s
+/// rotation is orthonormal within [`ORTHONORMAL_TOLERANCE`] (every pose bipose
+/// produces), else falls back to [`adi`]. The caller guarantees that `tree` was built
+/// from `pts`.
 ///
 /// # Shapes
 /// - `pts`: `[n, 3]` model points, metres; `tree`: the same `n` points.
 pub fn adi_with_tree(est: &ModelToCamera, gt: &ModelToCamera, pts: &[Vector3<f64>], tree: &KdTree3) -> f64 {
     if pts.is_empty() || !est.is_finite() || !gt.is_finite() {
         return f64::INFINITY;
+    }
+    let r = &est.cam_r_model;
+    if (r.transpose() * r - Matrix3::identity()).abs().max() > ORTHONORMAL_TOLERANCE {
+        return adi(est, gt, pts);
     }
     // Estimate-frame coordinates of the GT-posed points: R̂ᵀ(R x + t − t̂).
     let rel = est.inverse().compose(gt);
@@ -192,6 +204,19 @@ mod tests {
         for s in cont.transformations(0.8) {
             assert!(adi(&s.apply_to_pose(&gt), &gt, &ring) < 1e-12);
         }
+    }
+
+    #[test]
+    fn prebuilt_tree_falls_back_for_non_orthonormal_rotations() {
+        let mut rng = ChaCha8Rng::seed_from_u64(44);
+        let pts = random_points(&mut rng, 400);
+        let tree = KdTree3::new(&pts).expect("finite");
+        let gt = random_pose(&mut rng);
+        let mut est = random_pose(&mut rng);
+        est.cam_r_model *= 1.01; // 1 % scale: not a rotation
+        let exact = adi(&est, &gt, &pts);
+        assert!((adi_with_tree(&est, &gt, &pts, &tree) - exact).abs() < 1e-12);
+        assert!((adi_brute_force(&est, &gt, &pts) - exact).abs() < 1e-12);
     }
 
     #[test]

@@ -116,9 +116,14 @@ pub struct LossConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FusionMode {
-    /// Mean of all rotations and translations (BiCo-Net).
+    /// Element-wise mean of all rotations and translations (BiCo-Net, paper-literal; the rotation
+    /// part is not exactly a rotation).
     Mean,
-    /// Cluster by rotation and average the largest cluster.
+    /// **[choice]** the mean projected onto SO(3).
+    MeanSo3,
+    /// Markley's quaternion average.
+    Markley,
+    /// Densest rotation cluster (within `cluster_angle_deg`), then its SO(3)-projected mean.
     Cluster,
 }
 
@@ -130,13 +135,17 @@ pub struct PoseConfig {
     pub num_fps: usize,
     /// Share of the pair candidates kept after scoring (0.1).
     pub keep_fraction: f32,
-    /// Mean or cluster fusion.
+    /// How the candidates are fused.
     pub fusion: FusionMode,
-    /// **[choice]** project the mean rotation onto SO(3).
-    pub project_so3: bool,
-    /// Point-to-plane ICP refinement on the scene points.
-    pub icp: bool,
-    /// Seed of the farthest-point samples.
+    /// Neighbourhood angle of `fusion = cluster`, degrees.
+    pub cluster_angle_deg: f32,
+    /// Use the regression branch's N per-point candidates.
+    pub use_regression: bool,
+    /// Use the scene→model matching branch's candidates.
+    pub use_s2m: bool,
+    /// Use the model→scene matching branch's candidates.
+    pub use_m2s: bool,
+    /// Seed of the farthest-point samples' first indices.
     pub seed: u64,
 }
 
@@ -210,7 +219,16 @@ impl ModelConfig {
                 symmetric_targets: SymmetricTargets::SelfPose,
                 symmetric_from_epoch: 1,
             },
-            pose: PoseConfig { num_fps: 100, keep_fraction: 0.1, fusion: FusionMode::Mean, project_so3: true, icp: false, seed: 0 },
+            pose: PoseConfig {
+                num_fps: 100,
+                keep_fraction: 0.1,
+                fusion: FusionMode::MeanSo3,
+                cluster_angle_deg: 10.0,
+                use_regression: true,
+                use_s2m: true,
+                use_m2s: true,
+                seed: 0,
+            },
             broadcast_as_bias: true,
             accumulate: 8,
         }
@@ -386,6 +404,12 @@ impl ModelConfig {
         }
         if !(self.pose.keep_fraction > 0.0 && self.pose.keep_fraction <= 1.0) {
             return bad("pose.keep_fraction", format!("must be in (0, 1], got {}", self.pose.keep_fraction));
+        }
+        if !(self.pose.cluster_angle_deg > 0.0 && self.pose.cluster_angle_deg.is_finite()) {
+            return bad("pose.cluster_angle_deg", format!("must be positive, got {}", self.pose.cluster_angle_deg));
+        }
+        if !(self.pose.use_regression || self.pose.use_s2m || self.pose.use_m2s) {
+            return bad("pose.use_regression", "at least one branch must give candidates".into());
         }
         if self.accumulate == 0 {
             return bad("accumulate", "must be ≥ 1".into());

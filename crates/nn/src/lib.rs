@@ -10,8 +10,8 @@
 //! Point sets are stored as rows: a set of N points with C channels is a `[N, C]` matrix, so a 1×1
 //! Conv1d is `X·Wᵀ + b` with `W` in PyTorch's `[out, in]` layout.
 
-// pub mod colour_cnn;
-// pub mod convnext;
+pub mod colour_cnn;
+pub mod convnext;
 pub mod error;
 pub mod fwd;
 pub mod gather;
@@ -21,8 +21,8 @@ pub mod mlp;
 pub mod pointnet;
 pub mod split_linear;
 
-// pub use colour_cnn::{ColourCnn, ColourCnnConfig};
-// pub use convnext::{ConvNextBlock, ConvNextBlockConfig};
+pub use colour_cnn::{ColourCnn, ColourCnnConfig};
+pub use convnext::{ConvNextBlock, ConvNextBlockConfig};
 pub use error::{NnError, Result};
 pub use fwd::Fwd;
 pub use gather::gather_rows;

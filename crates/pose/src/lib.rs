@@ -1,1 +1,26 @@
-//! bipose-pose (grows in its own issue; see docs/architecture.md).
+//! Pose estimation back end for bipose: candidates from oriented
+//! correspondences (Drost pairs over two FPS runs), scoring and filtering by
+//! mean residual, per-point regression candidates, fusion (mean, SO(3)
+//! projection, Markley quaternion average, rotation clustering), Kabsch and
+//! point-to-plane ICP.
+//!
+//! Poses are [`bipose_geom::ModelToCamera`] (`x_cam = R·x_model + t`), metres.
+#![cfg_attr(test, allow(clippy::unwrap_used))]
+
+pub mod candidates;
+pub mod error;
+pub mod fusion;
+pub mod icp;
+pub mod kabsch;
+pub mod regression;
+pub mod scoring;
+
+pub use candidates::{
+    candidates_from_indices, correspondence_candidates, CandidateOutcome, CandidateParams, FpsSource, ScoredPose,
+};
+pub use error::PoseError;
+pub use fusion::{fuse, Fusion, FusionOutcome};
+pub use icp::{icp_point_to_plane, IcpOutcome, IcpParams};
+pub use kabsch::kabsch;
+pub use regression::regression_candidates;
+pub use scoring::ScoringSet;

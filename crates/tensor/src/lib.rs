@@ -31,6 +31,7 @@ pub type Array = ndarray::ArrayD<f32>;
 pub use error::{Result, TensorError};
 pub use graph::{Grads, Graph, Var};
 pub use init::{seeded_rng, Init, VarBuilder};
+pub use ops::conv2d::Conv2dParams;
 pub use ops::shape::concat;
 pub use param_grads::ParamGrads;
 pub use store::{ParamId, ParamStore};

@@ -16,3 +16,5 @@ pub mod noise;
 pub mod shading;
 pub mod viewpoint;
 pub mod io;
+pub mod dataset;
+pub mod masks;

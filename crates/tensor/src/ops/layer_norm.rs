@@ -27,7 +27,7 @@ impl<'g> Var<'g> {
         let shape = x.shape().to_vec();
         check_axis("layer_norm", axis, &shape)?;
         let c = shape[axis];
-        let mut affine = |v: &Option<Var<'g>>| -> Result<Option<(usize, Array1<f32>)>> {
+        let affine = |v: &Option<Var<'g>>| -> Result<Option<(usize, Array1<f32>)>> {
             match v {
                 None => Ok(None),
                 Some(v) => {

@@ -8,6 +8,10 @@ use std::sync::Arc;
 use crate::{Array, Result, TensorError, Var};
 
 pub mod binary;
+pub mod conv2d;
+pub mod dropout;
+pub mod pool;
+pub mod upsample;
 pub mod l2_normalize;
 pub mod layer_norm;
 pub mod softmax;

@@ -1,0 +1,174 @@
+//! Scoring pose candidates by their mean correspondence residual.
+//!
+//! For a candidate `(R, t)` (model → scene) and parallel arrays of "scene"
+//! points `x_k` and "canonical" (model-frame) points `c_k`, k = 1…N:
+//!
+//! `residual(R, t) = (1/N) Σ_k ‖Rᵀ(x_k − t) − c_k‖`
+//!
+//! (BiCo-Net `ppf_filtering`: every scene point is mapped into the model
+//! frame and compared with its predicted/known model coordinate). With
+//! `u = Rᵀt` the inner term is `Rᵀx_k − u − c_k`: nine multiply-adds, a
+//! square root. The loop runs over structure-of-arrays f32 with eight
+//! independent accumulators so it vectorises, parallel over candidates.
+//!
+//! ```
+//! use bipose_geom::ModelToCamera;
+//! use bipose_pose::scoring::ScoringSet;
+//! use nalgebra::{Matrix3, Vector3};
+//! let c = vec![Vector3::new(0.0, 0.0, 0.0), Vector3::new(0.1, 0.0, 0.0)];
+//! let t = Vector3::new(0.0, 0.0, 1.0);
+//! let x: Vec<_> = c.iter().map(|p| p + t).collect();
+//! let set = ScoringSet::new(&x, &c).unwrap();
+//! let r = set.residuals(&[ModelToCamera::new(Matrix3::identity(), t), ModelToCamera::identity()]);
+//! assert!(r[0] < 1e-6 && (r[1] - 1.0).abs() < 1e-5);
+//! ```
+
+use bipose_geom::ModelToCamera;
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+use crate::error::PoseError;
+
+/// Lanes of the manual reduction (a multiple of every SIMD width in use).
+const LANES: usize = 8;
+
+/// Correspondences in structure-of-arrays f32 form, ready for scoring.
+#[derive(Debug, Clone)]
+pub struct ScoringSet {
+    x: [Vec<f32>; 3],
+    c: [Vec<f32>; 3],
+}
+
+impl ScoringSet {
+    /// Packs parallel arrays of scene points and canonical points.
+    ///
+    /// # Errors
+    /// [`PoseError::LengthMismatch`], [`PoseError::TooFew`] (empty) and
+    /// [`PoseError::NonFinite`].
+    pub fn new(scene: &[Vector3<f64>], canonical: &[Vector3<f64>]) -> Result<Self, PoseError> {
+        if scene.len() != canonical.len() {
+            return Err(PoseError::LengthMismatch {
+                what: "scoring: canonical vs scene points",
+                expected: scene.len(),
+                got: canonical.len(),
+            });
+        }
+        if scene.is_empty() {
+            return Err(PoseError::TooFew { what: "scoring correspondences", needed: 1, got: 0 });
+        }
+        for (what, arr) in [("scoring scene point", scene), ("scoring canonical point", canonical)] {
+            if let Some(index) = arr.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+                return Err(PoseError::NonFinite { what, index });
+            }
+        }
+        let col = |a: &[Vector3<f64>], k: usize| a.iter().map(|p| p[k] as f32).collect::<Vec<f32>>();
+        Ok(Self {
+            x: [col(scene, 0), col(scene, 1), col(scene, 2)],
+            c: [col(canonical, 0), col(canonical, 1), col(canonical, 2)],
+        })
+    }
+
+    /// Number of correspondences N.
+    pub fn len(&self) -> usize {
+        self.x[0].len()
+    }
+
+    /// Always false (construction rejects empty sets).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Mean residual of one candidate (f64 result of an f32 computation).
+    ///
+    /// # Shapes
+    /// One pose in, one scalar out (metres).
+    pub fn residual(&self, pose: &ModelToCamera) -> f64 {
+        let r = &pose.cam_r_model;
+        let u = r.transpose() * pose.cam_t_model;
+        // Rows of Rᵀ are the columns of R.
+        let m = [
+            [r[(0, 0)] as f32, r[(1, 0)] as f32, r[(2, 0)] as f32],
+            [r[(0, 1)] as f32, r[(1, 1)] as f32, r[(2, 1)] as f32],
+            [r[(0, 2)] as f32, r[(1, 2)] as f32, r[(2, 2)] as f32],
+        ];
+        let u = [u.x as f32, u.y as f32, u.z as f32];
+        let n = self.len();
+        let (xs, ys, zs) = (&self.x[0][..n], &self.x[1][..n], &self.x[2][..n]);
+        let (cx, cy, cz) = (&self.c[0][..n], &self.c[1][..n], &self.c[2][..n]);
+        let term = |k: usize| -> f32 {
+            let (x, y, z) = (xs[k], ys[k], zs[k]);
+            let ex = m[0][0] * x + m[0][1] * y + m[0][2] * z - u[0] - cx[k];
+            let ey = m[1][0] * x + m[1][1] * y + m[1][2] * z - u[1] - cy[k];
+            let ez = m[2][0] * x + m[2][1] * y + m[2][2] * z - u[2] - cz[k];
+            (ex * ex + ey * ey + ez * ez).sqrt()
+        };
+        let mut acc = [0f32; LANES];
+        let full = n / LANES * LANES;
+        let mut b = 0;
+        while b < full {
+            for (l, a) in acc.iter_mut().enumerate() {
+                *a += term(b + l);
+            }
+            b += LANES;
+        }
+        let mut total: f64 = acc.iter().map(|&a| a as f64).sum();
+        for k in full..n {
+            total += term(k) as f64;
+        }
+        total / n as f64
+    }
+
+    /// Mean residuals of many candidates, parallel over candidates. A
+    /// candidate with a non-finite entry scores `+∞`.
+    ///
+    /// # Shapes
+    /// `poses`: M; result: M residuals (metres), same order.
+    pub fn residuals(&self, poses: &[ModelToCamera]) -> Vec<f64> {
+        poses
+            .par_iter()
+            .with_min_len(16)
+            .map(|p| if p.is_finite() { self.residual(p) } else { f64::INFINITY })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bipose_geom::rotation::random_rotation;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn matches_direct_formula() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for n in [1usize, 7, 8, 9, 100, 1003] {
+            let x: Vec<_> = (0..n).map(|_| Vector3::new(rng.random(), rng.random(), rng.random())).collect();
+            let c: Vec<_> = (0..n).map(|_| Vector3::new(rng.random(), rng.random(), rng.random()) * 0.1).collect();
+            let set = ScoringSet::new(&x, &c).unwrap();
+            let poses: Vec<_> = (0..5)
+                .map(|_| ModelToCamera::new(random_rotation(&mut rng), Vector3::new(rng.random(), 0.3, 1.0)))
+                .collect();
+            let got = set.residuals(&poses);
+            for (p, g) in poses.iter().zip(&got) {
+                let want: f64 =
+                    x.iter().zip(&c).map(|(xk, ck)| (p.camera_to_model(xk) - ck).norm()).sum::<f64>() / n as f64;
+                assert!((g - want).abs() < 1e-5 * want.max(1e-3), "n={n}: {g} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn rejects_bad_input_and_non_finite_pose() {
+        let x = vec![Vector3::zeros(); 3];
+        assert!(matches!(ScoringSet::new(&x, &x[..2]), Err(PoseError::LengthMismatch { .. })));
+        assert!(matches!(ScoringSet::new(&x[..0], &x[..0]), Err(PoseError::TooFew { .. })));
+        let mut bad = x.clone();
+        bad[1].x = f64::INFINITY;
+        assert!(matches!(ScoringSet::new(&bad, &x), Err(PoseError::NonFinite { index: 1, .. })));
+        let set = ScoringSet::new(&x, &x).unwrap();
+        let mut p = ModelToCamera::identity();
+        p.cam_t_model.y = f64::NAN;
+        assert_eq!(set.residuals(&[p])[0], f64::INFINITY);
+    }
+}
