@@ -110,7 +110,7 @@ impl Mask {
                 y1 = y1.max(v);
             }
         }
-        (x0 <= x1).then_some([x0, y0, x1 - x0 + 1, y1 - y0 + 1])
+        (x0 <= x1).then(|| [x0, y0, x1 - x0 + 1, y1 - y0 + 1])
     }
 
     /// The pixels set in a grey label image where `label == class`.

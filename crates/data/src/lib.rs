@@ -9,6 +9,7 @@ pub mod object_model;
 pub mod preprocess;
 pub mod sample;
 pub mod synth;
+pub mod ycb;
 
 pub use bop::{BopDataset, BopScene, InstanceRef, ModelInfo};
 pub use error::DataError;

@@ -23,7 +23,7 @@ fn plane_frame() -> (Frame, Vector3<f64>) {
             depth[(v * w + u) as usize] = (1000.0 * d / n.dot(&r)) as f32;
         }
     }
-    let rgb = image::RgbImage::from_fn(w, h, |u, v| image::Rgb([(u % 256) as u8, (v % 256) as u8, 128]));
+    let rgb = image::RgbImage::from_fn(w, h, |u, v| image::Rgb([(u / 3) as u8, (v / 2) as u8, 128]));
     (Frame::new(rgb, depth, k).unwrap(), n)
 }
 
@@ -73,9 +73,9 @@ fn plane_sample_points_normals_and_choose() {
             let ch = s.choose[j];
             let (row, col) = (ch / 128, ch % 128);
             let red = (s.rgb_crop[[0, row, col]] * IMAGENET_STD[0] + IMAGENET_MEAN[0]) * 255.0;
-            assert!((red as f64 - uv.x).abs() < 2.0, "red {red} vs u {}", uv.x);
+            assert!((3.0 * red as f64 - uv.x).abs() < 4.0, "red {red} vs u {}", uv.x);
             let green = (s.rgb_crop[[1, row, col]] * IMAGENET_STD[1] + IMAGENET_MEAN[1]) * 255.0;
-            assert!((green as f64 - uv.y).abs() < 2.0, "green {green} vs v {}", uv.y);
+            assert!((2.0 * green as f64 - uv.y).abs() < 3.0, "green {green} vs v {}", uv.y);
         }
         assert_eq!(s.gt, Some(gt));
         assert_eq!(s.obj_id, 5);

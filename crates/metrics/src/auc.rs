@@ -54,7 +54,10 @@ pub fn ycb_auc(distances_m: &[f64], max: f64) -> f64 {
     for i in 1..mpre.len() {
         mpre[i] = mpre[i].max(mpre[i - 1]);
     }
-    let ap: f64 = (1..mrec.len()).filter(|&i| mrec[i] != mrec[i - 1]).map(|i| (mrec[i] - mrec[i - 1]) * mpre[i]).sum();
+    let ap: f64 = (1..mrec.len())
+        .filter(|&i| mrec[i] != mrec[i - 1])
+        .map(|i| (mrec[i] - mrec[i - 1]) * mpre[i])
+        .sum();
     ap / max * 100.0
 }
 

@@ -59,14 +59,21 @@ pub struct BopEstimate {
 }
 
 fn csv_err(path: &Path, line: usize, field: &'static str, detail: String) -> MetricsError {
-    MetricsError::Csv { path: path.to_path_buf(), line, field, detail }
+    MetricsError::Csv {
+        path: path.to_path_buf(),
+        line,
+        field,
+        detail,
+    }
 }
 
 /// Checks that all estimates of each image share one time; `lines[i]` is the line of `rows[i]`.
 fn check_times(rows: &[BopEstimate], lines: &[usize], path: &Path) -> Result<()> {
     let mut first: HashMap<(u32, u32), (f64, usize)> = HashMap::new();
     for (row, &line) in rows.iter().zip(lines) {
-        let (t0, line0) = *first.entry((row.scene_id, row.im_id)).or_insert((row.time, line));
+        let (t0, line0) = *first
+            .entry((row.scene_id, row.im_id))
+            .or_insert((row.time, line));
         if (row.time - t0).abs() > TIME_TOLERANCE_S {
             return Err(csv_err(
                 path,
@@ -94,19 +101,44 @@ pub fn format_bop_csv(rows: &[BopEstimate]) -> Result<String> {
     out.push('\n');
     for (row, &line) in rows.iter().zip(&lines) {
         if !row.score.is_finite() {
-            return Err(csv_err(path, line, "score", format!("expected a finite score, got {}", row.score)));
+            return Err(csv_err(
+                path,
+                line,
+                "score",
+                format!("expected a finite score, got {}", row.score),
+            ));
         }
         if !row.pose.cam_r_model.iter().all(|v| v.is_finite()) {
-            return Err(csv_err(path, line, "R", "expected 9 finite values, got a non-finite entry".into()));
+            return Err(csv_err(
+                path,
+                line,
+                "R",
+                "expected 9 finite values, got a non-finite entry".into(),
+            ));
         }
         if !row.pose.cam_t_model.iter().all(|v| v.is_finite()) {
-            return Err(csv_err(path, line, "t", "expected 3 finite values, got a non-finite entry".into()));
+            return Err(csv_err(
+                path,
+                line,
+                "t",
+                "expected 3 finite values, got a non-finite entry".into(),
+            ));
         }
         if !row.time.is_finite() {
-            return Err(csv_err(path, line, "time", format!("expected a finite time, got {}", row.time)));
+            return Err(csv_err(
+                path,
+                line,
+                "time",
+                format!("expected a finite time, got {}", row.time),
+            ));
         }
         let (r, t) = row.pose.to_bop_mm();
-        let join = |v: &[f64]| v.iter().map(|x| format!("{x}")).collect::<Vec<_>>().join(" ");
+        let join = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
         // Writing into a String cannot fail.
         let _ = writeln!(
             out,
@@ -126,29 +158,51 @@ pub fn format_bop_csv(rows: &[BopEstimate]) -> Result<String> {
 
 fn parse_id(s: &str, path: &Path, line: usize, field: &'static str) -> Result<u32> {
     s.trim().parse::<u32>().map_err(|e| {
-        csv_err(path, line, field, format!("expected a non-negative integer, got {s:?} ({e})"))
+        csv_err(
+            path,
+            line,
+            field,
+            format!("expected a non-negative integer, got {s:?} ({e})"),
+        )
     })
 }
 
 fn parse_float(s: &str, path: &Path, line: usize, field: &'static str) -> Result<f64> {
-    let v = s
-        .trim()
-        .parse::<f64>()
-        .map_err(|e| csv_err(path, line, field, format!("expected a number, got {s:?} ({e})")))?;
+    let v = s.trim().parse::<f64>().map_err(|e| {
+        csv_err(
+            path,
+            line,
+            field,
+            format!("expected a number, got {s:?} ({e})"),
+        )
+    })?;
     if !v.is_finite() {
-        return Err(csv_err(path, line, field, format!("expected a finite number, got {s:?}")));
+        return Err(csv_err(
+            path,
+            line,
+            field,
+            format!("expected a finite number, got {s:?}"),
+        ));
     }
     Ok(v)
 }
 
-fn parse_floats<const N: usize>(s: &str, path: &Path, line: usize, field: &'static str) -> Result<[f64; N]> {
+fn parse_floats<const N: usize>(
+    s: &str,
+    path: &Path,
+    line: usize,
+    field: &'static str,
+) -> Result<[f64; N]> {
     let parts: Vec<&str> = s.split_whitespace().collect();
     if parts.len() != N {
         return Err(csv_err(
             path,
             line,
             field,
-            format!("expected {N} space-separated numbers, got {} in {s:?}", parts.len()),
+            format!(
+                "expected {N} space-separated numbers, got {} in {s:?}",
+                parts.len()
+            ),
         ));
     }
     let mut out = [0.0; N];
@@ -176,7 +230,10 @@ pub fn parse_bop_csv(text: &str, path: &Path) -> Result<Vec<BopEstimate>> {
                 path,
                 line,
                 "line",
-                format!("expected 7 comma-separated fields ({HEADER}), got {} in {raw:?}", fields.len()),
+                format!(
+                    "expected 7 comma-separated fields ({HEADER}), got {} in {raw:?}",
+                    fields.len()
+                ),
             ));
         }
         let r = parse_floats::<9>(fields[4], path, line, "R")?;
@@ -186,7 +243,10 @@ pub fn parse_bop_csv(text: &str, path: &Path) -> Result<Vec<BopEstimate>> {
             im_id: parse_id(fields[1], path, line, "im_id")?,
             obj_id: parse_id(fields[2], path, line, "obj_id")?,
             score: parse_float(fields[3], path, line, "score")?,
-            pose: ModelToCamera::new(Matrix3::from_row_slice(&r), Vector3::new(t[0], t[1], t[2]) / 1000.0),
+            pose: ModelToCamera::new(
+                Matrix3::from_row_slice(&r),
+                Vector3::new(t[0], t[1], t[2]) / 1000.0,
+            ),
             time: parse_float(fields[6], path, line, "time")?,
         });
         lines.push(line);
@@ -198,7 +258,17 @@ pub fn parse_bop_csv(text: &str, path: &Path) -> Result<Vec<BopEstimate>> {
 /// Writes `rows` to `path` atomically (temp file + rename); see [`format_bop_csv`].
 pub fn write_bop_csv(path: &Path, rows: &[BopEstimate]) -> Result<()> {
     let text = format_bop_csv(rows).map_err(|e| match e {
-        MetricsError::Csv { line, field, detail, .. } => MetricsError::Csv { path: path.to_path_buf(), line, field, detail },
+        MetricsError::Csv {
+            line,
+            field,
+            detail,
+            ..
+        } => MetricsError::Csv {
+            path: path.to_path_buf(),
+            line,
+            field,
+            detail,
+        },
         other => other,
     })?;
     write_atomic(path, text.as_bytes())
@@ -206,8 +276,10 @@ pub fn write_bop_csv(path: &Path, rows: &[BopEstimate]) -> Result<()> {
 
 /// Reads and validates a BOP19 results CSV.
 pub fn read_bop_csv(path: &Path) -> Result<Vec<BopEstimate>> {
-    let text =
-        std::fs::read_to_string(path).map_err(|source| MetricsError::Io { path: PathBuf::from(path), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
+        path: PathBuf::from(path),
+        source,
+    })?;
     parse_bop_csv(&text, path)
 }
 
@@ -229,7 +301,11 @@ mod tests {
                     score: rng.random_range(0.0..1.0),
                     pose: ModelToCamera::new(
                         random_rotation(rng),
-                        Vector3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(0.3..1.5)),
+                        Vector3::new(
+                            rng.random_range(-0.3..0.3),
+                            rng.random_range(-0.3..0.3),
+                            rng.random_range(0.3..1.5),
+                        ),
                     ),
                     time: 0.25 + im_id as f64,
                 }
@@ -251,7 +327,10 @@ mod tests {
         let back = read_bop_csv(&path).expect("read");
         assert_eq!(back.len(), rows.len());
         for (a, b) in rows.iter().zip(&back) {
-            assert_eq!((a.scene_id, a.im_id, a.obj_id), (b.scene_id, b.im_id, b.obj_id));
+            assert_eq!(
+                (a.scene_id, a.im_id, a.obj_id),
+                (b.scene_id, b.im_id, b.obj_id)
+            );
             assert!((a.score - b.score).abs() < 1e-15 && (a.time - b.time).abs() < 1e-15);
             assert!((a.pose.cam_r_model - b.pose.cam_r_model).abs().max() < 1e-15);
             assert!((a.pose.cam_t_model - b.pose.cam_t_model).norm() < 1e-12);
@@ -276,7 +355,11 @@ mod tests {
         ];
         for (i, (bad, want_line, want_field)) in cases.iter().enumerate() {
             // The last case is only wrong next to `good`: same image, other time.
-            let text = if i == 8 { format!("{HEADER}\n{good}\n{bad}\n") } else { format!("{HEADER}\n{bad}\n") };
+            let text = if i == 8 {
+                format!("{HEADER}\n{good}\n{bad}\n")
+            } else {
+                format!("{HEADER}\n{bad}\n")
+            };
             match parse_bop_csv(&text, p) {
                 Err(MetricsError::Csv { line, field, .. }) => {
                     assert_eq!((line, field), (*want_line, *want_field), "case {bad}")
@@ -286,10 +369,20 @@ mod tests {
         }
         // A blank line in the middle is an error; header-less files and \r\n are fine.
         assert!(parse_bop_csv(&format!("{HEADER}\n\n{good}\n"), p).is_err());
-        assert_eq!(parse_bop_csv(&format!("{good}\r\n{good}"), p).expect("ok").len(), 2);
+        assert_eq!(
+            parse_bop_csv(&format!("{good}\r\n{good}"), p)
+                .expect("ok")
+                .len(),
+            2
+        );
         // Times within 1 ms are one time.
         let near = "2,3,1,1.0,1 0 0 0 1 0 0 0 1,1 2 3,1.0009";
-        assert_eq!(parse_bop_csv(&format!("{good}\n{near}\n"), p).expect("ok").len(), 2);
+        assert_eq!(
+            parse_bop_csv(&format!("{good}\n{near}\n"), p)
+                .expect("ok")
+                .len(),
+            2
+        );
     }
 
     #[test]
@@ -297,10 +390,24 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(72);
         let mut rows = random_rows(&mut rng, 4);
         rows[2].pose.cam_t_model.z = f64::INFINITY;
-        assert!(matches!(format_bop_csv(&rows), Err(MetricsError::Csv { line: 4, field: "t", .. })));
+        assert!(matches!(
+            format_bop_csv(&rows),
+            Err(MetricsError::Csv {
+                line: 4,
+                field: "t",
+                ..
+            })
+        ));
         let mut rows = random_rows(&mut rng, 4);
         rows[2].time += 0.5; // rows 0 and 2 are image (48, 0)
-        assert!(matches!(format_bop_csv(&rows), Err(MetricsError::Csv { line: 4, field: "time", .. })));
+        assert!(matches!(
+            format_bop_csv(&rows),
+            Err(MetricsError::Csv {
+                line: 4,
+                field: "time",
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -310,24 +417,39 @@ mod tests {
             eprintln!("skipping: {} not found", dir.display());
             return;
         };
-        let mut files: Vec<PathBuf> =
-            entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "csv")).collect();
+        let mut files: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+            .collect();
         files.sort();
         assert!(!files.is_empty());
         for f in &files {
             let rows = read_bop_csv(f).unwrap_or_else(|e| panic!("{e}"));
-            let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let name = f
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
             // One estimate per line after the header (the files have no final newline;
             // SOURCE.md's counts are one lower, i.e. `wc -l` minus the header).
             let text = std::fs::read_to_string(f).expect("readable");
-            assert_eq!(rows.len(), text.split('\n').filter(|l| !l.is_empty()).count() - 1, "{name}");
+            assert_eq!(
+                rows.len(),
+                text.split('\n').filter(|l| !l.is_empty()).count() - 1,
+                "{name}"
+            );
             assert!(rows.len() > 1000, "{name}");
             let mut worst: f64 = 0.0;
             for r in &rows {
-                let ortho = (r.pose.cam_r_model.transpose() * r.pose.cam_r_model - Matrix3::identity()).abs().max();
+                let ortho = (r.pose.cam_r_model.transpose() * r.pose.cam_r_model
+                    - Matrix3::identity())
+                .abs()
+                .max();
                 worst = worst.max(ortho);
                 // Depths of 0.17–6.5 m: the millimetres were converted.
-                assert!(r.pose.cam_t_model.z > 0.1 && r.pose.cam_t_model.z < 10.0, "{name}: t in metres");
+                assert!(
+                    r.pose.cam_t_model.z > 0.1 && r.pose.cam_t_model.z < 10.0,
+                    "{name}: t in metres"
+                );
             }
             // Measured here: max |RᵀR − I| ≈ 9.4e-3 in the LM-O GT file (its source
             // rotations are not quite orthonormal), ≈ 6e-7 in the float32 method
@@ -335,9 +457,16 @@ mod tests {
             eprintln!("{name}: {} rows, max |RᵀR − I| = {worst:e}", rows.len());
             assert!(worst < 2e-2, "{name}: R far from a rotation ({worst})");
             // Re-writing and re-reading the real rows keeps them.
-            let again = parse_bop_csv(&format_bop_csv(&rows).expect("format"), Path::new("<memory>")).expect("parse");
+            let again = parse_bop_csv(
+                &format_bop_csv(&rows).expect("format"),
+                Path::new("<memory>"),
+            )
+            .expect("parse");
             assert_eq!(again.len(), rows.len());
-            assert!(again.iter().zip(&rows).all(|(a, b)| (a.pose.cam_t_model - b.pose.cam_t_model).norm() < 1e-12));
+            assert!(again
+                .iter()
+                .zip(&rows)
+                .all(|(a, b)| (a.pose.cam_t_model - b.pose.cam_t_model).norm() < 1e-12));
         }
     }
 }

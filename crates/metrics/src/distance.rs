@@ -9,6 +9,11 @@
 //!   estimate-posed points and queries the GT-posed ones; so does [`adi`]);
 //! - **ADD(-S)** [`ad`]: `adi` for symmetric objects, `add` otherwise (BOP error type `"ad"`).
 //!
+//! Direction: DenseFusion's `eval_linemod.py` takes the nearest GT-posed point for each
+//! *estimate*-posed point, the reverse of bop_toolkit; the two means differ slightly
+//! when the poses differ (both vanish for equal or symmetry-equivalent poses). bipose
+//! follows bop_toolkit; `adi(gt, est, ..)` with the arguments swapped gives the other.
+//!
 //! [`adi_with_tree`] reuses one tree over the model-frame points: since `R̂` is a
 //! rotation, `‖y − (R̂xⱼ + t̂)‖ = ‖R̂ᵀ(y − t̂) − xⱼ‖`, so the query `R̂ᵀ(y − t̂)` against
 //! the model-frame tree gives the same distance without building a tree per pose.
@@ -47,7 +52,10 @@ pub fn add(est: &ModelToCamera, gt: &ModelToCamera, pts: &[Vector3<f64>]) -> f64
     if pts.is_empty() || !est.is_finite() || !gt.is_finite() {
         return f64::INFINITY;
     }
-    let sum: f64 = pts.iter().map(|x| (est.apply(x) - gt.apply(x)).norm()).sum();
+    let sum: f64 = pts
+        .iter()
+        .map(|x| (est.apply(x) - gt.apply(x)).norm())
+        .sum();
     sum / pts.len() as f64
 }
 
@@ -78,7 +86,12 @@ pub fn adi(est: &ModelToCamera, gt: &ModelToCamera, pts: &[Vector3<f64>]) -> f64
 ///
 /// # Shapes
 /// - `pts`: `[n, 3]` model points, metres; `tree`: the same `n` points.
-pub fn adi_with_tree(est: &ModelToCamera, gt: &ModelToCamera, pts: &[Vector3<f64>], tree: &KdTree3) -> f64 {
+pub fn adi_with_tree(
+    est: &ModelToCamera,
+    gt: &ModelToCamera,
+    pts: &[Vector3<f64>],
+    tree: &KdTree3,
+) -> f64 {
     if pts.is_empty() || !est.is_finite() || !gt.is_finite() {
         return f64::INFINITY;
     }
@@ -105,7 +118,11 @@ pub fn adi_brute_force(est: &ModelToCamera, gt: &ModelToCamera, pts: &[Vector3<f
         .iter()
         .map(|x| {
             let y = gt.apply(x);
-            posed_est.iter().map(|p| (p - y).norm_squared()).fold(f64::INFINITY, f64::min).sqrt()
+            posed_est
+                .iter()
+                .map(|p| (p - y).norm_squared())
+                .fold(f64::INFINITY, f64::min)
+                .sqrt()
         })
         .sum();
     sum / pts.len() as f64
@@ -133,12 +150,22 @@ mod tests {
 
     fn random_points(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vector3<f64>> {
         (0..n)
-            .map(|_| Vector3::new(rng.random_range(-0.05..0.05), rng.random_range(-0.04..0.04), rng.random_range(-0.03..0.03)))
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-0.05..0.05),
+                    rng.random_range(-0.04..0.04),
+                    rng.random_range(-0.03..0.03),
+                )
+            })
             .collect()
     }
 
     fn random_pose(rng: &mut ChaCha8Rng) -> ModelToCamera {
-        let t = Vector3::new(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(0.5..1.5));
+        let t = Vector3::new(
+            rng.random_range(-0.2..0.2),
+            rng.random_range(-0.2..0.2),
+            rng.random_range(0.5..1.5),
+        );
         ModelToCamera::new(random_rotation(rng), t)
     }
 
@@ -156,7 +183,10 @@ mod tests {
             let tree = KdTree3::new(&pts).expect("finite");
             assert!((adi_with_tree(&est, &gt, &pts, &tree) - s).abs() < 1e-12);
             assert!((adi_brute_force(&est, &gt, &pts) - s).abs() < 1e-12);
-            assert!((ad(&est, &gt, &pts, true) - s).abs() < 1e-15 && (ad(&est, &gt, &pts, false) - a).abs() < 1e-15);
+            assert!(
+                (ad(&est, &gt, &pts, true) - s).abs() < 1e-15
+                    && (ad(&est, &gt, &pts, false) - a).abs() < 1e-15
+            );
         }
     }
 
@@ -166,7 +196,10 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(42);
         let pts = random_points(&mut rng, 50);
         let gt = random_pose(&mut rng);
-        let est = ModelToCamera::new(gt.cam_r_model, gt.cam_t_model + Vector3::new(0.003, 0.004, 0.0));
+        let est = ModelToCamera::new(
+            gt.cam_r_model,
+            gt.cam_t_model + Vector3::new(0.003, 0.004, 0.0),
+        );
         assert!((add(&est, &gt, &pts) - 0.005).abs() < 1e-12);
     }
 
@@ -182,7 +215,9 @@ mod tests {
         let images: Vec<_> = pts.iter().map(|x| half * (x - o) + o).collect();
         pts.extend(images);
         // BOP 4×4 row-major, t in mm: t = o − R·o = (20, 0, 0) mm.
-        let m = [-1.0, 0.0, 0.0, 20.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+        let m = [
+            -1.0, 0.0, 0.0, 20.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ];
         let syms = Symmetries::from_bop(&[m], &[]).expect("valid");
         let gt = random_pose(&mut rng);
         for s in syms.transformations(0.01) {
@@ -196,11 +231,15 @@ mod tests {
         let mut ring = Vec::new();
         for k in 0..8 {
             let r = axis_angle(&Vector3::z(), k as f64 * std::f64::consts::FRAC_PI_4);
-            for p in [Vector3::new(0.03, 0.0, 0.01), Vector3::new(0.05, 0.01, -0.02)] {
+            for p in [
+                Vector3::new(0.03, 0.0, 0.01),
+                Vector3::new(0.05, 0.01, -0.02),
+            ] {
                 ring.push(r * (p - o) + o);
             }
         }
-        let cont = Symmetries::from_bop(&[], &[([0.0, 0.0, 1.0], [10.0, 0.0, 0.0])]).expect("valid");
+        let cont =
+            Symmetries::from_bop(&[], &[([0.0, 0.0, 1.0], [10.0, 0.0, 0.0])]).expect("valid");
         for s in cont.transformations(0.8) {
             assert!(adi(&s.apply_to_pose(&gt), &gt, &ring) < 1e-12);
         }

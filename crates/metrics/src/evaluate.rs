@@ -51,9 +51,18 @@ pub struct EvalModel {
 
 impl EvalModel {
     /// Builds the KD-tree; errors on an empty or non-finite point set.
-    pub fn new(points: Vec<Vector3<f64>>, diameter_m: f64, symmetric: bool) -> std::result::Result<Self, GeomError> {
+    pub fn new(
+        points: Vec<Vector3<f64>>,
+        diameter_m: f64,
+        symmetric: bool,
+    ) -> std::result::Result<Self, GeomError> {
         let tree = KdTree3::new(&points)?;
-        Ok(Self { points, tree, diameter_m, symmetric })
+        Ok(Self {
+            points,
+            tree,
+            diameter_m,
+            symmetric,
+        })
     }
 
     /// ADD(-S) of `est` against `gt`, metres.
@@ -94,15 +103,23 @@ pub fn evaluate(
 ) -> Result<Vec<InstanceResult>> {
     for (gt_index, g) in gts.iter().enumerate() {
         if !models.contains_key(&g.obj_id) {
-            return Err(MetricsError::UnknownObject { obj_id: g.obj_id, gt_index });
+            return Err(MetricsError::UnknownObject {
+                obj_id: g.obj_id,
+                gt_index,
+            });
         }
     }
     let matches = match_estimates(gts, estimates, |g, e| {
-        models.get(&g.obj_id).map_or(f64::INFINITY, |m| m.ad(&e.pose, &g.pose))
+        models
+            .get(&g.obj_id)
+            .map_or(f64::INFINITY, |m| m.ad(&e.pose, &g.pose))
     });
     let mut out = Vec::with_capacity(gts.len());
     for (gt_index, (g, m)) in gts.iter().zip(&matches).enumerate() {
-        let model = models.get(&g.obj_id).ok_or(MetricsError::UnknownObject { obj_id: g.obj_id, gt_index })?;
+        let model = models.get(&g.obj_id).ok_or(MetricsError::UnknownObject {
+            obj_id: g.obj_id,
+            gt_index,
+        })?;
         let (add_m, adi_m, re_deg, te_mm) = match m.estimate {
             Some(j) => {
                 let e = &estimates[j].pose;
@@ -142,10 +159,18 @@ mod tests {
 
     #[test]
     fn unknown_object_is_an_error() {
-        let gts = [GtInstance { scene_id: 1, im_id: 1, obj_id: 9, pose: ModelToCamera::identity() }];
+        let gts = [GtInstance {
+            scene_id: 1,
+            im_id: 1,
+            obj_id: 9,
+            pose: ModelToCamera::identity(),
+        }];
         assert!(matches!(
             evaluate(&gts, &[], &HashMap::new()),
-            Err(MetricsError::UnknownObject { obj_id: 9, gt_index: 0 })
+            Err(MetricsError::UnknownObject {
+                obj_id: 9,
+                gt_index: 0
+            })
         ));
     }
 
@@ -153,7 +178,13 @@ mod tests {
     fn gt_as_estimates_scores_100_and_missing_ones_fail() {
         let mut rng = ChaCha8Rng::seed_from_u64(81);
         let pts: Vec<_> = (0..300)
-            .map(|_| Vector3::new(rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05), rng.random_range(-0.05..0.05)))
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-0.05..0.05),
+                    rng.random_range(-0.05..0.05),
+                    rng.random_range(-0.05..0.05),
+                )
+            })
             .collect();
         let models = HashMap::from([
             (1, EvalModel::new(pts.clone(), 0.17, false).expect("valid")),
@@ -170,15 +201,29 @@ mod tests {
         // Estimates = GT for all but the last 4 instances.
         let ests: Vec<BopEstimate> = gts[..36]
             .iter()
-            .map(|g| BopEstimate { scene_id: g.scene_id, im_id: g.im_id, obj_id: g.obj_id, score: 1.0, pose: g.pose, time: 1.0 })
+            .map(|g| BopEstimate {
+                scene_id: g.scene_id,
+                im_id: g.im_id,
+                obj_id: g.obj_id,
+                score: 1.0,
+                pose: g.pose,
+                time: 1.0,
+            })
             .collect();
         let out = evaluate(&gts, &ests, &models).expect("known objects");
-        assert!(out[..36].iter().all(|r| r.record.add_m < 1e-12 && r.record.adi_m < 1e-12 && r.te_mm < 1e-9));
-        assert!(out[36..].iter().all(|r| r.estimate.is_none() && r.record.add_m.is_infinite()));
+        assert!(out[..36]
+            .iter()
+            .all(|r| r.record.add_m < 1e-12 && r.record.adi_m < 1e-12 && r.te_mm < 1e-9));
+        assert!(out[36..]
+            .iter()
+            .all(|r| r.estimate.is_none() && r.record.add_m.is_infinite()));
         let records: Vec<ObjectRecord> = out.iter().map(|r| r.record).collect();
         let t = build_table(&records, 0.1);
         assert!((t.all.ad_recall_pct - 90.0).abs() < 1e-9);
-        assert!((t.all.adi_auc_pct - 90.0).abs() < 1e-9, "36 zeros of 40 → 90");
+        assert!(
+            (t.all.adi_auc_pct - 90.0).abs() < 1e-9,
+            "36 zeros of 40 → 90"
+        );
         assert_eq!(t.all.n_missing, 4);
     }
 }

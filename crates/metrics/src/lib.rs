@@ -2,7 +2,7 @@
 //!
 //! - [`add`], [`adi`] (ADD-S through a KD-tree), [`adi_with_tree`], [`ad`] (ADD(-S));
 //! - [`re`] (degrees), [`te`] (mm);
-//! - [`recall`] at a threshold, [`ycb_auc`] (YCB-Video VOCap AUC, 0.1 m);
+//! - [`recall()`] at a threshold, [`ycb_auc`] (YCB-Video VOCap AUC, 0.1 m);
 //! - [`table`]: per-object / mean / pooled tables (ADD(-S) < k·d, AUCs, < 2 cm), JSON;
 //! - [`csv`]: the BOP19 results CSV reader and writer;
 //! - [`matching`] and [`evaluate`]: estimates to GT instances, per-instance records.

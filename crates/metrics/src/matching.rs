@@ -74,7 +74,11 @@ where
 {
     let mut groups: BTreeMap<Key, (Vec<usize>, Vec<usize>)> = BTreeMap::new();
     for (i, g) in gts.iter().enumerate() {
-        groups.entry((g.scene_id, g.im_id, g.obj_id)).or_default().0.push(i);
+        groups
+            .entry((g.scene_id, g.im_id, g.obj_id))
+            .or_default()
+            .0
+            .push(i);
     }
     for (j, e) in estimates.iter().enumerate() {
         if let Some(group) = groups.get_mut(&(e.scene_id, e.im_id, e.obj_id)) {
@@ -89,8 +93,18 @@ where
             // Stable sort: equal scores keep file order.
             order.sort_by(|&a, &b| estimates[b].score.total_cmp(&estimates[a].score));
             order.truncate(gt_idx.len());
-            let mut out: Vec<(usize, Match)> =
-                gt_idx.iter().map(|&g| (g, Match { estimate: None, error: f64::INFINITY })).collect();
+            let mut out: Vec<(usize, Match)> = gt_idx
+                .iter()
+                .map(|&g| {
+                    (
+                        g,
+                        Match {
+                            estimate: None,
+                            error: f64::INFINITY,
+                        },
+                    )
+                })
+                .collect();
             for &j in &order {
                 let mut best: Option<(usize, f64)> = None;
                 for (slot, &(g, m)) in out.iter().enumerate() {
@@ -104,13 +118,22 @@ where
                     }
                 }
                 if let Some((slot, e)) = best {
-                    out[slot].1 = Match { estimate: Some(j), error: e };
+                    out[slot].1 = Match {
+                        estimate: Some(j),
+                        error: e,
+                    };
                 }
             }
             out
         })
         .collect();
-    let mut result = vec![Match { estimate: None, error: f64::INFINITY }; gts.len()];
+    let mut result = vec![
+        Match {
+            estimate: None,
+            error: f64::INFINITY
+        };
+        gts.len()
+    ];
     for (g, m) in assigned.into_iter().flatten() {
         result[g] = m;
     }
@@ -126,10 +149,22 @@ mod tests {
         ModelToCamera::new(Matrix3::identity(), Vector3::new(x, 0.0, 1.0))
     }
     fn gt(im_id: u32, obj_id: u32, x: f64) -> GtInstance {
-        GtInstance { scene_id: 2, im_id, obj_id, pose: at(x) }
+        GtInstance {
+            scene_id: 2,
+            im_id,
+            obj_id,
+            pose: at(x),
+        }
     }
     fn est(im_id: u32, obj_id: u32, score: f64, x: f64) -> BopEstimate {
-        BopEstimate { scene_id: 2, im_id, obj_id, score, pose: at(x), time: 1.0 }
+        BopEstimate {
+            scene_id: 2,
+            im_id,
+            obj_id,
+            score,
+            pose: at(x),
+            time: 1.0,
+        }
     }
     fn dist(g: &GtInstance, e: &BopEstimate) -> f64 {
         g.pose.translation_error_m(&e.pose)
@@ -138,7 +173,12 @@ mod tests {
     #[test]
     fn single_instance_takes_the_best_score_not_the_best_error() {
         let gts = [gt(0, 1, 0.0)];
-        let ests = [est(0, 1, 0.3, 0.0), est(0, 1, 0.8, 0.5), est(0, 2, 1.0, 0.0), est(1, 1, 1.0, 0.0)];
+        let ests = [
+            est(0, 1, 0.3, 0.0),
+            est(0, 1, 0.8, 0.5),
+            est(0, 2, 1.0, 0.0),
+            est(1, 1, 1.0, 0.0),
+        ];
         let m = match_estimates(&gts, &ests, dist);
         assert_eq!(m[0].estimate, Some(1));
         assert!((m[0].error - 0.5).abs() < 1e-12);
@@ -149,9 +189,17 @@ mod tests {
         // GTs at x = 0, 1, 2. Estimates by score: 0.9 at 1.1 → GT 1; 0.8 at 1.0 → GT 0 or 2
         // (both 1.0 away; tie → lower index GT 0); 0.7 at 5 → GT 2 (3.0); 0.1 dropped (only 3 kept).
         let gts = [gt(0, 1, 0.0), gt(0, 1, 1.0), gt(0, 1, 2.0), gt(0, 3, 0.0)];
-        let ests = [est(0, 1, 0.1, 2.0), est(0, 1, 0.7, 5.0), est(0, 1, 0.9, 1.1), est(0, 1, 0.8, 1.0)];
+        let ests = [
+            est(0, 1, 0.1, 2.0),
+            est(0, 1, 0.7, 5.0),
+            est(0, 1, 0.9, 1.1),
+            est(0, 1, 0.8, 1.0),
+        ];
         let m = match_estimates(&gts, &ests, dist);
-        assert_eq!(m.iter().map(|x| x.estimate).collect::<Vec<_>>(), vec![Some(3), Some(2), Some(1), None]);
+        assert_eq!(
+            m.iter().map(|x| x.estimate).collect::<Vec<_>>(),
+            vec![Some(3), Some(2), Some(1), None]
+        );
         assert!((m[0].error - 1.0).abs() < 1e-12 && (m[1].error - 0.1).abs() < 1e-12);
         assert!((m[2].error - 3.0).abs() < 1e-12 && m[3].error.is_infinite());
     }

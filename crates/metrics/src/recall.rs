@@ -31,7 +31,12 @@ pub fn recall_with_thresholds(distances: &[f64], thresholds: &[f64]) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    distances.iter().zip(thresholds).filter(|(d, t)| d < t).count() as f64 / n as f64
+    distances
+        .iter()
+        .zip(thresholds)
+        .filter(|(d, t)| d < t)
+        .count() as f64
+        / n as f64
 }
 
 #[cfg(test)]

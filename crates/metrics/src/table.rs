@@ -101,7 +101,9 @@ pub struct Table {
 }
 
 fn finite_mean(values: impl Iterator<Item = f64>) -> Option<f64> {
-    let (sum, n) = values.filter(|v| v.is_finite()).fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    let (sum, n) = values
+        .filter(|v| v.is_finite())
+        .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
     (n > 0).then(|| sum / n as f64)
 }
 
@@ -150,8 +152,10 @@ pub fn build_table(records: &[ObjectRecord], k_diameter: f64) -> Table {
     for r in records {
         by_obj.entry(r.obj_id).or_default().push(r);
     }
-    let rows: Vec<TableRow> =
-        by_obj.iter().map(|(id, recs)| row_of(id.to_string(), Some(*id), recs, k_diameter)).collect();
+    let rows: Vec<TableRow> = by_obj
+        .iter()
+        .map(|(id, recs)| row_of(id.to_string(), Some(*id), recs, k_diameter))
+        .collect();
     let all_refs: Vec<&ObjectRecord> = records.iter().collect();
     Table {
         k_diameter,
@@ -165,7 +169,8 @@ pub fn build_table(records: &[ObjectRecord], k_diameter: f64) -> Table {
 impl Table {
     /// A markdown table: means in mm, the rest in percent.
     pub fn to_markdown(&self) -> String {
-        let mm = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |m| format!("{:.2}", m * 1000.0));
+        let mm =
+            |v: Option<f64>| v.map_or_else(|| "-".to_string(), |m| format!("{:.2}", m * 1000.0));
         let mut s = String::new();
         let _ = writeln!(
             s,
@@ -193,18 +198,26 @@ impl Table {
 
     /// Pretty-printed JSON.
     pub fn to_json(&self) -> Result<String> {
-        serde_json::to_string_pretty(self).map_err(|source| MetricsError::Json { path: "<memory>".into(), source })
+        serde_json::to_string_pretty(self).map_err(|source| MetricsError::Json {
+            path: "<memory>".into(),
+            source,
+        })
     }
 
     /// Parses [`Table::to_json`] output.
     pub fn from_json(text: &str) -> Result<Self> {
-        serde_json::from_str(text).map_err(|source| MetricsError::Json { path: "<memory>".into(), source })
+        serde_json::from_str(text).map_err(|source| MetricsError::Json {
+            path: "<memory>".into(),
+            source,
+        })
     }
 
     /// Writes the JSON atomically to `path`.
     pub fn write_json(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self)
-            .map_err(|source| MetricsError::Json { path: PathBuf::from(path), source })?;
+        let text = serde_json::to_string_pretty(self).map_err(|source| MetricsError::Json {
+            path: PathBuf::from(path),
+            source,
+        })?;
         write_atomic(path, text.as_bytes())
     }
 }
@@ -214,7 +227,13 @@ mod tests {
     use super::*;
 
     fn rec(obj_id: u32, add_m: f64, adi_m: f64, symmetric: bool) -> ObjectRecord {
-        ObjectRecord { obj_id, add_m, adi_m, symmetric, diameter_m: 0.2 }
+        ObjectRecord {
+            obj_id,
+            add_m,
+            adi_m,
+            symmetric,
+            diameter_m: 0.2,
+        }
     }
 
     #[test]
@@ -229,20 +248,34 @@ mod tests {
             rec(7, f64::INFINITY, f64::INFINITY, true),
         ];
         let t = build_table(&records, 0.1);
-        assert_eq!(t.rows.iter().map(|r| r.obj_id).collect::<Vec<_>>(), vec![Some(3), Some(7)]);
+        assert_eq!(
+            t.rows.iter().map(|r| r.obj_id).collect::<Vec<_>>(),
+            vec![Some(3), Some(7)]
+        );
         let (o3, o7) = (&t.rows[0], &t.rows[1]);
-        assert_eq!((o3.count, o3.n_missing, o7.count, o7.n_missing), (2, 0, 2, 1));
+        assert_eq!(
+            (o3.count, o3.n_missing, o7.count, o7.n_missing),
+            (2, 0, 2, 1)
+        );
         assert!((o3.ad_recall_pct - 50.0).abs() < 1e-9 && (o7.ad_recall_pct - 50.0).abs() < 1e-9);
         assert!((o3.add_mean_m.expect("finite") - 0.02).abs() < 1e-12);
-        assert!((o7.add_mean_m.expect("finite") - 0.05).abs() < 1e-12, "∞ is left out of the mean");
+        assert!(
+            (o7.add_mean_m.expect("finite") - 0.05).abs() < 1e-12,
+            "∞ is left out of the mean"
+        );
         // ADD-S < 2 cm: object 3 both, object 7 one of two; pooled 3 of 4.
-        assert!((o3.adi_below_2cm_pct - 100.0).abs() < 1e-9 && (o7.adi_below_2cm_pct - 50.0).abs() < 1e-9);
+        assert!(
+            (o3.adi_below_2cm_pct - 100.0).abs() < 1e-9
+                && (o7.adi_below_2cm_pct - 50.0).abs() < 1e-9
+        );
         assert!((t.all.adi_below_2cm_pct - 75.0).abs() < 1e-9);
         // Object 7 ADD-S AUC: n = 2, finite [.015]: (.015·.5 + .085·.5)·1000 = 50.
         assert!((o7.adi_auc_pct - 50.0).abs() < 1e-9);
         assert_eq!(t.all.count, 4);
         assert_eq!(t.mean.count, 4);
-        assert!((t.mean.ad_recall_pct - 50.0).abs() < 1e-9 && (t.all.ad_recall_pct - 50.0).abs() < 1e-9);
+        assert!(
+            (t.mean.ad_recall_pct - 50.0).abs() < 1e-9 && (t.all.ad_recall_pct - 50.0).abs() < 1e-9
+        );
         let md = t.to_markdown();
         assert_eq!(md.lines().count(), 2 + 4);
         assert!(md.contains("| ALL | 4 | 1 |"));
@@ -250,7 +283,13 @@ mod tests {
 
     #[test]
     fn json_round_trip_with_missing_means() {
-        let t = build_table(&[rec(1, f64::INFINITY, f64::INFINITY, false), rec(2, 0.001, 0.001, false)], 0.1);
+        let t = build_table(
+            &[
+                rec(1, f64::INFINITY, f64::INFINITY, false),
+                rec(2, 0.001, 0.001, false),
+            ],
+            0.1,
+        );
         assert_eq!(t.rows[0].add_mean_m, None);
         let back = Table::from_json(&t.to_json().expect("serialise")).expect("parse");
         assert_eq!(back, t);

@@ -40,7 +40,10 @@ fn lmo_gt_csv_scores_100_percent() {
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().expect("number");
     let mut models = HashMap::new();
     for (id, m) in info.as_object().expect("object") {
-        let (min, size) = ([f(m, "min_x"), f(m, "min_y"), f(m, "min_z")], [f(m, "size_x"), f(m, "size_y"), f(m, "size_z")]);
+        let (min, size) = (
+            [f(m, "min_x"), f(m, "min_y"), f(m, "min_z")],
+            [f(m, "size_x"), f(m, "size_y"), f(m, "size_z")],
+        );
         let corners: Vec<Vector3<f64>> = (0..8)
             .map(|c| {
                 let p = |a: usize| (min[a] + if c >> a & 1 == 1 { size[a] } else { 0.0 }) / 1000.0;
@@ -48,14 +51,21 @@ fn lmo_gt_csv_scores_100_percent() {
             })
             .collect();
         let symmetric = m.get("symmetries_discrete").is_some();
-        let model = EvalModel::new(corners, f(m, "diameter") / 1000.0, symmetric).expect("finite corners");
+        let model =
+            EvalModel::new(corners, f(m, "diameter") / 1000.0, symmetric).expect("finite corners");
         models.insert(id.parse::<u32>().expect("integer id"), model);
     }
     let wanted: HashSet<(u32, u32, u32)> = targets
         .as_array()
         .expect("list")
         .iter()
-        .map(|t| (t["scene_id"].as_u64().unwrap_or(0) as u32, t["im_id"].as_u64().unwrap_or(0) as u32, t["obj_id"].as_u64().unwrap_or(0) as u32))
+        .map(|t| {
+            (
+                t["scene_id"].as_u64().unwrap_or(0) as u32,
+                t["im_id"].as_u64().unwrap_or(0) as u32,
+                t["obj_id"].as_u64().unwrap_or(0) as u32,
+            )
+        })
         .collect();
     let mut gts = Vec::new();
     for (im, list) in scene_gt.as_object().expect("object") {
@@ -69,7 +79,12 @@ fn lmo_gt_csv_scores_100_percent() {
             let t: Vec<f64> = serde_json::from_value(g["cam_t_m2c"].clone()).expect("3 floats");
             let r: [f64; 9] = r.try_into().expect("9");
             let t: [f64; 3] = t.try_into().expect("3");
-            gts.push(GtInstance { scene_id: 2, im_id, obj_id, pose: ModelToCamera::from_bop_mm(&r, &t) });
+            gts.push(GtInstance {
+                scene_id: 2,
+                im_id,
+                obj_id,
+                pose: ModelToCamera::from_bop_mm(&r, &t),
+            });
         }
     }
     assert_eq!(gts.len(), wanted.len(), "one GT instance per LM-O target");
@@ -83,6 +98,8 @@ fn lmo_gt_csv_scores_100_percent() {
     assert_eq!(table.all.count, wanted.len());
     for row in table.rows.iter().chain([&table.mean, &table.all]) {
         assert!((row.ad_recall_pct - 100.0).abs() < 1e-9, "{}", row.label);
-        assert!((row.adi_auc_pct - 100.0).abs() < 1e-9 && (row.adi_below_2cm_pct - 100.0).abs() < 1e-9);
+        assert!(
+            (row.adi_auc_pct - 100.0).abs() < 1e-9 && (row.adi_below_2cm_pct - 100.0).abs() < 1e-9
+        );
     }
 }

@@ -9,6 +9,7 @@
 //! - [`checkpoint::save`] / [`checkpoint::load`].
 
 pub mod atomic;
+pub mod checkpoint;
 pub mod config;
 pub mod error;
 pub mod heads;

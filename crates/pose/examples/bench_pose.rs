@@ -8,7 +8,10 @@ use std::time::Instant;
 
 use bipose_geom::rotation::random_rotation;
 use bipose_geom::ModelToCamera;
-use bipose_pose::{correspondence_candidates, fuse, icp_point_to_plane, CandidateParams, Fusion, IcpParams, ScoringSet};
+use bipose_pose::{
+    correspondence_candidates, fuse, icp_point_to_plane, CandidateParams, Fusion, IcpParams,
+    ScoringSet,
+};
 use bipose_ppf::OrientedPoint;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
@@ -30,28 +33,42 @@ fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
 fn main() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let n = 1000;
-    let mut r3 = |rng: &mut ChaCha8Rng| Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
+    let r3 = |rng: &mut ChaCha8Rng| {
+        Vector3::new(
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+        )
+    };
     // Ellipsoid model with normals.
     let a = Vector3::new(0.08, 0.05, 0.03);
     let model: Vec<OrientedPoint> = (0..n)
         .map(|_| {
             let p = r3(&mut rng).normalize().component_mul(&a);
-            OrientedPoint::new(p, Vector3::new(p.x / (a.x * a.x), p.y / (a.y * a.y), p.z / (a.z * a.z)).normalize())
+            OrientedPoint::new(
+                p,
+                Vector3::new(p.x / (a.x * a.x), p.y / (a.y * a.y), p.z / (a.z * a.z)).normalize(),
+            )
         })
         .collect();
     let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.01, 0.02, -0.01));
-    let scene: Vec<OrientedPoint> =
-        model.iter().map(|m| OrientedPoint::new(gt.apply(&m.p) + r3(&mut rng) * 0.004, gt.rotate(&m.n))).collect();
+    let scene: Vec<OrientedPoint> = model
+        .iter()
+        .map(|m| OrientedPoint::new(gt.apply(&m.p) + r3(&mut rng) * 0.004, gt.rotate(&m.n)))
+        .collect();
     let xs: Vec<_> = scene.iter().map(|o| o.p).collect();
     let cs: Vec<_> = model.iter().map(|o| o.p).collect();
     let set = ScoringSet::new(&xs, &cs).expect("scoring set");
-    let cands: Vec<ModelToCamera> =
-        (0..20_000).map(|_| ModelToCamera::new(random_rotation(&mut rng), r3(&mut rng) * 0.1)).collect();
+    let cands: Vec<ModelToCamera> = (0..20_000)
+        .map(|_| ModelToCamera::new(random_rotation(&mut rng), r3(&mut rng) * 0.1))
+        .collect();
     let mut sink = 0.0;
     let t_score = median_ms(21, || sink += set.residuals(&cands)[11]);
     let p = CandidateParams::default();
     let t_branch = median_ms(11, || {
-        sink += correspondence_candidates(&scene, &model, &p).map(|o| o.candidates[0].residual).unwrap_or(0.0)
+        sink += correspondence_candidates(&scene, &model, &p)
+            .map(|o| o.candidates[0].residual)
+            .unwrap_or(0.0)
     });
     let kept: Vec<ModelToCamera> = correspondence_candidates(&scene, &model, &p)
         .map(|o| o.candidates.iter().map(|c| c.pose).collect())
@@ -60,23 +77,49 @@ fn main() {
     for _ in 0..3 {
         three.extend_from_slice(&kept);
     }
-    let t_mean = median_ms(21, || sink += fuse(&three, &Fusion::MeanSo3).map(|o| o.spread_deg).unwrap_or(0.0));
-    let t_mark = median_ms(21, || sink += fuse(&three, &Fusion::QuaternionMarkley).map(|o| o.spread_deg).unwrap_or(0.0));
-    let t_clu = median_ms(11, || sink += fuse(&three, &Fusion::Cluster { angle_deg: 10.0 }).map(|o| o.spread_deg).unwrap_or(0.0));
+    let t_mean = median_ms(21, || {
+        sink += fuse(&three, &Fusion::MeanSo3)
+            .map(|o| o.spread_deg)
+            .unwrap_or(0.0)
+    });
+    let t_mark = median_ms(21, || {
+        sink += fuse(&three, &Fusion::QuaternionMarkley)
+            .map(|o| o.spread_deg)
+            .unwrap_or(0.0)
+    });
+    let t_clu = median_ms(11, || {
+        sink += fuse(&three, &Fusion::Cluster { angle_deg: 10.0 })
+            .map(|o| o.spread_deg)
+            .unwrap_or(0.0)
+    });
     let mp: Vec<_> = model.iter().map(|o| o.p).collect();
     let mn: Vec<_> = model.iter().map(|o| o.n).collect();
-    let init = ModelToCamera::new(gt.cam_r_model, gt.cam_t_model + Vector3::new(0.003, 0.0, 0.0));
+    let init = ModelToCamera::new(
+        gt.cam_r_model,
+        gt.cam_t_model + Vector3::new(0.003, 0.0, 0.0),
+    );
     let t_icp = median_ms(11, || {
-        sink += icp_point_to_plane(&mp, &mn, &xs, &init, &IcpParams::default()).map(|o| o.rmse).unwrap_or(0.0)
+        sink += icp_point_to_plane(&mp, &mn, &xs, &init, &IcpParams::default())
+            .map(|o| o.rmse)
+            .unwrap_or(0.0)
     });
     println!("threads: {}", rayon::current_num_threads());
     println!("| operation | size | median ms |");
     println!("|---|---|---|");
     println!("| ScoringSet::residuals | 20000 candidates x 1000 points | {t_score:.2} |");
     println!("| correspondence_candidates (FPS 2x100, pair poses, scoring, keep 10 %) | N = 1000, {} pairs | {t_branch:.2} |", 9900);
-    println!("| fuse MeanSo3 | {} candidates | {t_mean:.3} |", three.len());
-    println!("| fuse QuaternionMarkley | {} candidates | {t_mark:.3} |", three.len());
-    println!("| fuse Cluster 10 deg | {} candidates | {t_clu:.2} |", three.len());
+    println!(
+        "| fuse MeanSo3 | {} candidates | {t_mean:.3} |",
+        three.len()
+    );
+    println!(
+        "| fuse QuaternionMarkley | {} candidates | {t_mark:.3} |",
+        three.len()
+    );
+    println!(
+        "| fuse Cluster 10 deg | {} candidates | {t_clu:.2} |",
+        three.len()
+    );
     println!("| icp_point_to_plane (init 3 mm off) | 1000 model, 1000 scene | {t_icp:.2} |");
     eprintln!("(checksum {sink})");
 }

@@ -71,7 +71,13 @@ pub struct CandidateParams {
 
 impl Default for CandidateParams {
     fn default() -> Self {
-        Self { num_fps: 100, keep_fraction: 0.1, seed: 0, first_indices: None, fps_source: FpsSource::Scene }
+        Self {
+            num_fps: 100,
+            keep_fraction: 0.1,
+            seed: 0,
+            first_indices: None,
+            fps_source: FpsSource::Scene,
+        }
     }
 }
 
@@ -104,7 +110,11 @@ fn check_lengths(scene: &[OrientedPoint], canonical: &[OrientedPoint]) -> Result
         });
     }
     if scene.len() < 2 {
-        return Err(PoseError::TooFew { what: "candidates: correspondences", needed: 2, got: scene.len() });
+        return Err(PoseError::TooFew {
+            what: "candidates: correspondences",
+            needed: 2,
+            got: scene.len(),
+        });
     }
     Ok(())
 }
@@ -140,7 +150,10 @@ pub fn correspondence_candidates(
         FpsSource::Canonical => canonical.iter().map(|o| o.p).collect(),
     };
     if let Some(index) = src.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
-        return Err(PoseError::NonFinite { what: "candidates: FPS position", index });
+        return Err(PoseError::NonFinite {
+            what: "candidates: FPS position",
+            index,
+        });
     }
     let k = p.num_fps.min(n);
     let r_idx = farthest_point_sampling(&src, k, first[0])?;
@@ -171,23 +184,38 @@ pub fn candidates_from_indices(
     check_lengths(scene, canonical)?;
     let n = scene.len();
     if let Some(&bad) = r_idx.iter().chain(i_idx).find(|&&i| i >= n) {
-        return Err(PoseError::LengthMismatch { what: "candidates: pair index out of range", expected: n, got: bad });
+        return Err(PoseError::LengthMismatch {
+            what: "candidates: pair index out of range",
+            expected: n,
+            got: bad,
+        });
     }
     let xs: Vec<Vector3<f64>> = scene.iter().map(|o| o.p).collect();
     let cs: Vec<Vector3<f64>> = canonical.iter().map(|o| o.p).collect();
     let set = ScoringSet::new(&xs, &cs)?;
-    let pairs: Vec<(usize, usize)> =
-        r_idx.iter().flat_map(|&r| i_idx.iter().filter(move |&&i| i != r).map(move |&i| (r, i))).collect();
+    let pairs: Vec<(usize, usize)> = r_idx
+        .iter()
+        .flat_map(|&r| i_idx.iter().filter(move |&&i| i != r).map(move |&i| (r, i)))
+        .collect();
     if pairs.is_empty() {
-        return Err(PoseError::TooFew { what: "candidates: pairs with r != i", needed: 1, got: 0 });
+        return Err(PoseError::TooFew {
+            what: "candidates: pairs with r != i",
+            needed: 1,
+            got: 0,
+        });
     }
-    let poses: Vec<ModelToCamera> =
-        pairs.par_iter().map(|&(r, i)| pair_pose(&scene[r], &scene[i], &canonical[r], &canonical[i])).collect();
+    let poses: Vec<ModelToCamera> = pairs
+        .par_iter()
+        .map(|&(r, i)| pair_pose(&scene[r], &scene[i], &canonical[r], &canonical[i]))
+        .collect();
     let residuals = set.residuals(&poses);
     let mut scored: Vec<ScoredPose> = poses
         .into_iter()
         .zip(residuals)
-        .map(|(pose, r)| ScoredPose { pose, residual: if r.is_nan() { f64::INFINITY } else { r } })
+        .map(|(pose, r)| ScoredPose {
+            pose,
+            residual: if r.is_nan() { f64::INFINITY } else { r },
+        })
         .collect();
     let keep = keep_count(scored.len(), keep_fraction);
     if keep < scored.len() {
@@ -198,14 +226,21 @@ pub fn candidates_from_indices(
     Ok(CandidateOutcome {
         candidates: scored,
         num_pairs: pairs.len(),
-        first_indices: [r_idx.first().copied().unwrap_or(0), i_idx.first().copied().unwrap_or(0)],
+        first_indices: [
+            r_idx.first().copied().unwrap_or(0),
+            i_idx.first().copied().unwrap_or(0),
+        ],
     })
 }
 
 /// `max(1, ⌊fraction·total⌋)`, capped at `total`; a non-finite or negative
 /// fraction keeps one.
 fn keep_count(total: usize, fraction: f64) -> usize {
-    let f = if fraction.is_finite() { fraction.clamp(0.0, 1.0) } else { 0.0 };
+    let f = if fraction.is_finite() {
+        fraction.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     ((f * total as f64).floor() as usize).clamp(1, total.max(1))
 }
 
@@ -220,13 +255,18 @@ mod tests {
         (0..n)
             .map(|_| {
                 let d = loop {
-                    let v = Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
+                    let v = Vector3::new(
+                        rng.random::<f64>() - 0.5,
+                        rng.random::<f64>() - 0.5,
+                        rng.random::<f64>() - 0.5,
+                    );
                     if v.norm() > 0.05 && v.norm() < 0.5 {
                         break v.normalize();
                     }
                 };
                 let p = d.component_mul(&a);
-                let n = Vector3::new(p.x / (a.x * a.x), p.y / (a.y * a.y), p.z / (a.z * a.z)).normalize();
+                let n = Vector3::new(p.x / (a.x * a.x), p.y / (a.y * a.y), p.z / (a.z * a.z))
+                    .normalize();
                 OrientedPoint::new(p, n)
             })
             .collect()
@@ -238,8 +278,15 @@ mod tests {
         for case in 0..10 {
             let canon = cloud(&mut rng, 200);
             let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.1, -0.05, 0.8));
-            let scene: Vec<_> = canon.iter().map(|c| OrientedPoint::new(gt.apply(&c.p), gt.rotate(&c.n))).collect();
-            let p = CandidateParams { num_fps: 20, seed: case, ..Default::default() };
+            let scene: Vec<_> = canon
+                .iter()
+                .map(|c| OrientedPoint::new(gt.apply(&c.p), gt.rotate(&c.n)))
+                .collect();
+            let p = CandidateParams {
+                num_fps: 20,
+                seed: case,
+                ..Default::default()
+            };
             let out = correspondence_candidates(&scene, &canon, &p).unwrap();
             assert!(out.num_pairs >= 20 * 19 && out.num_pairs <= 400);
             assert_eq!(out.candidates.len(), out.num_pairs / 10);
@@ -261,7 +308,10 @@ mod tests {
         let out = candidates_from_indices(&canon, &canon, &[0, 1, 2], &[2, 3], 1.0).unwrap();
         assert_eq!(out.num_pairs, 5);
         assert_eq!(out.candidates.len(), 5);
-        assert!(matches!(candidates_from_indices(&canon, &canon, &[4], &[4], 0.1), Err(PoseError::TooFew { .. })));
+        assert!(matches!(
+            candidates_from_indices(&canon, &canon, &[4], &[4], 0.1),
+            Err(PoseError::TooFew { .. })
+        ));
         assert!(matches!(
             candidates_from_indices(&canon, &canon, &[40], &[1], 0.1),
             Err(PoseError::LengthMismatch { got: 40, .. })

@@ -26,7 +26,9 @@
 //! assert!((f.pose.cam_t_model.z - 1.1).abs() < 1e-12);
 //! ```
 
-use bipose_geom::rotation::{matrix_from_quat, nearest_rotation, quat_from_matrix, rotation_error_deg};
+use bipose_geom::rotation::{
+    matrix_from_quat, nearest_rotation, quat_from_matrix, rotation_error_deg,
+};
 use bipose_geom::ModelToCamera;
 use nalgebra::{Matrix3, Matrix4, SymmetricEigen, Vector3, Vector4};
 use rayon::prelude::*;
@@ -87,7 +89,10 @@ fn markley(c: &[&ModelToCamera]) -> Result<Matrix3<f64>, PoseError> {
     let v = eig.eigenvectors.column(k);
     let q = [v[0], v[1], v[2], v[3]];
     if !q.iter().all(|x| x.is_finite()) {
-        return Err(PoseError::Degenerate { what: "fusion: Markley average", detail: "non-finite eigenvector".into() });
+        return Err(PoseError::Degenerate {
+            what: "fusion: Markley average",
+            detail: "non-finite eigenvector".into(),
+        });
     }
     Ok(matrix_from_quat(&q))
 }
@@ -102,7 +107,11 @@ fn cluster_members(c: &[ModelToCamera], angle_deg: f64) -> Vec<usize> {
     let min_trace = 1.0 + 2.0 * angle_deg.to_radians().cos();
     let counts: Vec<usize> = c
         .par_iter()
-        .map(|a| c.iter().filter(|b| trace_abt(&a.cam_r_model, &b.cam_r_model) >= min_trace).count())
+        .map(|a| {
+            c.iter()
+                .filter(|b| trace_abt(&a.cam_r_model, &b.cam_r_model) >= min_trace)
+                .count()
+        })
         .collect();
     let mut seed = 0;
     for (k, &cnt) in counts.iter().enumerate() {
@@ -111,7 +120,9 @@ fn cluster_members(c: &[ModelToCamera], angle_deg: f64) -> Vec<usize> {
         }
     }
     let rs = &c[seed].cam_r_model;
-    (0..c.len()).filter(|&k| trace_abt(rs, &c[k].cam_r_model) >= min_trace).collect()
+    (0..c.len())
+        .filter(|&k| trace_abt(rs, &c[k].cam_r_model) >= min_trace)
+        .collect()
 }
 
 /// Fuses pose candidates into one pose.
@@ -125,10 +136,17 @@ fn cluster_members(c: &[ModelToCamera], angle_deg: f64) -> Vec<usize> {
 /// [`PoseError::Degenerate`] when an SVD/eigen decomposition fails.
 pub fn fuse(cands: &[ModelToCamera], f: &Fusion) -> Result<FusionOutcome, PoseError> {
     if cands.is_empty() {
-        return Err(PoseError::TooFew { what: "fusion candidates", needed: 1, got: 0 });
+        return Err(PoseError::TooFew {
+            what: "fusion candidates",
+            needed: 1,
+            got: 0,
+        });
     }
     if let Some(index) = cands.iter().position(|p| !p.is_finite()) {
-        return Err(PoseError::NonFinite { what: "fusion candidate", index });
+        return Err(PoseError::NonFinite {
+            what: "fusion candidate",
+            index,
+        });
     }
     let all: Vec<&ModelToCamera> = cands.iter().collect();
     let (used, r): (Vec<&ModelToCamera>, Matrix3<f64>) = match *f {
@@ -146,20 +164,39 @@ pub fn fuse(cands: &[ModelToCamera], f: &Fusion) -> Result<FusionOutcome, PoseEr
         }
         Fusion::Cluster { angle_deg } => {
             if !(angle_deg > 0.0 && angle_deg <= 180.0) {
-                return Err(PoseError::InvalidParam { what: "fusion cluster angle_deg", value: angle_deg });
+                return Err(PoseError::InvalidParam {
+                    what: "fusion cluster angle_deg",
+                    value: angle_deg,
+                });
             }
-            let members: Vec<&ModelToCamera> = cluster_members(cands, angle_deg).into_iter().map(|k| &cands[k]).collect();
+            let members: Vec<&ModelToCamera> = cluster_members(cands, angle_deg)
+                .into_iter()
+                .map(|k| &cands[k])
+                .collect();
             let r = so3_mean(&members)?;
             (members, r)
         }
     };
     let t = mean_translation(&used);
-    let r_rot = if matches!(f, Fusion::Mean) { nearest_rotation(&r) } else { Some(r) };
+    let r_rot = if matches!(f, Fusion::Mean) {
+        nearest_rotation(&r)
+    } else {
+        Some(r)
+    };
     let spread_deg = match r_rot {
-        Some(rr) => used.iter().map(|p| rotation_error_deg(&p.cam_r_model, &rr)).sum::<f64>() / used.len() as f64,
+        Some(rr) => {
+            used.iter()
+                .map(|p| rotation_error_deg(&p.cam_r_model, &rr))
+                .sum::<f64>()
+                / used.len() as f64
+        }
         None => f64::NAN,
     };
-    Ok(FusionOutcome { pose: ModelToCamera::new(r, t), num_used: used.len(), spread_deg })
+    Ok(FusionOutcome {
+        pose: ModelToCamera::new(r, t),
+        num_used: used.len(),
+        spread_deg,
+    })
 }
 
 #[cfg(test)]
@@ -170,23 +207,40 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn is_rotation(r: &Matrix3<f64>) -> bool {
-        (r.transpose() * r - Matrix3::identity()).norm() < 1e-9 && (r.determinant() - 1.0).abs() < 1e-9
+        (r.transpose() * r - Matrix3::identity()).norm() < 1e-9
+            && (r.determinant() - 1.0).abs() < 1e-9
     }
 
     fn perturb(rng: &mut ChaCha8Rng, p: &ModelToCamera, deg: f64, m: f64) -> ModelToCamera {
-        let axis = Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
+        let axis = Vector3::new(
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+        );
         let dr = axis_angle(&axis, (rng.random::<f64>() * deg).to_radians());
-        let dt = Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5) * m;
+        let dt = Vector3::new(
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+            rng.random::<f64>() - 0.5,
+        ) * m;
         ModelToCamera::new(dr * p.cam_r_model, p.cam_t_model + dt)
     }
 
-    const ALL: [Fusion; 4] = [Fusion::Mean, Fusion::MeanSo3, Fusion::QuaternionMarkley, Fusion::Cluster { angle_deg: 10.0 }];
+    const ALL: [Fusion; 4] = [
+        Fusion::Mean,
+        Fusion::MeanSo3,
+        Fusion::QuaternionMarkley,
+        Fusion::Cluster { angle_deg: 10.0 },
+    ];
 
     #[test]
     fn identical_candidates_return_that_candidate() {
         let mut rng = ChaCha8Rng::seed_from_u64(6);
         for _ in 0..500 {
-            let p = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(rng.random(), rng.random(), 1.0));
+            let p = ModelToCamera::new(
+                random_rotation(&mut rng),
+                Vector3::new(rng.random(), rng.random(), 1.0),
+            );
             let c = vec![p; 1 + rng.random_range(0..7)];
             for f in ALL {
                 let o = fuse(&c, &f).unwrap();
@@ -203,9 +257,18 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let mut mean_not_rotation = 0;
         for _ in 0..500 {
-            let c: Vec<_> = (0..10).map(|_| ModelToCamera::new(random_rotation(&mut rng), Vector3::zeros())).collect();
-            for f in [Fusion::MeanSo3, Fusion::QuaternionMarkley, Fusion::Cluster { angle_deg: 180.0 }] {
-                assert!(is_rotation(&fuse(&c, &f).unwrap().pose.cam_r_model), "{f:?}");
+            let c: Vec<_> = (0..10)
+                .map(|_| ModelToCamera::new(random_rotation(&mut rng), Vector3::zeros()))
+                .collect();
+            for f in [
+                Fusion::MeanSo3,
+                Fusion::QuaternionMarkley,
+                Fusion::Cluster { angle_deg: 180.0 },
+            ] {
+                assert!(
+                    is_rotation(&fuse(&c, &f).unwrap().pose.cam_r_model),
+                    "{f:?}"
+                );
             }
             if !is_rotation(&fuse(&c, &Fusion::Mean).unwrap().pose.cam_r_model) {
                 mean_not_rotation += 1;
@@ -218,7 +281,9 @@ mod tests {
     fn averages_agree_for_concentrated_candidates() {
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.0, 0.0, 1.0));
-        let c: Vec<_> = (0..400).map(|_| perturb(&mut rng, &gt, 5.0, 0.01)).collect();
+        let c: Vec<_> = (0..400)
+            .map(|_| perturb(&mut rng, &gt, 5.0, 0.01))
+            .collect();
         for f in ALL {
             let o = fuse(&c, &f).unwrap();
             let rr = nearest_rotation(&o.pose.cam_r_model).unwrap();
@@ -233,8 +298,13 @@ mod tests {
         let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.0, 0.0, 1.0));
         // A 4-fold symmetric object: a second mode rotated by 90° about the model z axis.
         // (A 180° mode would cancel in the projected mean: 0.6·I + 0.4·R_z(π) projects to I.)
-        let flip = ModelToCamera::new(gt.cam_r_model * axis_angle(&Vector3::z(), std::f64::consts::FRAC_PI_2), gt.cam_t_model);
-        let mut c: Vec<_> = (0..60).map(|_| perturb(&mut rng, &gt, 3.0, 0.005)).collect();
+        let flip = ModelToCamera::new(
+            gt.cam_r_model * axis_angle(&Vector3::z(), std::f64::consts::FRAC_PI_2),
+            gt.cam_t_model,
+        );
+        let mut c: Vec<_> = (0..60)
+            .map(|_| perturb(&mut rng, &gt, 3.0, 0.005))
+            .collect();
         c.extend((0..40).map(|_| perturb(&mut rng, &flip, 3.0, 0.005)));
         let o = fuse(&c, &Fusion::Cluster { angle_deg: 10.0 }).unwrap();
         assert_eq!(o.num_used, 60);
@@ -245,13 +315,22 @@ mod tests {
 
     #[test]
     fn errors() {
-        assert!(matches!(fuse(&[], &Fusion::Mean), Err(PoseError::TooFew { .. })));
+        assert!(matches!(
+            fuse(&[], &Fusion::Mean),
+            Err(PoseError::TooFew { .. })
+        ));
         let mut p = ModelToCamera::identity();
         p.cam_r_model[(1, 1)] = f64::NAN;
-        assert!(matches!(fuse(&[ModelToCamera::identity(), p], &Fusion::MeanSo3), Err(PoseError::NonFinite { index: 1, .. })));
+        assert!(matches!(
+            fuse(&[ModelToCamera::identity(), p], &Fusion::MeanSo3),
+            Err(PoseError::NonFinite { index: 1, .. })
+        ));
         for a in [0.0, -3.0, f64::NAN, 200.0] {
             assert!(matches!(
-                fuse(&[ModelToCamera::identity()], &Fusion::Cluster { angle_deg: a }),
+                fuse(
+                    &[ModelToCamera::identity()],
+                    &Fusion::Cluster { angle_deg: a }
+                ),
                 Err(PoseError::InvalidParam { .. })
             ));
         }

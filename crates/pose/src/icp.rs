@@ -54,7 +54,11 @@ pub struct IcpParams {
 
 impl Default for IcpParams {
     fn default() -> Self {
-        Self { max_iterations: 30, max_correspondence_dist: 0.02, convergence: 1e-7 }
+        Self {
+            max_iterations: 30,
+            max_correspondence_dist: 0.02,
+            convergence: 1e-7,
+        }
     }
 }
 
@@ -79,8 +83,20 @@ struct Linearisation {
     inliers: usize,
 }
 
-fn linearise(tree: &KdTree3, pts: &[Vector3<f64>], nrm: &[Vector3<f64>], scene: &[Vector3<f64>], s: &ModelToCamera, max_d: f64) -> Linearisation {
-    let mut lin = Linearisation { ata: Matrix6::zeros(), atb: Vector6::zeros(), sum_sq: 0.0, inliers: 0 };
+fn linearise(
+    tree: &KdTree3,
+    pts: &[Vector3<f64>],
+    nrm: &[Vector3<f64>],
+    scene: &[Vector3<f64>],
+    s: &ModelToCamera,
+    max_d: f64,
+) -> Linearisation {
+    let mut lin = Linearisation {
+        ata: Matrix6::zeros(),
+        atb: Vector6::zeros(),
+        sum_sq: 0.0,
+        inliers: 0,
+    };
     for x in scene {
         let y = s.apply(x);
         let (j, d) = tree.nearest(&y);
@@ -118,50 +134,98 @@ pub fn icp_point_to_plane(
     p: &IcpParams,
 ) -> Result<IcpOutcome, PoseError> {
     if model_nrm.len() != model_pts.len() {
-        return Err(PoseError::LengthMismatch { what: "icp: model normals vs points", expected: model_pts.len(), got: model_nrm.len() });
+        return Err(PoseError::LengthMismatch {
+            what: "icp: model normals vs points",
+            expected: model_pts.len(),
+            got: model_nrm.len(),
+        });
     }
     if scene_pts.len() < 6 {
-        return Err(PoseError::TooFew { what: "icp scene points", needed: 6, got: scene_pts.len() });
+        return Err(PoseError::TooFew {
+            what: "icp scene points",
+            needed: 6,
+            got: scene_pts.len(),
+        });
     }
-    if !(p.max_correspondence_dist > 0.0) {
-        return Err(PoseError::InvalidParam { what: "icp max_correspondence_dist", value: p.max_correspondence_dist });
+    if p.max_correspondence_dist.is_nan() || p.max_correspondence_dist <= 0.0 {
+        return Err(PoseError::InvalidParam {
+            what: "icp max_correspondence_dist",
+            value: p.max_correspondence_dist,
+        });
     }
     if !init.is_finite() {
-        return Err(PoseError::NonFinite { what: "icp initial pose", index: 0 });
+        return Err(PoseError::NonFinite {
+            what: "icp initial pose",
+            index: 0,
+        });
     }
-    for (what, a) in [("icp model normal", model_nrm), ("icp scene point", scene_pts)] {
+    for (what, a) in [
+        ("icp model normal", model_nrm),
+        ("icp scene point", scene_pts),
+    ] {
         if let Some(index) = a.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
             return Err(PoseError::NonFinite { what, index });
         }
     }
     let tree = KdTree3::new(model_pts)?;
-    let nrm: Vec<Vector3<f64>> = model_nrm.iter().map(|n| n.try_normalize(0.0).unwrap_or_else(Vector3::zeros)).collect();
+    let nrm: Vec<Vector3<f64>> = model_nrm
+        .iter()
+        .map(|n| n.try_normalize(0.0).unwrap_or_else(Vector3::zeros))
+        .collect();
     let mut s = init.inverse();
     let mut iterations = 0;
-    let mut lin = linearise(&tree, model_pts, &nrm, scene_pts, &s, p.max_correspondence_dist);
+    let mut lin = linearise(
+        &tree,
+        model_pts,
+        &nrm,
+        scene_pts,
+        &s,
+        p.max_correspondence_dist,
+    );
     while iterations < p.max_iterations {
         if lin.inliers < 6 {
-            return Err(PoseError::TooFew { what: "icp inlier correspondences", needed: 6, got: lin.inliers });
+            return Err(PoseError::TooFew {
+                what: "icp inlier correspondences",
+                needed: 6,
+                got: lin.inliers,
+            });
         }
         let damping = 1e-12 * lin.ata.trace().max(f64::MIN_POSITIVE);
         let Some(chol) = (lin.ata + Matrix6::identity() * damping).cholesky() else {
-            return Err(PoseError::Degenerate { what: "icp", detail: "normal equations not positive definite".into() });
+            return Err(PoseError::Degenerate {
+                what: "icp",
+                detail: "normal equations not positive definite".into(),
+            });
         };
         let x = chol.solve(&lin.atb);
         let omega = Vector3::new(x[0], x[1], x[2]);
         let delta = Vector3::new(x[3], x[4], x[5]);
         if !x.iter().all(|v| v.is_finite()) {
-            return Err(PoseError::Degenerate { what: "icp", detail: "non-finite update".into() });
+            return Err(PoseError::Degenerate {
+                what: "icp",
+                detail: "non-finite update".into(),
+            });
         }
         let dr = axis_angle(&omega, omega.norm());
         s = ModelToCamera::new(dr, delta).compose(&s);
         iterations += 1;
-        lin = linearise(&tree, model_pts, &nrm, scene_pts, &s, p.max_correspondence_dist);
+        lin = linearise(
+            &tree,
+            model_pts,
+            &nrm,
+            scene_pts,
+            &s,
+            p.max_correspondence_dist,
+        );
         if omega.norm() < p.convergence && delta.norm() < p.convergence {
             break;
         }
     }
-    let rmse = if lin.inliers > 0 { (lin.sum_sq / lin.inliers as f64).sqrt() } else { f64::NAN };
+    let rmse = if lin.inliers > 0 {
+        (lin.sum_sq / lin.inliers as f64).sqrt()
+    } else {
+        f64::NAN
+    };
     Ok(IcpOutcome {
         pose: s.inverse(),
         iterations,
@@ -211,10 +275,24 @@ mod tests {
             let (sp, _) = box_surface(&mut rng, 500);
             let scene: Vec<_> = sp
                 .iter()
-                .map(|p| gt.apply(p) + Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5) * 1e-3)
+                .map(|p| {
+                    gt.apply(p)
+                        + Vector3::new(
+                            rng.random::<f64>() - 0.5,
+                            rng.random::<f64>() - 0.5,
+                            rng.random::<f64>() - 0.5,
+                        ) * 1e-3
+                })
                 .collect();
-            let axis = Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
-            let init = ModelToCamera::new(axis_angle(&axis, 3f64.to_radians()) * gt.cam_r_model, gt.cam_t_model + Vector3::new(0.004, -0.003, 0.002));
+            let axis = Vector3::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            );
+            let init = ModelToCamera::new(
+                axis_angle(&axis, 3f64.to_radians()) * gt.cam_r_model,
+                gt.cam_t_model + Vector3::new(0.004, -0.003, 0.002),
+            );
             let out = icp_point_to_plane(&mp, &mn, &scene, &init, &IcpParams::default()).unwrap();
             let re = rotation_error_deg(&out.pose.cam_r_model, &gt.cam_r_model);
             let te = (out.pose.cam_t_model - gt.cam_t_model).norm();
@@ -231,13 +309,31 @@ mod tests {
         let p = vec![Vector3::new(0.0, 0.0, 0.0); 10];
         let id = ModelToCamera::identity();
         let d = IcpParams::default();
-        assert!(matches!(icp_point_to_plane(&p, &p[..3], &p, &id, &d), Err(PoseError::LengthMismatch { .. })));
-        assert!(matches!(icp_point_to_plane(&p, &p, &p[..5], &id, &d), Err(PoseError::TooFew { .. })));
-        assert!(matches!(icp_point_to_plane(&p[..0], &p[..0], &p, &id, &d), Err(PoseError::Geom(_))));
-        let bad = IcpParams { max_correspondence_dist: 0.0, ..d };
-        assert!(matches!(icp_point_to_plane(&p, &p, &p, &id, &bad), Err(PoseError::InvalidParam { .. })));
+        assert!(matches!(
+            icp_point_to_plane(&p, &p[..3], &p, &id, &d),
+            Err(PoseError::LengthMismatch { .. })
+        ));
+        assert!(matches!(
+            icp_point_to_plane(&p, &p, &p[..5], &id, &d),
+            Err(PoseError::TooFew { .. })
+        ));
+        assert!(matches!(
+            icp_point_to_plane(&p[..0], &p[..0], &p, &id, &d),
+            Err(PoseError::Geom(_))
+        ));
+        let bad = IcpParams {
+            max_correspondence_dist: 0.0,
+            ..d
+        };
+        assert!(matches!(
+            icp_point_to_plane(&p, &p, &p, &id, &bad),
+            Err(PoseError::InvalidParam { .. })
+        ));
         // Scene far away from the model: no inliers.
         let far: Vec<_> = p.iter().map(|x| x + Vector3::new(5.0, 0.0, 0.0)).collect();
-        assert!(matches!(icp_point_to_plane(&p, &p, &far, &id, &d), Err(PoseError::TooFew { got: 0, .. })));
+        assert!(matches!(
+            icp_point_to_plane(&p, &p, &far, &id, &d),
+            Err(PoseError::TooFew { got: 0, .. })
+        ));
     }
 }

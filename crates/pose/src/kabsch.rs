@@ -34,20 +34,38 @@ const RANK_TOL: f64 = 1e-10;
 /// [`PoseError::LengthMismatch`], [`PoseError::TooFew`] (N < 3),
 /// [`PoseError::NonFinite`], [`PoseError::BadWeights`], and
 /// [`PoseError::Degenerate`] when the weighted points are (nearly) collinear.
-pub fn kabsch(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]>) -> Result<ModelToCamera, PoseError> {
+pub fn kabsch(
+    src: &[Vector3<f64>],
+    dst: &[Vector3<f64>],
+    weights: Option<&[f64]>,
+) -> Result<ModelToCamera, PoseError> {
     let n = src.len();
     if dst.len() != n {
-        return Err(PoseError::LengthMismatch { what: "kabsch: dst vs src", expected: n, got: dst.len() });
+        return Err(PoseError::LengthMismatch {
+            what: "kabsch: dst vs src",
+            expected: n,
+            got: dst.len(),
+        });
     }
     if n < 3 {
-        return Err(PoseError::TooFew { what: "kabsch points", needed: 3, got: n });
+        return Err(PoseError::TooFew {
+            what: "kabsch points",
+            needed: 3,
+            got: n,
+        });
     }
     if let Some(w) = weights {
         if w.len() != n {
-            return Err(PoseError::LengthMismatch { what: "kabsch: weights vs src", expected: n, got: w.len() });
+            return Err(PoseError::LengthMismatch {
+                what: "kabsch: weights vs src",
+                expected: n,
+                got: w.len(),
+            });
         }
         if let Some(k) = w.iter().position(|v| !v.is_finite() || *v < 0.0) {
-            return Err(PoseError::BadWeights { detail: format!("weight {k} is {}", w[k]) });
+            return Err(PoseError::BadWeights {
+                detail: format!("weight {k} is {}", w[k]),
+            });
         }
     }
     for (what, a) in [("kabsch src", src), ("kabsch dst", dst)] {
@@ -57,8 +75,10 @@ pub fn kabsch(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]
     }
     let w = |k: usize| weights.map_or(1.0, |w| w[k]);
     let wsum: f64 = (0..n).map(w).sum();
-    if !(wsum > 0.0) {
-        return Err(PoseError::BadWeights { detail: format!("weights sum to {wsum}") });
+    if wsum.is_nan() || wsum <= 0.0 {
+        return Err(PoseError::BadWeights {
+            detail: format!("weights sum to {wsum}"),
+        });
     }
     let cs = (0..n).map(|k| src[k] * w(k)).sum::<Vector3<f64>>() / wsum;
     let cd = (0..n).map(|k| dst[k] * w(k)).sum::<Vector3<f64>>() / wsum;
@@ -68,11 +88,14 @@ pub fn kabsch(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]
     }
     let svd = h.svd(true, true);
     let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-        return Err(PoseError::Degenerate { what: "kabsch", detail: "SVD did not converge".into() });
+        return Err(PoseError::Degenerate {
+            what: "kabsch",
+            detail: "SVD did not converge".into(),
+        });
     };
     let mut sv: Vec<f64> = svd.singular_values.iter().copied().collect();
     sv.sort_by(|a, b| b.total_cmp(a));
-    if !(sv[1] > RANK_TOL * sv[0]) {
+    if sv[1].is_nan() || sv[1] <= RANK_TOL * sv[0] {
         return Err(PoseError::Degenerate {
             what: "kabsch",
             detail: format!("points (nearly) collinear: singular values {sv:?}"),
@@ -97,14 +120,25 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         let mut worst: f64 = 0.0;
         for case in 0..2000 {
-            let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(rng.random(), rng.random(), 1.0));
+            let gt = ModelToCamera::new(
+                random_rotation(&mut rng),
+                Vector3::new(rng.random(), rng.random(), 1.0),
+            );
             let n = 3 + case % 20;
             let src: Vec<_> = (0..n)
-                .map(|_| Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5) * 0.2)
+                .map(|_| {
+                    Vector3::new(
+                        rng.random::<f64>() - 0.5,
+                        rng.random::<f64>() - 0.5,
+                        rng.random::<f64>() - 0.5,
+                    ) * 0.2
+                })
                 .collect();
             let dst: Vec<_> = src.iter().map(|s| gt.apply(s)).collect();
             let est = kabsch(&src, &dst, None).unwrap();
-            worst = worst.max((est.cam_r_model - gt.cam_r_model).norm()).max((est.cam_t_model - gt.cam_t_model).norm());
+            worst = worst
+                .max((est.cam_r_model - gt.cam_r_model).norm())
+                .max((est.cam_t_model - gt.cam_t_model).norm());
             assert!((est.cam_r_model.determinant() - 1.0).abs() < 1e-9);
         }
         assert!(worst < 1e-9, "worst {worst}");
@@ -115,7 +149,9 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.0, 0.1, 0.9));
         // Planar source (z = 0): rank 2, still determined thanks to the determinant fix.
-        let src: Vec<_> = (0..30).map(|k| Vector3::new((k % 6) as f64 * 0.01, (k / 6) as f64 * 0.01, 0.0)).collect();
+        let src: Vec<_> = (0..30)
+            .map(|k| Vector3::new((k % 6) as f64 * 0.01, (k / 6) as f64 * 0.01, 0.0))
+            .collect();
         let mut dst: Vec<_> = src.iter().map(|s| gt.apply(s)).collect();
         let mut w = vec![1.0; 30];
         for k in [3, 17, 22] {
@@ -131,14 +167,36 @@ mod tests {
 
     #[test]
     fn errors() {
-        let p = vec![Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0), Vector3::new(2.0, 0.0, 0.0)];
-        assert!(matches!(kabsch(&p, &p, None), Err(PoseError::Degenerate { .. })));
-        assert!(matches!(kabsch(&p[..2], &p[..2], None), Err(PoseError::TooFew { .. })));
-        assert!(matches!(kabsch(&p, &p[..2], None), Err(PoseError::LengthMismatch { .. })));
-        assert!(matches!(kabsch(&p, &p, Some(&[1.0, -1.0, 1.0])), Err(PoseError::BadWeights { .. })));
-        assert!(matches!(kabsch(&p, &p, Some(&[0.0, 0.0, 0.0])), Err(PoseError::BadWeights { .. })));
+        let p = vec![
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(1.0, 0.0, 0.0),
+            Vector3::new(2.0, 0.0, 0.0),
+        ];
+        assert!(matches!(
+            kabsch(&p, &p, None),
+            Err(PoseError::Degenerate { .. })
+        ));
+        assert!(matches!(
+            kabsch(&p[..2], &p[..2], None),
+            Err(PoseError::TooFew { .. })
+        ));
+        assert!(matches!(
+            kabsch(&p, &p[..2], None),
+            Err(PoseError::LengthMismatch { .. })
+        ));
+        assert!(matches!(
+            kabsch(&p, &p, Some(&[1.0, -1.0, 1.0])),
+            Err(PoseError::BadWeights { .. })
+        ));
+        assert!(matches!(
+            kabsch(&p, &p, Some(&[0.0, 0.0, 0.0])),
+            Err(PoseError::BadWeights { .. })
+        ));
         let mut q = p.clone();
         q[0].x = f64::NAN;
-        assert!(matches!(kabsch(&q, &p, None), Err(PoseError::NonFinite { index: 0, .. })));
+        assert!(matches!(
+            kabsch(&q, &p, None),
+            Err(PoseError::NonFinite { index: 0, .. })
+        ));
     }
 }

@@ -16,7 +16,8 @@ pub mod regression;
 pub mod scoring;
 
 pub use candidates::{
-    candidates_from_indices, correspondence_candidates, CandidateOutcome, CandidateParams, FpsSource, ScoredPose,
+    candidates_from_indices, correspondence_candidates, CandidateOutcome, CandidateParams,
+    FpsSource, ScoredPose,
 };
 pub use error::PoseError;
 pub use fusion::{fuse, Fusion, FusionOutcome};

@@ -32,20 +32,33 @@ pub fn regression_candidates(
     quats: &[[f64; 4]],
     offsets: &[Vector3<f64>],
 ) -> Result<Vec<ModelToCamera>, PoseError> {
-    for (what, len) in [("regression: quaternions vs points", quats.len()), ("regression: offsets vs points", offsets.len())] {
+    for (what, len) in [
+        ("regression: quaternions vs points", quats.len()),
+        ("regression: offsets vs points", offsets.len()),
+    ] {
         if len != points.len() {
-            return Err(PoseError::LengthMismatch { what, expected: points.len(), got: len });
+            return Err(PoseError::LengthMismatch {
+                what,
+                expected: points.len(),
+                got: len,
+            });
         }
     }
     let mut out = Vec::with_capacity(points.len());
     for (k, ((p, q), o)) in points.iter().zip(quats).zip(offsets).enumerate() {
         let n2: f64 = q.iter().map(|v| v * v).sum();
         if !(n2.is_finite() && n2 > 0.0) {
-            return Err(PoseError::NonFinite { what: "regression quaternion (zero or non-finite)", index: k });
+            return Err(PoseError::NonFinite {
+                what: "regression quaternion (zero or non-finite)",
+                index: k,
+            });
         }
         let t = p + o;
         if !t.iter().all(|v| v.is_finite()) {
-            return Err(PoseError::NonFinite { what: "regression point + offset", index: k });
+            return Err(PoseError::NonFinite {
+                what: "regression point + offset",
+                index: k,
+            });
         }
         out.push(ModelToCamera::new(matrix_from_quat(q), t));
     }
@@ -72,8 +85,12 @@ mod tests {
                 [q[0] * s, q[1] * s, q[2] * s, q[3] * s]
             })
             .collect();
-        let pts: Vec<_> = (0..50).map(|k| Vector3::new(k as f64 * 0.01, 0.0, 1.0)).collect();
-        let offs: Vec<_> = (0..50).map(|k| Vector3::new(0.0, -(k as f64) * 0.01, 0.0)).collect();
+        let pts: Vec<_> = (0..50)
+            .map(|k| Vector3::new(k as f64 * 0.01, 0.0, 1.0))
+            .collect();
+        let offs: Vec<_> = (0..50)
+            .map(|k| Vector3::new(0.0, -(k as f64) * 0.01, 0.0))
+            .collect();
         let c = regression_candidates(&pts, &qs, &offs).unwrap();
         for k in 0..50 {
             assert!((c[k].cam_r_model - rs[k]).norm() < 1e-12);
@@ -86,7 +103,11 @@ mod tests {
         let p = vec![Vector3::zeros(); 2];
         assert!(matches!(
             regression_candidates(&p, &[[1.0, 0.0, 0.0, 0.0]], &p),
-            Err(PoseError::LengthMismatch { expected: 2, got: 1, .. })
+            Err(PoseError::LengthMismatch {
+                expected: 2,
+                got: 1,
+                ..
+            })
         ));
         assert!(matches!(
             regression_candidates(&p, &[[1.0, 0.0, 0.0, 0.0], [0.0; 4]], &p),

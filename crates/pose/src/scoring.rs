@@ -8,8 +8,10 @@
 //! (BiCo-Net `ppf_filtering`: every scene point is mapped into the model
 //! frame and compared with its predicted/known model coordinate). With
 //! `u = Rᵀt` the inner term is `Rᵀx_k − u − c_k`: nine multiply-adds, a
-//! square root. The loop runs over structure-of-arrays f32 with eight
-//! independent accumulators so it vectorises, parallel over candidates.
+//! square root. The correspondences are stored as structure-of-arrays f32,
+//! zero-padded; each chunk of 64 terms goes to a stack buffer (a loop without
+//! a reduction, which vectorises) and is summed with eight lane accumulators.
+//! Parallel over candidates.
 //!
 //! ```
 //! use bipose_geom::ModelToCamera;
@@ -32,11 +34,18 @@ use crate::error::PoseError;
 /// Lanes of the manual reduction (a multiple of every SIMD width in use).
 const LANES: usize = 8;
 
-/// Correspondences in structure-of-arrays f32 form, ready for scoring.
+/// Points per inner chunk: terms are written to a stack buffer of this size
+/// (a reduction-free loop the loop vectoriser handles), then summed in lanes.
+const CHUNK: usize = 64;
+
+/// Correspondences in structure-of-arrays f32 form, zero-padded to a multiple
+/// of [`CHUNK`], ready for scoring. A zero padding entry contributes exactly
+/// `‖u‖` (computed the same way), which is subtracted at the end.
 #[derive(Debug, Clone)]
 pub struct ScoringSet {
-    x: [Vec<f32>; 3],
-    c: [Vec<f32>; 3],
+    /// x, y, z of the scene points, then x, y, z of the canonical points.
+    cols: [Vec<f32>; 6],
+    len: usize,
 }
 
 impl ScoringSet {
@@ -61,21 +70,26 @@ impl ScoringSet {
                 return Err(PoseError::NonFinite { what, index });
             }
         }
-        let col = |a: &[Vector3<f64>], k: usize| a.iter().map(|p| p[k] as f32).collect::<Vec<f32>>();
+        let padded = scene.len().div_ceil(CHUNK) * CHUNK;
+        let col = |a: &[Vector3<f64>], k: usize| -> Vec<f32> {
+            let mut v: Vec<f32> = a.iter().map(|p| p[k] as f32).collect();
+            v.resize(padded, 0.0);
+            v
+        };
         Ok(Self {
-            x: [col(scene, 0), col(scene, 1), col(scene, 2)],
-            c: [col(canonical, 0), col(canonical, 1), col(canonical, 2)],
+            cols: [col(scene, 0), col(scene, 1), col(scene, 2), col(canonical, 0), col(canonical, 1), col(canonical, 2)],
+            len: scene.len(),
         })
     }
 
     /// Number of correspondences N.
     pub fn len(&self) -> usize {
-        self.x[0].len()
+        self.len
     }
 
     /// Always false (construction rejects empty sets).
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.len == 0
     }
 
     /// Mean residual of one candidate (f64 result of an f32 computation).
@@ -86,36 +100,36 @@ impl ScoringSet {
         let r = &pose.cam_r_model;
         let u = r.transpose() * pose.cam_t_model;
         // Rows of Rᵀ are the columns of R.
-        let m = [
-            [r[(0, 0)] as f32, r[(1, 0)] as f32, r[(2, 0)] as f32],
-            [r[(0, 1)] as f32, r[(1, 1)] as f32, r[(2, 1)] as f32],
-            [r[(0, 2)] as f32, r[(1, 2)] as f32, r[(2, 2)] as f32],
-        ];
-        let u = [u.x as f32, u.y as f32, u.z as f32];
-        let n = self.len();
-        let (xs, ys, zs) = (&self.x[0][..n], &self.x[1][..n], &self.x[2][..n]);
-        let (cx, cy, cz) = (&self.c[0][..n], &self.c[1][..n], &self.c[2][..n]);
-        let term = |k: usize| -> f32 {
-            let (x, y, z) = (xs[k], ys[k], zs[k]);
-            let ex = m[0][0] * x + m[0][1] * y + m[0][2] * z - u[0] - cx[k];
-            let ey = m[1][0] * x + m[1][1] * y + m[1][2] * z - u[1] - cy[k];
-            let ez = m[2][0] * x + m[2][1] * y + m[2][2] * z - u[2] - cz[k];
-            (ex * ex + ey * ey + ez * ez).sqrt()
-        };
+        let (m00, m01, m02) = (r[(0, 0)] as f32, r[(1, 0)] as f32, r[(2, 0)] as f32);
+        let (m10, m11, m12) = (r[(0, 1)] as f32, r[(1, 1)] as f32, r[(2, 1)] as f32);
+        let (m20, m21, m22) = (r[(0, 2)] as f32, r[(1, 2)] as f32, r[(2, 2)] as f32);
+        let (u0, u1, u2) = (u.x as f32, u.y as f32, u.z as f32);
+        let [xs, ys, zs, cxs, cys, czs] = &self.cols;
         let mut acc = [0f32; LANES];
-        let full = n / LANES * LANES;
-        let mut b = 0;
-        while b < full {
-            for (l, a) in acc.iter_mut().enumerate() {
-                *a += term(b + l);
+        let mut tmp = [0f32; CHUNK];
+        for base in (0..xs.len()).step_by(CHUNK) {
+            let x = &xs[base..base + CHUNK];
+            let y = &ys[base..base + CHUNK];
+            let z = &zs[base..base + CHUNK];
+            let cx = &cxs[base..base + CHUNK];
+            let cy = &cys[base..base + CHUNK];
+            let cz = &czs[base..base + CHUNK];
+            for k in 0..CHUNK {
+                let ex = m00 * x[k] + m01 * y[k] + m02 * z[k] - u0 - cx[k];
+                let ey = m10 * x[k] + m11 * y[k] + m12 * z[k] - u1 - cy[k];
+                let ez = m20 * x[k] + m21 * y[k] + m22 * z[k] - u2 - cz[k];
+                tmp[k] = (ex * ex + ey * ey + ez * ez).sqrt();
             }
-            b += LANES;
+            for c in tmp.chunks_exact(LANES) {
+                for (a, v) in acc.iter_mut().zip(c) {
+                    *a += v;
+                }
+            }
         }
-        let mut total: f64 = acc.iter().map(|&a| a as f64).sum();
-        for k in full..n {
-            total += term(k) as f64;
-        }
-        total / n as f64
+        // A zero padding entry gives ex = −u0 etc. exactly, hence this term.
+        let pad = (xs.len() - self.len) as f64;
+        let pad_term = (u0 * u0 + u1 * u1 + u2 * u2).sqrt() as f64;
+        (acc.iter().map(|&a| a as f64).sum::<f64>() - pad * pad_term) / self.len as f64
     }
 
     /// Mean residuals of many candidates, parallel over candidates. A
@@ -127,7 +141,13 @@ impl ScoringSet {
         poses
             .par_iter()
             .with_min_len(16)
-            .map(|p| if p.is_finite() { self.residual(p) } else { f64::INFINITY })
+            .map(|p| {
+                if p.is_finite() {
+                    self.residual(p)
+                } else {
+                    f64::INFINITY
+                }
+            })
             .collect()
     }
 }
@@ -143,17 +163,33 @@ mod tests {
     fn matches_direct_formula() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for n in [1usize, 7, 8, 9, 100, 1003] {
-            let x: Vec<_> = (0..n).map(|_| Vector3::new(rng.random(), rng.random(), rng.random())).collect();
-            let c: Vec<_> = (0..n).map(|_| Vector3::new(rng.random(), rng.random(), rng.random()) * 0.1).collect();
+            let x: Vec<_> = (0..n)
+                .map(|_| Vector3::new(rng.random(), rng.random(), rng.random()))
+                .collect();
+            let c: Vec<_> = (0..n)
+                .map(|_| Vector3::new(rng.random(), rng.random(), rng.random()) * 0.1)
+                .collect();
             let set = ScoringSet::new(&x, &c).unwrap();
             let poses: Vec<_> = (0..5)
-                .map(|_| ModelToCamera::new(random_rotation(&mut rng), Vector3::new(rng.random(), 0.3, 1.0)))
+                .map(|_| {
+                    ModelToCamera::new(
+                        random_rotation(&mut rng),
+                        Vector3::new(rng.random(), 0.3, 1.0),
+                    )
+                })
                 .collect();
             let got = set.residuals(&poses);
             for (p, g) in poses.iter().zip(&got) {
-                let want: f64 =
-                    x.iter().zip(&c).map(|(xk, ck)| (p.camera_to_model(xk) - ck).norm()).sum::<f64>() / n as f64;
-                assert!((g - want).abs() < 1e-5 * want.max(1e-3), "n={n}: {g} vs {want}");
+                let want: f64 = x
+                    .iter()
+                    .zip(&c)
+                    .map(|(xk, ck)| (p.camera_to_model(xk) - ck).norm())
+                    .sum::<f64>()
+                    / n as f64;
+                assert!(
+                    (g - want).abs() < 1e-5 * want.max(1e-3),
+                    "n={n}: {g} vs {want}"
+                );
             }
         }
     }
@@ -161,11 +197,20 @@ mod tests {
     #[test]
     fn rejects_bad_input_and_non_finite_pose() {
         let x = vec![Vector3::zeros(); 3];
-        assert!(matches!(ScoringSet::new(&x, &x[..2]), Err(PoseError::LengthMismatch { .. })));
-        assert!(matches!(ScoringSet::new(&x[..0], &x[..0]), Err(PoseError::TooFew { .. })));
+        assert!(matches!(
+            ScoringSet::new(&x, &x[..2]),
+            Err(PoseError::LengthMismatch { .. })
+        ));
+        assert!(matches!(
+            ScoringSet::new(&x[..0], &x[..0]),
+            Err(PoseError::TooFew { .. })
+        ));
         let mut bad = x.clone();
         bad[1].x = f64::INFINITY;
-        assert!(matches!(ScoringSet::new(&bad, &x), Err(PoseError::NonFinite { index: 1, .. })));
+        assert!(matches!(
+            ScoringSet::new(&bad, &x),
+            Err(PoseError::NonFinite { index: 1, .. })
+        ));
         let set = ScoringSet::new(&x, &x).unwrap();
         let mut p = ModelToCamera::identity();
         p.cam_t_model.y = f64::NAN;

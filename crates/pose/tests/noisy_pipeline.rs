@@ -8,6 +8,8 @@
 //! the test uses N = 300 correspondences and 30 FPS points per run
 //! (870 pairs) instead of BiCo-Net's 1000 and 100.
 
+#![allow(clippy::unwrap_used)]
+
 use bipose_geom::rotation::{random_rotation, rotation_error_deg};
 use bipose_geom::ModelToCamera;
 use bipose_pose::{correspondence_candidates, fuse, CandidateParams, Fusion};
@@ -29,7 +31,8 @@ fn ellipsoid(rng: &mut ChaCha8Rng, n: usize) -> Vec<OrientedPoint> {
         .map(|_| {
             let d = gauss3(rng, &unit).normalize();
             let p = d.component_mul(&a);
-            let nrm = Vector3::new(p.x / (a.x * a.x), p.y / (a.y * a.y), p.z / (a.z * a.z)).normalize();
+            let nrm =
+                Vector3::new(p.x / (a.x * a.x), p.y / (a.y * a.y), p.z / (a.z * a.z)).normalize();
             OrientedPoint::new(p, nrm)
         })
         .collect()
@@ -48,7 +51,11 @@ fn noisy_correspondences_fuse_within_1cm_2deg() {
         let model = ellipsoid(&mut rng, n);
         let gt = ModelToCamera::new(
             random_rotation(&mut rng),
-            Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5) * 0.1,
+            Vector3::new(
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+                rng.random::<f64>() - 0.5,
+            ) * 0.1,
         );
         let mut scene = Vec::with_capacity(n);
         let mut canon = Vec::with_capacity(n);
@@ -58,8 +65,12 @@ fn noisy_correspondences_fuse_within_1cm_2deg() {
             scene.push(OrientedPoint::new(sp, sn));
             if rng.random::<f64>() < 0.2 {
                 // Outlier: a random point in the bounding box, random normal.
-                let p = Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5)
-                    .component_mul(&Vector3::new(0.16, 0.10, 0.06));
+                let p = Vector3::new(
+                    rng.random::<f64>() - 0.5,
+                    rng.random::<f64>() - 0.5,
+                    rng.random::<f64>() - 0.5,
+                )
+                .component_mul(&Vector3::new(0.16, 0.10, 0.06));
                 let nn = gauss3(&mut rng, &Normal::new(0.0, 1.0).unwrap()).normalize();
                 canon.push(OrientedPoint::new(p, nn));
             } else {
@@ -68,7 +79,11 @@ fn noisy_correspondences_fuse_within_1cm_2deg() {
                 canon.push(OrientedPoint::new(cp, cn));
             }
         }
-        let p = CandidateParams { num_fps: 30, seed: case, ..Default::default() };
+        let p = CandidateParams {
+            num_fps: 30,
+            seed: case,
+            ..Default::default()
+        };
         let out = correspondence_candidates(&scene, &canon, &p).expect("candidates");
         let poses: Vec<ModelToCamera> = out.candidates.iter().map(|c| c.pose).collect();
         let fused = fuse(&poses, &Fusion::MeanSo3).expect("fusion");
@@ -80,5 +95,8 @@ fn noisy_correspondences_fuse_within_1cm_2deg() {
         }
     }
     eprintln!("noisy pipeline: {ok}/{cases} within 1 cm and 2° (worst passing rotation error {worst_ok_deg:.2}°)");
-    assert!(ok * 100 >= cases * 95, "only {ok}/{cases} cases within 1 cm and 2°");
+    assert!(
+        ok * 100 >= cases * 95,
+        "only {ok}/{cases} cases within 1 cm and 2°"
+    );
 }

@@ -5,7 +5,9 @@
 
 use std::time::Instant;
 
-use bipose_ppf::{estimate_normals, farthest_point_sampling, ppf_target, NormalParams, PpfTargetParams};
+use bipose_ppf::{
+    estimate_normals, farthest_point_sampling, ppf_target, NormalParams, PpfTargetParams,
+};
 use nalgebra::Vector3;
 
 fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
@@ -24,13 +26,17 @@ fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
 fn main() {
     let mut s = 99u64;
     let mut r = move || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
     };
     let n = 1000;
     // Points on a 10 cm sphere (an object-sized cloud) with radial normals.
     let mut sphere = |k: usize| -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
-        let nrm: Vec<Vector3<f64>> = (0..k).map(|_| Vector3::new(r(), r(), r()).normalize()).collect();
+        let nrm: Vec<Vector3<f64>> = (0..k)
+            .map(|_| Vector3::new(r(), r(), r()).normalize())
+            .collect();
         (nrm.iter().map(|v| v * 0.1).collect(), nrm)
     };
     let (xs, ns) = sphere(n);
@@ -38,8 +44,14 @@ fn main() {
     let p = PpfTargetParams::default();
     let mut sink = 0f32;
     let t_ppf = median_ms(51, || sink += ppf_target(&xs, &ns, &xm, &nm, &p)[7]);
-    let t_fps = median_ms(51, || sink += farthest_point_sampling(&xs, 100, 0).map(|v| v[3] as f32).unwrap_or(0.0));
-    let t_nrm = median_ms(21, || sink += estimate_normals(&xs, &NormalParams::default(), &Vector3::zeros())[5].x as f32);
+    let t_fps = median_ms(51, || {
+        sink += farthest_point_sampling(&xs, 100, 0)
+            .map(|v| v[3] as f32)
+            .unwrap_or(0.0)
+    });
+    let t_nrm = median_ms(21, || {
+        sink += estimate_normals(&xs, &NormalParams::default(), &Vector3::zeros())[5].x as f32
+    });
     println!("threads: {}", rayon::current_num_threads());
     println!("| operation | size | median ms |");
     println!("|---|---|---|");

@@ -38,16 +38,26 @@ pub fn farthest_point_sampling(
 ) -> Result<Vec<usize>, PpfError> {
     let n = points.len();
     if k > n {
-        return Err(PpfError::TooManySamples { requested: k, available: n });
+        return Err(PpfError::TooManySamples {
+            requested: k,
+            available: n,
+        });
     }
     if k == 0 {
         return Ok(Vec::new());
     }
     if first >= n {
-        return Err(PpfError::IndexOutOfRange { what: "fps first index", index: first, len: n });
+        return Err(PpfError::IndexOutOfRange {
+            what: "fps first index",
+            index: first,
+            len: n,
+        });
     }
     if let Some(bad) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
-        return Err(PpfError::NonFinite { what: "fps point", index: bad });
+        return Err(PpfError::NonFinite {
+            what: "fps point",
+            index: bad,
+        });
     }
     // Structure of arrays so the distance update autovectorises.
     let xs: Vec<f64> = points.iter().map(|p| p.x).collect();
@@ -87,10 +97,14 @@ mod tests {
     fn lcg_points(n: usize, seed: u64) -> Vec<Vector3<f64>> {
         let mut s = seed;
         let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64) / ((1u64 << 53) as f64)
         };
-        (0..n).map(|_| Vector3::new(next(), next(), next())).collect()
+        (0..n)
+            .map(|_| Vector3::new(next(), next(), next()))
+            .collect()
     }
 
     #[test]
@@ -112,20 +126,29 @@ mod tests {
         let idx = farthest_point_sampling(&pts, 30, 5).unwrap();
         let far = (0..pts.len())
             .max_by(|&i, &j| {
-                (pts[i] - pts[5]).norm().partial_cmp(&(pts[j] - pts[5]).norm()).unwrap()
+                (pts[i] - pts[5])
+                    .norm()
+                    .partial_cmp(&(pts[j] - pts[5]).norm())
+                    .unwrap()
             })
             .unwrap();
         assert_eq!(idx[1], far);
         // The distance of each new pick to the previously chosen set never increases.
         let mut prev = f64::INFINITY;
         for m in 1..idx.len() {
-            let d = idx[..m].iter().map(|&s| (pts[idx[m]] - pts[s]).norm()).fold(f64::INFINITY, f64::min);
+            let d = idx[..m]
+                .iter()
+                .map(|&s| (pts[idx[m]] - pts[s]).norm())
+                .fold(f64::INFINITY, f64::min);
             assert!(d <= prev + 1e-12, "gap grew at step {m}: {d} > {prev}");
             prev = d;
         }
         // Covering radius: every point lies within the last gap of the chosen set.
         for p in &pts {
-            let d = idx.iter().map(|&s| (p - pts[s]).norm()).fold(f64::INFINITY, f64::min);
+            let d = idx
+                .iter()
+                .map(|&s| (p - pts[s]).norm())
+                .fold(f64::INFINITY, f64::min);
             assert!(d <= prev + 1e-12);
         }
     }
@@ -146,15 +169,25 @@ mod tests {
         let pts = lcg_points(5, 1);
         assert_eq!(
             farthest_point_sampling(&pts, 6, 0),
-            Err(PpfError::TooManySamples { requested: 6, available: 5 })
+            Err(PpfError::TooManySamples {
+                requested: 6,
+                available: 5
+            })
         );
         assert!(matches!(
             farthest_point_sampling(&pts, 2, 5),
-            Err(PpfError::IndexOutOfRange { index: 5, len: 5, .. })
+            Err(PpfError::IndexOutOfRange {
+                index: 5,
+                len: 5,
+                ..
+            })
         ));
         assert_eq!(farthest_point_sampling(&pts, 0, 99), Ok(vec![]));
         let mut bad = pts.clone();
         bad[2].y = f64::NAN;
-        assert!(matches!(farthest_point_sampling(&bad, 2, 0), Err(PpfError::NonFinite { index: 2, .. })));
+        assert!(matches!(
+            farthest_point_sampling(&bad, 2, 0),
+            Err(PpfError::NonFinite { index: 2, .. })
+        ));
     }
 }

@@ -42,7 +42,11 @@ impl RadiusGrid {
     /// Builds the grid with cells of side `cell` (metres). A non-positive or
     /// non-finite `cell` is replaced by 1.0 (queries stay correct, only slower).
     pub fn new(points: &[Vector3<f64>], cell: f64) -> Self {
-        let cell = if cell.is_finite() && cell > 0.0 { cell } else { 1.0 };
+        let cell = if cell.is_finite() && cell > 0.0 {
+            cell
+        } else {
+            1.0
+        };
         let mut entries: Vec<(Key, u32)> = points
             .iter()
             .enumerate()
@@ -50,7 +54,11 @@ impl RadiusGrid {
             .map(|(i, p)| (key_of(p, cell), i as u32))
             .collect();
         entries.sort_unstable();
-        Self { cell, entries, points: points.to_vec() }
+        Self {
+            cell,
+            entries,
+            points: points.to_vec(),
+        }
     }
 
     /// The cell side length.
@@ -102,15 +110,21 @@ mod tests {
     fn matches_brute_force() {
         let mut s = 12345u64;
         let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
         };
-        let pts: Vec<Vector3<f64>> = (0..400).map(|_| Vector3::new(next(), next(), next()) * 0.2).collect();
+        let pts: Vec<Vector3<f64>> = (0..400)
+            .map(|_| Vector3::new(next(), next(), next()) * 0.2)
+            .collect();
         let g = RadiusGrid::new(&pts, 0.03);
         for q in pts.iter().take(50) {
             let mut got: Vec<usize> = g.within(q, 0.03).into_iter().map(|h| h.0).collect();
             got.sort_unstable();
-            let want: Vec<usize> = (0..pts.len()).filter(|&i| (pts[i] - q).norm() <= 0.03).collect();
+            let want: Vec<usize> = (0..pts.len())
+                .filter(|&i| (pts[i] - q).norm() <= 0.03)
+                .collect();
             assert_eq!(got, want);
         }
     }

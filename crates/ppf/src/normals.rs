@@ -43,7 +43,10 @@ pub struct NormalParams {
 
 impl Default for NormalParams {
     fn default() -> Self {
-        Self { radius: 0.02, max_nn: 30 }
+        Self {
+            radius: 0.02,
+            max_nn: 30,
+        }
     }
 }
 
@@ -132,7 +135,11 @@ pub fn estimate_normals(
     viewpoint: &Vector3<f64>,
 ) -> Vec<Vector3<f64>> {
     let grid = RadiusGrid::new(points, params.radius);
-    let max_nn = if params.max_nn == 0 { usize::MAX } else { params.max_nn };
+    let max_nn = if params.max_nn == 0 {
+        usize::MAX
+    } else {
+        params.max_nn
+    };
     points
         .par_iter()
         .map_init(Vec::new, |hits, p| {
@@ -215,7 +222,9 @@ mod tests {
     fn rng(seed: u64) -> impl FnMut() -> f64 {
         let mut s = seed;
         move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64) / ((1u64 << 53) as f64)
         }
     }
@@ -225,8 +234,13 @@ mod tests {
         let mut r = rng(7);
         // Random points on the tilted plane n·x = 0.5 with n = (1,1,1)/√3.
         let n = Vector3::new(1.0, 1.0, 1.0).normalize();
-        let (a, b) = (Vector3::new(1.0, -1.0, 0.0).normalize(), Vector3::new(1.0, 1.0, -2.0).normalize());
-        let pts: Vec<_> = (0..800).map(|_| n * 0.5 + a * (r() * 0.2) + b * (r() * 0.2)).collect();
+        let (a, b) = (
+            Vector3::new(1.0, -1.0, 0.0).normalize(),
+            Vector3::new(1.0, 1.0, -2.0).normalize(),
+        );
+        let pts: Vec<_> = (0..800)
+            .map(|_| n * 0.5 + a * (r() * 0.2) + b * (r() * 0.2))
+            .collect();
         for (view, want) in [(Vector3::zeros(), -n), (n * 2.0, n)] {
             let nr = estimate_normals(&pts, &NormalParams::default(), &view);
             for (p, m) in pts.iter().zip(&nr) {
@@ -266,7 +280,11 @@ mod tests {
 
     #[test]
     fn degenerate_neighbourhoods_fall_back() {
-        let pts = vec![Vector3::new(0.0, 0.0, 1.0), Vector3::new(0.005, 0.0, 1.0), Vector3::new(1.0, 0.0, 1.0)];
+        let pts = vec![
+            Vector3::new(0.0, 0.0, 1.0),
+            Vector3::new(0.005, 0.0, 1.0),
+            Vector3::new(1.0, 0.0, 1.0),
+        ];
         let view = Vector3::new(0.0, 0.0, 0.0);
         let nr = estimate_normals(&pts, &NormalParams::default(), &view);
         for (p, m) in pts.iter().zip(&nr) {
@@ -278,19 +296,41 @@ mod tests {
     fn max_nn_caps_neighbourhood() {
         // A dense plane patch plus one far off-plane point inside the radius:
         // with max_nn small the outlier is not among the nearest, so it cannot tilt the normal.
-        let mut pts: Vec<_> =
-            (0..25).map(|i| Vector3::new((i % 5) as f64 * 0.001, (i / 5) as f64 * 0.001, 0.5)).collect();
+        let mut pts: Vec<_> = (0..25)
+            .map(|i| Vector3::new((i % 5) as f64 * 0.001, (i / 5) as f64 * 0.001, 0.5))
+            .collect();
         pts.push(Vector3::new(0.002, 0.002, 0.515));
-        let capped = estimate_normals(&pts, &NormalParams { radius: 0.02, max_nn: 10 }, &Vector3::zeros());
+        let capped = estimate_normals(
+            &pts,
+            &NormalParams {
+                radius: 0.02,
+                max_nn: 10,
+            },
+            &Vector3::zeros(),
+        );
         assert!((capped[12] - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9);
-        let uncapped = estimate_normals(&pts, &NormalParams { radius: 0.02, max_nn: 0 }, &Vector3::zeros());
+        let uncapped = estimate_normals(
+            &pts,
+            &NormalParams {
+                radius: 0.02,
+                max_nn: 0,
+            },
+            &Vector3::zeros(),
+        );
         assert!((uncapped[12] - Vector3::new(0.0, 0.0, -1.0)).norm() > 1e-3);
     }
 
     #[test]
     fn depth_plane_normals() {
         // Plane through (0,0,0.8) with unit normal m; depth along each pixel ray.
-        let k = CameraIntrinsics { fx: 500.0, fy: 500.0, cx: 31.5, cy: 23.5, width: 64, height: 48 };
+        let k = CameraIntrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 31.5,
+            cy: 23.5,
+            width: 64,
+            height: 48,
+        };
         let m = Vector3::new(0.2, -0.1, -1.0).normalize();
         let p0 = Vector3::new(0.0, 0.0, 0.8);
         let (w, h) = (64usize, 48usize);
@@ -317,7 +357,14 @@ mod tests {
 
     #[test]
     fn depth_edges_and_short_input() {
-        let k = CameraIntrinsics { fx: 500.0, fy: 500.0, cx: 4.5, cy: 4.5, width: 10, height: 10 };
+        let k = CameraIntrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 4.5,
+            cy: 4.5,
+            width: 10,
+            height: 10,
+        };
         // Left half at 0.5 m, right half at 1.0 m: a step. Normals on both sides face the camera.
         let mut depth = vec![0f32; 100];
         for v in 0..10 {
@@ -332,7 +379,10 @@ mod tests {
                 let n = nr[v * 10 + u].unwrap();
                 assert!(n.dot(&-p) > 0.0);
                 // Edge pixels only see their own side: still (0,0,-1).
-                assert!((n - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-6, "({u},{v}) {n:?}");
+                assert!(
+                    (n - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-6,
+                    "({u},{v}) {n:?}"
+                );
             }
         }
         let short = normals_from_depth(&depth[..50], 10, 10, &k, 1);

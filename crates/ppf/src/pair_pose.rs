@@ -49,9 +49,17 @@ impl OrientedPoint {
 /// non-finite normal is treated as `+x` (identity rotation).
 pub fn to_origin(o: &OrientedPoint) -> ModelToCamera {
     let len = o.n.norm();
-    let n = if len > 0.0 && len.is_finite() { o.n / len } else { Vector3::x() };
+    let n = if len > 0.0 && len.is_finite() {
+        o.n / len
+    } else {
+        Vector3::x()
+    };
     let axis = Vector3::new(0.0, n.z, -n.y);
-    let axis = if axis == Vector3::zeros() { Vector3::y() } else { axis };
+    let axis = if axis == Vector3::zeros() {
+        Vector3::y()
+    } else {
+        axis
+    };
     let angle = n.x.clamp(-1.0, 1.0).acos();
     let r: Matrix3<f64> = *Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle).matrix();
     ModelToCamera::new(r, -(r * o.p))
@@ -84,7 +92,12 @@ fn wrap(a: f64) -> f64 {
 ///
 /// # Shapes
 /// Four oriented points in, one pose out (`x_scene = R·x_model + t`).
-pub fn pair_pose(s_r: &OrientedPoint, s_i: &OrientedPoint, m_r: &OrientedPoint, m_i: &OrientedPoint) -> ModelToCamera {
+pub fn pair_pose(
+    s_r: &OrientedPoint,
+    s_i: &OrientedPoint,
+    m_r: &OrientedPoint,
+    m_i: &OrientedPoint,
+) -> ModelToCamera {
     let t_s = to_origin(s_r);
     let t_m = to_origin(m_r);
     let a = wrap(alpha(&t_m, &m_i.p) - alpha(&t_s, &s_i.p));
@@ -100,7 +113,9 @@ mod tests {
     fn rng(seed: u64) -> impl FnMut() -> f64 {
         let mut s = seed;
         move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
         }
     }
@@ -119,7 +134,9 @@ mod tests {
         loop {
             let q = Quaternion::new(r(), r(), r(), r());
             if q.norm() > 0.1 && q.norm() <= 1.0 {
-                return *UnitQuaternion::from_quaternion(q).to_rotation_matrix().matrix();
+                return *UnitQuaternion::from_quaternion(q)
+                    .to_rotation_matrix()
+                    .matrix();
             }
         }
     }
@@ -157,7 +174,9 @@ mod tests {
             let s_r = OrientedPoint::new(gt.apply(&m_r.p), gt.rotate(&m_r.n));
             let s_i = OrientedPoint::new(gt.apply(&m_i.p), gt.rotate(&m_i.n));
             let est = pair_pose(&s_r, &s_i, &m_r, &m_i);
-            let e = (est.cam_r_model - gt.cam_r_model).norm().max((est.cam_t_model - gt.cam_t_model).norm());
+            let e = (est.cam_r_model - gt.cam_r_model)
+                .norm()
+                .max((est.cam_t_model - gt.cam_t_model).norm());
             worst = worst.max(e);
             tested += 1;
         }

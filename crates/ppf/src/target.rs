@@ -55,7 +55,13 @@ pub struct PpfTargetParams {
 
 impl Default for PpfTargetParams {
     fn default() -> Self {
-        Self { gamma: [100.0, 50.0, 50.0], use_d: true, use_theta_d: true, use_theta: true, unoriented_normals: false }
+        Self {
+            gamma: [100.0, 50.0, 50.0],
+            use_d: true,
+            use_theta_d: true,
+            use_theta: true,
+            unoriented_normals: false,
+        }
     }
 }
 
@@ -81,7 +87,8 @@ pub fn fast_acos(x: f64) -> f64 {
         + a * (-0.214_598_801_6
             + a * (0.088_978_987_4
                 + a * (-0.050_174_304_6
-                    + a * (0.030_891_881_0 + a * (-0.017_088_125_6 + a * (0.006_670_090_1 + a * -0.001_262_491_1))))));
+                    + a * (0.030_891_881_0
+                        + a * (-0.017_088_125_6 + a * (0.006_670_090_1 + a * -0.001_262_491_1))))));
     let r = (1.0 - a).sqrt() * p;
     if x < 0.0 {
         std::f64::consts::PI - r
@@ -113,7 +120,11 @@ pub fn pair_feature(
     let d = dv.norm();
     let fold = |c: f64| if unoriented_normals { c.abs() } else { c };
     let theta = fold(ni.dot(&nj)).clamp(-1.0, 1.0).acos();
-    let theta_d = if d < COINCIDENT_EPS { 0.0 } else { fold(ni.dot(&dv) / d).clamp(-1.0, 1.0).acos() };
+    let theta_d = if d < COINCIDENT_EPS {
+        0.0
+    } else {
+        fold(ni.dot(&dv) / d).clamp(-1.0, 1.0).acos()
+    };
     PairFeature { d, theta_d, theta }
 }
 
@@ -136,9 +147,12 @@ fn effective_gamma(p: &PpfTargetParams) -> [f64; 3] {
 fn fast_acos_f32(x: f32) -> f32 {
     let x = x.clamp(-1.0, 1.0);
     let a = x.abs();
-    let p = 1.570_796_3_f32
+    let p = std::f32::consts::FRAC_PI_2
         + a * (-0.214_598_8
-            + a * (0.088_978_99 + a * (-0.050_174_3 + a * (0.030_891_88 + a * (-0.017_088_126 + a * (0.006_670_09 + a * -0.001_262_491))))));
+            + a * (0.088_978_99
+                + a * (-0.050_174_3
+                    + a * (0.030_891_88
+                        + a * (-0.017_088_126 + a * (0.006_670_09 + a * -0.001_262_491))))));
     let r = (1.0 - a).sqrt() * p;
     if x < 0.0 {
         std::f32::consts::PI - r
@@ -158,8 +172,9 @@ struct ModelSoa {
 }
 
 fn model_soa(pts: &[Vector3<f64>], nrm: &[Vector3<f64>]) -> ModelSoa {
-    let n: Vec<Vector3<f64>> =
-        (0..pts.len()).map(|j| nrm.get(j).map(unit_or_zero).unwrap_or_else(Vector3::zeros)).collect();
+    let n: Vec<Vector3<f64>> = (0..pts.len())
+        .map(|j| nrm.get(j).map(unit_or_zero).unwrap_or_else(Vector3::zeros))
+        .collect();
     ModelSoa {
         x: pts.iter().map(|p| p.x as f32).collect(),
         y: pts.iter().map(|p| p.y as f32).collect(),
@@ -173,7 +188,14 @@ fn model_soa(pts: &[Vector3<f64>], nrm: &[Vector3<f64>]) -> ModelSoa {
 /// One row of W: scene point (x, n) against every model point. f32 so the
 /// baseline x86-64 target (SSE2) packs 4 lanes; W itself is f32.
 #[inline(never)]
-fn target_row(x: &Vector3<f64>, n: &Vector3<f64>, m: &ModelSoa, g: [f64; 3], fold: bool, out: &mut [f32]) {
+fn target_row(
+    x: &Vector3<f64>,
+    n: &Vector3<f64>,
+    m: &ModelSoa,
+    g: [f64; 3],
+    fold: bool,
+    out: &mut [f32],
+) {
     let len = out.len();
     let (mx, my, mz) = (&m.x[..len], &m.y[..len], &m.z[..len]);
     let (mnx, mny, mnz) = (&m.nx[..len], &m.ny[..len], &m.nz[..len]);
@@ -189,7 +211,11 @@ fn target_row(x: &Vector3<f64>, n: &Vector3<f64>, m: &ModelSoa, g: [f64; 3], fol
         let c_t = qx * mnx[j] + qy * mny[j] + qz * mnz[j];
         let dot_d = qx * dx + qy * dy + qz * dz;
         let c_d = if d < eps { 1.0 } else { dot_d / d };
-        let (c_t, c_d) = if fold { (c_t.abs(), c_d.abs()) } else { (c_t, c_d) };
+        let (c_t, c_d) = if fold {
+            (c_t.abs(), c_d.abs())
+        } else {
+            (c_t, c_d)
+        };
         let denom = 1.0 + g0 * d + g1 * fast_acos_f32(c_d) + g2 * fast_acos_f32(c_t);
         out[j] = 1.0 / denom;
     }
@@ -222,7 +248,10 @@ pub fn ppf_target(
     let fold = p.unoriented_normals;
     out.par_chunks_mut(nm).enumerate().for_each(|(i, row)| {
         let x = &scene_pts_model_frame[i];
-        let n = scene_nrm_model_frame.get(i).map(unit_or_zero).unwrap_or_else(Vector3::zeros);
+        let n = scene_nrm_model_frame
+            .get(i)
+            .map(unit_or_zero)
+            .unwrap_or_else(Vector3::zeros);
         target_row(x, &n, &m, g, fold, row);
     });
     out
@@ -256,7 +285,13 @@ pub fn try_ppf_target(
             got: model_nrm.len(),
         });
     }
-    Ok(ppf_target(scene_pts_model_frame, scene_nrm_model_frame, model_pts, model_nrm, p))
+    Ok(ppf_target(
+        scene_pts_model_frame,
+        scene_nrm_model_frame,
+        model_pts,
+        model_nrm,
+        p,
+    ))
 }
 
 /// [`ppf_target`] on f32 `[x, y, z]` rows (the network's layout).
@@ -271,9 +306,17 @@ pub fn ppf_target_f32(
     p: &PpfTargetParams,
 ) -> Vec<f32> {
     let cv = |s: &[[f32; 3]]| -> Vec<Vector3<f64>> {
-        s.iter().map(|a| Vector3::new(a[0] as f64, a[1] as f64, a[2] as f64)).collect()
+        s.iter()
+            .map(|a| Vector3::new(a[0] as f64, a[1] as f64, a[2] as f64))
+            .collect()
     };
-    ppf_target(&cv(scene_pts_model_frame), &cv(scene_nrm_model_frame), &cv(model_pts), &cv(model_nrm), p)
+    ppf_target(
+        &cv(scene_pts_model_frame),
+        &cv(scene_nrm_model_frame),
+        &cv(model_pts),
+        &cv(model_nrm),
+        p,
+    )
 }
 
 #[cfg(test)]
@@ -318,19 +361,34 @@ mod tests {
             (false, false, false, 1.0),
         ];
         for (ud, utd, ut, denom) in cases {
-            let p = PpfTargetParams { use_d: ud, use_theta_d: utd, use_theta: ut, ..Default::default() };
+            let p = PpfTargetParams {
+                use_d: ud,
+                use_theta_d: utd,
+                use_theta: ut,
+                ..Default::default()
+            };
             let w = ppf_target(&xs, &ns, &xm, &nm, &p);
-            assert!((w[0] as f64 - 1.0 / denom).abs() < 1e-6, "{ud} {utd} {ut}: {} vs {}", w[0], 1.0 / denom);
+            assert!(
+                (w[0] as f64 - 1.0 / denom).abs() < 1e-6,
+                "{ud} {utd} {ut}: {} vs {}",
+                w[0],
+                1.0 / denom
+            );
         }
         // θd and θ differ when the offset is along the scene normal: d⃗ = +z·0.02, n_j = −z.
         let xm2 = vec![Vector3::new(0.0, 0.0, 0.02)];
         let nm2 = vec![-Vector3::z()];
         let f = pair_feature(&xs[0], &ns[0], &xm2[0], &nm2[0], false);
-        assert!((f.d - 0.02).abs() < 1e-12 && f.theta_d.abs() < 1e-12 && (f.theta - PI).abs() < 1e-12);
+        assert!(
+            (f.d - 0.02).abs() < 1e-12 && f.theta_d.abs() < 1e-12 && (f.theta - PI).abs() < 1e-12
+        );
         let w = ppf_target(&xs, &ns, &xm2, &nm2, &PpfTargetParams::default());
         assert!((w[0] as f64 - 1.0 / (1.0 + 2.0 + 50.0 * PI)).abs() < 1e-6);
         // Unoriented: θ = π folds to 0.
-        let pu = PpfTargetParams { unoriented_normals: true, ..Default::default() };
+        let pu = PpfTargetParams {
+            unoriented_normals: true,
+            ..Default::default()
+        };
         let wu = ppf_target(&xs, &ns, &xm2, &nm2, &pu);
         assert!((wu[0] as f64 - 1.0 / 3.0).abs() < 1e-6);
         // Flipping the scene normal changes nothing when unoriented.
@@ -341,7 +399,9 @@ mod tests {
     fn rng(seed: u64) -> impl FnMut() -> f64 {
         let mut s = seed;
         move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
         }
     }
@@ -356,23 +416,41 @@ mod tests {
         xm[3] = xs[4]; // one coincident pair
         let nm: Vec<_> = (0..23).map(|_| v(1.0)).collect();
         for unoriented in [false, true] {
-            let p = PpfTargetParams { unoriented_normals: unoriented, ..Default::default() };
+            let p = PpfTargetParams {
+                unoriented_normals: unoriented,
+                ..Default::default()
+            };
             let w = ppf_target(&xs, &ns, &xm, &nm, &p);
             assert_eq!(w.len(), 37 * 23);
             for i in 0..37 {
                 for j in 0..23 {
-                    let want = weight_of(&pair_feature(&xs[i], &ns[i], &xm[j], &nm[j], unoriented), &p);
+                    let want = weight_of(
+                        &pair_feature(&xs[i], &ns[i], &xm[j], &nm[j], unoriented),
+                        &p,
+                    );
                     assert!((w[i * 23 + j] as f64 - want).abs() < 1e-6, "({i},{j})");
                 }
             }
             let wf = ppf_target_f32(
-                &xs.iter().map(|a| [a.x as f32, a.y as f32, a.z as f32]).collect::<Vec<_>>(),
-                &ns.iter().map(|a| [a.x as f32, a.y as f32, a.z as f32]).collect::<Vec<_>>(),
-                &xm.iter().map(|a| [a.x as f32, a.y as f32, a.z as f32]).collect::<Vec<_>>(),
-                &nm.iter().map(|a| [a.x as f32, a.y as f32, a.z as f32]).collect::<Vec<_>>(),
+                &xs.iter()
+                    .map(|a| [a.x as f32, a.y as f32, a.z as f32])
+                    .collect::<Vec<_>>(),
+                &ns.iter()
+                    .map(|a| [a.x as f32, a.y as f32, a.z as f32])
+                    .collect::<Vec<_>>(),
+                &xm.iter()
+                    .map(|a| [a.x as f32, a.y as f32, a.z as f32])
+                    .collect::<Vec<_>>(),
+                &nm.iter()
+                    .map(|a| [a.x as f32, a.y as f32, a.z as f32])
+                    .collect::<Vec<_>>(),
                 &p,
             );
-            let worst = w.iter().zip(&wf).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+            let worst = w
+                .iter()
+                .zip(&wf)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
             assert!(worst < 1e-4, "f32 input path differs by {worst}");
         }
     }
@@ -382,11 +460,21 @@ mod tests {
         let x = vec![Vector3::zeros(); 3];
         assert!(matches!(
             try_ppf_target(&x, &x[..2], &x, &x, &PpfTargetParams::default()),
-            Err(PpfError::LengthMismatch { expected: 3, got: 2, .. })
+            Err(PpfError::LengthMismatch {
+                expected: 3,
+                got: 2,
+                ..
+            })
         ));
         assert!(try_ppf_target(&x, &x, &x, &x[..1], &PpfTargetParams::default()).is_err());
         // Unchecked form: a missing normal counts as zero (both angles π/2), no panic.
-        let w = ppf_target(&x, &x[..0], &x, &[Vector3::z(); 3], &PpfTargetParams::default());
+        let w = ppf_target(
+            &x,
+            &x[..0],
+            &x,
+            &[Vector3::z(); 3],
+            &PpfTargetParams::default(),
+        );
         assert_eq!(w.len(), 9);
         let want = 1.0 / (1.0 + 50.0 * 0.0 + 50.0 * PI / 2.0);
         assert!((w[0] as f64 - want).abs() < 1e-6);

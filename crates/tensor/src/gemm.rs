@@ -24,10 +24,19 @@ const MIN_BLOCK: usize = 16;
 ///
 /// # Panics
 /// If the shapes disagree: callers validate user shapes first, so this is an internal invariant.
-pub fn gemm(alpha: f32, a: ArrayView2<f32>, b: ArrayView2<f32>, beta: f32, mut c: ArrayViewMut2<f32>) {
+pub fn gemm(
+    alpha: f32,
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    beta: f32,
+    mut c: ArrayViewMut2<f32>,
+) {
     let (m, k) = a.dim();
     let (k2, n) = b.dim();
-    assert!(k == k2 && c.dim() == (m, n), "gemm: internal shape invariant violated");
+    assert!(
+        k == k2 && c.dim() == (m, n),
+        "gemm: internal shape invariant violated"
+    );
     let threads = rayon::current_num_threads();
     if threads > 1 && m.saturating_mul(n).saturating_mul(k) >= PAR_MIN_FLOPS {
         if m >= 2 * MIN_BLOCK {
@@ -71,7 +80,10 @@ pub fn gemm_serial(
 ) {
     let (m, k) = a.dim();
     let (k2, n) = b.dim();
-    assert!(k == k2 && c.dim() == (m, n), "gemm: internal shape invariant violated");
+    assert!(
+        k == k2 && c.dim() == (m, n),
+        "gemm: internal shape invariant violated"
+    );
     if m == 0 || n == 0 {
         return;
     }
@@ -110,6 +122,7 @@ pub fn gemm_serial(
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use ndarray::Array2;

@@ -183,7 +183,11 @@ impl Graph {
         back: impl Fn(&Array, &mut Sink) + 'static,
     ) -> Var<'_> {
         let requires = self.needs_grad(parents);
-        self.push_op_boxed(value, requires, if requires { Some(Box::new(back)) } else { None })
+        self.push_op_boxed(
+            value,
+            requires,
+            if requires { Some(Box::new(back)) } else { None },
+        )
     }
 
     /// Pushes an op result with an already decided backward rule.
@@ -204,7 +208,11 @@ impl Graph {
         back: impl Fn(&Array, &mut Sink) + 'static,
     ) -> Var<'_> {
         let requires = self.needs_grad(parents);
-        self.push_arc(value, requires, if requires { Some(Box::new(back)) } else { None })
+        self.push_arc(
+            value,
+            requires,
+            if requires { Some(Box::new(back)) } else { None },
+        )
     }
 
     fn push_arc(&self, value: Arc<Array>, requires_grad: bool, back: Option<BackFn>) -> Var<'_> {

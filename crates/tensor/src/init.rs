@@ -71,7 +71,7 @@ impl Init {
                 (0..n).map(|_| rng.random_range(-b..b)).collect()
             }
             Init::Uniform { lo, hi } => {
-                if !(lo < hi) {
+                if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
                     return Err(TensorError::Invalid {
                         op: "Init::Uniform",
                         detail: format!("need lo < hi, got lo={lo} hi={hi}"),
@@ -154,6 +154,7 @@ impl<'a> VarBuilder<'a> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -198,6 +199,9 @@ mod tests {
             assert!(enc.pp("l1").get("weight", &[2, 2], Init::Ones).is_err());
         }
         vb.get("tau", &[1], Init::Const(0.1)).unwrap();
-        assert_eq!(store.names(), vec!["enc.l1.weight".to_string(), "tau".to_string()]);
+        assert_eq!(
+            store.names(),
+            vec!["enc.l1.weight".to_string(), "tau".to_string()]
+        );
     }
 }

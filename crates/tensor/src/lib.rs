@@ -16,6 +16,8 @@
 //! assert_eq!(grads.params().get(w).unwrap().shape(), &[3, 2]);
 //! ```
 
+pub mod accumulate;
+pub mod adam;
 pub mod error;
 pub mod gemm;
 pub mod graph;
@@ -23,15 +25,20 @@ pub mod init;
 pub mod ops;
 pub mod par;
 pub mod param_grads;
+pub mod safetensors_io;
+pub mod schedule;
 pub mod store;
 
 /// The storage type of every tensor value.
 pub type Array = ndarray::ArrayD<f32>;
 
+pub use accumulate::GradAccumulator;
+pub use adam::{Adam, AdamConfig};
 pub use error::{Result, TensorError};
 pub use graph::{Grads, Graph, Var};
 pub use init::{seeded_rng, Init, VarBuilder};
 pub use ops::conv2d::Conv2dParams;
 pub use ops::shape::concat;
 pub use param_grads::ParamGrads;
+pub use schedule::StepSchedule;
 pub use store::{ParamId, ParamStore};

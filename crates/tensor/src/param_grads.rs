@@ -100,11 +100,15 @@ impl ParamGrads {
 
     /// True when every gradient element is finite.
     pub fn is_finite(&self) -> bool {
-        self.grads.iter().flatten().all(|g| g.iter().all(|x| x.is_finite()))
+        self.grads
+            .iter()
+            .flatten()
+            .all(|g| g.iter().all(|x| x.is_finite()))
     }
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -39,7 +39,8 @@ impl ParamStore {
         }
         let id = ParamId(self.names.len());
         self.names.push(name.to_string());
-        self.values.push(Arc::new(value.as_standard_layout().into_owned()));
+        self.values
+            .push(Arc::new(value.as_standard_layout().into_owned()));
         self.index.insert(name.to_string(), id);
         Ok(id)
     }
@@ -83,9 +84,12 @@ impl ParamStore {
 
     /// Replaces the value of `id`; the shape must stay the same.
     pub fn set(&mut self, id: ParamId, value: Array) -> Result<()> {
-        let cur = self.values.get(id.0).ok_or_else(|| TensorError::UnknownParam {
-            name: format!("#{}", id.0),
-        })?;
+        let cur = self
+            .values
+            .get(id.0)
+            .ok_or_else(|| TensorError::UnknownParam {
+                name: format!("#{}", id.0),
+            })?;
         if cur.shape() != value.shape() {
             return Err(crate::error::shape_err(
                 "ParamStore::set",
@@ -129,6 +133,7 @@ impl ParamStore {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -1,6 +1,8 @@
 //! Finite-difference and analytic gradient checks of the core ops (binary, unary, reductions,
 //! shape ops, matmul, linear).
 
+#![allow(clippy::unwrap_used, clippy::cloned_ref_to_slice_refs)]
+
 mod common;
 use bipose_tensor::{concat, Array, Graph, TensorError};
 use common::*;
@@ -65,7 +67,10 @@ fn broadcast_mismatch_is_err_naming_op_and_shapes() {
     let e = a.matmul(g.constant(Array::zeros(vec![2, 3]))).unwrap_err();
     let msg = e.to_string();
     assert!(msg.contains("matmul") && msg.contains("[2, 3]"), "{msg}");
-    assert!(matches!(a.reshape(&[5]), Err(TensorError::Shape { op: "reshape", .. })));
+    assert!(matches!(
+        a.reshape(&[5]),
+        Err(TensorError::Shape { op: "reshape", .. })
+    ));
     assert!(a.slice(1, 2, 4).is_err());
     assert!(a.sum_axes(&[2], false).is_err());
     assert!(a.index_select(0, &[2]).is_err());
@@ -113,7 +118,11 @@ fn unary_analytic() {
     check(x.neg(), -1.0, "d/dx −x = −1");
     check(x.abs(), 1.0, "d/dx |x| = sign x");
     check(x.clamp(0.0, 0.4), 0.0, "clamped from above: 0");
-    check(x.acos(), -1.0 / (0.75f32).sqrt(), "d/dx acos x = −1/√(1−x²)");
+    check(
+        x.acos(),
+        -1.0 / (0.75f32).sqrt(),
+        "d/dx acos x = −1/√(1−x²)",
+    );
     check(x.relu(), 1.0, "relu' = 1 for x > 0");
     let s = 1.0 / (1.0 + (-0.5f32).exp());
     check(x.sigmoid(), s * (1.0 - s), "σ' = σ(1−σ)");
@@ -135,7 +144,9 @@ fn unary_analytic() {
 fn reductions_gradcheck() {
     let x = rand_array(&[2, 3, 4], 5, -2.0, 2.0);
     for keep in [false, true] {
-        gradcheck("sum_axes", &[x.clone()], |_, v| v[0].sum_axes(&[0, 2], keep));
+        gradcheck("sum_axes", &[x.clone()], |_, v| {
+            v[0].sum_axes(&[0, 2], keep)
+        });
         gradcheck("mean_axes", &[x.clone()], |_, v| v[0].mean_axes(&[1], keep));
         gradcheck("max_axis", &[x.clone()], |_, v| v[0].max_axis(2, keep));
     }
@@ -148,7 +159,9 @@ fn reductions_analytic() {
     // mean over axis 1 of a [2, 4]: ∂/∂x = 1/4 everywhere; max over [1, 5, 2]: one-hot at 5.
     let g = Graph::new();
     let x = g.variable(Array::ones(vec![2, 4]));
-    let gr = g.backward(x.mean_axes(&[1], false).unwrap().sum_all()).unwrap();
+    let gr = g
+        .backward(x.mean_axes(&[1], false).unwrap().sum_all())
+        .unwrap();
     assert!(gr.get(x).unwrap().iter().all(|&v| (v - 0.25).abs() < 1e-7));
     let m = g.variable(arr(&[1, 3], &[1.0, 5.0, 2.0]));
     let y = m.max_axis(1, false).unwrap();
@@ -165,11 +178,17 @@ fn shape_ops_gradcheck() {
     gradcheck("permute", &[x.clone()], |_, v| v[0].permute(&[2, 0, 1]));
     gradcheck("transpose", &[x.clone()], |_, v| v[0].transpose(0, 2));
     gradcheck("slice", &[x.clone()], |_, v| v[0].slice(1, 1, 3));
-    gradcheck("concat", &[x.clone(), y], |_, v| concat(&[v[0], v[1], v[0]], 1));
-    gradcheck("broadcast_to", &[rand_array(&[3, 1], 8, -1.0, 1.0)], |_, v| {
-        v[0].broadcast_to(&[2, 3, 4])
+    gradcheck("concat", &[x.clone(), y], |_, v| {
+        concat(&[v[0], v[1], v[0]], 1)
     });
-    gradcheck("index_select", &[x], |_, v| v[0].index_select(2, &[3, 0, 3, 1]));
+    gradcheck(
+        "broadcast_to",
+        &[rand_array(&[3, 1], 8, -1.0, 1.0)],
+        |_, v| v[0].broadcast_to(&[2, 3, 4]),
+    );
+    gradcheck("index_select", &[x], |_, v| {
+        v[0].index_select(2, &[3, 0, 3, 1])
+    });
 }
 
 #[test]
@@ -186,7 +205,10 @@ fn shape_ops_analytic() {
     let t = m.transpose(0, 1).unwrap();
     assert_eq!(t.value().as_slice().unwrap(), &[1.0, 3.0, 2.0, 4.0]);
     let gr = g.backward(t.slice(0, 1, 2).unwrap().sum_all()).unwrap();
-    assert_eq!(gr.get(m).unwrap().as_slice().unwrap(), &[0.0, 1.0, 0.0, 1.0]);
+    assert_eq!(
+        gr.get(m).unwrap().as_slice().unwrap(),
+        &[0.0, 1.0, 0.0, 1.0]
+    );
 }
 
 #[test]
@@ -197,10 +219,14 @@ fn matmul_linear_gradcheck() {
     let a3 = rand_array(&[2, 3, 4], 13, -1.0, 1.0);
     let b3 = rand_array(&[2, 4, 2], 14, -1.0, 1.0);
     gradcheck("bmm", &[a3.clone(), b3], |_, v| v[0].matmul(v[1]));
-    gradcheck("bmm_shared", &[a3.clone(), b.clone()], |_, v| v[0].matmul(v[1]));
+    gradcheck("bmm_shared", &[a3.clone(), b.clone()], |_, v| {
+        v[0].matmul(v[1])
+    });
     let w = rand_array(&[5, 4], 15, -1.0, 1.0);
     let bias = rand_array(&[5], 16, -1.0, 1.0);
-    gradcheck("linear", &[a.clone(), w.clone(), bias], |_, v| v[0].linear(v[1], Some(v[2])));
+    gradcheck("linear", &[a.clone(), w.clone(), bias], |_, v| {
+        v[0].linear(v[1], Some(v[2]))
+    });
     gradcheck("linear_nobias_3d", &[a3, w], |_, v| v[0].linear(v[1], None));
     // a product used twice accumulates into the same buffers (β = 1 path)
     gradcheck("matmul_twice", &[a, b], |_, v| {
@@ -228,7 +254,10 @@ fn matmul_analytic() {
     let y = x.linear(w, Some(bb)).unwrap();
     assert_eq!(y.value().as_slice().unwrap(), &[3.5, 4.0]);
     let gr = g.backward(y.sum_all()).unwrap();
-    assert_eq!(gr.get(w).unwrap().as_slice().unwrap(), &[1.0, 2.0, 1.0, 2.0]);
+    assert_eq!(
+        gr.get(w).unwrap().as_slice().unwrap(),
+        &[1.0, 2.0, 1.0, 2.0]
+    );
     assert_eq!(gr.get(bb).unwrap().as_slice().unwrap(), &[1.0, 1.0]);
     assert_eq!(gr.get(x).unwrap().as_slice().unwrap(), &[1.0, 3.0]);
 }
@@ -260,13 +289,29 @@ fn tape_semantics() {
 fn params_accumulate_over_uses() {
     use bipose_tensor::{Init, ParamStore};
     let mut store = ParamStore::new();
-    let w = store.add("w", Init::Const(2.0).sample(&[3], &mut rng(0)).unwrap()).unwrap();
+    let w = store
+        .add("w", Init::Const(2.0).sample(&[3], &mut rng(0)).unwrap())
+        .unwrap();
     let g = Graph::new();
     let p1 = g.param(&store, w);
     let p2 = g.param(&store, w);
     // L = Σ p1² + Σ 3·p2 → ∂L/∂w = 2w + 3 = 7
-    let l = p1.mul(p1).unwrap().sum_all().add(p2.mul_scalar(3.0).sum_all()).unwrap();
+    let l = p1
+        .mul(p1)
+        .unwrap()
+        .sum_all()
+        .add(p2.mul_scalar(3.0).sum_all())
+        .unwrap();
     let grads = g.backward(l).unwrap();
-    assert!(grads.params().get(w).unwrap().iter().all(|&v| (v - 7.0).abs() < 1e-6));
-    assert!(grads.get(p1).unwrap().iter().all(|&v| (v - 7.0).abs() < 1e-6));
+    assert!(grads
+        .params()
+        .get(w)
+        .unwrap()
+        .iter()
+        .all(|&v| (v - 7.0).abs() < 1e-6));
+    assert!(grads
+        .get(p1)
+        .unwrap()
+        .iter()
+        .all(|&v| (v - 7.0).abs() < 1e-6));
 }

@@ -1,6 +1,8 @@
 //! Gradient checks and reference comparisons of softmax, layer norm, L2 normalisation, conv2d,
 //! bilinear upsampling, average pooling and dropout.
 
+#![allow(clippy::unwrap_used, clippy::cloned_ref_to_slice_refs)]
+
 mod common;
 use bipose_tensor::{Array, Conv2dParams, Graph};
 use common::*;
@@ -34,7 +36,11 @@ fn softmax_gradcheck_and_stability() {
     close(&ls.value(), &[l0, -2e4 + l0, -1.0 + l0], 1e-2);
     let grads = g.backward(ls.slice(1, 0, 1).unwrap().sum_all()).unwrap();
     // ∂ log_softmax_0 / ∂x = e_0 − softmax
-    close(grads.get(big).unwrap(), &[1.0 - 1.0 / (1.0 + e), 0.0, -e / (1.0 + e)], 1e-6);
+    close(
+        grads.get(big).unwrap(),
+        &[1.0 - 1.0 / (1.0 + e), 0.0, -e / (1.0 + e)],
+        1e-6,
+    );
     assert!(grads.get(big).unwrap().iter().all(|v| v.is_finite()));
 }
 
@@ -76,9 +82,11 @@ fn layer_norm_hand_and_gradcheck() {
     gradcheck("layer_norm_affine", &[x4.clone(), w3, b3], |_, v| {
         v[0].layer_norm(1, Some(v[1]), Some(v[2]), 1e-5)
     });
-    gradcheck("layer_norm_last", &[rand_array(&[3, 5], 5, -2.0, 2.0)], |_, v| {
-        v[0].layer_norm(1, None, None, 1e-5)
-    });
+    gradcheck(
+        "layer_norm_last",
+        &[rand_array(&[3, 5], 5, -2.0, 2.0)],
+        |_, v| v[0].layer_norm(1, None, None, 1e-5),
+    );
     let bad = g.constant(Array::zeros(vec![2]));
     assert!(x.layer_norm(1, Some(bad), None, 1e-5).is_err());
 }
@@ -92,8 +100,16 @@ fn l2_normalize_analytic_and_gradcheck() {
     close(&y.value(), &[0.6, 0.8], 1e-6);
     let gr = g.backward(y.slice(1, 0, 1).unwrap().sum_all()).unwrap();
     close(gr.get(x).unwrap(), &[0.64 / 5.0, -0.48 / 5.0], 1e-6);
-    gradcheck("l2_normalize", &[rand_array(&[4, 3], 6, -2.0, 2.0)], |_, v| v[0].l2_normalize(1, 1e-12));
-    gradcheck("l2_normalize_ax0", &[rand_array(&[4, 3], 7, -2.0, 2.0)], |_, v| v[0].l2_normalize(0, 1e-12));
+    gradcheck(
+        "l2_normalize",
+        &[rand_array(&[4, 3], 6, -2.0, 2.0)],
+        |_, v| v[0].l2_normalize(1, 1e-12),
+    );
+    gradcheck(
+        "l2_normalize_ax0",
+        &[rand_array(&[4, 3], 7, -2.0, 2.0)],
+        |_, v| v[0].l2_normalize(0, 1e-12),
+    );
 }
 
 /// Direct 7-loop convolution (PyTorch semantics), the reference for `conv2d`.
@@ -115,10 +131,13 @@ fn naive_conv(x: &Array, w: &Array, b: Option<&Array>, p: Conv2dParams) -> Array
                         let ic = grp * cg + cc;
                         for u in 0..kh {
                             for v in 0..kw {
-                                let yi = (i * p.stride + u * p.dilation) as isize - p.padding as isize;
-                                let xj = (j * p.stride + v * p.dilation) as isize - p.padding as isize;
+                                let yi =
+                                    (i * p.stride + u * p.dilation) as isize - p.padding as isize;
+                                let xj =
+                                    (j * p.stride + v * p.dilation) as isize - p.padding as isize;
                                 if yi >= 0 && xj >= 0 && (yi as usize) < h && (xj as usize) < wd {
-                                    acc += w[[oc, cc, u, v]] * x[[bi, ic, yi as usize, xj as usize]];
+                                    acc +=
+                                        w[[oc, cc, u, v]] * x[[bi, ic, yi as usize, xj as usize]];
                                 }
                             }
                         }
@@ -133,17 +152,22 @@ fn naive_conv(x: &Array, w: &Array, b: Option<&Array>, p: Conv2dParams) -> Array
 
 fn conv_cases() -> Vec<(usize, usize, usize, usize, usize, Conv2dParams)> {
     // (C, O, k, H, W, params)
-    let p = |stride, padding, dilation, groups| Conv2dParams { stride, padding, dilation, groups };
+    let p = |stride, padding, dilation, groups| Conv2dParams {
+        stride,
+        padding,
+        dilation,
+        groups,
+    };
     vec![
         (3, 4, 3, 5, 6, p(1, 0, 1, 1)),
         (3, 4, 3, 6, 5, p(2, 1, 1, 1)),
         (2, 3, 3, 7, 7, p(1, 2, 2, 1)),
         (4, 6, 2, 5, 5, p(1, 1, 1, 2)),
-        (4, 4, 3, 6, 6, p(1, 1, 1, 4)),  // depthwise
-        (3, 3, 7, 8, 8, p(1, 3, 1, 3)),  // depthwise 7×7, padding 3 (ConvNeXt)
-        (4, 8, 3, 5, 5, p(2, 1, 1, 4)),  // groups = C, channel multiplier 2 (general path)
-        (3, 2, 4, 8, 8, p(4, 0, 1, 1)),  // patchify stem
-        (2, 2, 3, 6, 6, p(2, 2, 2, 2)),  // everything at once
+        (4, 4, 3, 6, 6, p(1, 1, 1, 4)), // depthwise
+        (3, 3, 7, 8, 8, p(1, 3, 1, 3)), // depthwise 7×7, padding 3 (ConvNeXt)
+        (4, 8, 3, 5, 5, p(2, 1, 1, 4)), // groups = C, channel multiplier 2 (general path)
+        (3, 2, 4, 8, 8, p(4, 0, 1, 1)), // patchify stem
+        (2, 2, 3, 6, 6, p(2, 2, 2, 2)), // everything at once
     ]
 }
 
@@ -154,7 +178,10 @@ fn conv2d_matches_naive_loops() {
         let wt = rand_array(&[o, c / p.groups, ks, ks], 200 + k as u64, -1.0, 1.0);
         let b = rand_array(&[o], 300 + k as u64, -1.0, 1.0);
         let g = Graph::no_grad();
-        let y = g.constant(x.clone()).conv2d(g.constant(wt.clone()), Some(g.constant(b.clone())), p).unwrap();
+        let y = g
+            .constant(x.clone())
+            .conv2d(g.constant(wt.clone()), Some(g.constant(b.clone())), p)
+            .unwrap();
         let r = naive_conv(&x, &wt, Some(&b), p);
         assert_eq!(y.shape(), r.shape(), "case {k}");
         close(&y.value(), r.as_slice().unwrap(), 1e-4);
@@ -167,7 +194,9 @@ fn conv2d_gradcheck() {
         let x = rand_array(&[2, c, h, w], 400 + k as u64, -1.0, 1.0);
         let wt = rand_array(&[o, c / p.groups, ks, ks], 500 + k as u64, -1.0, 1.0);
         let b = rand_array(&[o], 600 + k as u64, -1.0, 1.0);
-        gradcheck(&format!("conv2d case {k}"), &[x, wt, b], |_, v| v[0].conv2d(v[1], Some(v[2]), p));
+        gradcheck(&format!("conv2d case {k}"), &[x, wt, b], |_, v| {
+            v[0].conv2d(v[1], Some(v[2]), p)
+        });
     }
 }
 
@@ -196,19 +225,28 @@ fn upsample_bilinear_hand_values() {
     // align_corners = true: src = o·(2−1)/(4−1) = o/3 → row weights 0, 1/3, 2/3, 1; value = 2r + c.
     let y = x.upsample_bilinear(4, 4, true).unwrap();
     let t = [0.0f32, 1.0 / 3.0, 2.0 / 3.0, 1.0];
-    let want: Vec<f32> = t.iter().flat_map(|r| t.iter().map(move |c| 2.0 * r + c)).collect();
+    let want: Vec<f32> = t
+        .iter()
+        .flat_map(|r| t.iter().map(move |c| 2.0 * r + c))
+        .collect();
     close(&y.value(), &want, 1e-6);
     // align_corners = false: src = max(0, (o+0.5)/2 − 0.5) = 0, 0.25, 0.75, 1.25 → clamped taps
     // give weights 0, 0.25, 0.75, 1 (index 1 is the last row, so 1.25 blends row 1 with itself).
     let y = x.upsample_bilinear(4, 4, false).unwrap();
     let t = [0.0f32, 0.25, 0.75, 1.0];
-    let want: Vec<f32> = t.iter().flat_map(|r| t.iter().map(move |c| 2.0 * r + c)).collect();
+    let want: Vec<f32> = t
+        .iter()
+        .flat_map(|r| t.iter().map(move |c| 2.0 * r + c))
+        .collect();
     close(&y.value(), &want, 1e-6);
     // gradient of the sum: each input receives the total weight it contributes = 16/4 = 4
     let gr = g.backward(y.sum_all()).unwrap();
     close(gr.get(x).unwrap(), &[4.0; 4], 1e-5);
     // downsampling 3 → 2 without corners: src = (o+0.5)·1.5 − 0.5 = 0.25, 1.75
-    let z = g.constant(arr(&[1, 1, 1, 3], &[0.0, 10.0, 20.0])).upsample_bilinear(1, 2, false).unwrap();
+    let z = g
+        .constant(arr(&[1, 1, 1, 3], &[0.0, 10.0, 20.0]))
+        .upsample_bilinear(1, 2, false)
+        .unwrap();
     close(&z.value(), &[2.5, 17.5], 1e-5);
 }
 
@@ -216,11 +254,23 @@ fn upsample_bilinear_hand_values() {
 fn upsample_and_pool_gradcheck() {
     let x = rand_array(&[1, 2, 3, 4], 8, -1.0, 1.0);
     for ac in [true, false] {
-        gradcheck("upsample", &[x.clone()], |_, v| v[0].upsample_bilinear(6, 5, ac));
-        gradcheck("downsample", &[x.clone()], |_, v| v[0].upsample_bilinear(2, 3, ac));
+        gradcheck("upsample", &[x.clone()], |_, v| {
+            v[0].upsample_bilinear(6, 5, ac)
+        });
+        gradcheck("downsample", &[x.clone()], |_, v| {
+            v[0].upsample_bilinear(2, 3, ac)
+        });
     }
-    gradcheck("avg_pool2d", &[rand_array(&[2, 2, 5, 5], 9, -1.0, 1.0)], |_, v| v[0].avg_pool2d(2, 2));
-    gradcheck("avg_pool2d_overlap", &[rand_array(&[1, 2, 5, 4], 10, -1.0, 1.0)], |_, v| v[0].avg_pool2d(3, 1));
+    gradcheck(
+        "avg_pool2d",
+        &[rand_array(&[2, 2, 5, 5], 9, -1.0, 1.0)],
+        |_, v| v[0].avg_pool2d(2, 2),
+    );
+    gradcheck(
+        "avg_pool2d_overlap",
+        &[rand_array(&[1, 2, 5, 4], 10, -1.0, 1.0)],
+        |_, v| v[0].avg_pool2d(3, 1),
+    );
     gradcheck("global_avg_pool2d", &[x], |_, v| v[0].global_avg_pool2d());
 }
 
@@ -228,7 +278,9 @@ fn upsample_and_pool_gradcheck() {
 fn avg_pool_analytic() {
     // 2×2 windows, stride 2 over 4×4 = 0..16: means 2.5, 4.5, 10.5, 12.5; ∂Σy/∂x = 1/4 everywhere.
     let g = Graph::new();
-    let x = g.variable(Array::from_shape_vec(vec![1, 1, 4, 4], (0..16).map(|v| v as f32).collect()).unwrap());
+    let x = g.variable(
+        Array::from_shape_vec(vec![1, 1, 4, 4], (0..16).map(|v| v as f32).collect()).unwrap(),
+    );
     let y = x.avg_pool2d(2, 2).unwrap();
     close(&y.value(), &[2.5, 4.5, 10.5, 12.5], 1e-6);
     let gr = g.backward(y.sum_all()).unwrap();

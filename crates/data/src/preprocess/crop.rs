@@ -182,6 +182,6 @@ mod tests {
         assert!((g - 1.0).abs() < 1e-6);
         assert_eq!(b.resized_index(79, 39, 40), 39 * 40 + 39);
         assert_eq!(b.resized_index(0, 0, 40), 0);
-        assert_eq!(b.resized_index(2, 1, 40), 1);
+        assert_eq!(b.resized_index(2, 1, 40), 41);
     }
 }

@@ -118,7 +118,12 @@ impl<'g> Var<'g> {
         let wv = w.value();
         let (sx, sw) = (x.shape().to_vec(), wv.shape().to_vec());
         if sx.len() != 4 || sw.len() != 4 {
-            return Err(shape_err("conv2d", &sx, &sw, "need x [B,C,H,W] and w [O,C/groups,kh,kw]"));
+            return Err(shape_err(
+                "conv2d",
+                &sx,
+                &sw,
+                "need x [B,C,H,W] and w [O,C/groups,kh,kw]",
+            ));
         }
         if p.stride == 0 || p.dilation == 0 || p.groups == 0 {
             return Err(TensorError::Invalid {
@@ -134,17 +139,34 @@ impl<'g> Var<'g> {
                 "conv2d",
                 &sx,
                 &sw,
-                format!("groups={gr}: need C % groups == 0, O % groups == 0 and w.shape[1] == C/groups"),
+                format!(
+                    "groups={gr}: need C % groups == 0, O % groups == 0 and w.shape[1] == C/groups"
+                ),
             ));
         }
         let span_h = p.dilation * (kh.max(1) - 1) + 1;
         let span_w = p.dilation * (kw.max(1) - 1) + 1;
         if kh == 0 || kw == 0 || h + 2 * p.padding < span_h || wd + 2 * p.padding < span_w {
-            return Err(shape_err("conv2d", &sx, &sw, format!("kernel larger than padded input ({p:?})")));
+            return Err(shape_err(
+                "conv2d",
+                &sx,
+                &sw,
+                format!("kernel larger than padded input ({p:?})"),
+            ));
         }
         let ho = (h + 2 * p.padding - span_h) / p.stride + 1;
         let wo = (wd + 2 * p.padding - span_w) / p.stride + 1;
-        let geo = Geo { h, w: wd, kh, kw, ho, wo, s: p.stride, p: p.padding, d: p.dilation };
+        let geo = Geo {
+            h,
+            w: wd,
+            kh,
+            kw,
+            ho,
+            wo,
+            s: p.stride,
+            p: p.padding,
+            d: p.dilation,
+        };
         let bias = match &b {
             Some(bb) => {
                 self.same_graph("conv2d", bb)?;
@@ -229,7 +251,9 @@ impl<'g> Var<'g> {
             if depthwise {
                 if want_x {
                     let (slot, _) = s.slot(ix, &sx);
-                    let Ok(dx4) = slot.view_mut().into_dimensionality::<Ix4>() else { return };
+                    let Ok(dx4) = slot.view_mut().into_dimensionality::<Ix4>() else {
+                        return;
+                    };
                     let mut dxc = dx4.permuted_axes([1, 0, 2, 3]);
                     let planes: Vec<_> = dxc.outer_iter_mut().enumerate().collect();
                     planes.into_par_iter().for_each(|(ch, mut dxb)| {
@@ -276,8 +300,16 @@ impl<'g> Var<'g> {
                 return;
             }
             let k = cg * kh * kw;
-            let mut dw = if want_w { Some(Array::zeros(IxDyn(&sw))) } else { None };
-            let mut dx = if want_x { Some(ndarray::Array4::<f32>::zeros((bsz, c, h, wd))) } else { None };
+            let mut dw = if want_w {
+                Some(Array::zeros(IxDyn(&sw)))
+            } else {
+                None
+            };
+            let mut dx = if want_x {
+                Some(ndarray::Array4::<f32>::zeros((bsz, c, h, wd)))
+            } else {
+                None
+            };
             for bi in 0..bsz {
                 for gi in 0..gr {
                     let Ok(gg) = g4
@@ -305,7 +337,11 @@ impl<'g> Var<'g> {
                         };
                         let mut dcols = Array2::<f32>::zeros((k, ho * wo));
                         gemm(1.0, wg.t(), gg, 0.0, dcols.view_mut());
-                        col2im(&dcols, dx.slice_mut(s![bi, gi * cg..(gi + 1) * cg, .., ..]), &geo);
+                        col2im(
+                            &dcols,
+                            dx.slice_mut(s![bi, gi * cg..(gi + 1) * cg, .., ..]),
+                            &geo,
+                        );
                     }
                 }
             }

@@ -20,7 +20,13 @@ impl<'g> Var<'g> {
         let x = self.value();
         let scale = if p < 1.0 { 1.0 / (1.0 - p) } else { 0.0 };
         let mask: Array = self.g.with_rng(|r| {
-            Array::from_shape_fn(x.raw_dim(), |_| if r.random::<f32>() >= p { scale } else { 0.0 })
+            Array::from_shape_fn(x.raw_dim(), |_| {
+                if r.random::<f32>() >= p {
+                    scale
+                } else {
+                    0.0
+                }
+            })
         });
         let y = &*x * &mask;
         let id = self.id;

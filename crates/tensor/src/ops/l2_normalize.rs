@@ -23,7 +23,9 @@ impl<'g> Var<'g> {
         red.remove(axis);
         let mut norms = Array::zeros(red);
         crate::par::zip3(
-            Zip::from(x.lanes(Axis(axis))).and(y.lanes_mut(Axis(axis))).and(&mut norms),
+            Zip::from(x.lanes(Axis(axis)))
+                .and(y.lanes_mut(Axis(axis)))
+                .and(&mut norms),
             x.len(),
             |xl, mut yl, nr| {
                 let n = xl.iter().map(|v| v * v).sum::<f32>().sqrt();

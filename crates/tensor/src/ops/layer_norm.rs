@@ -109,7 +109,9 @@ impl<'g> Var<'g> {
                         }
                         m1 /= nf;
                         m2 /= nf;
-                        for (k, ((d, &g), &h)) in dl.iter_mut().zip(gl.iter()).zip(hl.iter()).enumerate() {
+                        for (k, ((d, &g), &h)) in
+                            dl.iter_mut().zip(gl.iter()).zip(hl.iter()).enumerate()
+                        {
                             let gh = g * wv.map_or(1.0, |w| w[k]);
                             *d += rs * (gh - m1 - h * m2);
                         }
@@ -122,7 +124,10 @@ impl<'g> Var<'g> {
                     Zip::from(g.lanes(Axis(axis)))
                         .and(xhat.lanes(Axis(axis)))
                         .for_each(|gl, hl| {
-                            Zip::from(&mut dw).and(&gl).and(&hl).for_each(|d, &g, &h| *d += g * h);
+                            Zip::from(&mut dw)
+                                .and(&gl)
+                                .and(&hl)
+                                .for_each(|d, &g, &h| *d += g * h);
                         });
                     s.acc(*iw, dw.into_dyn());
                 }

@@ -17,7 +17,13 @@ use crate::graph::Sink;
 use crate::{Array, Result, Var};
 
 /// `slot(id) (+)= α·a·b`, allocating the slot if empty (then β = 0).
-fn acc_gemm(s: &mut Sink, id: usize, shape: &[usize], a: ndarray::ArrayView2<f32>, b: ndarray::ArrayView2<f32>) {
+fn acc_gemm(
+    s: &mut Sink,
+    id: usize,
+    shape: &[usize],
+    a: ndarray::ArrayView2<f32>,
+    b: ndarray::ArrayView2<f32>,
+) {
     let (slot, fresh) = s.slot(id, shape);
     let beta = if fresh { 0.0 } else { 1.0 };
     let rows = a.dim().0;
@@ -53,25 +59,50 @@ impl<'g> Var<'g> {
                 (sa[0], sa[1], sa[2], sb[2], false)
             }
             (3, 2) => (sa[0], sa[1], sa[2], sb[1], true),
-            _ => return Err(err("expected [m,k]·[k,n], [b,m,k]·[b,k,n] or [b,m,k]·[k,n]")),
+            _ => {
+                return Err(err(
+                    "expected [m,k]·[k,n], [b,m,k]·[b,k,n] or [b,m,k]·[k,n]",
+                ))
+            }
         };
         let kb = if sb.len() == 3 { sb[1] } else { sb[0] };
         if k != kb {
             return Err(err("inner dimensions differ"));
         }
-        let out_shape: Vec<usize> = if sa.len() == 2 { vec![m, n] } else { vec![batch, m, n] };
+        let out_shape: Vec<usize> = if sa.len() == 2 {
+            vec![m, n]
+        } else {
+            vec![batch, m, n]
+        };
         let mut out = Array::zeros(IxDyn(&out_shape));
         if shared_b {
             let a2 = as2(&a, batch * m, k).ok_or_else(|| err("layout"))?;
             let b2 = as2(&b, k, n).ok_or_else(|| err("layout"))?;
-            let c2 = out.view_mut().into_shape_with_order((batch * m, n)).map_err(|e| err(&e.to_string()))?;
+            let c2 = out
+                .view_mut()
+                .into_shape_with_order((batch * m, n))
+                .map_err(|e| err(&e.to_string()))?;
             gemm(1.0, a2, b2, 0.0, c2);
         } else {
-            let a3 = a.view().into_dimensionality::<ndarray::Ix3>().map_err(|e| err(&e.to_string()))?;
-            let b3 = b.view().into_dimensionality::<ndarray::Ix3>().map_err(|e| err(&e.to_string()))?;
-            let mut c3 = out.view_mut().into_dimensionality::<ndarray::Ix3>().map_err(|e| err(&e.to_string()))?;
-            let parts: Vec<_> = c3.outer_iter_mut().zip(a3.outer_iter().zip(b3.outer_iter())).collect();
-            parts.into_par_iter().for_each(|(c, (a, b))| gemm(1.0, a, b, 0.0, c));
+            let a3 = a
+                .view()
+                .into_dimensionality::<ndarray::Ix3>()
+                .map_err(|e| err(&e.to_string()))?;
+            let b3 = b
+                .view()
+                .into_dimensionality::<ndarray::Ix3>()
+                .map_err(|e| err(&e.to_string()))?;
+            let mut c3 = out
+                .view_mut()
+                .into_dimensionality::<ndarray::Ix3>()
+                .map_err(|e| err(&e.to_string()))?;
+            let parts: Vec<_> = c3
+                .outer_iter_mut()
+                .zip(a3.outer_iter().zip(b3.outer_iter()))
+                .collect();
+            parts
+                .into_par_iter()
+                .for_each(|(c, (a, b))| gemm(1.0, a, b, 0.0, c));
         }
         let (ia, ib) = (self.id, o.id);
         Ok(self.g.push_op(out, &[ia, ib], move |g, s| {
@@ -131,7 +162,12 @@ impl<'g> Var<'g> {
         let sx = x.shape().to_vec();
         let sw = wv.shape().to_vec();
         if sx.is_empty() || sw.len() != 2 || sw[1] != sx[sx.len() - 1] {
-            return Err(shape_err("linear", &sx, &sw, "need x [.., in] and w [out, in]"));
+            return Err(shape_err(
+                "linear",
+                &sx,
+                &sw,
+                "need x [.., in] and w [out, in]",
+            ));
         }
         let (out_f, in_f) = (sw[0], sw[1]);
         let rows: usize = sx[..sx.len() - 1].iter().product();
@@ -150,7 +186,10 @@ impl<'g> Var<'g> {
         *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
         let mut y = Array::zeros(IxDyn(&[rows, out_f]));
         let beta = if let Some(bv) = &bv {
-            let b1 = bv.view().into_dimensionality::<ndarray::Ix1>().map_err(|e| shape_err("linear", &sw, bv.shape(), e.to_string()))?;
+            let b1 = bv
+                .view()
+                .into_dimensionality::<ndarray::Ix1>()
+                .map_err(|e| shape_err("linear", &sw, bv.shape(), e.to_string()))?;
             y.axis_iter_mut(Axis(0)).for_each(|mut r| r.assign(&b1));
             1.0
         } else {
@@ -158,8 +197,14 @@ impl<'g> Var<'g> {
         };
         {
             let x2 = as2(&x, rows, in_f).ok_or_else(|| shape_err("linear", &sx, &sw, "layout"))?;
-            let w2 = wv.view().into_dimensionality::<Ix2>().map_err(|e| shape_err("linear", &sx, &sw, e.to_string()))?;
-            let y2 = y.view_mut().into_dimensionality::<Ix2>().map_err(|e| shape_err("linear", &sx, &sw, e.to_string()))?;
+            let w2 = wv
+                .view()
+                .into_dimensionality::<Ix2>()
+                .map_err(|e| shape_err("linear", &sx, &sw, e.to_string()))?;
+            let y2 = y
+                .view_mut()
+                .into_dimensionality::<Ix2>()
+                .map_err(|e| shape_err("linear", &sx, &sw, e.to_string()))?;
             gemm(1.0, x2, w2.t(), beta, y2);
         }
         let y = y
@@ -170,7 +215,11 @@ impl<'g> Var<'g> {
         let mut parents = vec![ix, iw];
         parents.extend(ib);
         Ok(self.g.push_op(y, &parents, move |g, s| {
-            let (Some(g2), Some(x2), Some(w2)) = (as2(g, rows, out_f), as2(&x, rows, in_f), as2(&wv, out_f, in_f)) else {
+            let (Some(g2), Some(x2), Some(w2)) = (
+                as2(g, rows, out_f),
+                as2(&x, rows, in_f),
+                as2(&wv, out_f, in_f),
+            ) else {
                 return;
             };
             if s.wants(ix) {

@@ -10,15 +10,15 @@ use crate::{Array, Result, TensorError, Var};
 pub mod binary;
 pub mod conv2d;
 pub mod dropout;
-pub mod pool;
-pub mod upsample;
 pub mod l2_normalize;
 pub mod layer_norm;
-pub mod softmax;
 pub mod matmul;
+pub mod pool;
 pub mod reduce;
 pub mod shape;
+pub mod softmax;
 pub mod unary;
+pub mod upsample;
 
 impl<'g> Var<'g> {
     /// The value (shared; cloning the `Arc` is free).
@@ -100,8 +100,16 @@ pub(crate) fn broadcast_shape(op: &'static str, a: &[usize], b: &[usize]) -> Res
     let nd = a.len().max(b.len());
     let mut out = vec![0; nd];
     for i in 0..nd {
-        let da = if i + a.len() >= nd { a[i + a.len() - nd] } else { 1 };
-        let db = if i + b.len() >= nd { b[i + b.len() - nd] } else { 1 };
+        let da = if i + a.len() >= nd {
+            a[i + a.len() - nd]
+        } else {
+            1
+        };
+        let db = if i + b.len() >= nd {
+            b[i + b.len() - nd]
+        } else {
+            1
+        };
         out[i] = if da == db || db == 1 {
             da
         } else if da == 1 {
@@ -111,7 +119,9 @@ pub(crate) fn broadcast_shape(op: &'static str, a: &[usize], b: &[usize]) -> Res
                 op,
                 a,
                 b,
-                format!("dimension {i} (from the right-aligned view): {da} vs {db} do not broadcast"),
+                format!(
+                    "dimension {i} (from the right-aligned view): {da} vs {db} do not broadcast"
+                ),
             ));
         };
     }

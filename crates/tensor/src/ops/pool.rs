@@ -18,7 +18,12 @@ impl<'g> Var<'g> {
         let x = self.value();
         let sx = x.shape().to_vec();
         if sx.len() != 4 {
-            return Err(shape_err("avg_pool2d", &sx, &[kernel, stride], "need [B,C,H,W]"));
+            return Err(shape_err(
+                "avg_pool2d",
+                &sx,
+                &[kernel, stride],
+                "need [B,C,H,W]",
+            ));
         }
         if kernel == 0 || stride == 0 || kernel > sx[2] || kernel > sx[3] {
             return Err(TensorError::Invalid {
@@ -31,23 +36,36 @@ impl<'g> Var<'g> {
         let planes = sx[0] * sx[1];
         let inv = 1.0 / (kernel * kernel) as f32;
         let mut y = ndarray::Array4::<f32>::zeros((sx[0], sx[1], ho, wo));
-        let err = |e: ndarray::ShapeError| shape_err("avg_pool2d", &sx, &[kernel, stride], e.to_string());
+        let err =
+            |e: ndarray::ShapeError| shape_err("avg_pool2d", &sx, &[kernel, stride], e.to_string());
         {
-            let xp = x.view().into_dimensionality::<Ix4>().map_err(err)?.into_shape_with_order((planes, sx[2], sx[3])).map_err(err)?;
-            let mut yp = y.view_mut().into_shape_with_order((planes, ho, wo)).map_err(err)?;
-            crate::par::zip2(Zip::from(yp.outer_iter_mut()).and(xp.outer_iter()), x.len(), |mut yo, xi| {
-                for i in 0..ho {
-                    for j in 0..wo {
-                        let mut acc = 0.0;
-                        for u in 0..kernel {
-                            for v in 0..kernel {
-                                acc += xi[[i * stride + u, j * stride + v]];
+            let xp = x
+                .view()
+                .into_dimensionality::<Ix4>()
+                .map_err(err)?
+                .into_shape_with_order((planes, sx[2], sx[3]))
+                .map_err(err)?;
+            let mut yp = y
+                .view_mut()
+                .into_shape_with_order((planes, ho, wo))
+                .map_err(err)?;
+            crate::par::zip2(
+                Zip::from(yp.outer_iter_mut()).and(xp.outer_iter()),
+                x.len(),
+                |mut yo, xi| {
+                    for i in 0..ho {
+                        for j in 0..wo {
+                            let mut acc = 0.0;
+                            for u in 0..kernel {
+                                for v in 0..kernel {
+                                    acc += xi[[i * stride + u, j * stride + v]];
+                                }
                             }
+                            yo[[i, j]] = acc * inv;
                         }
-                        yo[[i, j]] = acc * inv;
                     }
-                }
-            });
+                },
+            );
         }
         let id = self.id;
         Ok(self.g.push_op(y.into_dyn(), &[id], move |g, s| {
@@ -56,23 +74,28 @@ impl<'g> Var<'g> {
             }
             let (slot, _) = s.slot(id, &sx);
             let (Ok(mut dp), Ok(gp)) = (
-                slot.view_mut().into_shape_with_order((planes, sx[2], sx[3])),
+                slot.view_mut()
+                    .into_shape_with_order((planes, sx[2], sx[3])),
                 g.view().into_shape_with_order((planes, ho, wo)),
             ) else {
                 return;
             };
-            crate::par::zip2(Zip::from(dp.outer_iter_mut()).and(gp.outer_iter()), slot_len(&sx), |mut d, go| {
-                for i in 0..ho {
-                    for j in 0..wo {
-                        let v = go[[i, j]] * inv;
-                        for u in 0..kernel {
-                            for w in 0..kernel {
-                                d[[i * stride + u, j * stride + w]] += v;
+            crate::par::zip2(
+                Zip::from(dp.outer_iter_mut()).and(gp.outer_iter()),
+                slot_len(&sx),
+                |mut d, go| {
+                    for i in 0..ho {
+                        for j in 0..wo {
+                            let v = go[[i, j]] * inv;
+                            for u in 0..kernel {
+                                for w in 0..kernel {
+                                    d[[i * stride + u, j * stride + w]] += v;
+                                }
                             }
                         }
                     }
-                }
-            });
+                },
+            );
         }))
     }
 

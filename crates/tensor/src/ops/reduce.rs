@@ -35,12 +35,22 @@ fn validate_axes(op: &'static str, axes: &[usize], shape: &[usize]) -> Result<Ve
 }
 
 impl<'g> Var<'g> {
-    fn reduce_sum(&self, op: &'static str, axes: &[usize], keepdim: bool, scale_by_n: bool) -> Result<Var<'g>> {
+    fn reduce_sum(
+        &self,
+        op: &'static str,
+        axes: &[usize],
+        keepdim: bool,
+        scale_by_n: bool,
+    ) -> Result<Var<'g>> {
         let x = self.value();
         let in_shape = x.shape().to_vec();
         let axes = validate_axes(op, axes, &in_shape)?;
         let n: usize = axes.iter().map(|&a| in_shape[a]).product();
-        let scale = if scale_by_n { 1.0 / n.max(1) as f32 } else { 1.0 };
+        let scale = if scale_by_n {
+            1.0 / n.max(1) as f32
+        } else {
+            1.0
+        };
         let mut r: Array = (*x).clone();
         for &a in axes.iter().rev() {
             r = r.sum_axis(Axis(a));

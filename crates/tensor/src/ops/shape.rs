@@ -19,7 +19,12 @@ impl<'g> Var<'g> {
         let x = self.value();
         let in_shape = x.shape().to_vec();
         if shape.iter().product::<usize>() != x.len() {
-            return Err(shape_err("reshape", &in_shape, shape, "element counts differ"));
+            return Err(shape_err(
+                "reshape",
+                &in_shape,
+                shape,
+                "element counts differ",
+            ));
         }
         let y = (*x)
             .clone()
@@ -41,10 +46,23 @@ impl<'g> Var<'g> {
         let x = self.value();
         let nd = x.ndim();
         let mut seen = vec![false; nd];
-        if perm.len() != nd || perm.iter().any(|&p| p >= nd || std::mem::replace(&mut seen[p], true)) {
-            return Err(shape_err("permute", x.shape(), perm, "not a permutation of the axes"));
+        if perm.len() != nd
+            || perm
+                .iter()
+                .any(|&p| p >= nd || std::mem::replace(&mut seen[p], true))
+        {
+            return Err(shape_err(
+                "permute",
+                x.shape(),
+                perm,
+                "not a permutation of the axes",
+            ));
         }
-        let y = x.view().permuted_axes(IxDyn(perm)).as_standard_layout().into_owned();
+        let y = x
+            .view()
+            .permuted_axes(IxDyn(perm))
+            .as_standard_layout()
+            .into_owned();
         let mut inv = vec![0; nd];
         for (i, &p) in perm.iter().enumerate() {
             inv[p] = i;
@@ -106,7 +124,12 @@ impl<'g> Var<'g> {
         let in_shape = x.shape().to_vec();
         let b = super::broadcast_shape("broadcast_to", &in_shape, shape)?;
         if b != shape {
-            return Err(shape_err("broadcast_to", &in_shape, shape, "target is not the broadcast shape"));
+            return Err(shape_err(
+                "broadcast_to",
+                &in_shape,
+                shape,
+                "target is not the broadcast shape",
+            ));
         }
         let y = x
             .broadcast(IxDyn(shape))
@@ -165,9 +188,18 @@ pub fn concat<'g>(xs: &[Var<'g>], axis: usize) -> Result<Var<'g>> {
     for (v, x) in vals.iter().zip(xs) {
         first.same_graph("concat", x)?;
         let s = v.shape();
-        let ok = s.len() == s0.len() && s.iter().zip(&s0).enumerate().all(|(i, (a, b))| i == axis || a == b);
+        let ok = s.len() == s0.len()
+            && s.iter()
+                .zip(&s0)
+                .enumerate()
+                .all(|(i, (a, b))| i == axis || a == b);
         if !ok {
-            return Err(shape_err("concat", &s0, s, format!("dims must agree except on axis {axis}")));
+            return Err(shape_err(
+                "concat",
+                &s0,
+                s,
+                format!("dims must agree except on axis {axis}"),
+            ));
         }
     }
     let views: Vec<_> = vals.iter().map(|v| v.view()).collect();

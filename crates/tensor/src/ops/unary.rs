@@ -33,7 +33,8 @@ pub fn erf(x: f32) -> f32 {
     let t = 1.0 / (1.0 + 0.327_591_1 * a);
     let poly = t
         * (0.254_829_592
-            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
     (s * (1.0 - poly * (-a * a).exp())) as f32
 }
 
@@ -216,9 +217,11 @@ impl<'g> Var<'g> {
         Ok(self.g.push_op(y, &[ix, ia], move |g, s| {
             s.acc_map2(ix, g, &x, |g, x| if x > 0.0 { g } else { a * g });
             if s.wants(ia) {
-                let d: f32 = Zip::from(g)
-                    .and(&*x)
-                    .fold(0.0f32, |acc, &g, &x| if x > 0.0 { acc } else { acc + g * x });
+                let d: f32 =
+                    Zip::from(g).and(&*x).fold(
+                        0.0f32,
+                        |acc, &g, &x| if x > 0.0 { acc } else { acc + g * x },
+                    );
                 s.acc(ia, Array::from_elem(ashape.clone(), d));
             }
         }))

@@ -38,11 +38,21 @@ impl<'g> Var<'g> {
     ///
     /// # Shapes
     /// `[B, C, H, W]` → `[B, C, out_h, out_w]` (H, W, out_h, out_w > 0).
-    pub fn upsample_bilinear(&self, out_h: usize, out_w: usize, align_corners: bool) -> Result<Var<'g>> {
+    pub fn upsample_bilinear(
+        &self,
+        out_h: usize,
+        out_w: usize,
+        align_corners: bool,
+    ) -> Result<Var<'g>> {
         let x = self.value();
         let sx = x.shape().to_vec();
         if sx.len() != 4 {
-            return Err(shape_err("upsample_bilinear", &sx, &[out_h, out_w], "need [B,C,H,W]"));
+            return Err(shape_err(
+                "upsample_bilinear",
+                &sx,
+                &[out_h, out_w],
+                "need [B,C,H,W]",
+            ));
         }
         if sx[2] == 0 || sx[3] == 0 || out_h == 0 || out_w == 0 {
             return Err(TensorError::Invalid {
@@ -59,18 +69,24 @@ impl<'g> Var<'g> {
         let mut y = ndarray::Array4::<f32>::zeros((sx[0], sx[1], out_h, out_w));
         {
             let xp = x4.into_shape_with_order((sx[0] * sx[1], sx[2], sx[3]));
-            let yp = y.view_mut().into_shape_with_order((sx[0] * sx[1], out_h, out_w));
+            let yp = y
+                .view_mut()
+                .into_shape_with_order((sx[0] * sx[1], out_h, out_w));
             let ylen = out_h * out_w * sx[0] * sx[1];
             if let (Ok(xp), Ok(mut yp)) = (xp, yp) {
-                crate::par::zip2(Zip::from(yp.outer_iter_mut()).and(xp.outer_iter()), ylen, |mut yo, xi| {
-                    for (i, &(y0, y1, ly)) in ty.iter().enumerate() {
-                        for (j, &(x0, x1, lx)) in tx.iter().enumerate() {
-                            let top = (1.0 - lx) * xi[[y0, x0]] + lx * xi[[y0, x1]];
-                            let bot = (1.0 - lx) * xi[[y1, x0]] + lx * xi[[y1, x1]];
-                            yo[[i, j]] = (1.0 - ly) * top + ly * bot;
+                crate::par::zip2(
+                    Zip::from(yp.outer_iter_mut()).and(xp.outer_iter()),
+                    ylen,
+                    |mut yo, xi| {
+                        for (i, &(y0, y1, ly)) in ty.iter().enumerate() {
+                            for (j, &(x0, x1, lx)) in tx.iter().enumerate() {
+                                let top = (1.0 - lx) * xi[[y0, x0]] + lx * xi[[y0, x1]];
+                                let bot = (1.0 - lx) * xi[[y1, x0]] + lx * xi[[y1, x1]];
+                                yo[[i, j]] = (1.0 - ly) * top + ly * bot;
+                            }
                         }
-                    }
-                });
+                    },
+                );
             }
         }
         let id = self.id;
@@ -81,23 +97,27 @@ impl<'g> Var<'g> {
             let (slot, _) = s.slot(id, &sx);
             let planes = sx[0] * sx[1];
             let (Ok(mut dp), Ok(gp)) = (
-                slot.view_mut().into_shape_with_order((planes, sx[2], sx[3])),
+                slot.view_mut()
+                    .into_shape_with_order((planes, sx[2], sx[3])),
                 g.view().into_shape_with_order((planes, out_h, out_w)),
             ) else {
                 return;
             };
-            crate::par::zip2(Zip::from(dp.outer_iter_mut()).and(gp.outer_iter()), g.len(), |mut d, go| {
-                for (i, &(y0, y1, ly)) in ty.iter().enumerate() {
-                    for (j, &(x0, x1, lx)) in tx.iter().enumerate() {
-                        let v = go[[i, j]];
-                        d[[y0, x0]] += (1.0 - ly) * (1.0 - lx) * v;
-                        d[[y0, x1]] += (1.0 - ly) * lx * v;
-                        d[[y1, x0]] += ly * (1.0 - lx) * v;
-                        d[[y1, x1]] += ly * lx * v;
+            crate::par::zip2(
+                Zip::from(dp.outer_iter_mut()).and(gp.outer_iter()),
+                g.len(),
+                |mut d, go| {
+                    for (i, &(y0, y1, ly)) in ty.iter().enumerate() {
+                        for (j, &(x0, x1, lx)) in tx.iter().enumerate() {
+                            let v = go[[i, j]];
+                            d[[y0, x0]] += (1.0 - ly) * (1.0 - lx) * v;
+                            d[[y0, x1]] += (1.0 - ly) * lx * v;
+                            d[[y1, x0]] += ly * (1.0 - lx) * v;
+                            d[[y1, x1]] += ly * lx * v;
+                        }
                     }
-                }
-            });
+                },
+            );
         }))
     }
 }
-

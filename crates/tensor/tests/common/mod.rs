@@ -7,7 +7,7 @@
 //! rounding error of the sum does not swamp the difference). With ε = 1e-2 the truncation error is
 //! O(ε²·f''') ≈ 1e-4 and the f32 rounding error ≈ 1e-7·|f|/ε ≈ 1e-5, so a tolerance of
 //! `2e-2 · max(1, |analytic|)` leaves a wide margin while catching wrong rules (errors O(1)).
-#![allow(dead_code, missing_docs)]
+#![allow(dead_code, missing_docs, clippy::unwrap_used)]
 
 use bipose_tensor::{Array, Graph, Result, Var};
 use rand::Rng;
@@ -19,7 +19,11 @@ pub fn rng(seed: u64) -> rand_chacha::ChaCha8Rng {
 pub fn rand_array(shape: &[usize], seed: u64, lo: f32, hi: f32) -> Array {
     let mut r = rng(seed);
     let n: usize = shape.iter().product();
-    Array::from_shape_vec(shape.to_vec(), (0..n).map(|_| r.random_range(lo..hi)).collect()).unwrap()
+    Array::from_shape_vec(
+        shape.to_vec(),
+        (0..n).map(|_| r.random_range(lo..hi)).collect(),
+    )
+    .unwrap()
 }
 
 /// Uniform in `[lo, hi]` but at least `gap` away from every point of `kinks`.
@@ -40,7 +44,10 @@ pub const EPS: f32 = 1e-2;
 pub const TOL: f32 = 2e-2;
 
 fn weighted_sum(out: &Array, r: &Array) -> f64 {
-    out.iter().zip(r.iter()).map(|(&a, &b)| a as f64 * b as f64).sum()
+    out.iter()
+        .zip(r.iter())
+        .map(|(&a, &b)| a as f64 * b as f64)
+        .sum()
 }
 
 /// Finite-difference check of every input of `f`.

@@ -1,0 +1,154 @@
+//! GEMM throughput and pointwise-MLP forward+backward timing.
+//!
+//! Run: `cargo bench -p bipose-tensor --bench tensor_bench`. Prints GFLOP/s (2·m·k·n per product)
+//! for four shapes with 1 and 2 rayon threads (local pools), and the time of forward+backward of a
+//! pointwise MLP 6→64→128→512→1024 (linear + ReLU) on N = 1000 points. Each number is the median of
+//! 7 samples; each sample repeats the work until it lasts at least 50 ms.
+
+#![allow(clippy::unwrap_used)]
+
+use std::time::Instant;
+
+use bipose_tensor::gemm::gemm;
+use bipose_tensor::{seeded_rng, Array, Graph, Init, ParamStore, VarBuilder};
+use ndarray::Array2;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Median seconds per call of `f`.
+fn time_it(mut f: impl FnMut()) -> f64 {
+    f();
+    let t0 = Instant::now();
+    f();
+    let one = t0.elapsed().as_secs_f64().max(1e-6);
+    let reps = ((0.05 / one).ceil() as usize).max(1);
+    let samples = (0..7)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..reps {
+                f();
+            }
+            t.elapsed().as_secs_f64() / reps as f64
+        })
+        .collect();
+    median(samples)
+}
+
+fn main() {
+    let shapes = [
+        (1000, 64, 128),
+        (1000, 256, 512),
+        (1000, 512, 1024),
+        (1000, 512, 1000),
+    ];
+    let pools: Vec<(usize, rayon::ThreadPool)> = [1usize, 2]
+        .iter()
+        .map(|&n| {
+            (
+                n,
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build()
+                    .unwrap(),
+            )
+        })
+        .collect();
+    println!("| product (m×k)·(k×n) | threads | raw gemm GFLOP/s | Var::matmul GFLOP/s |");
+    println!("|---|---|---|---|");
+    for &(m, k, n) in &shapes {
+        let a = Array2::from_shape_fn((m, k), |(i, j)| ((i * 3 + j) % 7) as f32 * 0.1);
+        let b = Array2::from_shape_fn((k, n), |(i, j)| ((i + 2 * j) % 5) as f32 * 0.1);
+        let flops = 2.0 * (m * k * n) as f64;
+        for (nt, pool) in &pools {
+            let mut c = Array2::<f32>::zeros((m, n));
+            let raw = pool.install(|| time_it(|| gemm(1.0, a.view(), b.view(), 0.0, c.view_mut())));
+            let (ad, bd) = (a.clone().into_dyn(), b.clone().into_dyn());
+            let var = pool.install(|| {
+                time_it(|| {
+                    let g = Graph::no_grad();
+                    let y = g
+                        .constant(ad.clone())
+                        .matmul(g.constant(bd.clone()))
+                        .unwrap();
+                    std::hint::black_box(y.value());
+                })
+            });
+            println!(
+                "| ({m}×{k})·({k}×{n}) | {nt} | {:.1} | {:.1} |",
+                flops / raw / 1e9,
+                flops / var / 1e9
+            );
+        }
+    }
+
+    // Pointwise MLP 6→64→128→512→1024 with ReLU, N = 1000, loss = mean of the output.
+    let dims = [6usize, 64, 128, 512, 1024];
+    let mut store = ParamStore::new();
+    let mut rng = seeded_rng(0);
+    let mut vb = VarBuilder::new(&mut store, &mut rng);
+    let mut layers = Vec::new();
+    for (i, w) in dims.windows(2).enumerate() {
+        let mut l = vb.pp(&format!("l{i}"));
+        let wt = l
+            .get(
+                "weight",
+                &[w[1], w[0]],
+                Init::KaimingUniform { fan_in: w[0] },
+            )
+            .unwrap();
+        let bs = l
+            .get("bias", &[w[1]], Init::KaimingUniform { fan_in: w[0] })
+            .unwrap();
+        layers.push((wt, bs));
+    }
+    let x = Init::Uniform { lo: -1.0, hi: 1.0 }
+        .sample(&[1000, 6], &mut seeded_rng(1))
+        .unwrap();
+    let fwd_flops: f64 = dims
+        .windows(2)
+        .map(|w| 2.0 * 1000.0 * (w[0] * w[1]) as f64)
+        .sum();
+    println!();
+    println!("| pointwise MLP 6→64→128→512→1024, N=1000 | threads | median ms | GFLOP/s |");
+    println!("|---|---|---|---|");
+    for (nt, pool) in &pools {
+        let run = |train: bool| {
+            let g = if train {
+                Graph::new()
+            } else {
+                Graph::no_grad()
+            };
+            let mut h = g.constant(x.clone());
+            for &(w, b) in &layers {
+                h = h
+                    .linear(g.param(&store, w), Some(g.param(&store, b)))
+                    .unwrap()
+                    .relu();
+            }
+            let loss = h.mean_all();
+            if train {
+                let gr = g.backward(loss).unwrap();
+                std::hint::black_box(gr.params().len());
+            } else {
+                std::hint::black_box(loss.item().unwrap());
+            }
+        };
+        let fb = pool.install(|| time_it(|| run(true)));
+        let fo = pool.install(|| time_it(|| run(false)));
+        // backward of the first layer skips dX (input is a constant): ≈ 3× forward FLOPs in total
+        println!(
+            "| forward+backward | {nt} | {:.2} | {:.1} |",
+            fb * 1e3,
+            3.0 * fwd_flops / fb / 1e9
+        );
+        println!(
+            "| forward only (no_grad) | {nt} | {:.2} | {:.1} |",
+            fo * 1e3,
+            fwd_flops / fo / 1e9
+        );
+    }
+    let _ = Array::zeros(vec![1]);
+}

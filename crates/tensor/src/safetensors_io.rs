@@ -1,0 +1,162 @@
+//! Parameters as safetensors files (Hugging Face format, readable from Python with
+//! `safetensors.numpy.load_file` or `safetensors.torch.load_file`).
+//!
+//! Every tensor is stored as little-endian `F32` under its parameter name; string metadata goes in
+//! the header's `__metadata__`. Tensor data in a file is not guaranteed to be 4-byte aligned, so it
+//! is decoded with `f32::from_le_bytes` over 4-byte chunks. Files are written atomically: a
+//! temporary file in the same directory is written, synced, then renamed over the target.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::Path;
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+
+use crate::{Array, ParamStore, Result, TensorError};
+
+/// Writes `bytes` to `path` atomically (temp file in the same folder + rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let io = |source| TensorError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| TensorError::Format {
+            path: path.to_path_buf(),
+            detail: "path has no file name".into(),
+        })?
+        .to_string_lossy()
+        .into_owned();
+    let tmp = path.with_file_name(format!(".{name}.tmp.{}", std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if res.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    res.map_err(io)
+}
+
+/// Little-endian bytes of an array in row-major order.
+fn to_bytes(a: &Array) -> Vec<u8> {
+    let mut out = Vec::with_capacity(a.len() * 4);
+    for v in a.iter() {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    out
+}
+
+/// Serialises named arrays (in the given order) with metadata to safetensors bytes.
+pub fn serialize_named(
+    path: &Path,
+    tensors: &[(String, &Array)],
+    metadata: &BTreeMap<String, String>,
+) -> Result<Vec<u8>> {
+    let bytes: Vec<Vec<u8>> = tensors.iter().map(|(_, a)| to_bytes(a)).collect();
+    let fmt = |e: safetensors::SafeTensorError| TensorError::Format {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    };
+    let mut views = Vec::with_capacity(tensors.len());
+    for ((name, a), b) in tensors.iter().zip(&bytes) {
+        views.push((
+            name.clone(),
+            TensorView::new(Dtype::F32, a.shape().to_vec(), b).map_err(fmt)?,
+        ));
+    }
+    let meta: HashMap<String, String> = metadata
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    safetensors::tensor::serialize(views, if meta.is_empty() { None } else { Some(meta) })
+        .map_err(fmt)
+}
+
+/// Reads every tensor of a safetensors file as f32 arrays, plus its metadata.
+pub fn read_named(path: &Path) -> Result<(BTreeMap<String, Array>, BTreeMap<String, String>)> {
+    let bytes = std::fs::read(path).map_err(|source| TensorError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let fmt = |detail: String| TensorError::Format {
+        path: path.to_path_buf(),
+        detail,
+    };
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| fmt(e.to_string()))?;
+    let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| fmt(e.to_string()))?;
+    let metadata: BTreeMap<String, String> = meta
+        .metadata()
+        .as_ref()
+        .map(|m| m.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+        .unwrap_or_default();
+    let mut out = BTreeMap::new();
+    for (name, view) in st.iter() {
+        if view.dtype() != Dtype::F32 {
+            return Err(fmt(format!(
+                "tensor {name}: dtype {:?}, expected F32",
+                view.dtype()
+            )));
+        }
+        let data: Vec<f32> = view
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let a = Array::from_shape_vec(view.shape().to_vec(), data)
+            .map_err(|e| fmt(format!("tensor {name}: {e}")))?;
+        out.insert(name.to_string(), a);
+    }
+    Ok((out, metadata))
+}
+
+impl ParamStore {
+    /// Saves all parameters (insertion order) and `metadata` to `path`, atomically.
+    pub fn save_safetensors(&self, path: &Path, metadata: &BTreeMap<String, String>) -> Result<()> {
+        let named: Vec<(String, &Array)> =
+            self.iter().map(|(_, n, v)| (n.to_string(), v)).collect();
+        let bytes = serialize_named(path, &named, metadata)?;
+        write_atomic(path, &bytes)
+    }
+
+    /// Loads every parameter from `path`; the file must hold exactly this store's names with the
+    /// same shapes (the error names the offending tensor). Nothing is changed on error. Returns
+    /// the file's metadata.
+    pub fn load_safetensors(&mut self, path: &Path) -> Result<BTreeMap<String, String>> {
+        let (mut tensors, metadata) = read_named(path)?;
+        let mut new_values = Vec::with_capacity(self.len());
+        for (id, name, cur) in self.iter() {
+            let a = tensors.remove(name).ok_or_else(|| TensorError::Format {
+                path: path.to_path_buf(),
+                detail: format!("missing tensor {name}"),
+            })?;
+            if a.shape() != cur.shape() {
+                return Err(TensorError::Format {
+                    path: path.to_path_buf(),
+                    detail: format!(
+                        "tensor {name}: shape {:?} in file, expected {:?}",
+                        a.shape(),
+                        cur.shape()
+                    ),
+                });
+            }
+            new_values.push((id, a));
+        }
+        if let Some(extra) = tensors.keys().next() {
+            return Err(TensorError::Format {
+                path: path.to_path_buf(),
+                detail: format!(
+                    "unexpected tensor {extra} ({} extra in total)",
+                    tensors.len()
+                ),
+            });
+        }
+        for (id, a) in new_values {
+            self.set(id, a)?;
+        }
+        Ok(metadata)
+    }
+}
