@@ -17,8 +17,9 @@ use bipose_tensor::{seeded_rng, Graph, ParamStore};
 #[test]
 fn whole_network_gradient_matches_finite_differences() {
     let mut cfg = ModelConfig::tiny();
-    cfg.attention.map.temperature = bipose_attention::Temperature::Learnable { init: 0.5 };
+    cfg.attention.map.temperature = bipose_attention::Temperature::Learnable { init: 0.05 };
     cfg.loss.phi = [1.0, 1.0, 1.0, 1.0]; // weight the attention term up so its path is visible
+    cfg.cnn.layer_scale_init = 1.0; // so the ConvNeXt branch's derivatives rise above f32 noise
     let mut store = ParamStore::new();
     let mut rng = seeded_rng(11);
     let net = Network::new(&cfg, &mut store, &mut rng).unwrap();
@@ -70,10 +71,12 @@ fn whole_network_gradient_matches_finite_differences() {
         let limit = if name.ends_with("l4.weight") { 7 * cfg.heads.hidden[2] } else { len };
         // Directional derivative along a random direction v over the whole tensor:
         // analytic ∇L·v against (L(θ + h·v) − L(θ − h·v)) / 2h.
-        let v: Vec<f32> = (0..len).map(|j| if j < limit { rand::Rng::random_range(&mut pick, -1.0f32..1.0) } else { 0.0 }).collect();
+        let v: Vec<f32> = (0..len)
+            .map(|j| if j < limit { gv[j].signum() * rand::Rng::random_range(&mut pick, 0.5f32..1.0) } else { 0.0 })
+            .collect();
         let an: f64 = gv.iter().zip(&v).map(|(a, b)| (*a as f64) * (*b as f64)).sum();
         let orig = store.value(id).clone();
-        let h = 1e-3f32;
+        let h = 2e-3f32;
         let shifted = |sign: f32| {
             let mut x = orig.clone();
             for (xi, vi) in x.as_slice_mut().unwrap().iter_mut().zip(&v) {

@@ -39,8 +39,7 @@ const LANES: usize = 8;
 const CHUNK: usize = 64;
 
 /// Correspondences in structure-of-arrays f32 form, zero-padded to a multiple
-/// of [`CHUNK`], ready for scoring. A zero padding entry contributes exactly
-/// `‖u‖` (computed the same way), which is subtracted at the end.
+/// of [`CHUNK`] (padding terms are zeroed before summing), ready for scoring.
 #[derive(Debug, Clone)]
 pub struct ScoringSet {
     /// x, y, z of the scene points, then x, y, z of the canonical points.
@@ -120,16 +119,17 @@ impl ScoringSet {
                 let ez = m20 * x[k] + m21 * y[k] + m22 * z[k] - u2 - cz[k];
                 tmp[k] = (ex * ex + ey * ey + ez * ez).sqrt();
             }
+            if base + CHUNK > self.len {
+                // The padding entries of the last chunk are not correspondences.
+                tmp[self.len - base..].fill(0.0);
+            }
             for c in tmp.chunks_exact(LANES) {
                 for (a, v) in acc.iter_mut().zip(c) {
                     *a += v;
                 }
             }
         }
-        // A zero padding entry gives ex = −u0 etc. exactly, hence this term.
-        let pad = (xs.len() - self.len) as f64;
-        let pad_term = (u0 * u0 + u1 * u1 + u2 * u2).sqrt() as f64;
-        (acc.iter().map(|&a| a as f64).sum::<f64>() - pad * pad_term) / self.len as f64
+        acc.iter().map(|&a| a as f64).sum::<f64>() / self.len as f64
     }
 
     /// Mean residuals of many candidates, parallel over candidates. A

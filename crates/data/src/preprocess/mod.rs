@@ -12,18 +12,19 @@
 //!    `c` of the N points (duplicates included) is subtracted.
 //! 3. **Normals**, oriented toward the camera (`n·(0 − x) ≥ 0`), from
 //!    [`NormalSource`]: by default **PCA over the depth map's pixel window**
-//!    (`bipose_ppf::normals::normals_from_depth` on the crop, with the depth
-//!    outside the mask zeroed so background surfaces never enter a
-//!    neighbourhood). The depth map gives every point its full, dense
+//!    ([`depth_normals`], the estimator of `bipose_ppf::normals::normals_from_depth`
+//!    evaluated at the N chosen pixels only, with the depth outside the mask
+//!    zeroed so background surfaces never enter a neighbourhood). The depth map gives every point its full, dense
 //!    neighbourhood, whereas the N sampled points (BiCo-Net's choice, kept as
 //!    [`NormalSource::SampledPoints`]) are sparse: ~1000 points over the
 //!    object leave ≈ 30 neighbours within 2 cm only for mid-sized objects.
 //! 4. Each point's `choose` index is its pixel's index in the resized crop.
 
 pub mod crop;
+pub mod depth_normals;
 
 use bipose_geom::ModelToCamera;
-use bipose_ppf::normals::{estimate_normals, normals_from_depth, NormalParams};
+use bipose_ppf::normals::{estimate_normals, NormalParams};
 use nalgebra::Vector3;
 use ndarray::Array2;
 use rand::Rng;
@@ -165,7 +166,7 @@ pub fn make_sample(
     let centroid = cam_pts.iter().sum::<Vector3<f64>>() / n as f64;
     let normals: Vec<Vector3<f64>> = match cfg.normal_source {
         NormalSource::SampledPoints => estimate_normals(&cam_pts, &cfg.normal_params, &Vector3::zeros()),
-        NormalSource::DepthMap { window_radius } => depth_normals(frame, mask, &cb, window_radius, &chosen, &cam_pts),
+        NormalSource::DepthMap { window_radius } => depth_normals(frame, mask, &cb, window_radius, &chosen),
     };
     let s = cfg.crop_size;
     let rgb_crop = crop_resize_normalise(&frame.rgb, &cb, s);
@@ -194,16 +195,9 @@ pub fn make_sample(
     })
 }
 
-/// Depth-map normals at the chosen pixels: PCA over the masked depth of the
-/// crop window (plus a `r`-pixel margin), intrinsics shifted to the window.
-fn depth_normals(
-    frame: &Frame,
-    mask: &Mask,
-    cb: &CropBox,
-    r: usize,
-    chosen: &[u32],
-    cam_pts: &[Vector3<f64>],
-) -> Vec<Vector3<f64>> {
+/// Depth-map normals at the chosen pixels: PCA over the masked depth (metres)
+/// of the crop window plus an `r`-pixel margin, intrinsics shifted to the window.
+fn depth_normals(frame: &Frame, mask: &Mask, cb: &CropBox, r: usize, chosen: &[u32]) -> Vec<Vector3<f64>> {
     let (w, h) = (frame.width as i64, frame.height as i64);
     let m = r.max(1) as i64;
     let (c0, c1) = ((cb.cmin - m).max(0), (cb.cmax + m).min(w));
@@ -211,10 +205,12 @@ fn depth_normals(
     let (ww, hh) = ((c1 - c0) as usize, (r1 - r0) as usize);
     let mut sub = vec![0.0f32; ww * hh];
     for v in r0..r1 {
+        let row = (v * w) as usize;
+        let out = (v - r0) as usize * ww;
         for u in c0..c1 {
-            let i = (v * w + u) as usize;
+            let i = row + u as usize;
             if mask.pixels[i] {
-                sub[(v - r0) as usize * ww + (u - c0) as usize] = frame.depth_mm[i] / 1000.0;
+                sub[out + (u - c0) as usize] = frame.depth_mm[i] / 1000.0;
             }
         }
     }
@@ -223,13 +219,9 @@ fn depth_normals(
     k.cy -= r0 as f64;
     k.width = ww as u32;
     k.height = hh as u32;
-    let nm = normals_from_depth(&sub, ww, hh, &k, r);
-    chosen
+    let local: Vec<u32> = chosen
         .iter()
-        .zip(cam_pts)
-        .map(|(&i, p)| {
-            let (u, v) = ((i as i64 % w) - c0, (i as i64 / w) - r0);
-            nm[v as usize * ww + u as usize].unwrap_or_else(|| (-p).try_normalize(0.0).unwrap_or_else(Vector3::z))
-        })
-        .collect()
+        .map(|&i| (((i as i64 / w) - r0) as usize * ww + ((i as i64 % w) - c0) as usize) as u32)
+        .collect();
+    depth_normals::normals_at_pixels(&sub, ww, hh, &k, r, &local)
 }
