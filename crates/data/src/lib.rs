@@ -4,6 +4,7 @@
 pub mod bop;
 pub mod error;
 pub mod frame;
+pub mod linemod;
 pub mod mesh;
 pub mod object_model;
 pub mod preprocess;

@@ -47,14 +47,30 @@ fn point_triangle_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>,
     (p - (a + ab * v + ac * w)).norm()
 }
 
-fn surface_distance(mesh: &Mesh, p: &Vector3<f64>) -> f64 {
+/// Distance from `p` to the mesh surface; triangles whose bounding sphere is
+/// farther than the best distance so far are skipped.
+fn surface_distance(mesh: &Mesh, spheres: &[(Vector3<f64>, f64)], p: &Vector3<f64>) -> f64 {
+    let mut best = f64::INFINITY;
+    for (f, (c, r)) in mesh.faces.iter().zip(spheres) {
+        if (p - c).norm() - r > best {
+            continue;
+        }
+        let [a, b, cc] = f.map(|i| mesh.positions[i as usize]);
+        best = best.min(point_triangle_distance(p, &a, &b, &cc));
+    }
+    best
+}
+
+fn bounding_spheres(mesh: &Mesh) -> Vec<(Vector3<f64>, f64)> {
     mesh.faces
         .iter()
         .map(|f| {
             let [a, b, c] = f.map(|i| mesh.positions[i as usize]);
-            point_triangle_distance(p, &a, &b, &c)
+            let centre = (a + b + c) / 3.0;
+            let r = (a - centre).norm().max((b - centre).norm()).max((c - centre).norm());
+            (centre, r)
         })
-        .fold(f64::INFINITY, f64::min)
+        .collect()
 }
 
 fn clean_cfg() -> SynthConfig {
@@ -69,12 +85,13 @@ fn mean_backprojection_error_mm(models: &[SynthModel], k: usize, cfg: &SynthConf
     let px: Vec<usize> = (0..t.mask_visib.len()).filter(|&i| t.mask_visib[i] && frame.depth_mm[i] > 0).collect();
     assert!(px.len() > 200, "only {} visible pixels", px.len());
     let step = (px.len() / 400).max(1);
+    let spheres = bounding_spheres(&models[k].mesh);
     let mut sum = 0.0;
     let mut n = 0;
     for &i in px.iter().step_by(step) {
         let x_cam = frame.camera.back_project((i % w) as f64, (i / w) as f64, frame.depth_mm[i] as f64 / 1000.0);
         let x_model = t.pose.camera_to_model(&x_cam);
-        sum += surface_distance(&models[k].mesh, &x_model);
+        sum += surface_distance(&models[k].mesh, &spheres, &x_model);
         n += 1;
     }
     sum / n as f64 * 1000.0

@@ -18,9 +18,13 @@ pub mod losses;
 pub mod network;
 pub mod pose_step;
 pub mod quat;
+pub mod synthetic;
 pub mod targets;
 pub mod train_step;
 pub mod flops;
+pub mod dataset;
+pub mod run_dir;
+pub mod train;
 
 pub use config::ModelConfig;
 pub use error::{ModelError, Result};

@@ -1,12 +1,14 @@
-//! Finite-difference check of the gradient through the whole tiny network: for a sample of
-//! parameters from every layer type (convolutions, depthwise convolution, LayerNorm, layer scale,
-//! pointwise layers of the encoders, PSN, globals, heads and the object-specific last layer), the
-//! analytic derivative of the total loss must match the central difference.
+//! Finite-difference check of the gradient through the whole tiny network: for parameters of
+//! every layer type (convolutions, depthwise convolution, LayerNorm, layer scale, pointwise layers
+//! of the encoders, PSN, learnable temperature, globals, heads and the object-specific last layer)
+//! the analytic directional derivative `∇L·v` of the total loss along a random direction `v`
+//! (signs of the gradient, magnitudes in [0.5, 1]) must match the central difference
+//! `(L(θ + h·v) − L(θ − h·v)) / 2h`.
 //!
-//! f32 tolerance: with step h = 5·10⁻⁴ the rounding noise of a loss of order 0.1 is about
-//! 10⁻⁸/h ≈ 2·10⁻⁵ on the difference quotient (ReLU kinks crossed by a bias step make the rest), so an entry passes when
-//! `|fd − analytic| ≤ 0.1·max(|fd|, |analytic|) + 3·10⁻⁴`; at least 80 % of the checked entries
-//! must also have a non-negligible derivative (the check cannot pass on zeros).
+//! f32 tolerance: h is chosen so the loss moves by about 10⁻⁴; the f32 rounding noise of the loss
+//! (≈ 10⁻⁸) then gives ≈ 10⁻⁴ relative error, curvature (sharp softmax, ReLU kinks) a few percent.
+//! A tensor passes when `|fd − analytic| ≤ 0.05·max(|fd|, |analytic|) + 2·10⁻⁵`, and at least 80 %
+//! of the checked derivatives must exceed 10⁻⁴ (so the check cannot pass on zeros).
 
 mod common;
 
@@ -76,7 +78,8 @@ fn whole_network_gradient_matches_finite_differences() {
             .collect();
         let an: f64 = gv.iter().zip(&v).map(|(a, b)| (*a as f64) * (*b as f64)).sum();
         let orig = store.value(id).clone();
-        let h = 2e-3f32;
+        // Step sized so the loss moves by about 10⁻⁴ (above f32 noise, small against curvature).
+        let h = (1e-4 / an.abs().max(1e-12)).clamp(1e-5, 2e-3) as f32;
         let shifted = |sign: f32| {
             let mut x = orig.clone();
             for (xi, vi) in x.as_slice_mut().unwrap().iter_mut().zip(&v) {
@@ -91,11 +94,11 @@ fn whole_network_gradient_matches_finite_differences() {
         *store.value_mut(id) = orig;
         let fd = (lp - lm) / (2.0 * h as f64);
         checked += 1;
-        if fd.abs().max(an.abs()) > 1e-3 {
+        if fd.abs().max(an.abs()) > 1e-4 {
             nonzero += 1;
         }
         report.push(format!("{name}: fd {fd:.6} vs analytic {an:.6}"));
-        if (fd - an).abs() > 0.05 * fd.abs().max(an.abs()) + 1e-4 {
+        if (fd - an).abs() > 0.05 * fd.abs().max(an.abs()) + 2e-5 {
             failures.push(format!("{name}: fd {fd:.6} vs analytic {an:.6}"));
         }
         if name.ends_with("l4.weight") {

@@ -17,8 +17,26 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+/// Total CPU time (ns) of all threads of this process, from
+/// `/proc/self/task/*/schedstat` (Linux); 0 when unavailable.
+fn cpu_ns() -> u64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return 0;
+    };
+    dir.filter_map(|e| e.ok())
+        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+        .filter_map(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+        })
+        .sum()
+}
+
+/// (median wall ms, mean CPU ms over all threads) of `reps` runs after one warm-up.
+fn median_ms(reps: usize, mut f: impl FnMut()) -> (f64, f64) {
     f();
+    let c0 = cpu_ns();
     let mut t: Vec<f64> = (0..reps)
         .map(|_| {
             let s = Instant::now();
@@ -26,8 +44,9 @@ fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
             s.elapsed().as_secs_f64() * 1e3
         })
         .collect();
+    let cpu = (cpu_ns() - c0) as f64 / 1e6 / reps as f64;
     t.sort_by(|a, b| a.total_cmp(b));
-    t[reps / 2]
+    (t[reps / 2], cpu)
 }
 
 fn main() {
@@ -104,22 +123,43 @@ fn main() {
             .unwrap_or(0.0)
     });
     println!("threads: {}", rayon::current_num_threads());
-    println!("| operation | size | median ms |");
-    println!("|---|---|---|");
-    println!("| ScoringSet::residuals | 20000 candidates x 1000 points | {t_score:.2} |");
-    println!("| correspondence_candidates (FPS 2x100, pair poses, scoring, keep 10 %) | N = 1000, {} pairs | {t_branch:.2} |", 9900);
-    println!(
-        "| fuse MeanSo3 | {} candidates | {t_mean:.3} |",
-        three.len()
-    );
-    println!(
-        "| fuse QuaternionMarkley | {} candidates | {t_mark:.3} |",
-        three.len()
-    );
-    println!(
-        "| fuse Cluster 10 deg | {} candidates | {t_clu:.2} |",
-        three.len()
-    );
-    println!("| icp_point_to_plane (init 3 mm off) | 1000 model, 1000 scene | {t_icp:.2} |");
+    println!("| operation | size | wall median ms | CPU ms per run (all threads) |");
+    println!("|---|---|---|---|");
+    let n3 = three.len();
+    let rows = [
+        (
+            "ScoringSet::residuals".to_string(),
+            "20000 candidates x 1000 points".to_string(),
+            t_score,
+        ),
+        (
+            "correspondence_candidates (FPS 2x100, pair poses, scoring, keep 10 %)".to_string(),
+            "N = 1000, 9900 pairs".to_string(),
+            t_branch,
+        ),
+        (
+            "fuse MeanSo3".to_string(),
+            format!("{n3} candidates"),
+            t_mean,
+        ),
+        (
+            "fuse QuaternionMarkley".to_string(),
+            format!("{n3} candidates"),
+            t_mark,
+        ),
+        (
+            "fuse Cluster 10 deg".to_string(),
+            format!("{n3} candidates"),
+            t_clu,
+        ),
+        (
+            "icp_point_to_plane (init 3 mm off)".to_string(),
+            "1000 model, 1000 scene".to_string(),
+            t_icp,
+        ),
+    ];
+    for (op, size, (wall, cpu)) in rows {
+        println!("| {op} | {size} | {wall:.3} | {cpu:.3} |");
+    }
     eprintln!("(checksum {sink})");
 }

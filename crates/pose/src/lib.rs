@@ -15,6 +15,7 @@ pub mod kabsch;
 pub mod regression;
 pub mod scoring;
 
+pub use bipose_ppf::OrientedPoint;
 pub use candidates::{
     candidates_from_indices, correspondence_candidates, CandidateOutcome, CandidateParams,
     FpsSource, ScoredPose,

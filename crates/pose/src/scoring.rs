@@ -62,9 +62,16 @@ impl ScoringSet {
             });
         }
         if scene.is_empty() {
-            return Err(PoseError::TooFew { what: "scoring correspondences", needed: 1, got: 0 });
+            return Err(PoseError::TooFew {
+                what: "scoring correspondences",
+                needed: 1,
+                got: 0,
+            });
         }
-        for (what, arr) in [("scoring scene point", scene), ("scoring canonical point", canonical)] {
+        for (what, arr) in [
+            ("scoring scene point", scene),
+            ("scoring canonical point", canonical),
+        ] {
             if let Some(index) = arr.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
                 return Err(PoseError::NonFinite { what, index });
             }
@@ -76,7 +83,14 @@ impl ScoringSet {
             v
         };
         Ok(Self {
-            cols: [col(scene, 0), col(scene, 1), col(scene, 2), col(canonical, 0), col(canonical, 1), col(canonical, 2)],
+            cols: [
+                col(scene, 0),
+                col(scene, 1),
+                col(scene, 2),
+                col(canonical, 0),
+                col(canonical, 1),
+                col(canonical, 2),
+            ],
             len: scene.len(),
         })
     }

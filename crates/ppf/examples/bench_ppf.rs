@@ -10,8 +10,26 @@ use bipose_ppf::{
 };
 use nalgebra::Vector3;
 
-fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
+/// Total CPU time (ns) of all threads of this process, from
+/// `/proc/self/task/*/schedstat` (Linux); 0 when unavailable.
+fn cpu_ns() -> u64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return 0;
+    };
+    dir.filter_map(|e| e.ok())
+        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+        .filter_map(|s| {
+            s.split_whitespace()
+                .next()
+                .and_then(|v| v.parse::<u64>().ok())
+        })
+        .sum()
+}
+
+/// (median wall ms, mean CPU ms over all threads) of `reps` runs after one warm-up.
+fn median_ms(reps: usize, mut f: impl FnMut()) -> (f64, f64) {
     f();
+    let c0 = cpu_ns();
     let mut t: Vec<f64> = (0..reps)
         .map(|_| {
             let s = Instant::now();
@@ -19,8 +37,9 @@ fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
             s.elapsed().as_secs_f64() * 1e3
         })
         .collect();
+    let cpu = (cpu_ns() - c0) as f64 / 1e6 / reps as f64;
     t.sort_by(|a, b| a.total_cmp(b));
-    t[reps / 2]
+    (t[reps / 2], cpu)
 }
 
 fn main() {
@@ -53,10 +72,19 @@ fn main() {
         sink += estimate_normals(&xs, &NormalParams::default(), &Vector3::zeros())[5].x as f32
     });
     println!("threads: {}", rayon::current_num_threads());
-    println!("| operation | size | median ms |");
-    println!("|---|---|---|");
-    println!("| ppf_target (all terms) | 1000 x 1000 | {t_ppf:.2} |");
-    println!("| farthest_point_sampling | 100 of 1000 | {t_fps:.3} |");
-    println!("| estimate_normals (2 cm, 30 nn) | 1000 | {t_nrm:.3} |");
+    println!("| operation | size | wall median ms | CPU ms per run (all threads) |");
+    println!("|---|---|---|---|");
+    println!(
+        "| ppf_target (all terms) | 1000 x 1000 | {:.2} | {:.2} |",
+        t_ppf.0, t_ppf.1
+    );
+    println!(
+        "| farthest_point_sampling | 100 of 1000 | {:.3} | {:.3} |",
+        t_fps.0, t_fps.1
+    );
+    println!(
+        "| estimate_normals (2 cm, 30 nn) | 1000 | {:.3} | {:.3} |",
+        t_nrm.0, t_nrm.1
+    );
     eprintln!("(checksum {sink})");
 }

@@ -10,7 +10,7 @@
 use std::time::Instant;
 
 use bipose_tensor::gemm::gemm;
-use bipose_tensor::{seeded_rng, Array, Graph, Init, ParamStore, VarBuilder};
+use bipose_tensor::{seeded_rng, Graph, Init, ParamStore, VarBuilder};
 use ndarray::Array2;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -18,23 +18,41 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Median seconds per call of `f`.
-fn time_it(mut f: impl FnMut()) -> f64 {
-    f();
-    let t0 = Instant::now();
-    f();
-    let one = t0.elapsed().as_secs_f64().max(1e-6);
-    let reps = ((0.05 / one).ceil() as usize).max(1);
-    let samples = (0..7)
-        .map(|_| {
-            let t = Instant::now();
-            for _ in 0..reps {
+/// Median seconds per call of `f`, once per pool, with the pools' samples interleaved (so a
+/// change of machine load hits both thread counts alike).
+fn time_pools(pools: &[(usize, rayon::ThreadPool)], f: impl Fn() + Sync) -> Vec<f64> {
+    let reps: Vec<usize> = pools
+        .iter()
+        .map(|(_, p)| {
+            p.install(|| {
                 f();
-            }
-            t.elapsed().as_secs_f64() / reps as f64
+                let t0 = Instant::now();
+                f();
+                let one = t0.elapsed().as_secs_f64().max(1e-6);
+                ((0.05 / one).ceil() as usize).max(1)
+            })
         })
         .collect();
-    median(samples)
+    let mut samples = vec![Vec::new(); pools.len()];
+    for _ in 0..7 {
+        for (i, (_, p)) in pools.iter().enumerate() {
+            let s = p.install(|| {
+                let t = Instant::now();
+                for _ in 0..reps[i] {
+                    f();
+                }
+                t.elapsed().as_secs_f64() / reps[i] as f64
+            });
+            samples[i].push(s);
+        }
+    }
+    samples.into_iter().map(median).collect()
+}
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "n/a".into())
 }
 
 fn main() {
@@ -56,33 +74,36 @@ fn main() {
             )
         })
         .collect();
+    println!("load average at start: {}", loadavg());
     println!("| product (m×k)·(k×n) | threads | raw gemm GFLOP/s | Var::matmul GFLOP/s |");
     println!("|---|---|---|---|");
     for &(m, k, n) in &shapes {
         let a = Array2::from_shape_fn((m, k), |(i, j)| ((i * 3 + j) % 7) as f32 * 0.1);
         let b = Array2::from_shape_fn((k, n), |(i, j)| ((i + 2 * j) % 5) as f32 * 0.1);
         let flops = 2.0 * (m * k * n) as f64;
-        for (nt, pool) in &pools {
-            let mut c = Array2::<f32>::zeros((m, n));
-            let raw = pool.install(|| time_it(|| gemm(1.0, a.view(), b.view(), 0.0, c.view_mut())));
-            let (ad, bd) = (a.clone().into_dyn(), b.clone().into_dyn());
-            let var = pool.install(|| {
-                time_it(|| {
-                    let g = Graph::no_grad();
-                    let y = g
-                        .constant(ad.clone())
-                        .matmul(g.constant(bd.clone()))
-                        .unwrap();
-                    std::hint::black_box(y.value());
-                })
-            });
+        let c = std::sync::Mutex::new(Array2::<f32>::zeros((m, n)));
+        let raw = time_pools(&pools, || {
+            let mut c = c.lock().unwrap();
+            gemm(1.0, a.view(), b.view(), 0.0, c.view_mut());
+        });
+        let (ad, bd) = (a.clone().into_dyn(), b.clone().into_dyn());
+        let var = time_pools(&pools, || {
+            let g = Graph::no_grad();
+            let y = g
+                .constant(ad.clone())
+                .matmul(g.constant(bd.clone()))
+                .unwrap();
+            std::hint::black_box(y.value());
+        });
+        for (i, (nt, _)) in pools.iter().enumerate() {
             println!(
                 "| ({m}×{k})·({k}×{n}) | {nt} | {:.1} | {:.1} |",
-                flops / raw / 1e9,
-                flops / var / 1e9
+                flops / raw[i] / 1e9,
+                flops / var[i] / 1e9
             );
         }
     }
+    println!("(load average after GEMM: {})", loadavg());
 
     // Pointwise MLP 6→64→128→512→1024 with ReLU, N = 1000, loss = mean of the output.
     let dims = [6usize, 64, 128, 512, 1024];
@@ -114,41 +135,41 @@ fn main() {
     println!();
     println!("| pointwise MLP 6→64→128→512→1024, N=1000 | threads | median ms | GFLOP/s |");
     println!("|---|---|---|---|");
-    for (nt, pool) in &pools {
-        let run = |train: bool| {
-            let g = if train {
-                Graph::new()
-            } else {
-                Graph::no_grad()
-            };
-            let mut h = g.constant(x.clone());
-            for &(w, b) in &layers {
-                h = h
-                    .linear(g.param(&store, w), Some(g.param(&store, b)))
-                    .unwrap()
-                    .relu();
-            }
-            let loss = h.mean_all();
-            if train {
-                let gr = g.backward(loss).unwrap();
-                std::hint::black_box(gr.params().len());
-            } else {
-                std::hint::black_box(loss.item().unwrap());
-            }
+    let run = |train: bool| {
+        let g = if train {
+            Graph::new()
+        } else {
+            Graph::no_grad()
         };
-        let fb = pool.install(|| time_it(|| run(true)));
-        let fo = pool.install(|| time_it(|| run(false)));
-        // backward of the first layer skips dX (input is a constant): ≈ 3× forward FLOPs in total
+        let mut h = g.constant(x.clone());
+        for &(w, b) in &layers {
+            h = h
+                .linear(g.param(&store, w), Some(g.param(&store, b)))
+                .unwrap()
+                .relu();
+        }
+        let loss = h.mean_all();
+        if train {
+            let gr = g.backward(loss).unwrap();
+            std::hint::black_box(gr.params().len());
+        } else {
+            std::hint::black_box(loss.item().unwrap());
+        }
+    };
+    let fb = time_pools(&pools, || run(true));
+    let fo = time_pools(&pools, || run(false));
+    for (i, (nt, _)) in pools.iter().enumerate() {
+        // backward of the first layer skips dX (its input is a constant): ≈ 3× forward FLOPs
         println!(
             "| forward+backward | {nt} | {:.2} | {:.1} |",
-            fb * 1e3,
-            3.0 * fwd_flops / fb / 1e9
+            fb[i] * 1e3,
+            3.0 * fwd_flops / fb[i] / 1e9
         );
         println!(
             "| forward only (no_grad) | {nt} | {:.2} | {:.1} |",
-            fo * 1e3,
-            fwd_flops / fo / 1e9
+            fo[i] * 1e3,
+            fwd_flops / fo[i] / 1e9
         );
     }
-    let _ = Array::zeros(vec![1]);
+    println!("(load average at the end: {})", loadavg());
 }

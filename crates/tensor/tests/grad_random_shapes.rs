@@ -33,9 +33,15 @@ fn random_broadcast_binary_ops() {
         let b = rand_array(&sb, 2000 + seed, -2.0, 2.0);
         let bp = rand_array(&sb, 3000 + seed, 0.5, 2.0);
         let name = format!("seed {seed}: {sa:?} ∘ {sb:?}");
-        gradcheck(&format!("add {name}"), &[a.clone(), b.clone()], |_, v| v[0].add(v[1]));
-        gradcheck(&format!("sub {name}"), &[a.clone(), b.clone()], |_, v| v[0].sub(v[1]));
-        gradcheck(&format!("mul {name}"), &[a.clone(), b.clone()], |_, v| v[0].mul(v[1]));
+        gradcheck(&format!("add {name}"), &[a.clone(), b.clone()], |_, v| {
+            v[0].add(v[1])
+        });
+        gradcheck(&format!("sub {name}"), &[a.clone(), b.clone()], |_, v| {
+            v[0].sub(v[1])
+        });
+        gradcheck(&format!("mul {name}"), &[a.clone(), b.clone()], |_, v| {
+            v[0].mul(v[1])
+        });
         gradcheck(&format!("div {name}"), &[a, bp], |_, v| v[0].div(v[1]));
     }
 }
@@ -49,12 +55,24 @@ fn random_axis_ops() {
         let keep = r.random_bool(0.5);
         let x = rand_array(&sa, 4000 + seed, -2.0, 2.0);
         let name = format!("seed {seed} shape {sa:?} axis {ax}");
-        gradcheck(&format!("sum {name}"), &[x.clone()], |_, v| v[0].sum_axes(&[ax], keep));
-        gradcheck(&format!("mean {name}"), &[x.clone()], |_, v| v[0].mean_axes(&[ax], keep));
-        gradcheck(&format!("max {name}"), &[x.clone()], |_, v| v[0].max_axis(ax, keep));
-        gradcheck(&format!("softmax {name}"), &[x.clone()], |_, v| v[0].softmax(ax));
-        gradcheck(&format!("log_softmax {name}"), &[x.clone()], |_, v| v[0].log_softmax(ax));
-        gradcheck(&format!("l2 {name}"), &[x.clone()], |_, v| v[0].l2_normalize(ax, 1e-12));
+        gradcheck(&format!("sum {name}"), &[x.clone()], |_, v| {
+            v[0].sum_axes(&[ax], keep)
+        });
+        gradcheck(&format!("mean {name}"), &[x.clone()], |_, v| {
+            v[0].mean_axes(&[ax], keep)
+        });
+        gradcheck(&format!("max {name}"), &[x.clone()], |_, v| {
+            v[0].max_axis(ax, keep)
+        });
+        gradcheck(&format!("softmax {name}"), &[x.clone()], |_, v| {
+            v[0].softmax(ax)
+        });
+        gradcheck(&format!("log_softmax {name}"), &[x.clone()], |_, v| {
+            v[0].log_softmax(ax)
+        });
+        gradcheck(&format!("l2 {name}"), &[x.clone()], |_, v| {
+            v[0].l2_normalize(ax, 1e-12)
+        });
         if sa[ax] > 1 {
             gradcheck(&format!("layer_norm {name}"), &[x.clone()], |_, v| {
                 v[0].layer_norm(ax, None, None, 1e-5)
@@ -62,9 +80,13 @@ fn random_axis_ops() {
         }
         let end = r.random_range(1..=sa[ax]);
         let start = r.random_range(0..end);
-        gradcheck(&format!("slice {name}"), &[x.clone()], |_, v| v[0].slice(ax, start, end));
+        gradcheck(&format!("slice {name}"), &[x.clone()], |_, v| {
+            v[0].slice(ax, start, end)
+        });
         let idx: Vec<usize> = (0..3).map(|_| r.random_range(0..sa[ax])).collect();
-        gradcheck(&format!("index_select {name}"), &[x], |_, v| v[0].index_select(ax, &idx));
+        gradcheck(&format!("index_select {name}"), &[x], |_, v| {
+            v[0].index_select(ax, &idx)
+        });
     }
 }
 
@@ -83,7 +105,9 @@ fn random_matmul_shapes() {
         let w = rand_array(&[n, k], 7000 + seed, -1.0, 1.0);
         let bias = rand_array(&[n], 8000 + seed, -1.0, 1.0);
         let name = format!("seed {seed} b{b} m{m} k{k} n{n}");
-        gradcheck(&format!("bmm {name}"), &[a.clone(), bb], |_, v| v[0].matmul(v[1]));
+        gradcheck(&format!("bmm {name}"), &[a.clone(), bb], |_, v| {
+            v[0].matmul(v[1])
+        });
         gradcheck(&format!("linear {name}"), &[a, w, bias], |_, v| {
             v[0].linear(v[1], Some(v[2]))
         });

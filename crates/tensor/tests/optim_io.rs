@@ -309,3 +309,37 @@ fn data_parallel_graphs_share_one_store() {
         assert!(g.iter().zip(p.iter()).all(|(a, b)| (a - b).abs() < 1e-5));
     }
 }
+
+#[test]
+fn safetensors_layout_follows_the_spec() {
+    // The format as Python's `safetensors` reads it: u64 LE header size, JSON header with
+    // dtype/shape/data_offsets per tensor and `__metadata__`, then raw little-endian data.
+    let dir = tmpdir("layout");
+    let path = dir.join("p.safetensors");
+    let mut s = ParamStore::new();
+    s.add("a.w", Array::from_shape_vec(vec![2, 2], vec![1.0, -2.0, 3.5, 4.0]).unwrap()).unwrap();
+    s.add("b", Array::from_shape_vec(vec![1], vec![0.25]).unwrap()).unwrap();
+    let mut meta = BTreeMap::new();
+    meta.insert("k".to_string(), "v".to_string());
+    s.save_safetensors(&path, &meta).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    assert_eq!(header["__metadata__"]["k"], "v");
+    let t = &header["a.w"];
+    assert_eq!(t["dtype"], "F32");
+    assert_eq!(t["shape"], serde_json::json!([2, 2]));
+    let off: Vec<usize> = t["data_offsets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
+    let data = &bytes[8 + n + off[0]..8 + n + off[1]];
+    let vals: Vec<f32> = data
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    assert_eq!(vals, vec![1.0, -2.0, 3.5, 4.0]);
+    std::fs::remove_dir_all(&dir).ok();
+}

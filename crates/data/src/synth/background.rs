@@ -25,16 +25,31 @@ use super::raster::{FrameBuffer, NO_INSTANCE};
 use super::seed::mix64;
 use super::shading::{Light, Shaded};
 
+/// Lattice value in `[0, 1)` of cell `(i, j)`: a multiply-xorshift hash.
+#[inline]
 fn lattice(seed: u64, i: i64, j: i64) -> f64 {
-    let h = mix64(seed ^ mix64((i as u64).wrapping_mul(0x9E37_79B9) ^ (j as u64).rotate_left(32)));
-    (h >> 11) as f64 / (1u64 << 53) as f64
+    let mut h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ seed;
+    h ^= h >> 29;
+    h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    h ^= h >> 32;
+    (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// `⌊x⌋` as an integer without a libm call (|x| < 2⁶³).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t - 1
+    } else {
+        t
+    }
 }
 
 /// Smoothed value noise in `[0, 1]` at `(x, y)` (lattice spacing 1).
 pub fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
-    let (fx, fy) = (x.floor(), y.floor());
-    let (i, j) = (fx as i64, fy as i64);
-    let (tx, ty) = (x - fx, y - fy);
+    let (i, j) = (floor_i64(x), floor_i64(y));
+    let (tx, ty) = (x - i as f64, y - j as f64);
     let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
     let a = lattice(seed, i, j) * (1.0 - sx) + lattice(seed, i + 1, j) * sx;
     let b = lattice(seed, i, j + 1) * (1.0 - sx) + lattice(seed, i + 1, j + 1) * sx;
@@ -58,7 +73,7 @@ impl NoiseTexture {
     /// The texture colour at `(a, b)`.
     pub fn color(&self, a: f64, b: f64) -> Vector3<f64> {
         let (x, y) = (a / self.scale, b / self.scale);
-        let h = 0.65 * value_noise(self.seed, x, y) + 0.35 * value_noise(self.seed ^ 0x55, 4.0 * x, 4.0 * y);
+        let h = 0.65 * value_noise(self.seed, x, y) + 0.35 * value_noise(mix64(self.seed), 4.0 * x, 4.0 * y);
         self.color_a * (1.0 - h) + self.color_b * h
     }
 }

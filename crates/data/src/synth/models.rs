@@ -73,20 +73,21 @@ fn obj_id_of(name: &str) -> Option<u32> {
     stem.parse().ok()
 }
 
-/// Loads every `obj_NNNNNN.ply` of a BOP `models/` folder (mm), sorted by id.
-pub fn load_models_dir(dir: &Path) -> Result<Vec<SynthModel>, SynthError> {
+/// Loads the `obj_NNNNNN.ply` files of a BOP `models/` folder (mm), sorted by
+/// id: all of them when `only` is empty, else those whose id is listed.
+pub fn load_models_dir(dir: &Path, only: &[u32]) -> Result<Vec<SynthModel>, SynthError> {
     let entries = std::fs::read_dir(dir).map_err(|e| SynthError::io(dir, "list", e))?;
     let mut files = Vec::new();
     for e in entries {
         let e = e.map_err(|err| SynthError::io(dir, "list", err))?;
         let name = e.file_name().to_string_lossy().into_owned();
-        if let Some(id) = obj_id_of(&name) {
+        if let Some(id) = obj_id_of(&name).filter(|id| only.is_empty() || only.contains(id)) {
             files.push((id, e.path()));
         }
     }
     files.sort();
     if files.is_empty() {
-        return Err(SynthError::Model { what: dir.display().to_string(), detail: "no obj_NNNNNN.ply file".into() });
+        return Err(SynthError::Model { what: dir.display().to_string(), detail: format!("no obj_NNNNNN.ply file (id filter {only:?})") });
     }
     let info_path = dir.join("models_info.json");
     let existing: BTreeMap<String, ModelInfoJson> = if info_path.exists() {
@@ -113,7 +114,7 @@ pub fn load_models_dir(dir: &Path) -> Result<Vec<SynthModel>, SynthError> {
 pub fn load_models(cfg: &SynthConfig) -> Result<Vec<SynthModel>, SynthError> {
     let all = match &cfg.models {
         ModelSource::Procedural => procedural_models(cfg.procedural_detail)?,
-        ModelSource::Dir(dir) => load_models_dir(dir)?,
+        ModelSource::Dir(dir) => load_models_dir(dir, &cfg.obj_ids)?,
     };
     if cfg.obj_ids.is_empty() {
         return Ok(all);

@@ -23,6 +23,7 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 
 use super::config::{ColorNoise, DepthNoise};
+use super::seed::PixelRng;
 
 /// `σ(z) = σ0 + σ2·z²`, mm, for a depth `z` in metres.
 pub fn depth_sigma_mm(params: &DepthNoise, z_m: f64) -> f64 {
@@ -47,13 +48,16 @@ pub fn depth_to_mm(
     let mut out = vec![0u16; depth_m.len()];
     let cos_g = params.grazing_angle_deg.to_radians().cos();
     let edge_m = (params.edge_threshold_mm / 1000.0) as f32;
+    let mut px_rng = PixelRng::new(rng.random());
+    let rng = &mut px_rng;
     for idx in 0..depth_m.len() {
         let z = depth_m[idx];
         if !valid(z) {
             continue;
         }
         if !params.enabled {
-            out[idx] = (z as f64 * 1000.0).round().min(65535.0) as u16;
+            // `as u16` saturates; +0.5 rounds the positive value half up.
+            out[idx] = (z as f64 * 1000.0 + 0.5) as u16;
             continue;
         }
         let (u, v) = (idx % w, idx / w);
@@ -86,7 +90,7 @@ pub fn depth_to_mm(
             }
         }
         let mm = z as f64 * 1000.0 + depth_sigma_mm(params, z as f64) * eps;
-        out[idx] = mm.round().clamp(0.0, 65535.0) as u16;
+        out[idx] = (mm + 0.5).max(0.0) as u16;
     }
     out
 }
@@ -100,7 +104,7 @@ pub fn color_to_rgb8(color: &[[f32; 3]], params: &ColorNoise, rng: &mut impl Rng
     if !params.enabled {
         for c in color {
             for ch in c {
-                out.push((ch.clamp(0.0, 1.0) * 255.0).round() as u8);
+                out.push((ch.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
             }
         }
         return out;
@@ -110,11 +114,12 @@ pub fn color_to_rgb8(color: &[[f32; 3]], params: &ColorNoise, rng: &mut impl Rng
         *g = rng.random_range(params.gain_range.0..=params.gain_range.1);
     }
     let bias = rng.random_range(params.bias_range.0..=params.bias_range.1);
+    let mut px_rng = PixelRng::new(rng.random());
     for c in color {
         for ch in 0..3 {
-            let e: f64 = rng.sample(StandardNormal);
+            let e: f64 = px_rng.sample(StandardNormal);
             let x = gain[ch] * c[ch] as f64 + bias + params.sigma * e;
-            out.push((x.clamp(0.0, 1.0) * 255.0).round() as u8);
+            out.push((x.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
         }
     }
     out

@@ -62,3 +62,39 @@ pub fn frame_seed(seed: u64, domain: SeedDomain, scene: u64, frame: u64) -> u64 
 pub fn frame_rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
+
+/// A fast SplitMix64 stream for per-pixel noise, seeded from a frame's
+/// generator: one 64-bit state, one multiply-xorshift finaliser per draw.
+/// Deterministic for its seed, like the frame generator itself.
+#[derive(Debug, Clone)]
+pub struct PixelRng {
+    state: u64,
+}
+
+impl PixelRng {
+    /// A stream starting at `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self { state: seed }
+    }
+}
+
+impl rand::RngCore for PixelRng {
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn fill_bytes(&mut self, dst: &mut [u8]) {
+        for chunk in dst.chunks_mut(8) {
+            let v = self.next_u64().to_le_bytes();
+            chunk.copy_from_slice(&v[..chunk.len()]);
+        }
+    }
+}

@@ -1,0 +1,169 @@
+#!/usr/bin/env bash
+# Builds the seed corpora of the fuzz targets under fuzz/corpus/<target>/ (gitignored):
+# small hand-made fixtures for every reader plus cut-down copies of the real sample
+# files in ../shared/data (skipped with a message when that folder is absent).
+# Usage: scripts/fuzz-seeds.sh            (from the repository root)
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+data="${BIPOSE_SHARED_DATA:-$root/../shared/data}"
+out="$root/fuzz/corpus"
+mkdir -p "$out"/{ply,bop_json,meta_mat,results_csv,depth_png}
+if [ ! -d "$data" ]; then
+  echo "fuzz-seeds: $data not found; writing the synthetic seeds only" >&2
+fi
+python3 - "$data" "$out" <<'PY'
+import os, struct, sys, zlib
+data, out = sys.argv[1], sys.argv[2]
+
+def put(target, name, blob):
+    if isinstance(blob, str):
+        blob = blob.encode()
+    tmp = os.path.join(out, target, "." + name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(blob)
+    os.replace(tmp, os.path.join(out, target, name))
+
+# ---------------- PLY ----------------
+tri = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+       "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+put("ply", "tri_ascii.ply", tri)
+put("ply", "huge_count.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\n"
+    "property float x\nproperty float y\nproperty float z\nend_header\n" + "\0" * 24)
+put("ply", "huge_face.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+    "property float z\nelement face 1\nproperty list uint int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n4000000000 0 1 2\n")
+cloud = ("ply\nformat ascii 1.0\ncomment TextureFile tex.png\nelement vertex 4\nproperty double x\nproperty double y\n"
+         "property double z\nproperty float nx\nproperty float ny\nproperty float nz\nproperty float texture_u\n"
+         "property float texture_v\nproperty ushort red\nproperty ushort green\nproperty ushort blue\n"
+         "element extra 1\nproperty list uchar float junk\nend_header\n"
+         "0 0 0 0 0 1 0 0 65535 0 0\n1 0 0 0 0 1 1 0 0 65535 0\n0 1 0 0 0 0 0 1 0 0 65535\n1 1 1 nan 0 inf 1 1 1 1 1\n2 0.5 0.25\n")
+put("ply", "cloud_ascii.ply", cloud)
+quad = bytearray(b"ply\nformat binary_big_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                 b"property float z\nelement face 1\nproperty list uchar uint vertex_indices\nend_header\n")
+for v in [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)]:
+    quad += struct.pack(">3f", *v)
+quad += struct.pack(">B4I", 4, 0, 1, 2, 3)
+put("ply", "quad_be.ply", bytes(quad))
+
+def header_and_body(raw):
+    k = raw.index(b"end_header\n") + len(b"end_header\n")
+    return raw[:k].decode(), raw[k:]
+
+def set_count(header, element, n):
+    lines = header.split("\n")
+    return "\n".join(f"element {element} {n}" if l.startswith(f"element {element} ") else l for l in lines)
+
+nv = 40
+real = os.path.join(data, "lmo", "models", "obj_000001.ply")
+if os.path.isfile(real):
+    header, body = header_and_body(open(real, "rb").read())
+    lines = body.decode().split("\n")
+    nvert = int([l for l in header.split("\n") if l.startswith("element vertex")][0].split()[2])
+    verts, faces = lines[:nvert], lines[nvert:]
+    keep = [f for f in faces if f.strip() and all(int(i) < nv for i in f.split()[1:])][:60]
+    h = set_count(set_count(header, "vertex", nv), "face", len(keep))
+    put("ply", "lmo_obj1_cut_ascii.ply", h + "\n".join(verts[:nv] + keep) + "\n")
+real = os.path.join(data, "lmo", "models_eval", "obj_000001.ply")
+if os.path.isfile(real):
+    header, body = header_and_body(open(real, "rb").read())
+    nvert = int([l for l in header.split("\n") if l.startswith("element vertex")][0].split()[2])
+    vb, fb = body[: nvert * 12], body[nvert * 12:]
+    keep = []
+    for k in range(0, len(fb), 13):
+        n, a, b, c = struct.unpack("<Biii", fb[k:k + 13])
+        if max(a, b, c) < nv:
+            keep.append(fb[k:k + 13])
+    h = set_count(set_count(header, "vertex", nv), "face", len(keep))
+    put("ply", "lmo_obj1_eval_cut_binary.ply", h.encode() + vb[: nv * 12] + b"".join(keep))
+
+# ---------------- results CSV ----------------
+hdr = "scene_id,im_id,obj_id,score,R,t,time\n"
+put("results_csv", "one_row.csv", hdr + "2,3,1,0.9,1 0 0 0 1 0 0 0 1,100 0 1000,0.5\n")
+put("results_csv", "no_header_crlf.csv", "2,3,1,0.9,1 0 0 0 1 0 0 0 1,100 0 1000,0.5\r\n2,3,5,1e-3,0 -1 0 1 0 0 0 0 1,-1e2 2.5 7e2,0.5")
+put("results_csv", "extreme.csv", hdr + "4294967295,0,0,-1,1e308 0 0 0 1 0 0 0 1,1e308 -1e308 5e-324,-1\n")
+bop = os.path.join(data, "bop-results")
+if os.path.isdir(bop):
+    for name in sorted(os.listdir(bop)):
+        if name.endswith(".csv"):
+            lines = open(os.path.join(bop, name)).read().split("\n")[:12]
+            put("results_csv", name[:24] + "_head.csv", "\n".join(lines) + "\n")
+
+# ---------------- BOP JSON (first byte = kind) ----------------
+import json
+def pick(obj, n):
+    return {k: obj[k] for k in list(obj)[:n]}
+put("bop_json", "cam_small.json", b"\x00" + json.dumps({"0": {"cam_K": [572.4, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1], "depth_scale": 1.0}}).encode())
+put("bop_json", "gt_small.json", b"\x01" + json.dumps({"3": [{"cam_R_m2c": [1, 0, 0, 0, 1, 0, 0, 0, 1], "cam_t_m2c": [0, 0, 1000], "obj_id": 1}]}).encode())
+put("bop_json", "info_small.json", b"\x02" + json.dumps({"3": [{"bbox_obj": [1, 2, 3, 4], "bbox_visib": [-1, -1, -1, -1], "px_count_all": 5, "px_count_valid": 4, "px_count_visib": 3, "visib_fract": 0.6}]}).encode())
+put("bop_json", "models_small.json", b"\x03" + json.dumps({"1": {"diameter": 102.1, "min_x": -37.9, "min_y": -38.7, "min_z": -45.9, "size_x": 75.9, "size_y": 77.6, "size_z": 91.8, "symmetries_discrete": [[-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]], "symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]}}).encode())
+put("bop_json", "camera.json", b"\x04" + json.dumps({"cx": 325.3, "cy": 242.0, "depth_scale": 1.0, "fx": 572.4, "fy": 573.6, "height": 480, "width": 640}).encode())
+scene = os.path.join(data, "lmo", "test", "000002")
+for kind, name in [(0, "scene_camera.json"), (1, "scene_gt.json"), (2, "scene_gt_info.json")]:
+    p = os.path.join(scene, name)
+    if os.path.isfile(p):
+        put("bop_json", "lmo_" + name, bytes([kind]) + json.dumps(pick(json.load(open(p)), 2)).encode())
+for kind, rel in [(3, ("lmo", "models", "models_info.json")), (4, ("lmo", "camera.json"))]:
+    p = os.path.join(data, *rel)
+    if os.path.isfile(p):
+        put("bop_json", "lmo_" + rel[-1], bytes([kind]) + open(p, "rb").read())
+
+# ---------------- MAT v5 (YCB-Video -meta.mat) ----------------
+def pad8(b):
+    return b + b"\0" * (-len(b) % 8)
+def element(t, payload):
+    return struct.pack("<II", t, len(payload)) + pad8(payload)
+def matrix(name, dims, values, cls=6, data_type=9, fmt="d"):
+    flags = element(6, struct.pack("<II", cls, 0))
+    dim = element(5, struct.pack("<%di" % len(dims), *dims))
+    nm = element(1, name.encode())
+    real = element(data_type, struct.pack("<%d%s" % (len(values), fmt), *values))
+    return element(14, flags + dim + nm + real)
+def mat_header():
+    text = b"MATLAB 5.0 MAT-file, written by bipose fuzz-seeds"
+    return text.ljust(116, b" ") + b"\0" * 8 + struct.pack("<H", 0x0100) + b"IM"
+def column_major(rows):
+    r, c = len(rows), len(rows[0])
+    return [rows[i][j] for j in range(c) for i in range(r)]
+pose = [[1, 0, 0, 0.1], [0, 1, 0, -0.05], [0, 0, 1, 0.8]]
+K = [[1066.778, 0, 312.9869], [0, 1067.487, 241.3109], [0, 0, 1]]
+els = [matrix("poses", [3, 4, 2], column_major(pose) * 2), matrix("cls_indexes", [2, 1], [1, 13]),
+       matrix("factor_depth", [1, 1], [10000]), matrix("intrinsic_matrix", [3, 3], column_major(K)),
+       matrix("center", [2, 2], [320, 100, 240, 50])]
+put("meta_mat", "synthetic_plain.mat", mat_header() + b"".join(els))
+comp = [struct.pack("<II", 15, len(z)) + z for z in (zlib.compress(e) for e in els)]
+put("meta_mat", "synthetic_compressed.mat", mat_header() + b"".join(comp))
+put("meta_mat", "single_pose_uint8.mat", mat_header() + matrix("poses", [3, 4], column_major(pose))
+    + matrix("cls_indexes", [1, 1], [5], cls=9, data_type=2, fmt="B") + matrix("factor_depth", [1, 1], [10000], cls=7, data_type=7, fmt="f"))
+real = os.path.join(data, "ycbv-original", "data", "000001-meta.mat")
+if os.path.isfile(real):
+    raw = open(real, "rb").read()
+    pos, kept = 128, []
+    while pos + 8 <= len(raw):
+        t, n = struct.unpack("<II", raw[pos:pos + 8])
+        size = 8 + n + ((-n % 8) if t != 15 else 0)
+        if n < 4096:
+            kept.append(raw[pos:pos + size])
+        pos += size
+    put("meta_mat", "ycbv_000001_small_vars.mat", raw[:128] + b"".join(kept))
+
+# ---------------- PNG ----------------
+def png(w, h, bit_depth, color_type, rows):
+    def chunk(t, b):
+        return struct.pack(">I", len(b)) + t + b + struct.pack(">I", zlib.crc32(t + b) & 0xFFFFFFFF)
+    ihdr = struct.pack(">IIBBBBB", w, h, bit_depth, color_type, 0, 0, 0)
+    raw = b"".join(b"\0" + r for r in rows)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b"")
+w, h = 12, 10
+put("depth_png", "l16.png", png(w, h, 16, 0, [b"".join(struct.pack(">H", (0 if (u + v) % 5 == 0 else 800 + 13 * u + v)) for u in range(w)) for v in range(h)]))
+put("depth_png", "l8.png", png(w, h, 8, 0, [bytes((255 if 3 < u < 9 else 0) for u in range(w)) for v in range(h)]))
+put("depth_png", "rgb8.png", png(w, h, 8, 2, [bytes((u * 20) % 256 for u in range(3 * w)) for v in range(h)]))
+put("depth_png", "rgba8.png", png(4, 3, 8, 6, [bytes(range(16)) for v in range(3)]))
+put("depth_png", "rgb16.png", png(4, 3, 16, 2, [bytes(24) for v in range(3)]))
+put("depth_png", "huge_ihdr.png", png(65535, 65535, 16, 0, [b"\0\0"]))
+for name in ["000001-label.png", "000001-depth.png"]:
+    p = os.path.join(data, "ycbv-original", "data", name)
+    if os.path.isfile(p):
+        put("depth_png", "ycbv_" + name, open(p, "rb").read())
+PY
+for t in ply bop_json meta_mat results_csv depth_png; do
+  echo "$t: $(ls "$out/$t" | wc -l) seeds, $(du -sk "$out/$t" | cut -f1) KiB"
+done
