@@ -1,13 +1,173 @@
-//! The `bipose` command line: argument parsing and progress display only.
+//! The `bipose` command line: argument parsing (clap derive) and progress display only; every
+//! command is a call into `bipose_model::{train, eval, infer, demo}` or `bipose_data::synth`.
 
-use clap::Parser;
+mod progress;
 
-/// bipose: 6D object pose estimation from an RGB-D crop and the object's CAD model.
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// bipose: 6D object pose estimation from an RGB-D crop and the object's CAD model
+/// (bidirectional prediction with point-wise attention).
 #[derive(Parser, Debug)]
 #[command(version, about)]
-struct Cli {}
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
 
-fn main() -> anyhow::Result<()> {
-    let _cli = Cli::parse();
-    Ok(())
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Train a network from a run config (configs/*.json) into a run folder.
+    Train(TrainArgs),
+    /// Score a checkpoint, or any method's BOP19 results CSV, on a dataset's test split.
+    Eval(EvalArgs),
+    /// Estimate the pose of one object in one RGB-D image.
+    Infer(InferArgs),
+    /// Generate a synthetic BOP-format dataset.
+    Synth(SynthArgs),
+    /// Compute mask/, mask_visib/ and scene_gt_info.json of a BOP dataset split.
+    Masks(MasksArgs),
+    /// Generate a small dataset, train the tiny preset, evaluate and infer, in one folder.
+    Demo(DemoArgs),
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Run config (JSON); optional with --resume (the run's own config is used).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override a config value: key.path=value (JSON or text); `model.X` edits the network config.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Continue the run in this folder from its last checkpoint.
+    #[arg(long, value_name = "RUN_DIR")]
+    resume: Option<PathBuf>,
+    /// Run folder of a new run (default: runs/<config name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Dataset root (else $BIPOSE_DATA/<dataset name>, else the config's dataset.root).
+    #[arg(long)]
+    root: Option<PathBuf>,
+    /// Stop after this many epochs in this invocation (the run stays resumable).
+    #[arg(long, value_name = "N")]
+    stop_after: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+struct EvalArgs {
+    /// linemod, occ-linemod, ycbv or bop:<dir>.
+    #[arg(long)]
+    dataset: String,
+    /// Run folder or checkpoint folder whose network makes the estimates.
+    #[arg(long, conflicts_with = "results")]
+    checkpoint: Option<PathBuf>,
+    /// A BOP19 results CSV to score instead (no network).
+    #[arg(long)]
+    results: Option<PathBuf>,
+    /// Dataset root (else $BIPOSE_DATA/<name>, else the checkpoint run's dataset.root).
+    #[arg(long)]
+    root: Option<PathBuf>,
+    /// Score every GT instance, not only those of test_targets_bop19.json.
+    #[arg(long)]
+    all_instances: bool,
+    /// The split to score.
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Output folder (table.json, table.md, results.csv, curves.png); default eval-<dataset>.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Score only the first N GT instances.
+    #[arg(long, value_name = "N")]
+    limit: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+struct InferArgs {
+    /// Run folder or checkpoint folder.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Colour image (PNG or JPEG).
+    #[arg(long)]
+    rgb: PathBuf,
+    /// 16-bit depth PNG (scaled by camera.json's depth_scale to mm).
+    #[arg(long)]
+    depth: PathBuf,
+    /// Object mask (non-zero = object).
+    #[arg(long, conflicts_with = "bbox", required_unless_present = "bbox")]
+    mask: Option<PathBuf>,
+    /// Object box x,y,w,h in pixels (every pixel with depth inside counts as object).
+    #[arg(long)]
+    bbox: Option<String>,
+    /// BOP camera.json (fx, fy, cx, cy, width, height, depth_scale).
+    #[arg(long)]
+    camera: PathBuf,
+    /// Object id (required when the checkpoint has several objects).
+    #[arg(long, required_unless_present = "model")]
+    object: Option<u32>,
+    /// Object mesh in mm (PLY/OBJ) instead of the checkpoint's stored model points.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Draw the posed model points on the colour image into this PNG.
+    #[arg(long)]
+    overlay: Option<PathBuf>,
+    /// Seed of the scene-point sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Args, Debug)]
+struct SynthArgs {
+    /// Generator config (JSON: a SynthConfig, or a run config with dataset.synth); default: the built-in defaults.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override a generator value: key.path=value.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Output dataset root.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct MasksArgs {
+    /// BOP dataset root.
+    #[arg(long)]
+    root: PathBuf,
+    /// Split (test, train, ...).
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Visibility tolerance, mm (15; 5 for ITODD and PBR images).
+    #[arg(long, default_value_t = 15.0)]
+    delta_mm: f64,
+}
+
+#[derive(Args, Debug)]
+struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "demo-out")]
+    out: PathBuf,
+    /// Override a value of the demo's run config (e.g. train.epochs=2).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Train(a) => progress::train(a.config, a.sets, a.resume, a.out, a.root, a.stop_after),
+        Command::Eval(a) => progress::eval(a.dataset, a.checkpoint, a.results, a.root, a.all_instances, a.split, a.out, a.limit),
+        Command::Infer(a) => progress::infer(a.checkpoint, a.rgb, a.depth, a.mask, a.bbox, a.camera, a.object, a.model, a.overlay, a.seed),
+        Command::Synth(a) => progress::synth(a.config, a.sets, a.out),
+        Command::Masks(a) => progress::masks(a.root, a.split, a.delta_mm),
+        Command::Demo(a) => progress::demo(a.out, a.sets),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let msg = format!("{e:#}").replace('\n', " ");
+            eprintln!("error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -25,6 +25,10 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+fn min(v: &[f64]) -> f64 {
+    v.iter().copied().fold(f64::INFINITY, f64::min)
+}
+
 fn main() -> Result<(), SynthError> {
     let lmo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo/models");
     let (cfg, label) = if lmo.exists() {
@@ -83,7 +87,7 @@ fn main() -> Result<(), SynthError> {
         t_rgb.push(ms(t5, t6));
         t_total.push(ms(t0, t6));
     }
-    println!("| stage | median ms |\n|---|---|");
+    println!("| stage | median ms | min ms |\n|---|---|---|");
     for (name, v) in [
         ("clear buffers", t_clear),
         ("rasterise 3 objects", t_raster),
@@ -93,7 +97,7 @@ fn main() -> Result<(), SynthError> {
         ("colour noise", t_rgb),
         ("total", t_total),
     ] {
-        println!("| {name} | {:.2} |", median(v));
+        println!("| {name} | {:.2} | {:.2} |", median(v.clone()), min(&v));
     }
     // Whole frames as the generator makes them (viewpoint sampling, occluder retries, GT).
     for (name, visib) in [("render_frame, no occluders", None), ("render_frame, visib 0.3..0.9", Some((0.3, 0.9)))] {
@@ -105,7 +109,7 @@ fn main() -> Result<(), SynthError> {
             times.push(t.elapsed().as_secs_f64() * 1000.0);
             std::hint::black_box(f);
         }
-        println!("| {name} (median of 30) | {:.2} |", median(times));
+        println!("| {name} (30 frames) | {:.2} | {:.2} |", median(times.clone()), min(&times));
     }
     Ok(())
 }

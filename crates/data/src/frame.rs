@@ -148,12 +148,15 @@ pub fn load_rgb(path: &Path) -> Result<RgbImage, DataError> {
 /// Reads a 16-bit grey depth PNG as millimetres (`value · depth_scale`),
 /// returning `(depth_mm, width, height)`.
 pub fn load_depth_mm(path: &Path, depth_scale: f64) -> Result<(Vec<f32>, u32, u32), DataError> {
+    if !(depth_scale.is_finite() && depth_scale > 0.0) {
+        return Err(DataError::invalid("depth_scale", format!("{depth_scale} for {} (must be positive and finite)", path.display())));
+    }
     let img = open_image(path, "depth image")?;
     match img {
         DynamicImage::ImageLuma16(d) => {
             let (w, h) = d.dimensions();
-            let s = depth_scale as f32;
-            Ok((d.as_raw().iter().map(|&v| v as f32 * s).collect(), w, h))
+            // In f64, so 0 (invalid) stays exactly 0 whatever the scale.
+            Ok((d.as_raw().iter().map(|&v| if v == 0 { 0.0 } else { (v as f64 * depth_scale) as f32 }).collect(), w, h))
         }
         other => Err(DataError::ImageFormat {
             path: path.to_path_buf(),

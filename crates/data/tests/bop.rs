@@ -1,5 +1,7 @@
 //! BOP reader: the real LM-O files, fixture round trips, bad input.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use std::collections::BTreeMap;

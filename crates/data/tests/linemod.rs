@@ -1,5 +1,7 @@
 //! DenseFusion Linemod_preprocessed on fixtures written here (no real copy is shared).
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use std::collections::BTreeMap;

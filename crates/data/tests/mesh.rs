@@ -1,5 +1,7 @@
 //! Mesh readers and writers: real LM-O models, fixture round trips, bad input.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use bipose_data::mesh::ply::{parse_ply, read_ply, write_ply_format, PlyFormat};

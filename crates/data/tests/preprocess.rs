@@ -1,5 +1,7 @@
 //! make_sample on analytic frames: a tilted plane seen by a pinhole camera.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use bipose_data::preprocess::crop::{IMAGENET_MEAN, IMAGENET_STD};

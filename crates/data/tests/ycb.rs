@@ -1,5 +1,7 @@
 //! YCB-Video original layout: the two real frames in shared/data/ycbv-original.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use bipose_data::ycb::{camera_for_entry, read_list, read_meta, YcbVideo};

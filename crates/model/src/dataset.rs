@@ -126,6 +126,46 @@ impl DatasetConfig {
     }
 }
 
+/// Keys of `input` that `known` (the parsed value serialised back) lacks, as dotted paths: the
+/// generator's config ignores unknown keys, so this is how a misspelt one is caught.
+pub fn unknown_keys(input: &serde_json::Value, known: &serde_json::Value, prefix: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    if let (serde_json::Value::Object(i), serde_json::Value::Object(k)) = (input, known) {
+        for (key, v) in i {
+            let path = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+            match k.get(key) {
+                None => out.push(path),
+                Some(kv) => out.extend(unknown_keys(v, kv, &path)),
+            }
+        }
+    }
+    out
+}
+
+/// Parses a generator config from JSON (`SynthConfig`, or a run config whose `dataset.synth` is
+/// taken), with `--set` assignments applied to the generator config; unknown keys are errors.
+pub fn synth_config_from_json(text: &str, path: &Path, sets: &[String]) -> RunResult<SynthConfig> {
+    let mut v: serde_json::Value = serde_json::from_str(text).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+    if let Some(inner) = v.get("dataset").and_then(|d| d.get("synth")) {
+        v = inner.clone();
+    }
+    for s in sets {
+        crate::train::apply_set(&mut v, s)?;
+    }
+    parse_synth_value(&v, path, "")
+}
+
+/// Parses and validates a generator config value, rejecting unknown keys (named with `prefix`).
+pub fn parse_synth_value(v: &serde_json::Value, path: &Path, prefix: &str) -> RunResult<SynthConfig> {
+    let cfg: SynthConfig = serde_json::from_value(v.clone()).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+    let back = serde_json::to_value(&cfg).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+    if let Some(k) = unknown_keys(v, &back, prefix).into_iter().next() {
+        return Err(RunError::Config { key: k, detail: "unknown key".into() });
+    }
+    cfg.validate().map_err(|e| RunError::Config { key: if prefix.is_empty() { "synth".into() } else { prefix.into() }, detail: e.to_string() })?;
+    Ok(cfg)
+}
+
 /// Picks the dataset root: `--root`, else `$BIPOSE_DATA/<name>`, else the config's `root`. For a
 /// BOP dataset the folder must exist; a synthetic one is generated where it is missing. The error
 /// names all three places.

@@ -25,6 +25,10 @@ pub mod flops;
 pub mod dataset;
 pub mod run_dir;
 pub mod train;
+pub mod eval;
+pub mod infer;
+pub mod demo;
+pub mod plot;
 
 pub use config::ModelConfig;
 pub use error::{ModelError, Result};

@@ -134,6 +134,9 @@ impl RunConfig {
         for s in sets {
             apply_set(&mut v, s)?;
         }
+        if let Some(sv) = v.get("dataset").and_then(|d| d.get("synth")).filter(|s| !s.is_null()) {
+            crate::dataset::parse_synth_value(sv, path, "dataset.synth")?;
+        }
         let cfg: Self = serde_json::from_value(v).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
         cfg.validate()?;
         Ok(cfg)
@@ -513,6 +516,8 @@ mod tests {
         assert!(e.contains("train.lr"), "{e}");
         let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["model.crop_size=30".into()]).unwrap_err().to_string();
         assert!(e.contains("crop_size"), "{e}");
+        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["dataset.synth.test_per_objekt=3".into()]).unwrap_err().to_string();
+        assert!(e.contains("dataset.synth.test_per_objekt"), "{e}");
         let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["model.preset=huge".into()]).unwrap_err().to_string();
         assert!(e.contains("model.preset"), "{e}");
     }

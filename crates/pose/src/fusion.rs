@@ -11,7 +11,8 @@
 //!   `Σ q_m q_mᵀ` (4×4), sign-invariant in `q` (Markley et al. 2007);
 //! - `Cluster { angle_deg }`: for symmetric objects, whose candidates spread
 //!   over several equivalent modes. Each candidate's neighbours are those
-//!   within `angle_deg` of it (angle of `R_a R_bᵀ`); the candidate with the most
+//!   within `angle_deg` of it (angle of `R_a R_bᵀ`, tested on quaternions as
+//!   `|q_a·q_b| ≥ cos(angle/2)`); the candidate with the most
 //!   neighbours (lowest index on ties) seeds the cluster, its neighbours form
 //!   it, and the cluster is fused with `MeanSo3`.
 //!
@@ -97,21 +98,17 @@ fn markley(c: &[&ModelToCamera]) -> Result<Matrix3<f64>, PoseError> {
     Ok(matrix_from_quat(&q))
 }
 
-/// `tr(A Bᵀ) = Σ_ij A_ij B_ij`, so the angle is `acos((tr − 1)/2)`.
-fn trace_abt(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
-    a.component_mul(b).sum()
-}
-
 fn cluster_members(c: &[ModelToCamera], angle_deg: f64) -> Vec<usize> {
-    // Within the threshold ⇔ tr(R_a R_bᵀ) ≥ 1 + 2 cos θ.
-    let min_trace = 1.0 + 2.0 * angle_deg.to_radians().cos();
-    let counts: Vec<usize> = c
+    // For unit quaternions the relative angle θ satisfies |q_a·q_b| = cos(θ/2),
+    // so "within the threshold" is |q_a·q_b| ≥ cos(θ_max/2) (sign-invariant).
+    let min_dot = (0.5 * angle_deg.to_radians()).cos();
+    let qs: Vec<[f64; 4]> = c.iter().map(|p| quat_from_matrix(&p.cam_r_model)).collect();
+    let near = |a: &[f64; 4], b: &[f64; 4]| {
+        (a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]).abs() >= min_dot
+    };
+    let counts: Vec<usize> = qs
         .par_iter()
-        .map(|a| {
-            c.iter()
-                .filter(|b| trace_abt(&a.cam_r_model, &b.cam_r_model) >= min_trace)
-                .count()
-        })
+        .map(|a| qs.iter().filter(|b| near(a, b)).count())
         .collect();
     let mut seed = 0;
     for (k, &cnt) in counts.iter().enumerate() {
@@ -119,10 +116,7 @@ fn cluster_members(c: &[ModelToCamera], angle_deg: f64) -> Vec<usize> {
             seed = k;
         }
     }
-    let rs = &c[seed].cam_r_model;
-    (0..c.len())
-        .filter(|&k| trace_abt(rs, &c[k].cam_r_model) >= min_trace)
-        .collect()
+    (0..c.len()).filter(|&k| near(&qs[seed], &qs[k])).collect()
 }
 
 /// Fuses pose candidates into one pose.

@@ -71,6 +71,26 @@ fn main() {
     let t_nrm = median_ms(21, || {
         sink += estimate_normals(&xs, &NormalParams::default(), &Vector3::zeros())[5].x as f32
     });
+    // A full 640×480 frame of a tilted plane (every pixel valid).
+    let k = CameraIntrinsics::ycbv_uw();
+    let (w, h) = (k.width as usize, k.height as usize);
+    let m = Vector3::new(0.2, -0.1, -1.0).normalize();
+    let depth: Vec<f32> = (0..w * h)
+        .map(|i| {
+            let ray = k.back_project((i % w) as f64, (i / w) as f64, 1.0);
+            (m.dot(&Vector3::new(0.0, 0.0, 0.9)) / m.dot(&ray)) as f32
+        })
+        .collect();
+    let t_d2 = median_ms(5, || {
+        sink += normals_from_depth(&depth, w, h, &k, 2)[7]
+            .map(|n| n.x as f32)
+            .unwrap_or(0.0)
+    });
+    let t_d6 = median_ms(3, || {
+        sink += normals_from_depth(&depth, w, h, &k, 6)[7]
+            .map(|n| n.x as f32)
+            .unwrap_or(0.0)
+    });
     println!("threads: {}", rayon::current_num_threads());
     println!("| operation | size | wall median ms | CPU ms per run (all threads) |");
     println!("|---|---|---|---|");
@@ -85,6 +105,14 @@ fn main() {
     println!(
         "| estimate_normals (2 cm, 30 nn) | 1000 | {:.3} | {:.3} |",
         t_nrm.0, t_nrm.1
+    );
+    println!(
+        "| normals_from_depth r = 2 | 640 x 480 | {:.1} | {:.1} |",
+        t_d2.0, t_d2.1
+    );
+    println!(
+        "| normals_from_depth r = 6 | 640 x 480 | {:.1} | {:.1} |",
+        t_d6.0, t_d6.1
     );
     eprintln!("(checksum {sink})");
 }

@@ -72,6 +72,8 @@ fn broadcast_mismatch_is_err_naming_op_and_shapes() {
         Err(TensorError::Shape { op: "reshape", .. })
     ));
     assert!(a.slice(1, 2, 4).is_err());
+    assert!(a.squeeze(0).is_err() && a.unsqueeze(3).is_err());
+    assert_eq!(a.unsqueeze(2).unwrap().shape(), vec![2, 3, 1]);
     assert!(a.sum_axes(&[2], false).is_err());
     assert!(a.index_select(0, &[2]).is_err());
     assert!(concat(&[a, b], 0).is_err());
@@ -175,6 +177,9 @@ fn shape_ops_gradcheck() {
     let x = rand_array(&[2, 3, 4], 6, -2.0, 2.0);
     let y = rand_array(&[2, 2, 4], 7, -2.0, 2.0);
     gradcheck("reshape", &[x.clone()], |_, v| v[0].reshape(&[6, 4]));
+    gradcheck("unsqueeze_squeeze", &[x.clone()], |_, v| {
+        v[0].unsqueeze(1)?.mul_scalar(2.0).squeeze(1)
+    });
     gradcheck("permute", &[x.clone()], |_, v| v[0].permute(&[2, 0, 1]));
     gradcheck("transpose", &[x.clone()], |_, v| v[0].transpose(0, 2));
     gradcheck("slice", &[x.clone()], |_, v| v[0].slice(1, 1, 3));

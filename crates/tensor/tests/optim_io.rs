@@ -317,8 +317,13 @@ fn safetensors_layout_follows_the_spec() {
     let dir = tmpdir("layout");
     let path = dir.join("p.safetensors");
     let mut s = ParamStore::new();
-    s.add("a.w", Array::from_shape_vec(vec![2, 2], vec![1.0, -2.0, 3.5, 4.0]).unwrap()).unwrap();
-    s.add("b", Array::from_shape_vec(vec![1], vec![0.25]).unwrap()).unwrap();
+    s.add(
+        "a.w",
+        Array::from_shape_vec(vec![2, 2], vec![1.0, -2.0, 3.5, 4.0]).unwrap(),
+    )
+    .unwrap();
+    s.add("b", Array::from_shape_vec(vec![1], vec![0.25]).unwrap())
+        .unwrap();
     let mut meta = BTreeMap::new();
     meta.insert("k".to_string(), "v".to_string());
     s.save_safetensors(&path, &meta).unwrap();

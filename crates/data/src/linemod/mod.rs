@@ -121,6 +121,9 @@ pub fn read_frame_list(path: &Path) -> Result<Vec<u32>, DataError> {
     Ok(out)
 }
 
+/// A parsed `gt.yml`: frame id → instances.
+pub type GtYml = BTreeMap<u32, Vec<LmGtEntry>>;
+
 /// One LM-O test instance in folder 02.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct LmoInstance {
@@ -137,7 +140,7 @@ pub struct LmoInstance {
 pub struct LinemodPreprocessed {
     root: PathBuf,
     models_info: BTreeMap<u32, LmModelInfo>,
-    gt_cache: Mutex<HashMap<u32, Arc<BTreeMap<u32, Vec<LmGtEntry>>>>>,
+    gt_cache: Mutex<HashMap<u32, Arc<GtYml>>>,
 }
 
 impl LinemodPreprocessed {
@@ -181,7 +184,7 @@ impl LinemodPreprocessed {
     }
 
     /// `data/NN/gt.yml`, read once and cached.
-    pub fn gt(&self, obj: u32) -> Result<Arc<BTreeMap<u32, Vec<LmGtEntry>>>, DataError> {
+    pub fn gt(&self, obj: u32) -> Result<Arc<GtYml>, DataError> {
         if let Some(g) = self.gt_cache.lock().ok().and_then(|c| c.get(&obj).cloned()) {
             return Ok(g);
         }

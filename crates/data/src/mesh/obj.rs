@@ -47,6 +47,9 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
             mesh.faces.push([f[0] + base, f[1] + base, f[2] + base]);
         }
     }
+    if let Some(i) = mesh.positions.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(DataError::Text { path: path.to_path_buf(), line: 0, detail: format!("vertex {i} is not finite") });
+    }
     if mesh.positions.is_empty() {
         return Err(DataError::Text { path: path.to_path_buf(), line: 0, detail: "OBJ holds no vertices".into() });
     }

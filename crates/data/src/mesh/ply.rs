@@ -484,6 +484,15 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                     if !p.iter().all(|v| v.is_finite()) {
                         return Err(element_err(&body, rec, format!("non-finite position {p:?}")));
                     }
+                    if has_n && !nn.iter().all(|v| v.is_finite()) {
+                        return Err(element_err(&body, rec, format!("non-finite normal {nn:?}")));
+                    }
+                    if has_c && !c.iter().all(|v| v.is_finite()) {
+                        return Err(element_err(&body, rec, format!("non-finite colour {c:?}")));
+                    }
+                    if has_t && !t.iter().all(|v| v.is_finite()) {
+                        return Err(element_err(&body, rec, format!("non-finite texture coordinate {t:?}")));
+                    }
                     out.positions.push(Vector3::from(p));
                     if has_n {
                         out.normals.push(Vector3::from(nn));

@@ -8,8 +8,9 @@
 //! and it replaces the rasterised surface only when it is nearer than it.
 //! Textures are value noise: lattice values `h(i, j) ∈ [0, 1)` from a hash of
 //! the cell, blended with the smoothstep `s(f) = f²(3 − 2f)` over the cell
-//! `⌊(a, b)/scale⌋` of the in-plane coordinates `(a, b)` (metres), two octaves,
-//! and mapped to colour by `c = (1 − h)·c_a + h·c_b`.
+//! `⌊(a, b)/scale⌋` of the in-plane coordinates `(a, b)` (metres), plus an
+//! uninterpolated grain `h(⌊4a/scale⌋, ⌊4b/scale⌋)` (weights 0.75 / 0.25), mapped
+//! to colour by `c = (1 − h)·c_a + h·c_b`.
 //!
 //! ```
 //! use bipose_data::synth::background::value_noise;
@@ -32,7 +33,8 @@ fn lattice(seed: u64, i: i64, j: i64) -> f64 {
     h ^= h >> 29;
     h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
     h ^= h >> 32;
-    (h >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    // `h >> 11 < 2⁵³` converts exactly through i64 (one instruction).
+    ((h >> 11) as i64) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
 /// `⌊x⌋` as an integer without a libm call (|x| < 2⁶³).
@@ -73,7 +75,9 @@ impl NoiseTexture {
     /// The texture colour at `(a, b)`.
     pub fn color(&self, a: f64, b: f64) -> Vector3<f64> {
         let (x, y) = (a / self.scale, b / self.scale);
-        let h = 0.65 * value_noise(self.seed, x, y) + 0.35 * value_noise(mix64(self.seed), 4.0 * x, 4.0 * y);
+        // One smooth octave plus an uninterpolated grain at a quarter of the feature size.
+        let grain = lattice(mix64(self.seed), floor_i64(4.0 * x), floor_i64(4.0 * y));
+        let h = 0.75 * value_noise(self.seed, x, y) + 0.25 * grain;
         self.color_a * (1.0 - h) + self.color_b * h
     }
 }
@@ -98,6 +102,9 @@ pub struct TexturedPlane {
 /// Writes the background into the empty or farther pixels of `fb` and `shaded`:
 /// plane hits get depth, shaded colour and normal (instance cleared); pixels
 /// that hit no plane keep infinite depth and get `sky` in image coordinates.
+/// Depth is exact per pixel; the texture is evaluated once per 2×2 pixel
+/// block (at the ray of the block's top-left pixel), which is invisible at
+/// the texture scales used and quarters the cost.
 ///
 /// # Shapes
 /// `fb`, `shaded` buffers `[H·W]`.
@@ -112,13 +119,14 @@ pub fn draw_background(
     near: f64,
     far: f64,
 ) {
+    const SKY: usize = usize::MAX;
     let w = fb.width();
-    for idx in 0..fb.depth.len() {
-        let (u, v) = ((idx % w) as f64, (idx / w) as f64);
-        let r = Vector3::new((u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, 1.0);
+    let h = fb.height();
+    let ray = |u: usize, v: usize| Vector3::new((u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy, 1.0);
+    let hit = |r: &Vector3<f64>| -> Option<(f64, usize)> {
         let mut best: Option<(f64, usize)> = None;
         for (k, p) in planes.iter().enumerate() {
-            let denom = p.normal.dot(&r);
+            let denom = p.normal.dot(r);
             if denom.abs() < 1e-12 {
                 continue;
             }
@@ -127,24 +135,55 @@ pub fn draw_background(
                 best = Some((z, k));
             }
         }
-        match best {
-            Some((z, k)) if (z as f32) < fb.depth[idx] => {
-                let p = &planes[k];
-                let x = r * z;
-                let d = x - p.origin;
-                let albedo = p.texture.color(d.dot(&p.axis_a), d.dot(&p.axis_b));
-                let n = if p.normal.dot(&x) > 0.0 { -p.normal } else { p.normal };
-                let c = albedo * light.intensity(&n);
-                fb.depth[idx] = z as f32;
-                fb.instance[idx] = NO_INSTANCE;
-                shaded.color[idx] = [c.x as f32, c.y as f32, c.z as f32];
-                shaded.normal[idx] = [n.x as f32, n.y as f32, n.z as f32];
+        best
+    };
+    // Camera-facing normal and light intensity of each plane (constant over the plane,
+    // since the camera centre lies on one side of it).
+    let facing: Vec<(Vector3<f64>, f64)> = planes
+        .iter()
+        .map(|p| {
+            let n = if p.offset > 0.0 { -p.normal } else { p.normal };
+            (n, light.intensity(&n))
+        })
+        .collect();
+    // Shaded colour of plane `k` (or the sky) for the block whose top-left pixel is (u0, v0).
+    let block_color = |k: usize, u0: usize, v0: usize| -> [f32; 3] {
+        let c = if k == SKY {
+            sky.color(u0 as f64, v0 as f64)
+        } else {
+            let p = &planes[k];
+            let r = ray(u0, v0);
+            let denom = p.normal.dot(&r);
+            let z = if denom.abs() < 1e-12 { 0.0 } else { p.offset / denom };
+            let d = r * z - p.origin;
+            p.texture.color(d.dot(&p.axis_a), d.dot(&p.axis_b)) * facing[k].1
+        };
+        [c.x as f32, c.y as f32, c.z as f32]
+    };
+    let mut cache: Vec<(usize, [f32; 3])> = vec![(usize::MAX - 1, [0.0; 3]); w.div_ceil(2)];
+    for v in 0..h {
+        if v % 2 == 0 {
+            cache.fill((usize::MAX - 1, [0.0; 3]));
+        }
+        for u in 0..w {
+            let idx = v * w + u;
+            let r = ray(u, v);
+            let key = match hit(&r) {
+                Some((z, k)) if (z as f32) < fb.depth[idx] => {
+                    let n = facing[k].0;
+                    fb.depth[idx] = z as f32;
+                    fb.instance[idx] = NO_INSTANCE;
+                    shaded.normal[idx] = [n.x as f32, n.y as f32, n.z as f32];
+                    k
+                }
+                _ if fb.instance[idx] == NO_INSTANCE && !fb.depth[idx].is_finite() => SKY,
+                _ => continue,
+            };
+            let slot = &mut cache[u / 2];
+            if slot.0 != key {
+                *slot = (key, block_color(key, u & !1, v & !1));
             }
-            _ if fb.instance[idx] == NO_INSTANCE && !fb.depth[idx].is_finite() => {
-                let c = sky.color(u, v);
-                shaded.color[idx] = [c.x as f32, c.y as f32, c.z as f32];
-            }
-            _ => {}
+            shaded.color[idx] = slot.1;
         }
     }
 }

@@ -2,7 +2,9 @@
 //! angles and at depth edges, and colour noise.
 //!
 //! # Maths
-//! - Depth: `z' = z + ε`, `ε ~ N(0, σ(z)²)`, `σ(z) = σ0 + σ2·z²` (σ in mm, z in m),
+//! - Depth: `z' = z + ε`, `ε ~ N(0, σ(z)²)` (per-pixel variates come from a
+//!   fast [`PixelRng`] stream seeded by the frame's generator; the normal is
+//!   the Irwin–Hall approximation of [`PixelRng::normal`], exact in mean and variance), `σ(z) = σ0 + σ2·z²` (σ in mm, z in m),
 //!   stored as `round(z' [mm])` in a uint16 (0 = missing).
 //! - Grazing angles: with the unit ray `r̂` and the camera-facing normal `n`, a
 //!   pixel with `|n·r̂| < cos θ_g` loses its depth with probability `p_g`.
@@ -20,7 +22,6 @@
 
 use bipose_geom::CameraIntrinsics;
 use rand::Rng;
-use rand_distr::StandardNormal;
 
 use super::config::{ColorNoise, DepthNoise};
 use super::seed::PixelRng;
@@ -75,17 +76,19 @@ pub fn depth_to_mm(
         }
         // Draw the same number of variates for every valid pixel, so that a
         // change in one pixel's branch does not shift the others' noise.
-        let p_edge: f64 = rng.random();
-        let p_graze: f64 = rng.random();
-        let eps: f64 = rng.sample(StandardNormal);
+        let (p_edge, p_graze) = rng.two_uniforms();
+        let eps = rng.normal();
         if edge && p_edge < params.edge_dropout {
             continue;
         }
         if let Some(n) = normals.get(idx) {
-            let r = nalgebra::Vector3::new((u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy, 1.0)
-                .normalize();
-            let n = nalgebra::Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-            if n.norm_squared() > 0.5 && n.dot(&r).abs() < cos_g && p_graze < params.grazing_dropout {
+            // |n·r̂| < cos θ_g  ⇔  (n·r)² < cos² θ_g · ‖r‖² for a unit n (no square root).
+            let (rx, ry) = ((u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy);
+            let (nx, ny, nz) = (n[0] as f64, n[1] as f64, n[2] as f64);
+            let dot = nx * rx + ny * ry + nz;
+            let r2 = rx * rx + ry * ry + 1.0;
+            let n2 = nx * nx + ny * ny + nz * nz;
+            if n2 > 0.5 && dot * dot < cos_g * cos_g * r2 * n2 && p_graze < params.grazing_dropout {
                 continue;
             }
         }
@@ -117,7 +120,7 @@ pub fn color_to_rgb8(color: &[[f32; 3]], params: &ColorNoise, rng: &mut impl Rng
     let mut px_rng = PixelRng::new(rng.random());
     for c in color {
         for ch in 0..3 {
-            let e: f64 = px_rng.sample(StandardNormal);
+            let e = px_rng.normal();
             let x = gain[ch] * c[ch] as f64 + bias + params.sigma * e;
             out.push((x.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
         }

@@ -78,6 +78,27 @@ impl PixelRng {
     }
 }
 
+impl PixelRng {
+    /// An approximately standard-normal variate: the Irwin–Hall sum of four
+    /// 16-bit uniforms of one draw, centred and scaled to unit variance
+    /// (`(Σu − 2)·√3`, support ±2√3; exact mean and variance).
+    #[inline]
+    pub fn normal(&mut self) -> f64 {
+        let x = rand::RngCore::next_u64(self);
+        let s = (x & 0xFFFF) + ((x >> 16) & 0xFFFF) + ((x >> 32) & 0xFFFF) + (x >> 48);
+        // Each uniform is (k + 0.5)/65536, so Σu = (s + 2)/65536.
+        ((s as f64 + 2.0) * (1.0 / 65536.0) - 2.0) * 3f64.sqrt()
+    }
+
+    /// Two uniforms in `[0, 1)` from one draw (32 bits each).
+    #[inline]
+    pub fn two_uniforms(&mut self) -> (f64, f64) {
+        let x = rand::RngCore::next_u64(self);
+        let k = 1.0 / 4_294_967_296.0;
+        ((x & 0xFFFF_FFFF) as f64 * k, (x >> 32) as f64 * k)
+    }
+}
+
 impl rand::RngCore for PixelRng {
     fn next_u32(&mut self) -> u32 {
         (self.next_u64() >> 32) as u32

@@ -206,21 +206,26 @@ impl<'g> Var<'g> {
                 }
             });
         } else {
-            for bi in 0..bsz {
-                for gi in 0..gr {
-                    let xs = x4.slice(s![bi, gi * cg..(gi + 1) * cg, .., ..]);
-                    let cols = im2col(xs, &geo);
-                    let wg = w4
-                        .slice(s![gi * og..(gi + 1) * og, .., .., ..])
+            let wmats: Vec<_> = (0..gr)
+                .map(|gi| {
+                    w4.slice(s![gi * og..(gi + 1) * og, .., .., ..])
                         .into_shape_with_order((og, cg * kh * kw))
-                        .map_err(err)?;
-                    let yg = y
-                        .slice_mut(s![bi, gi * og..(gi + 1) * og, .., ..])
+                        .map_err(err)
+                })
+                .collect::<Result<_>>()?;
+            let parts: Vec<_> = y.outer_iter_mut().zip(x4.outer_iter()).collect();
+            parts.into_par_iter().for_each(|(mut yb, xb)| {
+                for (gi, wg) in wmats.iter().enumerate() {
+                    let cols = im2col(xb.slice(s![gi * cg..(gi + 1) * cg, .., ..]), &geo);
+                    // Invariant: a contiguous channel block of a standard-layout array.
+                    if let Ok(yg) = yb
+                        .slice_mut(s![gi * og..(gi + 1) * og, .., ..])
                         .into_shape_with_order((og, ho * wo))
-                        .map_err(err)?;
-                    gemm(1.0, wg, cols.view(), 0.0, yg);
+                    {
+                        gemm(1.0, wg.view(), cols.view(), 0.0, yg);
+                    }
                 }
-            }
+            });
         }
         if let Some(bv) = &bias {
             for mut yb in y.outer_iter_mut() {
@@ -300,49 +305,61 @@ impl<'g> Var<'g> {
                 return;
             }
             let k = cg * kh * kw;
-            let mut dw = if want_w {
-                Some(Array::zeros(IxDyn(&sw)))
-            } else {
-                None
-            };
-            let mut dx = if want_x {
-                Some(ndarray::Array4::<f32>::zeros((bsz, c, h, wd)))
-            } else {
-                None
-            };
-            for bi in 0..bsz {
-                for gi in 0..gr {
-                    let Ok(gg) = g4
-                        .slice(s![bi, gi * og..(gi + 1) * og, .., ..])
-                        .into_shape_with_order((og, ho * wo))
-                    else {
-                        return;
-                    };
-                    if let Some(dw) = dw.as_mut() {
-                        let cols = im2col(x4.slice(s![bi, gi * cg..(gi + 1) * cg, .., ..]), &geo);
-                        let Ok(dwg) = dw
-                            .slice_axis_mut(Axis(0), ndarray::Slice::from(gi * og..(gi + 1) * og))
-                            .into_shape_with_order((og, k))
+            // One task per batch entry: its own dW partial and its own dx slab; summed after.
+            let per_batch: Vec<(Option<Array>, Option<ndarray::Array3<f32>>)> = (0..bsz)
+                .into_par_iter()
+                .map(|bi| {
+                    let mut dw = want_w.then(|| Array::zeros(IxDyn(&sw)));
+                    let mut dx = want_x.then(|| ndarray::Array3::<f32>::zeros((c, h, wd)));
+                    for gi in 0..gr {
+                        let Ok(gg) = g4
+                            .slice(s![bi, gi * og..(gi + 1) * og, .., ..])
+                            .into_shape_with_order((og, ho * wo))
                         else {
-                            return;
+                            continue;
                         };
-                        gemm(1.0, gg, cols.t(), 1.0, dwg);
+                        if let Some(dw) = dw.as_mut() {
+                            let cols =
+                                im2col(x4.slice(s![bi, gi * cg..(gi + 1) * cg, .., ..]), &geo);
+                            if let Ok(dwg) = dw
+                                .slice_axis_mut(
+                                    Axis(0),
+                                    ndarray::Slice::from(gi * og..(gi + 1) * og),
+                                )
+                                .into_shape_with_order((og, k))
+                            {
+                                gemm(1.0, gg, cols.t(), 1.0, dwg);
+                            }
+                        }
+                        if let Some(dx) = dx.as_mut() {
+                            if let Ok(wg) = w4
+                                .slice(s![gi * og..(gi + 1) * og, .., .., ..])
+                                .into_shape_with_order((og, k))
+                            {
+                                let mut dcols = Array2::<f32>::zeros((k, ho * wo));
+                                gemm(1.0, wg.t(), gg, 0.0, dcols.view_mut());
+                                col2im(
+                                    &dcols,
+                                    dx.slice_mut(s![gi * cg..(gi + 1) * cg, .., ..]),
+                                    &geo,
+                                );
+                            }
+                        }
                     }
-                    if let Some(dx) = dx.as_mut() {
-                        let Ok(wg) = w4
-                            .slice(s![gi * og..(gi + 1) * og, .., .., ..])
-                            .into_shape_with_order((og, k))
-                        else {
-                            return;
-                        };
-                        let mut dcols = Array2::<f32>::zeros((k, ho * wo));
-                        gemm(1.0, wg.t(), gg, 0.0, dcols.view_mut());
-                        col2im(
-                            &dcols,
-                            dx.slice_mut(s![bi, gi * cg..(gi + 1) * cg, .., ..]),
-                            &geo,
-                        );
+                    (dw, dx)
+                })
+                .collect();
+            let mut dw: Option<Array> = None;
+            let mut dx = want_x.then(|| ndarray::Array4::<f32>::zeros((bsz, c, h, wd)));
+            for (bi, (dwb, dxb)) in per_batch.into_iter().enumerate() {
+                if let Some(dwb) = dwb {
+                    match dw.as_mut() {
+                        Some(d) => *d += &dwb,
+                        None => dw = Some(dwb),
                     }
+                }
+                if let (Some(dx), Some(dxb)) = (dx.as_mut(), dxb) {
+                    dx.index_axis_mut(Axis(0), bi).assign(&dxb);
                 }
             }
             if let Some(dw) = dw {

@@ -103,29 +103,42 @@ impl<'g> Var<'g> {
         self.reduce_sum("mean_axes", axes, keepdim, true)
     }
 
-    /// Sum of all elements.
+    fn reduce_all(&self, scale_by_n: bool) -> Var<'g> {
+        let x = self.value();
+        let shape = x.shape().to_vec();
+        let scale = if scale_by_n {
+            1.0 / x.len().max(1) as f32
+        } else {
+            1.0
+        };
+        let total = x.iter().map(|&v| v as f64).sum::<f64>() as f32 * scale;
+        let id = self.id;
+        self.g
+            .push_op(Array::from_elem(IxDyn(&[]), total), &[id], move |g, s| {
+                if !s.wants(id) {
+                    return;
+                }
+                // g has shape []; every input element receives g · scale.
+                let gv = g.iter().next().copied().unwrap_or(0.0) * scale;
+                let (slot, _) = s.slot(id, &shape);
+                slot.mapv_inplace(|v| v + gv);
+            })
+    }
+
+    /// Sum of all elements (accumulated in f64).
     ///
     /// # Shapes
     /// Any → `[]`.
     pub fn sum_all(&self) -> Var<'g> {
-        let axes: Vec<usize> = (0..self.ndim()).collect();
-        // Infallible: the axes are exactly 0..ndim.
-        match self.reduce_sum("sum_all", &axes, false, false) {
-            Ok(v) => v,
-            Err(_) => self.g.scalar(f32::NAN),
-        }
+        self.reduce_all(false)
     }
 
-    /// Mean of all elements.
+    /// Mean of all elements (accumulated in f64).
     ///
     /// # Shapes
     /// Any → `[]`.
     pub fn mean_all(&self) -> Var<'g> {
-        let axes: Vec<usize> = (0..self.ndim()).collect();
-        match self.reduce_sum("mean_all", &axes, false, true) {
-            Ok(v) => v,
-            Err(_) => self.g.scalar(f32::NAN),
-        }
+        self.reduce_all(true)
     }
 
     /// Maximum over one axis; the gradient flows to the first maximal element of each lane.

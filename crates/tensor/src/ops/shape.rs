@@ -38,6 +38,42 @@ impl<'g> Var<'g> {
         }))
     }
 
+    /// Inserts a unit axis at `axis` (`axis ≤ ndim`).
+    ///
+    /// # Shapes
+    /// `[d_0, …]` → `[…, 1 (at axis), …]`.
+    pub fn unsqueeze(&self, axis: usize) -> Result<Var<'g>> {
+        let mut shape = self.shape();
+        if axis > shape.len() {
+            return Err(TensorError::Axis {
+                op: "unsqueeze",
+                axis,
+                shape,
+            });
+        }
+        shape.insert(axis, 1);
+        self.reshape(&shape)
+    }
+
+    /// Removes the unit axis `axis`.
+    ///
+    /// # Shapes
+    /// `[…, 1 (at axis), …]` → `[…]`.
+    pub fn squeeze(&self, axis: usize) -> Result<Var<'g>> {
+        let mut shape = self.shape();
+        check_axis("squeeze", axis, &shape)?;
+        if shape[axis] != 1 {
+            return Err(shape_err(
+                "squeeze",
+                &shape,
+                &[axis],
+                format!("axis {axis} has size {}", shape[axis]),
+            ));
+        }
+        shape.remove(axis);
+        self.reshape(&shape)
+    }
+
     /// Reorders axes: output axis `i` is input axis `perm[i]`.
     ///
     /// # Shapes
