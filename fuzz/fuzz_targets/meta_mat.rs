@@ -5,6 +5,15 @@
 //! at /dev/shm) and read back: slower than an in-memory entry point but it
 //! tests the real function. Invariants: no panic; on `Ok`, one class index
 //! per pose, poses finite and `factor_depth` positive and finite.
+//!
+//! Known bug skipped: matfile 0.5.0 multiplies the dimensions of a numeric
+//! array with an unchecked `i32` product (`src/parse.rs:617`), which panics
+//! with debug assertions (this target is built with `-a`). It was found in the
+//! first 10 s of fuzzing and is pinned by the regression test
+//! `meta_mat_dimension_product_overflow_is_an_error` in
+//! `crates/data/tests/reliability_readers.rs`; [`dims_overflow`] skips such
+//! inputs (uncompressed top-level variables only) so the run can look for
+//! other bugs.
 #![no_main]
 
 use bipose_data::ycb::read_meta;
@@ -15,7 +24,47 @@ fn scratch(name: &str) -> std::path::PathBuf {
     dir.join(format!("bipose-fuzz-{}-{name}", std::process::id()))
 }
 
+/// True when an uncompressed top-level numeric variable has dimensions whose
+/// product overflows `i32` (the known matfile bug).
+fn dims_overflow(data: &[u8]) -> bool {
+    let big = data.get(126..128) == Some(b"MI");
+    let u32_at = |k: usize| -> Option<u32> {
+        let b: [u8; 4] = data.get(k..k + 4)?.try_into().ok()?;
+        Some(if big { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) })
+    };
+    let mut pos = 128usize;
+    while let (Some(ty), Some(size)) = (u32_at(pos), u32_at(pos + 4)) {
+        if ty == 14 {
+            // flags subelement (16 bytes), then the dimensions subelement.
+            let dpos = pos + 8 + 16;
+            if let (Some(5), Some(n)) = (u32_at(dpos), u32_at(dpos + 4)) {
+                let mut prod: Option<i32> = Some(1);
+                for k in 0..(n as usize / 4).min(64) {
+                    let Some(d) = u32_at(dpos + 8 + 4 * k) else { break };
+                    prod = prod.and_then(|p| p.checked_mul(d as i32));
+                }
+                if prod.is_none() {
+                    return true;
+                }
+            }
+        }
+        if ty >> 16 != 0 {
+            pos += 8; // small data element: tag and data in 8 bytes
+            continue;
+        }
+        let step = 8 + size as usize + if ty == 15 { 0 } else { (8 - size as usize % 8) % 8 };
+        pos = match pos.checked_add(step) {
+            Some(p) => p,
+            None => break,
+        };
+    }
+    false
+}
+
 fuzz_target!(|data: &[u8]| {
+    if dims_overflow(data) {
+        return;
+    }
     let path = scratch("meta.mat");
     if std::fs::write(&path, data).is_err() {
         return;

@@ -25,7 +25,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("depth map r=3", NormalSource::DepthMap { window_radius: 3 }),
         ("sampled points (2 cm, 30)", NormalSource::SampledPoints),
     ] {
-        let cfg = PreprocessConfig { normal_source: source, ..Default::default() };
+        let cfg = PreprocessConfig {
+            normal_source: source,
+            ..Default::default()
+        };
         let mut all = Vec::new();
         for (fi, f) in frames.iter().enumerate() {
             for (k, (pose, &cls)) in f.meta.poses.iter().zip(&f.meta.cls_indexes).enumerate() {
@@ -35,7 +38,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     diameter: 0.1,
                     symmetric: false,
                     bbox: None,
-                    origin: SampleOrigin { scene_id: 0, im_id: fi as u32 + 1, gt_idx: k as u32 },
+                    origin: SampleOrigin {
+                        scene_id: 0,
+                        im_id: fi as u32 + 1,
+                        gt_idx: k as u32,
+                    },
                 };
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
                 let mut times = Vec::new();
@@ -57,7 +64,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         all.sort_by(f64::total_cmp);
-        println!("| {label} | all | | {:.2} | {:.2} |", all[all.len() / 2], all[0]);
+        println!(
+            "| {label} | all | | {:.2} | {:.2} |",
+            all[all.len() / 2],
+            all[0]
+        );
     }
     Ok(())
 }

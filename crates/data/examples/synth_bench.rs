@@ -32,29 +32,68 @@ fn min(v: &[f64]) -> f64 {
 fn main() -> Result<(), SynthError> {
     let lmo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo/models");
     let (cfg, label) = if lmo.exists() {
-        (SynthConfig { models: ModelSource::Dir(lmo), obj_ids: vec![1, 9, 11], ..SynthConfig::default() }, "LM-O objects 1, 9, 11")
+        (
+            SynthConfig {
+                models: ModelSource::Dir(lmo),
+                obj_ids: vec![1, 9, 11],
+                ..SynthConfig::default()
+            },
+            "LM-O objects 1, 9, 11",
+        )
     } else {
-        (SynthConfig { procedural_detail: 5, obj_ids: vec![1, 3, 5], ..SynthConfig::default() }, "procedural 1, 3, 5 (detail 5)")
+        (
+            SynthConfig {
+                procedural_detail: 5,
+                obj_ids: vec![1, 3, 5],
+                ..SynthConfig::default()
+            },
+            "procedural 1, 3, 5 (detail 5)",
+        )
     };
     let models: Vec<SynthModel> = load_models(&cfg)?;
     let tris: Vec<usize> = models.iter().map(|m| m.mesh.faces.len()).collect();
     println!("objects: {label}, triangles {tris:?}");
     let cam = cfg.camera;
     let poses = [
-        ModelToCamera::new(*Rotation3::from_euler_angles(2.0, 0.3, 0.5).matrix(), Vector3::new(0.0, 0.0, 0.8)),
-        ModelToCamera::new(*Rotation3::from_euler_angles(1.2, -0.4, 2.5).matrix(), Vector3::new(0.07, 0.02, 0.7)),
-        ModelToCamera::new(*Rotation3::from_euler_angles(0.3, 1.0, -0.5).matrix(), Vector3::new(-0.08, -0.03, 0.75)),
+        ModelToCamera::new(
+            *Rotation3::from_euler_angles(2.0, 0.3, 0.5).matrix(),
+            Vector3::new(0.0, 0.0, 0.8),
+        ),
+        ModelToCamera::new(
+            *Rotation3::from_euler_angles(1.2, -0.4, 2.5).matrix(),
+            Vector3::new(0.07, 0.02, 0.7),
+        ),
+        ModelToCamera::new(
+            *Rotation3::from_euler_angles(0.3, 1.0, -0.5).matrix(),
+            Vector3::new(-0.08, -0.03, 0.75),
+        ),
     ];
     let table = TexturedPlane {
         normal: Vector3::new(0.0, -0.7, -0.7).normalize(),
-        offset: Vector3::new(0.0, -0.7, -0.7).normalize().dot(&Vector3::new(0.0, 0.1, 0.9)),
+        offset: Vector3::new(0.0, -0.7, -0.7)
+            .normalize()
+            .dot(&Vector3::new(0.0, 0.1, 0.9)),
         origin: Vector3::new(0.0, 0.1, 0.9),
         axis_a: Vector3::x(),
         axis_b: Vector3::new(0.0, 0.7, -0.7).normalize(),
-        texture: NoiseTexture { seed: 1, scale: 0.05, color_a: Vector3::new(0.6, 0.5, 0.4), color_b: Vector3::new(0.2, 0.3, 0.1) },
+        texture: NoiseTexture {
+            seed: 1,
+            scale: 0.05,
+            color_a: Vector3::new(0.6, 0.5, 0.4),
+            color_b: Vector3::new(0.2, 0.3, 0.1),
+        },
     };
-    let sky = NoiseTexture { seed: 2, scale: 20.0, color_a: Vector3::repeat(0.2), color_b: Vector3::repeat(0.8) };
-    let light = Light { direction: Vector3::new(0.3, -0.3, -0.9).normalize(), ambient: 0.4, diffuse: 0.6 };
+    let sky = NoiseTexture {
+        seed: 2,
+        scale: 20.0,
+        color_a: Vector3::repeat(0.2),
+        color_b: Vector3::repeat(0.8),
+    };
+    let light = Light {
+        direction: Vector3::new(0.3, -0.3, -0.9).normalize(),
+        ambient: 0.4,
+        diffuse: 0.6,
+    };
     let mut fb = FrameBuffer::for_camera(&cam);
     let (mut t_clear, mut t_raster, mut t_shade, mut t_bg, mut t_depth, mut t_rgb, mut t_total) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
@@ -67,11 +106,27 @@ fn main() -> Result<(), SynthError> {
             rasterize_mesh(&mut fb, &cam, &m.mesh, p, k as u16 + 1, 0.05);
         }
         let t2 = Instant::now();
-        let placed: Vec<Placed> =
-            models.iter().zip(&poses).map(|(m, p)| Placed { mesh: &m.mesh, pose: *p, fallback_color: Vector3::repeat(0.5) }).collect();
+        let placed: Vec<Placed> = models
+            .iter()
+            .zip(&poses)
+            .map(|(m, p)| Placed {
+                mesh: &m.mesh,
+                pose: *p,
+                fallback_color: Vector3::repeat(0.5),
+            })
+            .collect();
         let mut shaded = shade(&fb, &cam, &placed, &light);
         let t3 = Instant::now();
-        draw_background(&mut fb, &mut shaded, &cam, &[table], &sky, &light, 0.05, 4.0);
+        draw_background(
+            &mut fb,
+            &mut shaded,
+            &cam,
+            &[table],
+            &sky,
+            &light,
+            0.05,
+            4.0,
+        );
         let t4 = Instant::now();
         let depth = depth_to_mm(&fb.depth, &shaded.normal, &cam, &cfg.depth_noise, &mut rng);
         let t5 = Instant::now();
@@ -100,16 +155,31 @@ fn main() -> Result<(), SynthError> {
         println!("| {name} | {:.2} | {:.2} |", median(v.clone()), min(&v));
     }
     // Whole frames as the generator makes them (viewpoint sampling, occluder retries, GT).
-    for (name, visib) in [("render_frame, no occluders", None), ("render_frame, visib 0.3..0.9", Some((0.3, 0.9)))] {
-        let cfg = SynthConfig { visib_range: visib, ..cfg.clone() };
+    for (name, visib) in [
+        ("render_frame, no occluders", None),
+        ("render_frame, visib 0.3..0.9", Some((0.3, 0.9))),
+    ] {
+        let cfg = SynthConfig {
+            visib_range: visib,
+            ..cfg.clone()
+        };
         let mut times = Vec::new();
         for i in 0..30u64 {
             let t = Instant::now();
-            let f = render_frame(&models, (i % 3) as usize, &cfg, frame_seed(0, SeedDomain::Bench, 0, i))?;
+            let f = render_frame(
+                &models,
+                (i % 3) as usize,
+                &cfg,
+                frame_seed(0, SeedDomain::Bench, 0, i),
+            )?;
             times.push(t.elapsed().as_secs_f64() * 1000.0);
             std::hint::black_box(f);
         }
-        println!("| {name} (30 frames) | {:.2} | {:.2} |", median(times.clone()), min(&times));
+        println!(
+            "| {name} (30 frames) | {:.2} | {:.2} |",
+            median(times.clone()),
+            min(&times)
+        );
     }
     Ok(())
 }

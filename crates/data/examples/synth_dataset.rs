@@ -16,19 +16,33 @@ fn parse(args: &[String]) -> Result<SynthConfig, String> {
     let mut cfg = SynthConfig::default();
     let mut it = args.iter();
     while let Some(flag) = it.next() {
-        let mut value = || it.next().cloned().ok_or_else(|| format!("{flag} needs a value"));
+        let mut value = || {
+            it.next()
+                .cloned()
+                .ok_or_else(|| format!("{flag} needs a value"))
+        };
         match flag.as_str() {
             "--models" => {
                 let v = value()?;
-                cfg.models = if v == "procedural" { ModelSource::Procedural } else { ModelSource::Dir(PathBuf::from(v)) };
+                cfg.models = if v == "procedural" {
+                    ModelSource::Procedural
+                } else {
+                    ModelSource::Dir(PathBuf::from(v))
+                };
             }
             "--out" => cfg.out = PathBuf::from(value()?),
-            "--train" => cfg.train_per_object = value()?.parse().map_err(|e| format!("--train: {e}"))?,
-            "--test" => cfg.test_per_object = value()?.parse().map_err(|e| format!("--test: {e}"))?,
+            "--train" => {
+                cfg.train_per_object = value()?.parse().map_err(|e| format!("--train: {e}"))?
+            }
+            "--test" => {
+                cfg.test_per_object = value()?.parse().map_err(|e| format!("--test: {e}"))?
+            }
             "--seed" => cfg.seed = value()?.parse().map_err(|e| format!("--seed: {e}"))?,
             "--visib" => {
                 let v = value()?;
-                let (a, b) = v.split_once("..").ok_or_else(|| format!("--visib: expected a..b, got {v}"))?;
+                let (a, b) = v
+                    .split_once("..")
+                    .ok_or_else(|| format!("--visib: expected a..b, got {v}"))?;
                 let a: f64 = a.parse().map_err(|e| format!("--visib: {e}"))?;
                 let b: f64 = b.parse().map_err(|e| format!("--visib: {e}"))?;
                 cfg.visib_range = Some((a, b));
@@ -36,7 +50,11 @@ fn parse(args: &[String]) -> Result<SynthConfig, String> {
             "--objects" => {
                 cfg.obj_ids = value()?
                     .split(',')
-                    .map(|s| s.trim().parse::<u32>().map_err(|e| format!("--objects: {e}")))
+                    .map(|s| {
+                        s.trim()
+                            .parse::<u32>()
+                            .map_err(|e| format!("--objects: {e}"))
+                    })
                     .collect::<Result<_, _>>()?;
             }
             "--no-noise" => {
@@ -59,7 +77,7 @@ fn main() -> ExitCode {
         }
     };
     let progress = |done: usize, total: usize| {
-        if done % 50 == 0 || done == total {
+        if done == total || done.checked_rem(50) == Some(0) {
             eprintln!("{done}/{total} frames");
         }
     };

@@ -42,7 +42,12 @@ pub struct ColorJitter {
 
 impl Default for ColorJitter {
     fn default() -> Self {
-        Self { brightness: 0.2, contrast: 0.2, saturation: 0.2, hue: 0.05 }
+        Self {
+            brightness: 0.2,
+            contrast: 0.2,
+            saturation: 0.2,
+            hue: 0.05,
+        }
     }
 }
 
@@ -102,7 +107,10 @@ impl Default for AugmentConfig {
 impl AugmentConfig {
     /// Everything off.
     pub fn off() -> Self {
-        Self { enabled: false, ..Self::default() }
+        Self {
+            enabled: false,
+            ..Self::default()
+        }
     }
 }
 
@@ -158,10 +166,18 @@ pub fn color_jitter(img: &mut RgbImage, cj: &ColorJitter, rng: &mut impl Rng) {
     let b = factor(rng, cj.brightness);
     let c = factor(rng, cj.contrast);
     let s = factor(rng, cj.saturation);
-    let h = if cj.hue > 0.0 { rng.random_range(-cj.hue..=cj.hue) } else { 0.0 };
+    let h = if cj.hue > 0.0 {
+        rng.random_range(-cj.hue..=cj.hue)
+    } else {
+        0.0
+    };
     let n = (img.width() * img.height()).max(1) as f32;
     // Mean grey after brightness (torchvision uses the adjusted image's mean).
-    let mean = img.pixels().map(|p| grey([p[0] as f32, p[1] as f32, p[2] as f32]) * b).sum::<f32>() / n;
+    let mean = img
+        .pixels()
+        .map(|p| grey([p[0] as f32, p[1] as f32, p[2] as f32]) * b)
+        .sum::<f32>()
+        / n;
     for p in img.pixels_mut() {
         let mut v = [p[0] as f32 * b, p[1] as f32 * b, p[2] as f32 * b];
         for x in &mut v {
@@ -247,12 +263,19 @@ pub fn replace_background(frame: &mut Frame, mask: &Mask, bg: &Background, rng: 
 /// Pastes each occluder's masked RGB at a random offset (anywhere the
 /// occluder's box overlaps the target's box, when the target is non-empty)
 /// and clears the covered pixels from `mask`. Returns the pixels removed.
-pub fn paste_occluders(frame: &mut Frame, mask: &mut Mask, occluders: &[(RgbImage, Mask)], rng: &mut impl Rng) -> usize {
+pub fn paste_occluders(
+    frame: &mut Frame,
+    mask: &mut Mask,
+    occluders: &[(RgbImage, Mask)],
+    rng: &mut impl Rng,
+) -> usize {
     let (w, h) = (frame.width as i64, frame.height as i64);
     let target = mask.bbox();
     let mut removed = 0;
     for (img, om) in occluders {
-        let Some([ox, oy, ow, oh]) = om.bbox() else { continue };
+        let Some([ox, oy, ow, oh]) = om.bbox() else {
+            continue;
+        };
         // Offset so that the occluder's box centre lands inside the target box.
         let (cx, cy) = match target {
             Some([x, y, bw, bh]) => (rng.random_range(x..x + bw), rng.random_range(y..y + bh)),
@@ -265,10 +288,18 @@ pub fn paste_occluders(frame: &mut Frame, mask: &mut Mask, occluders: &[(RgbImag
                     continue;
                 }
                 let (tu, tv) = (u + dx, v + dy);
-                if tu < 0 || tv < 0 || tu >= w || tv >= h || u >= img.width() as i64 || v >= img.height() as i64 {
+                if tu < 0
+                    || tv < 0
+                    || tu >= w
+                    || tv >= h
+                    || u >= img.width() as i64
+                    || v >= img.height() as i64
+                {
                     continue;
                 }
-                frame.rgb.put_pixel(tu as u32, tv as u32, *img.get_pixel(u as u32, v as u32));
+                frame
+                    .rgb
+                    .put_pixel(tu as u32, tv as u32, *img.get_pixel(u as u32, v as u32));
                 let i = (tv * w + tu) as usize;
                 if mask.pixels[i] {
                     mask.pixels[i] = false;
@@ -288,12 +319,24 @@ pub fn augment_pose(sample: &mut Sample, rot_deg: f64, trans_m: f64, rng: &mut i
         return;
     }
     let a = rot_deg.max(0.0).to_radians();
-    let mut ang = || if a > 0.0 { rng.random_range(-a..=a) } else { 0.0 };
+    let mut ang = || {
+        if a > 0.0 {
+            rng.random_range(-a..=a)
+        } else {
+            0.0
+        }
+    };
     let (ex, ey, ez) = (ang(), ang(), ang());
     // sxyz: R = Rz(ez)·Ry(ey)·Rx(ex), as transforms3d euler2mat(ex, ey, ez, 'sxyz').
     let r_aug = *Rotation3::from_euler_angles(ex, ey, ez).matrix();
     let t = trans_m.max(0.0);
-    let mut tr = || if t > 0.0 { rng.random_range(-t..=t) } else { 0.0 };
+    let mut tr = || {
+        if t > 0.0 {
+            rng.random_range(-t..=t)
+        } else {
+            0.0
+        }
+    };
     let delta = Vector3::new(tr(), tr(), tr());
     let new_gt = ModelToCamera::new(gt.cam_r_model * r_aug, gt.cam_t_model + delta);
     let rel = new_gt.cam_r_model * gt.cam_r_model.transpose();
@@ -345,7 +388,8 @@ pub fn augment_frame(
     if cfg.occluders > 0 && !occluders.is_empty() {
         let k = cfg.occluders.min(occluders.len());
         let picks = rand::seq::index::sample(rng, occluders.len(), k).into_vec();
-        let chosen: Vec<(RgbImage, Mask)> = picks.into_iter().map(|i| occluders[i].clone()).collect();
+        let chosen: Vec<(RgbImage, Mask)> =
+            picks.into_iter().map(|i| occluders[i].clone()).collect();
         paste_occluders(frame, mask, &chosen, rng);
     }
     if let Some(cj) = &cfg.color_jitter {

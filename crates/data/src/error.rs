@@ -128,12 +128,19 @@ pub enum DataError {
 impl DataError {
     /// An `Io` error for `path`.
     pub(crate) fn io(path: impl Into<PathBuf>, op: &'static str, source: std::io::Error) -> Self {
-        Self::Io { path: path.into(), op, source }
+        Self::Io {
+            path: path.into(),
+            op,
+            source,
+        }
     }
 
     /// An `Invalid` error.
     pub(crate) fn invalid(what: impl Into<String>, detail: impl Into<String>) -> Self {
-        Self::Invalid { what: what.into(), detail: detail.into() }
+        Self::Invalid {
+            what: what.into(),
+            detail: detail.into(),
+        }
     }
 }
 
@@ -142,7 +149,10 @@ impl DataError {
 pub(crate) fn read_bytes(path: &std::path::Path, what: &str) -> Result<Vec<u8>, DataError> {
     std::fs::read(path).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
-            DataError::Missing { path: path.to_path_buf(), what: what.to_string() }
+            DataError::Missing {
+                path: path.to_path_buf(),
+                what: what.to_string(),
+            }
         } else {
             DataError::io(path, "read", e)
         }
@@ -167,12 +177,16 @@ pub(crate) fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), D
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let k = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let tmp = dir.join(format!(".{name}.tmp{}-{k}", std::process::id()));
     let mut f = std::fs::File::create(&tmp).map_err(|e| DataError::io(&tmp, "create", e))?;
-    f.write_all(bytes).map_err(|e| DataError::io(&tmp, "write", e))?;
+    f.write_all(bytes)
+        .map_err(|e| DataError::io(&tmp, "write", e))?;
     f.sync_all().map_err(|e| DataError::io(&tmp, "sync", e))?;
     drop(f);
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, "rename", e))

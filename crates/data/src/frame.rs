@@ -34,7 +34,11 @@ pub struct Frame {
 impl Frame {
     /// Builds a frame, checking that the RGB image, the depth map and the
     /// camera agree on the size.
-    pub fn new(rgb: RgbImage, depth_mm: Vec<f32>, camera: CameraIntrinsics) -> Result<Self, DataError> {
+    pub fn new(
+        rgb: RgbImage,
+        depth_mm: Vec<f32>,
+        camera: CameraIntrinsics,
+    ) -> Result<Self, DataError> {
         let (w, h) = rgb.dimensions();
         if depth_mm.len() != w as usize * h as usize {
             return Err(DataError::invalid(
@@ -45,7 +49,13 @@ impl Frame {
         let mut camera = camera;
         camera.width = w;
         camera.height = h;
-        Ok(Self { rgb, depth_mm, width: w, height: h, camera })
+        Ok(Self {
+            rgb,
+            depth_mm,
+            width: w,
+            height: h,
+            camera,
+        })
     }
 
     /// Depth of pixel (u, v) in metres; 0 when invalid or outside.
@@ -84,7 +94,11 @@ pub enum MaskRule {
 impl Mask {
     /// An empty (all false) mask.
     pub fn empty(width: u32, height: u32) -> Self {
-        Self { width, height, pixels: vec![false; width as usize * height as usize] }
+        Self {
+            width,
+            height,
+            pixels: vec![false; width as usize * height as usize],
+        }
     }
 
     /// Number of set pixels.
@@ -102,8 +116,10 @@ impl Mask {
     pub fn bbox(&self) -> Option<[i64; 4]> {
         let (mut x0, mut y0, mut x1, mut y1) = (i64::MAX, i64::MAX, i64::MIN, i64::MIN);
         for v in 0..self.height as i64 {
-            let row = &self.pixels[(v as usize * self.width as usize)..((v as usize + 1) * self.width as usize)];
-            if let (Some(a), Some(b)) = (row.iter().position(|&p| p), row.iter().rposition(|&p| p)) {
+            let row = &self.pixels
+                [(v as usize * self.width as usize)..((v as usize + 1) * self.width as usize)];
+            if let (Some(a), Some(b)) = (row.iter().position(|&p| p), row.iter().rposition(|&p| p))
+            {
                 x0 = x0.min(a as i64);
                 x1 = x1.max(b as i64);
                 y0 = y0.min(v);
@@ -116,15 +132,25 @@ impl Mask {
     /// The pixels set in a grey label image where `label == class`.
     pub fn from_label(label: &image::GrayImage, class: u8) -> Self {
         let (w, h) = label.dimensions();
-        Self { width: w, height: h, pixels: label.as_raw().iter().map(|&v| v == class).collect() }
+        Self {
+            width: w,
+            height: h,
+            pixels: label.as_raw().iter().map(|&v| v == class).collect(),
+        }
     }
 }
 
 fn open_image(path: &Path, what: &str) -> Result<DynamicImage, DataError> {
     if !path.is_file() {
-        return Err(DataError::Missing { path: path.to_path_buf(), what: what.to_string() });
+        return Err(DataError::Missing {
+            path: path.to_path_buf(),
+            what: what.to_string(),
+        });
     }
-    image::open(path).map_err(|e| DataError::Image { path: path.to_path_buf(), detail: e.to_string() })
+    image::open(path).map_err(|e| DataError::Image {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })
 }
 
 fn color_name(img: &DynamicImage) -> String {
@@ -136,7 +162,9 @@ pub fn load_rgb(path: &Path) -> Result<RgbImage, DataError> {
     let img = open_image(path, "colour image")?;
     match img {
         DynamicImage::ImageRgb8(i) => Ok(i),
-        DynamicImage::ImageRgba8(_) | DynamicImage::ImageLuma8(_) | DynamicImage::ImageLumaA8(_) => Ok(img.to_rgb8()),
+        DynamicImage::ImageRgba8(_)
+        | DynamicImage::ImageLuma8(_)
+        | DynamicImage::ImageLumaA8(_) => Ok(img.to_rgb8()),
         other => Err(DataError::ImageFormat {
             path: path.to_path_buf(),
             expected: "8-bit RGB, RGBA or grey colour image".into(),
@@ -149,14 +177,33 @@ pub fn load_rgb(path: &Path) -> Result<RgbImage, DataError> {
 /// returning `(depth_mm, width, height)`.
 pub fn load_depth_mm(path: &Path, depth_scale: f64) -> Result<(Vec<f32>, u32, u32), DataError> {
     if !(depth_scale.is_finite() && depth_scale > 0.0) {
-        return Err(DataError::invalid("depth_scale", format!("{depth_scale} for {} (must be positive and finite)", path.display())));
+        return Err(DataError::invalid(
+            "depth_scale",
+            format!(
+                "{depth_scale} for {} (must be positive and finite)",
+                path.display()
+            ),
+        ));
     }
     let img = open_image(path, "depth image")?;
     match img {
         DynamicImage::ImageLuma16(d) => {
             let (w, h) = d.dimensions();
             // In f64, so 0 (invalid) stays exactly 0 whatever the scale.
-            Ok((d.as_raw().iter().map(|&v| if v == 0 { 0.0 } else { (v as f64 * depth_scale) as f32 }).collect(), w, h))
+            Ok((
+                d.as_raw()
+                    .iter()
+                    .map(|&v| {
+                        if v == 0 {
+                            0.0
+                        } else {
+                            (v as f64 * depth_scale) as f32
+                        }
+                    })
+                    .collect(),
+                w,
+                h,
+            ))
         }
         other => Err(DataError::ImageFormat {
             path: path.to_path_buf(),
@@ -187,7 +234,11 @@ pub fn load_mask(path: &Path, rule: MaskRule) -> Result<Mask, DataError> {
         MaskRule::Equals(x) => v == x,
     };
     let (w, h, pixels) = match &img {
-        DynamicImage::ImageLuma8(i) => (i.width(), i.height(), i.as_raw().iter().map(|&v| test(v)).collect()),
+        DynamicImage::ImageLuma8(i) => (
+            i.width(),
+            i.height(),
+            i.as_raw().iter().map(|&v| test(v)).collect(),
+        ),
         DynamicImage::ImageRgb8(i) => (
             i.width(),
             i.height(),
@@ -218,14 +269,27 @@ pub fn load_mask(path: &Path, rule: MaskRule) -> Result<Mask, DataError> {
             })
         }
     };
-    Ok(Mask { width: w, height: h, pixels })
+    Ok(Mask {
+        width: w,
+        height: h,
+        pixels,
+    })
 }
 
 /// Writes a 16-bit grey depth PNG from millimetres (`value = round(mm / depth_scale)`,
 /// clamped to 0..65535). Atomic. Used by fixtures and the synthetic writer.
-pub fn write_depth_png(path: &Path, depth_mm: &[f32], width: u32, height: u32, depth_scale: f64) -> Result<(), DataError> {
+pub fn write_depth_png(
+    path: &Path,
+    depth_mm: &[f32],
+    width: u32,
+    height: u32,
+    depth_scale: f64,
+) -> Result<(), DataError> {
     if depth_mm.len() != width as usize * height as usize {
-        return Err(DataError::invalid("depth map", format!("{} values for {width}×{height}", depth_mm.len())));
+        return Err(DataError::invalid(
+            "depth map",
+            format!("{} values for {width}×{height}", depth_mm.len()),
+        ));
     }
     let raw: Vec<u16> = depth_mm
         .iter()
@@ -240,7 +304,13 @@ pub fn write_depth_png(path: &Path, depth_mm: &[f32], width: u32, height: u32, d
 /// [`crate::error::write_atomic`]).
 pub fn save_png(path: &Path, img: &DynamicImage) -> Result<(), DataError> {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| DataError::Image { path: path.to_path_buf(), detail: e.to_string() })?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| DataError::Image {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     crate::error::write_atomic(path, &bytes)
 }

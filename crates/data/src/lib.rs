@@ -1,5 +1,28 @@
 //! Dataset readers, meshes, preprocessing, augmentation and the synthetic
 //! BOP-format generator for bipose.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`mesh`] | PLY (ASCII / binary LE / BE, properties by name), OBJ, points.xyz; area-weighted surface sampling |
+//! | [`bop`] | BOP datasets: camera, scene_camera/gt/gt_info, models_info, masks, frames, test targets |
+//! | [`linemod`] | DenseFusion `Linemod_preprocessed` (gt.yml, lists, masks) and BiCo-Net's LM-O split |
+//! | [`ycb`] | YCB-Video original layout (`-meta.mat`, labels, points.xyz, cameras, lists) |
+//! | [`frame`] | `Frame` (RGB + depth mm + K), `Mask`, image readers (16-bit depth checked) |
+//! | [`preprocess`] | `make_sample`: crop (40-multiple rule, resize, normalise), scene points, normals |
+//! | [`object_model`] | the fixed FPS model points per object |
+//! | [`augment`] | colour / bbox / pose / depth / background / occluder augmentation |
+//! | [`prefetch`] | `Prefetcher`: ordered, seeded background loading |
+//! | [`source`] | `DatasetConfig` → `DatasetSource` over all layouts |
+//! | [`synth`] | the synthetic BOP-format generator |
+//!
+//! Units: metres everywhere in memory, except `Frame::depth_mm` (millimetres)
+//! and the raw JSON/YAML structs (the files' mm).
+//!
+//! ```
+//! use bipose_data::preprocess::crop::CropBox;
+//! let b = CropBox::from_bbox([0, 0, 41, 40], 640, 480);
+//! assert_eq!((b.width(), b.height()), (80, 40));
+//! ```
 
 pub mod augment;
 pub mod bop;
@@ -11,6 +34,7 @@ pub mod object_model;
 pub mod prefetch;
 pub mod preprocess;
 pub mod sample;
+pub mod source;
 pub mod synth;
 pub mod ycb;
 
@@ -22,3 +46,4 @@ pub use mesh::Mesh;
 pub use prefetch::{item_rng, Prefetcher};
 pub use preprocess::{make_sample, NormalSource, ObjectInfo, PreprocessConfig};
 pub use sample::{ObjectModel, Sample, SampleOrigin};
+pub use source::{DatasetConfig, DatasetSource, InstanceId, Layout, RawInstance, Split};

@@ -48,7 +48,11 @@ impl Mesh {
     /// Axis-aligned bounding box `(min, max)`; `None` for an empty mesh.
     pub fn bounds(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
         let first = *self.positions.first()?;
-        Some(self.positions.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
+        Some(
+            self.positions
+                .iter()
+                .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))),
+        )
     }
 }
 
@@ -67,20 +71,35 @@ pub(crate) fn normalise_all(v: &mut [Vector3<f64>]) {
 /// `scale_to_metres`; normals are renormalised.
 pub fn load_mesh(path: &Path, scale_to_metres: f64) -> Result<Mesh, DataError> {
     if !(scale_to_metres.is_finite() && scale_to_metres > 0.0) {
-        return Err(DataError::invalid("scale_to_metres", format!("{scale_to_metres} (loading {})", path.display())));
+        return Err(DataError::invalid(
+            "scale_to_metres",
+            format!("{scale_to_metres} (loading {})", path.display()),
+        ));
     }
-    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .unwrap_or_default();
     let mut mesh = match ext.as_str() {
         "ply" => {
             let p = ply::read_ply(path)?;
-            Mesh { positions: p.positions, normals: p.normals, colors: p.colors, faces: p.faces }
+            Mesh {
+                positions: p.positions,
+                normals: p.normals,
+                colors: p.colors,
+                faces: p.faces,
+            }
         }
         "obj" => obj::read_obj(path)?,
         "xyz" => xyz::read_xyz(path)?,
         other => {
             return Err(DataError::invalid(
                 "mesh file",
-                format!("{}: unknown extension `{other}` (expected ply, obj or xyz)", path.display()),
+                format!(
+                    "{}: unknown extension `{other}` (expected ply, obj or xyz)",
+                    path.display()
+                ),
             ))
         }
     };
@@ -93,7 +112,16 @@ pub fn load_mesh(path: &Path, scale_to_metres: f64) -> Result<Mesh, DataError> {
 
 /// Writes `mesh` as PLY (positions times `scale_from_metres`), binary little
 /// endian when `binary`, else ASCII. Atomic (temporary file, then rename).
-pub fn write_ply(path: &Path, mesh: &Mesh, scale_from_metres: f64, binary: bool) -> Result<(), DataError> {
-    let format = if binary { ply::PlyFormat::BinaryLittleEndian } else { ply::PlyFormat::Ascii };
+pub fn write_ply(
+    path: &Path,
+    mesh: &Mesh,
+    scale_from_metres: f64,
+    binary: bool,
+) -> Result<(), DataError> {
+    let format = if binary {
+        ply::PlyFormat::BinaryLittleEndian
+    } else {
+        ply::PlyFormat::Ascii
+    };
     ply::write_ply_format(path, mesh, scale_from_metres, format)
 }

@@ -49,18 +49,27 @@ pub fn build_object_model(
     symmetric: bool,
 ) -> Result<ObjectModel, DataError> {
     if mesh.positions.is_empty() {
-        return Err(DataError::invalid("mesh", format!("object {obj_id} has no vertices")));
+        return Err(DataError::invalid(
+            "mesh",
+            format!("object {obj_id} has no vertices"),
+        ));
     }
-    let fps_err = |e: bipose_ppf::PpfError| DataError::invalid("farthest point sampling", format!("object {obj_id}: {e}"));
+    let fps_err = |e: bipose_ppf::PpfError| {
+        DataError::invalid("farthest point sampling", format!("object {obj_id}: {e}"))
+    };
     let (points, normals, colors) = if mesh.faces.is_empty() {
         let idx = farthest_point_sampling(&mesh.positions, n, 0).map_err(fps_err)?;
         let pts: Vec<_> = idx.iter().map(|&i| mesh.positions[i]).collect();
         let nrm: Vec<_> = if mesh.normals.len() == mesh.positions.len() {
             idx.iter().map(|&i| mesh.normals[i]).collect()
         } else {
-            let centroid = mesh.positions.iter().sum::<Vector3<f64>>() / mesh.positions.len() as f64;
+            let centroid =
+                mesh.positions.iter().sum::<Vector3<f64>>() / mesh.positions.len() as f64;
             let spacing = (diameter.max(1e-6)) * 0.05;
-            let params = NormalParams { radius: spacing, max_nn: 30 };
+            let params = NormalParams {
+                radius: spacing,
+                max_nn: 30,
+            };
             let all = estimate_normals(&mesh.positions, &params, &centroid);
             idx.iter().map(|&i| -all[i]).collect()
         };

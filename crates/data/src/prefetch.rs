@@ -60,8 +60,13 @@ impl<T: Send + 'static> Prefetcher<T> {
         let stop = Arc::new(AtomicBool::new(false));
         let handles = (0..workers.max(1))
             .map(|_| {
-                let (tx, make, counter, consumed, stop) =
-                    (tx.clone(), make.clone(), counter.clone(), consumed.clone(), stop.clone());
+                let (tx, make, counter, consumed, stop) = (
+                    tx.clone(),
+                    make.clone(),
+                    counter.clone(),
+                    consumed.clone(),
+                    stop.clone(),
+                );
                 std::thread::spawn(move || loop {
                     let i = counter.fetch_add(1, Ordering::SeqCst);
                     if i >= n {
@@ -85,7 +90,15 @@ impl<T: Send + 'static> Prefetcher<T> {
                 })
             })
             .collect();
-        Self { rx: Some(rx), next: 0, n, buffer: BTreeMap::new(), consumed, stop, workers: handles }
+        Self {
+            rx: Some(rx),
+            next: 0,
+            n,
+            buffer: BTreeMap::new(),
+            consumed,
+            stop,
+            workers: handles,
+        }
     }
 
     /// Number of items still to be yielded.
@@ -116,7 +129,10 @@ impl<T: Send + 'static> Iterator for Prefetcher<T> {
                     // Every worker ended without producing `next`: a worker panicked.
                     let i = self.next;
                     self.next = self.n;
-                    return Some(Err(DataError::invalid("prefetcher", format!("worker stopped before item {i}"))));
+                    return Some(Err(DataError::invalid(
+                        "prefetcher",
+                        format!("worker stopped before item {i}"),
+                    )));
                 }
             }
         }
@@ -148,7 +164,9 @@ mod tests {
         let run = |workers: usize, cap: usize| -> Vec<(usize, u64)> {
             Prefetcher::new(50, 7, cap, workers, |i, rng| {
                 // Uneven work so that workers finish out of order.
-                std::thread::sleep(std::time::Duration::from_micros(((i * 37) % 5) as u64 * 100));
+                std::thread::sleep(std::time::Duration::from_micros(
+                    ((i * 37) % 5) as u64 * 100,
+                ));
                 Ok((i, rng.random::<u64>()))
             })
             .map(|r| r.expect("ok"))
@@ -157,9 +175,14 @@ mod tests {
         let a = run(1, 1);
         let b = run(3, 4);
         assert_eq!(a, b);
-        assert_eq!(a.iter().map(|x| x.0).collect::<Vec<_>>(), (0..50).collect::<Vec<_>>());
+        assert_eq!(
+            a.iter().map(|x| x.0).collect::<Vec<_>>(),
+            (0..50).collect::<Vec<_>>()
+        );
         let c: Vec<(usize, u64)> =
-            Prefetcher::new(50, 8, 2, 2, |i, rng| Ok((i, rng.random::<u64>()))).map(|r| r.expect("ok")).collect();
+            Prefetcher::new(50, 8, 2, 2, |i, rng| Ok((i, rng.random::<u64>())))
+                .map(|r| r.expect("ok"))
+                .collect();
         assert_ne!(a, c, "another seed gives other values");
     }
 

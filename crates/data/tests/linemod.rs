@@ -50,7 +50,15 @@ fn write_fixture() -> std::path::PathBuf {
     std::fs::create_dir_all(root.join("segnet_results/01_label")).unwrap();
     std::fs::write(root.join("data/02/gt.yml"), GT_02).unwrap();
     let mut gt1 = BTreeMap::new();
-    gt1.insert(0u32, vec![LmGtEntry { cam_R_m2c: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], cam_t_m2c: [0.0, 0.0, 700.0], obj_bb: [2, 1, 4, 3], obj_id: 1 }]);
+    gt1.insert(
+        0u32,
+        vec![LmGtEntry {
+            cam_R_m2c: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            cam_t_m2c: [0.0, 0.0, 700.0],
+            obj_bb: [2, 1, 4, 3],
+            obj_id: 1,
+        }],
+    );
     write_yaml(&root.join("data/01/gt.yml"), &gt1).unwrap();
     std::fs::write(root.join("data/01/train.txt"), "0000\n0003\n").unwrap();
     std::fs::write(root.join("data/01/test.txt"), "0001\n").unwrap();
@@ -62,15 +70,38 @@ fn write_fixture() -> std::path::PathBuf {
     .unwrap();
     let rgb = image::RgbImage::from_fn(8, 6, |u, v| image::Rgb([u as u8, v as u8, 1]));
     rgb.save(root.join("data/01/rgb/0000.png")).unwrap();
-    let depth: Vec<f32> = (0..48).map(|i| if i % 5 == 0 { 0.0 } else { 700.0 + i as f32 }).collect();
-    bipose_data::frame::write_depth_png(&root.join("data/01/depth/0000.png"), &depth, 8, 6, 1.0).unwrap();
-    let mask = image::RgbImage::from_fn(8, 6, |u, v| if (2..6).contains(&u) && (1..4).contains(&v) { image::Rgb([255, 255, 255]) } else if u == 7 { image::Rgb([255, 0, 0]) } else { image::Rgb([0, 0, 0]) });
+    let depth: Vec<f32> = (0..48)
+        .map(|i| if i % 5 == 0 { 0.0 } else { 700.0 + i as f32 })
+        .collect();
+    bipose_data::frame::write_depth_png(&root.join("data/01/depth/0000.png"), &depth, 8, 6, 1.0)
+        .unwrap();
+    let mask = image::RgbImage::from_fn(8, 6, |u, v| {
+        if (2..6).contains(&u) && (1..4).contains(&v) {
+            image::Rgb([255, 255, 255])
+        } else if u == 7 {
+            image::Rgb([255, 0, 0])
+        } else {
+            image::Rgb([0, 0, 0])
+        }
+    });
     mask.save(root.join("data/01/mask/0000.png")).unwrap();
-    image::GrayImage::from_fn(8, 6, |u, _| image::Luma([if u < 2 { 255 } else { 0 }])).save(root.join("segnet_results/01_label/0000_label.png")).unwrap();
+    image::GrayImage::from_fn(8, 6, |u, _| image::Luma([if u < 2 { 255 } else { 0 }]))
+        .save(root.join("segnet_results/01_label/0000_label.png"))
+        .unwrap();
     let mesh = Mesh {
-        positions: vec![Vector3::zeros(), Vector3::new(0.05, 0.0, 0.0), Vector3::new(0.0, 0.05, 0.0), Vector3::new(0.0, 0.0, 0.05)],
+        positions: vec![
+            Vector3::zeros(),
+            Vector3::new(0.05, 0.0, 0.0),
+            Vector3::new(0.0, 0.05, 0.0),
+            Vector3::new(0.0, 0.0, 0.05),
+        ],
         normals: vec![],
-        colors: vec![Vector3::x(), Vector3::y(), Vector3::z(), Vector3::repeat(1.0)],
+        colors: vec![
+            Vector3::x(),
+            Vector3::y(),
+            Vector3::z(),
+            Vector3::repeat(1.0),
+        ],
         faces: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
     };
     write_ply(&root.join("models/obj_01.ply"), &mesh, 1000.0, false).unwrap();
@@ -107,7 +138,10 @@ fn linemod_fixture_reads() {
     // Model points from the PLY in mm.
     let om = ds.load_object_model(1, 50, 3).unwrap();
     assert_eq!(om.points.dim(), (50, 3));
-    assert!(om.points.iter().all(|v| (-1e-6..=0.05 + 1e-6).contains(&(*v as f64))));
+    assert!(om
+        .points
+        .iter()
+        .all(|v| (-1e-6..=0.05 + 1e-6).contains(&(*v as f64))));
     assert!(!om.symmetric && LinemodPreprocessed::is_symmetric(10));
     std::fs::remove_dir_all(root.parent().unwrap()).ok();
 }
@@ -130,15 +164,25 @@ fn gt_yml_round_trip() {
 #[test]
 fn linemod_bad_input_is_an_error() {
     let root = write_fixture();
-    std::fs::write(root.join("data/02/gt.yml"), "0:\n- cam_R_m2c: [1, 0\n  obj_id: [").unwrap();
+    std::fs::write(
+        root.join("data/02/gt.yml"),
+        "0:\n- cam_R_m2c: [1, 0\n  obj_id: [",
+    )
+    .unwrap();
     let ds = LinemodPreprocessed::open(&root).unwrap();
     let err = ds.gt(2).expect_err("malformed yml");
-    assert!(matches!(err, DataError::Yaml { .. }) && err.to_string().contains("gt.yml"), "{err}");
+    assert!(
+        matches!(err, DataError::Yaml { .. }) && err.to_string().contains("gt.yml"),
+        "{err}"
+    );
     std::fs::write(root.join("data/01/test.txt"), "0001\nabc\n").unwrap();
     let err = ds.frame_list(1, "test").expect_err("bad list");
     assert!(err.to_string().contains("line 2"), "{err}");
     let err = ds.load_frame(1, 9).expect_err("missing image");
-    assert!(matches!(err, DataError::Missing { .. }) && err.to_string().contains("0009.png"), "{err}");
+    assert!(
+        matches!(err, DataError::Missing { .. }) && err.to_string().contains("0009.png"),
+        "{err}"
+    );
     let err = ds.instance_gt(1, 5).expect_err("no entry");
     assert!(err.to_string().contains("gt.yml"), "{err}");
     std::fs::remove_dir_all(root.parent().unwrap()).ok();

@@ -12,7 +12,10 @@ use bipose_data::synth::masks::compute_masks;
 use bipose_data::synth::{generate_dataset, SynthReport};
 
 fn temp_dir(tag: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     let p = std::env::temp_dir().join(format!("bipose-synth-{tag}-{}-{nanos}", std::process::id()));
     std::fs::create_dir_all(&p).expect("create temp dir");
     p
@@ -71,7 +74,10 @@ fn written_dataset_reads_back_through_the_bop_reader() {
     assert_eq!(ds.symmetric_ids(), vec![8]);
     assert_eq!(ds.scenes("test").expect("test scenes"), vec![2, 8]);
     assert_eq!(ds.scenes("train").expect("train scenes"), vec![2, 8]);
-    let targets = ds.test_targets().expect("targets parse").expect("targets exist");
+    let targets = ds
+        .test_targets()
+        .expect("targets parse")
+        .expect("targets exist");
     assert_eq!(targets.len(), 4);
     for scene_id in [2u32, 8] {
         let scene = ds.read_scene("test", scene_id).expect("scene reads");
@@ -84,13 +90,26 @@ fn written_dataset_reads_back_through_the_bop_reader() {
             let d = pose.cam_t_model.norm();
             assert!((0.55..1.2).contains(&d), "distance {d} m");
             let info = &scene.gt_info[&im][0];
-            assert!((0.3..=0.9).contains(&info.visib_fract), "visib {}", info.visib_fract);
-            let mask = ds.load_mask_visib("test", scene_id, im, 0).expect("mask_visib reads");
+            assert!(
+                (0.3..=0.9).contains(&info.visib_fract),
+                "visib {}",
+                info.visib_fract
+            );
+            let mask = ds
+                .load_mask_visib("test", scene_id, im, 0)
+                .expect("mask_visib reads");
             assert_eq!(mask.count() as u64, info.px_count_visib);
             let full = ds.load_mask("test", scene_id, im, 0).expect("mask reads");
             assert_eq!(full.count() as u64, info.px_count_all);
-            let frame = ds.load_frame("test", scene_id, im).expect("RGB-D frame reads");
-            let valid = full.pixels.iter().zip(&frame.depth_mm).filter(|(m, d)| **m && **d > 0.0).count();
+            let frame = ds
+                .load_frame("test", scene_id, im)
+                .expect("RGB-D frame reads");
+            let valid = full
+                .pixels
+                .iter()
+                .zip(&frame.depth_mm)
+                .filter(|(m, d)| **m && **d > 0.0)
+                .count();
             assert_eq!(valid as u64, info.px_count_valid);
         }
     }
@@ -99,8 +118,18 @@ fn written_dataset_reads_back_through_the_bop_reader() {
         let mesh = load_mesh(&ds.model_path(id), 0.001).expect("model PLY reads");
         let info = &ds.models_info()[&id];
         let (lo, hi) = mesh.bounds().expect("non-empty");
-        assert!(((hi - lo) - info.size).norm() < 1e-6, "{:?} vs {:?}", hi - lo, info.size);
-        assert!((mesh.diameter() - info.diameter).abs() < 1e-6, "{} vs {}", mesh.diameter(), info.diameter);
+        assert!(
+            ((hi - lo) - info.size).norm() < 1e-6,
+            "{:?} vs {:?}",
+            hi - lo,
+            info.size
+        );
+        assert!(
+            (mesh.diameter() - info.diameter).abs() < 1e-6,
+            "{} vs {}",
+            mesh.diameter(),
+            info.diameter
+        );
     }
     std::fs::remove_dir_all(&out).ok();
 }
@@ -110,7 +139,10 @@ fn same_seed_gives_the_same_bytes() {
     let (a, b) = (temp_dir("bytes-a"), temp_dir("bytes-b"));
     generate(&small_cfg(&a));
     // A different thread count must not change anything.
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("pool");
     pool.install(|| generate(&small_cfg(&b)));
     let (fa, fb) = (files_under(&a), files_under(&b));
     assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>());
@@ -123,7 +155,10 @@ fn same_seed_gives_the_same_bytes() {
     }
     // And a different seed changes the images.
     let c = temp_dir("bytes-c");
-    generate(&SynthConfig { seed: 78, ..small_cfg(&c) });
+    generate(&SynthConfig {
+        seed: 78,
+        ..small_cfg(&c)
+    });
     let fc = files_under(&c);
     let rgb = Path::new("test/000002/rgb/000000.png");
     assert!(fa[rgb] != fc[rgb]);
@@ -149,7 +184,10 @@ fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64) {
     let mut own = Vec::new();
     for scene_id in [2u32, 8] {
         for im in [0u32, 1] {
-            let v = ds.load_mask_visib("test", scene_id, im, 0).expect("mask").pixels;
+            let v = ds
+                .load_mask_visib("test", scene_id, im, 0)
+                .expect("mask")
+                .pixels;
             let a = ds.load_mask("test", scene_id, im, 0).expect("mask").pixels;
             let info = ds.read_scene("test", scene_id).expect("scene").gt_info[&im][0].clone();
             own.push((scene_id, im, v, a, info));
@@ -163,13 +201,22 @@ fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64) {
     assert_eq!((report.scenes, report.images, report.instances), (2, 4, 4));
     let ds = BopDataset::open(&cfg.out).expect("opens");
     for (scene_id, im, visib, all, info) in own {
-        let v = ds.load_mask_visib("test", scene_id, im, 0).expect("recomputed mask").pixels;
-        let a = ds.load_mask("test", scene_id, im, 0).expect("recomputed mask").pixels;
+        let v = ds
+            .load_mask_visib("test", scene_id, im, 0)
+            .expect("recomputed mask")
+            .pixels;
+        let a = ds
+            .load_mask("test", scene_id, im, 0)
+            .expect("recomputed mask")
+            .pixels;
         let new_info = ds.read_scene("test", scene_id).expect("scene").gt_info[&im][0].clone();
         let (iv, ia) = (iou(&visib, &v), iou(&all, &a));
         assert!(iv > min_iou, "scene {scene_id} im {im}: visible IoU {iv}");
         assert!(ia > 0.999, "scene {scene_id} im {im}: full IoU {ia}");
-        assert!((new_info.visib_fract - info.visib_fract).abs() < max_visib_diff, "{new_info:?} vs {info:?}");
+        assert!(
+            (new_info.visib_fract - info.visib_fract).abs() < max_visib_diff,
+            "{new_info:?} vs {info:?}"
+        );
         assert_eq!(new_info.px_count_valid, info.px_count_valid);
     }
     std::fs::remove_dir_all(&cfg.out).ok();
@@ -178,11 +225,15 @@ fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64) {
 #[test]
 fn compute_masks_matches_the_renderer_without_noise() {
     let out = temp_dir("masks-clean");
-    masks_match_renderer(&SynthConfig {
-        depth_noise: DepthNoise::none(),
-        color_noise: ColorNoise::none(),
-        ..small_cfg(&out)
-    }, 0.99, 0.01);
+    masks_match_renderer(
+        &SynthConfig {
+            depth_noise: DepthNoise::none(),
+            color_noise: ColorNoise::none(),
+            ..small_cfg(&out)
+        },
+        0.99,
+        0.01,
+    );
 }
 
 /// With sensor noise the BOP19 rule counts pixels with missing depth as

@@ -11,7 +11,12 @@ use bipose_data::Mesh;
 use nalgebra::Vector3;
 
 /// Distance from `p` to triangle `(a, b, c)` (Ericson, Real-Time Collision Detection §5.1.5).
-fn point_triangle_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> f64 {
+fn point_triangle_distance(
+    p: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    c: &Vector3<f64>,
+) -> f64 {
     let (ab, ac, ap) = (b - a, c - a, p - a);
     let (d1, d2) = (ab.dot(&ap), ac.dot(&ap));
     if d1 <= 0.0 && d2 <= 0.0 {
@@ -67,29 +72,47 @@ fn bounding_spheres(mesh: &Mesh) -> Vec<(Vector3<f64>, f64)> {
         .map(|f| {
             let [a, b, c] = f.map(|i| mesh.positions[i as usize]);
             let centre = (a + b + c) / 3.0;
-            let r = (a - centre).norm().max((b - centre).norm()).max((c - centre).norm());
+            let r = (a - centre)
+                .norm()
+                .max((b - centre).norm())
+                .max((c - centre).norm());
             (centre, r)
         })
         .collect()
 }
 
 fn clean_cfg() -> SynthConfig {
-    SynthConfig { depth_noise: DepthNoise::none(), color_noise: ColorNoise::none(), ..SynthConfig::default() }
+    SynthConfig {
+        depth_noise: DepthNoise::none(),
+        color_noise: ColorNoise::none(),
+        ..SynthConfig::default()
+    }
 }
 
 /// Mean distance (mm) of back-projected masked depth to the mesh, over at most 400 pixels.
-fn mean_backprojection_error_mm(models: &[SynthModel], k: usize, cfg: &SynthConfig, seed: u64) -> f64 {
+fn mean_backprojection_error_mm(
+    models: &[SynthModel],
+    k: usize,
+    cfg: &SynthConfig,
+    seed: u64,
+) -> f64 {
     let frame = render_frame(models, k, cfg, seed).expect("frame renders");
     let t = &frame.targets[0];
     let w = frame.camera.width as usize;
-    let px: Vec<usize> = (0..t.mask_visib.len()).filter(|&i| t.mask_visib[i] && frame.depth_mm[i] > 0).collect();
+    let px: Vec<usize> = (0..t.mask_visib.len())
+        .filter(|&i| t.mask_visib[i] && frame.depth_mm[i] > 0)
+        .collect();
     assert!(px.len() > 200, "only {} visible pixels", px.len());
     let step = (px.len() / 400).max(1);
     let spheres = bounding_spheres(&models[k].mesh);
     let mut sum = 0.0;
     let mut n = 0;
     for &i in px.iter().step_by(step) {
-        let x_cam = frame.camera.back_project((i % w) as f64, (i / w) as f64, frame.depth_mm[i] as f64 / 1000.0);
+        let x_cam = frame.camera.back_project(
+            (i % w) as f64,
+            (i / w) as f64,
+            frame.depth_mm[i] as f64 / 1000.0,
+        );
         let x_model = t.pose.camera_to_model(&x_cam);
         sum += surface_distance(&models[k].mesh, &spheres, &x_model);
         n += 1;
@@ -103,7 +126,11 @@ fn backprojected_depth_lands_on_the_mesh() {
     let cfg = clean_cfg();
     for (k, seed) in [(0usize, 11u64), (3, 12), (6, 13), (7, 14)] {
         let err = mean_backprojection_error_mm(&models, k, &cfg, seed);
-        assert!(err < 1.0, "object {}: mean surface distance {err} mm", models[k].obj_id);
+        assert!(
+            err < 1.0,
+            "object {}: mean surface distance {err} mm",
+            models[k].obj_id
+        );
     }
 }
 
@@ -114,9 +141,17 @@ fn backprojected_depth_lands_on_lmo_meshes() {
         eprintln!("skipping: {} not found", dir.display());
         return;
     }
-    let cfg = SynthConfig { models: ModelSource::Dir(dir), obj_ids: vec![1], ..clean_cfg() };
+    let cfg = SynthConfig {
+        models: ModelSource::Dir(dir),
+        obj_ids: vec![1],
+        ..clean_cfg()
+    };
     let models = load_models(&cfg).expect("LM-O ape loads");
-    assert!((models[0].info.diameter - 102.099).abs() < 0.01, "ape diameter {}", models[0].info.diameter);
+    assert!(
+        (models[0].info.diameter - 102.099).abs() < 0.01,
+        "ape diameter {}",
+        models[0].info.diameter
+    );
     let err = mean_backprojection_error_mm(&models, 0, &cfg, 5);
     assert!(err < 1.0, "mean surface distance {err} mm");
 }
@@ -125,7 +160,10 @@ fn backprojected_depth_lands_on_lmo_meshes() {
 fn occluded_targets_reach_the_requested_visible_fraction() {
     let models = procedural_models(1).expect("procedural models");
     let (lo, hi) = (0.3, 0.9);
-    let cfg = SynthConfig { visib_range: Some((lo, hi)), ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        visib_range: Some((lo, hi)),
+        ..SynthConfig::default()
+    };
     let mut fractions = Vec::new();
     for k in 0..models.len() {
         let frame = render_frame(&models, k, &cfg, 100 + k as u64).expect("frame renders");
@@ -134,7 +172,11 @@ fn occluded_targets_reach_the_requested_visible_fraction() {
         let all = t.mask_all.iter().filter(|m| **m).count() as u64;
         assert_eq!(t.info.px_count_visib, visib);
         assert_eq!(t.info.px_count_all, all);
-        assert!(t.info.visib_fract >= lo && t.info.visib_fract <= hi, "visib_fract {}", t.info.visib_fract);
+        assert!(
+            t.info.visib_fract >= lo && t.info.visib_fract <= hi,
+            "visib_fract {}",
+            t.info.visib_fract
+        );
         // The visible mask is a subset of the full mask.
         assert!(t.mask_visib.iter().zip(&t.mask_all).all(|(v, a)| !v || *a));
         fractions.push(t.info.visib_fract);
@@ -150,7 +192,11 @@ fn unoccluded_frames_are_fully_visible_and_boxes_match_masks() {
     let cfg = SynthConfig::default();
     let frame = render_frame(&models, 1, &cfg, 7).expect("frame renders");
     let t = &frame.targets[0];
-    assert!(t.info.visib_fract > 0.97, "visib_fract {}", t.info.visib_fract);
+    assert!(
+        t.info.visib_fract > 0.97,
+        "visib_fract {}",
+        t.info.visib_fract
+    );
     let w = frame.camera.width as usize;
     assert_eq!(t.info.bbox_obj, mask_bbox(&t.mask_all, w));
     let [x, y, bw, bh] = t.info.bbox_obj;
@@ -161,13 +207,20 @@ fn unoccluded_frames_are_fully_visible_and_boxes_match_masks() {
         assert!(u >= x && u <= x + bw && v >= y && v <= y + bh);
     }
     // Noise leaves most object pixels with depth.
-    assert!(t.info.px_count_valid * 10 > t.info.px_count_all * 8, "{:?}", t.info);
+    assert!(
+        t.info.px_count_valid * 10 > t.info.px_count_all * 8,
+        "{:?}",
+        t.info
+    );
 }
 
 #[test]
 fn same_seed_same_frame_and_streams_differ() {
     let models = procedural_models(1).expect("procedural models");
-    let cfg = SynthConfig { visib_range: Some((0.4, 0.8)), ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        visib_range: Some((0.4, 0.8)),
+        ..SynthConfig::default()
+    };
     let a = render_training_sample(&cfg, &models, 2, 9).expect("renders");
     let b = render_training_sample(&cfg, &models, 2, 9).expect("renders");
     assert_eq!(a.rgb, b.rgb);
@@ -182,7 +235,11 @@ fn depth_noise_grows_with_depth() {
     // Same scene without and with noise: the per-pixel difference has the model's σ.
     let models = procedural_models(1).expect("procedural models");
     let noisy = SynthConfig {
-        depth_noise: DepthNoise { grazing_dropout: 0.0, edge_dropout: 0.0, ..DepthNoise::default() },
+        depth_noise: DepthNoise {
+            grazing_dropout: 0.0,
+            edge_dropout: 0.0,
+            ..DepthNoise::default()
+        },
         ..clean_cfg()
     };
     let clean = clean_cfg();
@@ -202,5 +259,8 @@ fn depth_noise_grows_with_depth() {
     let z = zsum / n as f64;
     let sigma = 1.0 + 1.5 * z * z;
     // Rounding both maps to mm adds about 1/6 mm² of variance.
-    assert!((rms - sigma).abs() < 0.25 * sigma, "rms {rms} mm vs σ {sigma} mm at z {z} m");
+    assert!(
+        (rms - sigma).abs() < 0.25 * sigma,
+        "rms {rms} mm vs σ {sigma} mm at z {z} m"
+    );
 }

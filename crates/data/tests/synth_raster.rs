@@ -9,7 +9,11 @@ use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 fn ray(cam: &CameraIntrinsics, u: usize, v: usize) -> Vector3<f64> {
-    Vector3::new((u as f64 - cam.cx) / cam.fx, (v as f64 - cam.cy) / cam.fy, 1.0)
+    Vector3::new(
+        (u as f64 - cam.cx) / cam.fx,
+        (v as f64 - cam.cy) / cam.fy,
+        1.0,
+    )
 }
 
 /// A square of side `2·half` in the model plane z = 0, split into an n×n grid.
@@ -22,7 +26,8 @@ fn grid_plane(half: f64, n: usize) -> Mesh {
             m.positions.push(Vector3::new(x, y, 0.0));
             m.normals.push(Vector3::z());
             // Colour linear in model x: red from 0 to 1 across the plane.
-            m.colors.push(Vector3::new((x + half) / (2.0 * half), 0.5, 0.0));
+            m.colors
+                .push(Vector3::new((x + half) / (2.0 * half), 0.5, 0.0));
         }
     }
     let s = (n + 1) as u32;
@@ -95,7 +100,13 @@ fn rotated_box_depth_matches_analytic() {
     let cam = CameraIntrinsics::linemod();
     let half = Vector3::new(0.05, 0.03, 0.08);
     let mut b = MeshBuilder::new();
-    b.add_box(&Matrix3::identity(), &Vector3::zeros(), &half, &[Vector3::repeat(0.5); 6], 2);
+    b.add_box(
+        &Matrix3::identity(),
+        &Vector3::zeros(),
+        &half,
+        &[Vector3::repeat(0.5); 6],
+        2,
+    );
     let mesh = b.finish();
     let r = *Rotation3::from_euler_angles(0.4, -0.7, 1.1).matrix();
     let pose = ModelToCamera::new(r, Vector3::new(-0.03, 0.02, 0.7));
@@ -111,7 +122,9 @@ fn rotated_box_depth_matches_analytic() {
             covered += drawn as usize;
             analytic += hit.is_some() as usize;
             match (drawn, hit) {
-                (true, Some(z)) => max_err_mm = max_err_mm.max((fb.depth[i] as f64 - z).abs() * 1000.0),
+                (true, Some(z)) => {
+                    max_err_mm = max_err_mm.max((fb.depth[i] as f64 - z).abs() * 1000.0)
+                }
                 (true, None) | (false, Some(_)) => mismatched += 1,
                 (false, None) => {}
             }
@@ -119,7 +132,10 @@ fn rotated_box_depth_matches_analytic() {
     }
     assert!(analytic > 5000, "box covers {analytic} pixels analytically");
     // Only pixel centres lying exactly on the silhouette may disagree.
-    assert!(mismatched * 200 < analytic, "{mismatched} of {analytic} pixels disagree ({covered} drawn)");
+    assert!(
+        mismatched * 200 < analytic,
+        "{mismatched} of {analytic} pixels disagree ({covered} drawn)"
+    );
     assert!(max_err_mm < 0.5, "max depth error {max_err_mm} mm");
 }
 
@@ -132,8 +148,21 @@ fn colours_are_interpolated_perspective_correctly() {
     let pose = ModelToCamera::new(r, Vector3::new(0.0, 0.0, 1.0));
     let mut fb = FrameBuffer::for_camera(&cam);
     rasterize_mesh(&mut fb, &cam, &mesh, &pose, 1, 0.05);
-    let light = Light { direction: Vector3::new(0.0, 0.0, -1.0), ambient: 1.0, diffuse: 0.0 };
-    let shaded = shade(&fb, &cam, &[Placed { mesh: &mesh, pose, fallback_color: Vector3::zeros() }], &light);
+    let light = Light {
+        direction: Vector3::new(0.0, 0.0, -1.0),
+        ambient: 1.0,
+        diffuse: 0.0,
+    };
+    let shaded = shade(
+        &fb,
+        &cam,
+        &[Placed {
+            mesh: &mesh,
+            pose,
+            fallback_color: Vector3::zeros(),
+        }],
+        &light,
+    );
     let mut checked = 0;
     let mut max_err = 0.0f64;
     for v in (0..480).step_by(7) {
@@ -166,7 +195,10 @@ fn nearest_surface_wins_and_near_plane_culls() {
     assert_eq!(fb.instance[c], 2);
     assert!((fb.depth[c] - 0.5).abs() < 1e-6);
     // A plane through the near plane is culled entirely.
-    let tilted = ModelToCamera::new(*Rotation3::from_euler_angles(1.5, 0.0, 0.0).matrix(), Vector3::new(0.0, 0.0, 0.1));
+    let tilted = ModelToCamera::new(
+        *Rotation3::from_euler_angles(1.5, 0.0, 0.0).matrix(),
+        Vector3::new(0.0, 0.0, 0.1),
+    );
     let mut fb2 = FrameBuffer::for_camera(&cam);
     let stats = rasterize_mesh(&mut fb2, &cam, &mesh, &tilted, 1, 0.05);
     assert_eq!(stats.culled_near, 2);

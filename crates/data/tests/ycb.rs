@@ -11,9 +11,14 @@ use rand::SeedableRng;
 
 #[test]
 fn meta_files_poses_classes_factor_depth() {
-    let Some(root) = common::shared_data("ycbv-original") else { return };
+    let Some(root) = common::shared_data("ycbv-original") else {
+        return;
+    };
     // SOURCE.md: 000001 → [8, 14, 21], 000002 → [1, 3, 9, 11].
-    for (entry, want) in [("data/000001", vec![8u32, 14, 21]), ("data/000002", vec![1, 3, 9, 11])] {
+    for (entry, want) in [
+        ("data/000001", vec![8u32, 14, 21]),
+        ("data/000002", vec![1, 3, 9, 11]),
+    ] {
         let meta = read_meta(&root.join(format!("{entry}-meta.mat"))).expect("meta");
         assert_eq!(meta.cls_indexes, want);
         assert_eq!(meta.poses.len(), want.len());
@@ -22,22 +27,34 @@ fn meta_files_poses_classes_factor_depth() {
             let r = p.cam_r_model;
             assert!((r.transpose() * r - Matrix3::identity()).abs().max() < 1e-5);
             assert!((r.determinant() - 1.0).abs() < 1e-5);
-            assert!(p.cam_t_model.z > 0.3 && p.cam_t_model.z < 2.0, "t in metres: {:?}", p.cam_t_model);
+            assert!(
+                p.cam_t_model.z > 0.3 && p.cam_t_model.z < 2.0,
+                "t in metres: {:?}",
+                p.cam_t_model
+            );
         }
         let k = meta.intrinsic_matrix.expect("K stored");
-        assert!((k[8] - 1.0).abs() < 1e-12 && k[1] == 0.0 && k[3] == 0.0, "row-major K {k:?}");
+        assert!(
+            (k[8] - 1.0).abs() < 1e-12 && k[1] == 0.0 && k[3] == 0.0,
+            "row-major K {k:?}"
+        );
         // `center` is the projection of the model origin.
         let kk = bipose_geom::CameraIntrinsics::from_k_row_major(&k, 640, 480);
         for (p, c) in meta.poses.iter().zip(meta.center.as_ref().expect("center")) {
             let uv = kk.project(&p.cam_t_model).unwrap();
-            assert!((uv.x - c[0]).abs() < 1.0 && (uv.y - c[1]).abs() < 1.0, "{uv:?} vs {c:?}");
+            assert!(
+                (uv.x - c[0]).abs() < 1.0 && (uv.y - c[1]).abs() < 1.0,
+                "{uv:?} vs {c:?}"
+            );
         }
     }
 }
 
 #[test]
 fn gt_posed_points_land_on_their_class_in_the_label_image() {
-    let Some(root) = common::shared_data("ycbv-original") else { return };
+    let Some(root) = common::shared_data("ycbv-original") else {
+        return;
+    };
     let ds = YcbVideo::open(&root).expect("open");
     assert_eq!(ds.classes().len(), 21);
     assert_eq!(ds.class_name(8), Some("009_gelatin_box"));
@@ -50,7 +67,9 @@ fn gt_posed_points_land_on_their_class_in_the_label_image() {
             let (mut visible, mut on_class) = (0usize, 0usize);
             for p in &pts.positions {
                 let x = pose.apply(p);
-                let Some(uv) = f.frame.camera.project(&x) else { continue };
+                let Some(uv) = f.frame.camera.project(&x) else {
+                    continue;
+                };
                 let (u, v) = (uv.x.round() as i64, uv.y.round() as i64);
                 if u < 0 || v < 0 || u >= 640 || v >= 480 {
                     continue;
@@ -65,8 +84,14 @@ fn gt_posed_points_land_on_their_class_in_the_label_image() {
                 }
             }
             let frac = on_class as f64 / visible.max(1) as f64;
-            eprintln!("{entry} class {cls}: {visible} visible, {:.1}% on class", 100.0 * frac);
-            assert!(visible > 50, "{entry} class {cls}: only {visible} visible points");
+            eprintln!(
+                "{entry} class {cls}: {visible} visible, {:.1}% on class",
+                100.0 * frac
+            );
+            assert!(
+                visible > 50,
+                "{entry} class {cls}: only {visible} visible points"
+            );
             assert!(frac >= 0.9, "{entry} class {cls}: {frac}");
         }
     }
@@ -74,7 +99,9 @@ fn gt_posed_points_land_on_their_class_in_the_label_image() {
 
 #[test]
 fn real_ycb_frames_preprocess() {
-    let Some(root) = common::shared_data("ycbv-original") else { return };
+    let Some(root) = common::shared_data("ycbv-original") else {
+        return;
+    };
     let ds = YcbVideo::open(&root).expect("open");
     let f = ds.load_frame("data/000002").expect("frame");
     let cfg = PreprocessConfig::default();
@@ -86,31 +113,61 @@ fn real_ycb_frames_preprocess() {
             diameter: ds.model_points(cls).unwrap().diameter(),
             symmetric: false,
             bbox: None,
-            origin: SampleOrigin { scene_id: 0, im_id: 2, gt_idx: k as u32 },
+            origin: SampleOrigin {
+                scene_id: 0,
+                im_id: 2,
+                gt_idx: k as u32,
+            },
         };
         let s = make_sample(&f.frame, &mask, Some(*pose), &info, &cfg, &mut rng).expect("sample");
         // The centroid of the observed surface lies within one diameter of the GT origin.
         let off = (s.centroid - pose.cam_t_model).norm();
-        assert!(off < info.diameter, "class {cls}: centroid {off} m from the GT origin");
+        assert!(
+            off < info.diameter,
+            "class {cls}: centroid {off} m from the GT origin"
+        );
         // Normals face the camera.
         for j in 0..s.scene_points.nrows() {
-            let p = nalgebra::Vector3::new(s.scene_points[[j, 0]] as f64, s.scene_points[[j, 1]] as f64, s.scene_points[[j, 2]] as f64) + s.centroid;
-            let n = nalgebra::Vector3::new(s.scene_normals[[j, 0]] as f64, s.scene_normals[[j, 1]] as f64, s.scene_normals[[j, 2]] as f64);
+            let p = nalgebra::Vector3::new(
+                s.scene_points[[j, 0]] as f64,
+                s.scene_points[[j, 1]] as f64,
+                s.scene_points[[j, 2]] as f64,
+            ) + s.centroid;
+            let n = nalgebra::Vector3::new(
+                s.scene_normals[[j, 0]] as f64,
+                s.scene_normals[[j, 1]] as f64,
+                s.scene_normals[[j, 2]] as f64,
+            );
             // f32 storage: allow rounding for normals almost perpendicular to the ray.
-            assert!(n.dot(&p.normalize()) <= 1e-5, "normal {n:?} at {p:?} faces away");
+            assert!(
+                n.dot(&p.normalize()) <= 1e-5,
+                "normal {n:?} at {p:?} faces away"
+            );
         }
     }
 }
 
 #[test]
 fn camera_rule_and_list_files() {
-    assert_eq!(camera_for_entry("data/0048/000001").unwrap().fx, bipose_geom::CameraIntrinsics::ycbv_uw().fx);
-    assert_eq!(camera_for_entry("data/0060/000001").unwrap().fx, bipose_geom::CameraIntrinsics::ycbv_cmu().fx);
-    assert_eq!(camera_for_entry("data_syn/000001").unwrap().fx, bipose_geom::CameraIntrinsics::ycbv_uw().fx);
+    assert_eq!(
+        camera_for_entry("data/0048/000001").unwrap().fx,
+        bipose_geom::CameraIntrinsics::ycbv_uw().fx
+    );
+    assert_eq!(
+        camera_for_entry("data/0060/000001").unwrap().fx,
+        bipose_geom::CameraIntrinsics::ycbv_cmu().fx
+    );
+    assert_eq!(
+        camera_for_entry("data_syn/000001").unwrap().fx,
+        bipose_geom::CameraIntrinsics::ycbv_uw().fx
+    );
     assert!(camera_for_entry("000001").is_none());
     let dir = common::temp_dir("ycb-list");
     std::fs::write(dir.join("keyframe.txt"), "0048/000001\n0048/000025\n\n").unwrap();
-    assert_eq!(read_list(&dir.join("keyframe.txt")).unwrap(), vec!["0048/000001", "0048/000025"]);
+    assert_eq!(
+        read_list(&dir.join("keyframe.txt")).unwrap(),
+        vec!["0048/000001", "0048/000025"]
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -119,13 +176,23 @@ fn bad_mat_files_are_errors() {
     let dir = common::temp_dir("ycb-bad");
     std::fs::write(dir.join("x-meta.mat"), b"MATLAB 5.0 MAT-file, garbage").unwrap();
     let err = read_meta(&dir.join("x-meta.mat")).expect_err("garbage");
-    assert!(matches!(err, DataError::Mat { .. }) && err.to_string().contains("x-meta.mat"), "{err}");
+    assert!(
+        matches!(err, DataError::Mat { .. }) && err.to_string().contains("x-meta.mat"),
+        "{err}"
+    );
     let err = read_meta(&dir.join("none-meta.mat")).expect_err("missing");
     assert!(matches!(err, DataError::Missing { .. }));
     // A real .mat without `poses`: write a minimal MATLAB v5 file holding only `factor_depth`.
-    std::fs::write(dir.join("nopose-meta.mat"), minimal_mat("factor_depth", 10000.0)).unwrap();
+    std::fs::write(
+        dir.join("nopose-meta.mat"),
+        minimal_mat("factor_depth", 10000.0),
+    )
+    .unwrap();
     let err = read_meta(&dir.join("nopose-meta.mat")).expect_err("no poses");
-    assert!(err.to_string().contains("poses") && err.to_string().contains("missing"), "{err}");
+    assert!(
+        err.to_string().contains("poses") && err.to_string().contains("missing"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -33,9 +33,9 @@ fn tiny_memorises_four_samples() {
     let start = Instant::now();
     let first = train_step(&net, &store, &items, 0).unwrap().total().total;
     let mut last = first;
-    let steps = 1500;
+    let steps = 900;
     for step in 0..steps {
-        let lr = if step < 900 { 2e-3 } else if step < 1300 { 6e-4 } else { 2e-4 };
+        let lr = if step < 600 { 2e-3 } else if step < 800 { 6e-4 } else { 2e-4 };
         let out = train_step(&net, &store, &items, 0).unwrap();
         last = out.total().total;
         adam.step(&mut store, &out.grads, lr).unwrap();

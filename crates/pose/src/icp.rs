@@ -117,13 +117,15 @@ fn linearise(
 
 /// Point-to-plane ICP of `scene_pts` (camera frame) against the model
 /// (`model_pts`, unit `model_nrm`, model frame), starting from `init`.
+/// Model points whose normal is zero are ignored.
 ///
 /// # Shapes
 /// `model_pts`, `model_nrm`: M each; `scene_pts`: N; one pose in, one out.
 ///
 /// # Errors
-/// [`PoseError::LengthMismatch`], [`PoseError::TooFew`] (empty model, fewer
-/// than 6 scene points, or fewer than 6 inliers at some iteration),
+/// [`PoseError::LengthMismatch`], [`PoseError::TooFew`] (no model point with
+/// a non-zero normal, fewer than 6 scene points, fewer than 6 inliers at an
+/// iteration, or none at the final pose),
 /// [`PoseError::NonFinite`], [`PoseError::InvalidParam`]
 /// (`max_correspondence_dist` not > 0) and KD-tree errors.
 pub fn icp_point_to_plane(
@@ -167,11 +169,22 @@ pub fn icp_point_to_plane(
             return Err(PoseError::NonFinite { what, index });
         }
     }
-    let tree = KdTree3::new(model_pts)?;
-    let nrm: Vec<Vector3<f64>> = model_nrm
+    // Model points without a usable normal cannot measure a point-to-plane
+    // residual (it would be 0, a fake perfect fit): they are left out.
+    let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = model_pts
         .iter()
-        .map(|n| n.try_normalize(0.0).unwrap_or_else(Vector3::zeros))
-        .collect();
+        .zip(model_nrm)
+        .filter_map(|(p, n)| n.try_normalize(f64::MIN_POSITIVE).map(|u| (*p, u)))
+        .unzip();
+    if pts.is_empty() {
+        return Err(PoseError::TooFew {
+            what: "icp model points with a non-zero normal",
+            needed: 1,
+            got: 0,
+        });
+    }
+    let tree = KdTree3::new(&pts)?;
+    let model_pts = &pts[..];
     let mut s = init.inverse();
     let mut iterations = 0;
     let mut lin = linearise(
@@ -221,11 +234,14 @@ pub fn icp_point_to_plane(
             break;
         }
     }
-    let rmse = if lin.inliers > 0 {
-        (lin.sum_sq / lin.inliers as f64).sqrt()
-    } else {
-        f64::NAN
-    };
+    if lin.inliers == 0 {
+        return Err(PoseError::TooFew {
+            what: "icp inliers at the final pose",
+            needed: 1,
+            got: 0,
+        });
+    }
+    let rmse = (lin.sum_sq / lin.inliers as f64).sqrt();
     Ok(IcpOutcome {
         pose: s.inverse(),
         iterations,
@@ -319,7 +335,7 @@ mod tests {
         ));
         assert!(matches!(
             icp_point_to_plane(&p[..0], &p[..0], &p, &id, &d),
-            Err(PoseError::Geom(_))
+            Err(PoseError::TooFew { .. })
         ));
         let bad = IcpParams {
             max_correspondence_dist: 0.0,
@@ -329,11 +345,59 @@ mod tests {
             icp_point_to_plane(&p, &p, &p, &id, &bad),
             Err(PoseError::InvalidParam { .. })
         ));
-        // Scene far away from the model: no inliers.
+        // Scene far away from the model: no inliers, also with zero iterations.
+        let z = vec![Vector3::z(); 10];
         let far: Vec<_> = p.iter().map(|x| x + Vector3::new(5.0, 0.0, 0.0)).collect();
+        for max_iterations in [0, 30] {
+            let q = IcpParams {
+                max_iterations,
+                ..d
+            };
+            assert!(matches!(
+                icp_point_to_plane(&p, &z, &far, &id, &q),
+                Err(PoseError::TooFew { got: 0, .. })
+            ));
+        }
+        // Only zero normals: nothing can be measured.
         assert!(matches!(
-            icp_point_to_plane(&p, &p, &far, &id, &d),
+            icp_point_to_plane(&p, &p, &p, &id, &d),
             Err(PoseError::TooFew { got: 0, .. })
         ));
+    }
+
+    #[test]
+    fn zero_normal_points_are_ignored() {
+        // A plane z = 0 sampled twice: once with +z normals, once with zero normals.
+        // The scene is 5 mm above it; zero-normal points must not hide the offset.
+        let mut mp = Vec::new();
+        let mut mn = Vec::new();
+        for k in 0..400 {
+            let p = Vector3::new((k % 20) as f64 * 0.005, (k / 20) as f64 * 0.005, 0.0);
+            mp.push(p);
+            mn.push(if k % 2 == 0 {
+                Vector3::z()
+            } else {
+                Vector3::zeros()
+            });
+        }
+        let scene: Vec<_> = mp
+            .iter()
+            .map(|p| p + Vector3::new(0.0, 0.0, 0.005))
+            .collect();
+        let p = IcpParams {
+            max_iterations: 0,
+            ..Default::default()
+        };
+        let out = icp_point_to_plane(&mp, &mn, &scene, &ModelToCamera::identity(), &p).unwrap();
+        assert!((out.rmse - 0.005).abs() < 1e-9, "rmse {}", out.rmse);
+        let fit = icp_point_to_plane(
+            &mp,
+            &mn,
+            &scene,
+            &ModelToCamera::identity(),
+            &IcpParams::default(),
+        )
+        .unwrap();
+        assert!((fit.pose.cam_t_model.z - 0.005).abs() < 1e-6 && fit.rmse < 1e-6);
     }
 }

@@ -5,8 +5,10 @@
 
 use std::time::Instant;
 
+use bipose_geom::CameraIntrinsics;
 use bipose_ppf::{
-    estimate_normals, farthest_point_sampling, ppf_target, NormalParams, PpfTargetParams,
+    estimate_normals, farthest_point_sampling, normals_from_depth, ppf_target, NormalParams,
+    PpfTargetParams,
 };
 use nalgebra::Vector3;
 

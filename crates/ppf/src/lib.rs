@@ -14,6 +14,6 @@ pub mod target;
 
 pub use error::PpfError;
 pub use fps::farthest_point_sampling;
-pub use normals::{estimate_normals, normals_from_depth, NormalParams};
+pub use normals::{estimate_normals, normals_at_pixels, normals_from_depth, NormalParams};
 pub use pair_pose::{pair_pose, OrientedPoint};
 pub use target::{ppf_target, ppf_target_f32, try_ppf_target, PpfTargetParams};

@@ -161,6 +161,44 @@ pub fn estimate_normals(
         .collect()
 }
 
+/// Read-only view of an organised depth map with its intrinsics.
+struct DepthView<'a> {
+    depth: &'a [f32],
+    width: usize,
+    height: usize,
+    k: &'a CameraIntrinsics,
+}
+
+impl DepthView<'_> {
+    /// Valid depth at column u, row v.
+    fn at(&self, u: isize, v: isize) -> Option<f64> {
+        if u < 0 || v < 0 || u as usize >= self.width || v as usize >= self.height {
+            return None;
+        }
+        let z = *self.depth.get(v as usize * self.width + u as usize)? as f64;
+        (z > 0.0 && z.is_finite()).then_some(z)
+    }
+
+    /// PCA normal at pixel (u, v) over its (2r+1)² window; `None` when invalid.
+    fn normal(&self, u: isize, v: isize, r: isize) -> Option<Vector3<f64>> {
+        let zc = self.at(u, v)?;
+        let p = self.k.back_project(u as f64, v as f64, zc);
+        let mut mom = Moments::default();
+        let jump = MAX_DEPTH_JUMP_FRACTION * zc;
+        for dv in -r..=r {
+            for du in -r..=r {
+                if let Some(z) = self.at(u + du, v + dv) {
+                    if (z - zc).abs() <= jump {
+                        let q = self.k.back_project((u + du) as f64, (v + dv) as f64, z);
+                        mom.add(&(q - p));
+                    }
+                }
+            }
+        }
+        Some(pca_normal(&mom, &toward(&p, &Vector3::zeros())))
+    }
+}
+
 /// Normals of an organised depth map (metres, 0 or non-finite = invalid) by
 /// PCA over the valid back-projected pixels of the `(2r+1)²` window around each
 /// pixel (`r = window_radius`, at least 1 is used), skipping depth jumps larger
@@ -168,6 +206,10 @@ pub fn estimate_normals(
 /// Pixel (u, v) is column u, row v, back-projected by
 /// [`CameraIntrinsics::back_project`]. A `depth_m` shorter than
 /// `width·height` reads as invalid beyond its end. Parallel over rows.
+///
+/// Cost grows with (2r+1)²; when only a few pixels are needed (the sampled
+/// scene points) use [`normals_at_pixels`]. On real YCB-Video depth, r ≈ 6
+/// (≈ 1.3 cm at 1 m) was needed to get below 5° of noise (see `tests/real_depth.rs`).
 ///
 /// # Shapes
 /// `depth_m`: height·width row-major; result: height·width row-major,
@@ -180,39 +222,54 @@ pub fn normals_from_depth(
     window_radius: usize,
 ) -> Vec<Option<Vector3<f64>>> {
     let r = window_radius.max(1) as isize;
-    let depth_at = |u: isize, v: isize| -> Option<f64> {
-        if u < 0 || v < 0 || u as usize >= width || v as usize >= height {
-            return None;
-        }
-        let z = *depth_m.get(v as usize * width + u as usize)? as f64;
-        (z > 0.0 && z.is_finite()).then_some(z)
+    let view = DepthView {
+        depth: depth_m,
+        width,
+        height,
+        k,
     };
     let mut out = vec![None; width * height];
     if width == 0 {
         return out;
     }
     out.par_chunks_mut(width).enumerate().for_each(|(v, row)| {
-        let v = v as isize;
         for (u, slot) in row.iter_mut().enumerate() {
-            let u = u as isize;
-            let Some(zc) = depth_at(u, v) else { continue };
-            let p = k.back_project(u as f64, v as f64, zc);
-            let mut mom = Moments::default();
-            let jump = MAX_DEPTH_JUMP_FRACTION * zc;
-            for dv in -r..=r {
-                for du in -r..=r {
-                    if let Some(z) = depth_at(u + du, v + dv) {
-                        if (z - zc).abs() <= jump {
-                            let q = k.back_project((u + du) as f64, (v + dv) as f64, z);
-                            mom.add(&(q - p));
-                        }
-                    }
-                }
-            }
-            *slot = Some(pca_normal(&mom, &toward(&p, &Vector3::zeros())));
+            *slot = view.normal(u as isize, v as isize, r);
         }
     });
     out
+}
+
+/// [`normals_from_depth`] at the listed pixels only (flat row-major indices
+/// `v·width + u`), e.g. the pixels of the sampled scene points. Indices
+/// outside the image give `None`. Parallel over pixels.
+///
+/// # Shapes
+/// `depth_m`: height·width; `pixels`: P indices; result: P entries, same order.
+pub fn normals_at_pixels(
+    depth_m: &[f32],
+    width: usize,
+    height: usize,
+    k: &CameraIntrinsics,
+    window_radius: usize,
+    pixels: &[usize],
+) -> Vec<Option<Vector3<f64>>> {
+    let r = window_radius.max(1) as isize;
+    let view = DepthView {
+        depth: depth_m,
+        width,
+        height,
+        k,
+    };
+    pixels
+        .par_iter()
+        .map(|&i| {
+            if width == 0 || i >= width * height {
+                return None;
+            }
+            view.normal((i % width) as isize, (i / width) as isize, r)
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -388,5 +445,11 @@ mod tests {
         let short = normals_from_depth(&depth[..50], 10, 10, &k, 1);
         assert_eq!(short.len(), 100);
         assert!(short[60].is_none() && short[40].is_some());
+        // The per-pixel form agrees with the full map and rejects out-of-range indices.
+        let at = normals_at_pixels(&depth, 10, 10, &k, 1, &[44, 0, 99, 100, 5000]);
+        assert_eq!(at[0], nr[44]);
+        assert_eq!(at[1], nr[0]);
+        assert_eq!(at[2], nr[99]);
+        assert!(at[3].is_none() && at[4].is_none());
     }
 }

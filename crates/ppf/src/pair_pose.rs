@@ -4,7 +4,8 @@
 //! transform that moves `p` to the origin and turns n onto `+x`: its rotation
 //! R is the rotation about the axis `(0, n_z, −n_y)/‖·‖` (= n × eₓ) by the angle
 //! `acos(n_x)` (Rodrigues; the axis is `(0, 1, 0)` when it is exactly zero) and
-//! its translation is `−R·p`.
+//! its translation is `−R·p`. (Here "exactly zero" is widened to
+//! `‖axis‖ < 1e-12`, so normals within 1e-12 of ±x cannot underflow to NaN.)
 //!
 //! For a pair (p1, p2), `q = T_{p1→g}·p2` and `α = atan2(−q_z, q_y)`: the angle
 //! of the rotation about x that brings q into the half-plane z = 0, y > 0.
@@ -28,6 +29,9 @@
 
 use bipose_geom::ModelToCamera;
 use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
+
+/// Below this `‖(0, n_z, −n_y)‖` the normal is treated as ±x (axis +y).
+const AXIS_EPS: f64 = 1e-12;
 
 /// A point with its unit normal.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -55,7 +59,10 @@ pub fn to_origin(o: &OrientedPoint) -> ModelToCamera {
         Vector3::x()
     };
     let axis = Vector3::new(0.0, n.z, -n.y);
-    let axis = if axis == Vector3::zeros() {
+    // ‖axis‖ = sin(angle). The reference replaces an exactly zero axis by +y;
+    // a tolerance also covers axes whose squared norm underflows (n within
+    // 1e-154 of ±x), where the angle is 0 or π and any axis ⊥ x is exact.
+    let axis = if axis.norm() < AXIS_EPS {
         Vector3::y()
     } else {
         axis
@@ -144,7 +151,15 @@ mod tests {
     #[test]
     fn to_origin_maps_point_and_normal() {
         let mut r = rng(1);
-        let mut specials = vec![Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::z()];
+        let mut specials = vec![
+            Vector3::x(),
+            -Vector3::x(),
+            Vector3::y(),
+            -Vector3::z(),
+            Vector3::new(-1.0, 0.0, 1e-300),
+            Vector3::new(-1.0, 1e-13, 0.0),
+            Vector3::new(1.0, -1e-200, 1e-200),
+        ];
         for _ in 0..1000 {
             specials.push(unit(&mut r));
         }

@@ -3,14 +3,15 @@
 //! Run: `cargo bench -p bipose-tensor --bench tensor_bench`. Prints GFLOP/s (2·m·k·n per product)
 //! for four shapes with 1 and 2 rayon threads (local pools), and the time of forward+backward of a
 //! pointwise MLP 6→64→128→512→1024 (linear + ReLU) on N = 1000 points. Each number is the median of
-//! 7 samples; each sample repeats the work until it lasts at least 50 ms.
+//! 7 samples; each sample repeats the work until it lasts at least 50 ms. Also times
+//! forward+backward of three colour-CNN convolutions.
 
 #![allow(clippy::unwrap_used)]
 
 use std::time::Instant;
 
 use bipose_tensor::gemm::gemm;
-use bipose_tensor::{seeded_rng, Graph, Init, ParamStore, VarBuilder};
+use bipose_tensor::{seeded_rng, Conv2dParams, Graph, Init, ParamStore, VarBuilder};
 use ndarray::Array2;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -170,6 +171,67 @@ fn main() {
             fo[i] * 1e3,
             fwd_flops / fo[i] / 1e9
         );
+    }
+
+    // Colour-CNN convolutions (crop 128 → stem stride 4 → 32×32), forward+backward, batch 1.
+    println!();
+    println!("| conv2d fwd+bwd, batch 1 | threads | median ms |");
+    println!("|---|---|---|");
+    let convs: [(&str, usize, usize, usize, usize, Conv2dParams); 3] = [
+        (
+            "stem 4×4/4, 3→64, 128×128",
+            3,
+            64,
+            4,
+            128,
+            Conv2dParams {
+                stride: 4,
+                ..Default::default()
+            },
+        ),
+        (
+            "depthwise 7×7, 64 ch, 32×32",
+            64,
+            64,
+            7,
+            32,
+            Conv2dParams {
+                padding: 3,
+                groups: 64,
+                ..Default::default()
+            },
+        ),
+        (
+            "3×3, 192→64, 32×32",
+            192,
+            64,
+            3,
+            32,
+            Conv2dParams {
+                padding: 1,
+                ..Default::default()
+            },
+        ),
+    ];
+    for (name, c, o, k, hw, p) in convs {
+        let xs = Init::Uniform { lo: -1.0, hi: 1.0 }
+            .sample(&[1, c, hw, hw], &mut seeded_rng(2))
+            .unwrap();
+        let ws = Init::KaimingUniform {
+            fan_in: c / p.groups * k * k,
+        }
+        .sample(&[o, c / p.groups, k, k], &mut seeded_rng(3))
+        .unwrap();
+        let t = time_pools(&pools, || {
+            let g = Graph::new();
+            let w = g.variable(ws.clone());
+            let y = g.constant(xs.clone()).conv2d(w, None, p).unwrap();
+            let gr = g.backward(y.mean_all()).unwrap();
+            std::hint::black_box(gr.get(w).map(|a| a.len()));
+        });
+        for (i, (nt, _)) in pools.iter().enumerate() {
+            println!("| {name} | {nt} | {:.2} |", t[i] * 1e3);
+        }
     }
     println!("(load average at the end: {})", loadavg());
 }

@@ -320,3 +320,66 @@ fn params_accumulate_over_uses() {
         .iter()
         .all(|&v| (v - 7.0).abs() < 1e-6));
 }
+
+#[test]
+fn more_analytic_cases() {
+    let g = Graph::new();
+    // concat([a, b]) then weight by [1, 2, 3]: ∂/∂a = [1], ∂/∂b = [2, 3].
+    let a = g.variable(arr(&[1], &[5.0]));
+    let b = g.variable(arr(&[2], &[6.0, 7.0]));
+    let c = concat(&[a, b], 0).unwrap();
+    let w = g.constant(arr(&[3], &[1.0, 2.0, 3.0]));
+    let gr = g.backward(c.mul(w).unwrap().sum_all()).unwrap();
+    assert_eq!(gr.get(a).unwrap().as_slice().unwrap(), &[1.0]);
+    assert_eq!(gr.get(b).unwrap().as_slice().unwrap(), &[2.0, 3.0]);
+    // reshape [2,2] → [4] weighted by [1,2,3,4]: ∂/∂x = [[1,2],[3,4]] (row-major order).
+    let x = g.variable(Array::zeros(vec![2, 2]));
+    let w4 = g.constant(arr(&[4], &[1.0, 2.0, 3.0, 4.0]));
+    let gr = g
+        .backward(x.reshape(&[4]).unwrap().mul(w4).unwrap().sum_all())
+        .unwrap();
+    assert_eq!(
+        gr.get(x).unwrap().as_slice().unwrap(),
+        &[1.0, 2.0, 3.0, 4.0]
+    );
+    // permute [2,2] by (1,0) weighted by [[1,2],[3,4]]: ∂/∂x = transpose = [[1,3],[2,4]].
+    let w22 = g.constant(arr(&[2, 2], &[1.0, 2.0, 3.0, 4.0]));
+    let gr = g
+        .backward(x.permute(&[1, 0]).unwrap().mul(w22).unwrap().sum_all())
+        .unwrap();
+    assert_eq!(
+        gr.get(x).unwrap().as_slice().unwrap(),
+        &[1.0, 3.0, 2.0, 4.0]
+    );
+    // broadcast_to [3] → [2, 3] then sum: each entry used twice, ∂/∂v = 2.
+    let v = g.variable(arr(&[3], &[1.0, 2.0, 3.0]));
+    let gr = g
+        .backward(v.broadcast_to(&[2, 3]).unwrap().sum_all())
+        .unwrap();
+    assert_eq!(gr.get(v).unwrap().as_slice().unwrap(), &[2.0, 2.0, 2.0]);
+    // sum_axes over axis 0 of [2, 3] weighted by [1, 2, 3]: ∂/∂x[i, j] = w[j].
+    let m = g.variable(Array::ones(vec![2, 3]));
+    let w3 = g.constant(arr(&[3], &[1.0, 2.0, 3.0]));
+    let gr = g
+        .backward(m.sum_axes(&[0], false).unwrap().mul(w3).unwrap().sum_all())
+        .unwrap();
+    assert_eq!(
+        gr.get(m).unwrap().as_slice().unwrap(),
+        &[1.0, 2.0, 3.0, 1.0, 2.0, 3.0]
+    );
+    // mean_all of 4 elements: ∂/∂x = 1/4; sum_all: 1; (3x + 1) → 3.
+    let gr = g.backward(x.mean_all()).unwrap();
+    assert!(gr.get(x).unwrap().iter().all(|&d| (d - 0.25).abs() < 1e-7));
+    let gr = g
+        .backward(x.mul_scalar(3.0).add_scalar(1.0).sum_all())
+        .unwrap();
+    assert!(gr.get(x).unwrap().iter().all(|&d| (d - 3.0).abs() < 1e-7));
+    // batched matmul, batch 2 of [1,1]·[1,1]: c_b = a_b·b_b, ∂Σc/∂a_b = b_b, ∂Σc/∂b_b = a_b.
+    let ab = g.variable(arr(&[2, 1, 1], &[2.0, 3.0]));
+    let bb = g.variable(arr(&[2, 1, 1], &[5.0, 7.0]));
+    let c = ab.matmul(bb).unwrap();
+    assert_eq!(c.value().as_slice().unwrap(), &[10.0, 21.0]);
+    let gr = g.backward(c.sum_all()).unwrap();
+    assert_eq!(gr.get(ab).unwrap().as_slice().unwrap(), &[5.0, 7.0]);
+    assert_eq!(gr.get(bb).unwrap().as_slice().unwrap(), &[2.0, 3.0]);
+}

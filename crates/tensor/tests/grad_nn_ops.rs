@@ -307,6 +307,12 @@ fn dropout_train_and_eval() {
     // ∂y/∂x = mask / (1 − p), i.e. equal to y for x = 1
     let gr = g.backward(y.sum_all()).unwrap();
     close(gr.get(x).unwrap(), v.as_slice().unwrap(), 1e-6);
+    // finite differences through a fixed mask (every evaluation re-seeds identically)
+    gradcheck("dropout", &[rand_array(&[4, 5], 12, -1.0, 1.0)], |g, v| {
+        g.set_training(true);
+        g.set_seed(9);
+        Ok(v[0].dropout(0.4))
+    });
     // same seed, same mask
     g.set_seed(5);
     assert_eq!(*x.dropout(0.25).value(), *v);

@@ -27,18 +27,26 @@ use crate::frame::{load_depth_mm, load_mask, load_rgb, Frame, Mask, MaskRule};
 use crate::mesh::load_mesh;
 use crate::object_model::build_object_model;
 use crate::sample::ObjectModel;
-use json::{CameraJson, ModelInfoJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TestTargetJson};
+use json::{
+    CameraJson, ModelInfoJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TestTargetJson,
+};
 
 /// Reads and deserialises a JSON file ([`DataError::Missing`] when absent,
 /// [`DataError::Json`] when malformed).
 pub fn read_json<T: DeserializeOwned>(path: &Path, what: &str) -> Result<T, DataError> {
     let bytes = read_bytes(path, what)?;
-    serde_json::from_slice(&bytes).map_err(|source| DataError::Json { path: path.to_path_buf(), source })
+    serde_json::from_slice(&bytes).map_err(|source| DataError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Writes a value as pretty JSON, atomically.
 pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), DataError> {
-    let bytes = serde_json::to_vec_pretty(value).map_err(|source| DataError::Json { path: path.to_path_buf(), source })?;
+    let bytes = serde_json::to_vec_pretty(value).map_err(|source| DataError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
     crate::error::write_atomic(path, &bytes)
 }
 
@@ -46,12 +54,15 @@ pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), Dat
 pub fn int_keys<T>(path: &Path, map: BTreeMap<String, T>) -> Result<BTreeMap<u32, T>, DataError> {
     map.into_iter()
         .map(|(k, v)| {
-            k.trim().parse::<u32>().map(|id| (id, v)).map_err(|_| DataError::Field {
-                path: path.to_path_buf(),
-                field: format!("key \"{k}\""),
-                expected: "a non-negative integer id".into(),
-                got: k.clone(),
-            })
+            k.trim()
+                .parse::<u32>()
+                .map(|id| (id, v))
+                .map_err(|_| DataError::Field {
+                    path: path.to_path_buf(),
+                    field: format!("key \"{k}\""),
+                    expected: "a non-negative integer id".into(),
+                    got: k.clone(),
+                })
         })
         .collect()
 }
@@ -95,8 +106,12 @@ impl ModelInfo {
             });
         }
         let disc = raw.symmetries_discrete.clone().unwrap_or_default();
-        let cont: Vec<([f64; 3], [f64; 3])> =
-            raw.symmetries_continuous.iter().flatten().map(|c| (c.axis, c.offset)).collect();
+        let cont: Vec<([f64; 3], [f64; 3])> = raw
+            .symmetries_continuous
+            .iter()
+            .flatten()
+            .map(|c| (c.axis, c.offset))
+            .collect();
         let symmetries = Symmetries::from_bop(&disc, &cont).map_err(|e| DataError::Field {
             path: path.to_path_buf(),
             field: format!("\"{obj_id}\".symmetries"),
@@ -117,7 +132,10 @@ impl ModelInfo {
 /// Reads a `models_info.json`.
 pub fn read_models_info(path: &Path) -> Result<BTreeMap<u32, ModelInfo>, DataError> {
     let raw: BTreeMap<String, ModelInfoJson> = read_json(path, "models_info.json")?;
-    int_keys(path, raw)?.into_iter().map(|(id, r)| Ok((id, ModelInfo::from_json(path, id, r)?))).collect()
+    int_keys(path, raw)?
+        .into_iter()
+        .map(|(id, r)| Ok((id, ModelInfo::from_json(path, id, r)?)))
+        .collect()
 }
 
 /// One annotated object instance of a split.
@@ -190,7 +208,13 @@ impl BopScene {
                 }
             }
         }
-        Ok(Self { scene_id, dir: dir.to_path_buf(), camera, gt, gt_info })
+        Ok(Self {
+            scene_id,
+            dir: dir.to_path_buf(),
+            camera,
+            gt,
+            gt_info,
+        })
     }
 
     /// Image ids with a camera entry, ascending.
@@ -206,7 +230,9 @@ impl BopScene {
 
     /// Intrinsics of image `im_id` for a `width`×`height` image.
     pub fn intrinsics(&self, im_id: u32, width: u32, height: u32) -> Option<CameraIntrinsics> {
-        self.camera.get(&im_id).map(|e| CameraIntrinsics::from_k_row_major(&e.cam_K, width, height))
+        self.camera
+            .get(&im_id)
+            .map(|e| CameraIntrinsics::from_k_row_major(&e.cam_K, width, height))
     }
 }
 
@@ -240,14 +266,20 @@ impl BopDataset {
     /// `models/models_info.json`.
     pub fn open_named(root: &Path, name: &str) -> Result<Self, DataError> {
         if !root.is_dir() {
-            return Err(DataError::Missing { path: root.to_path_buf(), what: "BOP dataset folder".into() });
+            return Err(DataError::Missing {
+                path: root.to_path_buf(),
+                what: "BOP dataset folder".into(),
+            });
         }
         let mut cam_path = root.join("camera.json");
         if !cam_path.exists() {
             let mut alts: Vec<PathBuf> = list_dir(root)?
                 .into_iter()
                 .filter(|p| {
-                    let n = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                    let n = p
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default();
                     n.starts_with("camera_") && n.ends_with(".json")
                 })
                 .collect();
@@ -298,7 +330,12 @@ impl BopDataset {
     pub fn symmetric_ids(&self) -> Vec<u32> {
         match known_symmetric_ids(&self.name) {
             Some(ids) => ids.to_vec(),
-            None => self.models_info.values().filter(|m| m.symmetries.is_symmetric()).map(|m| m.obj_id).collect(),
+            None => self
+                .models_info
+                .values()
+                .filter(|m| m.symmetries.is_symmetric())
+                .map(|m| m.obj_id)
+                .collect(),
         }
     }
 
@@ -311,12 +348,19 @@ impl BopDataset {
     pub fn scenes(&self, split: &str) -> Result<Vec<u32>, DataError> {
         let dir = self.root.join(split);
         if !dir.is_dir() {
-            return Err(DataError::Missing { path: dir, what: format!("split `{split}`") });
+            return Err(DataError::Missing {
+                path: dir,
+                what: format!("split `{split}`"),
+            });
         }
         let mut ids: Vec<u32> = list_dir(&dir)?
             .into_iter()
             .filter(|p| p.is_dir())
-            .filter_map(|p| p.file_name().and_then(|n| n.to_str()).and_then(|n| n.parse().ok()))
+            .filter_map(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .and_then(|n| n.parse().ok())
+            })
             .collect();
         ids.sort_unstable();
         Ok(ids)
@@ -334,7 +378,12 @@ impl BopDataset {
     /// The scene's JSON files, read once and cached.
     pub fn scene(&self, split: &str, scene_id: u32) -> Result<Arc<BopScene>, DataError> {
         let key = (split.to_string(), scene_id);
-        if let Some(s) = self.scene_cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+        if let Some(s) = self
+            .scene_cache
+            .lock()
+            .ok()
+            .and_then(|c| c.get(&key).cloned())
+        {
             return Ok(s);
         }
         let s = Arc::new(self.read_scene(split, scene_id)?);
@@ -351,7 +400,12 @@ impl BopDataset {
             let scene = self.scene(split, scene_id)?;
             for (&im_id, list) in &scene.gt {
                 for (k, e) in list.iter().enumerate() {
-                    out.push(InstanceRef { scene_id, im_id, gt_idx: k as u32, obj_id: e.obj_id });
+                    out.push(InstanceRef {
+                        scene_id,
+                        im_id,
+                        gt_idx: k as u32,
+                        obj_id: e.obj_id,
+                    });
                 }
             }
         }
@@ -380,12 +434,19 @@ impl BopDataset {
         }
         Err(DataError::Missing {
             path: dir.join("rgb").join(format!("{im_id:06}.png")),
-            what: format!("colour image of scene {scene_id} image {im_id} (rgb/ or gray/, png or jpg)"),
+            what: format!(
+                "colour image of scene {scene_id} image {im_id} (rgb/ or gray/, png or jpg)"
+            ),
         })
     }
 
     /// The colour image alone (datasets shipped without depth).
-    pub fn load_rgb(&self, split: &str, scene_id: u32, im_id: u32) -> Result<image::RgbImage, DataError> {
+    pub fn load_rgb(
+        &self,
+        split: &str,
+        scene_id: u32,
+        im_id: u32,
+    ) -> Result<image::RgbImage, DataError> {
         load_rgb(&self.rgb_path(split, scene_id, im_id)?)
     }
 
@@ -408,46 +469,92 @@ impl BopDataset {
                 got: format!("{w}×{h}"),
             });
         }
-        Frame::new(rgb, depth_mm, CameraIntrinsics::from_k_row_major(&cam.cam_K, w, h))
+        Frame::new(
+            rgb,
+            depth_mm,
+            CameraIntrinsics::from_k_row_major(&cam.cam_K, w, h),
+        )
     }
 
     /// The visible-part mask `mask_visib/IMID_GTIDX.png` (non-zero = object).
-    pub fn load_mask_visib(&self, split: &str, scene_id: u32, im_id: u32, gt_idx: u32) -> Result<Mask, DataError> {
-        let p = self.scene_dir(split, scene_id).join("mask_visib").join(format!("{im_id:06}_{gt_idx:06}.png"));
+    pub fn load_mask_visib(
+        &self,
+        split: &str,
+        scene_id: u32,
+        im_id: u32,
+        gt_idx: u32,
+    ) -> Result<Mask, DataError> {
+        let p = self
+            .scene_dir(split, scene_id)
+            .join("mask_visib")
+            .join(format!("{im_id:06}_{gt_idx:06}.png"));
         load_mask(&p, MaskRule::NonZero)
     }
 
     /// The full-silhouette mask `mask/IMID_GTIDX.png`.
-    pub fn load_mask(&self, split: &str, scene_id: u32, im_id: u32, gt_idx: u32) -> Result<Mask, DataError> {
-        let p = self.scene_dir(split, scene_id).join("mask").join(format!("{im_id:06}_{gt_idx:06}.png"));
+    pub fn load_mask(
+        &self,
+        split: &str,
+        scene_id: u32,
+        im_id: u32,
+        gt_idx: u32,
+    ) -> Result<Mask, DataError> {
+        let p = self
+            .scene_dir(split, scene_id)
+            .join("mask")
+            .join(format!("{im_id:06}_{gt_idx:06}.png"));
         load_mask(&p, MaskRule::NonZero)
     }
 
     /// `models/obj_OBJID.ply`.
     pub fn model_path(&self, obj_id: u32) -> PathBuf {
-        self.root.join("models").join(format!("obj_{obj_id:06}.ply"))
+        self.root
+            .join("models")
+            .join(format!("obj_{obj_id:06}.ply"))
     }
 
     /// `models_eval/obj_OBJID.ply`.
     pub fn model_eval_path(&self, obj_id: u32) -> PathBuf {
-        self.root.join("models_eval").join(format!("obj_{obj_id:06}.ply"))
+        self.root
+            .join("models_eval")
+            .join(format!("obj_{obj_id:06}.ply"))
     }
 
     /// The object's model points (see [`crate::object_model`]), built once per
     /// `(obj_id, n_points, seed)` and cached.
-    pub fn load_object_model(&self, obj_id: u32, n_points: usize, seed: u64) -> Result<ObjectModel, DataError> {
+    pub fn load_object_model(
+        &self,
+        obj_id: u32,
+        n_points: usize,
+        seed: u64,
+    ) -> Result<ObjectModel, DataError> {
         let key = (obj_id, n_points, seed);
-        if let Some(m) = self.model_cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+        if let Some(m) = self
+            .model_cache
+            .lock()
+            .ok()
+            .and_then(|c| c.get(&key).cloned())
+        {
             return Ok((*m).clone());
         }
-        let info = self.models_info.get(&obj_id).ok_or_else(|| DataError::Field {
-            path: self.root.join("models").join("models_info.json"),
-            field: format!("\"{obj_id}\""),
-            expected: "an entry for this object".into(),
-            got: "none".into(),
-        })?;
+        let info = self
+            .models_info
+            .get(&obj_id)
+            .ok_or_else(|| DataError::Field {
+                path: self.root.join("models").join("models_info.json"),
+                field: format!("\"{obj_id}\""),
+                expected: "an entry for this object".into(),
+                got: "none".into(),
+            })?;
         let mesh = load_mesh(&self.model_path(obj_id), 0.001)?;
-        let model = build_object_model(obj_id, &mesh, n_points, seed, info.diameter, self.is_symmetric(obj_id))?;
+        let model = build_object_model(
+            obj_id,
+            &mesh,
+            n_points,
+            seed,
+            info.diameter,
+            self.is_symmetric(obj_id),
+        )?;
         if let Ok(mut c) = self.model_cache.lock() {
             c.insert(key, Arc::new(model.clone()));
         }

@@ -89,12 +89,18 @@ pub struct LmModelInfo {
 /// Reads a YAML file into `T` ([`DataError::Yaml`] names the file).
 pub fn read_yaml<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T, DataError> {
     let text = read_text(path, what)?;
-    serde_saphyr::from_str(&text).map_err(|e| DataError::Yaml { path: path.to_path_buf(), detail: e.to_string() })
+    serde_saphyr::from_str(&text).map_err(|e| DataError::Yaml {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })
 }
 
 /// Writes `value` as YAML, atomically.
 pub fn write_yaml<T: Serialize>(path: &Path, value: &T) -> Result<(), DataError> {
-    let text = serde_saphyr::to_string(value).map_err(|e| DataError::Yaml { path: path.to_path_buf(), detail: e.to_string() })?;
+    let text = serde_saphyr::to_string(value).map_err(|e| DataError::Yaml {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     crate::error::write_atomic(path, text.as_bytes())
 }
 
@@ -147,10 +153,20 @@ impl LinemodPreprocessed {
     /// Opens a root and reads `models/models_info.yml`.
     pub fn open(root: &Path) -> Result<Self, DataError> {
         if !root.join("data").is_dir() {
-            return Err(DataError::Missing { path: root.join("data"), what: "Linemod_preprocessed data/ folder".into() });
+            return Err(DataError::Missing {
+                path: root.join("data"),
+                what: "Linemod_preprocessed data/ folder".into(),
+            });
         }
-        let models_info = read_yaml(&root.join("models").join("models_info.yml"), "models_info.yml")?;
-        Ok(Self { root: root.to_path_buf(), models_info, gt_cache: Mutex::new(HashMap::new()) })
+        let models_info = read_yaml(
+            &root.join("models").join("models_info.yml"),
+            "models_info.yml",
+        )?;
+        Ok(Self {
+            root: root.to_path_buf(),
+            models_info,
+            gt_cache: Mutex::new(HashMap::new()),
+        })
     }
 
     /// The root.
@@ -168,7 +184,11 @@ impl LinemodPreprocessed {
         let mut ids: Vec<u32> = crate::bop::list_dir(&self.root.join("data"))?
             .into_iter()
             .filter(|p| p.is_dir())
-            .filter_map(|p| p.file_name().and_then(|n| n.to_str()).and_then(|n| n.parse().ok()))
+            .filter_map(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .and_then(|n| n.parse().ok())
+            })
             .collect();
         ids.sort_unstable();
         Ok(ids)
@@ -206,7 +226,11 @@ impl LinemodPreprocessed {
             expected: "an entry for this frame".into(),
             got: "none".into(),
         })?;
-        let e = if obj == 2 { list.iter().find(|e| e.obj_id == 2) } else { list.first() };
+        let e = if obj == 2 {
+            list.iter().find(|e| e.obj_id == 2)
+        } else {
+            list.first()
+        };
         e.cloned().ok_or_else(|| DataError::Field {
             path,
             field: format!("{im}"),
@@ -233,12 +257,19 @@ impl LinemodPreprocessed {
 
     /// The training mask `data/NN/mask/XXXX.png` (255 in every channel).
     pub fn load_mask(&self, obj: u32, im: u32) -> Result<Mask, DataError> {
-        load_mask(&self.dir(obj).join("mask").join(format!("{im:04}.png")), MaskRule::Equals(255))
+        load_mask(
+            &self.dir(obj).join("mask").join(format!("{im:04}.png")),
+            MaskRule::Equals(255),
+        )
     }
 
     /// The SegNet test label `segnet_results/NN_label/XXXX_label.png` (== 255).
     pub fn load_segnet_mask(&self, obj: u32, im: u32) -> Result<Mask, DataError> {
-        let p = self.root.join("segnet_results").join(format!("{obj:02}_label")).join(format!("{im:04}_label.png"));
+        let p = self
+            .root
+            .join("segnet_results")
+            .join(format!("{obj:02}_label"))
+            .join(format!("{im:04}_label.png"));
         load_mask(&p, MaskRule::Equals(255))
     }
 
@@ -249,12 +280,15 @@ impl LinemodPreprocessed {
 
     /// Diameter of `obj`, metres.
     pub fn diameter(&self, obj: u32) -> Result<f64, DataError> {
-        self.models_info.get(&obj).map(|m| m.diameter / 1000.0).ok_or_else(|| DataError::Field {
-            path: self.root.join("models").join("models_info.yml"),
-            field: format!("{obj}"),
-            expected: "an entry for this object".into(),
-            got: "none".into(),
-        })
+        self.models_info
+            .get(&obj)
+            .map(|m| m.diameter / 1000.0)
+            .ok_or_else(|| DataError::Field {
+                path: self.root.join("models").join("models_info.yml"),
+                field: format!("{obj}"),
+                expected: "an entry for this object".into(),
+                got: "none".into(),
+            })
     }
 
     /// Whether `obj` is symmetric ([`LINEMOD_SYMMETRIC`]).
@@ -263,9 +297,21 @@ impl LinemodPreprocessed {
     }
 
     /// The object's model points (see [`crate::object_model`]).
-    pub fn load_object_model(&self, obj: u32, n_points: usize, seed: u64) -> Result<ObjectModel, DataError> {
+    pub fn load_object_model(
+        &self,
+        obj: u32,
+        n_points: usize,
+        seed: u64,
+    ) -> Result<ObjectModel, DataError> {
         let mesh = load_mesh(&self.model_path(obj), 0.001)?;
-        build_object_model(obj, &mesh, n_points, seed, self.diameter(obj)?, Self::is_symmetric(obj))
+        build_object_model(
+            obj,
+            &mesh,
+            n_points,
+            seed,
+            self.diameter(obj)?,
+            Self::is_symmetric(obj),
+        )
     }
 
     /// BiCo-Net's LM-O test set: every instance in `data/02/gt.yml` whose
@@ -276,7 +322,11 @@ impl LinemodPreprocessed {
         for (&im, list) in gt.iter() {
             for (k, e) in list.iter().enumerate() {
                 if e.obj_id != 2 && LMO_OBJECTS.contains(&e.obj_id) {
-                    out.push(LmoInstance { im_id: im, gt_idx: k as u32, obj_id: e.obj_id });
+                    out.push(LmoInstance {
+                        im_id: im,
+                        gt_idx: k as u32,
+                        obj_id: e.obj_id,
+                    });
                 }
             }
         }
@@ -286,11 +336,14 @@ impl LinemodPreprocessed {
     /// The pose of an LM-O instance in folder 02.
     pub fn lmo_instance_gt(&self, inst: &LmoInstance) -> Result<LmGtEntry, DataError> {
         let gt = self.gt(2)?;
-        gt.get(&inst.im_id).and_then(|l| l.get(inst.gt_idx as usize)).cloned().ok_or_else(|| DataError::Field {
-            path: self.dir(2).join("gt.yml"),
-            field: format!("{}[{}]", inst.im_id, inst.gt_idx),
-            expected: "an entry".into(),
-            got: "none".into(),
-        })
+        gt.get(&inst.im_id)
+            .and_then(|l| l.get(inst.gt_idx as usize))
+            .cloned()
+            .ok_or_else(|| DataError::Field {
+                path: self.dir(2).join("gt.yml"),
+                field: format!("{}[{}]", inst.im_id, inst.gt_idx),
+                expected: "an entry".into(),
+                got: "none".into(),
+            })
     }
 }

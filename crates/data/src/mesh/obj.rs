@@ -13,11 +13,22 @@ use crate::mesh::Mesh;
 /// Reads an OBJ file into a [`Mesh`] (positions in file units).
 pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
     if !path.exists() {
-        return Err(DataError::Missing { path: path.to_path_buf(), what: "OBJ mesh".into() });
+        return Err(DataError::Missing {
+            path: path.to_path_buf(),
+            what: "OBJ mesh".into(),
+        });
     }
-    let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
-    let (models, _materials) = tobj::load_obj(path, &opts)
-        .map_err(|e| DataError::Text { path: path.to_path_buf(), line: 0, detail: format!("OBJ: {e}") })?;
+    let opts = tobj::LoadOptions {
+        single_index: true,
+        triangulate: true,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| DataError::Text {
+        path: path.to_path_buf(),
+        line: 0,
+        detail: format!("OBJ: {e}"),
+    })?;
     let mut mesh = Mesh::default();
     let mut all_normals = true;
     let mut all_colors = true;
@@ -25,14 +36,26 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
         let mm = &m.mesh;
         let nv = mm.positions.len() / 3;
         let base = mesh.positions.len() as u32;
-        mesh.positions.extend(mm.positions.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)));
+        mesh.positions.extend(
+            mm.positions
+                .chunks_exact(3)
+                .map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)),
+        );
         if mm.normals.len() == 3 * nv {
-            mesh.normals.extend(mm.normals.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)));
+            mesh.normals.extend(
+                mm.normals
+                    .chunks_exact(3)
+                    .map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)),
+            );
         } else {
             all_normals = false;
         }
         if mm.vertex_color.len() == 3 * nv {
-            mesh.colors.extend(mm.vertex_color.chunks_exact(3).map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)));
+            mesh.colors.extend(
+                mm.vertex_color
+                    .chunks_exact(3)
+                    .map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)),
+            );
         } else {
             all_colors = false;
         }
@@ -41,17 +64,32 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
                 return Err(DataError::Text {
                     path: path.to_path_buf(),
                     line: 0,
-                    detail: format!("model `{}` face {fi} indexes past its {nv} vertices", m.name),
+                    detail: format!(
+                        "model `{}` face {fi} indexes past its {nv} vertices",
+                        m.name
+                    ),
                 });
             }
             mesh.faces.push([f[0] + base, f[1] + base, f[2] + base]);
         }
     }
-    if let Some(i) = mesh.positions.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
-        return Err(DataError::Text { path: path.to_path_buf(), line: 0, detail: format!("vertex {i} is not finite") });
+    if let Some(i) = mesh
+        .positions
+        .iter()
+        .position(|p| !p.iter().all(|v| v.is_finite()))
+    {
+        return Err(DataError::Text {
+            path: path.to_path_buf(),
+            line: 0,
+            detail: format!("vertex {i} is not finite"),
+        });
     }
     if mesh.positions.is_empty() {
-        return Err(DataError::Text { path: path.to_path_buf(), line: 0, detail: "OBJ holds no vertices".into() });
+        return Err(DataError::Text {
+            path: path.to_path_buf(),
+            line: 0,
+            detail: "OBJ holds no vertices".into(),
+        });
     }
     if !all_normals {
         mesh.normals.clear();

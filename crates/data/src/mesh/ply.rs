@@ -182,7 +182,10 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, DataError> {
         if pos >= bytes.len() {
             return Err(header_err(path, line_no, "end of file before `end_header`"));
         }
-        let end = bytes[pos..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |k| pos + k);
+        let end = bytes[pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map_or(bytes.len(), |k| pos + k);
         line_no += 1;
         let raw = &bytes[pos..end];
         pos = (end + 1).min(bytes.len());
@@ -192,7 +195,11 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, DataError> {
         let words: Vec<&str> = line.split_whitespace().collect();
         if line_no == 1 {
             if words != ["ply"] {
-                return Err(header_err(path, 1, format!("expected magic `ply`, got `{line}`")));
+                return Err(header_err(
+                    path,
+                    1,
+                    format!("expected magic `ply`, got `{line}`"),
+                ));
             }
             continue;
         }
@@ -214,19 +221,34 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, DataError> {
                 format = Some(f);
             }
             Some("comment") => {
-                if words.get(1).is_some_and(|w| w.eq_ignore_ascii_case("TextureFile")) {
+                if words
+                    .get(1)
+                    .is_some_and(|w| w.eq_ignore_ascii_case("TextureFile"))
+                {
                     texture_file = words.get(2).map(|s| s.to_string());
                 }
             }
             Some("obj_info") => {}
             Some("element") => {
                 if words.len() != 3 {
-                    return Err(header_err(path, line_no, format!("expected `element NAME COUNT`, got `{line}`")));
+                    return Err(header_err(
+                        path,
+                        line_no,
+                        format!("expected `element NAME COUNT`, got `{line}`"),
+                    ));
                 }
                 let count: u64 = words[2].parse().map_err(|_| {
-                    header_err(path, line_no, format!("element count `{}` is not a non-negative integer", words[2]))
+                    header_err(
+                        path,
+                        line_no,
+                        format!("element count `{}` is not a non-negative integer", words[2]),
+                    )
                 })?;
-                elements.push(Element { name: words[1].to_string(), count, props: Vec::new() });
+                elements.push(Element {
+                    name: words[1].to_string(),
+                    count,
+                    props: Vec::new(),
+                });
             }
             Some("property") => {
                 let el = elements
@@ -237,25 +259,47 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, DataError> {
                         return Err(header_err(
                             path,
                             line_no,
-                            format!("expected `property list COUNT_TYPE ITEM_TYPE NAME`, got `{line}`"),
+                            format!(
+                                "expected `property list COUNT_TYPE ITEM_TYPE NAME`, got `{line}`"
+                            ),
                         ));
                     }
                     let count = Scalar::parse(words[2]).ok_or_else(|| {
-                        header_err(path, line_no, format!("unknown property type `{}`", words[2]))
+                        header_err(
+                            path,
+                            line_no,
+                            format!("unknown property type `{}`", words[2]),
+                        )
                     })?;
                     if !count.is_integer() {
-                        return Err(header_err(path, line_no, format!("list count type `{}` is not an integer type", words[2])));
+                        return Err(header_err(
+                            path,
+                            line_no,
+                            format!("list count type `{}` is not an integer type", words[2]),
+                        ));
                     }
                     let item = Scalar::parse(words[3]).ok_or_else(|| {
-                        header_err(path, line_no, format!("unknown property type `{}`", words[3]))
+                        header_err(
+                            path,
+                            line_no,
+                            format!("unknown property type `{}`", words[3]),
+                        )
                     })?;
                     Kind::List { count, item }
                 } else {
                     if words.len() != 3 {
-                        return Err(header_err(path, line_no, format!("expected `property TYPE NAME`, got `{line}`")));
+                        return Err(header_err(
+                            path,
+                            line_no,
+                            format!("expected `property TYPE NAME`, got `{line}`"),
+                        ));
                     }
                     let s = Scalar::parse(words[1]).ok_or_else(|| {
-                        header_err(path, line_no, format!("unknown property type `{}`", words[1]))
+                        header_err(
+                            path,
+                            line_no,
+                            format!("unknown property type `{}`", words[1]),
+                        )
                     })?;
                     Kind::Scalar(s)
                 };
@@ -264,12 +308,22 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, DataError> {
             }
             Some("end_header") => break,
             Some(other) => {
-                return Err(header_err(path, line_no, format!("unknown header keyword `{other}`")));
+                return Err(header_err(
+                    path,
+                    line_no,
+                    format!("unknown header keyword `{other}`"),
+                ));
             }
         }
     }
     let format = format.ok_or_else(|| header_err(path, line_no, "no `format` line"))?;
-    Ok(Header { format, elements, texture_file, body_start: pos, body_first_line: line_no + 1 })
+    Ok(Header {
+        format,
+        elements,
+        texture_file,
+        body_start: pos,
+        body_first_line: line_no + 1,
+    })
 }
 
 /// A cursor over the body that yields scalars in either encoding.
@@ -315,9 +369,13 @@ impl<'a> Body<'a> {
     /// Reads one scalar of type `ty` as f64 (exact for every integer type).
     fn read(&mut self, ty: Scalar) -> Result<f64, String> {
         if self.format == PlyFormat::Ascii {
-            let tok = self.next_token().ok_or_else(|| "unexpected end of file".to_string())?;
+            let tok = self
+                .next_token()
+                .ok_or_else(|| "unexpected end of file".to_string())?;
             return if ty.is_integer() {
-                let v: i64 = tok.parse().map_err(|_| format!("expected an integer, got `{tok}`"))?;
+                let v: i64 = tok
+                    .parse()
+                    .map_err(|_| format!("expected an integer, got `{tok}`"))?;
                 let (lo, hi) = match ty {
                     Scalar::I8 => (i8::MIN as i64, i8::MAX as i64),
                     Scalar::U8 => (0, u8::MAX as i64),
@@ -331,7 +389,8 @@ impl<'a> Body<'a> {
                 }
                 Ok(v as f64)
             } else {
-                tok.parse::<f64>().map_err(|_| format!("expected a number, got `{tok}`"))
+                tok.parse::<f64>()
+                    .map_err(|_| format!("expected a number, got `{tok}`"))
             };
         }
         let le = self.format == PlyFormat::BinaryLittleEndian;
@@ -339,7 +398,11 @@ impl<'a> Body<'a> {
         macro_rules! num {
             ($t:ty, $n:literal) => {{
                 let b = self.take::<$n>().ok_or_else(eof)?;
-                (if le { <$t>::from_le_bytes(b) } else { <$t>::from_be_bytes(b) }) as f64
+                (if le {
+                    <$t>::from_le_bytes(b)
+                } else {
+                    <$t>::from_be_bytes(b)
+                }) as f64
             }};
         }
         Ok(match ty {
@@ -395,7 +458,12 @@ pub fn read_ply(path: &Path) -> Result<PlyData, DataError> {
 pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
     let header = parse_header(bytes, path)?;
     let format = header.format;
-    let mut body = Body { bytes, pos: header.body_start, format, line: header.body_first_line };
+    let mut body = Body {
+        bytes,
+        pos: header.body_start,
+        format,
+        line: header.body_first_line,
+    };
     let mut out = PlyData {
         format,
         positions: Vec::new(),
@@ -410,8 +478,16 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
         let element_err = |body: &Body, rec: u64, detail: String| DataError::Ply {
             path: path.to_path_buf(),
             element: el.name.clone(),
-            location: if format == PlyFormat::Ascii { "line" } else { "record" },
-            line: if format == PlyFormat::Ascii { body.line } else { rec as usize },
+            location: if format == PlyFormat::Ascii {
+                "line"
+            } else {
+                "record"
+            },
+            line: if format == PlyFormat::Ascii {
+                body.line
+            } else {
+                rec as usize
+            },
             detail,
         };
         let min_bytes = el.min_record_bytes(format) as u64;
@@ -436,7 +512,11 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                 let slots: Vec<Slot> = el.props.iter().map(|p| vertex_slot(&p.name)).collect();
                 for want in 0..3 {
                     if !slots.contains(&Slot::Pos(want)) {
-                        return Err(element_err(&body, 0, format!("no property `{}`", ["x", "y", "z"][want])));
+                        return Err(element_err(
+                            &body,
+                            0,
+                            format!("no property `{}`", ["x", "y", "z"][want]),
+                        ));
                     }
                 }
                 let has_n = (0..3).all(|k| slots.contains(&Slot::Normal(k)));
@@ -448,7 +528,11 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                         (Slot::Color(k), Kind::Scalar(t)) => color_div[*k] = t.color_divisor(),
                         (Slot::Skip, _) => {}
                         (_, Kind::List { .. }) => {
-                            return Err(element_err(&body, 0, format!("property `{}` must be a scalar, not a list", p.name)))
+                            return Err(element_err(
+                                &body,
+                                0,
+                                format!("property `{}` must be a scalar, not a list", p.name),
+                            ))
                         }
                         _ => {}
                     }
@@ -482,7 +566,11 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                         }
                     }
                     if !p.iter().all(|v| v.is_finite()) {
-                        return Err(element_err(&body, rec, format!("non-finite position {p:?}")));
+                        return Err(element_err(
+                            &body,
+                            rec,
+                            format!("non-finite position {p:?}"),
+                        ));
                     }
                     if has_n && !nn.iter().all(|v| v.is_finite()) {
                         return Err(element_err(&body, rec, format!("non-finite normal {nn:?}")));
@@ -491,7 +579,11 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                         return Err(element_err(&body, rec, format!("non-finite colour {c:?}")));
                     }
                     if has_t && !t.iter().all(|v| v.is_finite()) {
-                        return Err(element_err(&body, rec, format!("non-finite texture coordinate {t:?}")));
+                        return Err(element_err(
+                            &body,
+                            rec,
+                            format!("non-finite texture coordinate {t:?}"),
+                        ));
                     }
                     out.positions.push(Vector3::from(p));
                     if has_n {
@@ -510,13 +602,23 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                     .props
                     .iter()
                     .position(|p| p.name == "vertex_indices" || p.name == "vertex_index")
-                    .ok_or_else(|| element_err(&body, 0, "no list property `vertex_indices`".into()))?;
+                    .ok_or_else(|| {
+                        element_err(&body, 0, "no list property `vertex_indices`".into())
+                    })?;
                 if !matches!(el.props[idx_prop].kind, Kind::List { .. }) {
-                    return Err(element_err(&body, 0, "`vertex_indices` must be a list".into()));
+                    return Err(element_err(
+                        &body,
+                        0,
+                        "`vertex_indices` must be a list".into(),
+                    ));
                 }
                 let nv = out.positions.len() as u64;
                 if !saw_vertex {
-                    return Err(element_err(&body, 0, "face element before the vertex element".into()));
+                    return Err(element_err(
+                        &body,
+                        0,
+                        "face element before the vertex element".into(),
+                    ));
                 }
                 out.faces.reserve(n);
                 let mut poly: Vec<u32> = Vec::with_capacity(8);
@@ -529,11 +631,16 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                             Kind::List { count, item } if pi == idx_prop => {
                                 let k = body.read(count).map_err(|d| element_err(&body, rec, d))?;
                                 if !(3.0..=1.0e6).contains(&k) {
-                                    return Err(element_err(&body, rec, format!("face with {k} vertices (need ≥ 3)")));
+                                    return Err(element_err(
+                                        &body,
+                                        rec,
+                                        format!("face with {k} vertices (need ≥ 3)"),
+                                    ));
                                 }
                                 poly.clear();
                                 for _ in 0..k as usize {
-                                    let v = body.read(item).map_err(|d| element_err(&body, rec, d))?;
+                                    let v =
+                                        body.read(item).map_err(|d| element_err(&body, rec, d))?;
                                     if v < 0.0 || v >= nv as f64 || v.fract() != 0.0 {
                                         return Err(element_err(
                                             &body,
@@ -547,9 +654,8 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                                     out.faces.push([poly[0], poly[j], poly[j + 1]]);
                                 }
                             }
-                            Kind::List { count, item } => {
-                                skip_list(&mut body, count, item).map_err(|d| element_err(&body, rec, d))?
-                            }
+                            Kind::List { count, item } => skip_list(&mut body, count, item)
+                                .map_err(|d| element_err(&body, rec, d))?,
                         }
                     }
                 }
@@ -561,9 +667,8 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                             Kind::Scalar(ty) => {
                                 body.read(ty).map_err(|d| element_err(&body, rec, d))?;
                             }
-                            Kind::List { count, item } => {
-                                skip_list(&mut body, count, item).map_err(|d| element_err(&body, rec, d))?
-                            }
+                            Kind::List { count, item } => skip_list(&mut body, count, item)
+                                .map_err(|d| element_err(&body, rec, d))?,
                         }
                     }
                 }
@@ -571,7 +676,11 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
         }
     }
     if !saw_vertex {
-        return Err(header_err(path, header.body_first_line - 1, "no `vertex` element"));
+        return Err(header_err(
+            path,
+            header.body_first_line - 1,
+            "no `vertex` element",
+        ));
     }
     // Anything left over means the header under-declared its counts.
     match format {
@@ -595,7 +704,10 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                     element: "body".into(),
                     location: "record",
                     line: 0,
-                    detail: format!("{} unexpected bytes after the last declared element", rest.len()),
+                    detail: format!(
+                        "{} unexpected bytes after the last declared element",
+                        rest.len()
+                    ),
                 });
             }
         }
@@ -627,17 +739,34 @@ pub fn write_ply_format(
     if !mesh.normals.is_empty() && mesh.normals.len() != n {
         return Err(DataError::invalid(
             "mesh",
-            format!("{} normals for {} vertices (writing {})", mesh.normals.len(), n, path.display()),
+            format!(
+                "{} normals for {} vertices (writing {})",
+                mesh.normals.len(),
+                n,
+                path.display()
+            ),
         ));
     }
     if !mesh.colors.is_empty() && mesh.colors.len() != n {
         return Err(DataError::invalid(
             "mesh",
-            format!("{} colours for {} vertices (writing {})", mesh.colors.len(), n, path.display()),
+            format!(
+                "{} colours for {} vertices (writing {})",
+                mesh.colors.len(),
+                n,
+                path.display()
+            ),
         ));
     }
-    if let Some(f) = mesh.faces.iter().find(|f| f.iter().any(|&i| i as usize >= n)) {
-        return Err(DataError::invalid("mesh", format!("face {f:?} indexes past {n} vertices")));
+    if let Some(f) = mesh
+        .faces
+        .iter()
+        .find(|f| f.iter().any(|&i| i as usize >= n))
+    {
+        return Err(DataError::invalid(
+            "mesh",
+            format!("face {f:?} indexes past {n} vertices"),
+        ));
     }
     let has_n = !mesh.normals.is_empty();
     let has_c = !mesh.colors.is_empty();
@@ -645,14 +774,19 @@ pub fn write_ply_format(
     head.push_str("ply\n");
     head.push_str(&format!("format {} 1.0\n", format.header_name()));
     head.push_str("comment written by bipose-data\n");
-    head.push_str(&format!("element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"));
+    head.push_str(&format!(
+        "element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
+    ));
     if has_n {
         head.push_str("property float nx\nproperty float ny\nproperty float nz\n");
     }
     if has_c {
         head.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
     }
-    head.push_str(&format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", mesh.faces.len()));
+    head.push_str(&format!(
+        "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        mesh.faces.len()
+    ));
     let mut buf = head.into_bytes();
     let to_u8 = |c: f64| (c.clamp(0.0, 1.0) * 255.0).round() as u8;
     match format {
@@ -679,7 +813,13 @@ pub fn write_ply_format(
         }
         _ => {
             let le = format == PlyFormat::BinaryLittleEndian;
-            let f32b = |v: f64| if le { (v as f32).to_le_bytes() } else { (v as f32).to_be_bytes() };
+            let f32b = |v: f64| {
+                if le {
+                    (v as f32).to_le_bytes()
+                } else {
+                    (v as f32).to_be_bytes()
+                }
+            };
             for i in 0..n {
                 let p = mesh.positions[i] * scale_from_metres;
                 for v in [p.x, p.y, p.z] {

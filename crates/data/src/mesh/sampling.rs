@@ -54,10 +54,20 @@ pub struct SurfacePoints {
 pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> Result<SurfacePoints, DataError> {
     let nv = mesh.positions.len();
     if mesh.faces.is_empty() {
-        return Err(DataError::invalid("mesh", "no faces to sample a surface from"));
+        return Err(DataError::invalid(
+            "mesh",
+            "no faces to sample a surface from",
+        ));
     }
-    if let Some(f) = mesh.faces.iter().find(|f| f.iter().any(|&i| i as usize >= nv)) {
-        return Err(DataError::invalid("mesh", format!("face {f:?} indexes past {nv} vertices")));
+    if let Some(f) = mesh
+        .faces
+        .iter()
+        .find(|f| f.iter().any(|&i| i as usize >= nv))
+    {
+        return Err(DataError::invalid(
+            "mesh",
+            format!("face {f:?} indexes past {nv} vertices"),
+        ));
     }
     let has_n = mesh.normals.len() == nv;
     let has_c = mesh.colors.len() == nv;
@@ -70,7 +80,10 @@ pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> Result<SurfacePoints,
         cum.push(total);
     }
     if !(total > 0.0 && total.is_finite()) {
-        return Err(DataError::invalid("mesh", format!("total surface area is {total}")));
+        return Err(DataError::invalid(
+            "mesh",
+            format!("total surface area is {total}"),
+        ));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = SurfacePoints {
@@ -97,9 +110,11 @@ pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> Result<SurfacePoints,
         if nrm.norm() < 1e-12 {
             nrm = face_n;
         }
-        out.normals.push(nrm.try_normalize(0.0).unwrap_or_else(Vector3::z));
+        out.normals
+            .push(nrm.try_normalize(0.0).unwrap_or_else(Vector3::z));
         if has_c {
-            out.colors.push(mesh.colors[ia] * wa + mesh.colors[ib] * wb + mesh.colors[ic] * wc);
+            out.colors
+                .push(mesh.colors[ia] * wa + mesh.colors[ib] * wb + mesh.colors[ic] * wc);
         }
         out.face_index.push(fi as u32);
     }

@@ -29,11 +29,15 @@ pub fn read_xyz(path: &Path) -> Result<Mesh, DataError> {
         }
         let mut v = [0.0f64; 6];
         for (k, s) in vals.iter().enumerate() {
-            v[k] = s.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| DataError::Text {
-                path: path.to_path_buf(),
-                line: i + 1,
-                detail: format!("`{s}` is not a finite number"),
-            })?;
+            v[k] = s
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| DataError::Text {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                    detail: format!("`{s}` is not a finite number"),
+                })?;
         }
         positions.push(Vector3::new(v[0], v[1], v[2]));
         if vals.len() == 6 {
@@ -43,10 +47,19 @@ pub fn read_xyz(path: &Path) -> Result<Mesh, DataError> {
         }
     }
     if positions.is_empty() {
-        return Err(DataError::Text { path: path.to_path_buf(), line: 0, detail: "no points".into() });
+        return Err(DataError::Text {
+            path: path.to_path_buf(),
+            line: 0,
+            detail: "no points".into(),
+        });
     }
     if !all_have_normals {
         normals.clear();
     }
-    Ok(Mesh { positions, normals, colors: Vec::new(), faces: Vec::new() })
+    Ok(Mesh {
+        positions,
+        normals,
+        colors: Vec::new(),
+        faces: Vec::new(),
+    })
 }

@@ -78,7 +78,12 @@ impl CropBox {
         };
         let (rmin, rmax) = place(rc, r_b, h_img);
         let (cmin, cmax) = place(cc, c_b, w_img);
-        Self { rmin, rmax, cmin, cmax }
+        Self {
+            rmin,
+            rmax,
+            cmin,
+            cmax,
+        }
     }
 
     /// Rows.
@@ -162,7 +167,10 @@ mod tests {
         assert_eq!((b.cmin, b.cmax, b.rmin, b.rmax), (0, 40, 440, 480));
         for bb in [[600, 0, 100, 500], [0, 0, 640, 480], [639, 479, 5, 5]] {
             let b = CropBox::from_bbox(bb, 640, 480);
-            assert!(b.rmin >= 0 && b.cmin >= 0 && b.rmax <= 480 && b.cmax <= 640, "{bb:?} → {b:?}");
+            assert!(
+                b.rmin >= 0 && b.cmin >= 0 && b.rmax <= 480 && b.cmax <= 640,
+                "{bb:?} → {b:?}"
+            );
             assert!(b.width() % 40 == 0 && b.height() % 40 == 0 && b.width() > 0);
         }
     }
@@ -171,7 +179,12 @@ mod tests {
     fn resize_of_a_ramp_is_linear_and_normalised() {
         // Horizontal ramp 0, 2, 4, ... over 80 columns, resized 80 → 40: averages of pairs.
         let img = RgbImage::from_fn(160, 40, |u, _| image::Rgb([(2 * u.min(127)) as u8, 255, 0]));
-        let b = CropBox { rmin: 0, rmax: 40, cmin: 0, cmax: 80 };
+        let b = CropBox {
+            rmin: 0,
+            rmax: 40,
+            cmin: 0,
+            cmax: 80,
+        };
         let out = crop_resize_normalise(&img, &b, 40);
         for i in 0..40 {
             let want = (2.0 * (2.0 * i as f32 + 0.5)) / 255.0;

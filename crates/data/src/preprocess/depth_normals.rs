@@ -37,8 +37,13 @@ pub fn normals_at_pixels(
     pixels
         .iter()
         .map(|&i| {
-            let (u, v) = ((i as usize % width.max(1)) as i64, (i as usize / width.max(1)) as i64);
-            let Some(zc) = depth_at(u, v) else { return Vector3::z() };
+            let (u, v) = (
+                (i as usize % width.max(1)) as i64,
+                (i as usize / width.max(1)) as i64,
+            );
+            let Some(zc) = depth_at(u, v) else {
+                return Vector3::z();
+            };
             let p = k.back_project(u as f64, v as f64, zc);
             let to_cam = (-p).try_normalize(0.0).unwrap_or_else(Vector3::z);
             let jump = MAX_DEPTH_JUMP_FRACTION * zc;

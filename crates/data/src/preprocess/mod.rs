@@ -109,20 +109,36 @@ pub fn make_sample(
     rng: &mut impl Rng,
 ) -> Result<Sample, DataError> {
     let (w, h) = (frame.width, frame.height);
-    let what = || format!("obj {} scene {} image {} gt {}", obj.obj_id, obj.origin.scene_id, obj.origin.im_id, obj.origin.gt_idx);
+    let what = || {
+        format!(
+            "obj {} scene {} image {} gt {}",
+            obj.obj_id, obj.origin.scene_id, obj.origin.im_id, obj.origin.gt_idx
+        )
+    };
     if (mask.width, mask.height) != (w, h) {
         return Err(DataError::invalid(
             "mask",
-            format!("{}: mask is {}×{}, frame is {w}×{h}", what(), mask.width, mask.height),
+            format!(
+                "{}: mask is {}×{}, frame is {w}×{h}",
+                what(),
+                mask.width,
+                mask.height
+            ),
         ));
     }
     if cfg.n_points == 0 || cfg.crop_size == 0 {
-        return Err(DataError::invalid("preprocess config", "n_points and crop_size must be positive"));
+        return Err(DataError::invalid(
+            "preprocess config",
+            "n_points and crop_size must be positive",
+        ));
     }
     let mask_count = mask.count();
     let bbox = match obj.bbox {
         Some(b) if b[2] > 0 && b[3] > 0 => b,
-        _ => mask.bbox().ok_or_else(|| DataError::EmptyMask { what: what(), detail: "no mask pixel set".into() })?,
+        _ => mask.bbox().ok_or_else(|| DataError::EmptyMask {
+            what: what(),
+            detail: "no mask pixel set".into(),
+        })?,
     };
     let cb = CropBox::from_bbox(bbox, w, h);
     // Valid pixels: mask ∧ depth > 0 ∧ inside the window, in row-major order.
@@ -160,13 +176,21 @@ pub fn make_sample(
         .iter()
         .map(|&i| {
             let (u, v) = (i % w, i / w);
-            k.back_project(u as f64, v as f64, frame.depth_mm[i as usize] as f64 / 1000.0)
+            k.back_project(
+                u as f64,
+                v as f64,
+                frame.depth_mm[i as usize] as f64 / 1000.0,
+            )
         })
         .collect();
     let centroid = cam_pts.iter().sum::<Vector3<f64>>() / n as f64;
     let normals: Vec<Vector3<f64>> = match cfg.normal_source {
-        NormalSource::SampledPoints => estimate_normals(&cam_pts, &cfg.normal_params, &Vector3::zeros()),
-        NormalSource::DepthMap { window_radius } => depth_normals(frame, mask, &cb, window_radius, &chosen),
+        NormalSource::SampledPoints => {
+            estimate_normals(&cam_pts, &cfg.normal_params, &Vector3::zeros())
+        }
+        NormalSource::DepthMap { window_radius } => {
+            depth_normals(frame, mask, &cb, window_radius, &chosen)
+        }
     };
     let s = cfg.crop_size;
     let rgb_crop = crop_resize_normalise(&frame.rgb, &cb, s);
@@ -197,7 +221,13 @@ pub fn make_sample(
 
 /// Depth-map normals at the chosen pixels: PCA over the masked depth (metres)
 /// of the crop window plus an `r`-pixel margin, intrinsics shifted to the window.
-fn depth_normals(frame: &Frame, mask: &Mask, cb: &CropBox, r: usize, chosen: &[u32]) -> Vec<Vector3<f64>> {
+fn depth_normals(
+    frame: &Frame,
+    mask: &Mask,
+    cb: &CropBox,
+    r: usize,
+    chosen: &[u32],
+) -> Vec<Vector3<f64>> {
     let (w, h) = (frame.width as i64, frame.height as i64);
     let m = r.max(1) as i64;
     let (c0, c1) = ((cb.cmin - m).max(0), (cb.cmax + m).min(w));

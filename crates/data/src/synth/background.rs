@@ -29,7 +29,9 @@ use super::shading::{Light, Shaded};
 /// Lattice value in `[0, 1)` of cell `(i, j)`: a multiply-xorshift hash.
 #[inline]
 fn lattice(seed: u64, i: i64, j: i64) -> f64 {
-    let mut h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ seed;
+    let mut h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ seed;
     h ^= h >> 29;
     h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
     h ^= h >> 32;
@@ -122,7 +124,13 @@ pub fn draw_background(
     const SKY: usize = usize::MAX;
     let w = fb.width();
     let h = fb.height();
-    let ray = |u: usize, v: usize| Vector3::new((u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy, 1.0);
+    let ray = |u: usize, v: usize| {
+        Vector3::new(
+            (u as f64 - camera.cx) / camera.fx,
+            (v as f64 - camera.cy) / camera.fy,
+            1.0,
+        )
+    };
     let hit = |r: &Vector3<f64>| -> Option<(f64, usize)> {
         let mut best: Option<(f64, usize)> = None;
         for (k, p) in planes.iter().enumerate() {
@@ -154,7 +162,11 @@ pub fn draw_background(
             let p = &planes[k];
             let r = ray(u0, v0);
             let denom = p.normal.dot(&r);
-            let z = if denom.abs() < 1e-12 { 0.0 } else { p.offset / denom };
+            let z = if denom.abs() < 1e-12 {
+                0.0
+            } else {
+                p.offset / denom
+            };
             let d = r * z - p.origin;
             p.texture.color(d.dot(&p.axis_a), d.dot(&p.axis_b)) * facing[k].1
         };

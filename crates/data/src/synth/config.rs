@@ -72,7 +72,10 @@ impl Default for DepthNoise {
 impl DepthNoise {
     /// No noise at all.
     pub fn none() -> Self {
-        Self { enabled: false, ..Self::default() }
+        Self {
+            enabled: false,
+            ..Self::default()
+        }
     }
 }
 
@@ -92,14 +95,22 @@ pub struct ColorNoise {
 
 impl Default for ColorNoise {
     fn default() -> Self {
-        Self { enabled: true, sigma: 0.015, gain_range: (0.85, 1.15), bias_range: (-0.04, 0.04) }
+        Self {
+            enabled: true,
+            sigma: 0.015,
+            gain_range: (0.85, 1.15),
+            bias_range: (-0.04, 0.04),
+        }
     }
 }
 
 impl ColorNoise {
     /// No noise at all.
     pub fn none() -> Self {
-        Self { enabled: false, ..Self::default() }
+        Self {
+            enabled: false,
+            ..Self::default()
+        }
     }
 }
 
@@ -146,7 +157,11 @@ pub struct LightConfig {
 
 impl Default for LightConfig {
     fn default() -> Self {
-        Self { ambient_range: (0.25, 0.5), diffuse_range: (0.5, 0.9), max_angle_deg: 60.0 }
+        Self {
+            ambient_range: (0.25, 0.5),
+            diffuse_range: (0.5, 0.9),
+            max_angle_deg: 60.0,
+        }
     }
 }
 
@@ -167,7 +182,12 @@ pub struct BackgroundConfig {
 
 impl Default for BackgroundConfig {
     fn default() -> Self {
-        Self { table_prob: 0.9, wall_prob: 0.7, wall_distance_range: (0.3, 1.2), texture_scale_range: (0.01, 0.15) }
+        Self {
+            table_prob: 0.9,
+            wall_prob: 0.7,
+            wall_distance_range: (0.3, 1.2),
+            texture_scale_range: (0.01, 0.15),
+        }
     }
 }
 
@@ -270,7 +290,11 @@ fn check_range(field: &'static str, r: (f64, f64), lo: f64, hi: f64) -> Result<(
     if r.0.is_finite() && r.1.is_finite() && lo <= r.0 && r.0 <= r.1 && r.1 <= hi {
         Ok(())
     } else {
-        Err(SynthError::config(field, format!("{lo} ≤ a ≤ b ≤ {hi}"), format!("({}, {})", r.0, r.1)))
+        Err(SynthError::config(
+            field,
+            format!("{lo} ≤ a ≤ b ≤ {hi}"),
+            format!("({}, {})", r.0, r.1),
+        ))
     }
 }
 
@@ -282,52 +306,131 @@ impl SynthConfig {
     /// Checks every range and count; the first bad field is the error.
     pub fn validate(&self) -> Result<(), SynthError> {
         let c = &self.camera;
-        if !(c.width > 0 && c.height > 0 && c.fx > 0.0 && c.fy > 0.0 && c.cx.is_finite() && c.cy.is_finite()) {
-            return Err(SynthError::config("camera", "positive size and focal lengths", format!("{c:?}")));
+        if !(c.width > 0
+            && c.height > 0
+            && c.fx > 0.0
+            && c.fy > 0.0
+            && c.cx.is_finite()
+            && c.cy.is_finite())
+        {
+            return Err(SynthError::config(
+                "camera",
+                "positive size and focal lengths",
+                format!("{c:?}"),
+            ));
         }
         if !(self.near > 0.0 && self.near.is_finite()) {
             return Err(SynthError::config("near", "> 0", self.near.to_string()));
         }
-        check_range("view.distance_range", self.view.distance_range, self.near * 2.0, 60.0)?;
-        check_range("view.elevation_range_deg", self.view.elevation_range_deg, -89.0, 89.0)?;
-        check_range("view.inplane_range_deg", self.view.inplane_range_deg, -360.0, 360.0)?;
-        check_range("view.centre_jitter", (self.view.centre_jitter, self.view.centre_jitter), 0.0, 1.0)?;
+        check_range(
+            "view.distance_range",
+            self.view.distance_range,
+            self.near * 2.0,
+            60.0,
+        )?;
+        check_range(
+            "view.elevation_range_deg",
+            self.view.elevation_range_deg,
+            -89.0,
+            89.0,
+        )?;
+        check_range(
+            "view.inplane_range_deg",
+            self.view.inplane_range_deg,
+            -360.0,
+            360.0,
+        )?;
+        check_range(
+            "view.centre_jitter",
+            (self.view.centre_jitter, self.view.centre_jitter),
+            0.0,
+            1.0,
+        )?;
         if let Some(r) = self.visib_range {
             check_range("visib_range", r, 0.0, 1.0)?;
         }
         let n = &self.depth_noise;
-        if !(n.sigma_base_mm >= 0.0 && n.sigma_quad_mm >= 0.0 && n.edge_threshold_mm > 0.0 && n.max_range_m > 0.0) {
-            return Err(SynthError::config("depth_noise", "non-negative σ terms, positive thresholds", format!("{n:?}")));
+        if !(n.sigma_base_mm >= 0.0
+            && n.sigma_quad_mm >= 0.0
+            && n.edge_threshold_mm > 0.0
+            && n.max_range_m > 0.0)
+        {
+            return Err(SynthError::config(
+                "depth_noise",
+                "non-negative σ terms, positive thresholds",
+                format!("{n:?}"),
+            ));
         }
         check_prob("depth_noise.grazing_dropout", n.grazing_dropout)?;
         check_prob("depth_noise.edge_dropout", n.edge_dropout)?;
-        check_range("depth_noise.grazing_angle_deg", (n.grazing_angle_deg, n.grazing_angle_deg), 0.0, 90.0)?;
+        check_range(
+            "depth_noise.grazing_angle_deg",
+            (n.grazing_angle_deg, n.grazing_angle_deg),
+            0.0,
+            90.0,
+        )?;
         let cn = &self.color_noise;
-        if !(cn.sigma >= 0.0) {
-            return Err(SynthError::config("color_noise.sigma", ">= 0", cn.sigma.to_string()));
+        if cn.sigma.is_nan() || cn.sigma < 0.0 {
+            return Err(SynthError::config(
+                "color_noise.sigma",
+                ">= 0",
+                cn.sigma.to_string(),
+            ));
         }
         check_range("color_noise.gain_range", cn.gain_range, 0.0, 10.0)?;
         check_range("color_noise.bias_range", cn.bias_range, -1.0, 1.0)?;
         check_range("light.ambient_range", self.light.ambient_range, 0.0, 2.0)?;
         check_range("light.diffuse_range", self.light.diffuse_range, 0.0, 2.0)?;
-        check_range("light.max_angle_deg", (self.light.max_angle_deg, self.light.max_angle_deg), 0.0, 89.0)?;
+        check_range(
+            "light.max_angle_deg",
+            (self.light.max_angle_deg, self.light.max_angle_deg),
+            0.0,
+            89.0,
+        )?;
         let b = &self.background;
         check_prob("background.table_prob", b.table_prob)?;
         check_prob("background.wall_prob", b.wall_prob)?;
-        check_range("background.wall_distance_range", b.wall_distance_range, 0.0, 50.0)?;
-        check_range("background.texture_scale_range", b.texture_scale_range, 1e-4, 10.0)?;
+        check_range(
+            "background.wall_distance_range",
+            b.wall_distance_range,
+            0.0,
+            50.0,
+        )?;
+        check_range(
+            "background.texture_scale_range",
+            b.texture_scale_range,
+            1e-4,
+            10.0,
+        )?;
         let o = &self.occluders;
         if !(o.count_range.0 >= 1 && o.count_range.0 <= o.count_range.1 && o.count_range.1 <= 16) {
-            return Err(SynthError::config("occluders.count_range", "1 ≤ a ≤ b ≤ 16", format!("{:?}", o.count_range)));
+            return Err(SynthError::config(
+                "occluders.count_range",
+                "1 ≤ a ≤ b ≤ 16",
+                format!("{:?}", o.count_range),
+            ));
         }
         check_prob("occluders.model_prob", o.model_prob)?;
-        check_range("occluders.depth_fraction_range", o.depth_fraction_range, 0.05, 0.99)?;
+        check_range(
+            "occluders.depth_fraction_range",
+            o.depth_fraction_range,
+            0.05,
+            0.99,
+        )?;
         check_range("occluders.size_range", o.size_range, 0.01, 10.0)?;
         if o.tries_per_view == 0 || self.max_view_attempts == 0 {
-            return Err(SynthError::config("max_view_attempts / occluders.tries_per_view", ">= 1", "0"));
+            return Err(SynthError::config(
+                "max_view_attempts / occluders.tries_per_view",
+                ">= 1",
+                "0",
+            ));
         }
         if self.procedural_detail == 0 || self.procedural_detail > 16 {
-            return Err(SynthError::config("procedural_detail", "1..=16", self.procedural_detail.to_string()));
+            return Err(SynthError::config(
+                "procedural_detail",
+                "1..=16",
+                self.procedural_detail.to_string(),
+            ));
         }
         Ok(())
     }

@@ -19,13 +19,17 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::bop::json::{CameraJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TestTargetJson};
+use crate::bop::json::{
+    CameraJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TestTargetJson,
+};
 use crate::mesh::write_ply;
 
 use super::config::SynthConfig;
 use super::error::SynthError;
 use super::frame::{render_frame, RenderedFrame};
-use super::io::{create_dir, write_depth_png, write_id_map, write_json, write_mask_png, write_rgb_png};
+use super::io::{
+    create_dir, write_depth_png, write_id_map, write_json, write_mask_png, write_rgb_png,
+};
 use super::models::{load_models, SynthModel};
 use super::seed::{frame_seed, SeedDomain};
 
@@ -51,7 +55,12 @@ pub struct SynthReport {
 /// The `scene_camera.json` entry of the configured camera.
 pub fn scene_camera_entry(cfg: &SynthConfig) -> SceneCameraEntry {
     let c = &cfg.camera;
-    SceneCameraEntry { cam_K: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0], depth_scale: 1.0, cam_R_w2c: None, cam_t_w2c: None }
+    SceneCameraEntry {
+        cam_K: [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+        depth_scale: 1.0,
+        cam_R_w2c: None,
+        cam_t_w2c: None,
+    }
 }
 
 struct FrameRecord {
@@ -61,23 +70,52 @@ struct FrameRecord {
     attempts: usize,
 }
 
-fn write_frame(scene_dir: &Path, im_id: u32, frame: &RenderedFrame, full_masks: bool) -> Result<FrameRecord, SynthError> {
+fn write_frame(
+    scene_dir: &Path,
+    im_id: u32,
+    frame: &RenderedFrame,
+    full_masks: bool,
+) -> Result<FrameRecord, SynthError> {
     let (w, h) = (frame.camera.width, frame.camera.height);
-    write_rgb_png(&scene_dir.join("rgb").join(format!("{im_id:06}.png")), w, h, &frame.rgb)?;
-    write_depth_png(&scene_dir.join("depth").join(format!("{im_id:06}.png")), w, h, &frame.depth_mm)?;
+    write_rgb_png(
+        &scene_dir.join("rgb").join(format!("{im_id:06}.png")),
+        w,
+        h,
+        &frame.rgb,
+    )?;
+    write_depth_png(
+        &scene_dir.join("depth").join(format!("{im_id:06}.png")),
+        w,
+        h,
+        &frame.depth_mm,
+    )?;
     let mut gt = Vec::new();
     let mut info = Vec::new();
     for (k, t) in frame.targets.iter().enumerate() {
         let name = format!("{im_id:06}_{k:06}.png");
-        write_mask_png(&scene_dir.join("mask_visib").join(&name), w, h, &t.mask_visib)?;
+        write_mask_png(
+            &scene_dir.join("mask_visib").join(&name),
+            w,
+            h,
+            &t.mask_visib,
+        )?;
         if full_masks {
             write_mask_png(&scene_dir.join("mask").join(&name), w, h, &t.mask_all)?;
         }
         let (r, tm) = t.pose.to_bop_mm();
-        gt.push(SceneGtEntry { cam_R_m2c: r, cam_t_m2c: tm, obj_id: t.obj_id });
+        gt.push(SceneGtEntry {
+            cam_R_m2c: r,
+            cam_t_m2c: tm,
+            obj_id: t.obj_id,
+        });
         info.push(t.info.clone());
     }
-    Ok(FrameRecord { im_id, gt, info, attempts: frame.attempts })
+    Ok(FrameRecord {
+        im_id,
+        gt,
+        info,
+        attempts: frame.attempts,
+    })
 }
 
 /// Renders and writes one split; returns the records per scene.
@@ -105,7 +143,9 @@ fn write_split(
             create_dir(&scene.join("mask"))?;
         }
     }
-    let jobs: Vec<(usize, u32)> = (0..models.len()).flat_map(|k| (0..per_object as u32).map(move |i| (k, i))).collect();
+    let jobs: Vec<(usize, u32)> = (0..models.len())
+        .flat_map(|k| (0..per_object as u32).map(move |i| (k, i)))
+        .collect();
     let records: Vec<(usize, FrameRecord)> = jobs
         .par_iter()
         .map(|&(k, im_id)| {
@@ -118,7 +158,8 @@ fn write_split(
             Ok((k, rec))
         })
         .collect::<Result<_, SynthError>>()?;
-    let mut per_scene: Vec<(u32, Vec<FrameRecord>)> = models.iter().map(|m| (m.obj_id, Vec::new())).collect();
+    let mut per_scene: Vec<(u32, Vec<FrameRecord>)> =
+        models.iter().map(|m| (m.obj_id, Vec::new())).collect();
     for (k, rec) in records {
         per_scene[k].1.push(rec);
     }
@@ -126,9 +167,11 @@ fn write_split(
     for (obj_id, recs) in &mut per_scene {
         recs.sort_by_key(|r| r.im_id);
         let scene = root.join(format!("{obj_id:06}"));
-        let cams: Vec<(u32, SceneCameraEntry)> = recs.iter().map(|r| (r.im_id, cam_entry.clone())).collect();
+        let cams: Vec<(u32, SceneCameraEntry)> =
+            recs.iter().map(|r| (r.im_id, cam_entry.clone())).collect();
         let gts: Vec<(u32, &Vec<SceneGtEntry>)> = recs.iter().map(|r| (r.im_id, &r.gt)).collect();
-        let infos: Vec<(u32, &Vec<SceneGtInfoEntry>)> = recs.iter().map(|r| (r.im_id, &r.info)).collect();
+        let infos: Vec<(u32, &Vec<SceneGtInfoEntry>)> =
+            recs.iter().map(|r| (r.im_id, &r.info)).collect();
         write_id_map(&scene.join("scene_camera.json"), &cams)?;
         write_id_map(&scene.join("scene_gt.json"), &gts)?;
         write_id_map(&scene.join("scene_gt_info.json"), &infos)?;
@@ -140,15 +183,28 @@ fn write_split(
 fn write_models(cfg: &SynthConfig, models: &[SynthModel]) -> Result<(), SynthError> {
     create_dir(&cfg.out)?;
     let c = &cfg.camera;
-    let camera =
-        CameraJson { cx: c.cx, cy: c.cy, depth_scale: 1.0, fx: c.fx, fy: c.fy, height: c.height, width: c.width };
+    let camera = CameraJson {
+        cx: c.cx,
+        cy: c.cy,
+        depth_scale: 1.0,
+        fx: c.fx,
+        fy: c.fy,
+        height: c.height,
+        width: c.width,
+    };
     write_json(&cfg.out.join("camera.json"), &camera)?;
     let dir = cfg.out.join("models");
     create_dir(&dir)?;
     for m in models {
-        write_ply(&dir.join(format!("obj_{:06}.ply", m.obj_id)), &m.mesh, 1000.0, false)?;
+        write_ply(
+            &dir.join(format!("obj_{:06}.ply", m.obj_id)),
+            &m.mesh,
+            1000.0,
+            false,
+        )?;
     }
-    let infos: Vec<(u32, &crate::bop::json::ModelInfoJson)> = models.iter().map(|m| (m.obj_id, &m.info)).collect();
+    let infos: Vec<(u32, &crate::bop::json::ModelInfoJson)> =
+        models.iter().map(|m| (m.obj_id, &m.info)).collect();
     write_id_map(&dir.join("models_info.json"), &infos)
 }
 
@@ -166,14 +222,37 @@ pub fn generate_dataset(
     write_json(&cfg.out.join("synth_config.json"), cfg)?;
     let total = models.len() * (cfg.train_per_object + cfg.test_per_object);
     let done = AtomicUsize::new(0);
-    let train = write_split(cfg, &models, "train", SeedDomain::Train, cfg.train_per_object, &done, total, progress)?;
-    let test = write_split(cfg, &models, "test", SeedDomain::Test, cfg.test_per_object, &done, total, progress)?;
+    let train = write_split(
+        cfg,
+        &models,
+        "train",
+        SeedDomain::Train,
+        cfg.train_per_object,
+        &done,
+        total,
+        progress,
+    )?;
+    let test = write_split(
+        cfg,
+        &models,
+        "test",
+        SeedDomain::Test,
+        cfg.test_per_object,
+        &done,
+        total,
+        progress,
+    )?;
     let mut targets = Vec::new();
     let (mut visib_sum, mut visib_n, mut attempts_sum, mut frames) = (0.0, 0usize, 0usize, 0usize);
     for (scene_id, recs) in &test {
         for r in recs {
             for (g, i) in r.gt.iter().zip(&r.info) {
-                targets.push(TestTargetJson { im_id: r.im_id, inst_count: 1, obj_id: g.obj_id, scene_id: *scene_id });
+                targets.push(TestTargetJson {
+                    im_id: r.im_id,
+                    inst_count: 1,
+                    obj_id: g.obj_id,
+                    scene_id: *scene_id,
+                });
                 visib_sum += i.visib_fract;
                 visib_n += 1;
             }
@@ -193,8 +272,16 @@ pub fn generate_dataset(
         obj_ids: models.iter().map(|m| m.obj_id).collect(),
         train_frames: models.len() * cfg.train_per_object,
         test_frames: models.len() * cfg.test_per_object,
-        mean_visib_fract_test: if visib_n > 0 { visib_sum / visib_n as f64 } else { f64::NAN },
-        mean_attempts: if frames > 0 { attempts_sum as f64 / frames as f64 } else { 0.0 },
+        mean_visib_fract_test: if visib_n > 0 {
+            visib_sum / visib_n as f64
+        } else {
+            f64::NAN
+        },
+        mean_attempts: if frames > 0 {
+            attempts_sum as f64 / frames as f64
+        } else {
+            0.0
+        },
         seconds: start.elapsed().as_secs_f64(),
     })
 }
@@ -209,7 +296,16 @@ pub fn render_training_sample(
     index: u64,
 ) -> Result<RenderedFrame, SynthError> {
     let obj_id = models.get(target_index).map(|m| m.obj_id).ok_or_else(|| {
-        SynthError::config("target_index", format!("< {}", models.len()), target_index.to_string())
+        SynthError::config(
+            "target_index",
+            format!("< {}", models.len()),
+            target_index.to_string(),
+        )
     })?;
-    render_frame(models, target_index, cfg, frame_seed(cfg.seed, SeedDomain::Online, obj_id as u64, index))
+    render_frame(
+        models,
+        target_index,
+        cfg,
+        frame_seed(cfg.seed, SeedDomain::Online, obj_id as u64, index),
+    )
 }

@@ -91,12 +91,24 @@ pub enum SynthError {
 
 impl SynthError {
     /// A `Config` error.
-    pub(crate) fn config(field: &'static str, expected: impl Into<String>, got: impl Into<String>) -> Self {
-        Self::Config { field, expected: expected.into(), got: got.into() }
+    pub(crate) fn config(
+        field: &'static str,
+        expected: impl Into<String>,
+        got: impl Into<String>,
+    ) -> Self {
+        Self::Config {
+            field,
+            expected: expected.into(),
+            got: got.into(),
+        }
     }
 
     /// An `Io` error.
     pub(crate) fn io(path: impl Into<PathBuf>, op: &'static str, source: std::io::Error) -> Self {
-        Self::Io { path: path.into(), op, source }
+        Self::Io {
+            path: path.into(),
+            op,
+            source,
+        }
     }
 }

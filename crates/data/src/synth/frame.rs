@@ -96,22 +96,39 @@ pub fn mask_bbox(mask: &[bool], width: usize) -> [i64; 4] {
 }
 
 /// The `scene_gt_info` entry of a target from its masks and the measured depth.
-pub fn gt_info(mask_all: &[bool], mask_visib: &[bool], depth_mm: &[u16], width: usize) -> SceneGtInfoEntry {
+pub fn gt_info(
+    mask_all: &[bool],
+    mask_visib: &[bool],
+    depth_mm: &[u16],
+    width: usize,
+) -> SceneGtInfoEntry {
     let px_count_all = mask_all.iter().filter(|m| **m).count() as u64;
     let px_count_visib = mask_visib.iter().filter(|m| **m).count() as u64;
-    let px_count_valid = mask_all.iter().zip(depth_mm).filter(|(m, d)| **m && **d > 0).count() as u64;
+    let px_count_valid = mask_all
+        .iter()
+        .zip(depth_mm)
+        .filter(|(m, d)| **m && **d > 0)
+        .count() as u64;
     SceneGtInfoEntry {
         bbox_obj: mask_bbox(mask_all, width),
         bbox_visib: mask_bbox(mask_visib, width),
         px_count_all,
         px_count_valid,
         px_count_visib,
-        visib_fract: if px_count_all > 0 { px_count_visib as f64 / px_count_all as f64 } else { 0.0 },
+        visib_fract: if px_count_all > 0 {
+            px_count_visib as f64 / px_count_all as f64
+        } else {
+            0.0
+        },
     }
 }
 
 fn random_color(rng: &mut impl Rng) -> Vector3<f64> {
-    Vector3::new(rng.random_range(0.05..0.95), rng.random_range(0.05..0.95), rng.random_range(0.05..0.95))
+    Vector3::new(
+        rng.random_range(0.05..0.95),
+        rng.random_range(0.05..0.95),
+        rng.random_range(0.05..0.95),
+    )
 }
 
 /// A random box, cylinder or ellipsoid of about `size` metres, centred at the origin.
@@ -122,17 +139,34 @@ fn random_primitive(rng: &mut impl Rng, size: f64) -> Mesh {
     let h = size / 2.0;
     match rng.random_range(0..3u8) {
         0 => {
-            let half = Vector3::new(h * rng.random_range(0.4..1.0), h * rng.random_range(0.4..1.0), h * rng.random_range(0.4..1.0));
+            let half = Vector3::new(
+                h * rng.random_range(0.4..1.0),
+                h * rng.random_range(0.4..1.0),
+                h * rng.random_range(0.4..1.0),
+            );
             let c = random_color(rng);
             let c2 = random_color(rng);
             b.add_box(&id, &z, &half, &[c, c, c2, c2, c, c2], 1);
         }
         1 => {
             let bands = [random_color(rng), random_color(rng)];
-            b.add_cylinder(&id, &z, h * rng.random_range(0.3..0.7), h * rng.random_range(0.5..1.0), 24, &bands, bands[0], bands[1]);
+            b.add_cylinder(
+                &id,
+                &z,
+                h * rng.random_range(0.3..0.7),
+                h * rng.random_range(0.5..1.0),
+                24,
+                &bands,
+                bands[0],
+                bands[1],
+            );
         }
         _ => {
-            let radii = Vector3::new(h * rng.random_range(0.5..1.0), h * rng.random_range(0.5..1.0), h * rng.random_range(0.5..1.0));
+            let radii = Vector3::new(
+                h * rng.random_range(0.5..1.0),
+                h * rng.random_range(0.5..1.0),
+                h * rng.random_range(0.5..1.0),
+            );
             b.add_ellipsoid(&id, &z, &radii, 24, random_color(rng), random_color(rng));
         }
     }
@@ -187,7 +221,11 @@ fn sample_occluders<'a>(
             let size = diameter * range(rng, o.size_range) * scale;
             Cow::Owned(random_primitive(rng, size))
         };
-        out.push(Occluder { mesh, pose: ModelToCamera::new(r, centre), color });
+        out.push(Occluder {
+            mesh,
+            pose: ModelToCamera::new(r, centre),
+            color,
+        });
     }
     out
 }
@@ -237,7 +275,11 @@ fn sample_light(rng: &mut impl Rng, cfg: &SynthConfig) -> Light {
     let alpha = rng.random_range(0.0..=l.max_angle_deg.to_radians());
     let phi = rng.random_range(0.0..std::f64::consts::TAU);
     Light {
-        direction: Vector3::new(alpha.sin() * phi.cos(), alpha.sin() * phi.sin(), -alpha.cos()),
+        direction: Vector3::new(
+            alpha.sin() * phi.cos(),
+            alpha.sin() * phi.sin(),
+            -alpha.cos(),
+        ),
         ambient: range(rng, l.ambient_range),
         diffuse: range(rng, l.diffuse_range),
     }
@@ -256,7 +298,11 @@ pub fn render_frame(
     seed: u64,
 ) -> Result<RenderedFrame, SynthError> {
     let target = models.get(target_index).ok_or_else(|| {
-        SynthError::config("target_index", format!("< {}", models.len()), target_index.to_string())
+        SynthError::config(
+            "target_index",
+            format!("< {}", models.len()),
+            target_index.to_string(),
+        )
     })?;
     let cam = cfg.camera;
     let (w, h) = (cam.width as usize, cam.height as usize);
@@ -267,8 +313,17 @@ pub fn render_frame(
     for attempt in 1..=cfg.max_view_attempts {
         let view = sample_view(&mut rng, &cfg.view, &cam, target.min_z_m());
         alone.clear();
-        rasterize_mesh(&mut alone, &cam, &target.mesh, &view.target, TARGET, cfg.near);
-        let target_px: Vec<usize> = (0..w * h).filter(|&i| alone.instance[i] == TARGET).collect();
+        rasterize_mesh(
+            &mut alone,
+            &cam,
+            &target.mesh,
+            &view.target,
+            TARGET,
+            cfg.near,
+        );
+        let target_px: Vec<usize> = (0..w * h)
+            .filter(|&i| alone.instance[i] == TARGET)
+            .collect();
         if target_px.len() < cfg.view.min_pixels.max(1) {
             continue;
         }
@@ -277,12 +332,23 @@ pub fn render_frame(
             let mut scale = 1.0f64;
             let mut found = false;
             for _ in 0..cfg.occluders.tries_per_view {
-                let occ = sample_occluders(&mut rng, cfg, models, target_index, &target_px, &alone.depth, scale);
+                let occ = sample_occluders(
+                    &mut rng,
+                    cfg,
+                    models,
+                    target_index,
+                    &target_px,
+                    &alone.depth,
+                    scale,
+                );
                 scratch.clear();
                 for (k, o) in occ.iter().enumerate() {
                     rasterize_mesh(&mut scratch, &cam, &o.mesh, &o.pose, k as u16 + 2, cfg.near);
                 }
-                let hidden = target_px.iter().filter(|&&i| scratch.depth[i] < alone.depth[i]).count();
+                let hidden = target_px
+                    .iter()
+                    .filter(|&&i| scratch.depth[i] < alone.depth[i])
+                    .count();
                 let visib = 1.0 - hidden as f64 / target_px.len() as f64;
                 last_visib = visib;
                 if visib >= lo && visib <= hi {
@@ -290,7 +356,11 @@ pub fn render_frame(
                     found = true;
                     break;
                 }
-                scale = if visib > hi { (scale * 1.3).min(4.0) } else { (scale * 0.75).max(0.2) };
+                scale = if visib > hi {
+                    (scale * 1.3).min(4.0)
+                } else {
+                    (scale * 0.75).max(0.2)
+                };
             }
             if !found {
                 continue;
@@ -301,8 +371,16 @@ pub fn render_frame(
         for (k, o) in occluders.iter().enumerate() {
             rasterize_mesh(&mut fb, &cam, &o.mesh, &o.pose, k as u16 + 2, cfg.near);
         }
-        let mut placed = vec![Placed { mesh: &target.mesh, pose: view.target, fallback_color: Vector3::repeat(0.6) }];
-        placed.extend(occluders.iter().map(|o| Placed { mesh: &o.mesh, pose: o.pose, fallback_color: o.color }));
+        let mut placed = vec![Placed {
+            mesh: &target.mesh,
+            pose: view.target,
+            fallback_color: Vector3::repeat(0.6),
+        }];
+        placed.extend(occluders.iter().map(|o| Placed {
+            mesh: &o.mesh,
+            pose: o.pose,
+            fallback_color: o.color,
+        }));
         let light = sample_light(&mut rng, cfg);
         let mut shaded = shade(&fb, &cam, &placed, &light);
         let planes = sample_planes(&mut rng, cfg, &view);
@@ -312,7 +390,16 @@ pub fn render_frame(
             color_a: random_color(&mut rng),
             color_b: random_color(&mut rng),
         };
-        draw_background(&mut fb, &mut shaded, &cam, &planes, &sky, &light, cfg.near, cfg.depth_noise.max_range_m);
+        draw_background(
+            &mut fb,
+            &mut shaded,
+            &cam,
+            &planes,
+            &sky,
+            &light,
+            cfg.near,
+            cfg.depth_noise.max_range_m,
+        );
         let mask_all: Vec<bool> = alone.instance.iter().map(|&i| i == TARGET).collect();
         let mask_visib: Vec<bool> = fb.instance.iter().map(|&i| i == TARGET).collect();
         let visib = mask_visib.iter().filter(|m| **m).count() as f64 / target_px.len() as f64;
@@ -329,7 +416,13 @@ pub fn render_frame(
             camera: cam,
             rgb,
             depth_mm,
-            targets: vec![RenderedTarget { obj_id: target.obj_id, pose: view.target, mask_visib, mask_all, info }],
+            targets: vec![RenderedTarget {
+                obj_id: target.obj_id,
+                pose: view.target,
+                mask_visib,
+                mask_all,
+                info,
+            }],
             attempts: attempt,
         });
     }

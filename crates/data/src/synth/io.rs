@@ -21,7 +21,10 @@ where
 {
     let mut bytes = Cursor::new(Vec::new());
     img.write_to(&mut bytes, ImageFormat::Png)
-        .map_err(|e| SynthError::Image { path: path.to_path_buf(), detail: e.to_string() })?;
+        .map_err(|e| SynthError::Image {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
     Ok(bytes.into_inner())
 }
 
@@ -35,25 +38,35 @@ fn size_err(path: &Path, w: u32, h: u32, len: usize, per_px: usize) -> SynthErro
 
 /// Writes an 8-bit RGB PNG from interleaved `[H·W·3]` samples.
 pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), SynthError> {
-    let img: ImageBuffer<Rgb<u8>, &[u8]> =
-        ImageBuffer::from_raw(width, height, rgb).ok_or_else(|| size_err(path, width, height, rgb.len(), 3))?;
+    let img: ImageBuffer<Rgb<u8>, &[u8]> = ImageBuffer::from_raw(width, height, rgb)
+        .ok_or_else(|| size_err(path, width, height, rgb.len(), 3))?;
     write_atomic(path, &encode(&img, path)?)?;
     Ok(())
 }
 
 /// Writes a 16-bit grey PNG (depth in mm) from `[H·W]` samples.
-pub fn write_depth_png(path: &Path, width: u32, height: u32, depth: &[u16]) -> Result<(), SynthError> {
-    let img: ImageBuffer<Luma<u16>, &[u16]> =
-        ImageBuffer::from_raw(width, height, depth).ok_or_else(|| size_err(path, width, height, depth.len(), 1))?;
+pub fn write_depth_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    depth: &[u16],
+) -> Result<(), SynthError> {
+    let img: ImageBuffer<Luma<u16>, &[u16]> = ImageBuffer::from_raw(width, height, depth)
+        .ok_or_else(|| size_err(path, width, height, depth.len(), 1))?;
     write_atomic(path, &encode(&img, path)?)?;
     Ok(())
 }
 
 /// Writes an 8-bit mask PNG (255 inside, 0 outside) from `[H·W]` flags.
-pub fn write_mask_png(path: &Path, width: u32, height: u32, mask: &[bool]) -> Result<(), SynthError> {
+pub fn write_mask_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    mask: &[bool],
+) -> Result<(), SynthError> {
     let bytes: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
-    let img: ImageBuffer<Luma<u8>, Vec<u8>> =
-        ImageBuffer::from_raw(width, height, bytes).ok_or_else(|| size_err(path, width, height, mask.len(), 1))?;
+    let img: ImageBuffer<Luma<u8>, Vec<u8>> = ImageBuffer::from_raw(width, height, bytes)
+        .ok_or_else(|| size_err(path, width, height, mask.len(), 1))?;
     write_atomic(path, &encode(&img, path)?)?;
     Ok(())
 }
@@ -62,7 +75,10 @@ pub fn write_mask_png(path: &Path, width: u32, height: u32, mask: &[bool]) -> Re
 pub fn read_depth_png(path: &Path) -> Result<(u32, u32, Vec<u16>), SynthError> {
     let img = image::open(path).map_err(|e| match e {
         image::ImageError::IoError(source) => SynthError::io(path, "read", source),
-        other => SynthError::Image { path: path.to_path_buf(), detail: other.to_string() },
+        other => SynthError::Image {
+            path: path.to_path_buf(),
+            detail: other.to_string(),
+        },
     })?;
     match img {
         image::DynamicImage::ImageLuma16(buf) => {
@@ -83,7 +99,10 @@ pub fn write_id_map<T: Serialize>(path: &Path, entries: &[(u32, T)]) -> Result<(
     sorted.sort_by_key(|(id, _)| *id);
     let mut text = String::from("{\n");
     for (k, (id, value)) in sorted.iter().enumerate() {
-        let v = serde_json::to_string(value).map_err(|source| DataError::Json { path: path.to_path_buf(), source })?;
+        let v = serde_json::to_string(value).map_err(|source| DataError::Json {
+            path: path.to_path_buf(),
+            source,
+        })?;
         text.push_str(&format!("  \"{id}\": {v}"));
         text.push_str(if k + 1 < sorted.len() { ",\n" } else { "\n" });
     }
@@ -94,8 +113,10 @@ pub fn write_id_map<T: Serialize>(path: &Path, entries: &[(u32, T)]) -> Result<(
 
 /// Writes any serialisable value as pretty JSON.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), SynthError> {
-    let mut text =
-        serde_json::to_string_pretty(value).map_err(|source| DataError::Json { path: path.to_path_buf(), source })?;
+    let mut text = serde_json::to_string_pretty(value).map_err(|source| DataError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
     text.push('\n');
     write_atomic(path, text.as_bytes())?;
     Ok(())

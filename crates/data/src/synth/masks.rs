@@ -65,7 +65,11 @@ pub struct MaskReport {
 /// `d_model [H·W]`, `d_test [H·W]` → `[H·W]`.
 pub fn visible_mask(d_model: &[f32], d_test: &[f32], delta_mm: f64) -> Vec<bool> {
     let delta = delta_mm as f32;
-    d_model.iter().zip(d_test).map(|(&m, &t)| m > 0.0 && (m - t <= delta || t <= 0.0)).collect()
+    d_model
+        .iter()
+        .zip(d_test)
+        .map(|(&m, &t)| m > 0.0 && (m - t <= delta || t <= 0.0))
+        .collect()
 }
 
 /// Renders `mesh` alone at `pose`; returns its depth in mm (0 outside).
@@ -80,7 +84,10 @@ pub fn render_depth_mm(
 ) -> Vec<f32> {
     fb.clear();
     rasterize_mesh(fb, camera, mesh, pose, 1, NEAR_M);
-    fb.depth.iter().map(|&z| if z.is_finite() { z * 1000.0 } else { 0.0 }).collect()
+    fb.depth
+        .iter()
+        .map(|&z| if z.is_finite() { z * 1000.0 } else { 0.0 })
+        .collect()
 }
 
 /// Computes `mask_visib/`, `mask/` and `scene_gt_info.json` for every scene of
@@ -107,7 +114,10 @@ pub fn compute_masks_with(
     }
     let ds = BopDataset::open(dataset_root)?;
     let scene_ids = ds.scenes(split)?;
-    let scenes = scene_ids.iter().map(|&s| ds.read_scene(split, s)).collect::<Result<Vec<_>, _>>()?;
+    let scenes = scene_ids
+        .iter()
+        .map(|&s| ds.read_scene(split, s))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut meshes: BTreeMap<u32, Mesh> = BTreeMap::new();
     for scene in &scenes {
         for e in scene.gt.values().flatten() {
@@ -116,8 +126,11 @@ pub fn compute_masks_with(
             }
         }
     }
-    let jobs: Vec<(usize, u32)> =
-        scenes.iter().enumerate().flat_map(|(k, s)| s.gt.keys().map(move |&im| (k, im))).collect();
+    let jobs: Vec<(usize, u32)> = scenes
+        .iter()
+        .enumerate()
+        .flat_map(|(k, s)| s.gt.keys().map(move |&im| (k, im)))
+        .collect();
     let total = jobs.len();
     let done = AtomicUsize::new(0);
     for s in &scenes {
@@ -139,7 +152,10 @@ pub fn compute_masks_with(
             let (d_test, w, h) = load_depth_mm(&dpath, entry.depth_scale)?;
             let cam = CameraIntrinsics::from_k_row_major(&entry.cam_K, w, h);
             let mut fb = FrameBuffer::new(w as usize, h as usize);
-            let depth_u16: Vec<u16> = d_test.iter().map(|&d| if d > 0.0 { 1 } else { 0 }).collect();
+            let depth_u16: Vec<u16> = d_test
+                .iter()
+                .map(|&d| if d > 0.0 { 1 } else { 0 })
+                .collect();
             let mut infos = Vec::new();
             let gts = scene.gt.get(&im_id).map(|v| v.as_slice()).unwrap_or(&[]);
             for (g, e) in gts.iter().enumerate() {

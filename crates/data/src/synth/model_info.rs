@@ -44,7 +44,10 @@ pub fn exact_diameter(points: &[Vector3<f64>]) -> f64 {
         .with_min_len(64)
         .map(|i| {
             let a = points[i];
-            points[i + 1..].iter().map(|b| (a - b).norm_squared()).fold(0.0f64, f64::max)
+            points[i + 1..]
+                .iter()
+                .map(|b| (a - b).norm_squared())
+                .fold(0.0f64, f64::max)
         })
         .reduce(|| 0.0, f64::max);
     best.sqrt()
@@ -54,7 +57,10 @@ pub fn exact_diameter(points: &[Vector3<f64>]) -> f64 {
 /// `None` when the mesh has no vertex.
 pub fn model_info_mm(mesh: &Mesh, symmetry: &Symmetry) -> Option<ModelInfoJson> {
     let first = *mesh.positions.first()?;
-    let (lo, hi) = mesh.positions.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+    let (lo, hi) = mesh
+        .positions
+        .iter()
+        .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
     let (symmetries_discrete, symmetries_continuous) = match symmetry {
         Symmetry::None => (None, None),
         Symmetry::Continuous { axis, offset } => (
@@ -101,7 +107,10 @@ pub fn centre_on_bbox(mesh: &mut Mesh) -> Vector3<f64> {
     let Some(&first) = mesh.positions.first() else {
         return Vector3::zeros();
     };
-    let (lo, hi) = mesh.positions.iter().fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+    let (lo, hi) = mesh
+        .positions
+        .iter()
+        .fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
     let shift = -(lo + hi) / 2.0;
     for p in &mut mesh.positions {
         *p += shift;

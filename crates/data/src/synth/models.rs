@@ -45,23 +45,48 @@ impl SynthModel {
 
     /// Whether `models_info` lists a symmetry.
     pub fn is_symmetric(&self) -> bool {
-        self.info.symmetries_discrete.as_ref().is_some_and(|s| !s.is_empty())
-            || self.info.symmetries_continuous.as_ref().is_some_and(|s| !s.is_empty())
+        self.info
+            .symmetries_discrete
+            .as_ref()
+            .is_some_and(|s| !s.is_empty())
+            || self
+                .info
+                .symmetries_continuous
+                .as_ref()
+                .is_some_and(|s| !s.is_empty())
     }
 }
 
-fn build(obj_id: u32, name: String, mesh: Mesh, symmetry: &Symmetry) -> Result<SynthModel, SynthError> {
+fn build(
+    obj_id: u32,
+    name: String,
+    mesh: Mesh,
+    symmetry: &Symmetry,
+) -> Result<SynthModel, SynthError> {
     if mesh.faces.is_empty() {
-        return Err(SynthError::Model { what: format!("{obj_id} ({name})"), detail: "mesh has no faces".into() });
+        return Err(SynthError::Model {
+            what: format!("{obj_id} ({name})"),
+            detail: "mesh has no faces".into(),
+        });
     }
-    let info = model_info_mm(&mesh, symmetry)
-        .ok_or_else(|| SynthError::Model { what: format!("{obj_id} ({name})"), detail: "mesh has no vertices".into() })?;
-    Ok(SynthModel { obj_id, name, mesh, info })
+    let info = model_info_mm(&mesh, symmetry).ok_or_else(|| SynthError::Model {
+        what: format!("{obj_id} ({name})"),
+        detail: "mesh has no vertices".into(),
+    })?;
+    Ok(SynthModel {
+        obj_id,
+        name,
+        mesh,
+        info,
+    })
 }
 
 /// The eight procedural objects at tessellation `detail`.
 pub fn procedural_models(detail: usize) -> Result<Vec<SynthModel>, SynthError> {
-    procedural_objects(detail).into_iter().map(|o| build(o.obj_id, o.name.to_string(), o.mesh, &o.symmetry)).collect()
+    procedural_objects(detail)
+        .into_iter()
+        .map(|o| build(o.obj_id, o.name.to_string(), o.mesh, &o.symmetry))
+        .collect()
 }
 
 /// Parses `obj_000012.ply` into 12.
@@ -87,19 +112,28 @@ pub fn load_models_dir(dir: &Path, only: &[u32]) -> Result<Vec<SynthModel>, Synt
     }
     files.sort();
     if files.is_empty() {
-        return Err(SynthError::Model { what: dir.display().to_string(), detail: format!("no obj_NNNNNN.ply file (id filter {only:?})") });
+        return Err(SynthError::Model {
+            what: dir.display().to_string(),
+            detail: format!("no obj_NNNNNN.ply file (id filter {only:?})"),
+        });
     }
     let info_path = dir.join("models_info.json");
     let existing: BTreeMap<String, ModelInfoJson> = if info_path.exists() {
         let text = read_text(&info_path, "models_info.json")?;
-        serde_json::from_str(&text).map_err(|source| DataError::Json { path: info_path.clone(), source })?
+        serde_json::from_str(&text).map_err(|source| DataError::Json {
+            path: info_path.clone(),
+            source,
+        })?
     } else {
         BTreeMap::new()
     };
     let mut out = Vec::with_capacity(files.len());
     for (id, path) in files {
         let mesh = load_mesh(&path, 0.001)?;
-        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let mut model = build(id, name, mesh, &Symmetry::None)?;
         if let Some(src) = existing.get(&id.to_string()) {
             model.info.symmetries_discrete = src.symmetries_discrete.clone();
@@ -122,8 +156,15 @@ pub fn load_models(cfg: &SynthConfig) -> Result<Vec<SynthModel>, SynthError> {
     for id in &cfg.obj_ids {
         if !all.iter().any(|m| m.obj_id == *id) {
             let have: Vec<u32> = all.iter().map(|m| m.obj_id).collect();
-            return Err(SynthError::config("obj_ids", format!("ids among {have:?}"), id.to_string()));
+            return Err(SynthError::config(
+                "obj_ids",
+                format!("ids among {have:?}"),
+                id.to_string(),
+            ));
         }
     }
-    Ok(all.into_iter().filter(|m| cfg.obj_ids.contains(&m.obj_id)).collect())
+    Ok(all
+        .into_iter()
+        .filter(|m| cfg.obj_ids.contains(&m.obj_id))
+        .collect())
 }

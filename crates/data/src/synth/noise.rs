@@ -83,7 +83,10 @@ pub fn depth_to_mm(
         }
         if let Some(n) = normals.get(idx) {
             // |n·r̂| < cos θ_g  ⇔  (n·r)² < cos² θ_g · ‖r‖² for a unit n (no square root).
-            let (rx, ry) = ((u as f64 - camera.cx) / camera.fx, (v as f64 - camera.cy) / camera.fy);
+            let (rx, ry) = (
+                (u as f64 - camera.cx) / camera.fx,
+                (v as f64 - camera.cy) / camera.fy,
+            );
             let (nx, ny, nz) = (n[0] as f64, n[1] as f64, n[2] as f64);
             let dot = nx * rx + ny * ry + nz;
             let r2 = rx * rx + ry * ry + 1.0;

@@ -44,12 +44,21 @@ impl MeshBuilder {
         self.mesh
     }
 
-    fn push_vertex(&mut self, r: &Matrix3<f64>, t: &Vector3<f64>, p: Vector3<f64>, n: Vector3<f64>, c: Vector3<f64>) -> u32 {
+    fn push_vertex(
+        &mut self,
+        r: &Matrix3<f64>,
+        t: &Vector3<f64>,
+        p: Vector3<f64>,
+        n: Vector3<f64>,
+        c: Vector3<f64>,
+    ) -> u32 {
         let id = self.mesh.positions.len() as u32;
         self.mesh.positions.push(r * p + t);
         let rn = r * n;
         let len = rn.norm();
-        self.mesh.normals.push(if len > 1e-15 { rn / len } else { rn });
+        self.mesh
+            .normals
+            .push(if len > 1e-15 { rn / len } else { rn });
         self.mesh.colors.push(c);
         id
     }
@@ -67,8 +76,14 @@ impl MeshBuilder {
     ) {
         let n = subdiv.max(1);
         // (normal axis, sign, tangent axes) with tangent_a × tangent_b = normal.
-        let faces: [(usize, f64, usize, usize); 6] =
-            [(0, 1.0, 1, 2), (0, -1.0, 2, 1), (1, 1.0, 2, 0), (1, -1.0, 0, 2), (2, 1.0, 0, 1), (2, -1.0, 1, 0)];
+        let faces: [(usize, f64, usize, usize); 6] = [
+            (0, 1.0, 1, 2),
+            (0, -1.0, 2, 1),
+            (1, 1.0, 2, 0),
+            (1, -1.0, 0, 2),
+            (2, 1.0, 0, 1),
+            (2, -1.0, 1, 0),
+        ];
         for (f, &(ax, sign, ta, tb)) in faces.iter().enumerate() {
             let mut normal = Vector3::zeros();
             normal[ax] = sign;
@@ -130,13 +145,22 @@ impl MeshBuilder {
                 self.mesh.faces.push([a, a + 3, a + 1]);
             }
         }
-        for (z, sign, color) in [(half_height, 1.0, cap_top), (-half_height, -1.0, cap_bottom)] {
+        for (z, sign, color) in [
+            (half_height, 1.0, cap_top),
+            (-half_height, -1.0, cap_bottom),
+        ] {
             let n = Vector3::new(0.0, 0.0, sign);
             let centre = self.push_vertex(r, t, Vector3::new(0.0, 0.0, z), n, color);
             let ring = self.mesh.positions.len() as u32;
             for k in 0..s {
                 let phi = TAU * k as f64 / s as f64;
-                self.push_vertex(r, t, Vector3::new(radius * phi.cos(), radius * phi.sin(), z), n, color);
+                self.push_vertex(
+                    r,
+                    t,
+                    Vector3::new(radius * phi.cos(), radius * phi.sin(), z),
+                    n,
+                    color,
+                );
             }
             for k in 0..s as u32 {
                 let a = ring + k;
@@ -173,7 +197,11 @@ impl MeshBuilder {
                 let phi = TAU * k as f64 / s as f64;
                 let (sp, cp) = phi.sin_cos();
                 let p = Vector3::new(radii.x * st * cp, radii.y * st * sp, radii.z * ct);
-                let n = Vector3::new(p.x / (radii.x * radii.x), p.y / (radii.y * radii.y), p.z / (radii.z * radii.z));
+                let n = Vector3::new(
+                    p.x / (radii.x * radii.x),
+                    p.y / (radii.y * radii.y),
+                    p.z / (radii.z * radii.z),
+                );
                 self.push_vertex(r, t, p, n, color);
             }
         }

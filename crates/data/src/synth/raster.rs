@@ -147,30 +147,57 @@ struct TriangleSetup {
 fn edge_coeffs(pa: [f64; 2], pb: [f64; 2], inv_area: f64) -> [f64; 3] {
     let dx = pb[0] - pa[0];
     let dy = pb[1] - pa[1];
-    [-dy * inv_area, dx * inv_area, (dy * pa[0] - dx * pa[1]) * inv_area]
+    [
+        -dy * inv_area,
+        dx * inv_area,
+        (dy * pa[0] - dx * pa[1]) * inv_area,
+    ]
 }
 
 fn setup_triangle(p: [[f64; 3]; 3], width: usize, height: usize) -> Option<TriangleSetup> {
     let s = [[p[0][0], p[0][1]], [p[1][0], p[1][1]], [p[2][0], p[2][1]]];
-    let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
-    if !(area.abs() > 1e-12) {
+    let area =
+        (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
+    if area.is_nan() || area.abs() <= 1e-12 {
         return None;
     }
     let min_u = s[0][0].min(s[1][0]).min(s[2][0]).ceil().max(0.0);
-    let max_u = s[0][0].max(s[1][0]).max(s[2][0]).floor().min(width as f64 - 1.0);
+    let max_u = s[0][0]
+        .max(s[1][0])
+        .max(s[2][0])
+        .floor()
+        .min(width as f64 - 1.0);
     let min_v = s[0][1].min(s[1][1]).min(s[2][1]).ceil().max(0.0);
-    let max_v = s[0][1].max(s[1][1]).max(s[2][1]).floor().min(height as f64 - 1.0);
+    let max_v = s[0][1]
+        .max(s[1][1])
+        .max(s[2][1])
+        .floor()
+        .min(height as f64 - 1.0);
     if !(min_u <= max_u && min_v <= max_v) {
         return None;
     }
     let inv_area = 1.0 / area;
-    let l = [edge_coeffs(s[1], s[2], inv_area), edge_coeffs(s[2], s[0], inv_area), edge_coeffs(s[0], s[1], inv_area)];
+    let l = [
+        edge_coeffs(s[1], s[2], inv_area),
+        edge_coeffs(s[2], s[0], inv_area),
+        edge_coeffs(s[0], s[1], inv_area),
+    ];
     let inv_zi = [1.0 / p[0][2], 1.0 / p[1][2], 1.0 / p[2][2]];
     let mut inv_z = [0.0; 3];
     for (k, iz) in inv_z.iter_mut().enumerate() {
         *iz = l[0][k] * inv_zi[0] + l[1][k] * inv_zi[1] + l[2][k] * inv_zi[2];
     }
-    Some(TriangleSetup { l, inv_z, inv_zi, bbox: (min_u as usize, max_u as usize, min_v as usize, max_v as usize) })
+    Some(TriangleSetup {
+        l,
+        inv_z,
+        inv_zi,
+        bbox: (
+            min_u as usize,
+            max_u as usize,
+            min_v as usize,
+            max_v as usize,
+        ),
+    })
 }
 
 /// Rasterises `mesh` at `pose` into `fb` with instance id `instance`, keeping
@@ -195,14 +222,20 @@ pub fn rasterize_mesh(
         .iter()
         .map(|x| {
             let c = pose.apply(x);
-            [camera.fx * c.x / c.z + camera.cx, camera.fy * c.y / c.z + camera.cy, c.z]
+            [
+                camera.fx * c.x / c.z + camera.cx,
+                camera.fy * c.y / c.z + camera.cy,
+                c.z,
+            ]
         })
         .collect();
     let mut stats = RasterStats::default();
     for (t, face) in mesh.faces.iter().enumerate() {
-        let (Some(a), Some(b), Some(c)) =
-            (projected.get(face[0] as usize), projected.get(face[1] as usize), projected.get(face[2] as usize))
-        else {
+        let (Some(a), Some(b), Some(c)) = (
+            projected.get(face[0] as usize),
+            projected.get(face[1] as usize),
+            projected.get(face[2] as usize),
+        ) else {
             stats.skipped += 1;
             continue;
         };
@@ -233,7 +266,8 @@ pub fn rasterize_mesh(
                         fb.depth[idx] = zf;
                         fb.instance[idx] = instance;
                         fb.triangle[idx] = t as u32;
-                        fb.bary[idx] = [(l1 * s.inv_zi[1] * z) as f32, (l2 * s.inv_zi[2] * z) as f32];
+                        fb.bary[idx] =
+                            [(l1 * s.inv_zi[1] * z) as f32, (l2 * s.inv_zi[2] * z) as f32];
                         stats.pixels_written += 1;
                     }
                 }

@@ -70,17 +70,29 @@ pub struct Shaded {
 ///
 /// # Shapes
 /// `fb` buffers `[H·W]` → `Shaded` buffers `[H·W]`.
-pub fn shade(fb: &FrameBuffer, camera: &CameraIntrinsics, instances: &[Placed<'_>], light: &Light) -> Shaded {
+pub fn shade(
+    fb: &FrameBuffer,
+    camera: &CameraIntrinsics,
+    instances: &[Placed<'_>],
+    light: &Light,
+) -> Shaded {
     let n = fb.depth.len();
-    let mut out = Shaded { color: vec![[0.0; 3]; n], normal: vec![[0.0; 3]; n] };
+    let mut out = Shaded {
+        color: vec![[0.0; 3]; n],
+        normal: vec![[0.0; 3]; n],
+    };
     let w = fb.width();
     for idx in 0..n {
         let inst = fb.instance[idx];
         if inst == NO_INSTANCE {
             continue;
         }
-        let Some(p) = instances.get(inst as usize - 1) else { continue };
-        let Some(face) = p.mesh.faces.get(fb.triangle[idx] as usize) else { continue };
+        let Some(p) = instances.get(inst as usize - 1) else {
+            continue;
+        };
+        let Some(face) = p.mesh.faces.get(fb.triangle[idx] as usize) else {
+            continue;
+        };
         let [b1, b2] = fb.bary[idx];
         let (b1, b2) = (b1 as f64, b2 as f64);
         let b0 = 1.0 - b1 - b2;

@@ -61,7 +61,12 @@ fn range(rng: &mut impl Rng, r: (f64, f64)) -> f64 {
 }
 
 /// Samples a viewpoint of an object whose lowest model-frame z is `min_z` (metres).
-pub fn sample_view(rng: &mut impl Rng, cfg: &ViewConfig, camera: &CameraIntrinsics, min_z: f64) -> View {
+pub fn sample_view(
+    rng: &mut impl Rng,
+    cfg: &ViewConfig,
+    camera: &CameraIntrinsics,
+    min_z: f64,
+) -> View {
     let d = range(rng, cfg.distance_range);
     let e = range(rng, cfg.elevation_range_deg).to_radians();
     let a = rng.random_range(0.0..std::f64::consts::TAU);
@@ -80,11 +85,23 @@ pub fn sample_view(rng: &mut impl Rng, cfg: &ViewConfig, camera: &CameraIntrinsi
     let r_inplane = *Rotation3::from_axis_angle(&Vector3::z_axis(), theta).matrix();
     let u = camera.cx + ju * cfg.centre_jitter * camera.width as f64 / 2.0;
     let v = camera.cy + jv * cfg.centre_jitter * camera.height as f64 / 2.0;
-    let ray = Unit::new_normalize(Vector3::new((u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, 1.0));
-    let q = Rotation3::rotation_between(&Vector3::z(), &ray.into_inner()).map(|r| *r.matrix()).unwrap_or(Matrix3::identity());
+    let ray = Unit::new_normalize(Vector3::new(
+        (u - camera.cx) / camera.fx,
+        (v - camera.cy) / camera.fy,
+        1.0,
+    ));
+    let q = Rotation3::rotation_between(&Vector3::z(), &ray.into_inner())
+        .map(|r| *r.matrix())
+        .unwrap_or(Matrix3::identity());
     let cam_r_world = q * r_inplane * r_look;
     let cam_t_world = -(cam_r_world * c);
     let r_wm = *Rotation3::from_axis_angle(&Vector3::z_axis(), psi).matrix();
     let target = ModelToCamera::new(cam_r_world * r_wm, cam_r_world * o + cam_t_world);
-    View { cam_r_world, cam_t_world, target, azimuth: a, target_origin_world: o }
+    View {
+        cam_r_world,
+        cam_t_world,
+        target,
+        azimuth: a,
+        target_origin_world: o,
+    }
 }

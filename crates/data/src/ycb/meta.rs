@@ -46,8 +46,18 @@ fn as_f64(d: &NumericData) -> Vec<f64> {
     }
 }
 
-fn field_err(path: &Path, field: &str, expected: impl Into<String>, got: impl Into<String>) -> DataError {
-    DataError::Field { path: path.to_path_buf(), field: field.into(), expected: expected.into(), got: got.into() }
+fn field_err(
+    path: &Path,
+    field: &str,
+    expected: impl Into<String>,
+    got: impl Into<String>,
+) -> DataError {
+    DataError::Field {
+        path: path.to_path_buf(),
+        field: field.into(),
+        expected: expected.into(),
+        got: got.into(),
+    }
 }
 
 /// Reads a `-meta.mat`.
@@ -57,10 +67,14 @@ fn field_err(path: &Path, field: &str, expected: impl Into<String>, got: impl In
 /// or `factor_depth` is missing or has the wrong shape, or the counts disagree.
 pub fn read_meta(path: &Path) -> Result<YcbMeta, DataError> {
     let bytes = read_bytes(path, "meta.mat")?;
-    let mat = MatFile::parse(&bytes[..])
-        .map_err(|e| DataError::Mat { path: path.to_path_buf(), detail: format!("not a MATLAB v5 file ({e})") })?;
+    let mat = MatFile::parse(&bytes[..]).map_err(|e| DataError::Mat {
+        path: path.to_path_buf(),
+        detail: format!("not a MATLAB v5 file ({e})"),
+    })?;
     let get = |name: &str| -> Result<(Vec<usize>, Vec<f64>), DataError> {
-        let a = mat.find_by_name(name).ok_or_else(|| field_err(path, name, "a numeric array", "missing"))?;
+        let a = mat
+            .find_by_name(name)
+            .ok_or_else(|| field_err(path, name, "a numeric array", "missing"))?;
         Ok((a.size().clone(), as_f64(a.data())))
     };
     let (psize, pdata) = get("poses")?;
@@ -70,7 +84,12 @@ pub fn read_meta(path: &Path) -> Result<YcbMeta, DataError> {
         other => return Err(field_err(path, "poses", "3×4×K", format!("{other:?}"))),
     };
     if pdata.len() != 12 * k || pdata.iter().any(|v| !v.is_finite()) {
-        return Err(field_err(path, "poses", format!("{} finite values", 12 * k), format!("{} values", pdata.len())));
+        return Err(field_err(
+            path,
+            "poses",
+            format!("{} finite values", 12 * k),
+            format!("{} values", pdata.len()),
+        ));
     }
     let poses = (0..k)
         .map(|i| {
@@ -81,7 +100,12 @@ pub fn read_meta(path: &Path) -> Result<YcbMeta, DataError> {
         .collect();
     let (csize, cdata) = get("cls_indexes")?;
     if cdata.len() != k {
-        return Err(field_err(path, "cls_indexes", format!("{k} entries (one per pose)"), format!("{csize:?}")));
+        return Err(field_err(
+            path,
+            "cls_indexes",
+            format!("{k} entries (one per pose)"),
+            format!("{csize:?}"),
+        ));
     }
     let cls_indexes = cdata
         .iter()
@@ -89,14 +113,26 @@ pub fn read_meta(path: &Path) -> Result<YcbMeta, DataError> {
             if v >= 1.0 && v.fract() == 0.0 && v < 1e6 {
                 Ok(v as u32)
             } else {
-                Err(field_err(path, "cls_indexes", "positive integers", v.to_string()))
+                Err(field_err(
+                    path,
+                    "cls_indexes",
+                    "positive integers",
+                    v.to_string(),
+                ))
             }
         })
         .collect::<Result<Vec<_>, _>>()?;
     let (_, fd) = get("factor_depth")?;
     let factor_depth = match fd.as_slice() {
         [v] if *v > 0.0 && v.is_finite() => *v,
-        other => return Err(field_err(path, "factor_depth", "one positive number", format!("{other:?}"))),
+        other => {
+            return Err(field_err(
+                path,
+                "factor_depth",
+                "one positive number",
+                format!("{other:?}"),
+            ))
+        }
     };
     let intrinsic_matrix = match mat.find_by_name("intrinsic_matrix") {
         Some(a) if a.size().as_slice() == [3, 3] => {
@@ -104,12 +140,25 @@ pub fn read_meta(path: &Path) -> Result<YcbMeta, DataError> {
             // column-major → row-major
             Some(std::array::from_fn(|i| d[(i / 3) + 3 * (i % 3)]))
         }
-        Some(a) => return Err(field_err(path, "intrinsic_matrix", "3×3", format!("{:?}", a.size()))),
+        Some(a) => {
+            return Err(field_err(
+                path,
+                "intrinsic_matrix",
+                "3×3",
+                format!("{:?}", a.size()),
+            ))
+        }
         None => None,
     };
     let center = mat.find_by_name("center").and_then(|a| {
         let d = as_f64(a.data());
         (a.size().as_slice() == [k, 2]).then(|| (0..k).map(|i| [d[i], d[i + k]]).collect())
     });
-    Ok(YcbMeta { poses, cls_indexes, factor_depth, intrinsic_matrix, center })
+    Ok(YcbMeta {
+        poses,
+        cls_indexes,
+        factor_depth,
+        intrinsic_matrix,
+        center,
+    })
 }

@@ -36,14 +36,23 @@ pub fn camera_for_entry(entry: &str) -> Option<CameraIntrinsics> {
         return Some(CameraIntrinsics::ycbv_uw());
     }
     let video: u32 = parts.iter().rev().nth(1)?.parse().ok()?;
-    Some(if video < 60 { CameraIntrinsics::ycbv_uw() } else { CameraIntrinsics::ycbv_cmu() })
+    Some(if video < 60 {
+        CameraIntrinsics::ycbv_uw()
+    } else {
+        CameraIntrinsics::ycbv_cmu()
+    })
 }
 
 /// Reads a list file (`train_data_list.txt`, `test_data_list.txt`,
 /// `keyframe.txt`): one entry per non-empty line, whitespace-trimmed.
 pub fn read_list(path: &Path) -> Result<Vec<String>, DataError> {
     let text = read_text(path, "frame list")?;
-    Ok(text.lines().map(str::trim).filter(|l| !l.is_empty()).map(str::to_string).collect())
+    Ok(text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .map(str::to_string)
+        .collect())
 }
 
 /// One YCB-Video frame with its annotations.
@@ -79,10 +88,16 @@ impl YcbVideo {
     /// for in `image_sets/`; else the sorted `models/` folder names).
     pub fn open(root: &Path) -> Result<Self, DataError> {
         if !root.is_dir() {
-            return Err(DataError::Missing { path: root.to_path_buf(), what: "YCB-Video root folder".into() });
+            return Err(DataError::Missing {
+                path: root.to_path_buf(),
+                what: "YCB-Video root folder".into(),
+            });
         }
         let mut classes = Vec::new();
-        for p in [root.join("classes.txt"), root.join("image_sets/classes.txt")] {
+        for p in [
+            root.join("classes.txt"),
+            root.join("image_sets/classes.txt"),
+        ] {
             if p.is_file() {
                 classes = read_list(&p)?;
                 break;
@@ -100,9 +115,15 @@ impl YcbVideo {
             }
         }
         if classes.is_empty() {
-            return Err(DataError::Missing { path: root.join("classes.txt"), what: "class list (or models/ folders)".into() });
+            return Err(DataError::Missing {
+                path: root.join("classes.txt"),
+                what: "class list (or models/ folders)".into(),
+            });
         }
-        Ok(Self { root: root.to_path_buf(), classes })
+        Ok(Self {
+            root: root.to_path_buf(),
+            classes,
+        })
     }
 
     /// The root.
@@ -117,7 +138,9 @@ impl YcbVideo {
 
     /// Name of class `cls` (1-based).
     pub fn class_name(&self, cls: u32) -> Option<&str> {
-        self.classes.get((cls as usize).checked_sub(1)?).map(String::as_str)
+        self.classes
+            .get((cls as usize).checked_sub(1)?)
+            .map(String::as_str)
     }
 
     fn prefix(&self, entry: &str) -> PathBuf {
@@ -126,7 +149,10 @@ impl YcbVideo {
 
     fn file(&self, entry: &str, suffix: &str) -> PathBuf {
         let p = self.prefix(entry);
-        let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         p.with_file_name(format!("{name}{suffix}"))
     }
 
@@ -162,13 +188,20 @@ impl YcbVideo {
             Some(k) => CameraIntrinsics::from_k_row_major(&k, w, h),
             None => camera_for_entry(entry).unwrap_or_else(CameraIntrinsics::ycbv_uw),
         };
-        Ok(YcbFrame { frame: Frame::new(rgb, depth_mm, camera)?, label, meta })
+        Ok(YcbFrame {
+            frame: Frame::new(rgb, depth_mm, camera)?,
+            label,
+            meta,
+        })
     }
 
     /// `models/<class>/points.xyz` of class `cls` (1-based), metres.
     pub fn model_points(&self, cls: u32) -> Result<Mesh, DataError> {
         let name = self.class_name(cls).ok_or_else(|| {
-            DataError::invalid("class index", format!("{cls} outside 1..={}", self.classes.len()))
+            DataError::invalid(
+                "class index",
+                format!("{cls} outside 1..={}", self.classes.len()),
+            )
         })?;
         load_mesh(&self.root.join("models").join(name).join("points.xyz"), 1.0)
     }
@@ -176,8 +209,14 @@ impl YcbVideo {
     /// `models/<class>/textured.obj` of class `cls` (1-based), metres.
     pub fn model_mesh(&self, cls: u32) -> Result<Mesh, DataError> {
         let name = self.class_name(cls).ok_or_else(|| {
-            DataError::invalid("class index", format!("{cls} outside 1..={}", self.classes.len()))
+            DataError::invalid(
+                "class index",
+                format!("{cls} outside 1..={}", self.classes.len()),
+            )
         })?;
-        load_mesh(&self.root.join("models").join(name).join("textured.obj"), 1.0)
+        load_mesh(
+            &self.root.join("models").join(name).join("textured.obj"),
+            1.0,
+        )
     }
 }

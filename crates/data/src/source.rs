@@ -1,0 +1,604 @@
+//! One front door for every dataset layout: a serde [`DatasetConfig`]
+//! (name, root, layout) opens a [`DatasetSource`], which lists train/test
+//! instances and turns them into [`Sample`]s.
+//!
+//! CLI names ([`DatasetConfig::from_cli`]): `linemod`, `occ-linemod` (alias
+//! `lmo`), `ycbv`, and `bop:<dir>` for any BOP dataset. The layout of a named
+//! dataset is detected from its root: `camera*.json` + `models/models_info.json`
+//! → BOP; `data/` + `models/models_info.yml` → DenseFusion
+//! `Linemod_preprocessed`; `classes.txt` / `image_sets/` / `*-meta.mat` frames
+//! → YCB-Video original.
+//!
+//! Instances per layout:
+//! - BOP: every `scene_gt` entry of the split (`test`, `train`, `train_pbr`, ...),
+//!   mask `mask_visib`, crop from the mask; objects with no `models_info` entry skipped.
+//! - DenseFusion LineMOD: each object's own sequence, `train.txt` / `test.txt`,
+//!   GT `obj_bb` as crop box, training mask for train, SegNet label for test.
+//! - DenseFusion LM-O (name `lmo`/`occ-linemod`): train = the 8 objects'
+//!   sequences (train + test lists); test = the other objects of `data/02`
+//!   (reference §5.2), mask `data/02/mask_all/XXXX.png` at the object's grey
+//!   value (21, 106, 128, 170, 191, 213, 234, 255 in object order).
+//! - YCB-Video: the frames of the list file (`train_data_list.txt` /
+//!   `test_data_list.txt`, or `image_sets/{train,keyframe}.txt`), every
+//!   annotated instance of each frame (the meta files are read when listing).
+
+use std::path::{Path, PathBuf};
+
+use bipose_geom::ModelToCamera;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::bop::BopDataset;
+use crate::error::DataError;
+use crate::frame::{load_mask, Frame, Mask, MaskRule};
+use crate::linemod::{LinemodPreprocessed, LINEMOD_OBJECTS, LMO_OBJECTS};
+use crate::preprocess::{make_sample, ObjectInfo, PreprocessConfig};
+use crate::sample::{ObjectModel, Sample, SampleOrigin};
+use crate::ycb::{read_list, YcbVideo, DENSEFUSION_SYMMETRIC_CLASSES};
+
+/// The on-disk layout of a dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Layout {
+    /// BOP format.
+    Bop,
+    /// DenseFusion `Linemod_preprocessed`.
+    Densefusion,
+    /// Original `YCB_Video_Dataset`.
+    YcbvOriginal,
+}
+
+/// A dataset to open.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetConfig {
+    /// `linemod`, `lmo`, `ycbv` or a BOP dataset's name.
+    pub name: String,
+    /// The root folder.
+    pub root: PathBuf,
+    /// The layout.
+    pub layout: Layout,
+    /// BOP split used for training (default `train`).
+    #[serde(default)]
+    pub train_split: Option<String>,
+    /// BOP split used for testing (default `test`).
+    #[serde(default)]
+    pub test_split: Option<String>,
+}
+
+/// Detects the layout of `root` (see the module doc).
+pub fn detect_layout(root: &Path) -> Result<Layout, DataError> {
+    let has_bop_cam = root.join("camera.json").is_file()
+        || crate::bop::list_dir(root)
+            .map(|l| {
+                l.iter().any(|p| {
+                    p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with("camera_"))
+                })
+            })
+            .unwrap_or(false);
+    if has_bop_cam && root.join("models/models_info.json").is_file() {
+        return Ok(Layout::Bop);
+    }
+    if root.join("data").is_dir() && root.join("models/models_info.yml").is_file() {
+        return Ok(Layout::Densefusion);
+    }
+    if root.join("classes.txt").is_file()
+        || root.join("image_sets").is_dir()
+        || root.join("data").is_dir()
+    {
+        return Ok(Layout::YcbvOriginal);
+    }
+    Err(DataError::Missing {
+        path: root.to_path_buf(),
+        what: "a BOP, Linemod_preprocessed or YCB-Video layout".into(),
+    })
+}
+
+impl DatasetConfig {
+    /// From a CLI name (`linemod`, `occ-linemod`/`lmo`, `ycbv`, `bop:<dir>`)
+    /// and a root (required except for `bop:<dir>`, whose dir is the root).
+    pub fn from_cli(name: &str, root: Option<&Path>) -> Result<Self, DataError> {
+        let (canon, root) = if let Some(dir) = name.strip_prefix("bop:") {
+            let r = PathBuf::from(dir);
+            let n = r
+                .file_name()
+                .map(|n| n.to_string_lossy().to_ascii_lowercase())
+                .unwrap_or_default();
+            (n, root.map(Path::to_path_buf).unwrap_or(r))
+        } else {
+            let canon = match name {
+                "linemod" | "lm" => "lm",
+                "occ-linemod" | "lmo" => "lmo",
+                "ycbv" | "ycb" => "ycbv",
+                other => {
+                    return Err(DataError::invalid(
+                        "dataset name",
+                        format!(
+                            "`{other}` (expected linemod, occ-linemod, lmo, ycbv or bop:<dir>)"
+                        ),
+                    ))
+                }
+            };
+            let root = root.ok_or_else(|| {
+                DataError::invalid("dataset root", format!("`{name}` needs a root folder"))
+            })?;
+            (canon.to_string(), root.to_path_buf())
+        };
+        let layout = detect_layout(&root)?;
+        Ok(Self {
+            name: canon,
+            root,
+            layout,
+            train_split: None,
+            test_split: None,
+        })
+    }
+}
+
+/// Train or test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Split {
+    /// Training instances.
+    Train,
+    /// Test instances.
+    Test,
+}
+
+/// One instance of any layout.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum InstanceId {
+    /// A BOP `scene_gt` entry.
+    Bop {
+        /// Split folder.
+        split: String,
+        /// Scene id.
+        scene_id: u32,
+        /// Image id.
+        im_id: u32,
+        /// Index in the image's list.
+        gt_idx: u32,
+        /// Object id.
+        obj_id: u32,
+    },
+    /// A DenseFusion LineMOD frame (`folder` = sequence; 2 for LM-O test).
+    Linemod {
+        /// `data/NN` folder.
+        folder: u32,
+        /// Frame number.
+        im_id: u32,
+        /// Index in the frame's gt.yml list.
+        gt_idx: u32,
+        /// Object id.
+        obj_id: u32,
+        /// Test instance (SegNet / mask_all mask) rather than training.
+        test: bool,
+    },
+    /// A YCB-Video frame instance.
+    Ycb {
+        /// List entry, e.g. `data/0048/000001`.
+        entry: String,
+        /// Index in the meta file.
+        inst_idx: u32,
+        /// 1-based class index (= object id).
+        cls: u32,
+    },
+}
+
+impl InstanceId {
+    /// The object id.
+    pub fn obj_id(&self) -> u32 {
+        match self {
+            InstanceId::Bop { obj_id, .. } | InstanceId::Linemod { obj_id, .. } => *obj_id,
+            InstanceId::Ycb { cls, .. } => *cls,
+        }
+    }
+}
+
+/// The images and annotation of one instance, before preprocessing.
+#[derive(Debug, Clone)]
+pub struct RawInstance {
+    /// The RGB-D frame.
+    pub frame: Frame,
+    /// The instance mask.
+    pub mask: Mask,
+    /// The GT pose, metres.
+    pub gt: Option<ModelToCamera>,
+    /// Object facts and the crop box.
+    pub info: ObjectInfo,
+}
+
+/// An opened dataset of any layout.
+#[derive(Debug)]
+pub enum DatasetSource {
+    /// BOP.
+    Bop {
+        /// The dataset.
+        ds: BopDataset,
+        /// Training split folder.
+        train_split: String,
+        /// Test split folder.
+        test_split: String,
+    },
+    /// DenseFusion `Linemod_preprocessed` (LineMOD, or LM-O when `lmo`).
+    Linemod {
+        /// The dataset.
+        ds: LinemodPreprocessed,
+        /// BiCo-Net's LM-O protocol.
+        lmo: bool,
+    },
+    /// YCB-Video original.
+    Ycb {
+        /// The dataset.
+        ds: YcbVideo,
+    },
+}
+
+fn ycb_list(root: &Path, split: Split) -> Result<Vec<String>, DataError> {
+    let names: &[&str] = match split {
+        Split::Train => &["train_data_list.txt", "image_sets/train.txt"],
+        Split::Test => &["test_data_list.txt", "image_sets/keyframe.txt"],
+    };
+    for n in names {
+        let p = root.join(n);
+        if p.is_file() {
+            let list = read_list(&p)?;
+            // image_sets lists are `0048/000001`: prefix data/.
+            return Ok(list
+                .into_iter()
+                .map(|e| {
+                    if e.starts_with("data") {
+                        e
+                    } else {
+                        format!("data/{e}")
+                    }
+                })
+                .collect());
+        }
+    }
+    Err(DataError::Missing {
+        path: root.join(names[0]),
+        what: format!("{split:?} frame list"),
+    })
+}
+
+impl DatasetSource {
+    /// Opens the dataset of `cfg`.
+    pub fn open(cfg: &DatasetConfig) -> Result<Self, DataError> {
+        Ok(match cfg.layout {
+            Layout::Bop => DatasetSource::Bop {
+                ds: BopDataset::open_named(&cfg.root, &cfg.name)?,
+                train_split: cfg.train_split.clone().unwrap_or_else(|| "train".into()),
+                test_split: cfg.test_split.clone().unwrap_or_else(|| "test".into()),
+            },
+            Layout::Densefusion => DatasetSource::Linemod {
+                ds: LinemodPreprocessed::open(&cfg.root)?,
+                lmo: cfg.name == "lmo",
+            },
+            Layout::YcbvOriginal => DatasetSource::Ycb {
+                ds: YcbVideo::open(&cfg.root)?,
+            },
+        })
+    }
+
+    /// Object ids of the dataset.
+    pub fn object_ids(&self) -> Vec<u32> {
+        match self {
+            DatasetSource::Bop { ds, .. } => ds.object_ids(),
+            DatasetSource::Linemod { lmo: true, .. } => LMO_OBJECTS.to_vec(),
+            DatasetSource::Linemod { .. } => LINEMOD_OBJECTS.to_vec(),
+            DatasetSource::Ycb { ds } => (1..=ds.classes().len() as u32).collect(),
+        }
+    }
+
+    /// Whether `obj` is symmetric.
+    pub fn is_symmetric(&self, obj: u32) -> bool {
+        match self {
+            DatasetSource::Bop { ds, .. } => ds.is_symmetric(obj),
+            DatasetSource::Linemod { .. } => LinemodPreprocessed::is_symmetric(obj),
+            DatasetSource::Ycb { .. } => DENSEFUSION_SYMMETRIC_CLASSES.contains(&obj),
+        }
+    }
+
+    /// Diameter of `obj`, metres (YCB: computed from `points.xyz`).
+    pub fn diameter(&self, obj: u32) -> Result<f64, DataError> {
+        match self {
+            DatasetSource::Bop { ds, .. } => ds
+                .models_info()
+                .get(&obj)
+                .map(|m| m.diameter)
+                .ok_or_else(|| DataError::Field {
+                    path: ds.root().join("models/models_info.json"),
+                    field: format!("\"{obj}\""),
+                    expected: "an entry".into(),
+                    got: "none".into(),
+                }),
+            DatasetSource::Linemod { ds, .. } => ds.diameter(obj),
+            DatasetSource::Ycb { ds } => Ok(ds.model_points(obj)?.diameter()),
+        }
+    }
+
+    /// The model points of `obj` (`n` points, fixed by `seed`).
+    pub fn object_model(&self, obj: u32, n: usize, seed: u64) -> Result<ObjectModel, DataError> {
+        match self {
+            DatasetSource::Bop { ds, .. } => ds.load_object_model(obj, n, seed),
+            DatasetSource::Linemod { ds, .. } => ds.load_object_model(obj, n, seed),
+            DatasetSource::Ycb { ds } => {
+                let mesh = ds.model_points(obj)?;
+                let d = mesh.diameter();
+                crate::object_model::build_object_model(
+                    obj,
+                    &mesh,
+                    n,
+                    seed,
+                    d,
+                    self.is_symmetric(obj),
+                )
+            }
+        }
+    }
+
+    /// The instances of a split, in a fixed order.
+    pub fn instances(&self, split: Split) -> Result<Vec<InstanceId>, DataError> {
+        match self {
+            DatasetSource::Bop {
+                ds,
+                train_split,
+                test_split,
+            } => {
+                let name = if split == Split::Train {
+                    train_split
+                } else {
+                    test_split
+                };
+                let known = ds.object_ids();
+                Ok(ds
+                    .instances(name)?
+                    .into_iter()
+                    .filter(|i| known.contains(&i.obj_id))
+                    .map(|i| InstanceId::Bop {
+                        split: name.clone(),
+                        scene_id: i.scene_id,
+                        im_id: i.im_id,
+                        gt_idx: i.gt_idx,
+                        obj_id: i.obj_id,
+                    })
+                    .collect())
+            }
+            DatasetSource::Linemod { ds, lmo } => {
+                let mut out = Vec::new();
+                if *lmo && split == Split::Test {
+                    for i in ds.lmo_test_instances()? {
+                        out.push(InstanceId::Linemod {
+                            folder: 2,
+                            im_id: i.im_id,
+                            gt_idx: i.gt_idx,
+                            obj_id: i.obj_id,
+                            test: true,
+                        });
+                    }
+                    return Ok(out);
+                }
+                let objs = if *lmo {
+                    LMO_OBJECTS.to_vec()
+                } else {
+                    LINEMOD_OBJECTS.to_vec()
+                };
+                let present = ds.objects()?;
+                for obj in objs.into_iter().filter(|o| present.contains(o)) {
+                    let lists: &[&str] = match (lmo, split) {
+                        (true, _) => &["train", "test"],
+                        (false, Split::Train) => &["train"],
+                        (false, Split::Test) => &["test"],
+                    };
+                    let gt = ds.gt(obj)?;
+                    for l in lists {
+                        for im in ds.frame_list(obj, l)? {
+                            let gt_idx = match gt.get(&im) {
+                                Some(list) if obj == 2 => {
+                                    list.iter().position(|e| e.obj_id == 2).unwrap_or(0)
+                                }
+                                _ => 0,
+                            } as u32;
+                            out.push(InstanceId::Linemod {
+                                folder: obj,
+                                im_id: im,
+                                gt_idx,
+                                obj_id: obj,
+                                test: split == Split::Test && !*lmo,
+                            });
+                        }
+                    }
+                }
+                Ok(out)
+            }
+            DatasetSource::Ycb { ds } => {
+                let mut out = Vec::new();
+                for entry in ycb_list(ds.root(), split)? {
+                    let meta = ds.meta(&entry)?;
+                    for (k, &cls) in meta.cls_indexes.iter().enumerate() {
+                        out.push(InstanceId::Ycb {
+                            entry: entry.clone(),
+                            inst_idx: k as u32,
+                            cls,
+                        });
+                    }
+                }
+                Ok(out)
+            }
+        }
+    }
+
+    /// Loads the images and annotation of one instance.
+    pub fn load_instance(&self, id: &InstanceId) -> Result<RawInstance, DataError> {
+        let obj = id.obj_id();
+        let diameter = self.diameter(obj)?;
+        let symmetric = self.is_symmetric(obj);
+        match (self, id) {
+            (
+                DatasetSource::Bop { ds, .. },
+                InstanceId::Bop {
+                    split,
+                    scene_id,
+                    im_id,
+                    gt_idx,
+                    ..
+                },
+            ) => {
+                let scene = ds.scene(split, *scene_id)?;
+                let frame = ds.load_frame(split, *scene_id, *im_id)?;
+                let mask = ds.load_mask_visib(split, *scene_id, *im_id, *gt_idx)?;
+                let info = ObjectInfo {
+                    obj_id: obj,
+                    diameter,
+                    symmetric,
+                    bbox: None,
+                    origin: SampleOrigin {
+                        scene_id: *scene_id,
+                        im_id: *im_id,
+                        gt_idx: *gt_idx,
+                    },
+                };
+                Ok(RawInstance {
+                    frame,
+                    mask,
+                    gt: scene.pose(*im_id, *gt_idx as usize),
+                    info,
+                })
+            }
+            (
+                DatasetSource::Linemod { ds, lmo },
+                InstanceId::Linemod {
+                    folder,
+                    im_id,
+                    gt_idx,
+                    test,
+                    ..
+                },
+            ) => {
+                let gt = ds.gt(*folder)?;
+                let entry = gt
+                    .get(im_id)
+                    .and_then(|l| l.get(*gt_idx as usize))
+                    .cloned()
+                    .ok_or_else(|| DataError::Field {
+                        path: ds.root().join(format!("data/{folder:02}/gt.yml")),
+                        field: format!("{im_id}[{gt_idx}]"),
+                        expected: "an entry".into(),
+                        got: "none".into(),
+                    })?;
+                let frame = ds.load_frame(*folder, *im_id)?;
+                let mask = if *lmo && *folder == 2 && *test {
+                    let pos = LMO_OBJECTS.iter().position(|&o| o == obj).unwrap_or(0);
+                    let grey = [21u8, 106, 128, 170, 191, 213, 234, 255][pos];
+                    load_mask(
+                        &ds.root().join(format!("data/02/mask_all/{im_id:04}.png")),
+                        MaskRule::Equals(grey),
+                    )?
+                } else if *test {
+                    ds.load_segnet_mask(*folder, *im_id)?
+                } else {
+                    ds.load_mask(*folder, *im_id)?
+                };
+                let info = ObjectInfo {
+                    obj_id: obj,
+                    diameter,
+                    symmetric,
+                    bbox: Some(entry.obj_bb),
+                    origin: SampleOrigin {
+                        scene_id: *folder,
+                        im_id: *im_id,
+                        gt_idx: *gt_idx,
+                    },
+                };
+                Ok(RawInstance {
+                    frame,
+                    mask,
+                    gt: Some(entry.pose()),
+                    info,
+                })
+            }
+            (
+                DatasetSource::Ycb { ds },
+                InstanceId::Ycb {
+                    entry,
+                    inst_idx,
+                    cls,
+                },
+            ) => {
+                let f = ds.load_frame(entry)?;
+                let gt = f.meta.poses.get(*inst_idx as usize).copied();
+                let mask = f.class_mask(*cls);
+                let im_id = entry
+                    .rsplit('/')
+                    .next()
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(0);
+                let scene_id = entry
+                    .split('/')
+                    .rev()
+                    .nth(1)
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(0);
+                let info = ObjectInfo {
+                    obj_id: *cls,
+                    diameter,
+                    symmetric,
+                    bbox: None,
+                    origin: SampleOrigin {
+                        scene_id,
+                        im_id,
+                        gt_idx: *inst_idx,
+                    },
+                };
+                Ok(RawInstance {
+                    frame: f.frame,
+                    mask,
+                    gt,
+                    info,
+                })
+            }
+            _ => Err(DataError::invalid(
+                "instance",
+                format!("{id:?} does not belong to this dataset's layout"),
+            )),
+        }
+    }
+
+    /// Loads, augments ([`crate::augment::augment_frame`] with `occluders`,
+    /// the `(rgb, mask)` pairs of other instances), preprocesses, and applies the
+    /// pose augmentation ([`crate::augment::augment_pose`]) of one training instance.
+    pub fn training_sample(
+        &self,
+        id: &InstanceId,
+        pcfg: &PreprocessConfig,
+        acfg: &crate::augment::AugmentConfig,
+        occluders: &[(image::RgbImage, Mask)],
+        rng: &mut impl Rng,
+    ) -> Result<Sample, DataError> {
+        let mut raw = self.load_instance(id)?;
+        raw.info.bbox = crate::augment::augment_frame(
+            &mut raw.frame,
+            &mut raw.mask,
+            raw.info.bbox,
+            acfg,
+            occluders,
+            rng,
+        );
+        let mut s = make_sample(&raw.frame, &raw.mask, raw.gt, &raw.info, pcfg, rng)?;
+        if acfg.enabled {
+            crate::augment::augment_pose(&mut s, acfg.pose_rot_deg, acfg.pose_trans_m, rng);
+        }
+        Ok(s)
+    }
+
+    /// Loads and preprocesses one instance (no augmentation).
+    pub fn sample(
+        &self,
+        id: &InstanceId,
+        cfg: &PreprocessConfig,
+        rng: &mut impl Rng,
+    ) -> Result<Sample, DataError> {
+        let raw = self.load_instance(id)?;
+        make_sample(&raw.frame, &raw.mask, raw.gt, &raw.info, cfg, rng)
+    }
+}
