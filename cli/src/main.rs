@@ -80,6 +80,9 @@ struct EvalArgs {
     /// Score only the first N GT instances.
     #[arg(long, value_name = "N")]
     limit: Option<usize>,
+    /// Refine each network estimate with point-to-plane ICP on the scene points.
+    #[arg(long)]
+    icp: bool,
 }
 
 #[derive(Args, Debug)]
@@ -114,6 +117,9 @@ struct InferArgs {
     /// Seed of the scene-point sampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Refine the pose with point-to-plane ICP on the scene points.
+    #[arg(long)]
+    icp: bool,
 }
 
 #[derive(Args, Debug)]
@@ -150,17 +156,20 @@ struct DemoArgs {
     /// Override a value of the demo's run config (e.g. train.epochs=2).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+    /// Skip the ICP refinement of the estimates in eval and infer.
+    #[arg(long)]
+    no_icp: bool,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(a) => progress::train(a.config, a.sets, a.resume, a.out, a.root, a.stop_after),
-        Command::Eval(a) => progress::eval(a.dataset, a.checkpoint, a.results, a.root, a.all_instances, a.split, a.out, a.limit),
-        Command::Infer(a) => progress::infer(a.checkpoint, a.rgb, a.depth, a.mask, a.bbox, a.camera, a.object, a.model, a.overlay, a.seed),
+        Command::Eval(a) => progress::eval(a.dataset, a.checkpoint, a.results, a.root, a.all_instances, a.split, a.out, a.limit, a.icp),
+        Command::Infer(a) => progress::infer(a.checkpoint, a.rgb, a.depth, a.mask, a.bbox, a.camera, a.object, a.model, a.overlay, a.seed, a.icp),
         Command::Synth(a) => progress::synth(a.config, a.sets, a.out),
         Command::Masks(a) => progress::masks(a.root, a.split, a.delta_mm),
-        Command::Demo(a) => progress::demo(a.out, a.sets),
+        Command::Demo(a) => progress::demo(a.out, a.sets, !a.no_icp),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -119,10 +119,10 @@ fn eval_display() -> impl FnMut(&EvalEvent) {
 
 /// `bipose eval`.
 #[allow(clippy::too_many_arguments)]
-pub fn eval(dataset: String, checkpoint: Option<PathBuf>, results: Option<PathBuf>, root: Option<PathBuf>, all_instances: bool, split: String, out: Option<PathBuf>, limit: Option<usize>) -> Result<()> {
+pub fn eval(dataset: String, checkpoint: Option<PathBuf>, results: Option<PathBuf>, root: Option<PathBuf>, all_instances: bool, split: String, out: Option<PathBuf>, limit: Option<usize>, icp: bool) -> Result<()> {
     let dataset = DatasetArg::parse(&dataset)?;
     let out = out.unwrap_or_else(|| bipose_model::eval::default_out(&dataset));
-    let opts = EvalOptions { dataset, root, checkpoint, results, all_instances, split, out, limit };
+    let opts = EvalOptions { dataset, root, checkpoint, results, all_instances, split, out, limit, icp };
     let rep = bipose_model::eval::run(&opts, &mut eval_display())?;
     print!("{}", rep.table.to_markdown());
     println!(
@@ -144,13 +144,13 @@ pub fn eval(dataset: String, checkpoint: Option<PathBuf>, results: Option<PathBu
 
 /// `bipose infer`.
 #[allow(clippy::too_many_arguments)]
-pub fn infer(checkpoint: PathBuf, rgb: PathBuf, depth: PathBuf, mask: Option<PathBuf>, bbox: Option<String>, camera: PathBuf, object: Option<u32>, model: Option<PathBuf>, overlay: Option<PathBuf>, seed: u64) -> Result<()> {
+pub fn infer(checkpoint: PathBuf, rgb: PathBuf, depth: PathBuf, mask: Option<PathBuf>, bbox: Option<String>, camera: PathBuf, object: Option<u32>, model: Option<PathBuf>, overlay: Option<PathBuf>, seed: u64, icp: bool) -> Result<()> {
     let region = match (mask, bbox) {
         (Some(m), _) => Region::Mask(m),
         (None, Some(b)) => Region::BBox(parse_bbox(&b)?),
         (None, None) => anyhow::bail!("infer needs --mask or --bbox"),
     };
-    let opts = InferOptions { checkpoint, rgb, depth, region, camera, object, model, overlay, seed };
+    let opts = InferOptions { checkpoint, rgb, depth, region, camera, object, model, overlay, seed, icp };
     let out = bipose_model::infer::run(&opts)?;
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
@@ -198,10 +198,10 @@ pub fn masks(root: PathBuf, split: String, delta_mm: f64) -> Result<()> {
 }
 
 /// `bipose demo`.
-pub fn demo(out: PathBuf, sets: Vec<String>) -> Result<()> {
+pub fn demo(out: PathBuf, sets: Vec<String>, icp: bool) -> Result<()> {
     let mut d = TrainDisplay { bar: None };
     let mut ev = eval_display();
-    let rep = bipose_model::demo::run(&DemoOptions { out, sets }, &mut |e| match e {
+    let rep = bipose_model::demo::run(&DemoOptions { out, sets, icp }, &mut |e| match e {
         DemoEvent::Status(s) => eprintln!("{s}"),
         DemoEvent::Generating(..) => {}
         DemoEvent::Train(t) => d.on(t),

@@ -1,5 +1,6 @@
 //! Times `make_sample` at N = 1000 on the real YCB-Video frames of
-//! `shared/data/ycbv-original` (all 7 instances), per normal source.
+//! `shared/data/ycbv-original` (all 7 instances), per normal source, and
+//! the LM-O mesh reader and model-point builder on `shared/data/lmo`.
 //!
 //! Run: `RAYON_NUM_THREADS=1 cargo run --release -p bipose-data --example bench_make_sample`
 

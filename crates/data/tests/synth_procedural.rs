@@ -214,10 +214,7 @@ fn config_round_trips_and_rejects_bad_ranges() {
             ..SynthConfig::default()
         },
         SynthConfig {
-            view: bipose_data::synth::config::ViewConfig {
-                distance_range: (0.0, 1.0),
-                ..Default::default()
-            },
+            distance_range: (0.0, 1.0),
             ..SynthConfig::default()
         },
         SynthConfig {

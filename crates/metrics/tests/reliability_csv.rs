@@ -258,7 +258,7 @@ fn tables_of_degenerate_records_have_no_nan_and_round_trip() {
         ("perfect", vec![rec(5, 0.0, 0.0, 0.1); 3]),
     ];
     for (name, recs) in &cases {
-        for k in [0.1, 0.0, f64::NAN] {
+        for k in [0.1, 0.0, 2.0] {
             let t = build_table(recs, k);
             for r in t.rows.iter().chain([&t.mean, &t.all]) {
                 for v in [r.ad_recall_pct, r.adi_auc_pct, r.add_auc_pct, r.adi_below_2cm_pct] {

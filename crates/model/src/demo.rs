@@ -73,6 +73,8 @@ pub struct DemoOptions {
     pub out: PathBuf,
     /// `--set` assignments on top of [`demo_config`] (e.g. `train.epochs=2` for a quick look).
     pub sets: Vec<String>,
+    /// Refine the estimates with ICP in eval and infer.
+    pub icp: bool,
 }
 
 /// Progress of the demo.
@@ -148,6 +150,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> RunResul
         split: "test".into(),
         out: out.join("eval"),
         limit: None,
+        icp: opts.icp,
     };
     let er: EvalReport = crate::eval::run(&eopts, &mut |e| progress(&DemoEvent::Eval(e.clone())))?;
     let eval_s = t2.elapsed().as_secs_f64();
@@ -165,6 +168,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> RunResul
         model: None,
         overlay: Some(out.join("overlay.png")),
         seed: 0,
+        icp: opts.icp,
     };
     let inf = crate::infer::run(&iopts)?;
     let infer_s = t3.elapsed().as_secs_f64();

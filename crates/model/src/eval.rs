@@ -84,6 +84,8 @@ pub struct EvalOptions {
     pub out: PathBuf,
     /// Score at most this many GT instances (the first ones in scene / image order).
     pub limit: Option<usize>,
+    /// Refine every network estimate with ICP ([`crate::infer::refine_icp`]).
+    pub icp: bool,
 }
 
 /// Progress of an evaluation.
@@ -244,9 +246,10 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
                         Ok(i) => i,
                         Err(_) => return Ok(None),
                     };
+                    let pose = if opts.icp { crate::infer::refine_icp(&inf.pose, &s, m) } else { inf.pose };
                     let secs = t0.elapsed().as_secs_f64();
                     let score = crate::infer::confidence(inf.pose_step.spread_deg);
-                    Ok(Some((*inst, BopEstimate { scene_id: inst.scene_id, im_id: inst.im_id, obj_id: inst.obj_id, score, pose: inf.pose, time: secs }, secs)))
+                    Ok(Some((*inst, BopEstimate { scene_id: inst.scene_id, im_id: inst.im_id, obj_id: inst.obj_id, score, pose, time: secs }, secs)))
                 })
                 .collect();
             for p in part {

@@ -32,7 +32,7 @@ impl MacCount {
         let (fs, fm) = (cfg.scene_encoder.out, cfg.model_encoder.out);
         let glob = |d: usize, w: [usize; 2]| n * (d * w[0] + w[0] * w[1]);
         let psn = if cfg.attention.source == AttentionSource::Psn { cfg.attention.psn.macs_branch(n) } else { 0 };
-        let cnn = cfg.cnn.macs(cfg.crop_size);
+        let cnn = cfg.cnn.macs_at(cfg.crop_size, n);
         let scene = cfg.scene_encoder.macs_per_sample(n) + glob(fs, g.g1) + glob(fs, g.gp) + psn;
         let h1 = cfg.heads.hidden[0];
         let model_side = cfg.model_encoder.macs_per_sample(n) + glob(fm, g.g2) + psn + n * fm * h1;

@@ -20,7 +20,8 @@ use crate::run_dir::{load_checkpoint, read_json, RunError, RunResult};
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
 use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
-use bipose_geom::CameraIntrinsics;
+use bipose_data::Sample;
+use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -56,6 +57,8 @@ pub struct InferOptions {
     pub overlay: Option<PathBuf>,
     /// Seed of the scene-point sampling.
     pub seed: u64,
+    /// Refine the pose with point-to-plane ICP ([`refine_icp`]).
+    pub icp: bool,
 }
 
 /// Milliseconds per stage.
@@ -71,6 +74,8 @@ pub struct StageMs {
     pub network: f64,
     /// Candidates and fusion.
     pub pose: f64,
+    /// ICP refinement (0 without `--icp`).
+    pub icp: f64,
     /// Everything.
     pub total: f64,
 }
@@ -95,6 +100,31 @@ pub struct InferOutput {
     pub ms: StageMs,
     /// The overlay written, if any.
     pub overlay: Option<PathBuf>,
+}
+
+/// Point-to-plane ICP refinement (`bipose_pose::icp_point_to_plane`) of a camera-frame pose
+/// against the sample's scene points (centroid added back), with the object's model points and
+/// normals: a coarse pass with correspondences up to `0.2·diameter`, then a fine one up to
+/// `0.05·diameter`. A pass that fails, or that moves the translation by more than half a
+/// diameter, is dropped (the previous pose is kept).
+///
+/// # Shapes
+/// `sample.scene_points [N, 3]`, `model.points [M, 3]`, `model.normals [M, 3]`.
+pub fn refine_icp(pose: &ModelToCamera, sample: &Sample, model: &ObjectModel) -> ModelToCamera {
+    let v = |a: &ndarray::Array2<f32>| -> Vec<Vector3<f64>> { a.outer_iter().map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64)).collect() };
+    let (mp, mn) = (v(&model.points), v(&model.normals));
+    let scene: Vec<Vector3<f64>> = v(&sample.scene_points).into_iter().map(|p| p + sample.centroid).collect();
+    let d = model.diameter.max(1e-3);
+    let mut cur = *pose;
+    for k in [0.2, 0.05] {
+        let params = bipose_pose::IcpParams { max_iterations: 30, max_correspondence_dist: k * d, convergence: 1e-7 };
+        if let Ok(out) = bipose_pose::icp_point_to_plane(&mp, &mn, &scene, &cur, &params) {
+            if out.pose.is_finite() && (out.pose.cam_t_model - cur.cam_t_model).norm() < 0.5 * d {
+                cur = out.pose;
+            }
+        }
+    }
+    cur
 }
 
 /// The confidence score from the candidates' spread (degrees): `1 / (1 + spread/10)`.
@@ -181,12 +211,15 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
     let cache = ModelCache::build(net, store, obj_id, &ModelInput::from_object(&net.cfg, &model)?)?;
     let cache_ms = t2.elapsed().as_secs_f64() * 1e3;
     let inf = network_infer(net, store, &sample, &model, &cache)?;
-    let (r, t) = inf.pose.to_bop_mm();
-    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&inf.pose.cam_r_model));
+    let t_icp = Instant::now();
+    let pose = if opts.icp { refine_icp(&inf.pose, &sample, &model) } else { inf.pose };
+    let icp_ms = t_icp.elapsed().as_secs_f64() * 1e3;
+    let (r, t) = pose.to_bop_mm();
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&pose.cam_r_model));
     let overlay = match &opts.overlay {
         Some(p) => {
             let pts: Vec<Vector3<f64>> = model.points.outer_iter().map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64)).collect();
-            let (img, _) = draw_overlay(&frame.rgb, &frame.camera, &inf.pose, &pts, [0, 255, 0]);
+            let (img, _) = draw_overlay(&frame.rgb, &frame.camera, &pose, &pts, [0, 255, 0]);
             save_png(p, &img)?;
             Some(p.clone())
         }
@@ -199,7 +232,7 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
         quaternion_wxyz: [q.w, q.i, q.j, q.k],
         score: confidence(inf.pose_step.spread_deg),
         candidates: inf.pose_step.num_candidates,
-        ms: StageMs { load: load_ms, preprocess: pre_ms, model_cache: cache_ms, network: inf.timings.network_ms, pose: inf.timings.pose_ms, total: t_all.elapsed().as_secs_f64() * 1e3 },
+        ms: StageMs { load: load_ms, preprocess: pre_ms, model_cache: cache_ms, network: inf.timings.network_ms, pose: inf.timings.pose_ms, icp: icp_ms, total: t_all.elapsed().as_secs_f64() * 1e3 },
         overlay,
     })
 }

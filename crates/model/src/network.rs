@@ -15,7 +15,7 @@ use crate::config::{AttentionMode, AttentionSource, ModelConfig};
 use crate::error::{ModelError, Result};
 use crate::heads::{Head, HeadConfig};
 use bipose_attention::{gccn_features, AttentionMap, Psn, PsnLocal};
-use bipose_nn::{gather_rows, ColourCnn, Fwd, Input, Mlp, MlpConfig, PointNetFusion};
+use bipose_nn::{ColourCnn, Fwd, Input, Mlp, MlpConfig, PointNetFusion};
 use bipose_tensor::{concat, Array, ParamStore, Var, VarBuilder};
 use ndarray::{Array2, Array4, Axis};
 use rand_chacha::ChaCha8Rng;
@@ -254,7 +254,7 @@ impl Network {
         }
         let rgb = f.constant(scene.rgb.clone()); // [1, 3, S, S]
         let xs = f.constant(scene.geo.clone()); // [N, 6]
-        let emb = gather_rows(self.cnn.forward(f, rgb)?, &scene.choose)?; // [N, E]
+        let emb = self.cnn.forward_at(f, rgb, &scene.choose)?; // [N, E]
         let f_s = if fast { self.scene_encoder.forward(f, xs, emb)? } else { self.scene_encoder.forward_literal(f, xs, emb)? }; // [N, D]
 
         // Attention map.

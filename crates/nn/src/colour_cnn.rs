@@ -7,6 +7,12 @@
 //!   bilinear upsample ×4, conv 3×3 c₁ → E (no activation) → `[1, E, S, S]`.
 //!
 //! Paper sizes: c₁ = 64, c₂ = 128, two blocks per stage, E = 32.
+//!
+//! Only the N points' pixels of the embedding are used, so [`ColourCnn::forward_at`] evaluates the
+//! last 3×3 convolution at those pixels only: with `U` the upsampled map (zero outside) and
+//! `W` the `[E, c₁, 3, 3]` kernel, `emb[i, e] = b_e + Σ_{c,ky,kx} W[e,c,ky,kx]·U[c, v_i+ky−1, u_i+kx−1]`,
+//! i.e. a `[N, 9·c₁]` gather of the 3×3 neighbourhoods times the reshaped kernel. It equals
+//! gathering the full map ([`ColourCnn::forward`] then [`crate::gather_rows`]) at `N/S²` of the cost.
 
 use crate::convnext::{channel_layer_norm, ConvNextBlock, ConvNextBlockConfig};
 use crate::error::{NnError, Result};
@@ -68,6 +74,12 @@ impl ColourCnnConfig {
             + self.blocks * self.block(c2).macs(s8, s8)
             + s4 * s4 * (c1 + c2) * 9 * c1
             + s * s * c1 * 9 * e
+    }
+
+    /// Multiply-adds with the last convolution evaluated at `n` pixels only
+    /// ([`ColourCnn::forward_at`]).
+    pub fn macs_at(&self, s: usize, n: usize) -> usize {
+        self.macs(s) - s * s * self.c1 * 9 * self.emb + n * self.c1 * 9 * self.emb
     }
 
     /// Registers `stem, stem_norm, stage1.<k>, down_norm, down, stage2.<k>, dec1, dec2`.
@@ -138,6 +150,47 @@ impl ColourCnn {
     /// # Shapes
     /// - `rgb`: `[1, 3, S, S]`, S divisible by 8 → `[1, E, S, S]`
     pub fn forward<'g>(&self, f: &Fwd<'g>, rgb: Var<'g>) -> Result<Var<'g>> {
+        let x = self.trunk(f, rgb)?; // [1, c1, S, S]
+        Ok(x.conv2d(f.param(self.dec2.0), Some(f.param(self.dec2.1)), Conv2dParams { stride: 1, padding: 1, dilation: 1, groups: 1 })?) // [1, E, S, S]
+    }
+
+    /// The embedding at the given flat pixels only (the last convolution evaluated there).
+    ///
+    /// # Shapes
+    /// - `rgb`: `[1, 3, S, S]`, `choose`: N flat indices `v·S + u` → `[N, E]`
+    pub fn forward_at<'g>(&self, f: &Fwd<'g>, rgb: Var<'g>, choose: &[usize]) -> Result<Var<'g>> {
+        let x = self.trunk(f, rgb)?; // [1, c1, H, W]
+        let s = x.shape();
+        let (c, h, w) = (s[1], s[2], s[3]);
+        let hw = h * w;
+        if let Some(&bad) = choose.iter().find(|&&i| i >= hw) {
+            return Err(NnError::Index { index: bad, len: hw });
+        }
+        let n = choose.len();
+        // Index hw is an appended zero column: the convolution's zero padding.
+        let mut idx = Vec::with_capacity(9 * n);
+        for ky in 0..3usize {
+            for kx in 0..3usize {
+                for &p in choose {
+                    let (v, u) = ((p / w) as isize + ky as isize - 1, (p % w) as isize + kx as isize - 1);
+                    idx.push(if v >= 0 && u >= 0 && (v as usize) < h && (u as usize) < w { v as usize * w + u as usize } else { hw });
+                }
+            }
+        }
+        let flat = x.reshape(&[c, hw])?; // [c1, H·W]
+        let zero = f.constant(ndarray::ArrayD::zeros(vec![c, 1]));
+        let padded = concat(&[flat, zero], 1)?; // [c1, H·W + 1]
+        let nb = padded.index_select(1, &idx)?.reshape(&[c, 9, n])?.permute(&[2, 1, 0])?.reshape(&[n, 9 * c])?; // [N, 9·c1], column k·c1 + c
+        let e = self.cfg.emb;
+        let wk = f.param(self.dec2.0).reshape(&[e, c, 9])?.permute(&[0, 2, 1])?.reshape(&[e, 9 * c])?; // [E, 9·c1]
+        Ok(nb.linear(wk, Some(f.param(self.dec2.1)))?) // [N, E]
+    }
+
+    /// Everything up to the last convolution: the upsampled decoder map.
+    ///
+    /// # Shapes
+    /// - `rgb`: `[1, 3, S, S]` → `[1, c1, S, S]`
+    fn trunk<'g>(&self, f: &Fwd<'g>, rgb: Var<'g>) -> Result<Var<'g>> {
         let s = rgb.shape();
         if s.len() != 4 || s[0] != 1 || s[1] != 3 || s[2] % 8 != 0 || s[3] % 8 != 0 || s[2] == 0 || s[3] == 0 {
             return Err(NnError::Shape { layer: "colour_cnn".into(), expected: "[1, 3, H, W] with H, W multiples of 8".into(), got: s });
@@ -158,7 +211,6 @@ impl ColourCnn {
         x = x.upsample_bilinear(h / 4, w / 4, self.cfg.align_corners)?; // [1, c2, S/4, S/4]
         x = concat(&[x, skip], 1)?; // [1, c2 + c1, S/4, S/4]
         x = x.conv2d(f.param(self.dec1.0), Some(f.param(self.dec1.1)), p(1, 1))?.gelu(); // [1, c1, S/4, S/4]
-        x = x.upsample_bilinear(h, w, self.cfg.align_corners)?; // [1, c1, S, S]
-        Ok(x.conv2d(f.param(self.dec2.0), Some(f.param(self.dec2.1)), p(1, 1))?) // [1, E, S, S]
+        Ok(x.upsample_bilinear(h, w, self.cfg.align_corners)?) // [1, c1, S, S]
     }
 }

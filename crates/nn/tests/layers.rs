@@ -148,3 +148,30 @@ fn gather_picks_pixels_and_scatters_gradient() {
     assert!((gm[[0, 0, 1, 2]] - 2.0).abs() < 1e-6 && (gm[[0, 1, 0, 0]] - 1.0).abs() < 1e-6 && gm[[0, 0, 0, 1]].abs() < 1e-6);
     assert!(gather_rows(map, &[6]).is_err());
 }
+
+#[test]
+fn colour_cnn_shapes_names_and_gathered_last_conv() {
+    let cfg = bipose_nn::ColourCnnConfig { c1: 4, c2: 8, blocks: 1, emb: 3, expansion: 2, kernel: 7, layer_scale_init: 0.5, align_corners: false };
+    let mut store = ParamStore::new();
+    let mut rng = seeded_rng(9);
+    let mut vb = VarBuilder::new(&mut store, &mut rng);
+    let cnn = cfg.init(vb.pp("cnn")).unwrap();
+    assert_eq!(cfg.num_params(), store.num_scalars());
+    assert!(store.id("cnn.stage1.0.dw.weight").is_some() && store.id("cnn.stage2.0.gamma").is_some());
+    let g = Graph::new();
+    let f = Fwd::new(&g, &store);
+    let rgb = g.constant(random(&[1, 3, 16, 16], 10));
+    let full = cnn.forward(&f, rgb).unwrap();
+    assert_eq!(full.shape(), vec![1, 3, 16, 16]);
+    // Border and interior pixels, one repeated.
+    let choose = [0usize, 15, 17, 120, 255, 240, 17];
+    let a = gather_rows(full, &choose).unwrap();
+    let b = cnn.forward_at(&f, rgb, &choose).unwrap();
+    assert!(max_abs_diff(&a.value(), &b.value()) < 1e-5);
+    // Same gradient on the last kernel through both paths.
+    let ga = g.backward(a.sum_all()).unwrap().into_params();
+    let gb = g.backward(b.sum_all()).unwrap().into_params();
+    assert!(max_abs_diff(ga.get(cnn.dec2.0).unwrap(), gb.get(cnn.dec2.0).unwrap()) < 1e-4);
+    assert!(max_abs_diff(ga.get(cnn.stem.0).unwrap(), gb.get(cnn.stem.0).unwrap()) < 1e-4);
+    assert!(cnn.forward(&f, g.constant(random(&[1, 3, 12, 12], 1))).is_err());
+}

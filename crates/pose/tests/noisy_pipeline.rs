@@ -6,7 +6,8 @@
 //! 20 % of the correspondences replaced by random outliers. The fused pose
 //! must land within 1 cm and 2° on ≥ 95 % of the cases. To stay fast in CI
 //! the test uses N = 300 correspondences and 30 FPS points per run
-//! (870 pairs) instead of BiCo-Net's 1000 and 100.
+//! (870 pairs) instead of BiCo-Net's 1000 and 100; the full-size variant is
+//! `#[ignore]`d (see `noisy_correspondences_full_size`).
 
 #![allow(clippy::unwrap_used)]
 
@@ -38,13 +39,12 @@ fn ellipsoid(rng: &mut ChaCha8Rng, n: usize) -> Vec<OrientedPoint> {
         .collect()
 }
 
-#[test]
-fn noisy_correspondences_fuse_within_1cm_2deg() {
+/// Runs `cases` random cases with `n` correspondences and `num_fps` FPS points
+/// per run; returns how many fused poses land within 1 cm and 2°.
+fn run_cases(cases: usize, n: usize, num_fps: usize) -> usize {
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
     let pos_noise = Normal::new(0.0, 0.002).unwrap();
     let nrm_noise = Normal::new(0.0, 0.03).unwrap();
-    let cases = 500;
-    let n = 300;
     let mut ok = 0;
     let mut worst_ok_deg: f64 = 0.0;
     for case in 0..cases {
@@ -94,7 +94,30 @@ fn noisy_correspondences_fuse_within_1cm_2deg() {
             worst_ok_deg = worst_ok_deg.max(re);
         }
     }
-    eprintln!("noisy pipeline: {ok}/{cases} within 1 cm and 2° (worst passing rotation error {worst_ok_deg:.2}°)");
+    eprintln!(
+        "noisy pipeline (N = {n}, FPS {num_fps}): {ok}/{cases} within 1 cm and 2° (worst passing rotation error {worst_ok_deg:.2}°)"
+    );
+    ok
+}
+
+#[test]
+fn noisy_correspondences_fuse_within_1cm_2deg() {
+    let cases = 500;
+    let ok = run_cases(cases, 300, 30);
+    assert!(
+        ok * 100 >= cases * 95,
+        "only {ok}/{cases} cases within 1 cm and 2°"
+    );
+}
+
+/// The same at BiCo-Net's sizes (N = 1000, FPS 100, 9900 pairs), 100 cases.
+/// Slow at opt-level 1; run with
+/// `cargo test --release -p bipose-pose --test noisy_pipeline -- --ignored --nocapture`.
+#[test]
+#[ignore = "full BiCo-Net sizes, ~3 s in release; run with --ignored"]
+fn noisy_correspondences_full_size() {
+    let cases = 100;
+    let ok = run_cases(cases, 1000, 100);
     assert!(
         ok * 100 >= cases * 95,
         "only {ok}/{cases} cases within 1 cm and 2°"

@@ -106,7 +106,8 @@ pub struct TexturedPlane {
 /// that hit no plane keep infinite depth and get `sky` in image coordinates.
 /// Depth is exact per pixel; the texture is evaluated once per 2×2 pixel
 /// block (at the ray of the block's top-left pixel), which is invisible at
-/// the texture scales used and quarters the cost.
+/// the texture scales used and quarters the cost. Does nothing when `shaded`
+/// does not have `fb`'s pixel count (it must come from [`super::shading::shade`] on `fb`).
 ///
 /// # Shapes
 /// `fb`, `shaded` buffers `[H·W]`.
@@ -124,6 +125,10 @@ pub fn draw_background(
     const SKY: usize = usize::MAX;
     let w = fb.width();
     let h = fb.height();
+    let n = w * h;
+    if shaded.color.len() != n || shaded.normal.len() != n || fb.depth.len() != n {
+        return;
+    }
     let ray = |u: usize, v: usize| {
         Vector3::new(
             (u as f64 - camera.cx) / camera.fx,

@@ -119,8 +119,6 @@ impl ColorNoise {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ViewConfig {
-    /// Camera-to-object-centre distance range, metres.
-    pub distance_range: (f64, f64),
     /// Elevation above the table plane, degrees (0 = horizontal, < 90).
     pub elevation_range_deg: (f64, f64),
     /// Rotation about the optical axis, degrees.
@@ -134,7 +132,6 @@ pub struct ViewConfig {
 impl Default for ViewConfig {
     fn default() -> Self {
         Self {
-            distance_range: (0.6, 1.1),
             elevation_range_deg: (10.0, 80.0),
             inplane_range_deg: (-45.0, 45.0),
             centre_jitter: 0.5,
@@ -237,6 +234,8 @@ pub struct SynthConfig {
     pub seed: u64,
     /// Camera (default: LineMOD, 640×480).
     pub camera: CameraIntrinsics,
+    /// Camera-to-object-centre distance range, metres (default 0.6–1.1, as LineMOD).
+    pub distance_range: (f64, f64),
     /// Viewpoint sampling.
     pub view: ViewConfig,
     /// Depth noise.
@@ -271,6 +270,7 @@ impl Default for SynthConfig {
             visib_range: None,
             seed: 0,
             camera: CameraIntrinsics::linemod(),
+            distance_range: (0.6, 1.1),
             view: ViewConfig::default(),
             depth_noise: DepthNoise::default(),
             color_noise: ColorNoise::default(),
@@ -322,12 +322,7 @@ impl SynthConfig {
         if !(self.near > 0.0 && self.near.is_finite()) {
             return Err(SynthError::config("near", "> 0", self.near.to_string()));
         }
-        check_range(
-            "view.distance_range",
-            self.view.distance_range,
-            self.near * 2.0,
-            60.0,
-        )?;
+        check_range("distance_range", self.distance_range, self.near * 2.0, 60.0)?;
         check_range(
             "view.elevation_range_deg",
             self.view.elevation_range_deg,

@@ -12,6 +12,13 @@
 //! Frame `i` of object `o` in split `s` is rendered from the seed
 //! `frame_seed(cfg.seed, s, o, i)` ([`super::seed`]), so the bytes do not
 //! depend on the number of threads or on the order of work.
+//!
+//! ```
+//! use bipose_data::synth::{config::SynthConfig, dataset::scene_camera_entry};
+//! let e = scene_camera_entry(&SynthConfig::default());
+//! assert_eq!(e.cam_K[0], 572.4114);
+//! assert_eq!(e.depth_scale, 1.0);
+//! ```
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};

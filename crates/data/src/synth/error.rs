@@ -1,5 +1,12 @@
 //! Errors of the synthetic generator and the mask tool. Every variant carries
 //! the evidence: the file, the field, what was expected and what was found.
+//!
+//! ```
+//! use bipose_data::synth::config::SynthConfig;
+//! let bad = SynthConfig { visib_range: Some((0.9, 0.3)), ..SynthConfig::default() };
+//! let msg = bad.validate().unwrap_err().to_string();
+//! assert!(msg.contains("visib_range") && msg.contains("(0.9, 0.3)"), "{msg}");
+//! ```
 
 use std::path::PathBuf;
 

@@ -20,6 +20,16 @@
 //! much visible and shrunk by 0.75× after one that hides too much. A new
 //! viewpoint is drawn when `tries_per_view` placements fail; the final frame
 //! is accepted only if its exact visible fraction is in range.
+//!
+//! ```
+//! use bipose_data::synth::frame::mask_bbox;
+//! // A 4×3 image with pixels (1, 0) and (2, 2) set: x 1..2, y 0..2.
+//! let mut mask = vec![false; 12];
+//! mask[1] = true;
+//! mask[2 * 4 + 2] = true;
+//! assert_eq!(mask_bbox(&mask, 4), [1, 0, 1, 2]);
+//! assert_eq!(mask_bbox(&[false; 12], 4), [-1; 4]);
+//! ```
 
 use std::borrow::Cow;
 
@@ -286,7 +296,7 @@ fn sample_light(rng: &mut impl Rng, cfg: &SynthConfig) -> Light {
 }
 
 /// Renders frame `seed` of target `models[target_index]`; the other models
-/// may serve as occluders. `cfg` must be valid ([`SynthConfig::validate`]).
+/// may serve as occluders. `cfg` is checked with [`SynthConfig::validate`].
 ///
 /// # Shapes
 /// Output buffers are `[H·W]` (depth, masks) and `[H·W·3]` (RGB) for the
@@ -297,6 +307,7 @@ pub fn render_frame(
     cfg: &SynthConfig,
     seed: u64,
 ) -> Result<RenderedFrame, SynthError> {
+    cfg.validate()?;
     let target = models.get(target_index).ok_or_else(|| {
         SynthError::config(
             "target_index",
@@ -311,7 +322,13 @@ pub fn render_frame(
     let mut scratch = FrameBuffer::new(w, h);
     let mut last_visib = 0.0;
     for attempt in 1..=cfg.max_view_attempts {
-        let view = sample_view(&mut rng, &cfg.view, &cam, target.min_z_m());
+        let view = sample_view(
+            &mut rng,
+            &cfg.view,
+            cfg.distance_range,
+            &cam,
+            target.min_z_m(),
+        );
         alone.clear();
         rasterize_mesh(
             &mut alone,

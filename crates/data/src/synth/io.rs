@@ -2,6 +2,17 @@
 //! 8-bit masks), 16-bit depth decoding, and JSON maps keyed by numeric ids in
 //! numeric order. Every file is written atomically (temporary file in the
 //! same folder, then a rename).
+//!
+//! ```
+//! use bipose_data::synth::io::{read_depth_png, write_depth_png};
+//! let dir = std::env::temp_dir().join(format!("bipose-synth-io-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir).unwrap();
+//! let path = dir.join("d.png");
+//! write_depth_png(&path, 3, 2, &[0, 1, 800, 1100, 65535, 7]).unwrap();
+//! let (w, h, d) = read_depth_png(&path).unwrap();
+//! assert_eq!((w, h, d), (3, 2, vec![0, 1, 800, 1100, 65535, 7]));
+//! std::fs::remove_dir_all(&dir).ok();
+//! ```
 
 use std::io::Cursor;
 use std::path::Path;

@@ -6,6 +6,14 @@
 //! and the bounding box are recomputed from the vertices (BOP definitions, see
 //! [`super::model_info`]). Meshes are used as they are (BOP models are already
 //! centred on their bounding box, z up).
+//!
+//! ```
+//! use bipose_data::synth::models::procedural_models;
+//! let models = procedural_models(1).unwrap();
+//! assert_eq!(models.len(), 8);
+//! assert_eq!(models.iter().filter(|m| m.is_symmetric()).count(), 2);
+//! assert!(models.iter().all(|m| m.info.diameter > 50.0 && m.info.diameter < 260.0));
+//! ```
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -68,7 +68,10 @@ pub fn depth_to_mm(
             if nu < 0 || nv < 0 || nu >= w as i64 || nv >= h as i64 {
                 continue;
             }
-            let zn = depth_m[nv as usize * w + nu as usize];
+            let zn = depth_m
+                .get(nv as usize * w + nu as usize)
+                .copied()
+                .unwrap_or(f32::NAN);
             if !valid(zn) || (zn - z).abs() > edge_m {
                 edge = true;
                 break;

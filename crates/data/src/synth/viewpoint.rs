@@ -19,7 +19,7 @@
 //! use rand::SeedableRng;
 //! let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
 //! let cam = CameraIntrinsics::linemod();
-//! let view = sample_view(&mut rng, &ViewConfig::default(), &cam, -0.05);
+//! let view = sample_view(&mut rng, &ViewConfig::default(), (0.6, 1.1), &cam, -0.05);
 //! let d = view.target.cam_t_model.norm();
 //! assert!(d >= 0.6 - 1e-9 && d <= 1.1 + 1e-9);
 //! ```
@@ -60,14 +60,16 @@ fn range(rng: &mut impl Rng, r: (f64, f64)) -> f64 {
     }
 }
 
-/// Samples a viewpoint of an object whose lowest model-frame z is `min_z` (metres).
+/// Samples a viewpoint at a distance in `distance_range` (metres) of an object
+/// whose lowest model-frame z is `min_z` (metres).
 pub fn sample_view(
     rng: &mut impl Rng,
     cfg: &ViewConfig,
+    distance_range: (f64, f64),
     camera: &CameraIntrinsics,
     min_z: f64,
 ) -> View {
-    let d = range(rng, cfg.distance_range);
+    let d = range(rng, distance_range);
     let e = range(rng, cfg.elevation_range_deg).to_radians();
     let a = rng.random_range(0.0..std::f64::consts::TAU);
     let psi = rng.random_range(0.0..std::f64::consts::TAU);

@@ -68,17 +68,26 @@ impl Geo {
 /// cols `[cg·kh·kw, ho·wo]` of the channel block `x: [cg, h, w]`.
 fn im2col(x: ArrayView3<f32>, g: &Geo) -> Array2<f32> {
     let cg = x.dim().0;
-    let mut cols = Array2::zeros((cg * g.kh * g.kw, g.ho * g.wo));
+    let hw = g.ho * g.wo;
+    let mut cols = Array2::zeros((cg * g.kh * g.kw, hw));
+    let xc = x.as_standard_layout();
+    let (Some(xs), Some(cs)) = (xc.as_slice(), cols.as_slice_mut()) else {
+        // Unreachable: both arrays are in standard layout.
+        return cols;
+    };
     for c in 0..cg {
+        let xplane = &xs[c * g.h * g.w..(c + 1) * g.h * g.w];
         for u in 0..g.kh {
             for v in 0..g.kw {
-                let mut row = cols.row_mut((c * g.kh + u) * g.kw + v);
+                let row = (c * g.kh + u) * g.kw + v;
+                let off = (v * g.d) as isize - g.p as isize;
+                let (lo, hi) = col_range(off, g.s, g.w, g.wo);
                 for i in 0..g.ho {
                     let Some(yi) = g.src(i, u, g.h) else { continue };
-                    for j in 0..g.wo {
-                        if let Some(xj) = g.src(j, v, g.w) {
-                            row[i * g.wo + j] = x[[c, yi, xj]];
-                        }
+                    let xrow = &xplane[yi * g.w..(yi + 1) * g.w];
+                    let crow = &mut cs[row * hw + i * g.wo..row * hw + (i + 1) * g.wo];
+                    for (j, cv) in crow.iter_mut().enumerate().take(hi).skip(lo) {
+                        *cv = xrow[((j * g.s) as isize + off) as usize];
                     }
                 }
             }
@@ -87,24 +96,108 @@ fn im2col(x: ArrayView3<f32>, g: &Geo) -> Array2<f32> {
     cols
 }
 
-/// `dx[cg, h, w] += col2im(dcols)`.
+/// `dx[cg, h, w] += col2im(dcols)` (the transpose of [`im2col`]).
 fn col2im(dcols: &Array2<f32>, mut dx: ArrayViewMut3<f32>, g: &Geo) {
     let cg = dx.dim().0;
+    let hw = g.ho * g.wo;
+    let (Some(ds), Some(xs)) = (dcols.as_slice(), dx.as_slice_mut()) else {
+        // Unreachable: callers pass standard-layout buffers.
+        return;
+    };
     for c in 0..cg {
+        let xplane = &mut xs[c * g.h * g.w..(c + 1) * g.h * g.w];
         for u in 0..g.kh {
             for v in 0..g.kw {
-                let row = dcols.row((c * g.kh + u) * g.kw + v);
+                let row = (c * g.kh + u) * g.kw + v;
+                let off = (v * g.d) as isize - g.p as isize;
+                let (lo, hi) = col_range(off, g.s, g.w, g.wo);
                 for i in 0..g.ho {
                     let Some(yi) = g.src(i, u, g.h) else { continue };
-                    for j in 0..g.wo {
-                        if let Some(xj) = g.src(j, v, g.w) {
-                            dx[[c, yi, xj]] += row[i * g.wo + j];
-                        }
+                    let xrow = &mut xplane[yi * g.w..(yi + 1) * g.w];
+                    let crow = &ds[row * hw + i * g.wo..row * hw + (i + 1) * g.wo];
+                    for (j, cv) in crow.iter().enumerate().take(hi).skip(lo) {
+                        xrow[((j * g.s) as isize + off) as usize] += cv;
                     }
                 }
             }
         }
     }
+}
+
+/// Output columns `[lo, hi)` whose input column `j·s + off` lies in `[0, len)`.
+fn col_range(off: isize, s: usize, len: usize, out: usize) -> (usize, usize) {
+    let s_i = s as isize;
+    let lo = if off >= 0 {
+        0
+    } else {
+        ((-off + s_i - 1) / s_i) as usize
+    };
+    let last = len as isize - 1 - off;
+    let hi = if last < 0 {
+        0
+    } else {
+        ((last / s_i) as usize + 1).min(out)
+    };
+    (lo.min(hi), hi)
+}
+
+/// Calls `f(out_row_index, in_row_index, lo, hi, off, tap)` for every valid (output row, tap).
+#[inline]
+fn for_taps(g: &Geo, mut f: impl FnMut(usize, usize, usize, usize, isize, usize)) {
+    for u in 0..g.kh {
+        for i in 0..g.ho {
+            let Some(yi) = g.src(i, u, g.h) else { continue };
+            for v in 0..g.kw {
+                let off = (v * g.d) as isize - g.p as isize;
+                let (lo, hi) = col_range(off, g.s, g.w, g.wo);
+                f(i, yi, lo, hi, off, u * g.kw + v);
+            }
+        }
+    }
+}
+
+/// Depthwise forward of one plane: `y[i, j] += Σ_tap w[tap] · x[i·s − p + u·d, j·s − p + v·d]`.
+fn dw_plane_fwd(x: &[f32], y: &mut [f32], wk: &[f32], g: &Geo) {
+    for_taps(g, |i, yi, lo, hi, off, t| {
+        let wt = wk[t];
+        let xrow = &x[yi * g.w..(yi + 1) * g.w];
+        let yrow = &mut y[i * g.wo..(i + 1) * g.wo];
+        if g.s == 1 {
+            let base = (lo as isize + off) as usize;
+            for (yv, xv) in yrow[lo..hi].iter_mut().zip(&xrow[base..base + (hi - lo)]) {
+                *yv += wt * xv;
+            }
+        } else {
+            for (j, yv) in yrow.iter_mut().enumerate().take(hi).skip(lo) {
+                *yv += wt * xrow[((j * g.s) as isize + off) as usize];
+            }
+        }
+    });
+}
+
+/// Depthwise input gradient of one plane (the transpose of [`dw_plane_fwd`]).
+fn dw_plane_dx(gr: &[f32], dx: &mut [f32], wk: &[f32], g: &Geo) {
+    for_taps(g, |i, yi, lo, hi, off, t| {
+        let wt = wk[t];
+        let grow = &gr[i * g.wo..(i + 1) * g.wo];
+        let drow = &mut dx[yi * g.w..(yi + 1) * g.w];
+        for (j, gv) in grow.iter().enumerate().take(hi).skip(lo) {
+            drow[((j * g.s) as isize + off) as usize] += wt * gv;
+        }
+    });
+}
+
+/// Depthwise weight gradient of one plane: `dw[tap] += Σ_ij g[i, j] · x[…]`.
+fn dw_plane_dw(gr: &[f32], x: &[f32], dwk: &mut [f32], g: &Geo) {
+    for_taps(g, |i, yi, lo, hi, off, t| {
+        let grow = &gr[i * g.wo..(i + 1) * g.wo];
+        let xrow = &x[yi * g.w..(yi + 1) * g.w];
+        let mut acc = 0.0f32;
+        for (j, gv) in grow.iter().enumerate().take(hi).skip(lo) {
+            acc += gv * xrow[((j * g.s) as isize + off) as usize];
+        }
+        dwk[t] += acc;
+    });
 }
 
 impl<'g> Var<'g> {
@@ -185,25 +278,25 @@ impl<'g> Var<'g> {
         let depthwise = cg == 1 && og == 1;
         let mut y = ndarray::Array4::<f32>::zeros((bsz, o, ho, wo));
         if depthwise {
-            // y[b, c] = Σ_uv w[c, 0, u, v] x[b, c, ..]
-            let mut yc = y.view_mut().permuted_axes([1, 0, 2, 3]);
-            let planes: Vec<_> = yc.outer_iter_mut().enumerate().collect();
-            planes.into_par_iter().for_each(|(ch, mut yb)| {
-                for bi in 0..bsz {
-                    for u in 0..kh {
-                        for v in 0..kw {
-                            let wt = w4[[ch, 0, u, v]];
-                            for i in 0..ho {
-                                let Some(yi) = geo.src(i, u, h) else { continue };
-                                for j in 0..wo {
-                                    if let Some(xj) = geo.src(j, v, wd) {
-                                        yb[[bi, i, j]] += wt * x4[[bi, ch, yi, xj]];
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
+            // y[b, c] = Σ_uv w[c, 0, u, v] x[b, c, ..], one task per (b, c) plane.
+            let xs = x
+                .as_slice()
+                .ok_or_else(|| shape_err("conv2d", &sx, &sw, "input not contiguous"))?;
+            let ws = wv
+                .as_slice()
+                .ok_or_else(|| shape_err("conv2d", &sx, &sw, "weight not contiguous"))?;
+            let ys = y
+                .as_slice_mut()
+                .ok_or_else(|| shape_err("conv2d", &sx, &sw, "output not contiguous"))?;
+            let kk = kh * kw;
+            ys.par_chunks_mut(ho * wo).enumerate().for_each(|(pl, yp)| {
+                let ch = pl % c;
+                dw_plane_fwd(
+                    &xs[pl * h * wd..(pl + 1) * h * wd],
+                    yp,
+                    &ws[ch * kk..(ch + 1) * kk],
+                    &geo,
+                );
             });
         } else {
             let wmats: Vec<_> = (0..gr)
@@ -254,53 +347,45 @@ impl<'g> Var<'g> {
             }
             let (want_x, want_w) = (s.wants(ix), s.wants(iw));
             if depthwise {
+                let (Some(xs), Some(ws), Some(gs)) = (x.as_slice(), wv.as_slice(), g.as_slice())
+                else {
+                    return;
+                };
+                let kk = kh * kw;
+                let (plane_in, plane_out) = (h * wd, ho * wo);
                 if want_x {
                     let (slot, _) = s.slot(ix, &sx);
-                    let Ok(dx4) = slot.view_mut().into_dimensionality::<Ix4>() else {
+                    let Some(dxs) = slot.as_slice_mut() else {
                         return;
                     };
-                    let mut dxc = dx4.permuted_axes([1, 0, 2, 3]);
-                    let planes: Vec<_> = dxc.outer_iter_mut().enumerate().collect();
-                    planes.into_par_iter().for_each(|(ch, mut dxb)| {
-                        for bi in 0..bsz {
-                            for u in 0..kh {
-                                for v in 0..kw {
-                                    let wt = w4[[ch, 0, u, v]];
-                                    for i in 0..ho {
-                                        let Some(yi) = geo.src(i, u, h) else { continue };
-                                        for j in 0..wo {
-                                            if let Some(xj) = geo.src(j, v, wd) {
-                                                dxb[[bi, yi, xj]] += wt * g4[[bi, ch, i, j]];
-                                            }
-                                        }
-                                    }
-                                }
-                            }
-                        }
-                    });
+                    dxs.par_chunks_mut(plane_in)
+                        .enumerate()
+                        .for_each(|(pl, dp)| {
+                            let ch = pl % c;
+                            dw_plane_dx(
+                                &gs[pl * plane_out..(pl + 1) * plane_out],
+                                dp,
+                                &ws[ch * kk..(ch + 1) * kk],
+                                &geo,
+                            );
+                        });
                 }
                 if want_w {
-                    let mut dw = ndarray::Array4::<f32>::zeros((o, 1, kh, kw));
-                    let chans: Vec<_> = dw.outer_iter_mut().enumerate().collect();
-                    chans.into_par_iter().for_each(|(ch, mut dwc)| {
-                        for u in 0..kh {
-                            for v in 0..kw {
-                                let mut acc = 0.0f32;
-                                for bi in 0..bsz {
-                                    for i in 0..ho {
-                                        let Some(yi) = geo.src(i, u, h) else { continue };
-                                        for j in 0..wo {
-                                            if let Some(xj) = geo.src(j, v, wd) {
-                                                acc += g4[[bi, ch, i, j]] * x4[[bi, ch, yi, xj]];
-                                            }
-                                        }
-                                    }
-                                }
-                                dwc[[0, u, v]] += acc;
-                            }
+                    let (slot, _) = s.slot(iw, &sw);
+                    let Some(dws) = slot.as_slice_mut() else {
+                        return;
+                    };
+                    dws.par_chunks_mut(kk).enumerate().for_each(|(ch, dwk)| {
+                        for bi in 0..bsz {
+                            let pl = bi * c + ch;
+                            dw_plane_dw(
+                                &gs[pl * plane_out..(pl + 1) * plane_out],
+                                &xs[pl * plane_in..(pl + 1) * plane_in],
+                                dwk,
+                                &geo,
+                            );
                         }
                     });
-                    s.acc(iw, dw.into_dyn());
                 }
                 return;
             }
