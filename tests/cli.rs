@@ -47,7 +47,7 @@ fn synth_json() -> serde_json::Value {
         "obj_ids": [1, 2],
         "write_full_masks": false,
         "camera": {"fx": 286.0, "fy": 287.0, "cx": 160.0, "cy": 120.0, "width": 320, "height": 240},
-        "view": {"distance_range": [0.45, 0.75], "min_pixels": 150}
+        "distance_range": [0.45, 0.75], "view": {"min_pixels": 150}
     })
 }
 

@@ -47,16 +47,25 @@ impl AttentionMapConfig {
         match self.temperature {
             Temperature::Fixed { tau } => {
                 if !(tau.is_finite() && tau > 0.0) {
-                    return Err(AttentionError::Config { key: "temperature.tau".into(), detail: format!("must be positive and finite, got {tau}") });
+                    return Err(AttentionError::Config {
+                        key: "temperature.tau".into(),
+                        detail: format!("must be positive and finite, got {tau}"),
+                    });
                 }
                 Ok(AttentionMap { log_tau: None, tau })
             }
             Temperature::Learnable { init } => {
                 if !(init.is_finite() && init > 0.0) {
-                    return Err(AttentionError::Config { key: "temperature.init".into(), detail: format!("must be positive and finite, got {init}") });
+                    return Err(AttentionError::Config {
+                        key: "temperature.init".into(),
+                        detail: format!("must be positive and finite, got {init}"),
+                    });
                 }
                 let id = vb.get("log_tau", &[1], Init::Const(init.ln()))?;
-                Ok(AttentionMap { log_tau: Some(id), tau: init })
+                Ok(AttentionMap {
+                    log_tau: Some(id),
+                    tau: init,
+                })
             }
         }
     }
@@ -79,7 +88,11 @@ impl AttentionMap {
     pub fn forward<'g>(&self, f: &Fwd<'g>, a: Var<'g>, b: Var<'g>) -> Result<Var<'g>> {
         let (sa, sb) = (a.shape(), b.shape());
         if sa.len() != 2 || sb.len() != 2 || sa[1] != sb[1] {
-            return Err(AttentionError::Shape { what: "attention features", expected: sa, got: sb });
+            return Err(AttentionError::Shape {
+                what: "attention features",
+                expected: sa,
+                got: sb,
+            });
         }
         let logits = a.matmul(b.transpose(0, 1)?)?; // [N, M]
         let logits = match self.log_tau {

@@ -12,5 +12,8 @@ use bipose_tensor::Var;
 /// # Shapes
 /// - `f_s`: `[N, C]`, `f_m`: `[M, C]` → `([N, C], [M, C])`, unit rows
 pub fn gccn_features<'g>(f_s: Var<'g>, f_m: Var<'g>) -> Result<(Var<'g>, Var<'g>)> {
-    Ok((f_s.l2_normalize(1, NORM_EPS)?, f_m.l2_normalize(1, NORM_EPS)?))
+    Ok((
+        f_s.l2_normalize(1, NORM_EPS)?,
+        f_m.l2_normalize(1, NORM_EPS)?,
+    ))
 }

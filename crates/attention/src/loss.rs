@@ -11,7 +11,11 @@ use bipose_tensor::{Array, Var};
 pub fn attention_loss<'g>(m: Var<'g>, w: Var<'g>) -> Result<Var<'g>> {
     let (sm, sw) = (m.shape(), w.shape());
     if sm != sw {
-        return Err(AttentionError::Shape { what: "attention target", expected: sm, got: sw });
+        return Err(AttentionError::Shape {
+            what: "attention target",
+            expected: sm,
+            got: sw,
+        });
     }
     let d = m.sub(w)?; // [N, M]
     Ok(d.mul(d)?.mean_all())
@@ -20,7 +24,11 @@ pub fn attention_loss<'g>(m: Var<'g>, w: Var<'g>) -> Result<Var<'g>> {
 /// Checks that a target array has the attention map's shape `[n, m]` (before it enters a graph).
 pub fn check_target(w: &Array, n: usize, m: usize) -> Result<()> {
     if w.shape() != [n, m] {
-        return Err(AttentionError::Shape { what: "attention target", expected: vec![n, m], got: w.shape().to_vec() });
+        return Err(AttentionError::Shape {
+            what: "attention target",
+            expected: vec![n, m],
+            got: w.shape().to_vec(),
+        });
     }
     Ok(())
 }

@@ -44,7 +44,15 @@ pub struct PsnConfig {
 impl PsnConfig {
     /// The paper's sizes.
     pub fn paper() -> Self {
-        Self { in_dim: 6, l1: 64, l2: 128, l3: 256, l4: 512, l5: 1024, out: 512 }
+        Self {
+            in_dim: 6,
+            l1: 64,
+            l2: 128,
+            l3: 256,
+            l4: 512,
+            l5: 1024,
+            out: 512,
+        }
     }
 
     /// Channels of `[l₁, l₂, l₃, g_own, g_other]` (2496 for the paper's sizes).
@@ -65,25 +73,35 @@ impl PsnConfig {
 
     /// Number of scalars one branch registers.
     pub fn num_params_branch(&self) -> usize {
-        self.layer_dims().iter().map(|&(i, o)| LinearConfig::new(i, o).num_params()).sum()
+        self.layer_dims()
+            .iter()
+            .map(|&(i, o)| LinearConfig::new(i, o).num_params())
+            .sum()
     }
 
     /// Multiply-adds of one branch over `n` points (pooled vectors as biases).
     pub fn macs_branch(&self, n: usize) -> usize {
         let d = self.layer_dims();
-        n * (d[..5].iter().map(|&(i, o)| i * o).sum::<usize>() + (self.l1 + self.l2 + self.l3) * self.out)
+        n * (d[..5].iter().map(|&(i, o)| i * o).sum::<usize>()
+            + (self.l1 + self.l2 + self.l3) * self.out)
             + 2 * self.l5 * self.out
     }
 
     /// Registers `scene.{l1..l5,out}` and `model.{l1..l5,out}` under the builder's prefix.
     pub fn init(&self, mut vb: VarBuilder<'_>) -> Result<Psn> {
-        Ok(Psn { scene: self.init_branch(vb.pp("scene"))?, model: self.init_branch(vb.pp("model"))? })
+        Ok(Psn {
+            scene: self.init_branch(vb.pp("scene"))?,
+            model: self.init_branch(vb.pp("model"))?,
+        })
     }
 
     fn init_branch(&self, mut vb: VarBuilder<'_>) -> Result<PsnBranch> {
         let d = self.layer_dims();
         if d.iter().any(|&(i, o)| i == 0 || o == 0) {
-            return Err(AttentionError::Config { key: format!("{}.sizes", vb.prefix()), detail: format!("all widths must be positive, got {self:?}") });
+            return Err(AttentionError::Config {
+                key: format!("{}.sizes", vb.prefix()),
+                detail: format!("all widths must be positive, got {self:?}"),
+            });
         }
         Ok(PsnBranch {
             l1: LinearConfig::new(d[0].0, d[0].1).init(vb.pp("l1"))?,
@@ -129,7 +147,11 @@ impl PsnBranch {
     fn layers<'g>(&self, f: &Fwd<'g>, x: Var<'g>) -> Result<[Var<'g>; 4]> {
         let s = x.shape();
         if s.len() != 2 || s[1] != self.cfg.in_dim {
-            return Err(AttentionError::Shape { what: "psn input", expected: vec![0, self.cfg.in_dim], got: s });
+            return Err(AttentionError::Shape {
+                what: "psn input",
+                expected: vec![0, self.cfg.in_dim],
+                got: s,
+            });
         }
         let l1 = self.l1.forward_relu(f, x)?; // [N, 64]
         let l2 = self.l2.forward_relu(f, l1)?; // [N, 128]
@@ -148,7 +170,12 @@ impl PsnBranch {
         let pre = self.out.forward_columns(
             f,
             0,
-            &[Input::Points(l1), Input::Points(l2), Input::Points(l3), Input::Broadcast(g)],
+            &[
+                Input::Points(l1),
+                Input::Points(l2),
+                Input::Points(l3),
+                Input::Broadcast(g),
+            ],
             true,
         )?; // [N, out]
         Ok(PsnLocal { pre, global: g })
@@ -160,7 +187,12 @@ impl PsnBranch {
     /// - `pre`: `[N, out]`, `g_other`: `[1, l5]` → `[N, out]`, unit rows
     pub fn finish<'g>(&self, f: &Fwd<'g>, pre: Var<'g>, g_other: Var<'g>) -> Result<Var<'g>> {
         let c = &self.cfg;
-        let ext = self.out.forward_columns(f, c.l1 + c.l2 + c.l3 + c.l5, &[Input::Broadcast(g_other)], false)?; // [1, out]
+        let ext = self.out.forward_columns(
+            f,
+            c.l1 + c.l2 + c.l3 + c.l5,
+            &[Input::Broadcast(g_other)],
+            false,
+        )?; // [1, out]
         Ok(pre.add(ext)?.l2_normalize(1, NORM_EPS)?) // [N, out]
     }
 
@@ -168,11 +200,25 @@ impl PsnBranch {
     ///
     /// # Shapes
     /// - `x`: `[N, 6]`, `g_other`: `[1, l5]` → `[N, out]`
-    pub fn forward_literal<'g>(&self, f: &Fwd<'g>, x: Var<'g>, g_other: Var<'g>) -> Result<Var<'g>> {
+    pub fn forward_literal<'g>(
+        &self,
+        f: &Fwd<'g>,
+        x: Var<'g>,
+        g_other: Var<'g>,
+    ) -> Result<Var<'g>> {
         let n = x.shape()[0];
         let [l1, l2, l3, g] = self.layers(f, x)?;
-        let parts = [Input::Points(l1), Input::Points(l2), Input::Points(l3), Input::Broadcast(g), Input::Broadcast(g_other)];
-        Ok(self.out.forward_concat(f, n, &parts)?.l2_normalize(1, NORM_EPS)?)
+        let parts = [
+            Input::Points(l1),
+            Input::Points(l2),
+            Input::Points(l3),
+            Input::Broadcast(g),
+            Input::Broadcast(g_other),
+        ];
+        Ok(self
+            .out
+            .forward_concat(f, n, &parts)?
+            .l2_normalize(1, NORM_EPS)?)
     }
 }
 
@@ -190,9 +236,17 @@ impl Psn {
     ///
     /// # Shapes
     /// - `x_scene`: `[N, 6]`, `x_model`: `[M, 6]` → `([N, out], [M, out])`, unit rows
-    pub fn forward<'g>(&self, f: &Fwd<'g>, x_scene: Var<'g>, x_model: Var<'g>) -> Result<(Var<'g>, Var<'g>)> {
+    pub fn forward<'g>(
+        &self,
+        f: &Fwd<'g>,
+        x_scene: Var<'g>,
+        x_model: Var<'g>,
+    ) -> Result<(Var<'g>, Var<'g>)> {
         let s = self.scene.local(f, x_scene)?;
         let m = self.model.local(f, x_model)?;
-        Ok((self.scene.finish(f, s.pre, m.global)?, self.model.finish(f, m.pre, s.global)?))
+        Ok((
+            self.scene.finish(f, s.pre, m.global)?,
+            self.model.finish(f, m.pre, s.global)?,
+        ))
     }
 }

@@ -71,5 +71,27 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             all[0]
         );
     }
+    let lmo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo");
+    if lmo.exists() {
+        let ds = bipose_data::BopDataset::open(&lmo)?;
+        println!();
+        println!("| LM-O object | vertices | load_mesh ascii PLY ms | load_mesh binary eval PLY ms | object model N=1000 ms |");
+        println!("|---|---|---|---|---|");
+        for id in ds.object_ids() {
+            let t = Instant::now();
+            let m = bipose_data::mesh::load_mesh(&ds.model_path(id), 0.001)?;
+            let t_ascii = t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            let _ = bipose_data::mesh::load_mesh(&ds.model_eval_path(id), 0.001)?;
+            let t_bin = t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            let _ = bipose_data::object_model::build_object_model(id, &m, 1000, 0, 0.1, false)?;
+            let t_om = t.elapsed().as_secs_f64() * 1e3;
+            println!(
+                "| {id} | {} | {t_ascii:.1} | {t_bin:.1} | {t_om:.1} |",
+                m.positions.len()
+            );
+        }
+    }
     Ok(())
 }

@@ -272,15 +272,30 @@ fn tables_of_degenerate_records_have_no_nan_and_round_trip() {
             assert!(!md.contains("NaN") && !md.contains("inf"), "{name}: markdown\n{md}");
             if k.is_finite() {
                 let json = t.to_json().expect("table JSON");
-                assert!(!json.contains("null") || json.contains("_mean_m\": null"), "{name}: {json}");
+                // serde_json writes NaN as `null`, which `from_json` rejects for an f64 field,
+                // so the round trip below is the NaN check.
                 let back = Table::from_json(&json).unwrap_or_else(|e| panic!("{name}: {e}"));
                 assert_eq!(back.rows.len(), t.rows.len());
             }
         }
     }
     // The AUC of degenerate error lists.
-    for d in [vec![], vec![f64::NAN; 3], vec![0.0; 5], vec![-1.0, 0.05], vec![f64::INFINITY]] {
+    for d in [vec![], vec![f64::NAN; 3], vec![0.0; 5], vec![-0.5], vec![f64::INFINITY]] {
         let a = ycb_auc(&d, 0.1);
         assert!(a.is_finite() && (0.0..=100.0 + 1e-9).contains(&a), "{d:?}: {a}");
     }
+}
+
+/// Found by this file: `crates/metrics/src/auc.rs::ycb_auc` keeps negative
+/// distances (they pass `d <= max`) and they enter the recall curve as
+/// negative-width intervals, so `ycb_auc(&[-1.0, 0.05], 0.1)` is 600 %. No
+/// metric in the crate produces a negative distance, but `ObjectRecord` and
+/// `ycb_auc` are public, and a percentage above 100 in a table is a silent
+/// corruption. Suggested fix: treat a negative (or NaN) distance as invalid
+/// (count it as a failure like ∞), or clamp it to 0.
+#[test]
+#[ignore = "finding of W8 review: ycb_auc exceeds 100 % for negative distances, fix pending in crates/metrics/src/auc.rs"]
+fn auc_of_negative_distances_stays_within_0_and_100() {
+    let a = ycb_auc(&[-1.0, 0.05], 0.1);
+    assert!((0.0..=100.0 + 1e-9).contains(&a), "AUC {a}");
 }

@@ -16,7 +16,12 @@ use std::time::Instant;
 fn vm_hwm_mib() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse::<f64>().ok()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<f64>().ok())
+        })
         .map(|kb| kb / 1024.0)
         .unwrap_or(f64::NAN)
 }
@@ -28,7 +33,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let get = |k: &str| args.iter().position(|a| a == k).and_then(|i| args.get(i + 1)).cloned();
+    let get = |k: &str| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
     let preset = get("--preset").unwrap_or_else(|| "cpu".into());
     let reps: usize = get("--reps").and_then(|r| r.parse().ok()).unwrap_or(5);
     let cfg = ModelConfig::preset(&preset)?;
@@ -36,14 +46,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut rng = seeded_rng(0);
     let net = Network::new(&cfg, &mut store, &mut rng)?;
     let obj = object(cfg.object_ids[0], cfg.n_points, 1);
-    let samples: Vec<_> = (0..2).map(|k| sample(&cfg, &obj, &pose([0.3 + k as f64, -0.2, 0.5], [0.01, -0.02, 0.7]), 2 + k as u64)).collect();
+    let samples: Vec<_> = (0..2)
+        .map(|k| {
+            sample(
+                &cfg,
+                &obj,
+                &pose([0.3 + k as f64, -0.2, 0.5], [0.01, -0.02, 0.7]),
+                2 + k as u64,
+            )
+        })
+        .collect();
     let macs = MacCount::of(&cfg);
-    println!("preset {preset}: {} parameters, N = {}, crop {}", store.num_scalars(), cfg.n_points, cfg.crop_size);
+    println!(
+        "preset {preset}: {} parameters, N = {}, crop {}",
+        store.num_scalars(),
+        cfg.n_points,
+        cfg.crop_size
+    );
     println!("MACs per sample: cnn {:.2} G, scene {:.2} G, model side {:.2} G, attention {:.2} G, heads {:.2} G", macs.cnn as f64 / 1e9, macs.scene as f64 / 1e9, macs.model_side as f64 / 1e9, macs.attention as f64 / 1e9, macs.heads as f64 / 1e9);
 
     // Inference.
     let t = Instant::now();
-    let cache = ModelCache::build(&net, &store, obj.obj_id, &ModelInput::from_object(&cfg, &obj)?)?;
+    let cache = ModelCache::build(
+        &net,
+        &store,
+        obj.obj_id,
+        &ModelInput::from_object(&cfg, &obj)?,
+    )?;
     let cache_ms = t.elapsed().as_secs_f64() * 1e3;
     let _ = infer(&net, &store, &samples[0], &obj, &cache)?; // warm-up
     let (mut nw, mut ps, mut tot) = (Vec::new(), Vec::new(), Vec::new());
@@ -55,10 +84,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let (nw, ps, tot) = (median(nw), median(ps), median(tot));
     println!("inference (median of {reps}): network {nw:.1} ms, pose step {ps:.1} ms, total {tot:.1} ms; per-object cache {cache_ms:.1} ms");
-    println!("inference: {:.2} GFLOP → {:.1} GFLOP/s in the network", macs.inference_flops() / 1e9, macs.inference_flops() / 1e9 / (nw / 1e3));
+    println!(
+        "inference: {:.2} GFLOP → {:.1} GFLOP/s in the network",
+        macs.inference_flops() / 1e9,
+        macs.inference_flops() / 1e9 / (nw / 1e3)
+    );
 
     // Training, one sample.
-    let items: Vec<TrainItem<'_>> = samples.iter().map(|s| TrainItem { sample: s, model: &obj, symmetries: &[] }).collect();
+    let items: Vec<TrainItem<'_>> = samples
+        .iter()
+        .map(|s| TrainItem {
+            sample: s,
+            model: &obj,
+            symmetries: &[],
+        })
+        .collect();
     let mut adam = Adam::new(AdamConfig::default());
     let _ = train_step(&net, &store, &items[..1], 0)?; // warm-up
     let (mut fw, mut bw, mut ad, mut one) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -75,7 +115,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let (fw, bw, ad, one) = (median(fw), median(bw), median(ad), median(one));
     println!("training, 1 sample (median of {reps}): forward {fw:.1} ms, backward {bw:.1} ms, Adam {ad:.1} ms, step {one:.1} ms");
-    println!("training: {:.2} GFLOP → {:.1} GFLOP/s", macs.training_flops() / 1e9, macs.training_flops() / 1e9 / ((fw + bw) / 1e3));
+    println!(
+        "training: {:.2} GFLOP → {:.1} GFLOP/s",
+        macs.training_flops() / 1e9,
+        macs.training_flops() / 1e9 / ((fw + bw) / 1e3)
+    );
 
     // Training, a batch of 2 on the 2 cores (one graph per sample), Adam once per batch.
     let mut b2 = Vec::new();
@@ -86,7 +130,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         b2.push((Instant::now() - t0).as_secs_f64() * 1e3);
     }
     let b2 = median(b2);
-    println!("training, batch of 2 in parallel: {b2:.1} ms per step = {:.1} ms per sample", b2 / 2.0);
+    println!(
+        "training, batch of 2 in parallel: {b2:.1} ms per step = {:.1} ms per sample",
+        b2 / 2.0
+    );
     println!("peak memory (VmHWM): {:.0} MiB", vm_hwm_mib());
     Ok(())
 }

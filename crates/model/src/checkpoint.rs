@@ -28,8 +28,17 @@ pub struct Loaded {
 }
 
 /// Saves config, weights and (when given) the optimiser state into `dir` (created if missing).
-pub fn save(dir: &Path, net: &Network, store: &ParamStore, adam: Option<&Adam>, metadata: &BTreeMap<String, String>) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_path_buf(), source })?;
+pub fn save(
+    dir: &Path,
+    net: &Network,
+    store: &ParamStore,
+    adam: Option<&Adam>,
+    metadata: &BTreeMap<String, String>,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let mut meta = metadata.clone();
     meta.insert("bipose.config".into(), net.cfg.name.clone());
     store.save_safetensors(&dir.join(WEIGHTS_FILE), &meta)?;
@@ -46,7 +55,11 @@ pub fn load(dir: &Path) -> Result<Loaded> {
     let mut rng = seeded_rng(0);
     let net = Network::new(&cfg, &mut store, &mut rng)?;
     let metadata = store.load_safetensors(&dir.join(WEIGHTS_FILE))?;
-    Ok(Loaded { net, store, metadata })
+    Ok(Loaded {
+        net,
+        store,
+        metadata,
+    })
 }
 
 /// Restores the optimiser state from `dir`; `Ok(false)` when the checkpoint has none.

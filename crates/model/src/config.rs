@@ -204,14 +204,28 @@ impl ModelConfig {
             attention: AttentionConfig {
                 source: AttentionSource::Psn,
                 psn: PsnConfig::paper(),
-                map: AttentionMapConfig { temperature: Temperature::Fixed { tau: 1.0 } },
+                map: AttentionMapConfig {
+                    temperature: Temperature::Fixed { tau: 1.0 },
+                },
                 mode: AttentionMode::Rows,
                 for_matching: true,
                 for_regression: true,
             },
-            global: GlobalConfig { g1: [512, 1024], gp: [512, 1024], g2: [512, 512] },
-            heads: HeadsConfig { hidden: [1024, 512, 128] },
-            ppf: PpfConfig { gamma: [100.0, 50.0, 50.0], use_d: true, use_theta_d: true, use_theta: true, unoriented_normals: true },
+            global: GlobalConfig {
+                g1: [512, 1024],
+                gp: [512, 1024],
+                g2: [512, 512],
+            },
+            heads: HeadsConfig {
+                hidden: [1024, 512, 128],
+            },
+            ppf: PpfConfig {
+                gamma: [100.0, 50.0, 50.0],
+                use_d: true,
+                use_theta_d: true,
+                use_theta: true,
+                unoriented_normals: true,
+            },
             loss: LossConfig {
                 phi: [1.0, 1.0, 1.0, 0.01],
                 normal_weight: 0.05,
@@ -250,11 +264,24 @@ impl ModelConfig {
         let emb = s(p.cnn.emb);
         let q = p.attention.psn;
         Self {
-            cnn: ColourCnnConfig { c1: s(p.cnn.c1), c2: s(p.cnn.c2), emb, ..p.cnn },
+            cnn: ColourCnnConfig {
+                c1: s(p.cnn.c1),
+                c2: s(p.cnn.c2),
+                emb,
+                ..p.cnn
+            },
             scene_encoder: enc(p.scene_encoder, emb),
             model_encoder: enc(p.model_encoder, 3),
             attention: AttentionConfig {
-                psn: PsnConfig { in_dim: 6, l1: s(q.l1), l2: s(q.l2), l3: s(q.l3), l4: s(q.l4), l5: s(q.l5), out: s(q.out) },
+                psn: PsnConfig {
+                    in_dim: 6,
+                    l1: s(q.l1),
+                    l2: s(q.l2),
+                    l3: s(q.l3),
+                    l4: s(q.l4),
+                    l5: s(q.l5),
+                    out: s(q.out),
+                },
                 ..p.attention
             },
             global: GlobalConfig {
@@ -262,14 +289,21 @@ impl ModelConfig {
                 gp: p.global.gp.map(s),
                 g2: p.global.g2.map(s),
             },
-            heads: HeadsConfig { hidden: p.heads.hidden.map(s) },
+            heads: HeadsConfig {
+                hidden: p.heads.hidden.map(s),
+            },
             ..p
         }
     }
 
     /// CPU preset: N = 500, every width halved, crop 96.
     pub fn cpu() -> Self {
-        Self { name: "cpu".into(), n_points: 500, crop_size: 96, ..Self::widths_divided(2) }
+        Self {
+            name: "cpu".into(),
+            n_points: 500,
+            crop_size: 96,
+            ..Self::widths_divided(2)
+        }
     }
 
     /// Tiny preset for tests and the demo: N = 128, widths / 8, crop 32, one ConvNeXt block per
@@ -295,7 +329,10 @@ impl ModelConfig {
             "paper" => Ok(Self::paper()),
             "cpu" => Ok(Self::cpu()),
             "tiny" => Ok(Self::tiny()),
-            other => Err(ModelError::Config { key: "preset".into(), detail: format!("unknown preset `{other}` (paper, cpu, tiny)") }),
+            other => Err(ModelError::Config {
+                key: "preset".into(),
+                detail: format!("unknown preset `{other}` (paper, cpu, tiny)"),
+            }),
         }
     }
 
@@ -306,11 +343,14 @@ impl ModelConfig {
 
     /// The class index of a dataset object id.
     pub fn class_of(&self, obj_id: u32) -> Result<usize> {
-        self.object_ids.iter().position(|&o| o == obj_id).ok_or_else(|| ModelError::Input {
-            field: "obj_id",
-            expected: format!("one of {:?}", self.object_ids),
-            got: obj_id.to_string(),
-        })
+        self.object_ids
+            .iter()
+            .position(|&o| o == obj_id)
+            .ok_or_else(|| ModelError::Input {
+                field: "obj_id",
+                expected: format!("one of {:?}", self.object_ids),
+                got: obj_id.to_string(),
+            })
     }
 
     /// Whether the network has an attention map.
@@ -337,21 +377,45 @@ impl ModelConfig {
     /// Input widths of the heads `(s2m, reg, m2s)`.
     pub fn head_inputs(&self) -> (usize, usize, usize) {
         let att = self.has_attention();
-        let a_s_m = if att && self.attention.for_matching { self.attention_width_scene() } else { 0 };
-        let a_s_r = if att && self.attention.for_regression { self.attention_width_scene() } else { 0 };
-        let a_m = if att && self.attention.for_matching { self.attention_width_model() } else { 0 };
+        let a_s_m = if att && self.attention.for_matching {
+            self.attention_width_scene()
+        } else {
+            0
+        };
+        let a_s_r = if att && self.attention.for_regression {
+            self.attention_width_scene()
+        } else {
+            0
+        };
+        let a_m = if att && self.attention.for_matching {
+            self.attention_width_model()
+        } else {
+            0
+        };
         let (fs, fm) = (self.scene_encoder.out, self.model_encoder.out);
-        (fs + self.global.g1[1] + a_s_m, fs + self.global.g2[1] + self.global.gp[1] + a_s_r, fm + self.global.gp[1] + a_m)
+        (
+            fs + self.global.g1[1] + a_s_m,
+            fs + self.global.g2[1] + self.global.gp[1] + a_s_r,
+            fm + self.global.gp[1] + a_m,
+        )
     }
 
     /// Checks the values; the error names the offending key.
     pub fn validate(&self) -> Result<()> {
-        let bad = |key: &str, detail: String| Err(ModelError::Config { key: key.into(), detail });
+        let bad = |key: &str, detail: String| {
+            Err(ModelError::Config {
+                key: key.into(),
+                detail,
+            })
+        };
         if self.n_points < 8 {
             return bad("n_points", format!("must be ≥ 8, got {}", self.n_points));
         }
-        if self.crop_size == 0 || self.crop_size % 8 != 0 {
-            return bad("crop_size", format!("must be a positive multiple of 8, got {}", self.crop_size));
+        if self.crop_size == 0 || !self.crop_size.is_multiple_of(8) {
+            return bad(
+                "crop_size",
+                format!("must be a positive multiple of 8, got {}", self.crop_size),
+            );
         }
         if self.object_ids.is_empty() {
             return bad("object_ids", "must list at least one object".into());
@@ -360,56 +424,126 @@ impl ModelConfig {
         ids.sort_unstable();
         ids.dedup();
         if ids.len() != self.object_ids.len() {
-            return bad("object_ids", format!("duplicate ids in {:?}", self.object_ids));
+            return bad(
+                "object_ids",
+                format!("duplicate ids in {:?}", self.object_ids),
+            );
         }
         if self.scene_encoder.col_in != self.cnn.emb {
-            return bad("scene_encoder.col_in", format!("must equal cnn.emb = {}, got {}", self.cnn.emb, self.scene_encoder.col_in));
+            return bad(
+                "scene_encoder.col_in",
+                format!(
+                    "must equal cnn.emb = {}, got {}",
+                    self.cnn.emb, self.scene_encoder.col_in
+                ),
+            );
         }
         if self.model_encoder.col_in != 3 {
-            return bad("model_encoder.col_in", format!("must be 3 (vertex RGB), got {}", self.model_encoder.col_in));
+            return bad(
+                "model_encoder.col_in",
+                format!("must be 3 (vertex RGB), got {}", self.model_encoder.col_in),
+            );
         }
-        if self.scene_encoder.geo_in != 6 || self.model_encoder.geo_in != 6 || self.attention.psn.in_dim != 6 {
-            return bad("scene_encoder.geo_in", "geometry inputs are [xyz, normal] = 6 channels".into());
+        if self.scene_encoder.geo_in != 6
+            || self.model_encoder.geo_in != 6
+            || self.attention.psn.in_dim != 6
+        {
+            return bad(
+                "scene_encoder.geo_in",
+                "geometry inputs are [xyz, normal] = 6 channels".into(),
+            );
         }
-        if self.attention.source == AttentionSource::Gccn && self.scene_encoder.out != self.model_encoder.out {
-            return bad("attention.source", "gccn needs scene_encoder.out == model_encoder.out".into());
+        if self.attention.source == AttentionSource::Gccn
+            && self.scene_encoder.out != self.model_encoder.out
+        {
+            return bad(
+                "attention.source",
+                "gccn needs scene_encoder.out == model_encoder.out".into(),
+            );
         }
         match self.attention.map.temperature {
-            Temperature::Fixed { tau } if !(tau > 0.0 && tau.is_finite()) => return bad("attention.map.temperature.tau", format!("must be positive, got {tau}")),
-            Temperature::Learnable { init } if !(init > 0.0 && init.is_finite()) => return bad("attention.map.temperature.init", format!("must be positive, got {init}")),
+            Temperature::Fixed { tau } if !(tau > 0.0 && tau.is_finite()) => {
+                return bad(
+                    "attention.map.temperature.tau",
+                    format!("must be positive, got {tau}"),
+                )
+            }
+            Temperature::Learnable { init } if !(init > 0.0 && init.is_finite()) => {
+                return bad(
+                    "attention.map.temperature.init",
+                    format!("must be positive, got {init}"),
+                )
+            }
             _ => {}
         }
-        for (k, v) in [("global.g1", self.global.g1), ("global.gp", self.global.gp), ("global.g2", self.global.g2)] {
+        for (k, v) in [
+            ("global.g1", self.global.g1),
+            ("global.gp", self.global.gp),
+            ("global.g2", self.global.g2),
+        ] {
             if v.contains(&0) {
                 return bad(k, format!("widths must be positive, got {v:?}"));
             }
         }
         if self.heads.hidden.contains(&0) {
-            return bad("heads.hidden", format!("widths must be positive, got {:?}", self.heads.hidden));
+            return bad(
+                "heads.hidden",
+                format!("widths must be positive, got {:?}", self.heads.hidden),
+            );
         }
         if self.ppf.gamma.iter().any(|g| !(g.is_finite() && *g >= 0.0)) {
-            return bad("ppf.gamma", format!("must be finite and ≥ 0, got {:?}", self.ppf.gamma));
+            return bad(
+                "ppf.gamma",
+                format!("must be finite and ≥ 0, got {:?}", self.ppf.gamma),
+            );
         }
         if self.loss.phi.iter().any(|g| !(g.is_finite() && *g >= 0.0)) {
-            return bad("loss.phi", format!("must be finite and ≥ 0, got {:?}", self.loss.phi));
+            return bad(
+                "loss.phi",
+                format!("must be finite and ≥ 0, got {:?}", self.loss.phi),
+            );
         }
         if !(self.loss.normal_weight.is_finite() && self.loss.normal_weight >= 0.0) {
-            return bad("loss.normal_weight", format!("must be ≥ 0, got {}", self.loss.normal_weight));
+            return bad(
+                "loss.normal_weight",
+                format!("must be ≥ 0, got {}", self.loss.normal_weight),
+            );
         }
         if self.loss.loss_points == 0 || self.loss.loss_points > self.n_points {
-            return bad("loss.loss_points", format!("must be in 1..={}, got {}", self.n_points, self.loss.loss_points));
+            return bad(
+                "loss.loss_points",
+                format!(
+                    "must be in 1..={}, got {}",
+                    self.n_points, self.loss.loss_points
+                ),
+            );
         }
         if self.pose.num_fps < 2 || self.pose.num_fps > self.n_points {
-            return bad("pose.num_fps", format!("must be in 2..={}, got {}", self.n_points, self.pose.num_fps));
+            return bad(
+                "pose.num_fps",
+                format!(
+                    "must be in 2..={}, got {}",
+                    self.n_points, self.pose.num_fps
+                ),
+            );
         }
         if !(self.pose.keep_fraction > 0.0 && self.pose.keep_fraction <= 1.0) {
-            return bad("pose.keep_fraction", format!("must be in (0, 1], got {}", self.pose.keep_fraction));
+            return bad(
+                "pose.keep_fraction",
+                format!("must be in (0, 1], got {}", self.pose.keep_fraction),
+            );
         }
         if !(self.pose.cluster_angle_deg > 0.0 && self.pose.cluster_angle_deg.is_finite()) {
-            return bad("pose.cluster_angle_deg", format!("must be positive, got {}", self.pose.cluster_angle_deg));
+            return bad(
+                "pose.cluster_angle_deg",
+                format!("must be positive, got {}", self.pose.cluster_angle_deg),
+            );
         }
         if !(self.pose.use_regression || self.pose.use_s2m || self.pose.use_m2s) {
-            return bad("pose.use_regression", "at least one branch must give candidates".into());
+            return bad(
+                "pose.use_regression",
+                "at least one branch must give candidates".into(),
+            );
         }
         if self.accumulate == 0 {
             return bad("accumulate", "must be ≥ 1".into());
@@ -419,14 +553,20 @@ impl ModelConfig {
 
     /// Parses and validates a JSON config (unknown keys are errors).
     pub fn from_json(text: &str, path: &Path) -> Result<Self> {
-        let cfg: Self = serde_json::from_str(text).map_err(|e| ModelError::ConfigFile { path: path.to_path_buf(), detail: e.to_string() })?;
+        let cfg: Self = serde_json::from_str(text).map_err(|e| ModelError::ConfigFile {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     /// Reads and validates a JSON config file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_json(&text, path)
     }
 
@@ -458,9 +598,12 @@ mod tests {
 
     #[test]
     fn unknown_key_is_named() {
-        let mut v: serde_json::Value = serde_json::from_str(&ModelConfig::tiny().to_json()).unwrap();
+        let mut v: serde_json::Value =
+            serde_json::from_str(&ModelConfig::tiny().to_json()).unwrap();
         v["loss"]["phii"] = serde_json::json!(1.0);
-        let err = ModelConfig::from_json(&v.to_string(), Path::new("x.json")).unwrap_err().to_string();
+        let err = ModelConfig::from_json(&v.to_string(), Path::new("x.json"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("phii"), "{err}");
     }
 
@@ -472,7 +615,11 @@ mod tests {
         assert!(err.contains("crop_size"), "{err}");
         let mut c = ModelConfig::tiny();
         c.scene_encoder.col_in = 5;
-        assert!(c.validate().unwrap_err().to_string().contains("scene_encoder.col_in"));
+        assert!(c
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("scene_encoder.col_in"));
     }
 
     #[test]

@@ -31,7 +31,7 @@ pub fn demo_synth() -> SynthConfig {
     s.camera.fy = 287.0;
     s.camera.cx = 160.0;
     s.camera.cy = 120.0;
-    s.view.distance_range = (0.45, 0.75);
+    s.distance_range = (0.45, 0.75);
     s.view.min_pixels = 150;
     s
 }

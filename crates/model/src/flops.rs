@@ -31,14 +31,22 @@ impl MacCount {
         let g = &cfg.global;
         let (fs, fm) = (cfg.scene_encoder.out, cfg.model_encoder.out);
         let glob = |d: usize, w: [usize; 2]| n * (d * w[0] + w[0] * w[1]);
-        let psn = if cfg.attention.source == AttentionSource::Psn { cfg.attention.psn.macs_branch(n) } else { 0 };
+        let psn = if cfg.attention.source == AttentionSource::Psn {
+            cfg.attention.psn.macs_branch(n)
+        } else {
+            0
+        };
         let cnn = cfg.cnn.macs_at(cfg.crop_size, n);
         let scene = cfg.scene_encoder.macs_per_sample(n) + glob(fs, g.g1) + glob(fs, g.gp) + psn;
         let h1 = cfg.heads.hidden[0];
         let model_side = cfg.model_encoder.macs_per_sample(n) + glob(fm, g.g2) + psn + n * fm * h1;
         let att = cfg.has_attention();
         let attention = if att {
-            let p = if cfg.attention.source == AttentionSource::Psn { cfg.attention.psn.out } else { fs };
+            let p = if cfg.attention.source == AttentionSource::Psn {
+                cfg.attention.psn.out
+            } else {
+                fs
+            };
             n * n * p
                 + match cfg.attention.mode {
                     AttentionMode::Rows => 0,
@@ -48,14 +56,40 @@ impl MacCount {
             0
         };
         let (i_s, i_r, i_m) = cfg.head_inputs();
-        let hc = |in_dim, k| HeadConfig { in_dim, hidden: cfg.heads.hidden, k, num_obj: cfg.num_obj() };
-        let a_s_m = if att && cfg.attention.for_matching { cfg.attention_width_scene() } else { 0 };
-        let a_s_r = if att && cfg.attention.for_regression { cfg.attention_width_scene() } else { 0 };
-        let a_m = if att && cfg.attention.for_matching { cfg.attention_width_model() } else { 0 };
-        let heads = n * hc(i_s, 6).macs_per_point(fs + a_s_m) + g.g1[1] * h1
-            + n * hc(i_r, 7).macs_per_point(fs + a_s_r) + (g.g2[1] + g.gp[1]) * h1
-            + n * hc(i_m, 6).macs_per_point(a_m) + g.gp[1] * h1;
-        Self { cnn, scene, model_side, attention, heads }
+        let hc = |in_dim, k| HeadConfig {
+            in_dim,
+            hidden: cfg.heads.hidden,
+            k,
+            num_obj: cfg.num_obj(),
+        };
+        let a_s_m = if att && cfg.attention.for_matching {
+            cfg.attention_width_scene()
+        } else {
+            0
+        };
+        let a_s_r = if att && cfg.attention.for_regression {
+            cfg.attention_width_scene()
+        } else {
+            0
+        };
+        let a_m = if att && cfg.attention.for_matching {
+            cfg.attention_width_model()
+        } else {
+            0
+        };
+        let heads = n * hc(i_s, 6).macs_per_point(fs + a_s_m)
+            + g.g1[1] * h1
+            + n * hc(i_r, 7).macs_per_point(fs + a_s_r)
+            + (g.g2[1] + g.gp[1]) * h1
+            + n * hc(i_m, 6).macs_per_point(a_m)
+            + g.gp[1] * h1;
+        Self {
+            cnn,
+            scene,
+            model_side,
+            attention,
+            heads,
+        }
     }
 
     /// All multiply-adds of a full forward pass.
@@ -92,8 +126,12 @@ mod tests {
     fn paper_counts_are_in_the_expected_range() {
         let c = MacCount::of(&ModelConfig::paper());
         // Scene encoder alone: 1000 · (6·64 + 32·64 + 2·64·128 + 2·128·512 + 512·1024 + 384·512) + 1024·512.
-        let enc = 1000 * (6 * 64 + 32 * 64 + 2 * 64 * 128 + 2 * 128 * 512 + 512 * 1024 + 384 * 512) + 1024 * 512;
-        assert_eq!(ModelConfig::paper().scene_encoder.macs_per_sample(1000), enc);
+        let enc = 1000 * (6 * 64 + 32 * 64 + 2 * 64 * 128 + 2 * 128 * 512 + 512 * 1024 + 384 * 512)
+            + 1024 * 512;
+        assert_eq!(
+            ModelConfig::paper().scene_encoder.macs_per_sample(1000),
+            enc
+        );
         let gf = c.forward_flops() / 1e9;
         // Below the 40 GFLOP of the naive concatenation (performance-facts.md) but well above 10.
         assert!(gf > 10.0 && gf < 40.0, "{gf} GFLOP");

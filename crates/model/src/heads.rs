@@ -30,7 +30,10 @@ impl HeadConfig {
 
     /// Number of scalars the head registers.
     pub fn num_params(&self) -> usize {
-        self.dims().iter().map(|&(i, o)| LinearConfig::new(i, o).num_params()).sum()
+        self.dims()
+            .iter()
+            .map(|&(i, o)| LinearConfig::new(i, o).num_params())
+            .sum()
     }
 
     /// Multiply-adds per point, with `per_point_in` of the `in_dim` input channels per point (the
@@ -44,7 +47,10 @@ impl HeadConfig {
     pub fn init(&self, mut vb: VarBuilder<'_>) -> Result<Head> {
         let d = self.dims();
         if d.iter().any(|&(i, o)| i == 0 || o == 0) {
-            return Err(ModelError::Config { key: format!("{}.sizes", vb.prefix()), detail: format!("all sizes must be positive, got {self:?}") });
+            return Err(ModelError::Config {
+                key: format!("{}.sizes", vb.prefix()),
+                detail: format!("all sizes must be positive, got {self:?}"),
+            });
         }
         Ok(Head {
             l1: LinearConfig::new(d[0].0, d[0].1).init(vb.pp("l1"))?,
@@ -76,7 +82,13 @@ impl Head {
     ///
     /// # Shapes
     /// - `parts`: blocks adding up to `in_dim` channels, `n` = N → `[N, h₁]`
-    pub fn first<'g>(&self, f: &Fwd<'g>, n: usize, parts: &[Input<'g>], broadcast_as_bias: bool) -> Result<Var<'g>> {
+    pub fn first<'g>(
+        &self,
+        f: &Fwd<'g>,
+        n: usize,
+        parts: &[Input<'g>],
+        broadcast_as_bias: bool,
+    ) -> Result<Var<'g>> {
         if broadcast_as_bias {
             Ok(self.l1.forward_parts(f, parts)?)
         } else {
@@ -91,7 +103,11 @@ impl Head {
     pub fn finish<'g>(&self, f: &Fwd<'g>, pre: Var<'g>, cls: usize) -> Result<Var<'g>> {
         let k = self.cfg.k;
         if cls >= self.cfg.num_obj {
-            return Err(ModelError::Input { field: "class", expected: format!("< {}", self.cfg.num_obj), got: cls.to_string() });
+            return Err(ModelError::Input {
+                field: "class",
+                expected: format!("< {}", self.cfg.num_obj),
+                got: cls.to_string(),
+            });
         }
         let h = self.l2.forward_relu(f, pre.relu())?; // [N, h₂]
         let h = self.l3.forward_relu(f, h)?; // [N, h₃]

@@ -36,7 +36,13 @@ impl Predictions {
     /// Copies the values out of a graph's outputs.
     pub fn from_outputs(out: &Outputs<'_>) -> Result<Self> {
         let two = |v: bipose_tensor::Var<'_>| -> Result<Array2<f32>> {
-            (*v.value()).clone().into_dimensionality::<Ix2>().map_err(|e| ModelError::Numeric { what: "network output", detail: e.to_string() })
+            (*v.value())
+                .clone()
+                .into_dimensionality::<Ix2>()
+                .map_err(|e| ModelError::Numeric {
+                    what: "network output",
+                    detail: e.to_string(),
+                })
         };
         Ok(Self {
             s2m_xyz: two(out.s2m_xyz)?,
@@ -76,7 +82,13 @@ pub struct Inference {
 }
 
 /// Runs the network and the pose step on one sample.
-pub fn infer(net: &Network, store: &ParamStore, sample: &Sample, model: &ObjectModel, cache: &ModelCache) -> Result<Inference> {
+pub fn infer(
+    net: &Network,
+    store: &ParamStore,
+    sample: &Sample,
+    model: &ObjectModel,
+    cache: &ModelCache,
+) -> Result<Inference> {
     if cache.obj_id != sample.obj_id || model.obj_id != sample.obj_id {
         return Err(ModelError::Input {
             field: "obj_id",
@@ -98,13 +110,20 @@ pub fn infer(net: &Network, store: &ParamStore, sample: &Sample, model: &ObjectM
     let outcome = pose_step(&net.cfg, &predictions, sample, model)?;
     let t2 = Instant::now();
     let pose_centred = outcome.pose;
-    let pose = ModelToCamera::new(pose_centred.cam_r_model, pose_centred.cam_t_model + sample.centroid);
+    let pose = ModelToCamera::new(
+        pose_centred.cam_r_model,
+        pose_centred.cam_t_model + sample.centroid,
+    );
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     Ok(Inference {
         pose,
         pose_centred,
         pose_step: outcome,
         predictions,
-        timings: InferTimings { network_ms: ms(t0, t1), pose_ms: ms(t1, t2), total_ms: ms(t0, t2) },
+        timings: InferTimings {
+            network_ms: ms(t0, t1),
+            pose_ms: ms(t1, t2),
+            total_ms: ms(t0, t2),
+        },
     })
 }

@@ -25,14 +25,24 @@ pub const DIST_EPS: f32 = 1e-12;
 /// - `a`, `b`: `[N, 3]` → one element
 pub fn mean_distance<'g>(a: Var<'g>, b: Var<'g>) -> Result<Var<'g>> {
     let d = a.sub(b)?; // [N, 3]
-    Ok(d.mul(d)?.sum_axes(&[1], false)?.add_scalar(DIST_EPS).sqrt().mean_all())
+    Ok(d.mul(d)?
+        .sum_axes(&[1], false)?
+        .add_scalar(DIST_EPS)
+        .sqrt()
+        .mean_all())
 }
 
 /// `mean ‖x − x̂‖ + ε·mean ‖n − n̂‖`.
 ///
 /// # Shapes
 /// - all four: `[N, 3]` → one element
-pub fn correspondence_loss<'g>(xyz: Var<'g>, nrm: Var<'g>, xyz_t: Var<'g>, nrm_t: Var<'g>, eps: f32) -> Result<Var<'g>> {
+pub fn correspondence_loss<'g>(
+    xyz: Var<'g>,
+    nrm: Var<'g>,
+    xyz_t: Var<'g>,
+    nrm_t: Var<'g>,
+    eps: f32,
+) -> Result<Var<'g>> {
     Ok(mean_distance(xyz, xyz_t)?.add(mean_distance(nrm, nrm_t)?.mul_scalar(eps))?)
 }
 
@@ -41,14 +51,23 @@ pub fn correspondence_loss<'g>(xyz: Var<'g>, nrm: Var<'g>, xyz_t: Var<'g>, nrm_t
 /// # Shapes
 /// - `quat`: `[N, 4]` unit rows, `trans`: `[N, 3]`, `points_t`: `[3, M]` (loss points, transposed),
 ///   `target`: `[1, 3, M]` (ADD, broadcast over the poses) or `[N, 3, M]` (ADD-S) → one element
-pub fn pose_loss<'g>(quat: Var<'g>, trans: Var<'g>, points_t: Var<'g>, target: Var<'g>) -> Result<Var<'g>> {
+pub fn pose_loss<'g>(
+    quat: Var<'g>,
+    trans: Var<'g>,
+    points_t: Var<'g>,
+    target: Var<'g>,
+) -> Result<Var<'g>> {
     let n = quat.shape()[0];
     let m = points_t.shape()[1];
     let r = quat_to_stacked_matrices(quat)?; // [3N, 3]
     let pred = r.matmul(points_t)?.reshape(&[n, 3, m])?; // [N, 3, M]
     let pred = pred.add(trans.reshape(&[n, 3, 1])?)?; // [N, 3, M]
     let d = pred.sub(target)?; // [N, 3, M]
-    Ok(d.mul(d)?.sum_axes(&[1], false)?.add_scalar(DIST_EPS).sqrt().mean_all())
+    Ok(d.mul(d)?
+        .sum_axes(&[1], false)?
+        .add_scalar(DIST_EPS)
+        .sqrt()
+        .mean_all())
 }
 
 /// The points `R·p + t` as a `[1, 3, M]` target (ADD).
@@ -56,7 +75,11 @@ pub fn pose_loss<'g>(quat: Var<'g>, trans: Var<'g>, points_t: Var<'g>, target: V
 /// # Shapes
 /// - `gt_points`: `[M, 3]` (already transformed) → `[1, 3, M]`
 pub fn add_target(gt_points: ArrayView2<f32>) -> Array {
-    gt_points.t().to_owned().insert_axis(ndarray::Axis(0)).into_dyn()
+    gt_points
+        .t()
+        .to_owned()
+        .insert_axis(ndarray::Axis(0))
+        .into_dyn()
 }
 
 /// ADD-S targets: for every pose k and loss point m, the GT-transformed point nearest to the
@@ -64,40 +87,74 @@ pub fn add_target(gt_points: ArrayView2<f32>) -> Array {
 ///
 /// # Shapes
 /// - `quat`: `[N, 4]`, `trans`: `[N, 3]`, `points`: `[M, 3]`, `gt_points`: `[M, 3]` → `[N, 3, M]`
-pub fn adds_target(quat: &Array, trans: &Array, points: ArrayView2<f32>, gt_points: ArrayView2<f32>) -> Result<Array> {
+pub fn adds_target(
+    quat: &Array,
+    trans: &Array,
+    points: ArrayView2<f32>,
+    gt_points: ArrayView2<f32>,
+) -> Result<Array> {
     let n = quat.shape()[0];
     let m = points.nrows();
-    if quat.shape() != [n, 4] || trans.shape() != [n, 3] || gt_points.nrows() != m || points.ncols() != 3 || gt_points.ncols() != 3 {
+    if quat.shape() != [n, 4]
+        || trans.shape() != [n, 3]
+        || gt_points.nrows() != m
+        || points.ncols() != 3
+        || gt_points.ncols() != 3
+    {
         return Err(ModelError::Input {
             field: "adds_target",
             expected: "quat [N, 4], trans [N, 3], points and gt points [M, 3]".into(),
-            got: format!("{:?} {:?} {:?} {:?}", quat.shape(), trans.shape(), points.shape(), gt_points.shape()),
+            got: format!(
+                "{:?} {:?} {:?} {:?}",
+                quat.shape(),
+                trans.shape(),
+                points.shape(),
+                gt_points.shape()
+            ),
         });
     }
-    let (gx, gy, gz): (Vec<f32>, Vec<f32>, Vec<f32>) = (gt_points.column(0).to_vec(), gt_points.column(1).to_vec(), gt_points.column(2).to_vec());
+    let (gx, gy, gz): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+        gt_points.column(0).to_vec(),
+        gt_points.column(1).to_vec(),
+        gt_points.column(2).to_vec(),
+    );
     let mut out = Array3::<f32>::zeros((n, 3, m));
-    out.outer_iter_mut().into_par_iter().enumerate().for_each(|(k, mut slab)| {
-        let q = [quat[[k, 0]] as f64, quat[[k, 1]] as f64, quat[[k, 2]] as f64, quat[[k, 3]] as f64];
-        let r = crate::quat::quat_to_matrix(q);
-        let t = [trans[[k, 0]], trans[[k, 1]], trans[[k, 2]]];
-        for j in 0..m {
-            let p = [points[[j, 0]] as f64, points[[j, 1]] as f64, points[[j, 2]] as f64];
-            let mut x = [0f32; 3];
-            for (row, xr) in x.iter_mut().enumerate() {
-                *xr = (r[(row, 0)] * p[0] + r[(row, 1)] * p[1] + r[(row, 2)] * p[2]) as f32 + t[row];
-            }
-            let mut best = (f32::INFINITY, 0usize);
-            for i in 0..m {
-                let d = (gx[i] - x[0]).powi(2) + (gy[i] - x[1]).powi(2) + (gz[i] - x[2]).powi(2);
-                if d < best.0 {
-                    best = (d, i);
+    out.outer_iter_mut()
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(k, mut slab)| {
+            let q = [
+                quat[[k, 0]] as f64,
+                quat[[k, 1]] as f64,
+                quat[[k, 2]] as f64,
+                quat[[k, 3]] as f64,
+            ];
+            let r = crate::quat::quat_to_matrix(q);
+            let t = [trans[[k, 0]], trans[[k, 1]], trans[[k, 2]]];
+            for j in 0..m {
+                let p = [
+                    points[[j, 0]] as f64,
+                    points[[j, 1]] as f64,
+                    points[[j, 2]] as f64,
+                ];
+                let mut x = [0f32; 3];
+                for (row, xr) in x.iter_mut().enumerate() {
+                    *xr = (r[(row, 0)] * p[0] + r[(row, 1)] * p[1] + r[(row, 2)] * p[2]) as f32
+                        + t[row];
                 }
+                let mut best = (f32::INFINITY, 0usize);
+                for i in 0..m {
+                    let d =
+                        (gx[i] - x[0]).powi(2) + (gy[i] - x[1]).powi(2) + (gz[i] - x[2]).powi(2);
+                    if d < best.0 {
+                        best = (d, i);
+                    }
+                }
+                slab[[0, j]] = gx[best.1];
+                slab[[1, j]] = gy[best.1];
+                slab[[2, j]] = gz[best.1];
             }
-            slab[[0, j]] = gx[best.1];
-            slab[[1, j]] = gy[best.1];
-            slab[[2, j]] = gz[best.1];
-        }
-    });
+        });
     Ok(out.into_dyn())
 }
 
@@ -119,7 +176,13 @@ pub struct LossBreakdown {
 impl LossBreakdown {
     /// Element-wise sum.
     pub fn add(&self, o: &LossBreakdown) -> LossBreakdown {
-        LossBreakdown { total: self.total + o.total, pose: self.pose + o.pose, s2m: self.s2m + o.s2m, m2s: self.m2s + o.m2s, att: self.att + o.att }
+        LossBreakdown {
+            total: self.total + o.total,
+            pose: self.pose + o.pose,
+            s2m: self.s2m + o.s2m,
+            m2s: self.m2s + o.m2s,
+            att: self.att + o.att,
+        }
     }
 }
 

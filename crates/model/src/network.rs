@@ -54,20 +54,38 @@ impl SceneInput {
     pub fn from_sample(cfg: &ModelConfig, s: &bipose_data::Sample) -> Result<Self> {
         let n = cfg.n_points;
         let sz = cfg.crop_size;
-        if s.scene_points.dim() != (n, 3) || s.scene_normals.dim() != (n, 3) || s.choose.len() != n {
+        if s.scene_points.dim() != (n, 3) || s.scene_normals.dim() != (n, 3) || s.choose.len() != n
+        {
             return Err(ModelError::Input {
                 field: "scene_points",
                 expected: format!("[{n}, 3] points, normals and {n} pixel indices"),
-                got: format!("{:?}, {:?}, {}", s.scene_points.dim(), s.scene_normals.dim(), s.choose.len()),
+                got: format!(
+                    "{:?}, {:?}, {}",
+                    s.scene_points.dim(),
+                    s.scene_normals.dim(),
+                    s.choose.len()
+                ),
             });
         }
         if s.rgb_crop.dim() != (3, sz, sz) {
-            return Err(ModelError::Input { field: "rgb_crop", expected: format!("[3, {sz}, {sz}]"), got: format!("{:?}", s.rgb_crop.dim()) });
+            return Err(ModelError::Input {
+                field: "rgb_crop",
+                expected: format!("[3, {sz}, {sz}]"),
+                got: format!("{:?}", s.rgb_crop.dim()),
+            });
         }
         let geo = ndarray::concatenate(Axis(1), &[s.scene_points.view(), s.scene_normals.view()])
-            .map_err(|e| ModelError::Input { field: "scene_points", expected: "concatenable".into(), got: e.to_string() })?;
+            .map_err(|e| ModelError::Input {
+            field: "scene_points",
+            expected: "concatenable".into(),
+            got: e.to_string(),
+        })?;
         let rgb: Array4<f32> = s.rgb_crop.clone().insert_axis(Axis(0));
-        Ok(Self { rgb: rgb.into_dyn(), geo: geo.into_dyn(), choose: s.choose.clone() })
+        Ok(Self {
+            rgb: rgb.into_dyn(),
+            geo: geo.into_dyn(),
+            choose: s.choose.clone(),
+        })
     }
 }
 
@@ -79,12 +97,24 @@ impl ModelInput {
             return Err(ModelError::Input {
                 field: "model points",
                 expected: format!("[{n}, 3] points, normals and colours"),
-                got: format!("{:?}, {:?}, {:?}", m.points.dim(), m.normals.dim(), m.colors.dim()),
+                got: format!(
+                    "{:?}, {:?}, {:?}",
+                    m.points.dim(),
+                    m.normals.dim(),
+                    m.colors.dim()
+                ),
             });
         }
         let geo: Array2<f32> = ndarray::concatenate(Axis(1), &[m.points.view(), m.normals.view()])
-            .map_err(|e| ModelError::Input { field: "model points", expected: "concatenable".into(), got: e.to_string() })?;
-        Ok(Self { geo: geo.into_dyn(), col: m.colors.clone().into_dyn() })
+            .map_err(|e| ModelError::Input {
+                field: "model points",
+                expected: "concatenable".into(),
+                got: e.to_string(),
+            })?;
+        Ok(Self {
+            geo: geo.into_dyn(),
+            col: m.colors.clone().into_dyn(),
+        })
     }
 }
 
@@ -118,7 +148,12 @@ pub struct ModelCache {
 
 impl ModelCache {
     /// Evaluates the model side without recording a tape.
-    pub fn build(net: &Network, store: &ParamStore, obj_id: u32, model: &ModelInput) -> Result<Self> {
+    pub fn build(
+        net: &Network,
+        store: &ParamStore,
+        obj_id: u32,
+        model: &ModelInput,
+    ) -> Result<Self> {
         let g = bipose_tensor::Graph::no_grad();
         let f = Fwd::new(&g, store);
         let side = net.encode_model(&f, model)?;
@@ -139,7 +174,10 @@ impl ModelCache {
             geo: f.constant(self.geo.clone()),
             f_m: f.constant(self.f_m.clone()),
             g2: f.constant(self.g2.clone()),
-            psn: self.psn.as_ref().map(|(p, g)| PsnLocal { pre: f.constant(p.clone()), global: f.constant(g.clone()) }),
+            psn: self.psn.as_ref().map(|(p, g)| PsnLocal {
+                pre: f.constant(p.clone()),
+                global: f.constant(g.clone()),
+            }),
             m2s_pre: self.m2s_pre.as_ref().map(|p| f.constant(p.clone())),
         }
     }
@@ -205,18 +243,50 @@ impl Network {
         let cnn = cfg.cnn.init(vb.pp("cnn"))?;
         let scene_encoder = cfg.scene_encoder.init(vb.pp("scene_encoder"))?;
         let model_encoder = cfg.model_encoder.init(vb.pp("model_encoder"))?;
-        let psn = if cfg.attention.source == AttentionSource::Psn { Some(cfg.attention.psn.init(vb.pp("psn"))?) } else { None };
-        let attention = if cfg.has_attention() { Some(cfg.attention.map.init(vb.pp("attention"))?) } else { None };
+        let psn = if cfg.attention.source == AttentionSource::Psn {
+            Some(cfg.attention.psn.init(vb.pp("psn"))?)
+        } else {
+            None
+        };
+        let attention = if cfg.has_attention() {
+            Some(cfg.attention.map.init(vb.pp("attention"))?)
+        } else {
+            None
+        };
         let g = &cfg.global;
-        let glob_s = MlpConfig::new(&[cfg.scene_encoder.out, g.g1[0], g.g1[1]]).with_relu_last(true).init(vb.pp("glob_s"))?;
-        let glob_p = MlpConfig::new(&[cfg.scene_encoder.out, g.gp[0], g.gp[1]]).with_relu_last(true).init(vb.pp("glob_p"))?;
-        let glob_m = MlpConfig::new(&[cfg.model_encoder.out, g.g2[0], g.g2[1]]).with_relu_last(true).init(vb.pp("glob_m"))?;
+        let glob_s = MlpConfig::new(&[cfg.scene_encoder.out, g.g1[0], g.g1[1]])
+            .with_relu_last(true)
+            .init(vb.pp("glob_s"))?;
+        let glob_p = MlpConfig::new(&[cfg.scene_encoder.out, g.gp[0], g.gp[1]])
+            .with_relu_last(true)
+            .init(vb.pp("glob_p"))?;
+        let glob_m = MlpConfig::new(&[cfg.model_encoder.out, g.g2[0], g.g2[1]])
+            .with_relu_last(true)
+            .init(vb.pp("glob_m"))?;
         let (i_s, i_r, i_m) = cfg.head_inputs();
-        let hc = |in_dim, k| HeadConfig { in_dim, hidden: cfg.heads.hidden, k, num_obj: cfg.num_obj() };
+        let hc = |in_dim, k| HeadConfig {
+            in_dim,
+            hidden: cfg.heads.hidden,
+            k,
+            num_obj: cfg.num_obj(),
+        };
         let head_s2m = hc(i_s, 6).init(vb.pp("head_s2m"))?;
         let head_reg = hc(i_r, 7).init(vb.pp("head_reg"))?;
         let head_m2s = hc(i_m, 6).init(vb.pp("head_m2s"))?;
-        Ok(Self { cfg: cfg.clone(), cnn, scene_encoder, model_encoder, psn, attention, glob_s, glob_p, glob_m, head_s2m, head_reg, head_m2s })
+        Ok(Self {
+            cfg: cfg.clone(),
+            cnn,
+            scene_encoder,
+            model_encoder,
+            psn,
+            attention,
+            glob_s,
+            glob_p,
+            glob_m,
+            head_s2m,
+            head_reg,
+            head_m2s,
+        })
     }
 
     fn pool<'g>(mlp: &Mlp, f: &Fwd<'g>, x: Var<'g>) -> Result<Var<'g>> {
@@ -231,42 +301,86 @@ impl Network {
         let fast = self.cfg.broadcast_as_bias;
         let geo = f.constant(model.geo.clone()); // [N, 6]
         let col = f.constant(model.col.clone()); // [N, 3]
-        let f_m = if fast { self.model_encoder.forward(f, geo, col)? } else { self.model_encoder.forward_literal(f, geo, col)? }; // [N, D]
+        let f_m = if fast {
+            self.model_encoder.forward(f, geo, col)?
+        } else {
+            self.model_encoder.forward_literal(f, geo, col)?
+        }; // [N, D]
         let g2 = Self::pool(&self.glob_m, f, f_m)?; // [1, G2]
         let psn = match &self.psn {
             Some(p) => Some(p.model.local(f, geo)?),
             None => None,
         };
-        let m2s_pre = if fast { Some(self.head_m2s.l1.forward_columns(f, 0, &[Input::Points(f_m)], true)?) } else { None }; // [N, h1]
-        Ok(ModelSide { geo, f_m, g2, psn, m2s_pre })
+        let m2s_pre = if fast {
+            Some(
+                self.head_m2s
+                    .l1
+                    .forward_columns(f, 0, &[Input::Points(f_m)], true)?,
+            )
+        } else {
+            None
+        }; // [N, h1]
+        Ok(ModelSide {
+            geo,
+            f_m,
+            g2,
+            psn,
+            m2s_pre,
+        })
     }
 
     /// The forward pass of one sample for object class `cls` given the model side.
     ///
     /// # Shapes
     /// - `scene.rgb`: `[1, 3, S, S]`, `scene.geo`: `[N, 6]`, `scene.choose`: N → [`Outputs`]
-    pub fn forward<'g>(&self, f: &Fwd<'g>, scene: &SceneInput, ms: &ModelSide<'g>, cls: usize) -> Result<Outputs<'g>> {
+    pub fn forward<'g>(
+        &self,
+        f: &Fwd<'g>,
+        scene: &SceneInput,
+        ms: &ModelSide<'g>,
+        cls: usize,
+    ) -> Result<Outputs<'g>> {
         let cfg = &self.cfg;
         let fast = cfg.broadcast_as_bias;
         let n = cfg.n_points;
         if scene.geo.shape() != [n, 6] || scene.choose.len() != n {
-            return Err(ModelError::Input { field: "scene.geo", expected: format!("[{n}, 6] and {n} indices"), got: format!("{:?}, {}", scene.geo.shape(), scene.choose.len()) });
+            return Err(ModelError::Input {
+                field: "scene.geo",
+                expected: format!("[{n}, 6] and {n} indices"),
+                got: format!("{:?}, {}", scene.geo.shape(), scene.choose.len()),
+            });
         }
         let rgb = f.constant(scene.rgb.clone()); // [1, 3, S, S]
         let xs = f.constant(scene.geo.clone()); // [N, 6]
         let emb = self.cnn.forward_at(f, rgb, &scene.choose)?; // [N, E]
-        let f_s = if fast { self.scene_encoder.forward(f, xs, emb)? } else { self.scene_encoder.forward_literal(f, xs, emb)? }; // [N, D]
+        let f_s = if fast {
+            self.scene_encoder.forward(f, xs, emb)?
+        } else {
+            self.scene_encoder.forward_literal(f, xs, emb)?
+        }; // [N, D]
 
         // Attention map.
         let attention = match (&self.attention, cfg.attention.source) {
             (Some(map), AttentionSource::Psn) => {
-                let psn = self.psn.as_ref().ok_or_else(|| ModelError::Config { key: "attention.source".into(), detail: "psn layers missing".into() })?;
-                let m_loc = ms.psn.ok_or_else(|| ModelError::Config { key: "attention.source".into(), detail: "model side lacks the PSN branch".into() })?;
+                let psn = self.psn.as_ref().ok_or_else(|| ModelError::Config {
+                    key: "attention.source".into(),
+                    detail: "psn layers missing".into(),
+                })?;
+                let m_loc = ms.psn.ok_or_else(|| ModelError::Config {
+                    key: "attention.source".into(),
+                    detail: "model side lacks the PSN branch".into(),
+                })?;
                 let s_loc = psn.scene.local(f, xs)?;
                 let (f_sa, f_ma) = if fast {
-                    (psn.scene.finish(f, s_loc.pre, m_loc.global)?, psn.model.finish(f, m_loc.pre, s_loc.global)?)
+                    (
+                        psn.scene.finish(f, s_loc.pre, m_loc.global)?,
+                        psn.model.finish(f, m_loc.pre, s_loc.global)?,
+                    )
                 } else {
-                    (psn.scene.forward_literal(f, xs, m_loc.global)?, psn.model.forward_literal(f, ms.geo, s_loc.global)?)
+                    (
+                        psn.scene.forward_literal(f, xs, m_loc.global)?,
+                        psn.model.forward_literal(f, ms.geo, s_loc.global)?,
+                    )
                 }; // [N, P], [N, P]
                 Some(map.forward(f, f_sa, f_ma)?) // [N, N]
             }
@@ -300,19 +414,31 @@ impl Network {
                 parts.push(Input::Points(a));
             }
         }
-        let s2m = self.head_s2m.finish(f, self.head_s2m.first(f, n, &parts, fast)?, cls)?; // [N, 6]
+        let s2m = self
+            .head_s2m
+            .finish(f, self.head_s2m.first(f, n, &parts, fast)?, cls)?; // [N, 6]
 
         // Regression head.
-        let mut parts = vec![Input::Points(f_s), Input::Broadcast(ms.g2), Input::Broadcast(gp)];
+        let mut parts = vec![
+            Input::Points(f_s),
+            Input::Broadcast(ms.g2),
+            Input::Broadcast(gp),
+        ];
         if cfg.attention.for_regression {
             if let Some(a) = a_s {
                 parts.push(Input::Points(a));
             }
         }
-        let reg = self.head_reg.finish(f, self.head_reg.first(f, n, &parts, fast)?, cls)?; // [N, 7]
+        let reg = self
+            .head_reg
+            .finish(f, self.head_reg.first(f, n, &parts, fast)?, cls)?; // [N, 7]
 
         // Model→scene head.
-        let a_m = if cfg.attention.for_matching { a_m } else { None };
+        let a_m = if cfg.attention.for_matching {
+            a_m
+        } else {
+            None
+        };
         let m2s_pre = match (fast, ms.m2s_pre) {
             (true, Some(pre)) => {
                 let d = cfg.model_encoder.out;
@@ -348,7 +474,13 @@ impl Network {
     ///
     /// # Shapes
     /// as [`Network::forward`] and [`Network::encode_model`]
-    pub fn forward_full<'g>(&self, f: &Fwd<'g>, scene: &SceneInput, model: &ModelInput, cls: usize) -> Result<Outputs<'g>> {
+    pub fn forward_full<'g>(
+        &self,
+        f: &Fwd<'g>,
+        scene: &SceneInput,
+        model: &ModelInput,
+        cls: usize,
+    ) -> Result<Outputs<'g>> {
         let ms = self.encode_model(f, model)?;
         self.forward(f, scene, &ms, cls)
     }

@@ -27,7 +27,8 @@ pub fn quat_to_stacked_matrices<'g>(q: Var<'g>) -> Result<Var<'g>> {
     let (xx, yy, zz) = (two(x, x)?, two(y, y)?, two(z, z)?);
     let (xy, xz, yz) = (two(x, y)?, two(x, z)?, two(y, z)?);
     let (wx, wy, wz) = (two(w, x)?, two(w, y)?, two(w, z)?);
-    let one_minus = |a: Var<'g>, b: Var<'g>| -> Result<Var<'g>> { Ok(a.add(b)?.neg().add_scalar(1.0)) };
+    let one_minus =
+        |a: Var<'g>, b: Var<'g>| -> Result<Var<'g>> { Ok(a.add(b)?.neg().add_scalar(1.0)) };
     let entries = [
         one_minus(yy, zz)?,
         xy.sub(wz)?,

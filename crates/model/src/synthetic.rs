@@ -2,10 +2,9 @@
 //! vertex colours, a known pose, a random colour crop with each point's colour painted at its
 //! pixel. No files.
 
-
+use crate::config::ModelConfig;
 use bipose_data::{ObjectModel, Sample, SampleOrigin};
 use bipose_geom::ModelToCamera;
-use crate::config::ModelConfig;
 use nalgebra::{Rotation3, Vector3};
 use ndarray::{Array2, Array3};
 use rand::{Rng, SeedableRng};
@@ -20,7 +19,12 @@ fn surface_point(rng: &mut ChaCha8Rng) -> (Vector3<f64>, Vector3<f64>) {
     let s = (1.0 - u * u).sqrt();
     let d = Vector3::new(s * phi.cos(), s * phi.sin(), u);
     let p = Vector3::new(AXES[0] * d.x, AXES[1] * d.y, AXES[2] * d.z);
-    let n = Vector3::new(p.x / (AXES[0] * AXES[0]), p.y / (AXES[1] * AXES[1]), p.z / (AXES[2] * AXES[2])).normalize();
+    let n = Vector3::new(
+        p.x / (AXES[0] * AXES[0]),
+        p.y / (AXES[1] * AXES[1]),
+        p.z / (AXES[2] * AXES[2]),
+    )
+    .normalize();
     (p, n)
 }
 
@@ -41,12 +45,23 @@ pub fn object(obj_id: u32, n: usize, seed: u64) -> ObjectModel {
         }
         eval.push(p);
     }
-    ObjectModel { obj_id, points, normals, colors, eval_points: eval, diameter: 2.0 * AXES[0], symmetric: false }
+    ObjectModel {
+        obj_id,
+        points,
+        normals,
+        colors,
+        eval_points: eval,
+        diameter: 2.0 * AXES[0],
+        symmetric: false,
+    }
 }
 
 /// A pose from Euler angles (radians) and a translation (metres).
 pub fn pose(a: [f64; 3], t: [f64; 3]) -> ModelToCamera {
-    ModelToCamera::new(*Rotation3::from_euler_angles(a[0], a[1], a[2]).matrix(), Vector3::new(t[0], t[1], t[2]))
+    ModelToCamera::new(
+        *Rotation3::from_euler_angles(a[0], a[1], a[2]).matrix(),
+        Vector3::new(t[0], t[1], t[2]),
+    )
 }
 
 /// A sample of `obj` seen with `gt` (camera frame), shaped for `cfg`: `n_points` points of the
@@ -72,7 +87,11 @@ pub fn sample(cfg: &ModelConfig, obj: &ObjectModel, gt: &ModelToCamera, seed: u6
         }
         cam.push(x);
         nrm.push(nc);
-        cols.push([rng.random_range(0.0f32..1.0), rng.random_range(0.0f32..1.0), rng.random_range(0.0f32..1.0)]);
+        cols.push([
+            rng.random_range(0.0f32..1.0),
+            rng.random_range(0.0f32..1.0),
+            rng.random_range(0.0f32..1.0),
+        ]);
     }
     let centroid = cam.iter().fold(Vector3::zeros(), |a, b| a + b) / n as f64;
     let mut scene_points = Array2::<f32>::zeros((n, 3));
@@ -103,6 +122,10 @@ pub fn sample(cfg: &ModelConfig, obj: &ObjectModel, gt: &ModelToCamera, seed: u6
         gt: Some(*gt),
         diameter: obj.diameter,
         symmetric: obj.symmetric,
-        origin: SampleOrigin { scene_id: 0, im_id: seed as u32, gt_idx: 0 },
+        origin: SampleOrigin {
+            scene_id: 0,
+            im_id: seed as u32,
+            gt_idx: 0,
+        },
     }
 }

@@ -36,7 +36,9 @@ pub struct CorrespondenceTargets {
 }
 
 fn rows(a: ArrayView2<f32>) -> Vec<Vector3<f64>> {
-    a.outer_iter().map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64)).collect()
+    a.outer_iter()
+        .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
+        .collect()
 }
 
 fn to_array(v: &[Vector3<f64>]) -> Array {
@@ -88,13 +90,26 @@ pub fn correspondence_targets(
     } else {
         None
     };
-    CorrespondenceTargets { s2m_xyz: to_array(&sp), s2m_nrm: to_array(&sn), m2s_xyz: to_array(&yp), m2s_nrm: to_array(&yn), attention }
+    CorrespondenceTargets {
+        s2m_xyz: to_array(&sp),
+        s2m_nrm: to_array(&sn),
+        m2s_xyz: to_array(&yp),
+        m2s_nrm: to_array(&yn),
+        attention,
+    }
 }
 
 /// The GT pose in the centred camera frame: `(R, t_cam − centroid)`.
 pub fn centred_gt(sample: &bipose_data::Sample) -> Result<ModelToCamera> {
-    let gt = sample.gt.ok_or(ModelError::Input { field: "gt", expected: "a ground-truth pose for training".into(), got: "None".into() })?;
-    Ok(ModelToCamera::new(gt.cam_r_model, gt.cam_t_model - sample.centroid))
+    let gt = sample.gt.ok_or(ModelError::Input {
+        field: "gt",
+        expected: "a ground-truth pose for training".into(),
+        got: "None".into(),
+    })?;
+    Ok(ModelToCamera::new(
+        gt.cam_r_model,
+        gt.cam_t_model - sample.centroid,
+    ))
 }
 
 /// BiCo-Net's pseudo-GT: the plain mean of the per-point rotation matrices and translations.
@@ -104,13 +119,26 @@ pub fn centred_gt(sample: &bipose_data::Sample) -> Result<ModelToCamera> {
 pub fn mean_regression_pose(quat: &Array, trans: &Array) -> Result<ModelToCamera> {
     let n = quat.shape()[0];
     if n == 0 || quat.shape() != [n, 4] || trans.shape() != [n, 3] {
-        return Err(ModelError::Input { field: "regression output", expected: "quat [N, 4], trans [N, 3], N > 0".into(), got: format!("{:?} {:?}", quat.shape(), trans.shape()) });
+        return Err(ModelError::Input {
+            field: "regression output",
+            expected: "quat [N, 4], trans [N, 3], N > 0".into(),
+            got: format!("{:?} {:?}", quat.shape(), trans.shape()),
+        });
     }
     let mut r = Matrix3::zeros();
     let mut t = Vector3::zeros();
     for k in 0..n {
-        r += quat_to_matrix([quat[[k, 0]] as f64, quat[[k, 1]] as f64, quat[[k, 2]] as f64, quat[[k, 3]] as f64]);
-        t += Vector3::new(trans[[k, 0]] as f64, trans[[k, 1]] as f64, trans[[k, 2]] as f64);
+        r += quat_to_matrix([
+            quat[[k, 0]] as f64,
+            quat[[k, 1]] as f64,
+            quat[[k, 2]] as f64,
+            quat[[k, 3]] as f64,
+        ]);
+        t += Vector3::new(
+            trans[[k, 0]] as f64,
+            trans[[k, 1]] as f64,
+            trans[[k, 2]] as f64,
+        );
     }
     Ok(ModelToCamera::new(r / n as f64, t / n as f64))
 }
@@ -118,7 +146,11 @@ pub fn mean_regression_pose(quat: &Array, trans: &Array) -> Result<ModelToCamera
 /// The symmetry-equivalent GT pose `(R·S, t)` nearest (Frobenius norm of the rotation difference)
 /// to `estimate`; `symmetries` are model-frame rotations about the model origin (the identity is
 /// always a candidate).
-pub fn nearest_symmetric_pose(gt: &ModelToCamera, symmetries: &[Matrix3<f64>], estimate: &ModelToCamera) -> ModelToCamera {
+pub fn nearest_symmetric_pose(
+    gt: &ModelToCamera,
+    symmetries: &[Matrix3<f64>],
+    estimate: &ModelToCamera,
+) -> ModelToCamera {
     let mut best = (f64::INFINITY, *gt);
     for s in std::iter::once(Matrix3::identity()).chain(symmetries.iter().copied()) {
         let r = gt.cam_r_model * s;

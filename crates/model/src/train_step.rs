@@ -8,9 +8,13 @@
 
 use crate::config::SymmetricTargets;
 use crate::error::{ModelError, Result};
-use crate::losses::{add_target, adds_target, correspondence_loss, pose_loss, points_transposed, LossBreakdown};
+use crate::losses::{
+    add_target, adds_target, correspondence_loss, points_transposed, pose_loss, LossBreakdown,
+};
 use crate::network::{ModelInput, Network, Outputs, SceneInput};
-use crate::targets::{centred_gt, correspondence_targets, mean_regression_pose, nearest_symmetric_pose};
+use crate::targets::{
+    centred_gt, correspondence_targets, mean_regression_pose, nearest_symmetric_pose,
+};
 use bipose_attention::attention_loss;
 use bipose_data::{ObjectModel, Sample};
 use bipose_nn::Fwd;
@@ -55,7 +59,9 @@ pub struct StepOutcome {
 impl StepOutcome {
     /// The summed loss values.
     pub fn total(&self) -> LossBreakdown {
-        self.losses.iter().fold(LossBreakdown::default(), |a, b| a.add(b))
+        self.losses
+            .iter()
+            .fold(LossBreakdown::default(), |a, b| a.add(b))
     }
 }
 
@@ -63,7 +69,12 @@ impl StepOutcome {
 ///
 /// # Shapes
 /// The sample must have `n_points` points and a `crop_size`² crop; its object `n_points` model points.
-pub fn sample_loss<'g>(net: &Network, f: &Fwd<'g>, item: &TrainItem<'_>, epoch: usize) -> Result<(Var<'g>, LossBreakdown, Outputs<'g>)> {
+pub fn sample_loss<'g>(
+    net: &Network,
+    f: &Fwd<'g>,
+    item: &TrainItem<'_>,
+    epoch: usize,
+) -> Result<(Var<'g>, LossBreakdown, Outputs<'g>)> {
     let cfg = &net.cfg;
     let sample = item.sample;
     let scene = SceneInput::from_sample(cfg, sample)?;
@@ -91,8 +102,20 @@ pub fn sample_loss<'g>(net: &Network, f: &Fwd<'g>, item: &TrainItem<'_>, epoch: 
         out.attention.is_some(),
     );
     let eps = cfg.loss.normal_weight;
-    let l_s = correspondence_loss(out.s2m_xyz, out.s2m_nrm, f.constant(tg.s2m_xyz), f.constant(tg.s2m_nrm), eps)?;
-    let l_m = correspondence_loss(out.m2s_xyz, out.m2s_nrm, f.constant(tg.m2s_xyz), f.constant(tg.m2s_nrm), eps)?;
+    let l_s = correspondence_loss(
+        out.s2m_xyz,
+        out.s2m_nrm,
+        f.constant(tg.s2m_xyz),
+        f.constant(tg.s2m_nrm),
+        eps,
+    )?;
+    let l_m = correspondence_loss(
+        out.m2s_xyz,
+        out.m2s_nrm,
+        f.constant(tg.m2s_xyz),
+        f.constant(tg.m2s_nrm),
+        eps,
+    )?;
 
     // Pose loss on the first `loss_points` model points (a prefix of the fixed FPS order).
     let m = cfg.loss.loss_points.min(item.model.points.nrows());
@@ -102,29 +125,56 @@ pub fn sample_loss<'g>(net: &Network, f: &Fwd<'g>, item: &TrainItem<'_>, epoch: 
     let mut gt_pts = Array2::<f32>::zeros((m, 3));
     for (j, mut row) in gt_pts.axis_iter_mut(Axis(0)).enumerate() {
         for a in 0..3 {
-            row[a] = r[(a, 0)] * pts[[j, 0]] + r[(a, 1)] * pts[[j, 1]] + r[(a, 2)] * pts[[j, 2]] + t[a];
+            row[a] =
+                r[(a, 0)] * pts[[j, 0]] + r[(a, 1)] * pts[[j, 1]] + r[(a, 2)] * pts[[j, 2]] + t[a];
         }
     }
-    let target = if sym { adds_target(&out.quat.value(), &out.trans.value(), pts, gt_pts.view())? } else { add_target(gt_pts.view()) };
-    let l_d = pose_loss(out.quat, out.trans, f.constant(points_transposed(pts)), f.constant(target))?;
+    let target = if sym {
+        adds_target(&out.quat.value(), &out.trans.value(), pts, gt_pts.view())?
+    } else {
+        add_target(gt_pts.view())
+    };
+    let l_d = pose_loss(
+        out.quat,
+        out.trans,
+        f.constant(points_transposed(pts)),
+        f.constant(target),
+    )?;
 
     let phi = cfg.loss.phi;
-    let mut total = l_d.mul_scalar(phi[0]).add(l_s.mul_scalar(phi[1]))?.add(l_m.mul_scalar(phi[2]))?;
+    let mut total = l_d
+        .mul_scalar(phi[0])
+        .add(l_s.mul_scalar(phi[1]))?
+        .add(l_m.mul_scalar(phi[2]))?;
     let mut att = 0.0;
     if let (Some(map), Some(w)) = (out.attention, tg.attention) {
         let l_att = attention_loss(map, f.constant(w))?;
         att = l_att.item()?;
         total = total.add(l_att.mul_scalar(phi[3]))?;
     }
-    let lb = LossBreakdown { total: total.item()?, pose: l_d.item()?, s2m: l_s.item()?, m2s: l_m.item()?, att };
+    let lb = LossBreakdown {
+        total: total.item()?,
+        pose: l_d.item()?,
+        s2m: l_s.item()?,
+        m2s: l_m.item()?,
+        att,
+    };
     if !lb.total.is_finite() {
-        return Err(ModelError::Numeric { what: "loss", detail: format!("{lb:?} for object {}", sample.obj_id) });
+        return Err(ModelError::Numeric {
+            what: "loss",
+            detail: format!("{lb:?} for object {}", sample.obj_id),
+        });
     }
     Ok((total, lb, out))
 }
 
 /// Forward, loss and backward of one sample on its own graph.
-pub fn sample_grads(net: &Network, store: &ParamStore, item: &TrainItem<'_>, epoch: usize) -> Result<(LossBreakdown, StepTimings, ParamGrads)> {
+pub fn sample_grads(
+    net: &Network,
+    store: &ParamStore,
+    item: &TrainItem<'_>,
+    epoch: usize,
+) -> Result<(LossBreakdown, StepTimings, ParamGrads)> {
     let g = Graph::new();
     let f = Fwd::new(&g, store);
     let t0 = Instant::now();
@@ -133,16 +183,34 @@ pub fn sample_grads(net: &Network, store: &ParamStore, item: &TrainItem<'_>, epo
     let grads = g.backward(loss)?.into_params();
     let t2 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-    Ok((lb, StepTimings { forward_ms: ms(t0, t1), backward_ms: ms(t1, t2) }, grads))
+    Ok((
+        lb,
+        StepTimings {
+            forward_ms: ms(t0, t1),
+            backward_ms: ms(t1, t2),
+        },
+        grads,
+    ))
 }
 
 /// Losses and summed gradients of a batch (samples in parallel, one graph each).
-pub fn train_step(net: &Network, store: &ParamStore, items: &[TrainItem<'_>], epoch: usize) -> Result<StepOutcome> {
+pub fn train_step(
+    net: &Network,
+    store: &ParamStore,
+    items: &[TrainItem<'_>],
+    epoch: usize,
+) -> Result<StepOutcome> {
     if items.is_empty() {
-        return Err(ModelError::Input { field: "batch", expected: "at least one sample".into(), got: "0".into() });
+        return Err(ModelError::Input {
+            field: "batch",
+            expected: "at least one sample".into(),
+            got: "0".into(),
+        });
     }
-    let per: Vec<(LossBreakdown, StepTimings, ParamGrads)> =
-        items.par_iter().map(|it| sample_grads(net, store, it, epoch)).collect::<Result<Vec<_>>>()?;
+    let per: Vec<(LossBreakdown, StepTimings, ParamGrads)> = items
+        .par_iter()
+        .map(|it| sample_grads(net, store, it, epoch))
+        .collect::<Result<Vec<_>>>()?;
     let mut grads = ParamGrads::default();
     let mut losses = Vec::with_capacity(per.len());
     let mut timings = Vec::with_capacity(per.len());
@@ -151,5 +219,9 @@ pub fn train_step(net: &Network, store: &ParamStore, items: &[TrainItem<'_>], ep
         losses.push(lb);
         timings.push(tm);
     }
-    Ok(StepOutcome { losses, timings, grads })
+    Ok(StepOutcome {
+        losses,
+        timings,
+        grads,
+    })
 }

@@ -9,6 +9,7 @@
 //! (≈ 10⁻⁸) then gives ≈ 10⁻⁴ relative error, curvature (sharp softmax, ReLU kinks) a few percent.
 //! A tensor passes when `|fd − analytic| ≤ 0.05·max(|fd|, |analytic|) + 2·10⁻⁵`, and at least 80 %
 //! of the checked derivatives must exceed 10⁻⁴ (so the check cannot pass on zeros).
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
@@ -26,8 +27,17 @@ fn whole_network_gradient_matches_finite_differences() {
     let mut rng = seeded_rng(11);
     let net = Network::new(&cfg, &mut store, &mut rng).unwrap();
     let obj = common::object(cfg.object_ids[0], cfg.n_points, 1);
-    let s = common::sample(&cfg, &obj, &common::pose([0.2, 0.4, -0.1], [0.0, 0.01, 0.5]), 2);
-    let item = TrainItem { sample: &s, model: &obj, symmetries: &[] };
+    let s = common::sample(
+        &cfg,
+        &obj,
+        &common::pose([0.2, 0.4, -0.1], [0.0, 0.01, 0.5]),
+        2,
+    );
+    let item = TrainItem {
+        sample: &s,
+        model: &obj,
+        symmetries: &[],
+    };
 
     let g = Graph::new();
     let f = Fwd::new(&g, &store);
@@ -66,17 +76,38 @@ fn whole_network_gradient_matches_finite_differences() {
     let mut report = Vec::new();
     let mut pick = seeded_rng(5);
     for name in names {
-        let id = store.id(name).unwrap_or_else(|| panic!("no parameter {name}"));
+        let id = store
+            .id(name)
+            .unwrap_or_else(|| panic!("no parameter {name}"));
         let len = store.value(id).len();
-        let gv = grads.get(id).unwrap_or_else(|| panic!("no gradient for {name}")).as_slice().unwrap().to_vec();
+        let gv = grads
+            .get(id)
+            .unwrap_or_else(|| panic!("no gradient for {name}"))
+            .as_slice()
+            .unwrap()
+            .to_vec();
         // Object 0's rows of the last layer are the first k·in entries; other objects get none.
-        let limit = if name.ends_with("l4.weight") { 7 * cfg.heads.hidden[2] } else { len };
+        let limit = if name.ends_with("l4.weight") {
+            7 * cfg.heads.hidden[2]
+        } else {
+            len
+        };
         // Directional derivative along a random direction v over the whole tensor:
         // analytic ∇L·v against (L(θ + h·v) − L(θ − h·v)) / 2h.
         let v: Vec<f32> = (0..len)
-            .map(|j| if j < limit { gv[j].signum() * rand::Rng::random_range(&mut pick, 0.5f32..1.0) } else { 0.0 })
+            .map(|j| {
+                if j < limit {
+                    gv[j].signum() * rand::Rng::random_range(&mut pick, 0.5f32..1.0)
+                } else {
+                    0.0
+                }
+            })
             .collect();
-        let an: f64 = gv.iter().zip(&v).map(|(a, b)| (*a as f64) * (*b as f64)).sum();
+        let an: f64 = gv
+            .iter()
+            .zip(&v)
+            .map(|(a, b)| (*a as f64) * (*b as f64))
+            .sum();
         let orig = store.value(id).clone();
         // Step sized so the loss moves by about 10⁻⁴ (above f32 noise, small against curvature).
         let h = (1e-4 / an.abs().max(1e-12)).clamp(1e-5, 2e-3) as f32;
@@ -103,10 +134,21 @@ fn whole_network_gradient_matches_finite_differences() {
         }
         if name.ends_with("l4.weight") {
             // The other object's rows get exactly zero gradient.
-            assert!(gv[limit..].iter().all(|v| *v == 0.0), "{name}: other objects' rows have gradient");
+            assert!(
+                gv[limit..].iter().all(|v| *v == 0.0),
+                "{name}: other objects' rows have gradient"
+            );
         }
     }
     eprintln!("{}", report.join("\n"));
-    assert!(failures.is_empty(), "{} of {checked} mismatches:\n{}", failures.len(), failures.join("\n"));
-    assert!(nonzero * 10 >= checked * 8, "only {nonzero} of {checked} derivatives are non-negligible");
+    assert!(
+        failures.is_empty(),
+        "{} of {checked} mismatches:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    assert!(
+        nonzero * 10 >= checked * 8,
+        "only {nonzero} of {checked} derivatives are non-negligible"
+    );
 }

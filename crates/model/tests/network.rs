@@ -1,14 +1,15 @@
 //! Network tests: shapes per preset, the golden parameter names of `tiny`, the fast path against
 //! the paper-literal concatenation, the switches and their exact parameter counts, and
 //! checkpoint round trips.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
+use bipose_attention::Temperature;
 use bipose_model::config::{AttentionMode, AttentionSource, ModelConfig};
-use bipose_model::{checkpoint, Network, ModelCache, ModelInput, SceneInput};
+use bipose_model::{checkpoint, ModelCache, ModelInput, Network, SceneInput};
 use bipose_nn::Fwd;
 use bipose_tensor::{seeded_rng, Array, Graph, ParamStore};
-use bipose_attention::Temperature;
 use std::collections::BTreeMap;
 
 fn build(cfg: &ModelConfig) -> (Network, ParamStore) {
@@ -20,7 +21,10 @@ fn build(cfg: &ModelConfig) -> (Network, ParamStore) {
 
 fn max_abs_diff(a: &Array, b: &Array) -> f32 {
     assert_eq!(a.shape(), b.shape());
-    a.iter().zip(b.iter()).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b.iter())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 /// Runs a full forward pass and returns the six outputs (and the attention) as arrays.
@@ -33,7 +37,10 @@ fn outputs(net: &Network, store: &ParamStore, cfg: &ModelConfig) -> Vec<Array> {
     let g = Graph::no_grad();
     let f = Fwd::new(&g, store);
     let o = net.forward_full(&f, &scene, &model, 0).unwrap();
-    let mut v = vec![o.s2m_xyz, o.s2m_nrm, o.quat, o.trans, o.m2s_xyz, o.m2s_nrm].into_iter().map(|x| (*x.value()).clone()).collect::<Vec<_>>();
+    let mut v = vec![o.s2m_xyz, o.s2m_nrm, o.quat, o.trans, o.m2s_xyz, o.m2s_nrm]
+        .into_iter()
+        .map(|x| (*x.value()).clone())
+        .collect::<Vec<_>>();
     if let Some(a) = o.attention {
         v.push((*a.value()).clone());
     }
@@ -44,7 +51,15 @@ fn check_shapes(cfg: &ModelConfig) {
     let (net, store) = build(cfg);
     let o = outputs(&net, &store, cfg);
     let n = cfg.n_points;
-    let want = [vec![n, 3], vec![n, 3], vec![n, 4], vec![n, 3], vec![n, 3], vec![n, 3], vec![n, n]];
+    let want = [
+        vec![n, 3],
+        vec![n, 3],
+        vec![n, 4],
+        vec![n, 3],
+        vec![n, 3],
+        vec![n, 3],
+        vec![n, n],
+    ];
     assert_eq!(o.len(), 7);
     for (a, w) in o.iter().zip(want.iter()) {
         assert_eq!(a.shape(), w.as_slice());
@@ -133,21 +148,50 @@ fn tiny_parameter_count_from_sizes() {
     let lin = |i: usize, o: usize| i * o + o;
     let cc = c.cnn;
     let block = |ch: usize| ch * 49 + ch + 2 * ch + lin(ch, 4 * ch) + lin(4 * ch, ch) + ch;
-    let cnn = lin(3 * 16, cc.c1) + 2 * cc.c1 + block(cc.c1) + 2 * cc.c1 + lin(cc.c1 * 4, cc.c2) + block(cc.c2) + lin((cc.c1 + cc.c2) * 9, cc.c1) + lin(cc.c1 * 9, cc.emb);
+    let cnn = lin(3 * 16, cc.c1)
+        + 2 * cc.c1
+        + block(cc.c1)
+        + 2 * cc.c1
+        + lin(cc.c1 * 4, cc.c2)
+        + block(cc.c2)
+        + lin((cc.c1 + cc.c2) * 9, cc.c1)
+        + lin(cc.c1 * 9, cc.emb);
     let enc = |e: bipose_nn::PointNetFusionConfig| {
-        lin(6, e.w1) + lin(e.col_in, e.w1) + 2 * lin(e.w1, e.w2) + lin(2 * e.w2, e.w3) + lin(e.w3, e.w4) + lin(2 * e.w1 + 2 * e.w2 + e.w4, e.out)
+        lin(6, e.w1)
+            + lin(e.col_in, e.w1)
+            + 2 * lin(e.w1, e.w2)
+            + lin(2 * e.w2, e.w3)
+            + lin(e.w3, e.w4)
+            + lin(2 * e.w1 + 2 * e.w2 + e.w4, e.out)
     };
     let p = c.attention.psn;
-    let psn = 2 * (lin(6, p.l1) + lin(p.l1, p.l2) + lin(p.l1 + p.l2, p.l3) + lin(p.l3, p.l4) + lin(p.l4, p.l5) + lin(p.l1 + p.l2 + p.l3 + 2 * p.l5, p.out));
+    let psn = 2
+        * (lin(6, p.l1)
+            + lin(p.l1, p.l2)
+            + lin(p.l1 + p.l2, p.l3)
+            + lin(p.l3, p.l4)
+            + lin(p.l4, p.l5)
+            + lin(p.l1 + p.l2 + p.l3 + 2 * p.l5, p.out));
     let g = c.global;
     let (fs, fm) = (c.scene_encoder.out, c.model_encoder.out);
-    let globs = lin(fs, g.g1[0]) + lin(g.g1[0], g.g1[1]) + lin(fs, g.gp[0]) + lin(g.gp[0], g.gp[1]) + lin(fm, g.g2[0]) + lin(g.g2[0], g.g2[1]);
+    let globs = lin(fs, g.g1[0])
+        + lin(g.g1[0], g.g1[1])
+        + lin(fs, g.gp[0])
+        + lin(g.gp[0], g.gp[1])
+        + lin(fm, g.g2[0])
+        + lin(g.g2[0], g.g2[1]);
     let [h1, h2, h3] = c.heads.hidden;
-    let head = |i: usize, k: usize| lin(i, h1) + lin(h1, h2) + lin(h2, h3) + lin(h3, c.object_ids.len() * k);
+    let head = |i: usize, k: usize| {
+        lin(i, h1) + lin(h1, h2) + lin(h2, h3) + lin(h3, c.object_ids.len() * k)
+    };
     let n = c.n_points;
-    let heads = head(fs + g.g1[1] + n, 6) + head(fs + g.g2[1] + g.gp[1] + n, 7) + head(fm + g.gp[1] + n, 6);
+    let heads =
+        head(fs + g.g1[1] + n, 6) + head(fs + g.g2[1] + g.gp[1] + n, 7) + head(fm + g.gp[1] + n, 6);
     let tau = 0; // tiny keeps the paper's fixed τ
-    assert_eq!(store.num_scalars(), cnn + enc(c.scene_encoder) + enc(c.model_encoder) + psn + globs + heads + tau);
+    assert_eq!(
+        store.num_scalars(),
+        cnn + enc(c.scene_encoder) + enc(c.model_encoder) + psn + globs + heads + tau
+    );
 }
 
 #[test]
@@ -159,7 +203,13 @@ fn switches_change_parameter_count_exactly() {
     let h1 = base.heads.hidden[0];
     let p = base.attention.psn;
     let lin = |i: usize, o: usize| i * o + o;
-    let psn_params = 2 * (lin(6, p.l1) + lin(p.l1, p.l2) + lin(p.l1 + p.l2, p.l3) + lin(p.l3, p.l4) + lin(p.l4, p.l5) + lin(p.l1 + p.l2 + p.l3 + 2 * p.l5, p.out));
+    let psn_params = 2
+        * (lin(6, p.l1)
+            + lin(p.l1, p.l2)
+            + lin(p.l1 + p.l2, p.l3)
+            + lin(p.l3, p.l4)
+            + lin(p.l4, p.l5)
+            + lin(p.l1 + p.l2 + p.l3 + 2 * p.l5, p.out));
 
     // Attention off for regression: the regression head loses N input columns.
     let mut c = base.clone();
@@ -173,7 +223,10 @@ fn switches_change_parameter_count_exactly() {
     let mut c = base.clone();
     c.attention.mode = AttentionMode::Weighted;
     let d = base.model_encoder.out;
-    assert_eq!(count(&c) as i64, n0 as i64 + 3 * (6 + d as i64 - n as i64) * h1 as i64);
+    assert_eq!(
+        count(&c) as i64,
+        n0 as i64 + 3 * (6 + d as i64 - n as i64) * h1 as i64
+    );
     // GCCN-style: no PSN.
     let mut c = base.clone();
     c.attention.source = AttentionSource::Gccn;
@@ -206,7 +259,11 @@ fn fast_path_equals_paper_literal_concatenation() {
         lit_net.cfg = lit_cfg.clone();
         let lit = outputs(&lit_net, &store, &lit_cfg);
         for (a, b) in fast.iter().zip(lit.iter()) {
-            assert!(max_abs_diff(a, b) < 1e-4, "{mode:?}: {}", max_abs_diff(a, b));
+            assert!(
+                max_abs_diff(a, b) < 1e-4,
+                "{mode:?}: {}",
+                max_abs_diff(a, b)
+            );
         }
     }
 }
@@ -216,7 +273,12 @@ fn cached_model_side_equals_full_forward() {
     let cfg = ModelConfig::tiny();
     let (net, store) = build(&cfg);
     let obj = common::object(cfg.object_ids[1], cfg.n_points, 3);
-    let s = common::sample(&cfg, &obj, &common::pose([0.1, 0.2, 0.3], [0.0, 0.0, 0.5]), 4);
+    let s = common::sample(
+        &cfg,
+        &obj,
+        &common::pose([0.1, 0.2, 0.3], [0.0, 0.0, 0.5]),
+        4,
+    );
     let scene = SceneInput::from_sample(&cfg, &s).unwrap();
     let model = ModelInput::from_object(&cfg, &obj).unwrap();
     let cache = ModelCache::build(&net, &store, obj.obj_id, &model).unwrap();
@@ -237,7 +299,11 @@ fn cached_model_side_equals_full_forward() {
 fn every_switch_runs_a_training_step() {
     let base = ModelConfig::tiny();
     let mut variants = Vec::new();
-    for source in [AttentionSource::Psn, AttentionSource::Gccn, AttentionSource::None] {
+    for source in [
+        AttentionSource::Psn,
+        AttentionSource::Gccn,
+        AttentionSource::None,
+    ] {
         for mode in [AttentionMode::Rows, AttentionMode::Weighted] {
             let mut c = base.clone();
             c.attention.source = source;
@@ -267,12 +333,26 @@ fn every_switch_runs_a_training_step() {
     let obj = common::object(base.object_ids[0], base.n_points, 5);
     for cfg in &variants {
         let (net, store) = build(cfg);
-        let s = common::sample(cfg, &obj, &common::pose([0.4, 0.1, -0.3], [0.02, 0.01, 0.6]), 6);
-        let item = bipose_model::TrainItem { sample: &s, model: &obj, symmetries: &[] };
+        let s = common::sample(
+            cfg,
+            &obj,
+            &common::pose([0.4, 0.1, -0.3], [0.02, 0.01, 0.6]),
+            6,
+        );
+        let item = bipose_model::TrainItem {
+            sample: &s,
+            model: &obj,
+            symmetries: &[],
+        };
         let out = bipose_model::train_step(&net, &store, &[item], 0).unwrap();
         let lb = out.losses[0];
         assert!(lb.total.is_finite() && lb.total > 0.0);
-        assert_eq!(lb.att > 0.0, cfg.attention.source != AttentionSource::None, "{:?}", cfg.attention);
+        assert_eq!(
+            lb.att > 0.0,
+            cfg.attention.source != AttentionSource::None,
+            "{:?}",
+            cfg.attention
+        );
         assert!(out.grads.is_finite());
         assert!(out.grads.global_norm() > 0.0);
     }
@@ -297,11 +377,18 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     }
     assert!(checkpoint::load_optimizer(&dir, &loaded.store, &mut adam).unwrap());
     // A checkpoint of another preset does not load into this layout.
-    let other = ModelConfig { object_ids: vec![1, 2, 3], ..cfg.clone() };
+    let other = ModelConfig {
+        object_ids: vec![1, 2, 3],
+        ..cfg.clone()
+    };
     let (onet, ostore) = build(&other);
     let dir2 = dir.join("other");
     checkpoint::save(&dir2, &onet, &ostore, None, &BTreeMap::new()).unwrap();
-    std::fs::copy(dir.join(checkpoint::CONFIG_FILE), dir2.join(checkpoint::CONFIG_FILE)).unwrap();
+    std::fs::copy(
+        dir.join(checkpoint::CONFIG_FILE),
+        dir2.join(checkpoint::CONFIG_FILE),
+    )
+    .unwrap();
     assert!(checkpoint::load(&dir2).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }

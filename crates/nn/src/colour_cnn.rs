@@ -46,11 +46,25 @@ pub struct ColourCnnConfig {
 impl ColourCnnConfig {
     /// The paper's sizes: 64 / 128 channels, 2 blocks per stage, 32-channel embedding.
     pub fn paper() -> Self {
-        Self { c1: 64, c2: 128, blocks: 2, emb: 32, expansion: 4, kernel: 7, layer_scale_init: 1e-6, align_corners: false }
+        Self {
+            c1: 64,
+            c2: 128,
+            blocks: 2,
+            emb: 32,
+            expansion: 4,
+            kernel: 7,
+            layer_scale_init: 1e-6,
+            align_corners: false,
+        }
     }
 
     fn block(&self, c: usize) -> ConvNextBlockConfig {
-        ConvNextBlockConfig { channels: c, expansion: self.expansion, kernel: self.kernel, layer_scale_init: self.layer_scale_init }
+        ConvNextBlockConfig {
+            channels: c,
+            expansion: self.expansion,
+            kernel: self.kernel,
+            layer_scale_init: self.layer_scale_init,
+        }
     }
 
     /// Number of scalars the CNN registers.
@@ -85,9 +99,17 @@ impl ColourCnnConfig {
     /// Registers `stem, stem_norm, stage1.<k>, down_norm, down, stage2.<k>, dec1, dec2`.
     pub fn init(&self, mut vb: VarBuilder<'_>) -> Result<ColourCnn> {
         if self.c1 == 0 || self.c2 == 0 || self.emb == 0 {
-            return Err(NnError::Config { key: format!("{}.channels", vb.prefix()), detail: format!("must be positive, got {self:?}") });
+            return Err(NnError::Config {
+                key: format!("{}.channels", vb.prefix()),
+                detail: format!("must be positive, got {self:?}"),
+            });
         }
-        let conv = |vb: &mut VarBuilder<'_>, name: &str, o: usize, i: usize, k: usize| -> Result<(ParamId, ParamId)> {
+        let conv = |vb: &mut VarBuilder<'_>,
+                    name: &str,
+                    o: usize,
+                    i: usize,
+                    k: usize|
+         -> Result<(ParamId, ParamId)> {
             let mut v = vb.pp(name);
             let w = v.get("weight", &[o, i, k, k], torch_default(i * k * k))?;
             let b = v.get("bias", &[o], torch_default(i * k * k))?;
@@ -95,7 +117,10 @@ impl ColourCnnConfig {
         };
         let norm = |vb: &mut VarBuilder<'_>, name: &str, c: usize| -> Result<(ParamId, ParamId)> {
             let mut v = vb.pp(name);
-            Ok((v.get("weight", &[c], Init::Ones)?, v.get("bias", &[c], Init::Zeros)?))
+            Ok((
+                v.get("weight", &[c], Init::Ones)?,
+                v.get("bias", &[c], Init::Zeros)?,
+            ))
         };
         let stem = conv(&mut vb, "stem", self.c1, 3, 4)?;
         let stem_norm = norm(&mut vb, "stem_norm", self.c1)?;
@@ -117,7 +142,17 @@ impl ColourCnnConfig {
         }
         let dec1 = conv(&mut vb, "dec1", self.c1, self.c1 + self.c2, 3)?;
         let dec2 = conv(&mut vb, "dec2", self.emb, self.c1, 3)?;
-        Ok(ColourCnn { stem, stem_norm, stage1, down_norm, down, stage2, dec1, dec2, cfg: *self })
+        Ok(ColourCnn {
+            stem,
+            stem_norm,
+            stage1,
+            down_norm,
+            down,
+            stage2,
+            dec1,
+            dec2,
+            cfg: *self,
+        })
     }
 }
 
@@ -151,7 +186,16 @@ impl ColourCnn {
     /// - `rgb`: `[1, 3, S, S]`, S divisible by 8 → `[1, E, S, S]`
     pub fn forward<'g>(&self, f: &Fwd<'g>, rgb: Var<'g>) -> Result<Var<'g>> {
         let x = self.trunk(f, rgb)?; // [1, c1, S, S]
-        Ok(x.conv2d(f.param(self.dec2.0), Some(f.param(self.dec2.1)), Conv2dParams { stride: 1, padding: 1, dilation: 1, groups: 1 })?) // [1, E, S, S]
+        Ok(x.conv2d(
+            f.param(self.dec2.0),
+            Some(f.param(self.dec2.1)),
+            Conv2dParams {
+                stride: 1,
+                padding: 1,
+                dilation: 1,
+                groups: 1,
+            },
+        )?) // [1, E, S, S]
     }
 
     /// The embedding at the given flat pixels only (the last convolution evaluated there).
@@ -164,7 +208,10 @@ impl ColourCnn {
         let (c, h, w) = (s[1], s[2], s[3]);
         let hw = h * w;
         if let Some(&bad) = choose.iter().find(|&&i| i >= hw) {
-            return Err(NnError::Index { index: bad, len: hw });
+            return Err(NnError::Index {
+                index: bad,
+                len: hw,
+            });
         }
         let n = choose.len();
         // Index hw is an appended zero column: the convolution's zero padding.
@@ -172,17 +219,34 @@ impl ColourCnn {
         for ky in 0..3usize {
             for kx in 0..3usize {
                 for &p in choose {
-                    let (v, u) = ((p / w) as isize + ky as isize - 1, (p % w) as isize + kx as isize - 1);
-                    idx.push(if v >= 0 && u >= 0 && (v as usize) < h && (u as usize) < w { v as usize * w + u as usize } else { hw });
+                    let (v, u) = (
+                        (p / w) as isize + ky as isize - 1,
+                        (p % w) as isize + kx as isize - 1,
+                    );
+                    idx.push(
+                        if v >= 0 && u >= 0 && (v as usize) < h && (u as usize) < w {
+                            v as usize * w + u as usize
+                        } else {
+                            hw
+                        },
+                    );
                 }
             }
         }
         let flat = x.reshape(&[c, hw])?; // [c1, H·W]
         let zero = f.constant(ndarray::ArrayD::zeros(vec![c, 1]));
         let padded = concat(&[flat, zero], 1)?; // [c1, H·W + 1]
-        let nb = padded.index_select(1, &idx)?.reshape(&[c, 9, n])?.permute(&[2, 1, 0])?.reshape(&[n, 9 * c])?; // [N, 9·c1], column k·c1 + c
+        let nb = padded
+            .index_select(1, &idx)?
+            .reshape(&[c, 9, n])?
+            .permute(&[2, 1, 0])?
+            .reshape(&[n, 9 * c])?; // [N, 9·c1], column k·c1 + c
         let e = self.cfg.emb;
-        let wk = f.param(self.dec2.0).reshape(&[e, c, 9])?.permute(&[0, 2, 1])?.reshape(&[e, 9 * c])?; // [E, 9·c1]
+        let wk = f
+            .param(self.dec2.0)
+            .reshape(&[e, c, 9])?
+            .permute(&[0, 2, 1])?
+            .reshape(&[e, 9 * c])?; // [E, 9·c1]
         Ok(nb.linear(wk, Some(f.param(self.dec2.1)))?) // [N, E]
     }
 
@@ -192,11 +256,27 @@ impl ColourCnn {
     /// - `rgb`: `[1, 3, S, S]` → `[1, c1, S, S]`
     fn trunk<'g>(&self, f: &Fwd<'g>, rgb: Var<'g>) -> Result<Var<'g>> {
         let s = rgb.shape();
-        if s.len() != 4 || s[0] != 1 || s[1] != 3 || s[2] % 8 != 0 || s[3] % 8 != 0 || s[2] == 0 || s[3] == 0 {
-            return Err(NnError::Shape { layer: "colour_cnn".into(), expected: "[1, 3, H, W] with H, W multiples of 8".into(), got: s });
+        if s.len() != 4
+            || s[0] != 1
+            || s[1] != 3
+            || !s[2].is_multiple_of(8)
+            || !s[3].is_multiple_of(8)
+            || s[2] == 0
+            || s[3] == 0
+        {
+            return Err(NnError::Shape {
+                layer: "colour_cnn".into(),
+                expected: "[1, 3, H, W] with H, W multiples of 8".into(),
+                got: s,
+            });
         }
         let (h, w) = (s[2], s[3]);
-        let p = |stride: usize, padding: usize| Conv2dParams { stride, padding, dilation: 1, groups: 1 };
+        let p = |stride: usize, padding: usize| Conv2dParams {
+            stride,
+            padding,
+            dilation: 1,
+            groups: 1,
+        };
         let mut x = rgb.conv2d(f.param(self.stem.0), Some(f.param(self.stem.1)), p(4, 0))?; // [1, c1, S/4, S/4]
         x = channel_layer_norm(x, f.param(self.stem_norm.0), f.param(self.stem_norm.1))?;
         for b in &self.stage1 {
@@ -210,7 +290,9 @@ impl ColourCnn {
         }
         x = x.upsample_bilinear(h / 4, w / 4, self.cfg.align_corners)?; // [1, c2, S/4, S/4]
         x = concat(&[x, skip], 1)?; // [1, c2 + c1, S/4, S/4]
-        x = x.conv2d(f.param(self.dec1.0), Some(f.param(self.dec1.1)), p(1, 1))?.gelu(); // [1, c1, S/4, S/4]
+        x = x
+            .conv2d(f.param(self.dec1.0), Some(f.param(self.dec1.1)), p(1, 1))?
+            .gelu(); // [1, c1, S/4, S/4]
         Ok(x.upsample_bilinear(h, w, self.cfg.align_corners)?) // [1, c1, S, S]
     }
 }

@@ -32,7 +32,12 @@ pub struct ConvNextBlockConfig {
 impl ConvNextBlockConfig {
     /// The ConvNeXt defaults (expansion 4, kernel 7, γ = 1e-6) at `channels`.
     pub fn new(channels: usize) -> Self {
-        Self { channels, expansion: 4, kernel: 7, layer_scale_init: 1e-6 }
+        Self {
+            channels,
+            expansion: 4,
+            kernel: 7,
+            layer_scale_init: 1e-6,
+        }
     }
 
     /// Number of scalars the block registers.
@@ -54,10 +59,12 @@ impl ConvNextBlockConfig {
 
     /// Registers `dw, norm, pw1, pw2, gamma` under the builder's prefix.
     pub fn init(&self, mut vb: VarBuilder<'_>) -> Result<ConvNextBlock> {
-        if self.channels == 0 || self.expansion == 0 || self.kernel % 2 == 0 {
+        if self.channels == 0 || self.expansion == 0 || self.kernel.is_multiple_of(2) {
             return Err(NnError::Config {
                 key: vb.prefix().to_string(),
-                detail: format!("channels and expansion must be positive and the kernel odd, got {self:?}"),
+                detail: format!(
+                    "channels and expansion must be positive and the kernel odd, got {self:?}"
+                ),
             });
         }
         let c = self.channels;
@@ -70,12 +77,24 @@ impl ConvNextBlockConfig {
         };
         let (norm_w, norm_b) = {
             let mut nv = vb.pp("norm");
-            (nv.get("weight", &[c], Init::Ones)?, nv.get("bias", &[c], Init::Zeros)?)
+            (
+                nv.get("weight", &[c], Init::Ones)?,
+                nv.get("bias", &[c], Init::Zeros)?,
+            )
         };
         let pw1 = LinearConfig::new(c, c * self.expansion).init(vb.pp("pw1"))?;
         let pw2 = LinearConfig::new(c * self.expansion, c).init(vb.pp("pw2"))?;
         let gamma = vb.get("gamma", &[c], Init::Const(self.layer_scale_init))?;
-        Ok(ConvNextBlock { dw_w, dw_b, norm_w, norm_b, pw1, pw2, gamma, cfg: *self })
+        Ok(ConvNextBlock {
+            dw_w,
+            dw_b,
+            norm_w,
+            norm_b,
+            pw1,
+            pw2,
+            gamma,
+            cfg: *self,
+        })
     }
 }
 
@@ -115,10 +134,20 @@ impl ConvNextBlock {
             });
         }
         let (c, h, w) = (s[1], s[2], s[3]);
-        let p = Conv2dParams { stride: 1, padding: self.cfg.kernel / 2, dilation: 1, groups: c };
+        let p = Conv2dParams {
+            stride: 1,
+            padding: self.cfg.kernel / 2,
+            dilation: 1,
+            groups: c,
+        };
         let y = x.conv2d(f.param(self.dw_w), Some(f.param(self.dw_b)), p)?; // [1, C, H, W]
         let y = y.reshape(&[c, h * w])?.transpose(0, 1)?; // [H·W, C]
-        let y = y.layer_norm(1, Some(f.param(self.norm_w)), Some(f.param(self.norm_b)), LN_EPS)?;
+        let y = y.layer_norm(
+            1,
+            Some(f.param(self.norm_w)),
+            Some(f.param(self.norm_b)),
+            LN_EPS,
+        )?;
         let y = self.pw1.forward(f, y)?.gelu(); // [H·W, 4C]
         let y = self.pw2.forward(f, y)?; // [H·W, C]
         let y = y.mul(f.param(self.gamma))?; // [H·W, C]

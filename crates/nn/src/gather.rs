@@ -14,11 +14,18 @@ use bipose_tensor::Var;
 pub fn gather_rows<'g>(map: Var<'g>, choose: &[usize]) -> Result<Var<'g>> {
     let s = map.shape();
     if s.len() != 4 || s[0] != 1 {
-        return Err(NnError::Shape { layer: "gather".into(), expected: "[1, C, H, W]".into(), got: s });
+        return Err(NnError::Shape {
+            layer: "gather".into(),
+            expected: "[1, C, H, W]".into(),
+            got: s,
+        });
     }
     let (c, hw) = (s[1], s[2] * s[3]);
     if let Some(&bad) = choose.iter().find(|&&i| i >= hw) {
-        return Err(NnError::Index { index: bad, len: hw });
+        return Err(NnError::Index {
+            index: bad,
+            len: hw,
+        });
     }
     let flat = map.reshape(&[c, hw])?; // [C, H·W]
     let picked = flat.index_select(1, choose)?; // [C, N]

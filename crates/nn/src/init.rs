@@ -9,7 +9,10 @@ use bipose_tensor::Init;
 /// `U(−1/√fan_in, 1/√fan_in)`, PyTorch's default for convolution and linear weights and biases.
 pub fn torch_default(fan_in: usize) -> Init {
     let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
-    Init::Uniform { lo: -bound, hi: bound }
+    Init::Uniform {
+        lo: -bound,
+        hi: bound,
+    }
 }
 
 #[cfg(test)]

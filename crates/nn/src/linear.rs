@@ -38,7 +38,11 @@ pub struct LinearConfig {
 impl LinearConfig {
     /// A layer `in_dim → out_dim` with bias.
     pub fn new(in_dim: usize, out_dim: usize) -> Self {
-        Self { in_dim, out_dim, bias: true }
+        Self {
+            in_dim,
+            out_dim,
+            bias: true,
+        }
     }
 
     /// Sets whether the layer has a bias.
@@ -58,16 +62,28 @@ impl LinearConfig {
         if self.in_dim == 0 || self.out_dim == 0 {
             return Err(NnError::Config {
                 key: format!("{}.dims", vb.prefix()),
-                detail: format!("linear sizes must be positive, got {} → {}", self.in_dim, self.out_dim),
+                detail: format!(
+                    "linear sizes must be positive, got {} → {}",
+                    self.in_dim, self.out_dim
+                ),
             });
         }
-        let weight = vb.get("weight", &[self.out_dim, self.in_dim], torch_default(self.in_dim))?;
+        let weight = vb.get(
+            "weight",
+            &[self.out_dim, self.in_dim],
+            torch_default(self.in_dim),
+        )?;
         let bias = if self.bias {
             Some(vb.get("bias", &[self.out_dim], torch_default(self.in_dim))?)
         } else {
             None
         };
-        Ok(Linear { weight, bias, in_dim: self.in_dim, out_dim: self.out_dim })
+        Ok(Linear {
+            weight,
+            bias,
+            in_dim: self.in_dim,
+            out_dim: self.out_dim,
+        })
     }
 }
 

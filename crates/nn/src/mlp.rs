@@ -20,7 +20,10 @@ pub struct MlpConfig {
 impl MlpConfig {
     /// An MLP over `dims` with ReLU after every layer but the last.
     pub fn new(dims: &[usize]) -> Self {
-        Self { dims: dims.to_vec(), relu_last: false }
+        Self {
+            dims: dims.to_vec(),
+            relu_last: false,
+        }
     }
 
     /// Sets whether the last layer has a ReLU.
@@ -31,7 +34,10 @@ impl MlpConfig {
 
     /// Number of scalars the MLP registers.
     pub fn num_params(&self) -> usize {
-        self.dims.windows(2).map(|w| LinearConfig::new(w[0], w[1]).num_params()).sum()
+        self.dims
+            .windows(2)
+            .map(|w| LinearConfig::new(w[0], w[1]).num_params())
+            .sum()
     }
 
     /// Registers layers `0 … len−2` under the builder's prefix.
@@ -46,7 +52,10 @@ impl MlpConfig {
         for (k, w) in self.dims.windows(2).enumerate() {
             layers.push(LinearConfig::new(w[0], w[1]).init(vb.pp(&k.to_string()))?);
         }
-        Ok(Mlp { layers, relu_last: self.relu_last })
+        Ok(Mlp {
+            layers,
+            relu_last: self.relu_last,
+        })
     }
 }
 

@@ -41,7 +41,15 @@ pub struct PointNetFusionConfig {
 impl PointNetFusionConfig {
     /// The paper's sizes with `col_in` colour channels.
     pub fn paper(col_in: usize) -> Self {
-        Self { geo_in: 6, col_in, w1: 64, w2: 128, w3: 512, w4: 1024, out: 512 }
+        Self {
+            geo_in: 6,
+            col_in,
+            w1: 64,
+            w2: 128,
+            w3: 512,
+            w4: 1024,
+            out: 512,
+        }
     }
 
     /// Channels of `[p₁, p₂, pool]`, the input of `fuse` (1408 for the paper's sizes).
@@ -83,9 +91,20 @@ impl PointNetFusionConfig {
 
     /// Registers `geo1, geo2, col1, col2, glob1, glob2, fuse` under the builder's prefix.
     pub fn init(&self, mut vb: VarBuilder<'_>) -> Result<PointNetFusion> {
-        for (key, v) in [("geo_in", self.geo_in), ("col_in", self.col_in), ("w1", self.w1), ("w2", self.w2), ("w3", self.w3), ("w4", self.w4), ("out", self.out)] {
+        for (key, v) in [
+            ("geo_in", self.geo_in),
+            ("col_in", self.col_in),
+            ("w1", self.w1),
+            ("w2", self.w2),
+            ("w3", self.w3),
+            ("w4", self.w4),
+            ("out", self.out),
+        ] {
             if v == 0 {
-                return Err(NnError::Config { key: format!("{}.{key}", vb.prefix()), detail: "must be positive".into() });
+                return Err(NnError::Config {
+                    key: format!("{}.{key}", vb.prefix()),
+                    detail: "must be positive".into(),
+                });
             }
         }
         Ok(PointNetFusion {
@@ -123,12 +142,25 @@ pub struct PointNetFusion {
 }
 
 impl PointNetFusion {
-    fn levels<'g>(&self, f: &Fwd<'g>, geo: Var<'g>, col: Var<'g>) -> Result<(Var<'g>, Var<'g>, Var<'g>)> {
+    fn levels<'g>(
+        &self,
+        f: &Fwd<'g>,
+        geo: Var<'g>,
+        col: Var<'g>,
+    ) -> Result<(Var<'g>, Var<'g>, Var<'g>)> {
         let (gs, cs) = (geo.shape(), col.shape());
-        if gs.len() != 2 || cs.len() != 2 || gs[0] != cs[0] || gs[1] != self.cfg.geo_in || cs[1] != self.cfg.col_in {
+        if gs.len() != 2
+            || cs.len() != 2
+            || gs[0] != cs[0]
+            || gs[1] != self.cfg.geo_in
+            || cs[1] != self.cfg.col_in
+        {
             return Err(NnError::Shape {
                 layer: "pointnet".into(),
-                expected: format!("geometry [N, {}] and colour [N, {}]", self.cfg.geo_in, self.cfg.col_in),
+                expected: format!(
+                    "geometry [N, {}] and colour [N, {}]",
+                    self.cfg.geo_in, self.cfg.col_in
+                ),
                 got: gs.into_iter().chain(cs).collect(),
             });
         }
@@ -138,7 +170,9 @@ impl PointNetFusion {
         let e2 = self.col2.forward_relu(f, e1)?; // [N, w2]
         let p1 = concat(&[g1, e1], 1)?; // [N, 2·w1]
         let p2 = concat(&[g2, e2], 1)?; // [N, 2·w2]
-        let h = self.glob2.forward_relu(f, self.glob1.forward_relu(f, p2)?)?; // [N, w4]
+        let h = self
+            .glob2
+            .forward_relu(f, self.glob1.forward_relu(f, p2)?)?; // [N, w4]
         let pool = h.mean_axes(&[0], true)?; // [1, w4]
         Ok((p1, p2, pool))
     }
@@ -149,7 +183,10 @@ impl PointNetFusion {
     /// - `geo`: `[N, geo_in]`, `col`: `[N, col_in]` → `[N, out]`
     pub fn forward<'g>(&self, f: &Fwd<'g>, geo: Var<'g>, col: Var<'g>) -> Result<Var<'g>> {
         let (p1, p2, pool) = self.levels(f, geo, col)?;
-        let y = self.fuse.forward_parts(f, &[Input::Points(p1), Input::Points(p2), Input::Broadcast(pool)])?;
+        let y = self.fuse.forward_parts(
+            f,
+            &[Input::Points(p1), Input::Points(p2), Input::Broadcast(pool)],
+        )?;
         Ok(y.relu()) // [N, out]
     }
 
@@ -160,7 +197,11 @@ impl PointNetFusion {
     pub fn forward_literal<'g>(&self, f: &Fwd<'g>, geo: Var<'g>, col: Var<'g>) -> Result<Var<'g>> {
         let n = geo.shape()[0];
         let (p1, p2, pool) = self.levels(f, geo, col)?;
-        let y = self.fuse.forward_concat(f, n, &[Input::Points(p1), Input::Points(p2), Input::Broadcast(pool)])?;
+        let y = self.fuse.forward_concat(
+            f,
+            n,
+            &[Input::Points(p1), Input::Points(p2), Input::Broadcast(pool)],
+        )?;
         Ok(y.relu()) // [N, out]
     }
 }

@@ -74,7 +74,10 @@ impl Linear {
         if parts.is_empty() || col_start + total > self.in_dim {
             return Err(NnError::Shape {
                 layer: "linear (columns)".into(),
-                expected: format!("1 or more parts within {} input channels from column {}", self.in_dim, col_start),
+                expected: format!(
+                    "1 or more parts within {} input channels from column {}",
+                    self.in_dim, col_start
+                ),
                 got: parts.iter().map(Input::width).collect(),
             });
         }
@@ -84,7 +87,11 @@ impl Linear {
         let mut row: Option<Var<'g>> = None;
         for part in parts {
             let c = part.width();
-            let wk = if c == self.in_dim { w } else { w.slice(1, off, off + c)? }; // [out, c]
+            let wk = if c == self.in_dim {
+                w
+            } else {
+                w.slice(1, off, off + c)?
+            }; // [out, c]
             off += c;
             match part {
                 Input::Points(x) => {
@@ -137,7 +144,12 @@ impl Linear {
     ///
     /// # Shapes
     /// - `parts`: as in [`Linear::forward_parts`], `n` = N → `[N, out]`
-    pub fn forward_concat<'g>(&self, f: &Fwd<'g>, n: usize, parts: &[Input<'g>]) -> Result<Var<'g>> {
+    pub fn forward_concat<'g>(
+        &self,
+        f: &Fwd<'g>,
+        n: usize,
+        parts: &[Input<'g>],
+    ) -> Result<Var<'g>> {
         let mut cols = Vec::with_capacity(parts.len());
         for part in parts {
             match part {

@@ -6,7 +6,7 @@
 //! 1. two **independent** farthest-point-sampling runs of `num_fps` indices
 //!    each (different first indices), r-set and i-set;
 //! 2. every pair `(r, i)` with `r ≠ i` gives the Drost pose
-//!    `T = T_{s_r→g}⁻¹ · R_x(α_m − α_s) · T_{c_r→g}` ([`bipose_ppf::pair_pose`]);
+//!    `T = T_{s_r→g}⁻¹ · R_x(α_m − α_s) · T_{c_r→g}` ([`bipose_ppf::pair_pose()`]);
 //! 3. each candidate is scored by the mean residual over **all** N
 //!    correspondences, `(1/N) Σ ‖Rᵀ(s_k − t) − c_k‖` ([`crate::scoring`]);
 //! 4. the best `⌊keep_fraction · num_pairs⌋` (at least one) are kept,

@@ -5,6 +5,10 @@
 //! point-to-plane ICP.
 //!
 //! Poses are [`bipose_geom::ModelToCamera`] (`x_cam = R·x_model + t`), metres.
+//!
+//! Modules: [`candidates`] (pairs → Drost poses → best 10 %), [`scoring`]
+//! (mean residual `(1/N) Σ ‖Rᵀ(x − t) − c‖`), [`regression`] (per-point
+//! quaternion + offset poses), [`fusion`], [`kabsch`], [`icp`], [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod candidates;

@@ -39,7 +39,7 @@ const LANES: usize = 8;
 const CHUNK: usize = 64;
 
 /// Correspondences in structure-of-arrays f32 form, zero-padded to a multiple
-/// of [`CHUNK`] (padding terms are zeroed before summing), ready for scoring.
+/// of 64 (padding terms are zeroed before summing), ready for scoring.
 #[derive(Debug, Clone)]
 pub struct ScoringSet {
     /// x, y, z of the scene points, then x, y, z of the canonical points.

@@ -80,8 +80,8 @@ fn run_cases(cases: usize, n: usize, num_fps: usize) -> usize {
             }
         }
         let p = CandidateParams {
-            num_fps: 30,
-            seed: case,
+            num_fps,
+            seed: case as u64,
             ..Default::default()
         };
         let out = correspondence_candidates(&scene, &canon, &p).expect("candidates");

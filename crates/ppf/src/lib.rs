@@ -3,6 +3,11 @@
 //!
 //! All geometry is f64 on nalgebra, tensor-free, parallel with rayon.
 //! Units are metres and radians.
+//!
+//! Modules: [`fps`] (farthest point sampling), [`grid`] (uniform-grid radius
+//! search), [`normals`] (PCA normals of clouds and depth maps), [`target`]
+//! (the point pair feature and the attention target W), [`pair_pose`] (the
+//! Drost point-pair pose), [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod error;

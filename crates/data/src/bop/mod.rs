@@ -23,7 +23,8 @@ use nalgebra::Vector3;
 use serde::de::DeserializeOwned;
 
 use crate::error::{read_bytes, DataError};
-use crate::frame::{load_depth_mm, load_mask, load_rgb, Frame, Mask, MaskRule};
+use crate::frame::{load_depth_mm, load_mask, load_rgb, MaskRule};
+pub use crate::frame::{Frame, Mask};
 use crate::mesh::load_mesh;
 use crate::object_model::build_object_model;
 use crate::sample::ObjectModel;

@@ -181,8 +181,15 @@ fn dw_plane_dx(gr: &[f32], dx: &mut [f32], wk: &[f32], g: &Geo) {
         let wt = wk[t];
         let grow = &gr[i * g.wo..(i + 1) * g.wo];
         let drow = &mut dx[yi * g.w..(yi + 1) * g.w];
-        for (j, gv) in grow.iter().enumerate().take(hi).skip(lo) {
-            drow[((j * g.s) as isize + off) as usize] += wt * gv;
+        if g.s == 1 {
+            let base = (lo as isize + off) as usize;
+            for (dv, gv) in drow[base..base + (hi - lo)].iter_mut().zip(&grow[lo..hi]) {
+                *dv += wt * gv;
+            }
+        } else {
+            for (j, gv) in grow.iter().enumerate().take(hi).skip(lo) {
+                drow[((j * g.s) as isize + off) as usize] += wt * gv;
+            }
         }
     });
 }
@@ -192,10 +199,21 @@ fn dw_plane_dw(gr: &[f32], x: &[f32], dwk: &mut [f32], g: &Geo) {
     for_taps(g, |i, yi, lo, hi, off, t| {
         let grow = &gr[i * g.wo..(i + 1) * g.wo];
         let xrow = &x[yi * g.w..(yi + 1) * g.w];
-        let mut acc = 0.0f32;
-        for (j, gv) in grow.iter().enumerate().take(hi).skip(lo) {
-            acc += gv * xrow[((j * g.s) as isize + off) as usize];
-        }
+        let acc: f32 = if g.s == 1 {
+            let base = (lo as isize + off) as usize;
+            grow[lo..hi]
+                .iter()
+                .zip(&xrow[base..base + (hi - lo)])
+                .map(|(a, b)| a * b)
+                .sum()
+        } else {
+            grow.iter()
+                .enumerate()
+                .take(hi)
+                .skip(lo)
+                .map(|(j, gv)| gv * xrow[((j * g.s) as isize + off) as usize])
+                .sum()
+        };
         dwk[t] += acc;
     });
 }
