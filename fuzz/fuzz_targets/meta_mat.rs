@@ -6,14 +6,16 @@
 //! tests the real function. Invariants: no panic; on `Ok`, one class index
 //! per pose, poses finite and `factor_depth` positive and finite.
 //!
-//! Known bug skipped: matfile 0.5.0 multiplies the dimensions of a numeric
-//! array with an unchecked `i32` product (`src/parse.rs:617`), which panics
-//! with debug assertions (this target is built with `-a`). It was found in the
-//! first 10 s of fuzzing and is pinned by the regression test
+//! Known bugs skipped: matfile 0.5.0 multiplies the dimensions of a numeric
+//! array with an unchecked `i32` product (`src/parse.rs:617`) and rounds a
+//! tag's byte count up to a multiple of 8 in unchecked `u32`
+//! (`ceil_to_multiple`, `src/parse.rs:185`); both panic with debug assertions
+//! (this target is built with `-a`). Both were found in the first minutes of
+//! fuzzing and are pinned by the regression test
 //! `meta_mat_dimension_product_overflow_is_an_error` in
-//! `crates/data/tests/reliability_readers.rs`; [`dims_overflow`] skips such
-//! inputs (uncompressed top-level variables only) so the run can look for
-//! other bugs.
+//! `crates/data/tests/reliability_readers.rs`; [`known_matfile_overflow`] skips
+//! such inputs (uncompressed data only: it cannot see inside compressed
+//! variables) so the run can look for other bugs.
 #![no_main]
 
 use bipose_data::ycb::read_meta;
@@ -24,14 +26,19 @@ fn scratch(name: &str) -> std::path::PathBuf {
     dir.join(format!("bipose-fuzz-{}-{name}", std::process::id()))
 }
 
-/// True when an uncompressed top-level numeric variable has dimensions whose
-/// product overflows `i32` (the known matfile bug).
-fn dims_overflow(data: &[u8]) -> bool {
+/// True when the input trips one of the two known matfile overflows: a word
+/// that, read as a tag byte count, overflows `ceil_to_multiple(x, 8)`, or an
+/// uncompressed top-level numeric variable whose dimensions' product
+/// overflows `i32`.
+fn known_matfile_overflow(data: &[u8]) -> bool {
     let big = data.get(126..128) == Some(b"MI");
     let u32_at = |k: usize| -> Option<u32> {
         let b: [u8; 4] = data.get(k..k + 4)?.try_into().ok()?;
         Some(if big { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) })
     };
+    if (128..data.len()).step_by(4).any(|k| u32_at(k).is_some_and(|w| w > u32::MAX - 7)) {
+        return true;
+    }
     let mut pos = 128usize;
     while let (Some(ty), Some(size)) = (u32_at(pos), u32_at(pos + 4)) {
         if ty == 14 {
@@ -62,7 +69,7 @@ fn dims_overflow(data: &[u8]) -> bool {
 }
 
 fuzz_target!(|data: &[u8]| {
-    if dims_overflow(data) {
+    if known_matfile_overflow(data) {
         return;
     }
     let path = scratch("meta.mat");

@@ -370,9 +370,10 @@ property float z\nelement junk 1\nproperty list ushort double v\nend_header\n"
 /// (a NaN length fails `l > 1e-12`, so the NaN stays): a PLY whose normals are
 /// `nan` or `inf` loads with non-finite normals, which then reach the model
 /// points through `sample_surface`/`build_object_model`. Binary files can carry
-/// NaN bit patterns the same way. Only positions are checked for finiteness.
+/// NaN bit patterns the same way. Only positions were checked for finiteness.
+/// Fixed in `ply.rs` (normals, colours and texture coordinates are now checked
+/// like positions); this test keeps it fixed.
 #[test]
-#[ignore = "bug found by W8 review: non-finite PLY normals are accepted, fix pending in crates/data/src/mesh/ply.rs (check normals/colours like positions) or mesh.rs::normalise_all"]
 fn ply_non_finite_normals_are_rejected_or_zeroed() {
     let dir = TempDir::new("nan-normals");
     let p = dir.0.join("nan.ply");
@@ -522,8 +523,9 @@ fn meta_mat_mutants_never_panic() {
 /// `frame.rs::load_depth_mm` casts that scale to f32 (`depth_scale as f32` = +∞)
 /// and every invalid (0) pixel becomes `0 · ∞ = NaN`. The same happens with a
 /// BOP `depth_scale` above f32::MAX (e.g. 1e39), which `BopScene::read` accepts.
+/// Fixed in `frame.rs::load_depth_mm` (the product is taken in f64 and 0 stays
+/// 0); this test keeps it fixed.
 #[test]
-#[ignore = "bug found by W8 review: a depth scale that overflows f32 turns 0 (invalid) depth into NaN, fix pending in crates/data/src/frame.rs::load_depth_mm (reject a scale whose f32 is not finite; or compute in f64 and map 0 to 0)"]
 fn depth_scale_overflowing_f32_never_gives_nan_depth() {
     let dir = TempDir::new("depth-scale");
     let p = dir.0.join("d.png");

@@ -7,8 +7,13 @@
 //!    stream ([`crate::train`], run folder `OUT/run`), validating on further on-the-fly frames, never
 //!    on the test frames;
 //! 3. evaluates the best checkpoint on the test split ([`crate::eval`], `OUT/eval`: table,
-//!    results CSV, curve PNG);
+//!    results CSV, curve PNG), each estimate refined by point-to-plane ICP
+//!    ([`crate::infer::refine_icp`]) unless `icp` is off;
 //! 4. runs [`crate::infer`] on the first test crop and draws the overlay (`OUT/overlay.png`).
+//!
+//! The settings (20 epochs of 500 on-the-fly samples, lr 1e-3 with ×0.3 and ×0.1 steps, ICP on)
+//! were chosen on a separately generated validation set (same generator, seed 9999), not on the
+//! demo's test frames.
 //!
 //! [`demo_config`] is the run config (the same as `configs/demo.json`, checked by a test).
 
@@ -55,11 +60,11 @@ pub fn demo_config() -> RunConfig {
             synth: Some(demo_synth()),
         },
         train: TrainSettings {
-            epochs: 12,
-            samples_per_epoch: 320,
+            epochs: 20,
+            samples_per_epoch: 500,
             val_samples: 32,
-            lr: 2e-3,
-            lr_milestones: vec![(0, 1.0), (6, 0.3), (9, 0.1)],
+            lr: 1e-3,
+            lr_milestones: vec![(0, 1.0), (12, 0.3), (16, 0.1)],
             grad_clip: 0.0,
             seed: 1,
         },

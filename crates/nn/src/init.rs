@@ -16,6 +16,7 @@ pub fn torch_default(fan_in: usize) -> Init {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

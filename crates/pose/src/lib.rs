@@ -8,7 +8,7 @@
 //!
 //! Modules: [`candidates`] (pairs → Drost poses → best 10 %), [`scoring`]
 //! (mean residual `(1/N) Σ ‖Rᵀ(x − t) − c‖`), [`regression`] (per-point
-//! quaternion + offset poses), [`fusion`], [`kabsch`], [`icp`], [`error`].
+//! quaternion + offset poses), [`fusion`], [`mod@kabsch`], [`icp`], [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod candidates;

@@ -6,7 +6,7 @@
 //!
 //! Modules: [`fps`] (farthest point sampling), [`grid`] (uniform-grid radius
 //! search), [`normals`] (PCA normals of clouds and depth maps), [`target`]
-//! (the point pair feature and the attention target W), [`pair_pose`] (the
+//! (the point pair feature and the attention target W), [`mod@pair_pose`] (the
 //! Drost point-pair pose), [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
