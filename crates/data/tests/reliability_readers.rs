@@ -538,7 +538,9 @@ fn depth_scale_overflowing_f32_never_gives_nan_depth() {
 /// crash-b616b447abbc8fb87b8616796aa7673e4ae62c5b, 10 s into the first run):
 /// matfile 0.5.0 `src/parse.rs:617` computes the element count as
 /// `dimensions.iter().product::<i32>()`, which overflows for dimensions such as
-/// `[65536, 65536, 1]`. With debug assertions (`cargo test`, `cargo build`) that
+/// `[65536, 65536, 1]`; and `src/parse.rs:185` (`ceil_to_multiple`) rounds a
+/// tag's byte count up to a multiple of 8 in `u32`, which overflows for a
+/// count above `u32::MAX − 7` (second run). With debug assertions (`cargo test`, `cargo build`) that
 /// is a panic inside `MatFile::parse`, reached from `bipose_data::ycb::read_meta`
 /// on any corrupt `-meta.mat`; in release builds it wraps and the file is
 /// rejected (so this test passes under `--release` and fails without it).
@@ -561,7 +563,19 @@ fn meta_mat_dimension_product_overflow_is_an_error() {
         Ok(res) => assert!(res.is_err(), "accepted a 65536×65536 pose array: {res:?}"),
         Err(_) => panic!("read_meta panicked on a dimension product that overflows i32"),
     }
-    // The fuzzer's own input, byte for byte (696 bytes, MAT header + 5 variables).
+    // Second overflow (400 of the second run's artifacts, e.g.
+    // crash-8bbc398f0a68f1c6de2b698894856ef9e51a3a3a): a tag whose byte count is
+    // above u32::MAX − 7 overflows `ceil_to_multiple` (matfile `src/parse.rs:185`).
+    let mut g = mat_header();
+    g.extend_from_slice(&14u32.to_le_bytes());
+    g.extend_from_slice(&u32::MAX.to_le_bytes());
+    g.extend_from_slice(&[0u8; 16]);
+    std::fs::write(&p, &g).expect("write fixture");
+    assert!(
+        catch_unwind(AssertUnwindSafe(|| read_meta(&p).is_err())).unwrap_or(false),
+        "read_meta panicked (or accepted) a tag claiming u32::MAX bytes"
+    );
+    // The first fuzz artifact, rebuilt (MAT header + 3 variables).
     let crash = fuzz_artifact_meta();
     std::fs::write(&p, &crash).expect("write artifact");
     assert!(catch_unwind(AssertUnwindSafe(|| read_meta(&p).is_ok())).is_ok(), "read_meta panicked on the fuzz artifact");
