@@ -42,11 +42,6 @@ impl TrainDisplay {
     fn on(&mut self, e: &TrainEvent) {
         match e {
             TrainEvent::Status(s) => eprintln!("{s}"),
-            TrainEvent::Generating(d, t) => {
-                if *d == *t {
-                    eprintln!("generated {t} frames");
-                }
-            }
             TrainEvent::EpochStart { epoch, epochs, samples, lr } => {
                 let pb = bar(*samples as u64, "{prefix} [{bar:30}] {pos}/{len} {msg} (ETA {eta})");
                 pb.set_prefix(format!("epoch {}/{epochs} lr {lr:.1e}", epoch + 1));
@@ -203,7 +198,6 @@ pub fn demo(out: PathBuf, sets: Vec<String>, icp: bool) -> Result<()> {
     let mut ev = eval_display();
     let rep = bipose_model::demo::run(&DemoOptions { out, sets, icp }, &mut |e| match e {
         DemoEvent::Status(s) => eprintln!("{s}"),
-        DemoEvent::Generating(..) => {}
         DemoEvent::Train(t) => d.on(t),
         DemoEvent::Eval(x) => ev(x),
     })?;

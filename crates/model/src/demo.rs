@@ -87,8 +87,6 @@ pub struct DemoOptions {
 pub enum DemoEvent {
     /// A status line.
     Status(String),
-    /// Generating the test frames `(done, total)`.
-    Generating(usize, usize),
     /// Training.
     Train(TrainEvent),
     /// Evaluation.

@@ -212,8 +212,6 @@ pub struct TrainOptions {
 pub enum TrainEvent {
     /// A free-form status line.
     Status(String),
-    /// Generating the synthetic test split: `(done, total)` frames.
-    Generating(usize, usize),
     /// An epoch starts.
     EpochStart {
         /// The epoch (0-based).
@@ -354,7 +352,6 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
         }
         c
     };
-    write_json(&run.run_config_path(), &cfg)?;
     let root = resolve_root(&cfg.dataset, opts.root.as_deref())?;
     let pre_cfg = cfg.model_config(&[])?;
     progress(&TrainEvent::Status(format!("dataset {} at {}", cfg.dataset.name, root.display())));
@@ -382,8 +379,10 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
         state = ck.state.ok_or_else(|| RunError::Checkpoint { path: ck.dir.clone(), expected: "state.json".into(), got: "none".into() })?;
         let kept: Vec<EpochRecord> = run.read_metrics()?.into_iter().filter(|r| r.epoch < state.epochs_done).collect();
         run.write_metrics(&kept)?;
+        write_json(&run.run_config_path(), &cfg)?;
         progress(&TrainEvent::Status(format!("resuming after epoch {} (step {})", state.epochs_done, state.global_step)));
     } else {
+        write_json(&run.run_config_path(), &cfg)?;
         run.write_metrics(&[])?;
     }
     let objects: Vec<_> = source.obj_ids.iter().map(|o| source.models[o].clone()).collect();
@@ -495,6 +494,22 @@ mod tests {
             "train": {"epochs": 2, "samples_per_epoch": 8, "val_samples": 4, "lr": 1e-3, "lr_milestones": [[0, 1.0], [1, 0.3]], "seed": 1}
         })
         .to_string()
+    }
+
+    #[test]
+    fn shipped_run_configs_validate() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        if !dir.is_dir() {
+            eprintln!("skipping: {} not found", dir.display());
+            return;
+        }
+        for name in ["demo", "synth-lm", "synth-lmo", "linemod", "occ-linemod", "ycbv"] {
+            let c = RunConfig::load(&dir.join(format!("{name}.json")), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(c.name, name);
+        }
+        let paper = RunConfig::load(&dir.join("linemod.json"), &[]).unwrap();
+        assert_eq!(paper.schedule(), StepSchedule::paper(), "the real-data configs use the paper's schedule");
+        assert_eq!(paper.model_config(&[1]).unwrap().n_points, 1000);
     }
 
     #[test]
