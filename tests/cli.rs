@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used)]
 //! End-to-end tests of the `bipose` binary: help, synth → train → eval → infer on a small
 //! generated dataset, bit-exact resume, `eval --results` on the real LM-O GT results CSV, and one
 //! test per documented bad input (one line on stderr, non-zero exit, no panic).
@@ -25,7 +26,12 @@ fn run(args: &[&str]) -> Output {
 
 fn ok(args: &[&str]) -> String {
     let o = run(args);
-    assert!(o.status.success(), "bipose {args:?} failed:\n{}\n{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "bipose {args:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
@@ -36,8 +42,15 @@ fn fails_with(args: &[&str], needle: &str) {
     assert!(!o.status.success(), "bipose {args:?} succeeded");
     assert!(!err.contains("panicked"), "bipose {args:?} panicked: {err}");
     let last = err.lines().last().unwrap_or("");
-    assert!(last.starts_with("error: ") && last.contains(needle), "bipose {args:?}: expected an error line with `{needle}`, got:\n{err}");
-    assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
+    assert!(
+        last.starts_with("error: ") && last.contains(needle),
+        "bipose {args:?}: expected an error line with `{needle}`, got:\n{err}"
+    );
+    assert_eq!(
+        err.lines().filter(|l| l.starts_with("error")).count(),
+        1,
+        "{err}"
+    );
 }
 
 fn synth_json() -> serde_json::Value {
@@ -68,7 +81,13 @@ fn dataset(dir: &Path) -> PathBuf {
     let sc = dir.join("synth.json");
     std::fs::write(&sc, synth_json().to_string()).unwrap();
     let data = dir.join("data");
-    ok(&["synth", "--config", sc.to_str().unwrap(), "--out", data.to_str().unwrap()]);
+    ok(&[
+        "synth",
+        "--config",
+        sc.to_str().unwrap(),
+        "--out",
+        data.to_str().unwrap(),
+    ]);
     assert!(data.join("test_targets_bop19.json").is_file());
     data
 }
@@ -81,7 +100,10 @@ fn s(p: &Path) -> &str {
 fn help_lists_the_subcommands() {
     let out = ok(&["--help"]);
     for c in ["train", "eval", "infer", "synth", "masks", "demo"] {
-        assert!(out.lines().any(|l| l.trim_start().starts_with(c)), "`{c}` missing from --help:\n{out}");
+        assert!(
+            out.lines().any(|l| l.trim_start().starts_with(c)),
+            "`{c}` missing from --help:\n{out}"
+        );
     }
 }
 
@@ -91,52 +113,134 @@ fn train_eval_infer_end_to_end() {
     let data = dataset(&dir);
     let cfg = run_config(&dir, 1);
     let run_dir = dir.join("run");
-    ok(&["train", "--config", s(&cfg), "--out", s(&run_dir), "--root", s(&data)]);
-    for f in ["run_config.json", "metrics.jsonl", "last/weights.safetensors", "last/optimizer.safetensors", "last/config.json", "last/state.json", "best/weights.safetensors"] {
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run_dir),
+        "--root",
+        s(&data),
+    ]);
+    for f in [
+        "run_config.json",
+        "metrics.jsonl",
+        "last/weights.safetensors",
+        "last/optimizer.safetensors",
+        "last/config.json",
+        "last/state.json",
+        "best/weights.safetensors",
+    ] {
         assert!(run_dir.join(f).is_file(), "{f} missing");
     }
     let log = std::fs::read_to_string(run_dir.join("metrics.jsonl")).unwrap();
     let line: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
-    assert!(line["loss"].as_f64().unwrap() > 0.0 && line["val_ad_pct"].is_number(), "{line}");
+    assert!(
+        line["loss"].as_f64().unwrap() > 0.0 && line["val_ad_pct"].is_number(),
+        "{line}"
+    );
 
     let ev = dir.join("eval");
-    let out = ok(&["eval", "--dataset", &format!("bop:{}", s(&data)), "--checkpoint", s(&run_dir), "--out", s(&ev)]);
+    let out = ok(&[
+        "eval",
+        "--dataset",
+        &format!("bop:{}", s(&data)),
+        "--checkpoint",
+        s(&run_dir),
+        "--out",
+        s(&ev),
+    ]);
     assert!(out.contains("| ALL |"), "{out}");
-    let table: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ev.join("table.json")).unwrap()).unwrap();
+    let table: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ev.join("table.json")).unwrap()).unwrap();
     assert_eq!(table["all"]["count"].as_u64(), Some(6));
     let csv = std::fs::read_to_string(ev.join("results.csv")).unwrap();
-    assert!(csv.starts_with("scene_id,im_id,obj_id,score,R,t,time"), "{csv}");
+    assert!(
+        csv.starts_with("scene_id,im_id,obj_id,score,R,t,time"),
+        "{csv}"
+    );
     assert!(csv.lines().count() >= 2);
     let png = image::open(ev.join("curves.png")).unwrap();
     assert_eq!((png.width(), png.height()), (640, 480));
 
     // The estimates CSV scores the same through --results.
     let ev2 = dir.join("eval2");
-    ok(&["eval", "--dataset", &format!("bop:{}", s(&data)), "--results", s(&ev.join("results.csv")), "--out", s(&ev2)]);
-    let t2: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(ev2.join("table.json")).unwrap()).unwrap();
-    let (a, b) = (table["all"]["add_auc_pct"].as_f64().unwrap(), t2["all"]["add_auc_pct"].as_f64().unwrap());
+    ok(&[
+        "eval",
+        "--dataset",
+        &format!("bop:{}", s(&data)),
+        "--results",
+        s(&ev.join("results.csv")),
+        "--out",
+        s(&ev2),
+    ]);
+    let t2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ev2.join("table.json")).unwrap()).unwrap();
+    let (a, b) = (
+        table["all"]["add_auc_pct"].as_f64().unwrap(),
+        t2["all"]["add_auc_pct"].as_f64().unwrap(),
+    );
     assert!((a - b).abs() < 0.5, "checkpoint {a} vs csv {b}");
 
     let scene = data.join("test/000002");
     let overlay = dir.join("overlay.png");
     let out = ok(&[
-        "infer", "--checkpoint", s(&run_dir), "--rgb", s(&scene.join("rgb/000001.png")), "--depth", s(&scene.join("depth/000001.png")),
-        "--mask", s(&scene.join("mask_visib/000001_000000.png")), "--camera", s(&data.join("camera.json")), "--object", "2", "--overlay", s(&overlay),
+        "infer",
+        "--checkpoint",
+        s(&run_dir),
+        "--rgb",
+        s(&scene.join("rgb/000001.png")),
+        "--depth",
+        s(&scene.join("depth/000001.png")),
+        "--mask",
+        s(&scene.join("mask_visib/000001_000000.png")),
+        "--camera",
+        s(&data.join("camera.json")),
+        "--object",
+        "2",
+        "--overlay",
+        s(&overlay),
     ]);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let t = v["t_mm"].as_array().unwrap();
-    assert!(t[2].as_f64().unwrap() > 200.0 && t[2].as_f64().unwrap() < 1500.0, "{v}");
-    let q: f64 = v["quaternion_wxyz"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap().powi(2)).sum();
+    assert!(
+        t[2].as_f64().unwrap() > 200.0 && t[2].as_f64().unwrap() < 1500.0,
+        "{v}"
+    );
+    let q: f64 = v["quaternion_wxyz"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap().powi(2))
+        .sum();
     assert!((q - 1.0).abs() < 1e-6);
     assert!(v["ms"]["network"].as_f64().unwrap() > 0.0);
     let rgb = image::open(scene.join("rgb/000001.png")).unwrap().to_rgb8();
     let ov = image::open(&overlay).unwrap().to_rgb8();
     assert_eq!(rgb.dimensions(), ov.dimensions());
-    assert!(rgb.pixels().zip(ov.pixels()).filter(|(a, b)| a != b).count() > 10, "the overlay drew nothing");
+    assert!(
+        rgb.pixels()
+            .zip(ov.pixels())
+            .filter(|(a, b)| a != b)
+            .count()
+            > 10,
+        "the overlay drew nothing"
+    );
     // --bbox works too.
     let out = ok(&[
-        "infer", "--checkpoint", s(&run_dir), "--rgb", s(&scene.join("rgb/000001.png")), "--depth", s(&scene.join("depth/000001.png")),
-        "--bbox", "100,60,120,120", "--camera", s(&data.join("camera.json")), "--object", "2",
+        "infer",
+        "--checkpoint",
+        s(&run_dir),
+        "--rgb",
+        s(&scene.join("rgb/000001.png")),
+        "--depth",
+        s(&scene.join("depth/000001.png")),
+        "--bbox",
+        "100,60,120,120",
+        "--camera",
+        s(&data.join("camera.json")),
+        "--object",
+        "2",
     ]);
     assert!(out.contains("quaternion_wxyz"));
     std::fs::remove_dir_all(&dir).unwrap();
@@ -147,7 +251,10 @@ fn train_eval_infer_end_to_end() {
 fn safetensors(p: &Path) -> (serde_json::Value, Vec<u8>) {
     let b = std::fs::read(p).unwrap();
     let n = u64::from_le_bytes(b[..8].try_into().unwrap()) as usize;
-    (serde_json::from_slice(&b[8..8 + n]).unwrap(), b[8 + n..].to_vec())
+    (
+        serde_json::from_slice(&b[8..8 + n]).unwrap(),
+        b[8 + n..].to_vec(),
+    )
 }
 
 #[test]
@@ -156,15 +263,37 @@ fn resumed_run_equals_uninterrupted_run() {
     let data = dataset(&dir);
     let cfg = run_config(&dir, 2);
     let (a, b) = (dir.join("a"), dir.join("b"));
-    ok(&["train", "--config", s(&cfg), "--out", s(&a), "--root", s(&data)]);
-    ok(&["train", "--config", s(&cfg), "--out", s(&b), "--root", s(&data), "--stop-after", "1"]);
-    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(b.join("last/state.json")).unwrap()).unwrap();
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&a),
+        "--root",
+        s(&data),
+    ]);
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&b),
+        "--root",
+        s(&data),
+        "--stop-after",
+        "1",
+    ]);
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("last/state.json")).unwrap()).unwrap();
     assert_eq!(state["epochs_done"].as_u64(), Some(1));
     ok(&["train", "--resume", s(&b), "--root", s(&data)]);
     let wa = safetensors(&a.join("last/weights.safetensors"));
     let wb = safetensors(&b.join("last/weights.safetensors"));
     assert!(wa.1.len() > 1000);
-    assert!(wa == wb, "resumed weights differ from the uninterrupted run");
+    assert!(
+        wa == wb,
+        "resumed weights differ from the uninterrupted run"
+    );
     let oa = safetensors(&a.join("last/optimizer.safetensors"));
     let ob = safetensors(&b.join("last/optimizer.safetensors"));
     assert!(oa == ob, "optimiser states differ");
@@ -174,7 +303,19 @@ fn resumed_run_equals_uninterrupted_run() {
     assert_eq!(lb.lines().count(), 2);
     // A different seed gives different weights (the comparison above can fail).
     let c = dir.join("c");
-    ok(&["train", "--config", s(&cfg), "--out", s(&c), "--root", s(&data), "--set", "train.seed=4", "--stop-after", "1"]);
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&c),
+        "--root",
+        s(&data),
+        "--set",
+        "train.seed=4",
+        "--stop-after",
+        "1",
+    ]);
     ok(&["train", "--resume", s(&c), "--root", s(&data)]);
     assert!(safetensors(&c.join("last/weights.safetensors")) != wa);
     std::fs::remove_dir_all(&dir).unwrap();
@@ -185,8 +326,13 @@ fn shared() -> PathBuf {
 }
 
 fn ad_pct(table: &Path) -> (f64, u64, u64) {
-    let t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(table).unwrap()).unwrap();
-    (t["all"]["ad_recall_pct"].as_f64().unwrap(), t["all"]["count"].as_u64().unwrap(), t["all"]["n_missing"].as_u64().unwrap())
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(table).unwrap()).unwrap();
+    (
+        t["all"]["ad_recall_pct"].as_f64().unwrap(),
+        t["all"]["count"].as_u64().unwrap(),
+        t["all"]["n_missing"].as_u64().unwrap(),
+    )
 }
 
 #[test]
@@ -199,12 +345,29 @@ fn gt_results_csv_scores_100_percent_on_lmo_targets() {
     }
     let dir = tmp("lmo");
     let ds = format!("bop:{}", s(&lmo));
-    let out = ok(&["eval", "--dataset", &ds, "--results", s(&csv), "--out", s(&dir.join("t"))]);
+    let out = ok(&[
+        "eval",
+        "--dataset",
+        &ds,
+        "--results",
+        s(&csv),
+        "--out",
+        s(&dir.join("t")),
+    ]);
     assert!(out.contains("test_targets_bop19.json"), "{out}");
     let (pct, n, missing) = ad_pct(&dir.join("t/table.json"));
     assert_eq!((n, missing), (1445, 0));
     assert!((pct - 100.0).abs() < 1e-9, "{pct}");
-    ok(&["eval", "--dataset", &ds, "--results", s(&csv), "--out", s(&dir.join("a")), "--all-instances"]);
+    ok(&[
+        "eval",
+        "--dataset",
+        &ds,
+        "--results",
+        s(&csv),
+        "--out",
+        s(&dir.join("a")),
+        "--all-instances",
+    ]);
     let (pct, n, missing) = ad_pct(&dir.join("a/table.json"));
     assert_eq!(n, 1517);
     // 1445 of the 1517 GT instances have an estimate in the GT CSV; the rest count as failures.
@@ -217,13 +380,56 @@ fn gt_results_csv_scores_100_percent_on_lmo_targets() {
 fn bad_inputs_give_one_line_errors() {
     let dir = tmp("errors");
     // A bad path.
-    fails_with(&["train", "--config", "/nonexistent/run.json", "--out", s(&dir.join("x"))], "/nonexistent/run.json");
-    fails_with(&["eval", "--dataset", "bop:/nonexistent/ds", "--results", "r.csv"], "/nonexistent/ds");
-    fails_with(&["eval", "--dataset", "coco", "--results", "r.csv"], "--dataset");
+    fails_with(
+        &[
+            "train",
+            "--config",
+            "/nonexistent/run.json",
+            "--out",
+            s(&dir.join("x")),
+        ],
+        "/nonexistent/run.json",
+    );
+    fails_with(
+        &[
+            "eval",
+            "--dataset",
+            "bop:/nonexistent/ds",
+            "--results",
+            "r.csv",
+        ],
+        "/nonexistent/ds",
+    );
+    fails_with(
+        &["eval", "--dataset", "coco", "--results", "r.csv"],
+        "--dataset",
+    );
     // An unknown and an out-of-range config key.
     let cfg = run_config(&dir, 1);
-    fails_with(&["train", "--config", s(&cfg), "--out", s(&dir.join("x")), "--set", "train.epochz=3"], "epochz");
-    fails_with(&["train", "--config", s(&cfg), "--out", s(&dir.join("x")), "--set", "model.crop_size=30"], "crop_size");
+    fails_with(
+        &[
+            "train",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&dir.join("x")),
+            "--set",
+            "train.epochz=3",
+        ],
+        "epochz",
+    );
+    fails_with(
+        &[
+            "train",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(&dir.join("x")),
+            "--set",
+            "model.crop_size=30",
+        ],
+        "crop_size",
+    );
     // No dataset root anywhere: the message names all three places.
     let bop_cfg = dir.join("bop.json");
     let v = serde_json::json!({
@@ -232,48 +438,131 @@ fn bad_inputs_give_one_line_errors() {
         "train": {"epochs": 1, "samples_per_epoch": 8, "val_samples": 0, "lr": 1e-3, "lr_milestones": [], "seed": 1}
     });
     std::fs::write(&bop_cfg, v.to_string()).unwrap();
-    let o = bin().args(["train", "--config", s(&bop_cfg), "--out", s(&dir.join("y"))]).env_remove("BIPOSE_DATA").output().unwrap();
+    let o = bin()
+        .args(["train", "--config", s(&bop_cfg), "--out", s(&dir.join("y"))])
+        .env_remove("BIPOSE_DATA")
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("--root") && err.contains("BIPOSE_DATA") && err.contains("/nonexistent/root"), "{err}");
+    assert!(
+        !o.status.success()
+            && err.contains("--root")
+            && err.contains("BIPOSE_DATA")
+            && err.contains("/nonexistent/root"),
+        "{err}"
+    );
 
     // A trained checkpoint for the checkpoint errors.
     let data = dataset(&dir);
     let run_dir = dir.join("run");
-    ok(&["train", "--config", s(&cfg), "--out", s(&run_dir), "--root", s(&data), "--set", "train.val_samples=0"]);
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run_dir),
+        "--root",
+        s(&data),
+        "--set",
+        "train.val_samples=0",
+    ]);
     let scene = data.join("test/000001");
-    let (rgb, depth, mask, cam) = (scene.join("rgb/000000.png"), scene.join("depth/000000.png"), scene.join("mask_visib/000000_000000.png"), data.join("camera.json"));
+    let (rgb, depth, mask, cam) = (
+        scene.join("rgb/000000.png"),
+        scene.join("depth/000000.png"),
+        scene.join("mask_visib/000000_000000.png"),
+        data.join("camera.json"),
+    );
     let infer = |ck: &Path, extra: &[&str]| {
-        let mut a = vec!["infer", "--checkpoint", s(ck), "--rgb", s(&rgb), "--depth", s(&depth), "--camera", s(&cam)];
+        let mut a = vec![
+            "infer",
+            "--checkpoint",
+            s(ck),
+            "--rgb",
+            s(&rgb),
+            "--depth",
+            s(&depth),
+            "--camera",
+            s(&cam),
+        ];
         a.extend_from_slice(extra);
         a.into_iter().map(String::from).collect::<Vec<_>>()
     };
-    let call = |args: Vec<String>, needle: &str| fails_with(&args.iter().map(String::as_str).collect::<Vec<_>>(), needle);
+    let call = |args: Vec<String>, needle: &str| {
+        fails_with(&args.iter().map(String::as_str).collect::<Vec<_>>(), needle)
+    };
     // An object id the checkpoint lacks.
-    call(infer(&run_dir, &["--mask", s(&mask), "--object", "7"]), "object 7 is not in the checkpoint");
+    call(
+        infer(&run_dir, &["--mask", s(&mask), "--object", "7"]),
+        "object 7 is not in the checkpoint",
+    );
     // A bad image path.
-    call(infer(&run_dir, &["--mask", "/nonexistent/mask.png", "--object", "1"]), "/nonexistent/mask.png");
+    call(
+        infer(
+            &run_dir,
+            &["--mask", "/nonexistent/mask.png", "--object", "1"],
+        ),
+        "/nonexistent/mask.png",
+    );
     // A crop with no valid depth: a box over a region with no depth.
     let zero = dir.join("zero-depth.png");
-    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240).save(&zero).unwrap();
-    let args: Vec<String> = vec!["infer", "--checkpoint", s(&run_dir), "--rgb", s(&rgb), "--depth", s(&zero), "--camera", s(&cam), "--bbox", "10,10,40,40", "--object", "1"]
-        .into_iter()
-        .map(String::from)
-        .collect();
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(320, 240)
+        .save(&zero)
+        .unwrap();
+    let args: Vec<String> = vec![
+        "infer",
+        "--checkpoint",
+        s(&run_dir),
+        "--rgb",
+        s(&rgb),
+        "--depth",
+        s(&zero),
+        "--camera",
+        s(&cam),
+        "--bbox",
+        "10,10,40,40",
+        "--object",
+        "1",
+    ]
+    .into_iter()
+    .map(String::from)
+    .collect();
     call(args, "no valid depth");
     // A checkpoint of another preset: resuming with another preset, and a checkpoint whose
     // config names another preset than its weights.
-    fails_with(&["train", "--resume", s(&run_dir), "--root", s(&data), "--set", "model.preset=cpu", "--set", "train.epochs=2"], "checkpoint");
+    fails_with(
+        &[
+            "train",
+            "--resume",
+            s(&run_dir),
+            "--root",
+            s(&data),
+            "--set",
+            "model.preset=cpu",
+            "--set",
+            "train.epochs=2",
+        ],
+        "checkpoint",
+    );
     let bad = dir.join("bad-ck");
     std::fs::create_dir_all(&bad).unwrap();
     for f in ["weights.safetensors", "objects.json", "state.json"] {
         std::fs::copy(run_dir.join("last").join(f), bad.join(f)).unwrap();
     }
-    let mut cpu: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run_dir.join("last/config.json")).unwrap()).unwrap();
+    let mut cpu: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("last/config.json")).unwrap())
+            .unwrap();
     cpu["n_points"] = serde_json::json!(500);
     cpu["name"] = serde_json::json!("cpu");
     std::fs::write(bad.join("config.json"), cpu.to_string()).unwrap();
-    let o = run(&infer(&bad, &["--mask", s(&mask), "--object", "1"]).iter().map(String::as_str).collect::<Vec<_>>());
+    let o = run(&infer(&bad, &["--mask", s(&mask), "--object", "1"])
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && !err.contains("panicked") && err.lines().count() == 1, "{err}");
+    assert!(
+        !o.status.success() && !err.contains("panicked") && err.lines().count() == 1,
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -151,7 +151,7 @@ struct MasksArgs {
 #[derive(Args, Debug)]
 struct DemoArgs {
     /// Output folder.
-    #[arg(long, default_value = "demo-out")]
+    #[arg(long, default_value = "out/demo")]
     out: PathBuf,
     /// Override a value of the demo's run config (e.g. train.epochs=2).
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -164,9 +164,33 @@ struct DemoArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Train(a) => progress::train(a.config, a.sets, a.resume, a.out, a.root, a.stop_after),
-        Command::Eval(a) => progress::eval(a.dataset, a.checkpoint, a.results, a.root, a.all_instances, a.split, a.out, a.limit, a.icp),
-        Command::Infer(a) => progress::infer(a.checkpoint, a.rgb, a.depth, a.mask, a.bbox, a.camera, a.object, a.model, a.overlay, a.seed, a.icp),
+        Command::Train(a) => {
+            progress::train(a.config, a.sets, a.resume, a.out, a.root, a.stop_after)
+        }
+        Command::Eval(a) => progress::eval(
+            a.dataset,
+            a.checkpoint,
+            a.results,
+            a.root,
+            a.all_instances,
+            a.split,
+            a.out,
+            a.limit,
+            a.icp,
+        ),
+        Command::Infer(a) => progress::infer(
+            a.checkpoint,
+            a.rgb,
+            a.depth,
+            a.mask,
+            a.bbox,
+            a.camera,
+            a.object,
+            a.model,
+            a.overlay,
+            a.seed,
+            a.icp,
+        ),
         Command::Synth(a) => progress::synth(a.config, a.sets, a.out),
         Command::Masks(a) => progress::masks(a.root, a.split, a.delta_mm),
         Command::Demo(a) => progress::demo(a.out, a.sets, !a.no_icp),
@@ -174,7 +198,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let msg = format!("{e:#}").replace('\n', " ");
+            let msg = format!("{e}").replace('\n', " ");
             eprintln!("error: {msg}");
             ExitCode::FAILURE
         }

@@ -42,12 +42,25 @@ impl TrainDisplay {
     fn on(&mut self, e: &TrainEvent) {
         match e {
             TrainEvent::Status(s) => eprintln!("{s}"),
-            TrainEvent::EpochStart { epoch, epochs, samples, lr } => {
-                let pb = bar(*samples as u64, "{prefix} [{bar:30}] {pos}/{len} {msg} (ETA {eta})");
+            TrainEvent::EpochStart {
+                epoch,
+                epochs,
+                samples,
+                lr,
+            } => {
+                let pb = bar(
+                    *samples as u64,
+                    "{prefix} [{bar:30}] {pos}/{len} {msg} (ETA {eta})",
+                );
                 pb.set_prefix(format!("epoch {}/{epochs} lr {lr:.1e}", epoch + 1));
                 self.bar = Some(pb);
             }
-            TrainEvent::Step { done, samples_per_s, mean, .. } => {
+            TrainEvent::Step {
+                done,
+                samples_per_s,
+                mean,
+                ..
+            } => {
                 if let Some(pb) = &self.bar {
                     pb.set_position(*done as u64);
                     pb.set_message(format!(
@@ -72,7 +85,14 @@ impl TrainDisplay {
 }
 
 /// `bipose train`.
-pub fn train(config: Option<PathBuf>, sets: Vec<String>, resume: Option<PathBuf>, out: Option<PathBuf>, root: Option<PathBuf>, stop_after: Option<usize>) -> Result<()> {
+pub fn train(
+    config: Option<PathBuf>,
+    sets: Vec<String>,
+    resume: Option<PathBuf>,
+    out: Option<PathBuf>,
+    root: Option<PathBuf>,
+    stop_after: Option<usize>,
+) -> Result<()> {
     let (cfg, resume_sets) = match (&config, &resume) {
         (Some(c), _) => (Some(RunConfig::load(c, &sets)?), vec![]),
         (None, Some(_)) => (None, sets),
@@ -84,10 +104,19 @@ pub fn train(config: Option<PathBuf>, sets: Vec<String>, resume: Option<PathBuf>
         (None, None, Some(c)) => PathBuf::from("runs").join(&c.name),
         (None, None, None) => anyhow::bail!("train needs --out or --resume"),
     };
-    let opts = TrainOptions { config: cfg, resume_sets, run_dir, root, resume: resume.is_some(), stop_after };
+    let opts = TrainOptions {
+        config: cfg,
+        resume_sets,
+        run_dir,
+        root,
+        resume: resume.is_some(),
+        stop_after,
+    };
     let mut d = TrainDisplay { bar: None };
     let rep = bipose_model::train::run(&opts, &mut |e| d.on(e))?;
-    let best = rep.best_val_ad_pct.map_or_else(|| "-".to_string(), |b| format!("{b:.1} %"));
+    let best = rep
+        .best_val_ad_pct
+        .map_or_else(|| "-".to_string(), |b| format!("{b:.1} %"));
     println!(
         "trained {} epochs ({} steps) in {:.1} s; best validation ADD(-S)<0.1d {best}; run folder {}",
         rep.epochs_done,
@@ -103,7 +132,9 @@ fn eval_display() -> impl FnMut(&EvalEvent) {
     move |e| match e {
         EvalEvent::Status(s) => eprintln!("{s}"),
         EvalEvent::Estimating(d, t) => {
-            let b = pb.get_or_insert_with(|| bar(*t as u64, "estimating [{bar:30}] {pos}/{len} (ETA {eta})"));
+            let b = pb.get_or_insert_with(|| {
+                bar(*t as u64, "estimating [{bar:30}] {pos}/{len} (ETA {eta})")
+            });
             b.set_position(*d as u64);
             if d == t {
                 b.finish_and_clear();
@@ -114,10 +145,30 @@ fn eval_display() -> impl FnMut(&EvalEvent) {
 
 /// `bipose eval`.
 #[allow(clippy::too_many_arguments)]
-pub fn eval(dataset: String, checkpoint: Option<PathBuf>, results: Option<PathBuf>, root: Option<PathBuf>, all_instances: bool, split: String, out: Option<PathBuf>, limit: Option<usize>, icp: bool) -> Result<()> {
+pub fn eval(
+    dataset: String,
+    checkpoint: Option<PathBuf>,
+    results: Option<PathBuf>,
+    root: Option<PathBuf>,
+    all_instances: bool,
+    split: String,
+    out: Option<PathBuf>,
+    limit: Option<usize>,
+    icp: bool,
+) -> Result<()> {
     let dataset = DatasetArg::parse(&dataset)?;
     let out = out.unwrap_or_else(|| bipose_model::eval::default_out(&dataset));
-    let opts = EvalOptions { dataset, root, checkpoint, results, all_instances, split, out, limit, icp };
+    let opts = EvalOptions {
+        dataset,
+        root,
+        checkpoint,
+        results,
+        all_instances,
+        split,
+        out,
+        limit,
+        icp,
+    };
     let rep = bipose_model::eval::run(&opts, &mut eval_display())?;
     print!("{}", rep.table.to_markdown());
     println!(
@@ -139,13 +190,36 @@ pub fn eval(dataset: String, checkpoint: Option<PathBuf>, results: Option<PathBu
 
 /// `bipose infer`.
 #[allow(clippy::too_many_arguments)]
-pub fn infer(checkpoint: PathBuf, rgb: PathBuf, depth: PathBuf, mask: Option<PathBuf>, bbox: Option<String>, camera: PathBuf, object: Option<u32>, model: Option<PathBuf>, overlay: Option<PathBuf>, seed: u64, icp: bool) -> Result<()> {
+pub fn infer(
+    checkpoint: PathBuf,
+    rgb: PathBuf,
+    depth: PathBuf,
+    mask: Option<PathBuf>,
+    bbox: Option<String>,
+    camera: PathBuf,
+    object: Option<u32>,
+    model: Option<PathBuf>,
+    overlay: Option<PathBuf>,
+    seed: u64,
+    icp: bool,
+) -> Result<()> {
     let region = match (mask, bbox) {
         (Some(m), _) => Region::Mask(m),
         (None, Some(b)) => Region::BBox(parse_bbox(&b)?),
         (None, None) => anyhow::bail!("infer needs --mask or --bbox"),
     };
-    let opts = InferOptions { checkpoint, rgb, depth, region, camera, object, model, overlay, seed, icp };
+    let opts = InferOptions {
+        checkpoint,
+        rgb,
+        depth,
+        region,
+        camera,
+        object,
+        model,
+        overlay,
+        seed,
+        icp,
+    };
     let out = bipose_model::infer::run(&opts)?;
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
@@ -154,7 +228,10 @@ pub fn infer(checkpoint: PathBuf, rgb: PathBuf, depth: PathBuf, mask: Option<Pat
 /// `bipose synth`.
 pub fn synth(config: Option<PathBuf>, sets: Vec<String>, out: PathBuf) -> Result<()> {
     let (text, path) = match &config {
-        Some(p) => (std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?, p.clone()),
+        Some(p) => (
+            std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+            p.clone(),
+        ),
         None => ("{}".to_string(), PathBuf::from("defaults")),
     };
     let mut cfg = bipose_model::dataset::synth_config_from_json(&text, &path, &sets)?;
@@ -210,7 +287,13 @@ pub fn demo(out: PathBuf, sets: Vec<String>, icp: bool) -> Result<()> {
         "time: generate {:.1} s, train {:.1} s, eval {:.1} s, infer {:.1} s, total {:.1} s",
         rep.seconds[0], rep.seconds[1], rep.seconds[2], rep.seconds[3], rep.seconds[4]
     );
-    println!("infer on the first test crop: t = {:?} mm, score {:.2}", rep.infer.t_mm, rep.infer.score);
-    println!("wrote {}/{{eval/table.json, eval/curves.png, eval/results.csv, overlay.png, demo.json}}", rep.out.display());
+    println!(
+        "infer on the first test crop: t = {:?} mm, score {:.2}",
+        rep.infer.t_mm, rep.infer.score
+    );
+    println!(
+        "wrote {}/{{eval/table.json, eval/curves.png, eval/results.csv, overlay.png, demo.json}}",
+        rep.out.display()
+    );
     Ok(())
 }

@@ -19,7 +19,10 @@
 use crate::run_dir::{RunError, RunResult};
 use bipose_data::synth::seed::mix64;
 use bipose_data::synth::{self, RenderedFrame, SynthConfig, SynthModel};
-use bipose_data::{BopDataset, Frame, InstanceRef, Mask, ObjectInfo, ObjectModel, PreprocessConfig, Sample, SampleOrigin};
+use bipose_data::{
+    BopDataset, Frame, InstanceRef, Mask, ObjectInfo, ObjectModel, PreprocessConfig, Sample,
+    SampleOrigin,
+};
 use bipose_tensor::seeded_rng;
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
@@ -101,17 +104,28 @@ pub struct DatasetConfig {
 impl DatasetConfig {
     /// Checks the values; the error names the key.
     pub fn validate(&self) -> RunResult<()> {
-        let bad = |key: &str, detail: String| Err(RunError::Config { key: format!("dataset.{key}"), detail });
+        let bad = |key: &str, detail: String| {
+            Err(RunError::Config {
+                key: format!("dataset.{key}"),
+                detail,
+            })
+        };
         if self.name.trim().is_empty() {
             return bad("name", "must not be empty".into());
         }
         if !(0.0..=1.0).contains(&self.min_visib_fract) {
-            return bad("min_visib_fract", format!("must be in [0, 1], got {}", self.min_visib_fract));
+            return bad(
+                "min_visib_fract",
+                format!("must be in [0, 1], got {}", self.min_visib_fract),
+            );
         }
         match self.kind {
             DatasetKind::Bop => {
                 if self.train_splits.is_empty() {
-                    return bad("train_splits", "a BOP dataset needs at least one training split".into());
+                    return bad(
+                        "train_splits",
+                        "a BOP dataset needs at least one training split".into(),
+                    );
                 }
                 if self.synth.is_some() {
                     return bad("synth", "only for kind = synth".into());
@@ -119,7 +133,10 @@ impl DatasetConfig {
             }
             DatasetKind::Synth => match &self.synth {
                 None => return bad("synth", "kind = synth needs the generator config".into()),
-                Some(s) => s.validate().map_err(|e| RunError::Config { key: "dataset.synth".into(), detail: e.to_string() })?,
+                Some(s) => s.validate().map_err(|e| RunError::Config {
+                    key: "dataset.synth".into(),
+                    detail: e.to_string(),
+                })?,
             },
         }
         Ok(())
@@ -128,11 +145,19 @@ impl DatasetConfig {
 
 /// Keys of `input` that `known` (the parsed value serialised back) lacks, as dotted paths: the
 /// generator's config ignores unknown keys, so this is how a misspelt one is caught.
-pub fn unknown_keys(input: &serde_json::Value, known: &serde_json::Value, prefix: &str) -> Vec<String> {
+pub fn unknown_keys(
+    input: &serde_json::Value,
+    known: &serde_json::Value,
+    prefix: &str,
+) -> Vec<String> {
     let mut out = Vec::new();
     if let (serde_json::Value::Object(i), serde_json::Value::Object(k)) = (input, known) {
         for (key, v) in i {
-            let path = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+            let path = if prefix.is_empty() {
+                key.clone()
+            } else {
+                format!("{prefix}.{key}")
+            };
             match k.get(key) {
                 None => out.push(path),
                 Some(kv) => out.extend(unknown_keys(v, kv, &path)),
@@ -145,7 +170,10 @@ pub fn unknown_keys(input: &serde_json::Value, known: &serde_json::Value, prefix
 /// Parses a generator config from JSON (`SynthConfig`, or a run config whose `dataset.synth` is
 /// taken), with `--set` assignments applied to the generator config; unknown keys are errors.
 pub fn synth_config_from_json(text: &str, path: &Path, sets: &[String]) -> RunResult<SynthConfig> {
-    let mut v: serde_json::Value = serde_json::from_str(text).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+    let mut v: serde_json::Value = serde_json::from_str(text).map_err(|e| RunError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     if let Some(inner) = v.get("dataset").and_then(|d| d.get("synth")) {
         v = inner.clone();
     }
@@ -156,13 +184,33 @@ pub fn synth_config_from_json(text: &str, path: &Path, sets: &[String]) -> RunRe
 }
 
 /// Parses and validates a generator config value, rejecting unknown keys (named with `prefix`).
-pub fn parse_synth_value(v: &serde_json::Value, path: &Path, prefix: &str) -> RunResult<SynthConfig> {
-    let cfg: SynthConfig = serde_json::from_value(v.clone()).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
-    let back = serde_json::to_value(&cfg).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+pub fn parse_synth_value(
+    v: &serde_json::Value,
+    path: &Path,
+    prefix: &str,
+) -> RunResult<SynthConfig> {
+    let cfg: SynthConfig = serde_json::from_value(v.clone()).map_err(|e| RunError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    let back = serde_json::to_value(&cfg).map_err(|e| RunError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     if let Some(k) = unknown_keys(v, &back, prefix).into_iter().next() {
-        return Err(RunError::Config { key: k, detail: "unknown key".into() });
+        return Err(RunError::Config {
+            key: k,
+            detail: "unknown key".into(),
+        });
     }
-    cfg.validate().map_err(|e| RunError::Config { key: if prefix.is_empty() { "synth".into() } else { prefix.into() }, detail: e.to_string() })?;
+    cfg.validate().map_err(|e| RunError::Config {
+        key: if prefix.is_empty() {
+            "synth".into()
+        } else {
+            prefix.into()
+        },
+        detail: e.to_string(),
+    })?;
     Ok(cfg)
 }
 
@@ -197,7 +245,11 @@ pub fn resolve_root(cfg: &DatasetConfig, cli_root: Option<&Path>) -> RunResult<P
 
 /// The preprocessing of a network with `n_points` points and `crop_size`² crops.
 pub fn preprocess_config(n_points: usize, crop_size: usize) -> PreprocessConfig {
-    PreprocessConfig { n_points, crop_size, ..PreprocessConfig::default() }
+    PreprocessConfig {
+        n_points,
+        crop_size,
+        ..PreprocessConfig::default()
+    }
 }
 
 /// The seed of the sample at position `k` of epoch `epoch`.
@@ -208,19 +260,36 @@ pub fn sample_seed(seed: u64, epoch: u64, k: u64) -> u64 {
 /// Converts a rendered frame and its first target's visible mask into a [`Frame`] and [`Mask`].
 pub fn rendered_to_frame(rf: &RenderedFrame) -> RunResult<(Frame, Mask)> {
     let (w, h) = (rf.camera.width, rf.camera.height);
-    let rgb = image::RgbImage::from_raw(w, h, rf.rgb.clone())
-        .ok_or_else(|| RunError::Input { what: "rendered frame".into(), detail: format!("{} bytes for {w}×{h}", rf.rgb.len()) })?;
+    let rgb = image::RgbImage::from_raw(w, h, rf.rgb.clone()).ok_or_else(|| RunError::Input {
+        what: "rendered frame".into(),
+        detail: format!("{} bytes for {w}×{h}", rf.rgb.len()),
+    })?;
     let depth: Vec<f32> = rf.depth_mm.iter().map(|&d| d as f32).collect();
     let frame = Frame::new(rgb, depth, rf.camera)?;
-    let t = rf.targets.first().ok_or_else(|| RunError::Input { what: "rendered frame".into(), detail: "no target".into() })?;
-    Ok((frame, Mask { width: w, height: h, pixels: t.mask_visib.clone() }))
+    let t = rf.targets.first().ok_or_else(|| RunError::Input {
+        what: "rendered frame".into(),
+        detail: "no target".into(),
+    })?;
+    Ok((
+        frame,
+        Mask {
+            width: w,
+            height: h,
+            pixels: t.mask_visib.clone(),
+        },
+    ))
 }
 
 /// Model-frame rotations of an object's symmetry set (identity first), for
 /// `SymmetricTargets::NearestSymmetry`.
 pub fn symmetry_rotations(ds: &BopDataset, obj_id: u32) -> Vec<Matrix3<f64>> {
     match ds.models_info().get(&obj_id) {
-        Some(info) if info.symmetries.is_symmetric() => info.symmetries.transformations(0.05).into_iter().map(|t| t.r).collect(),
+        Some(info) if info.symmetries.is_symmetric() => info
+            .symmetries
+            .transformations(0.05)
+            .into_iter()
+            .map(|t| t.r)
+            .collect(),
         _ => Vec::new(),
     }
 }
@@ -234,7 +303,14 @@ pub fn open_bop(cfg: &DatasetConfig, root: &Path) -> RunResult<BopDataset> {
 }
 
 /// Reads and preprocesses one instance of a BOP split.
-pub fn bop_sample(ds: &BopDataset, split: &str, inst: &InstanceRef, mask: MaskKind, pre: &PreprocessConfig, seed: u64) -> RunResult<Sample> {
+pub fn bop_sample(
+    ds: &BopDataset,
+    split: &str,
+    inst: &InstanceRef,
+    mask: MaskKind,
+    pre: &PreprocessConfig,
+    seed: u64,
+) -> RunResult<Sample> {
     let scene = ds.scene(split, inst.scene_id)?;
     let frame = ds.load_frame(split, inst.scene_id, inst.im_id)?;
     let m = match mask {
@@ -242,21 +318,39 @@ pub fn bop_sample(ds: &BopDataset, split: &str, inst: &InstanceRef, mask: MaskKi
         MaskKind::Full => ds.load_mask(split, inst.scene_id, inst.im_id, inst.gt_idx)?,
     };
     let gt = scene.pose(inst.im_id, inst.gt_idx as usize);
-    let diameter = ds.models_info().get(&inst.obj_id).map_or(0.0, |i| i.diameter);
+    let diameter = ds
+        .models_info()
+        .get(&inst.obj_id)
+        .map_or(0.0, |i| i.diameter);
     let info = ObjectInfo {
         obj_id: inst.obj_id,
         diameter,
         symmetric: ds.is_symmetric(inst.obj_id),
         bbox: None,
-        origin: SampleOrigin { scene_id: inst.scene_id, im_id: inst.im_id, gt_idx: inst.gt_idx },
+        origin: SampleOrigin {
+            scene_id: inst.scene_id,
+            im_id: inst.im_id,
+            gt_idx: inst.gt_idx,
+        },
     };
     let mut rng = seeded_rng(seed);
-    Ok(bipose_data::make_sample(&frame, &m, gt, &info, pre, &mut rng)?)
+    Ok(bipose_data::make_sample(
+        &frame, &m, gt, &info, pre, &mut rng,
+    )?)
 }
 
 enum Kind {
-    Synth { cfg: SynthConfig, models: Vec<SynthModel>, targets: Vec<usize> },
-    Bop { split_of: Vec<String>, train: Vec<(usize, InstanceRef)>, val: Vec<(usize, InstanceRef)>, mask: MaskKind },
+    Synth {
+        cfg: Box<SynthConfig>,
+        models: Vec<SynthModel>,
+        targets: Vec<usize>,
+    },
+    Bop {
+        split_of: Vec<String>,
+        train: Vec<(usize, InstanceRef)>,
+        val: Vec<(usize, InstanceRef)>,
+        mask: MaskKind,
+    },
 }
 
 /// A training / validation source with its object models.
@@ -278,8 +372,14 @@ pub struct Source {
 
 /// Generates the stored test split of a synthetic dataset at `root` unless it is already there
 /// (`test_targets_bop19.json` present). Returns whether it generated.
-pub fn ensure_synth_test_set(cfg: &SynthConfig, root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> RunResult<bool> {
-    if root.join("test_targets_bop19.json").is_file() && root.join("models").join("models_info.json").is_file() {
+pub fn ensure_synth_test_set(
+    cfg: &SynthConfig,
+    root: &Path,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> RunResult<bool> {
+    if root.join("test_targets_bop19.json").is_file()
+        && root.join("models").join("models_info.json").is_file()
+    {
         return Ok(false);
     }
     let mut c = cfg.clone();
@@ -291,21 +391,40 @@ pub fn ensure_synth_test_set(cfg: &SynthConfig, root: &Path, progress: &(dyn Fn(
 
 impl Source {
     /// Opens the source (generating a synthetic test split where missing).
-    pub fn open(cfg: &DatasetConfig, root: &Path, n_points: usize, crop_size: usize, progress: &(dyn Fn(usize, usize) + Sync)) -> RunResult<Self> {
+    pub fn open(
+        cfg: &DatasetConfig,
+        root: &Path,
+        n_points: usize,
+        crop_size: usize,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> RunResult<Self> {
         cfg.validate()?;
         let (kind_partial, ds) = match cfg.kind {
             DatasetKind::Synth => {
-                let sc = cfg.synth.clone().ok_or_else(|| RunError::Config { key: "dataset.synth".into(), detail: "missing".into() })?;
+                let sc = cfg.synth.clone().ok_or_else(|| RunError::Config {
+                    key: "dataset.synth".into(),
+                    detail: "missing".into(),
+                })?;
                 ensure_synth_test_set(&sc, root, progress)?;
                 (None, open_bop(cfg, root)?)
             }
             DatasetKind::Bop => (Some(()), open_bop(cfg, root)?),
         };
         let available = ds.object_ids();
-        let obj_ids: Vec<u32> = if cfg.objects.is_empty() { available.clone() } else { cfg.objects.clone() };
+        let obj_ids: Vec<u32> = if cfg.objects.is_empty() {
+            available.clone()
+        } else {
+            cfg.objects.clone()
+        };
         for &o in &obj_ids {
             if !available.contains(&o) {
-                return Err(RunError::Config { key: "dataset.objects".into(), detail: format!("object {o} is not in {} (it has {available:?})", root.display()) });
+                return Err(RunError::Config {
+                    key: "dataset.objects".into(),
+                    detail: format!(
+                        "object {o} is not in {} (it has {available:?})",
+                        root.display()
+                    ),
+                });
             }
         }
         let mut models = BTreeMap::new();
@@ -319,11 +438,21 @@ impl Source {
                 let mut sc = cfg.synth.clone().unwrap_or_default();
                 sc.out = root.to_path_buf();
                 let all = synth::load_models(&sc)?;
-                let targets: Vec<usize> = obj_ids.iter().filter_map(|o| all.iter().position(|m| m.obj_id == *o)).collect();
+                let targets: Vec<usize> = obj_ids
+                    .iter()
+                    .filter_map(|o| all.iter().position(|m| m.obj_id == *o))
+                    .collect();
                 if targets.len() != obj_ids.len() {
-                    return Err(RunError::Config { key: "dataset.objects".into(), detail: format!("the generator's models lack some of {obj_ids:?}") });
+                    return Err(RunError::Config {
+                        key: "dataset.objects".into(),
+                        detail: format!("the generator's models lack some of {obj_ids:?}"),
+                    });
                 }
-                Kind::Synth { cfg: sc, models: all, targets }
+                Kind::Synth {
+                    cfg: Box::new(sc),
+                    models: all,
+                    targets,
+                }
             }
             Some(()) => {
                 let mut train = Vec::new();
@@ -336,7 +465,11 @@ impl Source {
                         }
                         if cfg.min_visib_fract > 0.0 {
                             let scene = ds.scene(split, inst.scene_id)?;
-                            let vf = scene.gt_info.get(&inst.im_id).and_then(|l| l.get(inst.gt_idx as usize)).map_or(1.0, |i| i.visib_fract);
+                            let vf = scene
+                                .gt_info
+                                .get(&inst.im_id)
+                                .and_then(|l| l.get(inst.gt_idx as usize))
+                                .map_or(1.0, |i| i.visib_fract);
                             if vf < cfg.min_visib_fract {
                                 continue;
                             }
@@ -352,13 +485,30 @@ impl Source {
                 if train.is_empty() {
                     return Err(RunError::Input {
                         what: "dataset".into(),
-                        detail: format!("no training instance of objects {obj_ids:?} in splits {:?} of {}", cfg.train_splits, root.display()),
+                        detail: format!(
+                            "no training instance of objects {obj_ids:?} in splits {:?} of {}",
+                            cfg.train_splits,
+                            root.display()
+                        ),
                     });
                 }
-                Kind::Bop { split_of: cfg.train_splits.clone(), train, val, mask: cfg.mask }
+                Kind::Bop {
+                    split_of: cfg.train_splits.clone(),
+                    train,
+                    val,
+                    mask: cfg.mask,
+                }
             }
         };
-        Ok(Self { root: root.to_path_buf(), ds, obj_ids, models, symmetries, pre: preprocess_config(n_points, crop_size), kind })
+        Ok(Self {
+            root: root.to_path_buf(),
+            ds,
+            obj_ids,
+            models,
+            symmetries,
+            pre: preprocess_config(n_points, crop_size),
+            kind,
+        })
     }
 
     /// Number of stored training instances (`None`: an endless synthetic stream).
@@ -377,35 +527,67 @@ impl Source {
         }
     }
 
-    fn synth_sample(&self, cfg: &SynthConfig, models: &[SynthModel], target: usize, index: u64, seed: u64) -> RunResult<Sample> {
+    fn synth_sample(
+        &self,
+        cfg: &SynthConfig,
+        models: &[SynthModel],
+        target: usize,
+        index: u64,
+        seed: u64,
+    ) -> RunResult<Sample> {
         let rf = synth::render_training_sample(cfg, models, target, index)?;
         let (frame, mask) = rendered_to_frame(&rf)?;
         let obj_id = models[target].obj_id;
         let info = ObjectInfo {
             obj_id,
-            diameter: self.models.get(&obj_id).map_or(models[target].diameter_m(), |m| m.diameter),
+            diameter: self
+                .models
+                .get(&obj_id)
+                .map_or(models[target].diameter_m(), |m| m.diameter),
             symmetric: self.ds.is_symmetric(obj_id),
             bbox: None,
-            origin: SampleOrigin { scene_id: obj_id, im_id: (index & 0xffff_ffff) as u32, gt_idx: 0 },
+            origin: SampleOrigin {
+                scene_id: obj_id,
+                im_id: (index & 0xffff_ffff) as u32,
+                gt_idx: 0,
+            },
         };
         let gt = rf.targets.first().map(|t| t.pose);
         let mut rng = seeded_rng(seed);
-        Ok(bipose_data::make_sample(&frame, &mask, gt, &info, &self.pre, &mut rng)?)
+        Ok(bipose_data::make_sample(
+            &frame, &mask, gt, &info, &self.pre, &mut rng,
+        )?)
     }
 
     /// Training sample `k` of epoch `epoch` (`order` is the epoch's permutation of the stored
     /// instances; ignored by a synthetic source, whose frame index is `epoch·per_epoch + k`).
-    pub fn train_sample(&self, seed: u64, epoch: usize, k: usize, per_epoch: usize, order: &[usize]) -> RunResult<Sample> {
+    pub fn train_sample(
+        &self,
+        seed: u64,
+        epoch: usize,
+        k: usize,
+        per_epoch: usize,
+        order: &[usize],
+    ) -> RunResult<Sample> {
         let s = sample_seed(seed, epoch as u64, k as u64);
         match &self.kind {
-            Kind::Synth { cfg, models, targets } => {
+            Kind::Synth {
+                cfg,
+                models,
+                targets,
+            } => {
                 let index = (epoch * per_epoch + k) as u64;
                 let t = targets[(mix64(seed ^ index) % targets.len() as u64) as usize];
                 let mut c = cfg.clone();
                 c.seed = cfg.seed ^ mix64(seed);
                 self.synth_sample(&c, models, t, index, s)
             }
-            Kind::Bop { split_of, train, mask, .. } => {
+            Kind::Bop {
+                split_of,
+                train,
+                mask,
+                ..
+            } => {
                 let (si, inst) = &train[order.get(k).copied().unwrap_or(k) % train.len()];
                 bop_sample(&self.ds, &split_of[*si], inst, *mask, &self.pre, s)
             }
@@ -416,12 +598,24 @@ impl Source {
     pub fn val_sample(&self, seed: u64, k: usize) -> RunResult<Sample> {
         let s = sample_seed(seed, u64::MAX, k as u64);
         match &self.kind {
-            Kind::Synth { cfg, models, targets } => {
+            Kind::Synth {
+                cfg,
+                models,
+                targets,
+            } => {
                 let t = targets[k % targets.len()];
                 self.synth_sample(cfg, models, t, VAL_INDEX_BASE + k as u64, s)
             }
-            Kind::Bop { split_of, val, mask, .. } => {
-                let (si, inst) = val.get(k).ok_or_else(|| RunError::Input { what: "validation".into(), detail: format!("sample {k} of {}", val.len()) })?;
+            Kind::Bop {
+                split_of,
+                val,
+                mask,
+                ..
+            } => {
+                let (si, inst) = val.get(k).ok_or_else(|| RunError::Input {
+                    what: "validation".into(),
+                    detail: format!("sample {k} of {}", val.len()),
+                })?;
                 bop_sample(&self.ds, &split_of[*si], inst, *mask, &self.pre, s)
             }
         }
@@ -451,8 +645,13 @@ mod tests {
     #[test]
     fn missing_root_names_all_three_places() {
         let cfg = synth_cfg(Some(PathBuf::from("/nonexistent/cfg-root")));
-        let err = resolve_root(&cfg, Some(Path::new("/nonexistent/cli-root"))).unwrap_err().to_string();
-        assert!(err.contains("--root") && err.contains("BIPOSE_DATA") && err.contains("dataset.root"), "{err}");
+        let err = resolve_root(&cfg, Some(Path::new("/nonexistent/cli-root")))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("--root") && err.contains("BIPOSE_DATA") && err.contains("dataset.root"),
+            "{err}"
+        );
         assert!(err.contains("/nonexistent/cli-root"), "{err}");
     }
 
@@ -467,8 +666,16 @@ mod tests {
     fn bop_without_splits_is_rejected_by_key() {
         let mut cfg = synth_cfg(None);
         cfg.train_splits.clear();
-        assert!(cfg.validate().unwrap_err().to_string().contains("dataset.train_splits"));
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("dataset.train_splits"));
         cfg.kind = DatasetKind::Synth;
-        assert!(cfg.validate().unwrap_err().to_string().contains("dataset.synth"));
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("dataset.synth"));
     }
 }

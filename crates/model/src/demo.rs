@@ -29,7 +29,13 @@ use std::time::Instant;
 
 /// The demo's generator: procedural objects 1 and 2 at 320×240, 0.45–0.75 m away.
 pub fn demo_synth() -> SynthConfig {
-    let mut s = SynthConfig { test_per_object: 50, seed: 2026, obj_ids: vec![1, 2], write_full_masks: false, ..SynthConfig::default() };
+    let mut s = SynthConfig {
+        test_per_object: 50,
+        seed: 2026,
+        obj_ids: vec![1, 2],
+        write_full_masks: false,
+        ..SynthConfig::default()
+    };
     s.camera.width = 320;
     s.camera.height = 240;
     s.camera.fx = 286.0;
@@ -45,11 +51,14 @@ pub fn demo_synth() -> SynthConfig {
 pub fn demo_config() -> RunConfig {
     RunConfig {
         name: "demo".into(),
-        model: ModelSpec { preset: "tiny".into(), overrides: Default::default() },
+        model: ModelSpec {
+            preset: "tiny".into(),
+            overrides: Default::default(),
+        },
         dataset: DatasetConfig {
             name: "demo".into(),
             bop_name: None,
-            root: Some(PathBuf::from("demo-out/data")),
+            root: Some(PathBuf::from("out/demo/data")),
             kind: DatasetKind::Synth,
             train_splits: vec![],
             test_split: "test".into(),
@@ -121,12 +130,19 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> RunResul
     let t_all = Instant::now();
     let out = &opts.out;
     std::fs::create_dir_all(out).map_err(crate::run_dir::io_err(out))?;
-    let base = serde_json::to_string(&demo_config()).map_err(|e| crate::run_dir::RunError::Config { key: "demo".into(), detail: e.to_string() })?;
+    let base =
+        serde_json::to_string(&demo_config()).map_err(|e| crate::run_dir::RunError::Config {
+            key: "demo".into(),
+            detail: e.to_string(),
+        })?;
     let mut cfg = RunConfig::from_json(&base, std::path::Path::new("demo config"), &opts.sets)?;
     let data = out.join("data");
     cfg.dataset.root = Some(data.clone());
 
-    progress(&DemoEvent::Status(format!("generating the procedural test set in {}", data.display())));
+    progress(&DemoEvent::Status(format!(
+        "generating the procedural test set in {}",
+        data.display()
+    )));
     let t0 = Instant::now();
     let synth = cfg.dataset.synth.clone().unwrap_or_else(demo_synth);
     crate::dataset::ensure_synth_test_set(&synth, &data, &|d, t| {
@@ -139,8 +155,16 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> RunResul
     if run_dir.exists() {
         std::fs::remove_dir_all(&run_dir).map_err(crate::run_dir::io_err(&run_dir))?;
     }
-    let topts = TrainOptions { config: Some(cfg.clone()), resume_sets: vec![], run_dir: run_dir.clone(), root: Some(data.clone()), resume: false, stop_after: None };
-    let tr: TrainReport = crate::train::run(&topts, &mut |e| progress(&DemoEvent::Train(e.clone())))?;
+    let topts = TrainOptions {
+        config: Some(cfg.clone()),
+        resume_sets: vec![],
+        run_dir: run_dir.clone(),
+        root: Some(data.clone()),
+        resume: false,
+        stop_after: None,
+    };
+    let tr: TrainReport =
+        crate::train::run(&topts, &mut |e| progress(&DemoEvent::Train(e.clone())))?;
     let train_s = t1.elapsed().as_secs_f64();
 
     let t2 = Instant::now();
@@ -178,7 +202,13 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> RunResul
 
     let report = DemoReport {
         out: out.clone(),
-        seconds: [gen_s, train_s, eval_s, infer_s, t_all.elapsed().as_secs_f64()],
+        seconds: [
+            gen_s,
+            train_s,
+            eval_s,
+            infer_s,
+            t_all.elapsed().as_secs_f64(),
+        ],
         epochs: tr.epochs_done,
         best_val_ad_pct: tr.best_val_ad_pct,
         test_ad_pct: er.table.all.ad_recall_pct,

@@ -50,7 +50,10 @@ impl DatasetArg {
         }
         match s {
             "linemod" | "occ-linemod" | "ycbv" => Ok(Self::Named(s.to_string())),
-            other => Err(RunError::Input { what: "--dataset".into(), detail: format!("`{other}`: expected linemod, occ-linemod, ycbv or bop:<dir>") }),
+            other => Err(RunError::Input {
+                what: "--dataset".into(),
+                detail: format!("`{other}`: expected linemod, occ-linemod, ycbv or bop:<dir>"),
+            }),
         }
     }
 
@@ -117,7 +120,11 @@ pub struct EvalReport {
 }
 
 /// The scored GT instances: the BOP19 targets (unless `all`) or every instance of `split`.
-pub fn gt_instances(ds: &BopDataset, split: &str, all: bool) -> RunResult<(Vec<InstanceRef>, bool)> {
+pub fn gt_instances(
+    ds: &BopDataset,
+    split: &str,
+    all: bool,
+) -> RunResult<(Vec<InstanceRef>, bool)> {
     let every = ds.instances(split)?;
     if all {
         return Ok((every, false));
@@ -127,7 +134,10 @@ pub fn gt_instances(ds: &BopDataset, split: &str, all: bool) -> RunResult<(Vec<I
     };
     let mut by_img: BTreeMap<(u32, u32, u32), Vec<InstanceRef>> = BTreeMap::new();
     for i in &every {
-        by_img.entry((i.scene_id, i.im_id, i.obj_id)).or_default().push(*i);
+        by_img
+            .entry((i.scene_id, i.im_id, i.obj_id))
+            .or_default()
+            .push(*i);
     }
     let mut out = Vec::new();
     for t in targets {
@@ -145,11 +155,23 @@ pub fn eval_models(ds: &BopDataset, obj_ids: &[u32]) -> RunResult<HashMap<u32, E
     obj_ids
         .par_iter()
         .map(|&o| {
-            let p = if ds.model_eval_path(o).is_file() { ds.model_eval_path(o) } else { ds.model_path(o) };
+            let p = if ds.model_eval_path(o).is_file() {
+                ds.model_eval_path(o)
+            } else {
+                ds.model_path(o)
+            };
             let mesh = bipose_data::mesh::load_mesh(&p, 0.001)?;
-            let info = ds.models_info().get(&o).ok_or_else(|| RunError::Input { what: "models_info.json".into(), detail: format!("no entry for object {o}") })?;
-            let m = EvalModel::new(mesh.positions, info.diameter, ds.is_symmetric(o))
-                .map_err(|e| RunError::Input { what: p.display().to_string(), detail: e.to_string() })?;
+            let info = ds.models_info().get(&o).ok_or_else(|| RunError::Input {
+                what: "models_info.json".into(),
+                detail: format!("no entry for object {o}"),
+            })?;
+            let m =
+                EvalModel::new(mesh.positions, info.diameter, ds.is_symmetric(o)).map_err(|e| {
+                    RunError::Input {
+                        what: p.display().to_string(),
+                        detail: e.to_string(),
+                    }
+                })?;
             Ok((o, m))
         })
         .collect()
@@ -160,14 +182,28 @@ pub fn eval_models(ds: &BopDataset, obj_ids: &[u32]) -> RunResult<HashMap<u32, E
 pub fn eval_root(opts: &EvalOptions) -> RunResult<PathBuf> {
     let name = match &opts.dataset {
         DatasetArg::Bop(d) => {
-            return if d.is_dir() { Ok(d.clone()) } else { Err(RunError::Input { what: "--dataset".into(), detail: format!("bop:{}: no such folder", d.display()) }) };
+            return if d.is_dir() {
+                Ok(d.clone())
+            } else {
+                Err(RunError::Input {
+                    what: "--dataset".into(),
+                    detail: format!("bop:{}: no such folder", d.display()),
+                })
+            };
         }
         DatasetArg::Named(n) => n.clone(),
     };
     let run_cfg = opts.checkpoint.as_ref().and_then(|c| {
-        [c.join(crate::run_dir::RUN_CONFIG_FILE), c.join("..").join(crate::run_dir::RUN_CONFIG_FILE)].into_iter().find(|p| p.is_file())
+        [
+            c.join(crate::run_dir::RUN_CONFIG_FILE),
+            c.join("..").join(crate::run_dir::RUN_CONFIG_FILE),
+        ]
+        .into_iter()
+        .find(|p| p.is_file())
     });
-    let cfg_root = run_cfg.and_then(|p| crate::run_dir::read_json::<RunConfig>(&p).ok()).and_then(|c| c.dataset.root);
+    let cfg_root = run_cfg
+        .and_then(|p| crate::run_dir::read_json::<RunConfig>(&p).ok())
+        .and_then(|c| c.dataset.root);
     let dcfg = crate::dataset::DatasetConfig {
         name,
         bop_name: None,
@@ -187,7 +223,10 @@ pub fn eval_root(opts: &EvalOptions) -> RunResult<PathBuf> {
 /// Runs the evaluation; see the module doc.
 pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResult<EvalReport> {
     if opts.checkpoint.is_some() == opts.results.is_some() {
-        return Err(RunError::Input { what: "eval".into(), detail: "give exactly one of --checkpoint and --results".into() });
+        return Err(RunError::Input {
+            what: "eval".into(),
+            detail: "give exactly one of --checkpoint and --results".into(),
+        });
     }
     let root = eval_root(opts)?;
     let ds = match opts.dataset.bop_name() {
@@ -198,7 +237,11 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
     progress(&EvalEvent::Status(if used_targets {
         format!("scoring the {} GT instances listed in test_targets_bop19.json (BOP19 convention; --all-instances scores every GT instance)", insts.len())
     } else {
-        format!("scoring all {} GT instances of split `{}`", insts.len(), opts.split)
+        format!(
+            "scoring all {} GT instances of split `{}`",
+            insts.len(),
+            opts.split
+        )
     }));
     std::fs::create_dir_all(&opts.out).map_err(crate::run_dir::io_err(&opts.out))?;
     let mut files = Vec::new();
@@ -209,7 +252,10 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
         }
         read_bop_csv(csv)?
     } else {
-        let ck_path = opts.checkpoint.as_ref().ok_or_else(|| RunError::Input { what: "--checkpoint".into(), detail: "missing".into() })?;
+        let ck_path = opts.checkpoint.as_ref().ok_or_else(|| RunError::Input {
+            what: "--checkpoint".into(),
+            detail: "missing".into(),
+        })?;
         let ck = load_checkpoint(ck_path)?;
         let known: Vec<u32> = ck.objects.keys().copied().collect();
         let before = insts.len();
@@ -224,7 +270,10 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
         let store = &ck.loaded.store;
         let mut caches = HashMap::new();
         for (&o, m) in &ck.objects {
-            caches.insert(o, ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?);
+            caches.insert(
+                o,
+                ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?,
+            );
         }
         let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
         let total = insts.len();
@@ -235,7 +284,11 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
                 .par_iter()
                 .map(|inst| {
                     let t0 = Instant::now();
-                    let seed = crate::dataset::sample_seed(0, inst.scene_id as u64, ((inst.im_id as u64) << 16) | inst.gt_idx as u64);
+                    let seed = crate::dataset::sample_seed(
+                        0,
+                        inst.scene_id as u64,
+                        ((inst.im_id as u64) << 16) | inst.gt_idx as u64,
+                    );
                     let s = match bop_sample(&ds, &opts.split, inst, MaskKind::Visib, &pre, seed) {
                         Ok(s) => s,
                         Err(RunError::Data(DataError::EmptyMask { .. })) => return Ok(None),
@@ -246,10 +299,25 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
                         Ok(i) => i,
                         Err(_) => return Ok(None),
                     };
-                    let pose = if opts.icp { crate::infer::refine_icp(&inf.pose, &s, m) } else { inf.pose };
+                    let pose = if opts.icp {
+                        crate::infer::refine_icp(&inf.pose, &s, m)
+                    } else {
+                        inf.pose
+                    };
                     let secs = t0.elapsed().as_secs_f64();
                     let score = crate::infer::confidence(inf.pose_step.spread_deg);
-                    Ok(Some((*inst, BopEstimate { scene_id: inst.scene_id, im_id: inst.im_id, obj_id: inst.obj_id, score, pose, time: secs }, secs)))
+                    Ok(Some((
+                        *inst,
+                        BopEstimate {
+                            scene_id: inst.scene_id,
+                            im_id: inst.im_id,
+                            obj_id: inst.obj_id,
+                            score,
+                            pose,
+                            time: secs,
+                        },
+                        secs,
+                    )))
                 })
                 .collect();
             for p in part {
@@ -266,12 +334,16 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
             *per_image.entry((i.scene_id, i.im_id)).or_default() += s;
         }
         if !out.is_empty() {
-            ms_per_instance = Some(1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
+            ms_per_instance =
+                Some(1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
         }
-        let ests: Vec<BopEstimate> = out.into_iter().map(|(i, mut e, _)| {
-            e.time = per_image[&(i.scene_id, i.im_id)];
-            e
-        }).collect();
+        let ests: Vec<BopEstimate> = out
+            .into_iter()
+            .map(|(i, mut e, _)| {
+                e.time = per_image[&(i.scene_id, i.im_id)];
+                e
+            })
+            .collect();
         let csv = opts.out.join("results.csv");
         write_bop_csv(&csv, &ests)?;
         files.push(csv);
@@ -281,8 +353,18 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
         .iter()
         .map(|i| {
             let scene = ds.scene(&opts.split, i.scene_id)?;
-            let pose = scene.pose(i.im_id, i.gt_idx as usize).ok_or_else(|| RunError::Input { what: "scene_gt.json".into(), detail: format!("no pose for {i:?}") })?;
-            Ok(GtInstance { scene_id: i.scene_id, im_id: i.im_id, obj_id: i.obj_id, pose })
+            let pose = scene
+                .pose(i.im_id, i.gt_idx as usize)
+                .ok_or_else(|| RunError::Input {
+                    what: "scene_gt.json".into(),
+                    detail: format!("no pose for {i:?}"),
+                })?;
+            Ok(GtInstance {
+                scene_id: i.scene_id,
+                im_id: i.im_id,
+                obj_id: i.obj_id,
+                pose,
+            })
         })
         .collect::<RunResult<_>>()?;
     let mut obj_ids: Vec<u32> = insts.iter().map(|i| i.obj_id).collect();
@@ -310,24 +392,50 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
     write_json(&ij, &per)?;
     files.push(ij);
     let mut curves = vec![
-        Curve { label: "ALL ADD-S".into(), color: PALETTE[0], distances_m: records.iter().map(|r| r.adi_m).collect() },
-        Curve { label: "ALL ADD".into(), color: PALETTE[1], distances_m: records.iter().map(|r| r.add_m).collect() },
+        Curve {
+            label: "ALL ADD-S".into(),
+            color: PALETTE[0],
+            distances_m: records.iter().map(|r| r.adi_m).collect(),
+        },
+        Curve {
+            label: "ALL ADD".into(),
+            color: PALETTE[1],
+            distances_m: records.iter().map(|r| r.add_m).collect(),
+        },
     ];
     for (k, o) in obj_ids.iter().enumerate() {
         curves.push(Curve {
             label: format!("obj {o} ADD(-S)"),
             color: PALETTE[(2 + k) % PALETTE.len()],
-            distances_m: records.iter().filter(|r| r.obj_id == *o).map(|r| r.ad_m()).collect(),
+            distances_m: records
+                .iter()
+                .filter(|r| r.obj_id == *o)
+                .map(|r| r.ad_m())
+                .collect(),
         });
     }
     let png = opts.out.join("curves.png");
     save_png(&png, &draw_curves(&curves, table.auc_max_m, 640, 480))?;
     files.push(png);
-    let legend: Vec<serde_json::Value> = curves.iter().map(|c| serde_json::json!({"label": c.label, "rgb": c.color})).collect();
+    let legend: Vec<serde_json::Value> = curves
+        .iter()
+        .map(|c| serde_json::json!({"label": c.label, "rgb": c.color}))
+        .collect();
     let lj = opts.out.join("curves.json");
-    write_json(&lj, &serde_json::json!({"x": "threshold, metres (0 .. 0.1, grid every 0.01)", "y": "accuracy (0 .. 1, grid every 0.1)", "curves": legend}))?;
+    write_json(
+        &lj,
+        &serde_json::json!({"x": "threshold, metres (0 .. 0.1, grid every 0.01)", "y": "accuracy (0 .. 1, grid every 0.1)", "curves": legend}),
+    )?;
     files.push(lj);
-    Ok(EvalReport { root, used_targets, instances: insts.len(), missing, table, files, ms_per_instance })
+    Ok(EvalReport {
+        root,
+        used_targets,
+        instances: insts.len(),
+        missing,
+        table,
+        files,
+        ms_per_instance,
+    })
 }
 
 fn finite(v: f64) -> Option<f64> {
@@ -342,7 +450,12 @@ fn finite_mm(v: f64) -> Option<f64> {
 pub fn default_out(dataset: &DatasetArg) -> PathBuf {
     match dataset {
         DatasetArg::Named(n) => PathBuf::from(format!("eval-{n}")),
-        DatasetArg::Bop(d) => PathBuf::from(format!("eval-{}", d.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "bop".into()))),
+        DatasetArg::Bop(d) => PathBuf::from(format!(
+            "eval-{}",
+            d.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "bop".into())
+        )),
     }
 }
 
@@ -357,8 +470,17 @@ mod tests {
 
     #[test]
     fn dataset_names_parse() {
-        assert_eq!(DatasetArg::parse("occ-linemod").unwrap().bop_name(), Some("lmo"));
-        assert_eq!(DatasetArg::parse("bop:/x/y").unwrap(), DatasetArg::Bop(PathBuf::from("/x/y")));
-        assert!(DatasetArg::parse("coco").unwrap_err().to_string().contains("--dataset"));
+        assert_eq!(
+            DatasetArg::parse("occ-linemod").unwrap().bop_name(),
+            Some("lmo")
+        );
+        assert_eq!(
+            DatasetArg::parse("bop:/x/y").unwrap(),
+            DatasetArg::Bop(PathBuf::from("/x/y"))
+        );
+        assert!(DatasetArg::parse("coco")
+            .unwrap_err()
+            .to_string()
+            .contains("--dataset"));
     }
 }

@@ -19,8 +19,8 @@ use crate::plot::{draw_overlay, save_png};
 use crate::run_dir::{load_checkpoint, read_json, RunError, RunResult};
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
-use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
 use bipose_data::Sample;
+use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
@@ -111,13 +111,24 @@ pub struct InferOutput {
 /// # Shapes
 /// `sample.scene_points [N, 3]`, `model.points [M, 3]`, `model.normals [M, 3]`.
 pub fn refine_icp(pose: &ModelToCamera, sample: &Sample, model: &ObjectModel) -> ModelToCamera {
-    let v = |a: &ndarray::Array2<f32>| -> Vec<Vector3<f64>> { a.outer_iter().map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64)).collect() };
+    let v = |a: &ndarray::Array2<f32>| -> Vec<Vector3<f64>> {
+        a.outer_iter()
+            .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
+            .collect()
+    };
     let (mp, mn) = (v(&model.points), v(&model.normals));
-    let scene: Vec<Vector3<f64>> = v(&sample.scene_points).into_iter().map(|p| p + sample.centroid).collect();
+    let scene: Vec<Vector3<f64>> = v(&sample.scene_points)
+        .into_iter()
+        .map(|p| p + sample.centroid)
+        .collect();
     let d = model.diameter.max(1e-3);
     let mut cur = *pose;
     for k in [0.2, 0.05] {
-        let params = bipose_pose::IcpParams { max_iterations: 30, max_correspondence_dist: k * d, convergence: 1e-7 };
+        let params = bipose_pose::IcpParams {
+            max_iterations: 30,
+            max_correspondence_dist: k * d,
+            convergence: 1e-7,
+        };
         if let Ok(out) = bipose_pose::icp_point_to_plane(&mp, &mn, &scene, &cur, &params) {
             if out.pose.is_finite() && (out.pose.cam_t_model - cur.cam_t_model).norm() < 0.5 * d {
                 cur = out.pose;
@@ -138,10 +149,20 @@ pub fn confidence(spread_deg: f64) -> f64 {
 
 /// Parses `x,y,w,h`.
 pub fn parse_bbox(s: &str) -> RunResult<[i64; 4]> {
-    let v: Vec<i64> = s.split(',').map(|p| p.trim().parse::<i64>()).collect::<Result<_, _>>().map_err(|e| RunError::Input { what: "--bbox".into(), detail: format!("`{s}`: {e} (expected x,y,w,h in pixels)") })?;
+    let v: Vec<i64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<i64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| RunError::Input {
+            what: "--bbox".into(),
+            detail: format!("`{s}`: {e} (expected x,y,w,h in pixels)"),
+        })?;
     match v.as_slice() {
         [x, y, w, h] if *w > 0 && *h > 0 && *x >= 0 && *y >= 0 => Ok([*x, *y, *w, *h]),
-        _ => Err(RunError::Input { what: "--bbox".into(), detail: format!("`{s}`: expected x,y,w,h with x, y ≥ 0 and w, h > 0") }),
+        _ => Err(RunError::Input {
+            what: "--bbox".into(),
+            detail: format!("`{s}`: expected x,y,w,h with x, y ≥ 0 and w, h > 0"),
+        }),
     }
 }
 
@@ -165,17 +186,33 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
         Some(o) => o,
         None if net.cfg.object_ids.len() == 1 => net.cfg.object_ids[0],
         None => {
-            return Err(RunError::Input { what: "--object".into(), detail: format!("the checkpoint has several objects {:?}: say which one", net.cfg.object_ids) });
+            return Err(RunError::Input {
+                what: "--object".into(),
+                detail: format!(
+                    "the checkpoint has several objects {:?}: say which one",
+                    net.cfg.object_ids
+                ),
+            });
         }
     };
     if net.cfg.class_of(obj_id).is_err() {
-        return Err(RunError::UnknownObject { obj_id, available: net.cfg.object_ids.clone() });
+        return Err(RunError::UnknownObject {
+            obj_id,
+            available: net.cfg.object_ids.clone(),
+        });
     }
     let model: ObjectModel = match &opts.model {
         Some(p) => {
             let mesh = bipose_data::mesh::load_mesh(p, 0.001)?;
             let d = mesh.diameter();
-            bipose_data::object_model::build_object_model(obj_id, &mesh, net.cfg.n_points, MODEL_SEED, d, false)?
+            bipose_data::object_model::build_object_model(
+                obj_id,
+                &mesh,
+                net.cfg.n_points,
+                MODEL_SEED,
+                d,
+                false,
+            )?
         }
         None => ck.object(obj_id)?.clone(),
     };
@@ -184,15 +221,38 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
     let rgb = load_rgb(&opts.rgb)?;
     let (depth, w, h) = load_depth_mm(&opts.depth, cam.depth_scale)?;
     if (w, h) != rgb.dimensions() {
-        return Err(RunError::Input { what: "--depth".into(), detail: format!("{}: {w}×{h}, the colour image is {}×{}", opts.depth.display(), rgb.width(), rgb.height()) });
+        return Err(RunError::Input {
+            what: "--depth".into(),
+            detail: format!(
+                "{}: {w}×{h}, the colour image is {}×{}",
+                opts.depth.display(),
+                rgb.width(),
+                rgb.height()
+            ),
+        });
     }
-    let camera = CameraIntrinsics { fx: cam.fx, fy: cam.fy, cx: cam.cx, cy: cam.cy, width: w, height: h };
+    let camera = CameraIntrinsics {
+        fx: cam.fx,
+        fy: cam.fy,
+        cx: cam.cx,
+        cy: cam.cy,
+        width: w,
+        height: h,
+    };
     let frame = Frame::new(rgb, depth, camera)?;
     let (mask, bbox) = match &opts.region {
         Region::Mask(p) => {
             let m = load_mask(p, MaskRule::NonZero)?;
             if (m.width, m.height) != (w, h) {
-                return Err(RunError::Input { what: "--mask".into(), detail: format!("{}: {}×{}, the image is {w}×{h}", p.display(), m.width, m.height) });
+                return Err(RunError::Input {
+                    what: "--mask".into(),
+                    detail: format!(
+                        "{}: {}×{}, the image is {w}×{h}",
+                        p.display(),
+                        m.width,
+                        m.height
+                    ),
+                });
             }
             (m, None)
         }
@@ -200,25 +260,59 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
     };
     let load_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = Instant::now();
-    let info = ObjectInfo { obj_id, diameter: model.diameter, symmetric: model.symmetric, bbox, origin: SampleOrigin { scene_id: 0, im_id: 0, gt_idx: 0 } };
+    let info = ObjectInfo {
+        obj_id,
+        diameter: model.diameter,
+        symmetric: model.symmetric,
+        bbox,
+        origin: SampleOrigin {
+            scene_id: 0,
+            im_id: 0,
+            gt_idx: 0,
+        },
+    };
     let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
-    let sample = bipose_data::make_sample(&frame, &mask, None, &info, &pre, &mut bipose_tensor::seeded_rng(opts.seed)).map_err(|e| match e {
-        bipose_data::DataError::EmptyMask { what: _, detail } => RunError::Input { what: "crop".into(), detail: format!("no valid depth inside the object region ({detail})") },
+    let sample = bipose_data::make_sample(
+        &frame,
+        &mask,
+        None,
+        &info,
+        &pre,
+        &mut bipose_tensor::seeded_rng(opts.seed),
+    )
+    .map_err(|e| match e {
+        bipose_data::DataError::EmptyMask { what: _, detail } => RunError::Input {
+            what: "crop".into(),
+            detail: format!("no valid depth inside the object region ({detail})"),
+        },
         other => other.into(),
     })?;
     let pre_ms = t1.elapsed().as_secs_f64() * 1e3;
     let t2 = Instant::now();
-    let cache = ModelCache::build(net, store, obj_id, &ModelInput::from_object(&net.cfg, &model)?)?;
+    let cache = ModelCache::build(
+        net,
+        store,
+        obj_id,
+        &ModelInput::from_object(&net.cfg, &model)?,
+    )?;
     let cache_ms = t2.elapsed().as_secs_f64() * 1e3;
     let inf = network_infer(net, store, &sample, &model, &cache)?;
     let t_icp = Instant::now();
-    let pose = if opts.icp { refine_icp(&inf.pose, &sample, &model) } else { inf.pose };
+    let pose = if opts.icp {
+        refine_icp(&inf.pose, &sample, &model)
+    } else {
+        inf.pose
+    };
     let icp_ms = t_icp.elapsed().as_secs_f64() * 1e3;
     let (r, t) = pose.to_bop_mm();
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&pose.cam_r_model));
     let overlay = match &opts.overlay {
         Some(p) => {
-            let pts: Vec<Vector3<f64>> = model.points.outer_iter().map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64)).collect();
+            let pts: Vec<Vector3<f64>> = model
+                .points
+                .outer_iter()
+                .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
+                .collect();
             let (img, _) = draw_overlay(&frame.rgb, &frame.camera, &pose, &pts, [0, 255, 0]);
             save_png(p, &img)?;
             Some(p.clone())
@@ -232,7 +326,15 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
         quaternion_wxyz: [q.w, q.i, q.j, q.k],
         score: confidence(inf.pose_step.spread_deg),
         candidates: inf.pose_step.num_candidates,
-        ms: StageMs { load: load_ms, preprocess: pre_ms, model_cache: cache_ms, network: inf.timings.network_ms, pose: inf.timings.pose_ms, icp: icp_ms, total: t_all.elapsed().as_secs_f64() * 1e3 },
+        ms: StageMs {
+            load: load_ms,
+            preprocess: pre_ms,
+            model_cache: cache_ms,
+            network: inf.timings.network_ms,
+            pose: inf.timings.pose_ms,
+            icp: icp_ms,
+            total: t_all.elapsed().as_secs_f64() * 1e3,
+        },
         overlay,
     })
 }
@@ -245,7 +347,10 @@ mod tests {
     fn bbox_parsing_checks_every_field() {
         assert_eq!(parse_bbox("1, 2,30,40").unwrap(), [1, 2, 30, 40]);
         for bad in ["1,2,3", "a,b,c,d", "1,2,0,4", "-1,2,3,4"] {
-            assert!(parse_bbox(bad).unwrap_err().to_string().contains("--bbox"), "{bad}");
+            assert!(
+                parse_bbox(bad).unwrap_err().to_string().contains("--bbox"),
+                "{bad}"
+            );
         }
         let m = bbox_mask([2, 1, 3, 2], 8, 4);
         assert_eq!(m.count(), 6);

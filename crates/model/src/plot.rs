@@ -32,7 +32,16 @@ pub struct Curve {
 }
 
 /// A palette of distinguishable colours for curves.
-pub const PALETTE: [[u8; 3]; 8] = [[214, 39, 40], [31, 119, 180], [44, 160, 44], [255, 127, 14], [148, 103, 189], [140, 86, 75], [227, 119, 194], [23, 190, 207]];
+pub const PALETTE: [[u8; 3]; 8] = [
+    [214, 39, 40],
+    [31, 119, 180],
+    [44, 160, 44],
+    [255, 127, 14],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [23, 190, 207],
+];
 
 /// `A(τ)`: the share of distances strictly below `tau`.
 pub fn accuracy_at(distances_m: &[f64], tau: f64) -> f64 {
@@ -119,8 +128,14 @@ pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> Rgb
 /// Encodes `img` as PNG and writes it atomically.
 pub fn save_png(path: &Path, img: &RgbImage) -> RunResult<()> {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| RunError::Image { path: path.to_path_buf(), detail: e.to_string() })?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| RunError::Image {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     Ok(crate::atomic::write_atomic(path, &bytes)?)
 }
 
@@ -129,7 +144,13 @@ pub fn save_png(path: &Path, img: &RgbImage) -> RunResult<()> {
 ///
 /// # Shapes
 /// `points`: `[n]`.
-pub fn draw_overlay(rgb: &RgbImage, camera: &CameraIntrinsics, pose: &ModelToCamera, points: &[Vector3<f64>], color: [u8; 3]) -> (RgbImage, usize) {
+pub fn draw_overlay(
+    rgb: &RgbImage,
+    camera: &CameraIntrinsics,
+    pose: &ModelToCamera,
+    points: &[Vector3<f64>],
+    color: [u8; 3],
+) -> (RgbImage, usize) {
     let mut img = rgb.clone();
     let mut inside = 0;
     for p in points {
@@ -137,7 +158,10 @@ pub fn draw_overlay(rgb: &RgbImage, camera: &CameraIntrinsics, pose: &ModelToCam
         if x.z <= 1e-6 {
             continue;
         }
-        let (u, v) = (camera.fx * x.x / x.z + camera.cx, camera.fy * x.y / x.z + camera.cy);
+        let (u, v) = (
+            camera.fx * x.x / x.z + camera.cx,
+            camera.fy * x.y / x.z + camera.cy,
+        );
         let (ui, vi) = (u.round() as i64, v.round() as i64);
         if ui >= 0 && vi >= 0 && (ui as u32) < img.width() && (vi as u32) < img.height() {
             inside += 1;
@@ -158,12 +182,20 @@ mod tests {
 
     #[test]
     fn curve_reaches_the_top_only_when_every_instance_is_below_max() {
-        let all = Curve { label: "a".into(), color: [255, 0, 0], distances_m: vec![0.0, 0.0] };
+        let all = Curve {
+            label: "a".into(),
+            color: [255, 0, 0],
+            distances_m: vec![0.0, 0.0],
+        };
         let img = draw_curves(&[all], 0.1, 200, 150);
         // At τ = max the curve is at 100 %: the pixel at the right end of the top grid line is red.
         let (r, t) = (200 - 20, 20);
         assert_eq!(img.get_pixel(r as u32, t as u32).0, [255, 0, 0]);
-        let none = Curve { label: "b".into(), color: [0, 0, 255], distances_m: vec![f64::INFINITY] };
+        let none = Curve {
+            label: "b".into(),
+            color: [0, 0, 255],
+            distances_m: vec![f64::INFINITY],
+        };
         let img = draw_curves(&[none], 0.1, 200, 150);
         assert_ne!(img.get_pixel(r as u32, t as u32).0, [0, 0, 255]);
         assert!((accuracy_at(&[0.05, 0.2], 0.1) - 0.5).abs() < 1e-12);
@@ -172,9 +204,22 @@ mod tests {
     #[test]
     fn overlay_projects_the_origin_to_the_principal_point() {
         let rgb = RgbImage::new(64, 48);
-        let cam = CameraIntrinsics { fx: 50.0, fy: 50.0, cx: 32.0, cy: 24.0, width: 64, height: 48 };
+        let cam = CameraIntrinsics {
+            fx: 50.0,
+            fy: 50.0,
+            cx: 32.0,
+            cy: 24.0,
+            width: 64,
+            height: 48,
+        };
         let pose = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 1.0));
-        let (img, inside) = draw_overlay(&rgb, &cam, &pose, &[Vector3::zeros(), Vector3::new(10.0, 0.0, 0.0)], [0, 255, 0]);
+        let (img, inside) = draw_overlay(
+            &rgb,
+            &cam,
+            &pose,
+            &[Vector3::zeros(), Vector3::new(10.0, 0.0, 0.0)],
+            [0, 255, 0],
+        );
         assert_eq!(inside, 1);
         assert_eq!(img.get_pixel(32, 24).0, [0, 255, 0]);
         assert_eq!(img.get_pixel(5, 5).0, [0, 0, 0]);

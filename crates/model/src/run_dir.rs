@@ -120,18 +120,27 @@ pub type RunResult<T> = std::result::Result<T, RunError>;
 
 /// An [`RunError::Io`] for `path`.
 pub fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |source| RunError::Io { path: path.to_path_buf(), source }
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Reads and parses a JSON file into `T`.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> RunResult<T> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-    serde_json::from_str(&text).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })
+    serde_json::from_str(&text).map_err(|e| RunError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })
 }
 
 /// Writes `value` as pretty JSON, atomically.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> RunResult<()> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+    let text = serde_json::to_string_pretty(value).map_err(|e| RunError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     Ok(crate::atomic::write_atomic(path, text.as_bytes())?)
 }
 
@@ -244,7 +253,11 @@ impl StoredObject {
     /// Back to an [`ObjectModel`]; its `eval_points` are the stored points (f64).
     pub fn to_model(&self) -> ObjectModel {
         let points = array(&self.points);
-        let eval_points = self.points.iter().map(|p| nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
+        let eval_points = self
+            .points
+            .iter()
+            .map(|p| nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+            .collect();
         ObjectModel {
             obj_id: self.obj_id,
             points,
@@ -272,7 +285,12 @@ pub struct LoadedCheckpoint {
 impl LoadedCheckpoint {
     /// The object `obj_id`, or [`RunError::UnknownObject`].
     pub fn object(&self, obj_id: u32) -> RunResult<&ObjectModel> {
-        self.objects.get(&obj_id).ok_or_else(|| RunError::UnknownObject { obj_id, available: self.objects.keys().copied().collect() })
+        self.objects
+            .get(&obj_id)
+            .ok_or_else(|| RunError::UnknownObject {
+                obj_id,
+                available: self.objects.keys().copied().collect(),
+            })
     }
 }
 
@@ -286,8 +304,14 @@ pub fn save_checkpoint(
     objects: &[ObjectModel],
     state: &TrainState,
 ) -> RunResult<()> {
-    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "checkpoint".into());
+    let parent = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "checkpoint".into());
     let pid = std::process::id();
     let tmp = parent.join(format!("{name}.tmp{pid}"));
     let old = parent.join(format!("{name}.old{pid}"));
@@ -295,8 +319,14 @@ pub fn save_checkpoint(
         std::fs::remove_dir_all(&tmp).map_err(io_err(&tmp))?;
     }
     let mut meta = BTreeMap::new();
-    meta.insert("bipose.epochs_done".to_string(), state.epochs_done.to_string());
-    meta.insert("bipose.global_step".to_string(), state.global_step.to_string());
+    meta.insert(
+        "bipose.epochs_done".to_string(),
+        state.epochs_done.to_string(),
+    );
+    meta.insert(
+        "bipose.global_step".to_string(),
+        state.global_step.to_string(),
+    );
     checkpoint::save(&tmp, net, store, adam, &meta)?;
     let stored: Vec<StoredObject> = objects.iter().map(StoredObject::from_model).collect();
     write_json(&tmp.join(OBJECTS_FILE), &stored)?;
@@ -315,7 +345,10 @@ pub fn save_checkpoint(
 /// folder (one with `config.json`).
 pub fn resolve_checkpoint(path: &Path) -> RunResult<PathBuf> {
     if !path.exists() {
-        return Err(RunError::Input { what: "--checkpoint".into(), detail: format!("{} does not exist", path.display()) });
+        return Err(RunError::Input {
+            what: "--checkpoint".into(),
+            detail: format!("{} does not exist", path.display()),
+        });
     }
     if path.join(checkpoint::CONFIG_FILE).is_file() {
         return Ok(path.to_path_buf());
@@ -328,7 +361,10 @@ pub fn resolve_checkpoint(path: &Path) -> RunResult<PathBuf> {
     }
     Err(RunError::Checkpoint {
         path: path.to_path_buf(),
-        expected: format!("a checkpoint folder with {} or a run folder with best/ or last/", checkpoint::CONFIG_FILE),
+        expected: format!(
+            "a checkpoint folder with {} or a run folder with best/ or last/",
+            checkpoint::CONFIG_FILE
+        ),
         got: "neither".into(),
     })
 }
@@ -346,14 +382,28 @@ pub fn load_checkpoint(path: &Path) -> RunResult<LoadedCheckpoint> {
             return Err(RunError::Checkpoint {
                 path: obj_path.clone(),
                 expected: format!("{n} points, normals and colours for object {}", s.obj_id),
-                got: format!("{}, {}, {}", s.points.len(), s.normals.len(), s.colors.len()),
+                got: format!(
+                    "{}, {}, {}",
+                    s.points.len(),
+                    s.normals.len(),
+                    s.colors.len()
+                ),
             });
         }
         objects.insert(s.obj_id, s.to_model());
     }
     let sp = dir.join(STATE_FILE);
-    let state = if sp.is_file() { Some(read_json(&sp)?) } else { None };
-    Ok(LoadedCheckpoint { dir, loaded, objects, state })
+    let state = if sp.is_file() {
+        Some(read_json(&sp)?)
+    } else {
+        None
+    };
+    Ok(LoadedCheckpoint {
+        dir,
+        loaded,
+        objects,
+        state,
+    })
 }
 
 /// A run folder.
@@ -367,7 +417,9 @@ impl RunDir {
     /// Creates (or opens) the run folder.
     pub fn create(root: &Path) -> RunResult<Self> {
         std::fs::create_dir_all(root).map_err(io_err(root))?;
-        Ok(Self { root: root.to_path_buf() })
+        Ok(Self {
+            root: root.to_path_buf(),
+        })
     }
 
     /// `RUN/run_config.json`.
@@ -408,7 +460,12 @@ impl RunDir {
         text.lines()
             .enumerate()
             .filter(|(_, l)| !l.trim().is_empty())
-            .map(|(i, l)| serde_json::from_str(l).map_err(|e| RunError::Json { path: p.clone(), detail: format!("line {}: {e}", i + 1) }))
+            .map(|(i, l)| {
+                serde_json::from_str(l).map_err(|e| RunError::Json {
+                    path: p.clone(),
+                    detail: format!("line {}: {e}", i + 1),
+                })
+            })
             .collect()
     }
 
@@ -417,19 +474,32 @@ impl RunDir {
     pub fn write_metrics(&self, records: &[EpochRecord]) -> RunResult<()> {
         let mut text = String::new();
         for r in records {
-            let line = serde_json::to_string(r).map_err(|e| RunError::Json { path: self.metrics_path(), detail: e.to_string() })?;
+            let line = serde_json::to_string(r).map_err(|e| RunError::Json {
+                path: self.metrics_path(),
+                detail: e.to_string(),
+            })?;
             text.push_str(&line);
             text.push('\n');
         }
-        Ok(crate::atomic::write_atomic(&self.metrics_path(), text.as_bytes())?)
+        Ok(crate::atomic::write_atomic(
+            &self.metrics_path(),
+            text.as_bytes(),
+        )?)
     }
 
     /// Appends one record to the metrics log (one `write` of a whole line, then `fsync`).
     pub fn append_metrics(&self, record: &EpochRecord) -> RunResult<()> {
         let p = self.metrics_path();
-        let mut line = serde_json::to_string(record).map_err(|e| RunError::Json { path: p.clone(), detail: e.to_string() })?;
+        let mut line = serde_json::to_string(record).map_err(|e| RunError::Json {
+            path: p.clone(),
+            detail: e.to_string(),
+        })?;
         line.push('\n');
-        let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&p).map_err(io_err(&p))?;
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p)
+            .map_err(io_err(&p))?;
         f.write_all(line.as_bytes()).map_err(io_err(&p))?;
         f.sync_all().map_err(io_err(&p))
     }
@@ -480,7 +550,10 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let err = resolve_checkpoint(&dir).unwrap_err().to_string();
         assert!(err.contains("config.json"), "{err}");
-        assert!(resolve_checkpoint(&dir.join("nope")).unwrap_err().to_string().contains("does not exist"));
+        assert!(resolve_checkpoint(&dir.join("nope"))
+            .unwrap_err()
+            .to_string()
+            .contains("does not exist"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

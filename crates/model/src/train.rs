@@ -23,7 +23,10 @@ use crate::dataset::{resolve_root, sample_seed, DatasetConfig, Source};
 use crate::inference::infer;
 use crate::losses::LossBreakdown;
 use crate::network::{ModelCache, ModelInput, Network};
-use crate::run_dir::{load_checkpoint, read_json, save_checkpoint, write_json, EpochRecord, RunDir, RunError, RunResult, TrainState, BEST, LAST};
+use crate::run_dir::{
+    load_checkpoint, read_json, save_checkpoint, write_json, EpochRecord, RunDir, RunError,
+    RunResult, TrainState, BEST, LAST,
+};
 use crate::train_step::{train_step, TrainItem};
 use bipose_data::{DataError, Sample};
 use bipose_tensor::{seeded_rng, Adam, AdamConfig, ParamStore, StepSchedule};
@@ -101,28 +104,40 @@ pub fn merge_json(base: &mut Value, patch: &Value) {
 
 /// Applies one `key.path=value` assignment (the value parsed as JSON, else taken as a string).
 pub fn apply_set(root: &mut Value, assignment: &str) -> RunResult<()> {
-    let (key, raw) = assignment.split_once('=').ok_or_else(|| RunError::Config { key: assignment.into(), detail: "--set expects key=value".into() })?;
+    let (key, raw) = assignment.split_once('=').ok_or_else(|| RunError::Config {
+        key: assignment.into(),
+        detail: "--set expects key=value".into(),
+    })?;
     let mut path: Vec<&str> = key.trim().split('.').filter(|s| !s.is_empty()).collect();
     if path.is_empty() {
-        return Err(RunError::Config { key: assignment.into(), detail: "empty key".into() });
+        return Err(RunError::Config {
+            key: assignment.into(),
+            detail: "empty key".into(),
+        });
     }
     if path[0] == "model" && path.len() > 1 && path[1] != "preset" && path[1] != "overrides" {
         path.insert(1, "overrides");
     }
-    let value: Value = serde_json::from_str(raw.trim()).unwrap_or_else(|_| Value::String(raw.trim().to_string()));
+    let value: Value =
+        serde_json::from_str(raw.trim()).unwrap_or_else(|_| Value::String(raw.trim().to_string()));
     let mut cur = root;
     for (i, seg) in path.iter().enumerate() {
         let obj = match cur {
             Value::Object(o) => o,
             other => {
-                return Err(RunError::Config { key: key.into(), detail: format!("`{}` is not an object ({other})", path[..i].join(".")) });
+                return Err(RunError::Config {
+                    key: key.into(),
+                    detail: format!("`{}` is not an object ({other})", path[..i].join(".")),
+                });
             }
         };
         if i + 1 == path.len() {
             obj.insert(seg.to_string(), value);
             return Ok(());
         }
-        cur = obj.entry(seg.to_string()).or_insert_with(|| Value::Object(Default::default()));
+        cur = obj
+            .entry(seg.to_string())
+            .or_insert_with(|| Value::Object(Default::default()));
     }
     Ok(())
 }
@@ -130,14 +145,24 @@ pub fn apply_set(root: &mut Value, assignment: &str) -> RunResult<()> {
 impl RunConfig {
     /// Parses a run config from JSON text with `--set` assignments applied, and validates it.
     pub fn from_json(text: &str, path: &Path, sets: &[String]) -> RunResult<Self> {
-        let mut v: Value = serde_json::from_str(text).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+        let mut v: Value = serde_json::from_str(text).map_err(|e| RunError::Json {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
         for s in sets {
             apply_set(&mut v, s)?;
         }
-        if let Some(sv) = v.get("dataset").and_then(|d| d.get("synth")).filter(|s| !s.is_null()) {
+        if let Some(sv) = v
+            .get("dataset")
+            .and_then(|d| d.get("synth"))
+            .filter(|s| !s.is_null())
+        {
             crate::dataset::parse_synth_value(sv, path, "dataset.synth")?;
         }
-        let cfg: Self = serde_json::from_value(v).map_err(|e| RunError::Json { path: path.to_path_buf(), detail: e.to_string() })?;
+        let cfg: Self = serde_json::from_value(v).map_err(|e| RunError::Json {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -150,22 +175,43 @@ impl RunConfig {
 
     /// Range checks; the error names the key. Also resolves the network config once.
     pub fn validate(&self) -> RunResult<()> {
-        let bad = |key: &str, detail: String| Err(RunError::Config { key: key.into(), detail });
+        let bad = |key: &str, detail: String| {
+            Err(RunError::Config {
+                key: key.into(),
+                detail,
+            })
+        };
         let t = &self.train;
         if t.epochs == 0 || t.epochs > 100_000 {
-            return bad("train.epochs", format!("must be in 1..=100000, got {}", t.epochs));
+            return bad(
+                "train.epochs",
+                format!("must be in 1..=100000, got {}", t.epochs),
+            );
         }
         if !(t.lr.is_finite() && t.lr > 0.0 && t.lr < 1.0) {
             return bad("train.lr", format!("must be in (0, 1), got {}", t.lr));
         }
-        if let Some((e, f)) = t.lr_milestones.iter().find(|(_, f)| !(f.is_finite() && *f > 0.0)) {
-            return bad("train.lr_milestones", format!("factors must be positive, got ({e}, {f})"));
+        if let Some((e, f)) = t
+            .lr_milestones
+            .iter()
+            .find(|(_, f)| !(f.is_finite() && *f > 0.0))
+        {
+            return bad(
+                "train.lr_milestones",
+                format!("factors must be positive, got ({e}, {f})"),
+            );
         }
         if !(t.grad_clip.is_finite() && t.grad_clip >= 0.0) {
-            return bad("train.grad_clip", format!("must be ≥ 0, got {}", t.grad_clip));
+            return bad(
+                "train.grad_clip",
+                format!("must be ≥ 0, got {}", t.grad_clip),
+            );
         }
         if self.dataset.kind == crate::dataset::DatasetKind::Synth && t.samples_per_epoch == 0 {
-            return bad("train.samples_per_epoch", "must be > 0 for a synthetic dataset (its stream is endless)".into());
+            return bad(
+                "train.samples_per_epoch",
+                "must be > 0 for a synthetic dataset (its stream is endless)".into(),
+            );
         }
         self.dataset.validate()?;
         self.model_config(&[])?;
@@ -175,18 +221,32 @@ impl RunConfig {
     /// The network config: the preset with the overrides merged, `object_ids` replaced by
     /// `obj_ids` when not empty, validated.
     pub fn model_config(&self, obj_ids: &[u32]) -> RunResult<ModelConfig> {
-        let base = ModelConfig::preset(&self.model.preset).map_err(|e| RunError::Config { key: "model.preset".into(), detail: e.to_string() })?;
-        let mut v = serde_json::to_value(&base).map_err(|e| RunError::Config { key: "model".into(), detail: e.to_string() })?;
+        let base = ModelConfig::preset(&self.model.preset).map_err(|e| RunError::Config {
+            key: "model.preset".into(),
+            detail: e.to_string(),
+        })?;
+        let mut v = serde_json::to_value(&base).map_err(|e| RunError::Config {
+            key: "model".into(),
+            detail: e.to_string(),
+        })?;
         merge_json(&mut v, &Value::Object(self.model.overrides.clone()));
         if !obj_ids.is_empty() {
             v["object_ids"] = serde_json::json!(obj_ids);
         }
-        ModelConfig::from_json(&v.to_string(), Path::new("model.overrides")).map_err(|e| RunError::Config { key: "model.overrides".into(), detail: e.to_string() })
+        ModelConfig::from_json(&v.to_string(), Path::new("model.overrides")).map_err(|e| {
+            RunError::Config {
+                key: "model.overrides".into(),
+                detail: e.to_string(),
+            }
+        })
     }
 
     /// The step schedule.
     pub fn schedule(&self) -> StepSchedule {
-        StepSchedule { base_lr: self.train.lr, milestones: self.train.lr_milestones.clone() }
+        StepSchedule {
+            base_lr: self.train.lr,
+            milestones: self.train.lr_milestones.clone(),
+        }
     }
 }
 
@@ -258,14 +318,24 @@ pub struct TrainReport {
 }
 
 /// Validation score: (ADD(-S) < 0.1d percent, mean ADD(-S) mm) over `n` samples.
-pub fn validate_network(net: &Network, store: &ParamStore, source: &Source, seed: u64, n: usize, progress: &mut dyn FnMut(&TrainEvent)) -> RunResult<Option<(f64, f64)>> {
+pub fn validate_network(
+    net: &Network,
+    store: &ParamStore,
+    source: &Source,
+    seed: u64,
+    n: usize,
+    progress: &mut dyn FnMut(&TrainEvent),
+) -> RunResult<Option<(f64, f64)>> {
     let n = source.val_len().map_or(n, |l| l.min(n));
     if n == 0 {
         return Ok(None);
     }
     let mut caches = std::collections::BTreeMap::new();
     for (&o, m) in &source.models {
-        caches.insert(o, ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?);
+        caches.insert(
+            o,
+            ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?,
+        );
     }
     let mut hits = 0usize;
     let mut sum = 0.0;
@@ -283,7 +353,10 @@ pub fn validate_network(net: &Network, store: &ParamStore, source: &Source, seed
                     Err(e) => return Err(e),
                 };
                 let m = &source.models[&s.obj_id];
-                let gt = s.gt.ok_or_else(|| RunError::Input { what: "validation".into(), detail: "sample without GT".into() })?;
+                let gt = s.gt.ok_or_else(|| RunError::Input {
+                    what: "validation".into(),
+                    detail: "sample without GT".into(),
+                })?;
                 let est = match infer(net, store, &s, m, &caches[&s.obj_id]) {
                     Ok(i) => i.pose,
                     Err(_) => return Ok(Some((f64::INFINITY, s.diameter))),
@@ -309,7 +382,10 @@ pub fn validate_network(net: &Network, store: &ParamStore, source: &Source, seed
     if scored == 0 {
         return Ok(None);
     }
-    Ok(Some((100.0 * hits as f64 / scored as f64, 1000.0 * sum / scored as f64)))
+    Ok(Some((
+        100.0 * hits as f64 / scored as f64,
+        1000.0 * sum / scored as f64,
+    )))
 }
 
 fn is_skippable(e: &RunError) -> bool {
@@ -323,10 +399,20 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
     let cfg = if opts.resume {
         let p = run.run_config_path();
         if !p.is_file() {
-            return Err(RunError::Input { what: "--resume".into(), detail: format!("{} has no {}", opts.run_dir.display(), crate::run_dir::RUN_CONFIG_FILE) });
+            return Err(RunError::Input {
+                what: "--resume".into(),
+                detail: format!(
+                    "{} has no {}",
+                    opts.run_dir.display(),
+                    crate::run_dir::RUN_CONFIG_FILE
+                ),
+            });
         }
         let saved: RunConfig = read_json(&p)?;
-        let mut v = serde_json::to_value(&saved).map_err(|e| RunError::Json { path: p.clone(), detail: e.to_string() })?;
+        let mut v = serde_json::to_value(&saved).map_err(|e| RunError::Json {
+            path: p.clone(),
+            detail: e.to_string(),
+        })?;
         if let Some(c) = &opts.config {
             // An explicit config on resume must be the run's own config, except for the schedule length.
             let mut a = c.clone();
@@ -339,54 +425,109 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
         for s in &opts.resume_sets {
             apply_set(&mut v, s)?;
         }
-        let c: RunConfig = serde_json::from_value(v).map_err(|e| RunError::Json { path: p.clone(), detail: e.to_string() })?;
+        let c: RunConfig = serde_json::from_value(v).map_err(|e| RunError::Json {
+            path: p.clone(),
+            detail: e.to_string(),
+        })?;
         c.validate()?;
         c
     } else {
-        let c = opts.config.clone().ok_or_else(|| RunError::Input { what: "--config".into(), detail: "needed unless --resume".into() })?;
+        let c = opts.config.clone().ok_or_else(|| RunError::Input {
+            what: "--config".into(),
+            detail: "needed unless --resume".into(),
+        })?;
         if run.checkpoint(LAST).exists() {
             return Err(RunError::Input {
                 what: "--out".into(),
-                detail: format!("{} already holds a run (use --resume to continue it, or another --out)", opts.run_dir.display()),
+                detail: format!(
+                    "{} already holds a run (use --resume to continue it, or another --out)",
+                    opts.run_dir.display()
+                ),
             });
         }
         c
     };
     let root = resolve_root(&cfg.dataset, opts.root.as_deref())?;
     let pre_cfg = cfg.model_config(&[])?;
-    progress(&TrainEvent::Status(format!("dataset {} at {}", cfg.dataset.name, root.display())));
-    let source = Source::open(&cfg.dataset, &root, pre_cfg.n_points, pre_cfg.crop_size, &|d, t| {
-        let _ = (d, t);
-    })?;
+    progress(&TrainEvent::Status(format!(
+        "dataset {} at {}",
+        cfg.dataset.name,
+        root.display()
+    )));
+    let source = Source::open(
+        &cfg.dataset,
+        &root,
+        pre_cfg.n_points,
+        pre_cfg.crop_size,
+        &|d, t| {
+            let _ = (d, t);
+        },
+    )?;
     let mcfg = cfg.model_config(&source.obj_ids)?;
     let seed = cfg.train.seed;
 
     let mut store = ParamStore::new();
     let mut net = Network::new(&mcfg, &mut store, &mut seeded_rng(seed))?;
-    let mut adam = Adam::new(AdamConfig { lr: cfg.train.lr, ..AdamConfig::default() });
-    let mut state = TrainState { epochs_done: 0, global_step: 0, best_val_ad_pct: None, best_epoch: None, seed };
+    let mut adam = Adam::new(AdamConfig {
+        lr: cfg.train.lr,
+        ..AdamConfig::default()
+    });
+    let mut state = TrainState {
+        epochs_done: 0,
+        global_step: 0,
+        best_val_ad_pct: None,
+        best_epoch: None,
+        seed,
+    };
     if opts.resume {
         let last = run.checkpoint(LAST);
         let ck = load_checkpoint(&last)?;
         if ck.loaded.net.cfg != mcfg {
-            return Err(RunError::Checkpoint { path: last, expected: format!("network config `{}` of the run config", mcfg.name), got: format!("`{}` (differs)", ck.loaded.net.cfg.name) });
+            return Err(RunError::Checkpoint {
+                path: last,
+                expected: format!("network config `{}` of the run config", mcfg.name),
+                got: format!("`{}` (differs)", ck.loaded.net.cfg.name),
+            });
         }
         net = ck.loaded.net;
         store = ck.loaded.store;
         if !crate::checkpoint::load_optimizer(&ck.dir, &store, &mut adam)? {
-            return Err(RunError::Checkpoint { path: ck.dir.clone(), expected: "optimizer.safetensors".into(), got: "none".into() });
+            return Err(RunError::Checkpoint {
+                path: ck.dir.clone(),
+                expected: "optimizer.safetensors".into(),
+                got: "none".into(),
+            });
         }
-        state = ck.state.ok_or_else(|| RunError::Checkpoint { path: ck.dir.clone(), expected: "state.json".into(), got: "none".into() })?;
-        let kept: Vec<EpochRecord> = run.read_metrics()?.into_iter().filter(|r| r.epoch < state.epochs_done).collect();
+        state = ck.state.ok_or_else(|| RunError::Checkpoint {
+            path: ck.dir.clone(),
+            expected: "state.json".into(),
+            got: "none".into(),
+        })?;
+        let kept: Vec<EpochRecord> = run
+            .read_metrics()?
+            .into_iter()
+            .filter(|r| r.epoch < state.epochs_done)
+            .collect();
         run.write_metrics(&kept)?;
         write_json(&run.run_config_path(), &cfg)?;
-        progress(&TrainEvent::Status(format!("resuming after epoch {} (step {})", state.epochs_done, state.global_step)));
+        progress(&TrainEvent::Status(format!(
+            "resuming after epoch {} (step {})",
+            state.epochs_done, state.global_step
+        )));
     } else {
         write_json(&run.run_config_path(), &cfg)?;
         run.write_metrics(&[])?;
     }
-    let objects: Vec<_> = source.obj_ids.iter().map(|o| source.models[o].clone()).collect();
-    let per_epoch = if cfg.train.samples_per_epoch > 0 { cfg.train.samples_per_epoch } else { source.train_len().unwrap_or(0) };
+    let objects: Vec<_> = source
+        .obj_ids
+        .iter()
+        .map(|o| source.models[o].clone())
+        .collect();
+    let per_epoch = if cfg.train.samples_per_epoch > 0 {
+        cfg.train.samples_per_epoch
+    } else {
+        source.train_len().unwrap_or(0)
+    };
     let batch = mcfg.accumulate.max(1);
     let schedule = cfg.schedule();
     let mut records = Vec::new();
@@ -397,7 +538,12 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
         }
         let t0 = Instant::now();
         let lr = schedule.lr_at(epoch);
-        progress(&TrainEvent::EpochStart { epoch, epochs: cfg.train.epochs, samples: per_epoch, lr });
+        progress(&TrainEvent::EpochStart {
+            epoch,
+            epochs: cfg.train.epochs,
+            samples: per_epoch,
+            lr,
+        });
         let mut order: Vec<usize> = (0..source.train_len().unwrap_or(0)).collect();
         order.shuffle(&mut seeded_rng(sample_seed(seed, epoch as u64, u64::MAX)));
         let mut sum = LossBreakdown::default();
@@ -405,7 +551,10 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
         let mut k0 = 0;
         while k0 < per_epoch {
             let ks: Vec<usize> = (k0..(k0 + batch).min(per_epoch)).collect();
-            let made: Vec<RunResult<Sample>> = ks.par_iter().map(|&k| source.train_sample(seed, epoch, k, per_epoch, &order)).collect();
+            let made: Vec<RunResult<Sample>> = ks
+                .par_iter()
+                .map(|&k| source.train_sample(seed, epoch, k, per_epoch, &order))
+                .collect();
             let mut samples = Vec::with_capacity(made.len());
             for m in made {
                 match m {
@@ -420,7 +569,14 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
             }
             let items: Vec<TrainItem<'_>> = samples
                 .iter()
-                .map(|s| TrainItem { sample: s, model: &source.models[&s.obj_id], symmetries: source.symmetries.get(&s.obj_id).map_or(&[], |v| v.as_slice()) })
+                .map(|s| TrainItem {
+                    sample: s,
+                    model: &source.models[&s.obj_id],
+                    symmetries: source
+                        .symmetries
+                        .get(&s.obj_id)
+                        .map_or(&[], |v| v.as_slice()),
+                })
                 .collect();
             let mut out = train_step(&net, &store, &items, epoch)?;
             if cfg.train.grad_clip > 0.0 {
@@ -431,8 +587,19 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
             sum = sum.add(&out.total());
             seen += samples.len();
             let n = seen.max(1) as f32;
-            let mean = LossBreakdown { total: sum.total / n, pose: sum.pose / n, s2m: sum.s2m / n, m2s: sum.m2s / n, att: sum.att / n };
-            progress(&TrainEvent::Step { done: k0, total: per_epoch, samples_per_s: k0 as f64 / t0.elapsed().as_secs_f64().max(1e-9), mean });
+            let mean = LossBreakdown {
+                total: sum.total / n,
+                pose: sum.pose / n,
+                s2m: sum.s2m / n,
+                m2s: sum.m2s / n,
+                att: sum.att / n,
+            };
+            progress(&TrainEvent::Step {
+                done: k0,
+                total: per_epoch,
+                samples_per_s: k0 as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+                mean,
+            });
         }
         let train_s = t0.elapsed().as_secs_f64();
         let val = validate_network(&net, &store, &source, seed, cfg.train.val_samples, progress)?;
@@ -463,7 +630,14 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
             state.best_val_ad_pct = val.map(|v| v.0);
             state.best_epoch = Some(epoch);
         }
-        save_checkpoint(&run.checkpoint(LAST), &net, &store, Some(&adam), &objects, &state)?;
+        save_checkpoint(
+            &run.checkpoint(LAST),
+            &net,
+            &store,
+            Some(&adam),
+            &objects,
+            &state,
+        )?;
         if improved {
             save_checkpoint(&run.root.join(BEST), &net, &store, None, &objects, &state)?;
         }
@@ -503,18 +677,39 @@ mod tests {
             eprintln!("skipping: {} not found", dir.display());
             return;
         }
-        for name in ["demo", "synth-lm", "synth-lmo", "linemod", "occ-linemod", "ycbv"] {
-            let c = RunConfig::load(&dir.join(format!("{name}.json")), &[]).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for name in [
+            "demo",
+            "synth-lm",
+            "synth-lmo",
+            "linemod",
+            "occ-linemod",
+            "ycbv",
+        ] {
+            let c = RunConfig::load(&dir.join(format!("{name}.json")), &[])
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
             assert_eq!(c.name, name);
         }
         let paper = RunConfig::load(&dir.join("linemod.json"), &[]).unwrap();
-        assert_eq!(paper.schedule(), StepSchedule::paper(), "the real-data configs use the paper's schedule");
+        assert_eq!(
+            paper.schedule(),
+            StepSchedule::paper(),
+            "the real-data configs use the paper's schedule"
+        );
         assert_eq!(paper.model_config(&[1]).unwrap().n_points, 1000);
     }
 
     #[test]
     fn set_reaches_nested_keys_and_model_overrides() {
-        let c = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["train.epochs=5".into(), "model.n_points=64".into(), "model.loss.loss_points=32".into()]).unwrap();
+        let c = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &[
+                "train.epochs=5".into(),
+                "model.n_points=64".into(),
+                "model.loss.loss_points=32".into(),
+            ],
+        )
+        .unwrap();
         assert_eq!(c.train.epochs, 5);
         let m = c.model_config(&[3, 4]).unwrap();
         assert_eq!(m.n_points, 64);
@@ -525,15 +720,41 @@ mod tests {
 
     #[test]
     fn unknown_and_out_of_range_keys_are_named() {
-        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["train.epochz=5".into()]).unwrap_err().to_string();
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["train.epochz=5".into()],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("epochz"), "{e}");
-        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["train.lr=2".into()]).unwrap_err().to_string();
+        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["train.lr=2".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("train.lr"), "{e}");
-        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["model.crop_size=30".into()]).unwrap_err().to_string();
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["model.crop_size=30".into()],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("crop_size"), "{e}");
-        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["dataset.synth.test_per_objekt=3".into()]).unwrap_err().to_string();
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["dataset.synth.test_per_objekt=3".into()],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("dataset.synth.test_per_objekt"), "{e}");
-        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["model.preset=huge".into()]).unwrap_err().to_string();
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["model.preset=huge".into()],
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("model.preset"), "{e}");
     }
 }

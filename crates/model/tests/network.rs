@@ -6,7 +6,7 @@
 mod common;
 
 use bipose_attention::Temperature;
-use bipose_model::config::{AttentionMode, AttentionSource, ModelConfig};
+use bipose_model::config::{AttentionMode, AttentionSource, ModelConfig, SymmetricTargets};
 use bipose_model::{checkpoint, ModelCache, ModelInput, Network, SceneInput};
 use bipose_nn::Fwd;
 use bipose_tensor::{seeded_rng, Array, Graph, ParamStore};
@@ -83,10 +83,8 @@ fn cpu_output_shapes() {
     check_shapes(&ModelConfig::cpu());
 }
 
-/// The paper preset takes a few seconds in the test profile:
-/// `cargo test --release -p bipose-model --test network -- --ignored`.
+/// The paper preset (N = 1000, crop 128): about 0.5 s with `--release`.
 #[test]
-#[ignore]
 fn paper_output_shapes() {
     check_shapes(&ModelConfig::paper());
 }
@@ -391,4 +389,52 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     .unwrap();
     assert!(checkpoint::load(&dir2).is_err());
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn symmetric_objects_switch_to_adds_and_pseudo_targets() {
+    let cfg = ModelConfig::tiny();
+    let (net, store) = build(&cfg);
+    let mut obj = common::object(cfg.object_ids[0], cfg.n_points, 8);
+    obj.symmetric = true;
+    let mut s = common::sample(
+        &cfg,
+        &obj,
+        &common::pose([0.2, 0.3, 0.1], [0.0, 0.0, 0.6]),
+        9,
+    );
+    s.symmetric = true;
+    let flip =
+        *nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), std::f64::consts::PI)
+            .matrix();
+    let syms = [flip];
+    let mut losses = Vec::new();
+    for (epoch, rule) in [
+        (0, SymmetricTargets::SelfPose),
+        (1, SymmetricTargets::SelfPose),
+        (1, SymmetricTargets::NearestSymmetry),
+    ] {
+        let mut c = cfg.clone();
+        c.loss.symmetric_targets = rule;
+        let mut n2 = net.clone();
+        n2.cfg = c;
+        let item = bipose_model::TrainItem {
+            sample: &s,
+            model: &obj,
+            symmetries: &syms,
+        };
+        let out = bipose_model::train_step(&n2, &store, &[item], epoch).unwrap();
+        assert!(out.grads.is_finite());
+        losses.push(out.losses[0]);
+    }
+    // ADD-S (nearest GT point) never exceeds ADD for the same prediction.
+    assert!(losses[1].pose <= losses[0].pose + 1e-6, "{:?}", losses);
+    assert!(
+        losses[1].pose < losses[0].pose * 0.99,
+        "ADD-S should be strictly smaller here: {:?}",
+        losses
+    );
+    // Epoch 1 uses the network's own pose for the correspondence targets, so L_s changes.
+    assert!((losses[1].s2m - losses[0].s2m).abs() > 1e-6);
+    assert!(losses[2].total.is_finite());
 }

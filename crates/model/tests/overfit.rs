@@ -1,6 +1,7 @@
 //! Overfit: the tiny network memorises 4 procedural samples (ellipsoids with random colours at
 //! known poses): the summed loss falls at least 20× and the fused pose of every sample is within
-//! 5 mm and 2° of its ground truth. Runs in well under a minute with `--release`.
+//! 5 mm and 2° of its ground truth. Measured 35–43 s with `--release` on the 2-core dev VM under
+//! load (about 2.5 min in the opt-level-1 test profile).
 #![allow(clippy::unwrap_used)]
 
 mod common;
