@@ -6,7 +6,7 @@
 # `-a` keeps debug assertions on so integer overflow panics are caught.
 #
 # Usage: scripts/fuzz-run.sh TARGET [SECONDS]      (from anywhere)
-#   TARGET  ply | bop_json | meta_mat | results_csv | depth_png
+#   TARGET  ply | bop_json | meta_mat | results_csv | depth_png | gt_yml
 #   SECONDS run time, default 600
 # FUZZ_FORK=1: libFuzzer fork mode that keeps going after a crash (each crash
 # is still written to fuzz/artifacts/TARGET/), used once a first bug is known.
@@ -22,6 +22,7 @@ case "$target" in
   meta_mat) max_len=8192 ;;
   results_csv) max_len=16384 ;;
   depth_png) max_len=131072 ;;
+  gt_yml) max_len=16384 ;;
   *) echo "unknown target $target" >&2; exit 2 ;;
 esac
 [ -d "$root/fuzz/corpus/$target" ] || "$root/scripts/fuzz-seeds.sh"

@@ -7,7 +7,7 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 data="${BIPOSE_SHARED_DATA:-$root/../shared/data}"
 out="$root/fuzz/corpus"
-mkdir -p "$out"/{ply,bop_json,meta_mat,results_csv,depth_png}
+mkdir -p "$out"/{ply,bop_json,meta_mat,results_csv,depth_png,gt_yml}
 if [ ! -d "$data" ]; then
   echo "fuzz-seeds: $data not found; writing the synthetic seeds only" >&2
 fi
@@ -145,6 +145,15 @@ if os.path.isfile(real):
         pos += size
     put("meta_mat", "ycbv_000001_small_vars.mat", raw[:128] + b"".join(kept))
 
+# ---------------- LineMOD gt.yml ----------------
+gt = ("0:\n- cam_R_m2c: [0.0963, 0.9940, 0.0510, 0.5733, -0.0135, -0.8192, -0.8136, 0.1081, -0.5712]\n"
+      "  cam_t_m2c: [-105.3577, -117.5229, 1014.8497]\n  obj_bb: [244, 150, 44, 58]\n  obj_id: 1\n"
+      "1:\n- cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n  cam_t_m2c: [0, 0, 1000]\n  obj_bb: [0, 0, 10, 10]\n  obj_id: 2\n"
+      "- {cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1], cam_t_m2c: [1, 2, 3], obj_bb: [1, 2, 3, 4], obj_id: 9}\n")
+put("gt_yml", "gt_small.yml", gt)
+put("gt_yml", "anchors.yml", "a: &x [1, 2, 3]\n0:\n- cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n  cam_t_m2c: *x\n  obj_bb: [0, 0, 1, 1]\n  obj_id: 1\n")
+put("gt_yml", "specials.yml", "0:\n- cam_R_m2c: [.nan, .inf, -.inf, 0x10, 0o7, 1e3, 1_000, +1, -0]\n  cam_t_m2c: [~, null, 3]\n  obj_bb: [0, 0, 1, 1]\n  obj_id: 1\n")
+
 # ---------------- PNG ----------------
 def png(w, h, bit_depth, color_type, rows):
     def chunk(t, b):
@@ -164,6 +173,6 @@ for name in ["000001-label.png", "000001-depth.png"]:
     if os.path.isfile(p):
         put("depth_png", "ycbv_" + name, open(p, "rb").read())
 PY
-for t in ply bop_json meta_mat results_csv depth_png; do
+for t in ply bop_json meta_mat results_csv depth_png gt_yml; do
   echo "$t: $(ls "$out/$t" | wc -l) seeds, $(du -sk "$out/$t" | cut -f1) KiB"
 done

@@ -20,6 +20,7 @@
 #   BIPOSE_BIN   the CLI binary (default target/release/bipose; build it with
 #                `cargo build --release -p bipose-cli` first)
 #   RAYON_NUM_THREADS  thread count of the reference / killed runs (default 2)
+#   KILL_MAX_MS  upper end of the random kill delay above 50 ms (default 1800)
 # Exit status 0 when every check passes; the log says which failed.
 set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -31,9 +32,12 @@ threads="${RAYON_NUM_THREADS:-2}"
 mkdir -p "$work"
 cd "$work"
 # Small but several epochs, no validation (so best/ is not involved), fixed seed.
-sets=(--set train.epochs=60 --set train.samples_per_epoch=16 --set train.val_samples=0 --set train.seed=7)
+sets=(--set train.epochs=100 --set train.samples_per_epoch=16 --set train.val_samples=0 --set train.seed=7)
 cfg="$root/configs/demo.json"
 fail=0
+# A run has a checkpoint when last/ exists, or last.old<pid>/ (a kill between the
+# trainer's two renames; `RunDir::checkpoint` falls back to it).
+has_ckpt() { [ -d "$1/last" ] || compgen -G "$1/last.old*" >/dev/null; }
 train() { RAYON_NUM_THREADS="$1" "$bin" train "${@:2}" >>"$work/train.log" 2>&1; }
 # same_tensors A B: exit 0 when two safetensors files hold the same tensors bit for bit.
 same_tensors() {
@@ -74,12 +78,13 @@ fi
 
 run="$work/killed"
 done_kills=0 starts=0 completed=0 bad=0
-# Random kill delays between 0.05 s and 0.05 + reference time / 10: early kills hit
-# start-up and the first checkpoint write, later ones mid-epoch or mid-write.
-max_ms=$(echo "$ref_s * 100" | bc | cut -d. -f1); [ "${max_ms:-0}" -lt 400 ] && max_ms=400
+# Random kill delays between 0.05 s and 1.85 s (an invocation spends ~0.5 s starting
+# up, then ~0.3 s per epoch here): early kills hit start-up and the first
+# checkpoint write, later ones mid-epoch or mid-write.
+max_ms="${KILL_MAX_MS:-1800}"
 while [ "$done_kills" -lt "$kills" ] && [ "$starts" -lt $((kills * 3)) ]; do
   starts=$((starts + 1))
-  if [ -d "$run/last" ]; then
+  if has_ckpt "$run"; then
     RAYON_NUM_THREADS="$threads" "$bin" train --resume "$run" >>"$work/train.log" 2>&1 &
   else
     RAYON_NUM_THREADS="$threads" "$bin" train --config "$cfg" "${sets[@]}" --out "$run" >>"$work/train.log" 2>&1 &
@@ -93,7 +98,7 @@ while [ "$done_kills" -lt "$kills" ] && [ "$starts" -lt $((kills * 3)) ]; do
     done_kills=$((done_kills + 1))
     state="-"; [ -f "$run/last/state.json" ] && state=$(tr -d '\n ' < "$run/last/state.json" | grep -o '"epochs_done":[0-9]*' | cut -d: -f2)
     # The checkpoint left behind must load: resume without training.
-    if [ -d "$run/last" ]; then
+    if has_ckpt "$run"; then
       if ! RAYON_NUM_THREADS="$threads" "$bin" train --resume "$run" --stop-after 0 >>"$work/train.log" 2>&1; then
         echo "FAIL: kill $done_kills after ${delay_ms} ms left an unreadable checkpoint"; bad=$((bad + 1))
       fi
@@ -108,14 +113,14 @@ while [ "$done_kills" -lt "$kills" ] && [ "$starts" -lt $((kills * 3)) ]; do
 done
 # Finish the run.
 if [ "$completed" -eq 0 ]; then
-  if [ -d "$run/last" ]; then
+  if has_ckpt "$run"; then
     train "$threads" --resume "$run" || { echo "FAIL: final resume"; bad=$((bad + 1)); }
   else
     train "$threads" --config "$cfg" "${sets[@]}" --out "$run" || { echo "FAIL: final run"; bad=$((bad + 1)); }
   fi
 fi
-leftovers=$(find "$run" -name '*.tmp*' | wc -l)
-echo "kills: $done_kills, unreadable checkpoints: $bad, temporary files left: $leftovers"
+leftovers=$(find "$run" -maxdepth 1 \( -name '*.tmp*' -o -name '*.old*' \) | wc -l)
+echo "kills: $done_kills, unreadable checkpoints: $bad, stale *.tmp<pid>/*.old<pid> folders left: $leftovers"
 for f in weights.safetensors optimizer.safetensors state.json; do
   if { [ "$f" = state.json ] && cmp -s "$work/ref/last/$f" "$run/last/$f"; } ||
      { [ "$f" != state.json ] && same_tensors "$work/ref/last/$f" "$run/last/$f"; }; then

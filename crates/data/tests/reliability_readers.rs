@@ -1,4 +1,5 @@
-//! Reliability of the dataset readers under corrupted input (issue W8, part 1).
+//! Reliability of the dataset readers under corrupted input (issue W8, part 1):
+//! PLY, BOP JSON, LineMOD `gt.yml`, YCB `-meta.mat` and depth / mask PNGs.
 //!
 //! Bounded, seeded mutation checks that CI runs: each valid fixture (built here,
 //! plus cut-down real files from `../shared/data` when present) is mutated a
@@ -24,6 +25,7 @@ use std::path::{Path, PathBuf};
 
 use bipose_data::bop::{read_models_info, BopScene};
 use bipose_data::frame::{load_depth_mm, load_mask, write_depth_png, MaskRule};
+use bipose_data::linemod::read_gt_yml;
 use bipose_data::mesh::ply::parse_ply;
 use bipose_data::mesh::{load_mesh, write_ply, Mesh};
 use bipose_data::ycb::read_meta;
@@ -481,6 +483,74 @@ fn models_info_mutants_never_panic() {
             std::fs::write(&path, m).expect("write mutant");
             let _ = read_models_info(&path);
         });
+    }
+}
+
+// --------------------------------------------------------- tests: gt.yml
+
+fn gt_yml_fixture() -> String {
+    "0:\n- cam_R_m2c: [0.0963, 0.9940, 0.0510, 0.5733, -0.0135, -0.8192, -0.8136, 0.1081, -0.5712]\n  \
+cam_t_m2c: [-105.3577, -117.5229, 1014.8497]\n  obj_bb: [244, 150, 44, 58]\n  obj_id: 1\n\
+1:\n- cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n  cam_t_m2c: [0, 0, 1000]\n  obj_bb: [0, 0, 10, 10]\n  obj_id: 2\n\
+- {cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1], cam_t_m2c: [1, 2, 3], obj_bb: [1, 2, 3, 4], obj_id: 9}\n"
+        .to_string()
+}
+
+#[test]
+fn gt_yml_mutants_never_panic() {
+    let dir = TempDir::new("gtyml");
+    let p = dir.0.join("gt.yml");
+    std::fs::write(&p, gt_yml_fixture()).expect("write fixture");
+    let ok = read_gt_yml(&p).expect("fixture reads");
+    assert_eq!(ok.len(), 2);
+    assert_eq!(ok[&1].len(), 2);
+    assert!((ok[&0][0].pose().cam_t_model.z - 1.0148497).abs() < 1e-9);
+    fuzz_bounded("gt.yml", gt_yml_fixture().as_bytes(), 50, 2500, true, |m| {
+        std::fs::write(&p, m).expect("write mutant");
+        if let Ok(gt) = read_gt_yml(&p) {
+            for list in gt.values() {
+                for e in list {
+                    let _ = e.pose();
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn gt_yml_alias_expansion_is_bounded() {
+    // "Billion laughs": nine levels of 9 aliases each would expand to 9⁹ entries.
+    let mut y = String::from("a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1]\n");
+    for k in 1..9 {
+        let refs = vec![format!("*a{}", k - 1); 9].join(", ");
+        y.push_str(&format!("a{k}: &a{k} [{refs}]\n"));
+    }
+    let dir = TempDir::new("gtyml-bomb");
+    let p = dir.0.join("gt.yml");
+    std::fs::write(&p, &y).expect("write bomb");
+    let t = std::time::Instant::now();
+    let r = read_gt_yml(&p);
+    assert!(r.is_err(), "accepted a non-gt.yml document");
+    assert!(t.elapsed().as_secs_f64() < 5.0, "took {:?}", t.elapsed());
+}
+
+/// Found by reading `crates/data/src/linemod/mod.rs::read_gt_yml`: YAML has
+/// float literals `.nan` and `.inf`, serde-saphyr maps them to f64 NaN / ∞, and
+/// nothing checks `cam_R_m2c` / `cam_t_m2c`, so `LmGtEntry::pose` returns a
+/// non-finite ground-truth pose (which then reaches the training targets).
+/// Suggested fix: check every `cam_R_m2c` / `cam_t_m2c` value for finiteness in
+/// `read_gt_yml` and return `DataError::Field` naming the frame and entry.
+#[test]
+#[ignore = "bug found by W8 review: gt.yml `.nan`/`.inf` give a non-finite GT pose, fix pending in crates/data/src/linemod/mod.rs::read_gt_yml"]
+fn gt_yml_non_finite_values_are_rejected() {
+    let dir = TempDir::new("gtyml-nan");
+    let p = dir.0.join("gt.yml");
+    for bad in ["[.nan, 0, 1000]", "[0, .inf, 1000]", "[0, 0, -.inf]"] {
+        let y = format!("0:\n- cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n  cam_t_m2c: {bad}\n  obj_bb: [0, 0, 1, 1]\n  obj_id: 1\n");
+        std::fs::write(&p, y).expect("write");
+        if let Ok(gt) = read_gt_yml(&p) {
+            assert!(gt[&0][0].pose().is_finite(), "{bad}: non-finite pose accepted");
+        }
     }
 }
 
