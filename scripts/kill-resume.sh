@@ -20,7 +20,7 @@
 #   BIPOSE_BIN   the CLI binary (default target/release/bipose; build it with
 #                `cargo build --release -p bipose-cli` first)
 #   RAYON_NUM_THREADS  thread count of the reference / killed runs (default 2)
-#   KILL_MAX_MS  upper end of the random kill delay above 50 ms (default 1800)
+#   KILL_MAX_MS  upper end of the random kill delay above 50 ms (default 1200)
 # Exit status 0 when every check passes; the log says which failed.
 set -uo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -78,10 +78,10 @@ fi
 
 run="$work/killed"
 done_kills=0 starts=0 completed=0 bad=0
-# Random kill delays between 0.05 s and 1.85 s (an invocation spends ~0.5 s starting
+# Random kill delays between 0.05 s and 1.25 s (an invocation spends ~0.5 s starting
 # up, then ~0.3 s per epoch here): early kills hit start-up and the first
 # checkpoint write, later ones mid-epoch or mid-write.
-max_ms="${KILL_MAX_MS:-1800}"
+max_ms="${KILL_MAX_MS:-1200}"
 while [ "$done_kills" -lt "$kills" ] && [ "$starts" -lt $((kills * 3)) ]; do
   starts=$((starts + 1))
   if has_ckpt "$run"; then

@@ -555,14 +555,9 @@ fn bad_inputs_give_one_line_errors() {
     cpu["n_points"] = serde_json::json!(500);
     cpu["name"] = serde_json::json!("cpu");
     std::fs::write(bad.join("config.json"), cpu.to_string()).unwrap();
-    let o = run(&infer(&bad, &["--mask", s(&mask), "--object", "1"])
-        .iter()
-        .map(String::as_str)
-        .collect::<Vec<_>>());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success() && !err.contains("panicked") && err.lines().count() == 1,
-        "{err}"
+    call(
+        infer(&bad, &["--mask", s(&mask), "--object", "1"]),
+        "preset `cpu`",
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -14,7 +14,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use bipose_data::bop::json::{CameraJson, ModelInfoJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry};
+use bipose_data::bop::json::{
+    CameraJson, ModelInfoJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry,
+};
 use bipose_data::bop::{int_keys, BopScene, ModelInfo};
 use libfuzzer_sys::fuzz_target;
 
@@ -25,17 +27,36 @@ fuzz_target!(|data: &[u8]| {
     let path = Path::new("fuzz.json");
     match kind % 5 {
         0 => {
-            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, SceneCameraEntry>>(body) else { return };
-            let Ok(camera) = int_keys(path, raw) else { return };
-            let scene = BopScene { scene_id: 0, dir: PathBuf::new(), camera, gt: BTreeMap::new(), gt_info: BTreeMap::new() };
+            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, SceneCameraEntry>>(body) else {
+                return;
+            };
+            let Ok(camera) = int_keys(path, raw) else {
+                return;
+            };
+            let scene = BopScene {
+                scene_id: 0,
+                dir: PathBuf::new(),
+                camera,
+                gt: BTreeMap::new(),
+                gt_info: BTreeMap::new(),
+            };
             for im in scene.im_ids() {
                 let _ = scene.intrinsics(im, 640, 480);
             }
         }
         1 => {
-            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, Vec<SceneGtEntry>>>(body) else { return };
+            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, Vec<SceneGtEntry>>>(body)
+            else {
+                return;
+            };
             let Ok(gt) = int_keys(path, raw) else { return };
-            let scene = BopScene { scene_id: 0, dir: PathBuf::new(), camera: BTreeMap::new(), gt, gt_info: BTreeMap::new() };
+            let scene = BopScene {
+                scene_id: 0,
+                dir: PathBuf::new(),
+                camera: BTreeMap::new(),
+                gt,
+                gt_info: BTreeMap::new(),
+            };
             for (&im, list) in &scene.gt {
                 for k in 0..list.len() {
                     let pose = scene.pose(im, k).expect("an entry that exists has a pose");
@@ -45,16 +66,25 @@ fuzz_target!(|data: &[u8]| {
             }
         }
         2 => {
-            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, Vec<SceneGtInfoEntry>>>(body) else { return };
+            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, Vec<SceneGtInfoEntry>>>(body)
+            else {
+                return;
+            };
             let _ = int_keys(path, raw);
         }
         3 => {
-            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, ModelInfoJson>>(body) else { return };
+            let Ok(raw) = serde_json::from_slice::<BTreeMap<String, ModelInfoJson>>(body) else {
+                return;
+            };
             let Ok(map) = int_keys(path, raw) else { return };
             for (id, r) in map {
                 if let Ok(info) = ModelInfo::from_json(path, id, r) {
                     assert!(info.diameter.is_finite() && info.diameter > 0.0);
-                    assert!(info.min.iter().chain(info.size.iter()).all(|v| v.is_finite()));
+                    assert!(info
+                        .min
+                        .iter()
+                        .chain(info.size.iter())
+                        .all(|v| v.is_finite()));
                     // One symmetry set, bounded: only when it is small (see RELIABILITY.md
                     // on the size of `transformations`).
                     let s = &info.symmetries;

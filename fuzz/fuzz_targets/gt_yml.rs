@@ -13,7 +13,9 @@ use bipose_data::linemod::read_gt_yml;
 use libfuzzer_sys::fuzz_target;
 
 fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::var_os("BIPOSE_FUZZ_TMP").map(std::path::PathBuf::from).unwrap_or_else(std::env::temp_dir);
+    let dir = std::env::var_os("BIPOSE_FUZZ_TMP")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(std::env::temp_dir);
     dir.join(format!("bipose-fuzz-{}-{name}", std::process::id()))
 }
 

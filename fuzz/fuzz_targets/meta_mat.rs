@@ -22,7 +22,9 @@ use bipose_data::ycb::read_meta;
 use libfuzzer_sys::fuzz_target;
 
 fn scratch(name: &str) -> std::path::PathBuf {
-    let dir = std::env::var_os("BIPOSE_FUZZ_TMP").map(std::path::PathBuf::from).unwrap_or_else(std::env::temp_dir);
+    let dir = std::env::var_os("BIPOSE_FUZZ_TMP")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(std::env::temp_dir);
     dir.join(format!("bipose-fuzz-{}-{name}", std::process::id()))
 }
 
@@ -34,9 +36,16 @@ fn known_matfile_overflow(data: &[u8]) -> bool {
     let big = data.get(126..128) == Some(b"MI");
     let u32_at = |k: usize| -> Option<u32> {
         let b: [u8; 4] = data.get(k..k + 4)?.try_into().ok()?;
-        Some(if big { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) })
+        Some(if big {
+            u32::from_be_bytes(b)
+        } else {
+            u32::from_le_bytes(b)
+        })
     };
-    if (128..data.len()).step_by(4).any(|k| u32_at(k).is_some_and(|w| w > u32::MAX - 7)) {
+    if (128..data.len())
+        .step_by(4)
+        .any(|k| u32_at(k).is_some_and(|w| w > u32::MAX - 7))
+    {
         return true;
     }
     let mut pos = 128usize;
@@ -47,7 +56,9 @@ fn known_matfile_overflow(data: &[u8]) -> bool {
             if let (Some(5), Some(n)) = (u32_at(dpos), u32_at(dpos + 4)) {
                 let mut prod: Option<i32> = Some(1);
                 for k in 0..(n as usize / 4).min(64) {
-                    let Some(d) = u32_at(dpos + 8 + 4 * k) else { break };
+                    let Some(d) = u32_at(dpos + 8 + 4 * k) else {
+                        break;
+                    };
                     prod = prod.and_then(|p| p.checked_mul(d as i32));
                 }
                 if prod.is_none() {
@@ -59,7 +70,13 @@ fn known_matfile_overflow(data: &[u8]) -> bool {
             pos += 8; // small data element: tag and data in 8 bytes
             continue;
         }
-        let step = 8 + size as usize + if ty == 15 { 0 } else { (8 - size as usize % 8) % 8 };
+        let step = 8
+            + size as usize
+            + if ty == 15 {
+                0
+            } else {
+                (8 - size as usize % 8) % 8
+            };
         pos = match pos.checked_add(step) {
             Some(p) => p,
             None => break,

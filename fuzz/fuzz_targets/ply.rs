@@ -22,16 +22,35 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let n = ply.positions.len();
-    assert!(ply.positions.iter().all(|p| p.iter().all(|v| v.is_finite())), "non-finite position accepted");
-    assert!(ply.faces.iter().all(|f| f.iter().all(|&i| (i as usize) < n)), "face index out of range accepted");
-    for (what, len) in [("normals", ply.normals.len()), ("colors", ply.colors.len()), ("texcoords", ply.texcoords.len())] {
+    assert!(
+        ply.positions
+            .iter()
+            .all(|p| p.iter().all(|v| v.is_finite())),
+        "non-finite position accepted"
+    );
+    assert!(
+        ply.faces
+            .iter()
+            .all(|f| f.iter().all(|&i| (i as usize) < n)),
+        "face index out of range accepted"
+    );
+    for (what, len) in [
+        ("normals", ply.normals.len()),
+        ("colors", ply.colors.len()),
+        ("texcoords", ply.texcoords.len()),
+    ] {
         assert!(len == 0 || len == n, "{what}: {len} for {n} vertices");
     }
     // Keep the per-input cost bounded: the pipeline is O(faces + samples·points).
     if n > 2000 || ply.faces.len() > 4000 {
         return;
     }
-    let mesh = Mesh { positions: ply.positions, normals: ply.normals, colors: ply.colors, faces: ply.faces };
+    let mesh = Mesh {
+        positions: ply.positions,
+        normals: ply.normals,
+        colors: ply.colors,
+        faces: ply.faces,
+    };
     let _ = sample_surface(&mesh, 32, 1);
     let _ = build_object_model(1, &mesh, 8, 1, 0.1, false);
 });

@@ -28,6 +28,9 @@ fuzz_target!(|data: &[u8]| {
     };
     assert_eq!(back.len(), rows.len());
     for (a, b) in rows.iter().zip(&back) {
-        assert_eq!((a.scene_id, a.im_id, a.obj_id), (b.scene_id, b.im_id, b.obj_id));
+        assert_eq!(
+            (a.scene_id, a.im_id, a.obj_id),
+            (b.scene_id, b.im_id, b.obj_id)
+        );
     }
 });

@@ -111,12 +111,19 @@ fn ply_claiming_1e12_records_allocates_only_o_file_size() {
         ),
     ];
     for (name, file) in cases {
-        let (r, largest, peak) = measure(|| parse_ply(&file, Path::new("huge.ply")).map(|p| p.positions.len()));
+        let (r, largest, peak) =
+            measure(|| parse_ply(&file, Path::new("huge.ply")).map(|p| p.positions.len()));
         assert!(r.is_err(), "{name}: accepted ({r:?})");
         // The error message and the header vectors are tiny; 64 KiB is generous and
         // still 10⁸ times below what the claimed count would need.
-        assert!(largest < 64 * 1024, "{name}: largest single allocation {largest} bytes");
-        assert!(peak < 256 * 1024, "{name}: peak live allocation {peak} bytes");
+        assert!(
+            largest < 64 * 1024,
+            "{name}: largest single allocation {largest} bytes"
+        );
+        assert!(
+            peak < 256 * 1024,
+            "{name}: peak live allocation {peak} bytes"
+        );
     }
 }
 
@@ -138,8 +145,15 @@ fn ply_allocation_scales_with_the_file_not_the_claim() {
         &format!("element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"),
         &body,
     );
-    let (r, largest, peak) = measure(|| parse_ply(&file, Path::new("ok.ply")).map(|p| p.positions.len()));
+    let (r, largest, peak) =
+        measure(|| parse_ply(&file, Path::new("ok.ply")).map(|p| p.positions.len()));
     assert_eq!(r.ok(), Some(n));
-    assert!(largest >= n * 24, "counter saw only {largest} bytes: not measuring?");
-    assert!(peak < 4 * n * 24 + 64 * 1024, "peak {peak} bytes for {n} vertices");
+    assert!(
+        largest >= n * 24,
+        "counter saw only {largest} bytes: not measuring?"
+    );
+    assert!(
+        peak < 4 * n * 24 + 64 * 1024,
+        "peak {peak} bytes for {n} vertices"
+    );
 }

@@ -12,7 +12,10 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use bipose_data::{make_sample, DataError, Frame, Mask, NormalSource, ObjectInfo, PreprocessConfig, Sample, SampleOrigin};
+use bipose_data::{
+    make_sample, DataError, Frame, Mask, NormalSource, ObjectInfo, PreprocessConfig, Sample,
+    SampleOrigin,
+};
 use bipose_geom::CameraIntrinsics;
 use image::RgbImage;
 use rand::SeedableRng;
@@ -22,13 +25,23 @@ const W: u32 = 64;
 const H: u32 = 48;
 
 fn camera() -> CameraIntrinsics {
-    CameraIntrinsics { fx: 500.0, fy: 500.0, cx: 31.5, cy: 23.5, width: W, height: H }
+    CameraIntrinsics {
+        fx: 500.0,
+        fy: 500.0,
+        cx: 31.5,
+        cy: 23.5,
+        width: W,
+        height: H,
+    }
 }
 
 /// A frame whose depth is a tilted plane around 800 mm.
 fn frame_with(depth: impl Fn(u32, u32) -> f32, cam: CameraIntrinsics) -> Frame {
     let rgb = RgbImage::from_fn(W, H, |u, v| image::Rgb([(u * 4) as u8, (v * 5) as u8, 128]));
-    let d: Vec<f32> = (0..H).flat_map(|v| (0..W).map(move |u| (u, v))).map(|(u, v)| depth(u, v)).collect();
+    let d: Vec<f32> = (0..H)
+        .flat_map(|v| (0..W).map(move |u| (u, v)))
+        .map(|(u, v)| depth(u, v))
+        .collect();
     Frame::new(rgb, d, cam).expect("consistent frame")
 }
 
@@ -45,15 +58,35 @@ fn mask_of(pixels: &[(u32, u32)]) -> Mask {
 }
 
 fn info(bbox: Option<[i64; 4]>) -> ObjectInfo {
-    ObjectInfo { obj_id: 1, diameter: 0.1, symmetric: false, bbox, origin: SampleOrigin { scene_id: 0, im_id: 0, gt_idx: 0 } }
+    ObjectInfo {
+        obj_id: 1,
+        diameter: 0.1,
+        symmetric: false,
+        bbox,
+        origin: SampleOrigin {
+            scene_id: 0,
+            im_id: 0,
+            gt_idx: 0,
+        },
+    }
 }
 
 fn configs() -> Vec<PreprocessConfig> {
-    let small = PreprocessConfig { n_points: 64, crop_size: 16, ..Default::default() };
+    let small = PreprocessConfig {
+        n_points: 64,
+        crop_size: 16,
+        ..Default::default()
+    };
     vec![
         small.clone(),
-        PreprocessConfig { normal_source: NormalSource::SampledPoints, ..small.clone() },
-        PreprocessConfig { normal_source: NormalSource::DepthMap { window_radius: 0 }, ..small },
+        PreprocessConfig {
+            normal_source: NormalSource::SampledPoints,
+            ..small.clone()
+        },
+        PreprocessConfig {
+            normal_source: NormalSource::DepthMap { window_radius: 0 },
+            ..small
+        },
     ]
 }
 
@@ -63,15 +96,31 @@ fn assert_sane(s: &Sample, cfg: &PreprocessConfig, what: &str) {
     assert_eq!(s.scene_points.dim(), (n, 3), "{what}");
     assert_eq!(s.scene_normals.dim(), (n, 3), "{what}");
     assert_eq!(s.choose.len(), n, "{what}");
-    assert!(s.scene_points.iter().all(|v| v.is_finite()), "{what}: non-finite scene point");
-    assert!(s.rgb_crop.iter().all(|v| v.is_finite()), "{what}: non-finite crop");
-    assert!(s.centroid.iter().all(|v| v.is_finite()), "{what}: centroid {:?}", s.centroid);
+    assert!(
+        s.scene_points.iter().all(|v| v.is_finite()),
+        "{what}: non-finite scene point"
+    );
+    assert!(
+        s.rgb_crop.iter().all(|v| v.is_finite()),
+        "{what}: non-finite crop"
+    );
+    assert!(
+        s.centroid.iter().all(|v| v.is_finite()),
+        "{what}: centroid {:?}",
+        s.centroid
+    );
     for row in s.scene_normals.rows() {
         let l = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
-        assert!(row.iter().all(|v| v.is_finite()) && (l - 1.0).abs() < 1e-4, "{what}: normal {row:?}");
+        assert!(
+            row.iter().all(|v| v.is_finite()) && (l - 1.0).abs() < 1e-4,
+            "{what}: normal {row:?}"
+        );
     }
     let s2 = cfg.crop_size * cfg.crop_size;
-    assert!(s.choose.iter().all(|&c| c < s2), "{what}: choose outside the crop");
+    assert!(
+        s.choose.iter().all(|&c| c < s2),
+        "{what}: choose outside the crop"
+    );
 }
 
 fn run(frame: &Frame, mask: &Mask, obj: &ObjectInfo, what: &str) -> Vec<Result<(), String>> {
@@ -94,19 +143,51 @@ fn run(frame: &Frame, mask: &Mask, obj: &ObjectInfo, what: &str) -> Vec<Result<(
 fn empty_masks_and_masks_without_depth_are_empty_mask_errors() {
     let f = frame_with(plane, camera());
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let cfg = PreprocessConfig { n_points: 32, crop_size: 16, ..Default::default() };
-    assert!(matches!(make_sample(&f, &Mask::empty(W, H), None, &info(None), &cfg, &mut rng), Err(DataError::EmptyMask { .. })));
+    let cfg = PreprocessConfig {
+        n_points: 32,
+        crop_size: 16,
+        ..Default::default()
+    };
+    assert!(matches!(
+        make_sample(&f, &Mask::empty(W, H), None, &info(None), &cfg, &mut rng),
+        Err(DataError::EmptyMask { .. })
+    ));
     // A box given by the dataset does not rescue an empty mask.
     assert!(matches!(
-        make_sample(&f, &Mask::empty(W, H), None, &info(Some([10, 10, 20, 20])), &cfg, &mut rng),
+        make_sample(
+            &f,
+            &Mask::empty(W, H),
+            None,
+            &info(Some([10, 10, 20, 20])),
+            &cfg,
+            &mut rng
+        ),
         Err(DataError::EmptyMask { .. })
     ));
     // Every pixel masked, but no valid depth (0, NaN, ∞, negative).
-    let bad = frame_with(|u, v| [0.0, f32::NAN, f32::INFINITY, -5.0][((u + v) % 4) as usize], camera());
-    let all = Mask { width: W, height: H, pixels: vec![true; (W * H) as usize] };
-    assert!(matches!(make_sample(&bad, &all, None, &info(None), &cfg, &mut rng), Err(DataError::EmptyMask { .. })));
+    let bad = frame_with(
+        |u, v| [0.0, f32::NAN, f32::INFINITY, -5.0][((u + v) % 4) as usize],
+        camera(),
+    );
+    let all = Mask {
+        width: W,
+        height: H,
+        pixels: vec![true; (W * H) as usize],
+    };
+    assert!(matches!(
+        make_sample(&bad, &all, None, &info(None), &cfg, &mut rng),
+        Err(DataError::EmptyMask { .. })
+    ));
     // A mask of another size is an error, not a panic.
-    assert!(make_sample(&f, &Mask::empty(W + 1, H), None, &info(None), &cfg, &mut rng).is_err());
+    assert!(make_sample(
+        &f,
+        &Mask::empty(W + 1, H),
+        None,
+        &info(None),
+        &cfg,
+        &mut rng
+    )
+    .is_err());
 }
 
 #[test]
@@ -116,9 +197,18 @@ fn one_pixel_and_edge_on_objects_give_finite_samples() {
         ("one pixel", vec![(30, 20)]),
         ("one pixel in the corner", vec![(0, 0)]),
         ("one pixel at the far corner", vec![(W - 1, H - 1)]),
-        ("edge-on: 5 pixels in a row", (28..33).map(|u| (u, 20)).collect()),
-        ("edge-on: 9 pixels in a column", (10..19).map(|v| (40, v)).collect()),
-        ("edge-on: 7 pixels on a diagonal", (0..7).map(|k| (20 + k, 10 + k)).collect()),
+        (
+            "edge-on: 5 pixels in a row",
+            (28..33).map(|u| (u, 20)).collect(),
+        ),
+        (
+            "edge-on: 9 pixels in a column",
+            (10..19).map(|v| (40, v)).collect(),
+        ),
+        (
+            "edge-on: 7 pixels on a diagonal",
+            (0..7).map(|k| (20 + k, 10 + k)).collect(),
+        ),
         ("two separate pixels", vec![(3, 3), (60, 44)]),
     ];
     for (what, px) in &cases {
@@ -131,17 +221,52 @@ fn one_pixel_and_edge_on_objects_give_finite_samples() {
 fn a_large_mask_with_under_ten_valid_depth_pixels_is_finite() {
     // The object covers a 20×20 block but depth is valid on only 6 of its pixels
     // (an object seen edge-on, the rest of it without returns).
-    let valid = [(20u32, 20u32), (21, 20), (22, 20), (23, 20), (24, 20), (25, 21)];
-    let f = frame_with(|u, v| if valid.contains(&(u, v)) { plane(u, v) } else { 0.0 }, camera());
-    let block: Vec<(u32, u32)> = (15..35).flat_map(|u| (12..32).map(move |v| (u, v))).collect();
+    let valid = [
+        (20u32, 20u32),
+        (21, 20),
+        (22, 20),
+        (23, 20),
+        (24, 20),
+        (25, 21),
+    ];
+    let f = frame_with(
+        |u, v| {
+            if valid.contains(&(u, v)) {
+                plane(u, v)
+            } else {
+                0.0
+            }
+        },
+        camera(),
+    );
+    let block: Vec<(u32, u32)> = (15..35)
+        .flat_map(|u| (12..32).map(move |v| (u, v)))
+        .collect();
     let results = run(&f, &mask_of(&block), &info(None), "6 valid of 400");
     assert!(results.iter().all(Result::is_ok), "{results:?}");
     // With min_pixels = 10 the same instance is rejected instead.
-    let cfg = PreprocessConfig { n_points: 32, crop_size: 16, min_pixels: 10, ..Default::default() };
+    let cfg = PreprocessConfig {
+        n_points: 32,
+        crop_size: 16,
+        min_pixels: 10,
+        ..Default::default()
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    assert!(matches!(make_sample(&f, &mask_of(&block), None, &info(None), &cfg, &mut rng), Err(DataError::EmptyMask { .. })));
+    assert!(matches!(
+        make_sample(&f, &mask_of(&block), None, &info(None), &cfg, &mut rng),
+        Err(DataError::EmptyMask { .. })
+    ));
     // NaN, ∞ and negative depth inside the mask are skipped, not propagated.
-    let g = frame_with(|u, v| if (u + v) % 3 == 0 { [f32::NAN, f32::INFINITY, -1.0][(u % 3) as usize] } else { plane(u, v) }, camera());
+    let g = frame_with(
+        |u, v| {
+            if (u + v) % 3 == 0 {
+                [f32::NAN, f32::INFINITY, -1.0][(u % 3) as usize]
+            } else {
+                plane(u, v)
+            }
+        },
+        camera(),
+    );
     let results = run(&g, &mask_of(&block), &info(None), "NaN depth in the mask");
     assert!(results.iter().all(Result::is_ok), "{results:?}");
 }
@@ -149,7 +274,11 @@ fn a_large_mask_with_under_ten_valid_depth_pixels_is_finite() {
 #[test]
 fn dataset_boxes_outside_the_image_are_errors_or_finite() {
     let f = frame_with(plane, camera());
-    let mask = mask_of(&(28..36).flat_map(|u| (18..26).map(move |v| (u, v))).collect::<Vec<_>>());
+    let mask = mask_of(
+        &(28..36)
+            .flat_map(|u| (18..26).map(move |v| (u, v)))
+            .collect::<Vec<_>>(),
+    );
     for bbox in [
         [1000, 1000, 50, 50],
         [-500, -500, 10, 10],
@@ -161,15 +290,29 @@ fn dataset_boxes_outside_the_image_are_errors_or_finite() {
     ] {
         for r in run(&f, &mask, &info(Some(bbox)), &format!("bbox {bbox:?}")) {
             if let Err(e) = r {
-                assert!(e.contains("empty mask"), "bbox {bbox:?}: unexpected error {e}");
+                assert!(
+                    e.contains("empty mask"),
+                    "bbox {bbox:?}: unexpected error {e}"
+                );
             }
         }
     }
     // A mask entirely outside the dataset box: the crop has no mask pixel.
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let cfg = PreprocessConfig { n_points: 32, crop_size: 16, ..Default::default() };
+    let cfg = PreprocessConfig {
+        n_points: 32,
+        crop_size: 16,
+        ..Default::default()
+    };
     let far = mask_of(&[(1, 1), (2, 1)]);
-    let r = make_sample(&f, &far, None, &info(Some([50, 36, 10, 10])), &cfg, &mut rng);
+    let r = make_sample(
+        &f,
+        &far,
+        None,
+        &info(Some([50, 36, 10, 10])),
+        &cfg,
+        &mut rng,
+    );
     assert!(matches!(r, Err(DataError::EmptyMask { .. })), "{r:?}");
 }
 
@@ -184,8 +327,14 @@ fn dataset_boxes_outside_the_image_are_errors_or_finite() {
 fn huge_dataset_boxes_do_not_overflow() {
     let f = frame_with(plane, camera());
     let mask = mask_of(&[(30, 20), (31, 20), (30, 21)]);
-    for bbox in [[i64::MAX, 0, 1, 1], [0, i64::MAX, 5, i64::MAX], [i64::MIN, i64::MIN, i64::MAX, i64::MAX]] {
-        let r = catch_unwind(AssertUnwindSafe(|| run(&f, &mask, &info(Some(bbox)), "huge box")));
+    for bbox in [
+        [i64::MAX, 0, 1, 1],
+        [0, i64::MAX, 5, i64::MAX],
+        [i64::MIN, i64::MIN, i64::MAX, i64::MAX],
+    ] {
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            run(&f, &mask, &info(Some(bbox)), "huge box")
+        }));
         assert!(r.is_ok(), "bbox {bbox:?} panicked");
     }
 }
@@ -201,7 +350,11 @@ fn huge_dataset_boxes_do_not_overflow() {
 fn zero_sized_frame_with_a_box_is_an_error() {
     let f = Frame::new(RgbImage::new(0, 0), vec![], camera()).expect("0×0 frame is accepted");
     let mask = Mask::empty(0, 0);
-    let cfg = PreprocessConfig { n_points: 8, crop_size: 8, ..Default::default() };
+    let cfg = PreprocessConfig {
+        n_points: 8,
+        crop_size: 8,
+        ..Default::default()
+    };
     let r = catch_unwind(AssertUnwindSafe(|| {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
         make_sample(&f, &mask, None, &info(Some([0, 0, 10, 10])), &cfg, &mut rng).is_err()
@@ -221,13 +374,32 @@ fn zero_sized_frame_with_a_box_is_an_error() {
 #[ignore = "bug found by W8 review: make_sample returns NaN points for fx = 0, fix pending in crates/data/src/preprocess/mod.rs (validate intrinsics) and bop/mod.rs (cam_K)"]
 fn degenerate_intrinsics_are_an_error_not_nan() {
     for cam in [
-        CameraIntrinsics { fx: 0.0, ..camera() },
-        CameraIntrinsics { fy: 0.0, cx: 30.0, ..camera() },
-        CameraIntrinsics { fx: f64::NAN, ..camera() },
+        CameraIntrinsics {
+            fx: 0.0,
+            ..camera()
+        },
+        CameraIntrinsics {
+            fy: 0.0,
+            cx: 30.0,
+            ..camera()
+        },
+        CameraIntrinsics {
+            fx: f64::NAN,
+            ..camera()
+        },
     ] {
         let f = frame_with(plane, cam);
-        let mask = mask_of(&(28..34).flat_map(|u| (18..24).map(move |v| (u, v))).collect::<Vec<_>>());
+        let mask = mask_of(
+            &(28..34)
+                .flat_map(|u| (18..24).map(move |v| (u, v)))
+                .collect::<Vec<_>>(),
+        );
         // `run` asserts finiteness on Ok; an Err is the expected outcome.
-        let _ = run(&f, &mask, &info(None), &format!("fx {} fy {}", cam.fx, cam.fy));
+        let _ = run(
+            &f,
+            &mask,
+            &info(None),
+            &format!("fx {} fy {}", cam.fx, cam.fy),
+        );
     }
 }

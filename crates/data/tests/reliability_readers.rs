@@ -37,7 +37,9 @@ use rand_chacha::ChaCha8Rng;
 
 /// The shared real-data folder, or `None` (with a skip message) when absent.
 fn shared(sub: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(sub);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(sub);
     if p.exists() {
         Some(p)
     } else {
@@ -54,7 +56,10 @@ impl TempDir {
         use std::sync::atomic::{AtomicU64, Ordering};
         static N: AtomicU64 = AtomicU64::new(0);
         let k = N.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!("bipose-reliability-{tag}-{}-{k}", std::process::id()));
+        let p = std::env::temp_dir().join(format!(
+            "bipose-reliability-{tag}-{}-{k}",
+            std::process::id()
+        ));
         std::fs::create_dir_all(&p).expect("create temp dir");
         Self(p)
     }
@@ -68,8 +73,20 @@ impl Drop for TempDir {
 
 /// Values that break parsers: boundaries, overflow, non-finite literals.
 const EXTREME_TOKENS: [&str; 14] = [
-    "0", "-1", "1e309", "-1e309", "nan", "inf", "4294967296", "18446744073709551616", "1000000000000", "-0",
-    "2147483648", "1e-320", "255", "65536",
+    "0",
+    "-1",
+    "1e309",
+    "-1e309",
+    "nan",
+    "inf",
+    "4294967296",
+    "18446744073709551616",
+    "1000000000000",
+    "-0",
+    "2147483648",
+    "1e-320",
+    "255",
+    "65536",
 ];
 
 /// Bytes that often sit on a branch: zero, 0xff, sign bits, ASCII separators.
@@ -140,7 +157,14 @@ fn replace_number_token(v: &mut Vec<u8>, rng: &mut ChaCha8Rng) {
 
 /// Runs `check` on `cases` mutants of `seed_input`; panics (listing the first
 /// offending mutants) if any call panicked.
-fn fuzz_bounded(name: &str, seed_input: &[u8], seed: u64, cases: usize, text: bool, mut check: impl FnMut(&[u8])) {
+fn fuzz_bounded(
+    name: &str,
+    seed_input: &[u8],
+    seed: u64,
+    cases: usize,
+    text: bool,
+    mut check: impl FnMut(&[u8]),
+) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut failures: Vec<(usize, Vec<u8>, String)> = Vec::new();
     // Silence the default hook's backtraces while probing; restore afterwards.
@@ -159,7 +183,11 @@ fn fuzz_bounded(name: &str, seed_input: &[u8], seed: u64, cases: usize, text: bo
     }
     std::panic::set_hook(hook);
     if let Some((case, m, msg)) = failures.first() {
-        let shown = if text { format!("{:?}", String::from_utf8_lossy(m)) } else { format!("{m:02x?}") };
+        let shown = if text {
+            format!("{:?}", String::from_utf8_lossy(m))
+        } else {
+            format!("{m:02x?}")
+        };
         panic!(
             "{name}: {} of {cases} mutants panicked (seed {seed}); first: case {case}: {msg}\ninput ({} bytes): {shown}",
             failures.len(),
@@ -180,15 +208,31 @@ property uchar alpha\nelement face 2\nproperty list uchar int vertex_indices\nen
 }
 
 fn ply_binary(big_endian: bool) -> Vec<u8> {
-    let fmt = if big_endian { "binary_big_endian" } else { "binary_little_endian" };
+    let fmt = if big_endian {
+        "binary_big_endian"
+    } else {
+        "binary_little_endian"
+    };
     let mut b = format!(
         "ply\nformat {fmt} 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n\
 property double nx\nproperty double ny\nproperty double nz\nproperty ushort red\nproperty ushort green\nproperty ushort blue\n\
 element face 2\nproperty list uchar uint vertex_indices\nelement extra 1\nproperty list ushort short junk\nend_header\n"
     )
     .into_bytes();
-    let f32b = |x: f32| if big_endian { x.to_be_bytes() } else { x.to_le_bytes() };
-    let f64b = |x: f64| if big_endian { x.to_be_bytes() } else { x.to_le_bytes() };
+    let f32b = |x: f32| {
+        if big_endian {
+            x.to_be_bytes()
+        } else {
+            x.to_le_bytes()
+        }
+    };
+    let f64b = |x: f64| {
+        if big_endian {
+            x.to_be_bytes()
+        } else {
+            x.to_le_bytes()
+        }
+    };
     for (p, n) in [
         ([0.0f32, 0.0, 0.0], [0.0f64, 0.0, 1.0]),
         ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
@@ -202,16 +246,28 @@ element face 2\nproperty list uchar uint vertex_indices\nelement extra 1\nproper
             b.extend_from_slice(&f64b(x));
         }
         for c in [1000u16, 20000, 65535] {
-            b.extend_from_slice(&if big_endian { c.to_be_bytes() } else { c.to_le_bytes() });
+            b.extend_from_slice(&if big_endian {
+                c.to_be_bytes()
+            } else {
+                c.to_le_bytes()
+            });
         }
     }
     for face in [[0u32, 1, 2], [0, 2, 3]] {
         b.push(3);
         for i in face {
-            b.extend_from_slice(&if big_endian { i.to_be_bytes() } else { i.to_le_bytes() });
+            b.extend_from_slice(&if big_endian {
+                i.to_be_bytes()
+            } else {
+                i.to_le_bytes()
+            });
         }
     }
-    b.extend_from_slice(&if big_endian { 2u16.to_be_bytes() } else { 2u16.to_le_bytes() });
+    b.extend_from_slice(&if big_endian {
+        2u16.to_be_bytes()
+    } else {
+        2u16.to_le_bytes()
+    });
     b.extend_from_slice(&[0, 1, 0, 2]);
     b
 }
@@ -219,12 +275,25 @@ element face 2\nproperty list uchar uint vertex_indices\nelement extra 1\nproper
 /// The first `nv` vertices of a real PLY and the faces among them, as a new file.
 fn real_ply_cut(path: &Path, nv: usize) -> Option<Vec<u8>> {
     let mesh = load_mesh(path, 1.0).ok()?;
-    let faces: Vec<[u32; 3]> =
-        mesh.faces.iter().copied().filter(|f| f.iter().all(|&i| (i as usize) < nv)).take(80).collect();
+    let faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .copied()
+        .filter(|f| f.iter().all(|&i| (i as usize) < nv))
+        .take(80)
+        .collect();
     let cut = Mesh {
         positions: mesh.positions[..nv].to_vec(),
-        normals: if mesh.normals.is_empty() { vec![] } else { mesh.normals[..nv].to_vec() },
-        colors: if mesh.colors.is_empty() { vec![] } else { mesh.colors[..nv].to_vec() },
+        normals: if mesh.normals.is_empty() {
+            vec![]
+        } else {
+            mesh.normals[..nv].to_vec()
+        },
+        colors: if mesh.colors.is_empty() {
+            vec![]
+        } else {
+            mesh.colors[..nv].to_vec()
+        },
         faces,
     };
     let dir = TempDir::new("plycut");
@@ -236,10 +305,22 @@ fn real_ply_cut(path: &Path, nv: usize) -> Option<Vec<u8>> {
 fn check_ply(bytes: &[u8]) {
     if let Ok(p) = parse_ply(bytes, Path::new("mutant.ply")) {
         let n = p.positions.len();
-        assert!(p.positions.iter().all(|v| v.iter().all(|c| c.is_finite())), "non-finite position accepted");
-        assert!(p.faces.iter().all(|f| f.iter().all(|&i| (i as usize) < n)), "face index out of range accepted");
-        assert!(p.normals.is_empty() || p.normals.len() == n, "normals not parallel");
-        assert!(p.colors.is_empty() || p.colors.len() == n, "colours not parallel");
+        assert!(
+            p.positions.iter().all(|v| v.iter().all(|c| c.is_finite())),
+            "non-finite position accepted"
+        );
+        assert!(
+            p.faces.iter().all(|f| f.iter().all(|&i| (i as usize) < n)),
+            "face index out of range accepted"
+        );
+        assert!(
+            p.normals.is_empty() || p.normals.len() == n,
+            "normals not parallel"
+        );
+        assert!(
+            p.colors.is_empty() || p.colors.len() == n,
+            "colours not parallel"
+        );
     }
 }
 
@@ -264,9 +345,21 @@ fn mat_element(ty: u32, payload: &[u8]) -> Vec<u8> {
 /// A double (class 6, miDOUBLE) matrix variable, column-major `values`.
 fn mat_double(name: &str, dims: &[i32], values: &[f64]) -> Vec<u8> {
     let mut body = mat_element(6, &[6u32.to_le_bytes(), 0u32.to_le_bytes()].concat());
-    body.extend(mat_element(5, &dims.iter().flat_map(|d| d.to_le_bytes()).collect::<Vec<u8>>()));
+    body.extend(mat_element(
+        5,
+        &dims
+            .iter()
+            .flat_map(|d| d.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    ));
     body.extend(mat_element(1, name.as_bytes()));
-    body.extend(mat_element(9, &values.iter().flat_map(|d| d.to_le_bytes()).collect::<Vec<u8>>()));
+    body.extend(mat_element(
+        9,
+        &values
+            .iter()
+            .flat_map(|d| d.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    ));
     mat_element(14, &body)
 }
 
@@ -288,7 +381,11 @@ fn meta_fixture() -> Vec<u8> {
     f.extend(mat_double("poses", &[3, 4, 2], &poses));
     f.extend(mat_double("cls_indexes", &[2, 1], &[1.0, 13.0]));
     f.extend(mat_double("factor_depth", &[1, 1], &[10000.0]));
-    f.extend(mat_double("intrinsic_matrix", &[3, 3], &[1066.8, 0.0, 0.0, 0.0, 1067.5, 0.0, 312.9, 241.3, 1.0]));
+    f.extend(mat_double(
+        "intrinsic_matrix",
+        &[3, 3],
+        &[1066.8, 0.0, 0.0, 0.0, 1067.5, 0.0, 312.9, 241.3, 1.0],
+    ));
     f.extend(mat_double("center", &[2, 2], &[320.0, 100.0, 240.0, 50.0]));
     f
 }
@@ -298,7 +395,11 @@ fn meta_fixture() -> Vec<u8> {
 #[test]
 fn ply_fixtures_parse_before_mutation() {
     // The fixtures themselves are valid, so the mutation tests start from real structure.
-    for (name, bytes) in [("ascii", ply_ascii()), ("le", ply_binary(false)), ("be", ply_binary(true))] {
+    for (name, bytes) in [
+        ("ascii", ply_ascii()),
+        ("le", ply_binary(false)),
+        ("be", ply_binary(true)),
+    ] {
         let p = parse_ply(&bytes, Path::new(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(p.positions.len(), 4, "{name}");
         assert_eq!(p.faces.len(), if name == "ascii" { 3 } else { 2 }, "{name}");
@@ -310,19 +411,37 @@ fn ply_fixtures_parse_before_mutation() {
 #[test]
 fn ply_mutants_never_panic() {
     fuzz_bounded("ply ascii", &ply_ascii(), 1, 4000, true, check_ply);
-    fuzz_bounded("ply binary le", &ply_binary(false), 2, 4000, false, check_ply);
-    fuzz_bounded("ply binary be", &ply_binary(true), 3, 4000, false, check_ply);
+    fuzz_bounded(
+        "ply binary le",
+        &ply_binary(false),
+        2,
+        4000,
+        false,
+        check_ply,
+    );
+    fuzz_bounded(
+        "ply binary be",
+        &ply_binary(true),
+        3,
+        4000,
+        false,
+        check_ply,
+    );
 }
 
 #[test]
 fn real_ply_mutants_never_panic() {
-    let Some(dir) = shared("lmo/models") else { return };
+    let Some(dir) = shared("lmo/models") else {
+        return;
+    };
     let Some(cut) = real_ply_cut(&dir.join("obj_000001.ply"), 60) else {
         panic!("could not cut obj_000001.ply");
     };
     assert!(parse_ply(&cut, Path::new("cut.ply")).is_ok());
     fuzz_bounded("lmo obj 1 (cut, ascii)", &cut, 4, 1500, true, check_ply);
-    let Some(dir) = shared("lmo/models_eval") else { return };
+    let Some(dir) = shared("lmo/models_eval") else {
+        return;
+    };
     if let Some(cut) = real_ply_cut(&dir.join("obj_000005.ply"), 60) {
         fuzz_bounded("lmo eval obj 5 (cut)", &cut, 5, 1500, true, check_ply);
     }
@@ -333,7 +452,10 @@ fn ply_header_claiming_1e12_vertices_is_an_error_without_allocating() {
     // 10¹² records × 12 bytes would be 12 TB; the body has 24 bytes. The reader must
     // compare the claim with the bytes left before reserving (it does: see
     // reliability_alloc.rs for the allocation measurement).
-    for (fmt, body) in [("binary_little_endian", vec![0u8; 24]), ("ascii", b"0 0 0\n1 1 1\n".to_vec())] {
+    for (fmt, body) in [
+        ("binary_little_endian", vec![0u8; 24]),
+        ("ascii", b"0 0 0\n1 1 1\n".to_vec()),
+    ] {
         let mut f = format!(
             "ply\nformat {fmt} 1.0\nelement vertex 1000000000000\nproperty float x\nproperty float y\nproperty float z\n\
 element face 1000000000000\nproperty list uchar int vertex_indices\nend_header\n"
@@ -343,7 +465,11 @@ element face 1000000000000\nproperty list uchar int vertex_indices\nend_header\n
         let t = std::time::Instant::now();
         let r = parse_ply(&f, Path::new("huge.ply"));
         assert!(r.is_err(), "{fmt}: accepted a 10^12-vertex header");
-        assert!(t.elapsed().as_secs_f64() < 1.0, "{fmt}: took {:?}", t.elapsed());
+        assert!(
+            t.elapsed().as_secs_f64() < 1.0,
+            "{fmt}: took {:?}",
+            t.elapsed()
+        );
     }
     // u64 overflow of count × record size, and a count past u64.
     let f = b"ply\nformat binary_little_endian 1.0\nelement vertex 18446744073709551615\nproperty double x\n\
@@ -473,7 +599,11 @@ fn models_info_mutants_never_panic() {
         std::fs::write(&path, m).expect("write mutant");
         if let Ok(map) = read_models_info(&path) {
             for info in map.values() {
-                assert!(info.diameter.is_finite() && info.diameter > 0.0, "diameter {}", info.diameter);
+                assert!(
+                    info.diameter.is_finite() && info.diameter > 0.0,
+                    "diameter {}",
+                    info.diameter
+                );
             }
         }
     });
@@ -549,7 +679,10 @@ fn gt_yml_non_finite_values_are_rejected() {
         let y = format!("0:\n- cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n  cam_t_m2c: {bad}\n  obj_bb: [0, 0, 1, 1]\n  obj_id: 1\n");
         std::fs::write(&p, y).expect("write");
         if let Ok(gt) = read_gt_yml(&p) {
-            assert!(gt[&0][0].pose().is_finite(), "{bad}: non-finite pose accepted");
+            assert!(
+                gt[&0][0].pose().is_finite(),
+                "{bad}: non-finite pose accepted"
+            );
         }
     }
 }
@@ -574,7 +707,10 @@ fn meta_mat_fixture_reads() {
 // trips the known matfile overflow panic (`meta_mat_dimension_product_overflow_is_an_error`
 // below), so it only runs where overflow wraps: `cargo test --release`, as CI does.
 #[test]
-#[cfg_attr(debug_assertions, ignore = "trips the known matfile i32-overflow panic in debug builds; run with --release")]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "trips the known matfile i32-overflow panic in debug builds; run with --release"
+)]
 fn meta_mat_mutants_never_panic() {
     let dir = TempDir::new("meta-fuzz");
     let p = dir.0.join("x-meta.mat");
@@ -648,7 +784,10 @@ fn meta_mat_dimension_product_overflow_is_an_error() {
     // The first fuzz artifact, rebuilt (MAT header + 3 variables).
     let crash = fuzz_artifact_meta();
     std::fs::write(&p, &crash).expect("write artifact");
-    assert!(catch_unwind(AssertUnwindSafe(|| read_meta(&p).is_ok())).is_ok(), "read_meta panicked on the fuzz artifact");
+    assert!(
+        catch_unwind(AssertUnwindSafe(|| read_meta(&p).is_ok())).is_ok(),
+        "read_meta panicked on the fuzz artifact"
+    );
 }
 
 /// The fuzz artifact of `meta_mat_dimension_product_overflow_is_an_error`: the
@@ -704,7 +843,9 @@ fn depth_png_mutants_never_panic() {
     let dir = TempDir::new("png");
     let src = dir.0.join("src.png");
     let (w, h) = (16u32, 12u32);
-    let depth: Vec<f32> = (0..w * h).map(|i| if i % 7 == 0 { 0.0 } else { 500.0 + i as f32 }).collect();
+    let depth: Vec<f32> = (0..w * h)
+        .map(|i| if i % 7 == 0 { 0.0 } else { 500.0 + i as f32 })
+        .collect();
     write_depth_png(&src, &depth, w, h, 1.0).expect("write fixture");
     let png = std::fs::read(&src).expect("read fixture");
     let (back, bw, bh) = load_depth_mm(&src, 1.0).expect("fixture loads");
@@ -717,7 +858,10 @@ fn depth_png_mutants_never_panic() {
             assert_eq!(d.len(), w as usize * h as usize);
         }
         if let Ok(mask) = load_mask(&p, MaskRule::NonZero) {
-            assert_eq!(mask.pixels.len(), mask.width as usize * mask.height as usize);
+            assert_eq!(
+                mask.pixels.len(),
+                mask.width as usize * mask.height as usize
+            );
         }
     });
     if let Some(real) = shared("ycbv-original/data/000001-label.png") {
@@ -747,7 +891,11 @@ fn png_header_claiming_a_huge_image_is_an_error() {
         for &x in b {
             c ^= x as u32;
             for _ in 0..8 {
-                c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+                c = if c & 1 != 0 {
+                    0xedb8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
             }
         }
         !c
@@ -759,7 +907,13 @@ fn png_header_claiming_a_huge_image_is_an_error() {
     ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
     chunk(&mut png, b"IHDR", &ihdr);
     // zlib stream of one empty stored block: 78 01 | 01 00 00 ff ff | adler 00 00 00 01
-    chunk(&mut png, b"IDAT", &[0x78, 0x01, 0x01, 0x00, 0x00, 0xff, 0xff, 0x00, 0x00, 0x00, 0x01]);
+    chunk(
+        &mut png,
+        b"IDAT",
+        &[
+            0x78, 0x01, 0x01, 0x00, 0x00, 0xff, 0xff, 0x00, 0x00, 0x00, 0x01,
+        ],
+    );
     chunk(&mut png, b"IEND", &[]);
     let dir = TempDir::new("huge-png");
     let p = dir.0.join("huge.png");
@@ -773,8 +927,10 @@ fn png_header_claiming_a_huge_image_is_an_error() {
 #[test]
 fn parsed_values_fixture_sanity() {
     // Guards the fixtures above: a BTreeMap of the scene files' keys round-trips.
-    let cam: BTreeMap<String, serde_json::Value> = serde_json::from_str(&scene_camera_json()).expect("json");
+    let cam: BTreeMap<String, serde_json::Value> =
+        serde_json::from_str(&scene_camera_json()).expect("json");
     assert_eq!(cam.len(), 2);
-    let gt: BTreeMap<String, serde_json::Value> = serde_json::from_str(&scene_gt_json()).expect("json");
+    let gt: BTreeMap<String, serde_json::Value> =
+        serde_json::from_str(&scene_gt_json()).expect("json");
     assert_eq!(gt.len(), 2);
 }

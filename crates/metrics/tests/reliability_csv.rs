@@ -27,8 +27,20 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const EXTREME_TOKENS: [&str; 14] = [
-    "0", "-1", "1e309", "-1e309", "nan", "inf", "4294967296", "18446744073709551616", "1e308", "-0", "2147483648",
-    "1e-320", "+5", "0x10",
+    "0",
+    "-1",
+    "1e309",
+    "-1e309",
+    "nan",
+    "inf",
+    "4294967296",
+    "18446744073709551616",
+    "1e308",
+    "-0",
+    "2147483648",
+    "1e-320",
+    "+5",
+    "0x10",
 ];
 
 /// One seeded mutation of CSV text (1–4 stacked edits, byte- and token-level).
@@ -43,7 +55,8 @@ fn mutate(input: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
             }
             1 if len > 0 => {
                 let i = rng.random_range(0..len);
-                v[i] = [b',', b' ', b'\n', b'\r', b'-', b'.', b'e', b'9', b'\t', 0][rng.random_range(0..10)];
+                v[i] = [b',', b' ', b'\n', b'\r', b'-', b'.', b'e', b'9', b'\t', 0]
+                    [rng.random_range(0..10)];
             }
             2 if len > 0 => {
                 let i = rng.random_range(0..len);
@@ -60,19 +73,30 @@ fn mutate(input: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
             4 if len > 0 => v.truncate(rng.random_range(0..len)),
             5 => {
                 let i = rng.random_range(0..=len);
-                let s = ["scene_id,im_id,obj_id,score,R,t,time\n", ",", "\n", " 1", "\u{feff}"][rng.random_range(0..5)];
+                let s = [
+                    "scene_id,im_id,obj_id,score,R,t,time\n",
+                    ",",
+                    "\n",
+                    " 1",
+                    "\u{feff}",
+                ][rng.random_range(0..5)];
                 v.splice(i..i, s.bytes());
             }
             _ => {
-                let is_num = |b: u8| b.is_ascii_digit() || b == b'.' || b == b'-' || b == b'e' || b == b'+';
-                let starts: Vec<usize> =
-                    (0..v.len()).filter(|&i| v[i].is_ascii_digit() && (i == 0 || !is_num(v[i - 1]))).collect();
+                let is_num =
+                    |b: u8| b.is_ascii_digit() || b == b'.' || b == b'-' || b == b'e' || b == b'+';
+                let starts: Vec<usize> = (0..v.len())
+                    .filter(|&i| v[i].is_ascii_digit() && (i == 0 || !is_num(v[i - 1])))
+                    .collect();
                 if let Some(&s) = starts.get(rng.random_range(0..starts.len().max(1))) {
                     let mut e = s;
                     while e < v.len() && is_num(v[e]) {
                         e += 1;
                     }
-                    v.splice(s..e, EXTREME_TOKENS[rng.random_range(0..EXTREME_TOKENS.len())].bytes());
+                    v.splice(
+                        s..e,
+                        EXTREME_TOKENS[rng.random_range(0..EXTREME_TOKENS.len())].bytes(),
+                    );
                 }
             }
         }
@@ -82,17 +106,32 @@ fn mutate(input: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
 
 /// The reader/writer contract on one input; panics on a violation.
 fn check_csv(bytes: &[u8]) {
-    let Ok(text) = std::str::from_utf8(bytes) else { return };
-    let Ok(rows) = parse_bop_csv(text, Path::new("mutant.csv")) else { return };
+    let Ok(text) = std::str::from_utf8(bytes) else {
+        return;
+    };
+    let Ok(rows) = parse_bop_csv(text, Path::new("mutant.csv")) else {
+        return;
+    };
     for r in &rows {
-        assert!(r.score.is_finite() && r.time.is_finite() && r.pose.is_finite(), "non-finite row accepted: {r:?}");
+        assert!(
+            r.score.is_finite() && r.time.is_finite() && r.pose.is_finite(),
+            "non-finite row accepted: {r:?}"
+        );
     }
-    let out = format_bop_csv(&rows).unwrap_or_else(|e| panic!("writer rejected rows the reader accepted: {e}"));
-    assert!(!out.contains("NaN") && !out.contains("inf"), "writer wrote a non-finite value:\n{out}");
-    let back = parse_bop_csv(&out, Path::new("<rewritten>")).unwrap_or_else(|e| panic!("rewritten CSV does not parse: {e}"));
+    let out = format_bop_csv(&rows)
+        .unwrap_or_else(|e| panic!("writer rejected rows the reader accepted: {e}"));
+    assert!(
+        !out.contains("NaN") && !out.contains("inf"),
+        "writer wrote a non-finite value:\n{out}"
+    );
+    let back = parse_bop_csv(&out, Path::new("<rewritten>"))
+        .unwrap_or_else(|e| panic!("rewritten CSV does not parse: {e}"));
     assert_eq!(back.len(), rows.len());
     for (a, b) in rows.iter().zip(&back) {
-        assert_eq!((a.scene_id, a.im_id, a.obj_id), (b.scene_id, b.im_id, b.obj_id));
+        assert_eq!(
+            (a.scene_id, a.im_id, a.obj_id),
+            (b.scene_id, b.im_id, b.obj_id)
+        );
         assert!((a.score - b.score).abs() <= 1e-12 * a.score.abs().max(1.0));
     }
 }
@@ -140,7 +179,10 @@ fn real_results_mutants_keep_the_reader_writer_contract() {
         eprintln!("skipping: {} not found", dir.display());
         return;
     };
-    let mut files: Vec<_> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "csv")).collect();
+    let mut files: Vec<_> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .collect();
     files.sort();
     assert!(!files.is_empty());
     for (k, f) in files.iter().enumerate() {
@@ -148,26 +190,49 @@ fn real_results_mutants_keep_the_reader_writer_contract() {
         // The first 40 lines: real formatting (float32 digits, time per image), small enough to mutate fast.
         let head: String = text.split_inclusive('\n').take(40).collect();
         check_csv(head.as_bytes());
-        fuzz_bounded(&f.display().to_string(), head.as_bytes(), 910 + k as u64, 1500);
+        fuzz_bounded(
+            &f.display().to_string(),
+            head.as_bytes(),
+            910 + k as u64,
+            1500,
+        );
     }
 }
 
 fn row(t: Vector3<f64>, r: Matrix3<f64>, score: f64) -> BopEstimate {
-    BopEstimate { scene_id: 1, im_id: 2, obj_id: 3, score, pose: ModelToCamera::new(r, t), time: 0.25 }
+    BopEstimate {
+        scene_id: 1,
+        im_id: 2,
+        obj_id: 3,
+        score,
+        pose: ModelToCamera::new(r, t),
+        time: 0.25,
+    }
 }
 
 #[test]
 fn writer_rejects_non_finite_rows() {
     for bad in [
         row(Vector3::new(f64::NAN, 0.0, 1.0), Matrix3::identity(), 1.0),
-        row(Vector3::new(0.0, 0.0, 1.0), Matrix3::from_element(f64::INFINITY), 1.0),
+        row(
+            Vector3::new(0.0, 0.0, 1.0),
+            Matrix3::from_element(f64::INFINITY),
+            1.0,
+        ),
         row(Vector3::new(0.0, 0.0, 1.0), Matrix3::identity(), f64::NAN),
-        BopEstimate { time: f64::NEG_INFINITY, ..row(Vector3::zeros(), Matrix3::identity(), 1.0) },
+        BopEstimate {
+            time: f64::NEG_INFINITY,
+            ..row(Vector3::zeros(), Matrix3::identity(), 1.0)
+        },
     ] {
         assert!(format_bop_csv(&[bad]).is_err(), "accepted {bad:?}");
     }
     // Extreme but representable values round-trip.
-    let extreme = [row(Vector3::new(1e300, -1e-300, 5e-324), Matrix3::from_element(-1e308), 1e308)];
+    let extreme = [row(
+        Vector3::new(1e300, -1e-300, 5e-324),
+        Matrix3::from_element(-1e308),
+        1e308,
+    )];
     let out = format_bop_csv(&extreme).expect("finite row");
     let back = parse_bop_csv(&out, Path::new("<mem>")).expect("parses back");
     assert!((back[0].pose.cam_t_model.x - 1e300).abs() < 1e288);
@@ -208,24 +273,53 @@ fn add_adi_on_degenerate_point_sets_are_never_nan() {
         ("one point", vec![p]),
         ("identical", vec![p; 100]),
         ("origin only", vec![Vector3::zeros(); 10]),
-        ("collinear", (0..100).map(|k| Vector3::x() * (k as f64 * 1e-3)).collect()),
-        ("coplanar grid", (0..100).map(|k| Vector3::new((k % 10) as f64, (k / 10) as f64, 0.0) * 0.01).collect()),
+        (
+            "collinear",
+            (0..100).map(|k| Vector3::x() * (k as f64 * 1e-3)).collect(),
+        ),
+        (
+            "coplanar grid",
+            (0..100)
+                .map(|k| Vector3::new((k % 10) as f64, (k / 10) as f64, 0.0) * 0.01)
+                .collect(),
+        ),
     ];
     for (name, pts) in &sets {
         for _ in 0..10 {
             let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.0, 0.0, 1.0));
-            let est = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(rng.random(), 0.0, 1.0));
+            let est = ModelToCamera::new(
+                random_rotation(&mut rng),
+                Vector3::new(rng.random(), 0.0, 1.0),
+            );
             for (a, b) in [(&est, &gt), (&gt, &gt)] {
-                let vals = [add(a, b, pts), adi(a, b, pts), ad(a, b, pts, true), ad(a, b, pts, false)];
-                assert!(vals.iter().all(|v| no_nan(*v) && *v >= 0.0), "{name}: {vals:?}");
+                let vals = [
+                    add(a, b, pts),
+                    adi(a, b, pts),
+                    ad(a, b, pts, true),
+                    ad(a, b, pts, false),
+                ];
+                assert!(
+                    vals.iter().all(|v| no_nan(*v) && *v >= 0.0),
+                    "{name}: {vals:?}"
+                );
                 if pts.is_empty() {
-                    assert!(vals.iter().all(|v| v.is_infinite()), "{name}: empty set must score ∞");
+                    assert!(
+                        vals.iter().all(|v| v.is_infinite()),
+                        "{name}: empty set must score ∞"
+                    );
                 } else if std::ptr::eq(a, b) {
-                    assert!(vals.iter().all(|v| *v < 1e-12), "{name}: same pose must score 0: {vals:?}");
+                    assert!(
+                        vals.iter().all(|v| *v < 1e-12),
+                        "{name}: same pose must score 0: {vals:?}"
+                    );
                 }
                 if let Ok(tree) = KdTree3::new(pts) {
                     let t = adi_with_tree(a, b, pts, &tree);
-                    assert!((t - vals[1]).abs() < 1e-9, "{name}: tree {t} vs {}", vals[1]);
+                    assert!(
+                        (t - vals[1]).abs() < 1e-9,
+                        "{name}: tree {t} vs {}",
+                        vals[1]
+                    );
                 }
             }
         }
@@ -236,24 +330,54 @@ fn add_adi_on_degenerate_point_sets_are_never_nan() {
     let zero_r = ModelToCamera::new(Matrix3::zeros(), Vector3::new(0.0, 0.0, 1.0));
     let gt = ModelToCamera::identity();
     for est in [nan_pose, zero_r] {
-        for v in [add(&est, &gt, pts), adi(&est, &gt, pts), re(&est, &gt), te(&est, &gt)] {
+        for v in [
+            add(&est, &gt, pts),
+            adi(&est, &gt, pts),
+            re(&est, &gt),
+            te(&est, &gt),
+        ] {
             assert!(!v.is_nan() || !est.is_finite(), "{est:?}: {v}");
         }
         assert!(no_nan(add(&est, &gt, pts)) && no_nan(adi(&est, &gt, pts)));
     }
     // A half-turn about a symmetry axis: ADD-S of a line along that axis is 0.
-    let turned = ModelToCamera::new(axis_angle(&Vector3::x(), std::f64::consts::PI), Vector3::zeros());
+    let turned = ModelToCamera::new(
+        axis_angle(&Vector3::x(), std::f64::consts::PI),
+        Vector3::zeros(),
+    );
     assert!(adi(&turned, &gt, pts) < 1e-12);
 }
 
 #[test]
 fn tables_of_degenerate_records_have_no_nan_and_round_trip() {
-    let rec = |obj_id, add_m: f64, adi_m: f64, diameter_m: f64| ObjectRecord { obj_id, add_m, adi_m, symmetric: obj_id % 2 == 0, diameter_m };
+    let rec = |obj_id, add_m: f64, adi_m: f64, diameter_m: f64| ObjectRecord {
+        obj_id,
+        add_m,
+        adi_m,
+        symmetric: obj_id % 2 == 0,
+        diameter_m,
+    };
     let cases: Vec<(&str, Vec<ObjectRecord>)> = vec![
         ("no records", vec![]),
-        ("all missing", vec![rec(1, f64::INFINITY, f64::INFINITY, 0.1); 4]),
-        ("NaN errors", vec![rec(1, f64::NAN, f64::NAN, 0.1), rec(2, 0.001, f64::NAN, 0.1)]),
-        ("zero and NaN diameters", vec![rec(1, 0.0, 0.0, 0.0), rec(2, 0.001, 0.001, f64::NAN), rec(3, 0.0, 0.0, -1.0)]),
+        (
+            "all missing",
+            vec![rec(1, f64::INFINITY, f64::INFINITY, 0.1); 4],
+        ),
+        (
+            "NaN errors",
+            vec![
+                rec(1, f64::NAN, f64::NAN, 0.1),
+                rec(2, 0.001, f64::NAN, 0.1),
+            ],
+        ),
+        (
+            "zero and NaN diameters",
+            vec![
+                rec(1, 0.0, 0.0, 0.0),
+                rec(2, 0.001, 0.001, f64::NAN),
+                rec(3, 0.0, 0.0, -1.0),
+            ],
+        ),
         ("negative errors", vec![rec(4, -1.0, -0.5, 0.1)]),
         ("perfect", vec![rec(5, 0.0, 0.0, 0.1); 3]),
     ];
@@ -261,15 +385,27 @@ fn tables_of_degenerate_records_have_no_nan_and_round_trip() {
         for k in [0.1, 0.0, 2.0] {
             let t = build_table(recs, k);
             for r in t.rows.iter().chain([&t.mean, &t.all]) {
-                for v in [r.ad_recall_pct, r.adi_auc_pct, r.add_auc_pct, r.adi_below_2cm_pct] {
-                    assert!(v.is_finite() && (0.0..=100.0 + 1e-9).contains(&v), "{name} (k {k}), row {}: {v}", r.label);
+                for v in [
+                    r.ad_recall_pct,
+                    r.adi_auc_pct,
+                    r.add_auc_pct,
+                    r.adi_below_2cm_pct,
+                ] {
+                    assert!(
+                        v.is_finite() && (0.0..=100.0 + 1e-9).contains(&v),
+                        "{name} (k {k}), row {}: {v}",
+                        r.label
+                    );
                 }
                 for m in [r.add_mean_m, r.adi_mean_m].into_iter().flatten() {
                     assert!(m.is_finite(), "{name}: mean {m}");
                 }
             }
             let md = t.to_markdown();
-            assert!(!md.contains("NaN") && !md.contains("inf"), "{name}: markdown\n{md}");
+            assert!(
+                !md.contains("NaN") && !md.contains("inf"),
+                "{name}: markdown\n{md}"
+            );
             if k.is_finite() {
                 let json = t.to_json().expect("table JSON");
                 // serde_json writes NaN as `null`, which `from_json` rejects for an f64 field,
@@ -280,9 +416,18 @@ fn tables_of_degenerate_records_have_no_nan_and_round_trip() {
         }
     }
     // The AUC of degenerate error lists.
-    for d in [vec![], vec![f64::NAN; 3], vec![0.0; 5], vec![-0.5], vec![f64::INFINITY]] {
+    for d in [
+        vec![],
+        vec![f64::NAN; 3],
+        vec![0.0; 5],
+        vec![-0.5],
+        vec![f64::INFINITY],
+    ] {
         let a = ycb_auc(&d, 0.1);
-        assert!(a.is_finite() && (0.0..=100.0 + 1e-9).contains(&a), "{d:?}: {a}");
+        assert!(
+            a.is_finite() && (0.0..=100.0 + 1e-9).contains(&a),
+            "{d:?}: {a}"
+        );
     }
 }
 

@@ -372,7 +372,22 @@ pub fn resolve_checkpoint(path: &Path) -> RunResult<PathBuf> {
 /// Loads a checkpoint folder (see [`resolve_checkpoint`] for what `path` may name).
 pub fn load_checkpoint(path: &Path) -> RunResult<LoadedCheckpoint> {
     let dir = resolve_checkpoint(path)?;
-    let loaded = checkpoint::load(&dir)?;
+    let loaded = checkpoint::load(&dir).map_err(|e| match e {
+        ModelError::Tensor(t) => {
+            let preset = crate::config::ModelConfig::load(&dir.join(checkpoint::CONFIG_FILE))
+                .map(|c| c.name)
+                .unwrap_or_default();
+            RunError::Checkpoint {
+                path: dir.clone(),
+                expected: format!(
+                    "weights of the network its {} describes (preset `{preset}`)",
+                    checkpoint::CONFIG_FILE
+                ),
+                got: t.to_string(),
+            }
+        }
+        other => other.into(),
+    })?;
     let obj_path = dir.join(OBJECTS_FILE);
     let stored: Vec<StoredObject> = read_json(&obj_path)?;
     let n = loaded.net.cfg.n_points;

@@ -124,6 +124,16 @@ impl Linear {
     /// # Shapes
     /// - `x`: `[N, in]` → `[N, out]`
     pub fn forward_relu<'g>(&self, f: &Fwd<'g>, x: Var<'g>) -> Result<Var<'g>> {
-        Ok(self.forward(f, x)?.relu())
+        let shape = x.shape();
+        if shape.len() != 2 || shape[1] != self.in_dim {
+            return Err(NnError::Shape {
+                layer: "linear".into(),
+                expected: format!("[N, {}]", self.in_dim),
+                got: shape,
+            });
+        }
+        let w = f.param(self.weight);
+        let b = self.bias.map(|b| f.param(b));
+        Ok(x.linear_relu(w, b)?) // one fused node (see `Var::linear_relu`)
     }
 }

@@ -77,10 +77,11 @@ impl Mlp {
         let mut h = x;
         let last = self.layers.len().saturating_sub(1);
         for (k, layer) in self.layers.iter().enumerate() {
-            h = layer.forward(f, h)?;
-            if k < last || self.relu_last {
-                h = h.relu();
-            }
+            h = if k < last || self.relu_last {
+                layer.forward_relu(f, h)?
+            } else {
+                layer.forward(f, h)?
+            };
         }
         Ok(h)
     }

@@ -344,12 +344,12 @@ impl Sink {
         if !self.wants(id) {
             return;
         }
-        let (s, fresh) = self.slot(id, g.shape());
-        let z = Zip::from(s).and(g).and(x);
-        if fresh {
-            crate::par::zip3(z, g.len(), |s, &g, &x| *s = f(g, x));
-        } else {
-            crate::par::zip3(z, g.len(), |s, &g, &x| *s += f(g, x));
+        match &mut self.slots[id] {
+            Some(s) => {
+                let z = Zip::from(s).and(g).and(x);
+                crate::par::zip3(z, g.len(), |s, &g, &x| *s += f(g, x));
+            }
+            slot @ None => *slot = Some(crate::par::map2(g, x, f)),
         }
     }
 
@@ -365,12 +365,12 @@ impl Sink {
         if !self.wants(id) {
             return;
         }
-        let (s, fresh) = self.slot(id, g.shape());
-        let z = Zip::from(s).and(g).and(x).and(y);
-        if fresh {
-            crate::par::zip4(z, g.len(), |s, &g, &x, &y| *s = f(g, x, y));
-        } else {
-            crate::par::zip4(z, g.len(), |s, &g, &x, &y| *s += f(g, x, y));
+        match &mut self.slots[id] {
+            Some(s) => {
+                let z = Zip::from(s).and(g).and(x).and(y);
+                crate::par::zip4(z, g.len(), |s, &g, &x, &y| *s += f(g, x, y));
+            }
+            slot @ None => *slot = Some(crate::par::map3(g, x, y, f)),
         }
     }
 }

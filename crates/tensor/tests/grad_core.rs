@@ -241,6 +241,54 @@ fn matmul_linear_gradcheck() {
 }
 
 #[test]
+fn linear_relu_matches_linear_then_relu() {
+    let w = rand_array(&[5, 4], 17, -1.0, 1.0);
+    let bias = rand_array(&[5], 18, -1.0, 1.0);
+    let a = rand_array(&[3, 4], 19, -1.0, 1.0);
+    gradcheck("linear_relu", &[a, w.clone(), bias.clone()], |_, v| {
+        v[0].linear_relu(v[1], Some(v[2]))
+    });
+    // Values and gradients equal the unfused pair, at a size that takes the parallel paths.
+    let x = rand_array(&[9000, 4], 20, -1.0, 1.0);
+    let run = |fused: bool| {
+        let g = Graph::new();
+        let (xv, wv, bv) = (
+            g.variable(x.clone()),
+            g.variable(w.clone()),
+            g.variable(bias.clone()),
+        );
+        let y = if fused {
+            xv.linear_relu(wv, Some(bv)).unwrap()
+        } else {
+            xv.linear(wv, Some(bv)).unwrap().relu()
+        };
+        let loss = y.mul(y).unwrap().sum_all();
+        let gr = g.backward(loss).unwrap();
+        let out: Vec<Array> = [xv, wv, bv]
+            .iter()
+            .map(|v| gr.get(*v).unwrap().clone())
+            .collect();
+        (y.value().as_ref().clone(), out)
+    };
+    let (y1, g1) = run(true);
+    let (y0, g0) = run(false);
+    assert!(y1.iter().any(|&v| v == 0.0) && y1.iter().any(|&v| v > 0.0));
+    assert!(y1.iter().zip(y0.iter()).all(|(a, b)| (a - b).abs() <= 1e-6));
+    for (a, b) in g1.iter().zip(g0.iter()) {
+        assert_eq!(a.shape(), b.shape());
+        let scale = b.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+        assert!(a.iter().zip(b.iter()).all(|(p, q)| (p - q).abs() <= 1e-5 * scale));
+    }
+    // no_grad: same value, no tape closure needed.
+    let g = Graph::no_grad();
+    let y = g
+        .constant(x.clone())
+        .linear_relu(g.constant(w), Some(g.constant(bias)))
+        .unwrap();
+    assert!(y.value().iter().zip(y0.iter()).all(|(a, b)| (a - b).abs() <= 1e-6));
+}
+
+#[test]
 fn matmul_analytic() {
     // C = A·B with A = [[1, 2]], B = [[3], [4]]: ∂ΣC/∂A = Bᵀ = [3, 4], ∂ΣC/∂B = Aᵀ = [1, 2].
     let g = Graph::new();

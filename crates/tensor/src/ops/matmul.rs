@@ -4,11 +4,14 @@
 //!   shared by a batch gets `Σ_b A_bᵀ·G_b`).
 //! * `linear`: `Y = X·Wᵀ + b` (PyTorch `Linear` / pointwise `Conv1d` with `W: [out, in]`):
 //!   `∂L/∂X = G·W`, `∂L/∂W = Gᵀ·X`, `∂L/∂b = Σ_rows G`.
+//! * `linear_relu`: `Y = max(X·Wᵀ + b, 0)`; the same rules with `G` replaced by `G ⊙ [Y > 0]`.
 //!
 //! Transposes are strided views handed to `sgemm` (no copies); gradients that already have a
 //! buffer are accumulated in place with `β = 1`.
 
-use ndarray::{Axis, Ix2, IxDyn};
+use std::sync::Arc;
+
+use ndarray::{Ix2, IxDyn};
 use rayon::prelude::*;
 
 use crate::error::shape_err;
@@ -156,27 +159,38 @@ impl<'g> Var<'g> {
     /// # Shapes
     /// `self: [.., in]` (leading dims flattened), `w: [out, in]`, `b: [out]` → `[.., out]`.
     pub fn linear(&self, w: Var<'g>, b: Option<Var<'g>>) -> Result<Var<'g>> {
-        self.same_graph("linear", &w)?;
+        self.linear_impl(w, b, false)
+    }
+
+    /// Fused `Y = relu(X·Wᵀ + b)`: one node instead of a linear and a relu node. The ReLU is applied
+    /// in place on the product and the backward pass masks `∂L/∂Y` with `Y > 0` (equivalent to the
+    /// pre-activation being positive) before the two products, so the results equal
+    /// `self.linear(w, b)?.relu()` exactly.
+    ///
+    /// # Shapes
+    /// As [`Var::linear`].
+    pub fn linear_relu(&self, w: Var<'g>, b: Option<Var<'g>>) -> Result<Var<'g>> {
+        self.linear_impl(w, b, true)
+    }
+
+    fn linear_impl(&self, w: Var<'g>, b: Option<Var<'g>>, relu: bool) -> Result<Var<'g>> {
+        let op = if relu { "linear_relu" } else { "linear" };
+        self.same_graph(op, &w)?;
         let x = self.value();
         let wv = w.value();
         let sx = x.shape().to_vec();
         let sw = wv.shape().to_vec();
         if sx.is_empty() || sw.len() != 2 || sw[1] != sx[sx.len() - 1] {
-            return Err(shape_err(
-                "linear",
-                &sx,
-                &sw,
-                "need x [.., in] and w [out, in]",
-            ));
+            return Err(shape_err(op, &sx, &sw, "need x [.., in] and w [out, in]"));
         }
         let (out_f, in_f) = (sw[0], sw[1]);
         let rows: usize = sx[..sx.len() - 1].iter().product();
         let bv = match &b {
             Some(bb) => {
-                self.same_graph("linear", bb)?;
+                self.same_graph(op, bb)?;
                 let v = bb.value();
                 if v.shape() != [out_f] {
-                    return Err(shape_err("linear", &sw, v.shape(), "bias must be [out]"));
+                    return Err(shape_err(op, &sw, v.shape(), "bias must be [out]"));
                 }
                 Some(v)
             }
@@ -184,37 +198,57 @@ impl<'g> Var<'g> {
         };
         let mut out_shape = sx.clone();
         *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
-        let mut y = Array::zeros(IxDyn(&[rows, out_f]));
-        let beta = if let Some(bv) = &bv {
-            let b1 = bv
-                .view()
-                .into_dimensionality::<ndarray::Ix1>()
-                .map_err(|e| shape_err("linear", &sw, bv.shape(), e.to_string()))?;
-            y.axis_iter_mut(Axis(0)).for_each(|mut r| r.assign(&b1));
-            1.0
-        } else {
-            0.0
+        // With a bias the output starts as the bias rows (written once, no zero fill), β = 1.
+        let (mut y, beta) = match &bv {
+            Some(bv) => {
+                let b1: Vec<f32> = bv.iter().copied().collect();
+                let mut v = Vec::with_capacity(rows * out_f);
+                for _ in 0..rows {
+                    v.extend_from_slice(&b1);
+                }
+                let y = Array::from_shape_vec(IxDyn(&[rows, out_f]), v)
+                    .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
+                (y, 1.0)
+            }
+            None => (Array::zeros(IxDyn(&[rows, out_f])), 0.0),
         };
         {
-            let x2 = as2(&x, rows, in_f).ok_or_else(|| shape_err("linear", &sx, &sw, "layout"))?;
+            let x2 = as2(&x, rows, in_f).ok_or_else(|| shape_err(op, &sx, &sw, "layout"))?;
             let w2 = wv
                 .view()
                 .into_dimensionality::<Ix2>()
-                .map_err(|e| shape_err("linear", &sx, &sw, e.to_string()))?;
+                .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
             let y2 = y
                 .view_mut()
                 .into_dimensionality::<Ix2>()
-                .map_err(|e| shape_err("linear", &sx, &sw, e.to_string()))?;
+                .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
             gemm(1.0, x2, w2.t(), beta, y2);
+        }
+        if relu {
+            relu_inplace(&mut y);
         }
         let y = y
             .into_shape_with_order(IxDyn(&out_shape))
-            .map_err(|e| shape_err("linear", &sx, &sw, e.to_string()))?;
+            .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
         let (ix, iw) = (self.id, w.id);
         let ib = b.map(|bb| bb.id);
         let mut parents = vec![ix, iw];
         parents.extend(ib);
-        Ok(self.g.push_op(y, &parents, move |g, s| {
+        if !self.g.needs_grad(&parents) {
+            return Ok(self.g.push_op_boxed(y, false, None));
+        }
+        let y = Arc::new(y);
+        let yv = relu.then(|| Arc::clone(&y));
+        Ok(self.g.push_op_arc(y, &parents, move |g, s| {
+            // ∂L/∂(pre-activation): g itself, or g masked where the output is positive.
+            let masked;
+            let g: &Array = match &yv {
+                Some(yv) => {
+                    masked = relu_mask(g, yv);
+                    &masked
+                }
+                None => g,
+            };
             let (Some(g2), Some(x2), Some(w2)) = (
                 as2(g, rows, out_f),
                 as2(&x, rows, in_f),
@@ -238,4 +272,18 @@ impl<'g> Var<'g> {
             }
         }))
     }
+}
+
+/// `y ← max(y, 0)` in place, parallel above [`crate::par::PAR_MIN_ELEMS`].
+fn relu_inplace(y: &mut Array) {
+    if y.len() >= crate::par::PAR_MIN_ELEMS && rayon::current_num_threads() > 1 {
+        y.par_mapv_inplace(|v| v.max(0.0));
+    } else {
+        y.mapv_inplace(|v| v.max(0.0));
+    }
+}
+
+/// `g · [y > 0]` elementwise (a new array, every element written once).
+fn relu_mask(g: &Array, y: &Array) -> Array {
+    crate::par::map2(g, y, |g, y| if y > 0.0 { g } else { 0.0 })
 }

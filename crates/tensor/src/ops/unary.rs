@@ -56,9 +56,7 @@ impl<'g> Var<'g> {
         df: impl Fn(f32, f32) -> f32 + Sync + Send + 'static,
     ) -> Var<'g> {
         let x = self.value();
-        let mut y = Array::zeros(x.raw_dim());
-        let n = y.len();
-        crate::par::zip2(Zip::from(&mut y).and(&*x), n, |y, &x| *y = f(x));
+        let y = crate::par::map1(&x, f);
         let id = self.id;
         if !self.g.needs_grad(&[id]) {
             return self.g.push_op_boxed(y, false, None);
