@@ -561,3 +561,48 @@ fn bad_inputs_give_one_line_errors() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn synth_flags_write_the_requested_dataset() {
+    let d = tmp("synth-flags");
+    let out = d.join("data");
+    ok(&[
+        "synth",
+        "--models",
+        "procedural",
+        "--train",
+        "1",
+        "--test",
+        "2",
+        "--visib",
+        "0.3..0.9",
+        "--seed",
+        "7",
+        "--set",
+        "obj_ids=[3]",
+        "--out",
+        s(&out),
+    ]);
+    let gt: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("test/000003/scene_gt.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        gt.as_object().unwrap().len(),
+        2,
+        "two test frames of object 3"
+    );
+    let info: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("test/000003/scene_gt_info.json")).unwrap(),
+    )
+    .unwrap();
+    for (_, v) in info.as_object().unwrap() {
+        let f = v[0]["visib_fract"].as_f64().unwrap();
+        assert!((0.3..=0.9).contains(&f), "visib_fract {f} outside 0.3..0.9");
+    }
+    assert!(out.join("train/000003/scene_gt.json").exists());
+    fails_with(
+        &["synth", "--visib", "0.3-0.9", "--out", s(&out)],
+        "expected A..B",
+    );
+}

@@ -127,7 +127,22 @@ struct SynthArgs {
     /// Generator config (JSON: a SynthConfig, or a run config with dataset.synth); default: the built-in defaults.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Override a generator value: key.path=value.
+    /// Object meshes: `procedural` (the eight built-in objects) or a BOP models/ folder (obj_NNNNNN.ply in mm).
+    #[arg(long, value_name = "DIR|procedural")]
+    models: Option<String>,
+    /// Training frames per object.
+    #[arg(long, value_name = "N")]
+    train: Option<usize>,
+    /// Test frames per object.
+    #[arg(long, value_name = "M")]
+    test: Option<usize>,
+    /// Visible-fraction range of the target, e.g. 0.3..0.9 (places occluders); none = no occluders.
+    #[arg(long, value_name = "A..B")]
+    visib: Option<String>,
+    /// Seed of the generator (same seed, same bytes).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override any generator value: key.path=value (applied after the flags above).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
     /// Output dataset root.
@@ -135,10 +150,50 @@ struct SynthArgs {
     out: PathBuf,
 }
 
+impl SynthArgs {
+    /// The named flags as `key=value` overrides, followed by the explicit `--set`s.
+    fn overrides(&self) -> Result<Vec<String>, String> {
+        let mut sets = Vec::new();
+        if let Some(m) = &self.models {
+            let v = if m == "procedural" {
+                "\"procedural\"".to_string()
+            } else {
+                serde_json::json!({ "dir": m }).to_string()
+            };
+            sets.push(format!("models={v}"));
+        }
+        if let Some(n) = self.train {
+            sets.push(format!("train_per_object={n}"));
+        }
+        if let Some(n) = self.test {
+            sets.push(format!("test_per_object={n}"));
+        }
+        if let Some(v) = &self.visib {
+            let (a, b) = v
+                .split_once("..")
+                .ok_or_else(|| format!("--visib {v}: expected A..B, e.g. 0.3..0.9"))?;
+            let a: f64 = a
+                .trim()
+                .parse()
+                .map_err(|_| format!("--visib {v}: {a:?} is not a number"))?;
+            let b: f64 = b
+                .trim()
+                .parse()
+                .map_err(|_| format!("--visib {v}: {b:?} is not a number"))?;
+            sets.push(format!("visib_range=[{a},{b}]"));
+        }
+        if let Some(s) = self.seed {
+            sets.push(format!("seed={s}"));
+        }
+        sets.extend(self.sets.iter().cloned());
+        Ok(sets)
+    }
+}
+
 #[derive(Args, Debug)]
 struct MasksArgs {
     /// BOP dataset root.
-    #[arg(long)]
+    #[arg(long, visible_alias = "dataset")]
     root: PathBuf,
     /// Split (test, train, ...).
     #[arg(long, default_value = "test")]
@@ -191,7 +246,10 @@ fn main() -> ExitCode {
             a.seed,
             a.icp,
         ),
-        Command::Synth(a) => progress::synth(a.config, a.sets, a.out),
+        Command::Synth(a) => match a.overrides() {
+            Ok(sets) => progress::synth(a.config, sets, a.out),
+            Err(e) => Err(anyhow::anyhow!(e)),
+        },
         Command::Masks(a) => progress::masks(a.root, a.split, a.delta_mm),
         Command::Demo(a) => progress::demo(a.out, a.sets, !a.no_icp),
     };

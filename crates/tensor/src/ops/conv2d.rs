@@ -141,7 +141,8 @@ fn col_range(off: isize, s: usize, len: usize, out: usize) -> (usize, usize) {
     (lo.min(hi), hi)
 }
 
-/// Calls `f(out_row_index, in_row_index, lo, hi, off, tap)` for every valid (output row, tap).
+/// Calls `f(out_row_index, in_row_index, lo, hi, off, tap)` for every valid (output row, tap)
+/// with a non-empty column range `lo < hi`.
 #[inline]
 fn for_taps(g: &Geo, mut f: impl FnMut(usize, usize, usize, usize, isize, usize)) {
     for u in 0..g.kh {
@@ -150,7 +151,11 @@ fn for_taps(g: &Geo, mut f: impl FnMut(usize, usize, usize, usize, isize, usize)
             for v in 0..g.kw {
                 let off = (v * g.d) as isize - g.p as isize;
                 let (lo, hi) = col_range(off, g.s, g.w, g.wo);
-                f(i, yi, lo, hi, off, u * g.kw + v);
+                // A tap that misses every input column (planes narrower than the kernel reach)
+                // contributes nothing; skipping it also keeps `lo + off` non-negative below.
+                if lo < hi {
+                    f(i, yi, lo, hi, off, u * g.kw + v);
+                }
             }
         }
     }
