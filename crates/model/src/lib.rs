@@ -29,6 +29,7 @@ pub mod eval;
 pub mod infer;
 pub mod demo;
 pub mod plot;
+pub mod font;
 
 pub use config::ModelConfig;
 pub use error::{ModelError, Result};

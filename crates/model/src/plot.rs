@@ -14,6 +14,7 @@
 //! assert!((accuracy_at(&[0.01, 0.03, f64::INFINITY], 0.02) - 1.0 / 3.0).abs() < 1e-12);
 //! ```
 
+use crate::font;
 use crate::run_dir::{RunError, RunResult};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use image::{Rgb, RgbImage};
@@ -84,25 +85,176 @@ fn line(img: &mut RgbImage, (x0, y0): (i64, i64), (x1, y1): (i64, i64), w: i64, 
     }
 }
 
-/// Renders accuracy–threshold curves for `τ ∈ [0, max_m]` on a `width × height` canvas.
+/// `AUC = (1/max)·∫₀^max A(τ) dτ = mean_i clamp(1 − d_i/max, 0, 1)` (exact for the step curve;
+/// 0 for an empty list or `max_m ≤ 0`).
+pub fn auc(distances_m: &[f64], max_m: f64) -> f64 {
+    if distances_m.is_empty() || max_m <= 0.0 || max_m.is_nan() {
+        return 0.0;
+    }
+    distances_m
+        .iter()
+        .map(|d| if d.is_nan() { 0.0 } else { (1.0 - d / max_m).clamp(0.0, 1.0) })
+        .sum::<f64>()
+        / distances_m.len() as f64
+}
+
+/// Pixel geometry of a curves canvas: plot rectangle `[l, r] × [t, b]`, text scales and the
+/// legend box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurvesLayout {
+    /// Left edge of the plot area (the y axis), pixels.
+    pub l: i64,
+    /// Right edge of the plot area.
+    pub r: i64,
+    /// Top edge (100 %).
+    pub t: i64,
+    /// Bottom edge (0 %, the x axis).
+    pub b: i64,
+    /// Scale of the title text.
+    pub title_scale: u32,
+    /// Scale of tick numbers and axis labels.
+    pub text_scale: u32,
+    /// Scale of the legend text.
+    pub legend_scale: u32,
+    /// Legend box `(x, y, width, height)`; zero width when there are no curves.
+    pub legend: (i64, i64, i64, i64),
+}
+
+/// The title drawn above the curves.
+pub const CURVES_TITLE: &str = "ADD(-S) accuracy vs threshold";
+
+fn legend_entry(c: &Curve, max_m: f64) -> String {
+    format!("{}  AUC {:.1}", c.label, 100.0 * auc(&c.distances_m, max_m))
+}
+
+fn legend_header(max_m: f64) -> String {
+    format!("AUC over 0-{} mm", fmt_mm(max_m * 1e3))
+}
+
+fn fmt_mm(v: f64) -> String {
+    if (v - v.round()).abs() < 1e-6 {
+        format!("{:.0}", v)
+    } else if (v * 10.0 - (v * 10.0).round()).abs() < 1e-6 {
+        format!("{:.1}", v)
+    } else {
+        format!("{:.2}", v)
+    }
+}
+
+/// Computes where everything goes on a `width × height` canvas for `curves` (the legend sits to
+/// the right of the plot; its text shrinks to scale 1 when scale 2 would take over 42 % of the
+/// width).
+pub fn curves_layout(curves: &[Curve], max_m: f64, width: u32, height: u32) -> CurvesLayout {
+    let (w, h) = (width as i64, height as i64);
+    let big = width >= 480 && height >= 360;
+    let title_scale = if big { 2 } else { 1 };
+    let text_scale = if big { 2 } else { 1 };
+    let ts = text_scale as i64;
+    let th = font::text_height(text_scale) as i64;
+    let t = 8 + font::text_height(title_scale) as i64 + 10;
+    let b = h - (8 + th + 4 + th + 6);
+    let l = 6 + th + 6 + font::text_width("100", text_scale) as i64 + 10;
+    let mut rows: Vec<String> = curves.iter().map(|c| legend_entry(c, max_m)).collect();
+    rows.push(legend_header(max_m));
+    let widest = |s: u32| rows.iter().map(|r| font::text_width(r, s)).max().unwrap_or(0) as i64;
+    let legend_scale = if curves.is_empty() || 24 + widest(2) + 16 <= w * 42 / 100 {
+        2.min(text_scale)
+    } else {
+        1
+    };
+    let (legend, r) = if curves.is_empty() {
+        ((w, t, 0, 0), w - 10 - 4 * ts)
+    } else {
+        let row_h = font::text_height(legend_scale) as i64 + 5;
+        let lw = 8 + 20 + 6 + widest(legend_scale) + 8;
+        let lh = 6 + row_h * (curves.len() as i64 + 1) + 2;
+        let lx = w - 8 - lw;
+        ((lx, t, lw, lh.min(b - t)), lx - 12 - 3 * ts)
+    };
+    CurvesLayout {
+        l,
+        r: r.max(l + 1),
+        t,
+        b: b.max(t + 1),
+        title_scale,
+        text_scale,
+        legend_scale,
+        legend,
+    }
+}
+
+fn fill_rect(img: &mut RgbImage, x: i64, y: i64, w: i64, h: i64, c: [u8; 3]) {
+    for yy in y..y + h {
+        for xx in x..x + w {
+            put(img, xx, yy, c);
+        }
+    }
+}
+
+fn rect_outline(img: &mut RgbImage, x: i64, y: i64, w: i64, h: i64, c: [u8; 3]) {
+    line(img, (x, y), (x + w - 1, y), 1, c);
+    line(img, (x, y + h - 1), (x + w - 1, y + h - 1), 1, c);
+    line(img, (x, y), (x, y + h - 1), 1, c);
+    line(img, (x + w - 1, y), (x + w - 1, y + h - 1), 1, c);
+}
+
+/// Renders accuracy–threshold curves for `τ ∈ [0, max_m]` on a `width × height` canvas: title,
+/// x axis "threshold (mm)" with tick numbers every `max/10` (thinned when they would collide),
+/// y axis "accuracy (%)" 0–100, grid, and a legend naming each curve with its colour and its AUC
+/// over `[0, max_m]` (see [`auc`]). Sizes around 800 × 560 read best; the geometry is
+/// [`curves_layout`].
 ///
 /// # Shapes
 /// Each curve: `[n_instances]` distances.
 pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> RgbImage {
     let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
-    let (l, r, t, b) = (50i64, width as i64 - 20, 20i64, height as i64 - 40);
+    let lay = curves_layout(curves, max_m, width, height);
+    let (l, r, t, b) = (lay.l, lay.r, lay.t, lay.b);
+    let ts = lay.text_scale;
+    let th = font::text_height(ts) as i64;
+    let black = [0, 0, 0];
     let xs = |f: f64| l + ((r - l) as f64 * f).round() as i64;
     let ys = |f: f64| b - ((b - t) as f64 * f).round() as i64;
-    for k in 0..=10 {
+    // Title, centred over the plot.
+    let tw = font::text_width(CURVES_TITLE, lay.title_scale) as i64;
+    font::draw_text(&mut img, ((l + r - tw) / 2).max(2), 8, CURVES_TITLE, black, lay.title_scale);
+    // Grid, ticks and tick numbers.
+    let max_mm = max_m * 1e3;
+    let x_labels: Vec<String> = (0..=10).map(|k| fmt_mm(max_mm * k as f64 / 10.0)).collect();
+    let widest = x_labels.iter().map(|s| font::text_width(s, ts)).max().unwrap_or(0) as i64;
+    let spacing = ((r - l) as f64 / 10.0).max(1.0);
+    let x_step = [1usize, 2, 5, 10]
+        .into_iter()
+        .find(|s| spacing * *s as f64 >= (widest + 8) as f64)
+        .unwrap_or(10);
+    let y_step = if spacing_y(t, b) >= (th + 4) as f64 { 1 } else { 2 };
+    for k in 0..=10usize {
         let f = k as f64 / 10.0;
-        let c = if k == 0 { [0, 0, 0] } else { [220, 220, 220] };
+        let c = if k == 0 { black } else { [225, 225, 225] };
         line(&mut img, (xs(f), t), (xs(f), b), 1, c);
         line(&mut img, (l, ys(f)), (r, ys(f)), 1, c);
-        // Tick marks below the x axis and left of the y axis.
-        line(&mut img, (xs(f), b), (xs(f), b + 5), 1, [0, 0, 0]);
-        line(&mut img, (l - 5, ys(f)), (l, ys(f)), 1, [0, 0, 0]);
+        line(&mut img, (xs(f), b), (xs(f), b + 5), 1, black);
+        line(&mut img, (l - 5, ys(f)), (l, ys(f)), 1, black);
+        if k % x_step == 0 {
+            let s = &x_labels[k];
+            let w = font::text_width(s, ts) as i64;
+            font::draw_text(&mut img, xs(f) - w / 2, b + 8, s, black, ts);
+        }
+        if k % y_step == 0 {
+            let s = format!("{}", k * 10);
+            let w = font::text_width(&s, ts) as i64;
+            font::draw_text(&mut img, l - 8 - w, ys(f) - th * 7 / 18, &s, black, ts);
+        }
     }
-    line(&mut img, (l, b), (r, b), 1, [0, 0, 0]);
+    line(&mut img, (l, b), (r, b), 1, black);
+    // Axis labels.
+    let xl = "threshold (mm)";
+    let xw = font::text_width(xl, ts) as i64;
+    font::draw_text(&mut img, (l + r - xw) / 2, b + 8 + th + 4, xl, black, ts);
+    let yl = "accuracy (%)";
+    let yw = font::text_width(yl, ts) as i64;
+    font::draw_text_up(&mut img, 6, (t + b + yw) / 2, yl, black, ts);
+    // Curves.
     let steps = (r - l).max(1) as usize;
     for c in curves {
         let mut sorted: Vec<f64> = c.distances_m.clone();
@@ -122,7 +274,32 @@ pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> Rgb
             prev = Some(p);
         }
     }
+    // Legend.
+    if !curves.is_empty() {
+        let (lx, ly, lw, lh) = lay.legend;
+        fill_rect(&mut img, lx, ly, lw, lh, [255, 255, 255]);
+        rect_outline(&mut img, lx, ly, lw, lh, [120, 120, 120]);
+        let ls = lay.legend_scale;
+        let row_h = font::text_height(ls) as i64 + 5;
+        let mut y = ly + 6;
+        let header = legend_header(max_m);
+        font::draw_text(&mut img, lx + 8, y, &header, [90, 90, 90], ls);
+        y += row_h;
+        for c in curves {
+            if y + row_h > ly + lh {
+                break;
+            }
+            let mid = y + (7 * ls as i64) / 2;
+            line(&mut img, (lx + 8, mid), (lx + 27, mid), 3, c.color);
+            font::draw_text(&mut img, lx + 34, y, &legend_entry(c, max_m), black, ls);
+            y += row_h;
+        }
+    }
     img
+}
+
+fn spacing_y(t: i64, b: i64) -> f64 {
+    (b - t) as f64 / 10.0
 }
 
 /// Encodes `img` as PNG and writes it atomically.
@@ -171,6 +348,129 @@ pub fn draw_overlay(
                 put(&mut img, ui + ox, vi + oy, color);
             }
         }
+    }
+    (img, inside)
+}
+
+/// Options of [`draw_overlay_annotated`]; `Default` draws the estimate in green, no GT, the
+/// model axes and a caption with whatever is known.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OverlayOptions {
+    /// Object id shown in the caption.
+    pub obj_id: Option<u32>,
+    /// Score / confidence of the estimate shown in the caption.
+    pub score: Option<f64>,
+    /// Ground-truth pose, drawn (under the estimate) in `gt_color` when known.
+    pub gt_pose: Option<ModelToCamera>,
+    /// Colour of the estimate's points.
+    pub color: [u8; 3],
+    /// Colour of the ground-truth points.
+    pub gt_color: [u8; 3],
+    /// Draw the estimate's model axes (x red, y green, z blue) at the model origin.
+    pub axes: bool,
+    /// Axis length in metres; `None` = half the largest point distance from the origin.
+    pub axis_length_m: Option<f64>,
+}
+
+impl Default for OverlayOptions {
+    fn default() -> Self {
+        Self {
+            obj_id: None,
+            score: None,
+            gt_pose: None,
+            color: [0, 255, 0],
+            gt_color: [255, 0, 255],
+            axes: true,
+            axis_length_m: None,
+        }
+    }
+}
+
+fn project(camera: &CameraIntrinsics, pose: &ModelToCamera, p: &Vector3<f64>) -> Option<(f64, f64)> {
+    let x = pose.apply(p);
+    if x.z <= 1e-6 || !x.z.is_finite() {
+        return None;
+    }
+    Some((camera.fx * x.x / x.z + camera.cx, camera.fy * x.y / x.z + camera.cy))
+}
+
+fn clamp_px(v: f64) -> i64 {
+    v.clamp(-1e6, 1e6).round() as i64
+}
+
+/// Like [`draw_overlay`] plus a caption strip below the image (object id, score, `t` in mm, a
+/// colour key), optionally the ground-truth pose's points in a second colour (drawn first, so
+/// the estimate stays on top) and the estimate's model axes `R·(L e_k) + t` projected from the
+/// origin (x red, y green, z blue). The returned image is `rgb`'s width and `rgb`'s height plus
+/// the strip; the count is the estimate's points that fell inside the picture.
+///
+/// # Shapes
+/// `points`: `[n]`.
+pub fn draw_overlay_annotated(
+    rgb: &RgbImage,
+    camera: &CameraIntrinsics,
+    pose: &ModelToCamera,
+    points: &[Vector3<f64>],
+    opts: &OverlayOptions,
+) -> (RgbImage, usize) {
+    let base = match &opts.gt_pose {
+        Some(gt) => draw_overlay(rgb, camera, gt, points, opts.gt_color).0,
+        None => rgb.clone(),
+    };
+    let (mut pic, inside) = draw_overlay(&base, camera, pose, points, opts.color);
+    if opts.axes {
+        let len = opts.axis_length_m.unwrap_or_else(|| {
+            0.5 * points.iter().map(|p| p.norm()).filter(|n| n.is_finite()).fold(0.0, f64::max)
+        });
+        if len > 0.0 {
+            if let Some(o) = project(camera, pose, &Vector3::zeros()) {
+                let cols = [[255, 0, 0], [0, 255, 0], [0, 90, 255]];
+                for (k, c) in cols.iter().enumerate() {
+                    let mut e = Vector3::zeros();
+                    e[k] = len;
+                    if let Some(q) = project(camera, pose, &e) {
+                        let (a, b) = ((clamp_px(o.0), clamp_px(o.1)), (clamp_px(q.0), clamp_px(q.1)));
+                        line(&mut pic, a, b, 3, *c);
+                    }
+                }
+            }
+        }
+    }
+    let (w, h) = (pic.width(), pic.height());
+    let s = if w >= 480 { 2 } else { 1 };
+    let row = font::text_height(s) + 6;
+    let strip = 6 + 2 * row;
+    let mut img = RgbImage::from_pixel(w, h + strip, Rgb([20, 20, 20]));
+    image::imageops::replace(&mut img, &pic, 0, 0);
+    let t = pose.cam_t_model * 1e3;
+    let mut caption = Vec::new();
+    if let Some(o) = opts.obj_id {
+        caption.push(format!("obj {o}"));
+    }
+    if let Some(sc) = opts.score {
+        caption.push(format!("score {sc:.3}"));
+    }
+    caption.push(format!("t = ({:.1}, {:.1}, {:.1}) mm", t.x, t.y, t.z));
+    let white = [255, 255, 255];
+    let y0 = h as i64 + 6;
+    font::draw_text(&mut img, 8, y0, &caption.join("  "), white, s);
+    // Colour key.
+    let y1 = y0 + row as i64;
+    let sq = 7 * s as i64;
+    let mut x = 8i64;
+    let mut key = |img: &mut RgbImage, x: &mut i64, c: [u8; 3], text: &str| {
+        fill_rect(img, *x, y1, sq, sq, c);
+        *x += sq + 4;
+        *x += font::draw_text(img, *x, y1, text, white, s) as i64 + 12;
+    };
+    key(&mut img, &mut x, opts.color, "estimate");
+    if opts.gt_pose.is_some() {
+        key(&mut img, &mut x, opts.gt_color, "ground truth");
+    }
+    if opts.axes {
+        key(&mut img, &mut x, [255, 0, 0], "x");
+        key(&mut img, &mut x, [0, 255, 0], "y");
+        key(&mut img, &mut x, [0, 90, 255], "z");
     }
     (img, inside)
 }
