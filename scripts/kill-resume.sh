@@ -18,7 +18,7 @@
 #   KILLS    number of SIGKILLs (default 20)
 #   WORKDIR  scratch folder (default: a new mktemp -d folder)
 #   BIPOSE_BIN   the CLI binary (default target/release/bipose; build it with
-#                `cargo build --release -p bipose-cli` first)
+#                `cargo build --release -p bipose` first)
 #   RAYON_NUM_THREADS  thread count of the reference / killed runs (default 2)
 #   KILL_MAX_MS  upper end of the random kill delay above 50 ms (default 1200)
 # Exit status 0 when every check passes; the log says which failed.
@@ -28,7 +28,7 @@ kills="${1:-20}"
 work="${2:-$(mktemp -d -t bipose-kill-resume-XXXXXX)}"
 bin="${BIPOSE_BIN:-$root/target/release/bipose}"
 threads="${RAYON_NUM_THREADS:-2}"
-[ -x "$bin" ] || { echo "kill-resume: $bin not found (cargo build --release -p bipose-cli)" >&2; exit 2; }
+[ -x "$bin" ] || { echo "kill-resume: $bin not found (cargo build --release -p bipose)" >&2; exit 2; }
 mkdir -p "$work"
 cd "$work"
 # Small but several epochs, no validation (so best/ is not involved), fixed seed.

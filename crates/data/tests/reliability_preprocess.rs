@@ -7,8 +7,9 @@
 //! arrays are all finite, with unit normals and `choose` indices inside the
 //! crop — never NaN. Both normal sources are checked.
 //!
-//! Tests of known bugs are `#[ignore]`d with the file that needs the fix; run
-//! them with `cargo test -p bipose-data --release --test reliability_preprocess -- --ignored`.
+//! A test pinning a bug found here names the input, the cause and the fix in its
+//! doc comment; such tests were `#[ignore]`d until the owning crate fixed the bug
+//! (all were fixed during the W8 session, see RELIABILITY.md).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -320,10 +321,9 @@ fn dataset_boxes_outside_the_image_are_errors_or_finite() {
 /// `x + w` and `y + h` are plain `i64` additions, so a box from
 /// `scene_gt_info.json` (`bbox_obj`/`bbox_visib` are read as `i64`) such as
 /// `[i64::MAX, 0, 1, 1]` overflows: a panic with debug assertions (`cargo test`),
-/// a silent wrap in release (this test passes under `--release`).
+/// a silent wrap in release (so before the fix this test failed only without `--release`).
 /// Suggested fix: `saturating_add`.
 #[test]
-#[ignore = "bug found by W8 review: i64 overflow in CropBox::from_bbox panics in debug builds, fix pending in crates/data/src/preprocess/crop.rs (saturating_add)"]
 fn huge_dataset_boxes_do_not_overflow() {
     let f = frame_with(plane, camera());
     let mask = mask_of(&[(30, 20), (31, 20), (30, 21)]);
@@ -346,7 +346,6 @@ fn huge_dataset_boxes_do_not_overflow() {
 /// accepts a 0×0 image. Suggested fix: reject a zero-sized frame in
 /// `make_sample` (`DataError::Invalid`) before building the crop.
 #[test]
-#[ignore = "bug found by W8 review: make_sample panics (i64::clamp min > max) on a 0×0 frame with a dataset box, fix pending in crates/data/src/preprocess/mod.rs or crop.rs"]
 fn zero_sized_frame_with_a_box_is_an_error() {
     let f = Frame::new(RgbImage::new(0, 0), vec![], camera()).expect("0×0 frame is accepted");
     let mask = Mask::empty(0, 0);
@@ -371,7 +370,6 @@ fn zero_sized_frame_with_a_box_is_an_error() {
 /// non-finite `cx`, `cy`) in `make_sample` with `DataError::Invalid`, and check
 /// `cam_K` in `BopScene::read` like `depth_scale`.
 #[test]
-#[ignore = "bug found by W8 review: make_sample returns NaN points for fx = 0, fix pending in crates/data/src/preprocess/mod.rs (validate intrinsics) and bop/mod.rs (cam_K)"]
 fn degenerate_intrinsics_are_an_error_not_nan() {
     for cam in [
         CameraIntrinsics {

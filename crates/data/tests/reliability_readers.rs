@@ -15,9 +15,10 @@
 //!
 //! Specific regression tests below pin individual hostile inputs, e.g. a PLY
 //! header claiming 10¹² vertices (see also `reliability_alloc.rs`, which checks
-//! the allocation size itself). Tests of known bugs are `#[ignore]`d with the
-//! file that needs the fix; run them with
-//! `cargo test -p bipose-data --release --test reliability_readers -- --ignored`.
+//! the allocation size itself). A test pinning a bug found here names the
+//! input, the cause and the fix in its doc comment; such tests were `#[ignore]`d
+//! until the owning crate fixed the bug (all were fixed during the W8 session,
+//! see RELIABILITY.md).
 
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -671,7 +672,6 @@ fn gt_yml_alias_expansion_is_bounded() {
 /// Suggested fix: check every `cam_R_m2c` / `cam_t_m2c` value for finiteness in
 /// `read_gt_yml` and return `DataError::Field` naming the frame and entry.
 #[test]
-#[ignore = "bug found by W8 review: gt.yml `.nan`/`.inf` give a non-finite GT pose, fix pending in crates/data/src/linemod/mod.rs::read_gt_yml"]
 fn gt_yml_non_finite_values_are_rejected() {
     let dir = TempDir::new("gtyml-nan");
     let p = dir.0.join("gt.yml");
@@ -703,14 +703,10 @@ fn meta_mat_fixture_reads() {
     assert!((k[2] - 312.9).abs() < 1e-9 && (k[4] - 1067.5).abs() < 1e-9);
 }
 
-// In builds with debug assertions (`cargo test` without `--release`) this check
-// trips the known matfile overflow panic (`meta_mat_dimension_product_overflow_is_an_error`
-// below), so it only runs where overflow wraps: `cargo test --release`, as CI does.
+// Before `read_meta` caught matfile's overflow panics
+// (`meta_mat_dimension_product_overflow_is_an_error` below), this check failed in
+// builds with debug assertions; it now runs in every profile.
 #[test]
-#[cfg_attr(
-    debug_assertions,
-    ignore = "trips the known matfile i32-overflow panic in debug builds; run with --release"
-)]
 fn meta_mat_mutants_never_panic() {
     let dir = TempDir::new("meta-fuzz");
     let p = dir.0.join("x-meta.mat");
@@ -749,13 +745,12 @@ fn depth_scale_overflowing_f32_never_gives_nan_depth() {
 /// count above `u32::MAX − 7` (second run). With debug assertions (`cargo test`, `cargo build`) that
 /// is a panic inside `MatFile::parse`, reached from `bipose_data::ycb::read_meta`
 /// on any corrupt `-meta.mat`; in release builds it wraps and the file is
-/// rejected (so this test passes under `--release` and fails without it).
+/// rejected (so before the fix this test failed only without `--release`).
 /// Suggested fix in `crates/data/src/ycb/meta.rs::read_meta`: run
 /// `MatFile::parse` inside `std::panic::catch_unwind` and map a panic to
 /// `DataError::Mat` (matfile is "alpha quality"), and/or set
 /// `[profile.dev.package.matfile] overflow-checks = false` in the root Cargo.toml.
 #[test]
-#[ignore = "crash found by fuzzing (debug builds), fix pending in crates/data/src/ycb/meta.rs (matfile 0.5 parse.rs:617 i32 product overflow)"]
 fn meta_mat_dimension_product_overflow_is_an_error() {
     let dir = TempDir::new("meta-overflow");
     let p = dir.0.join("x-meta.mat");
@@ -820,7 +815,6 @@ fn fuzz_artifact_meta() -> Vec<u8> {
 /// `vertex` (and `face`) element with a header error, or pad the missing
 /// attributes per element.
 #[test]
-#[ignore = "crash found by fuzzing, fix pending in crates/data/src/mesh/ply.rs (two vertex elements give non-parallel normals)"]
 fn ply_with_two_vertex_elements_keeps_attributes_parallel() {
     let f = b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n\
 property float nx\nproperty float ny\nproperty float nz\nelement vertex 1\nproperty float x\nproperty float y\n\

@@ -26,7 +26,9 @@
 pub const YCB_AUC_MAX_M: f64 = 0.1;
 
 /// YCB-Video AUC (0..100) of `distances_m` with maximum `max` (use [`YCB_AUC_MAX_M`]).
-/// An empty list, or a `max` that is not positive and finite, gives 0.
+/// An empty list, or a `max` that is not positive and finite, gives 0. A
+/// distance outside `[0, max]` (negative, NaN, ∞ or above `max`) counts as a
+/// failure, so the result stays within 0..=100.
 ///
 /// # Shapes
 /// - `distances_m`: `[n]` per-instance errors (ADD or ADD-S), metres, ∞ for failures.
@@ -35,7 +37,11 @@ pub fn ycb_auc(distances_m: &[f64], max: f64) -> f64 {
     if n == 0 || !(max.is_finite() && max > 0.0) {
         return 0.0;
     }
-    let mut finite: Vec<f64> = distances_m.iter().copied().filter(|d| *d <= max).collect();
+    let mut finite: Vec<f64> = distances_m
+        .iter()
+        .copied()
+        .filter(|d| (0.0..=max).contains(d))
+        .collect();
     if finite.is_empty() {
         return 0.0;
     }

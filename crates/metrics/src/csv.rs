@@ -116,12 +116,18 @@ pub fn format_bop_csv(rows: &[BopEstimate]) -> Result<String> {
                 "expected 9 finite values, got a non-finite entry".into(),
             ));
         }
-        if !row.pose.cam_t_model.iter().all(|v| v.is_finite()) {
+        // The file holds t in mm (t·1000): check the written values, since a
+        // finite t above f64::MAX / 1000 m becomes ∞ in mm.
+        let (_, t_mm) = row.pose.to_bop_mm();
+        if !t_mm.iter().all(|v| v.is_finite()) {
             return Err(csv_err(
                 path,
                 line,
                 "t",
-                "expected 3 finite values, got a non-finite entry".into(),
+                format!(
+                    "expected 3 values finite in mm, got {:?} m",
+                    row.pose.cam_t_model.as_slice()
+                ),
             ));
         }
         if !row.time.is_finite() {

@@ -11,8 +11,9 @@
 //!   collinear points, NaN / ∞ errors, zero diameters, no records) never give
 //!   NaN in an output, and the table JSON round-trips.
 //!
-//! Tests of known bugs are `#[ignore]`d with the file that needs the fix; run
-//! them with `cargo test -p bipose-metrics --release --test reliability_csv -- --ignored`.
+//! A test pinning a bug found here names the input, the cause and the fix in its
+//! doc comment; such tests were `#[ignore]`d until the owning crate fixed the bug
+//! (all were fixed during the W8 session, see RELIABILITY.md).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
@@ -246,7 +247,6 @@ fn writer_rejects_non_finite_rows() {
 /// corrupt input, e.g. a diverged network output, but the writer must not write ∞.)
 /// Suggested fix: check `to_bop_mm()`'s values for finiteness instead.
 #[test]
-#[ignore = "bug found by W8 review: format_bop_csv writes `inf` for |t| > 1.8e305 m, fix pending in crates/metrics/src/csv.rs::format_bop_csv (check the mm values)"]
 fn writer_never_writes_infinity() {
     let r = [row(Vector3::new(1e306, 0.0, 1.0), Matrix3::identity(), 0.5)];
     match format_bop_csv(&r) {
@@ -439,7 +439,6 @@ fn tables_of_degenerate_records_have_no_nan_and_round_trip() {
 /// corruption. Suggested fix: treat a negative (or NaN) distance as invalid
 /// (count it as a failure like ∞), or clamp it to 0.
 #[test]
-#[ignore = "finding of W8 review: ycb_auc exceeds 100 % for negative distances, fix pending in crates/metrics/src/auc.rs"]
 fn auc_of_negative_distances_stays_within_0_and_100() {
     let a = ycb_auc(&[-1.0, 0.05], 0.1);
     assert!((0.0..=100.0 + 1e-9).contains(&a), "AUC {a}");

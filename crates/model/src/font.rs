@@ -143,14 +143,27 @@ fn block(img: &mut RgbImage, x: i64, y: i64, s: i64, colour: [u8; 3]) {
 
 /// Draws `text` with its top-left corner at `(x, y)` (pixels may fall outside the image: they are
 /// clipped); returns the width drawn, [`text_width`]`(text, scale)`. `scale` 0 is treated as 1.
-pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, colour: [u8; 3], scale: u32) -> u32 {
+pub fn draw_text(
+    img: &mut RgbImage,
+    x: i64,
+    y: i64,
+    text: &str,
+    colour: [u8; 3],
+    scale: u32,
+) -> u32 {
     let s = scale.max(1);
     for (k, c) in text.chars().enumerate() {
         let gx = x + (k as i64) * (ADVANCE * s) as i64;
         for (row, bits) in glyph(c).iter().enumerate() {
             for col in 0..GLYPH_W {
                 if bits & (1 << (GLYPH_W - 1 - col)) != 0 {
-                    block(img, gx + (col * s) as i64, y + (row as u32 * s) as i64, s as i64, colour);
+                    block(
+                        img,
+                        gx + (col * s) as i64,
+                        y + (row as u32 * s) as i64,
+                        s as i64,
+                        colour,
+                    );
                 }
             }
         }
@@ -214,7 +227,10 @@ mod tests {
             // Ink inside [x, x + w) × [y, y + 9·scale).
             assert!(x0 as i64 >= x && y0 as i64 >= y, "scale {scale}: {x0},{y0}");
             assert!((x1 as i64) < x + w as i64, "scale {scale}: right {x1}");
-            assert!((y1 as i64) < y + text_height(scale) as i64, "scale {scale}: bottom {y1}");
+            assert!(
+                (y1 as i64) < y + text_height(scale) as i64,
+                "scale {scale}: bottom {y1}"
+            );
             // 'A' starts in column 0 at row 1 and '%' ends in the last column; 'g' has a descender.
             assert_eq!(x0 as i64, x);
             assert_eq!(x1 as i64, x + w as i64 - 1);

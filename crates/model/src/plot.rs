@@ -1,13 +1,16 @@
 //! PNG figures drawn pixel by pixel (no plotting crate): accuracy–threshold curves and pose
-//! overlays.
+//! overlays, labelled with the embedded bitmap font of [`crate::font`].
 //!
 //! - **Curves**: for a list of per-instance distances `d_i` (metres; ∞ = no estimate) the
-//!   accuracy at threshold `τ` is `A(τ) = |{i : d_i < τ}| / n`, drawn for `τ ∈ [0, max]` (the
-//!   YCB-Video AUC is the area under this curve divided by `max`). The canvas has a grid every
-//!   `max/10` along x and every 10 % along y; no text is drawn, the legend (label → colour) goes
-//!   into the JSON written next to the PNG.
+//!   accuracy at threshold `τ` is `A(τ) = |{i : d_i < τ}| / n`, drawn for `τ ∈ [0, max]`. The
+//!   YCB-Video AUC is the area under this curve divided by `max`, which for the step curve is
+//!   exactly `mean_i clamp(1 − d_i/max, 0, 1)` ([`auc`]). The canvas has a title, a grid every
+//!   `max/10` along x (tick numbers in mm) and every 10 % along y (0–100), axis labels, and a
+//!   legend box with each curve's colour, label and AUC (in %, header "AUC (%), 0-max mm").
 //! - **Overlay**: model points `x` posed by `(R, t)` and projected with the pinhole model
-//!   `u = fx·X/Z + cx`, `v = fy·Y/Z + cy`, drawn as 3×3 dots on a copy of the colour image.
+//!   `u = fx·X/Z + cx`, `v = fy·Y/Z + cy`, drawn as 3×3 dots on a copy of the colour image;
+//!   [`draw_overlay_annotated`] adds the GT pose in a second colour, the model axes
+//!   `R·(L e_k) + t` and a caption strip (object id, score, `t` in mm).
 //!
 //! ```
 //! use bipose_model::plot::accuracy_at;
@@ -33,7 +36,7 @@ pub struct Curve {
 }
 
 /// A palette of distinguishable colours for curves.
-pub const PALETTE: [[u8; 3]; 8] = [
+pub const PALETTE: [[u8; 3]; 10] = [
     [214, 39, 40],
     [31, 119, 180],
     [44, 160, 44],
@@ -42,6 +45,8 @@ pub const PALETTE: [[u8; 3]; 8] = [
     [140, 86, 75],
     [227, 119, 194],
     [23, 190, 207],
+    [188, 189, 34],
+    [127, 127, 127],
 ];
 
 /// `A(τ)`: the share of distances strictly below `tau`.
@@ -93,7 +98,13 @@ pub fn auc(distances_m: &[f64], max_m: f64) -> f64 {
     }
     distances_m
         .iter()
-        .map(|d| if d.is_nan() { 0.0 } else { (1.0 - d / max_m).clamp(0.0, 1.0) })
+        .map(|d| {
+            if d.is_nan() {
+                0.0
+            } else {
+                (1.0 - d / max_m).clamp(0.0, 1.0)
+            }
+        })
         .sum::<f64>()
         / distances_m.len() as f64
 }
@@ -124,11 +135,11 @@ pub struct CurvesLayout {
 pub const CURVES_TITLE: &str = "ADD(-S) accuracy vs threshold";
 
 fn legend_entry(c: &Curve, max_m: f64) -> String {
-    format!("{}  AUC {:.1}", c.label, 100.0 * auc(&c.distances_m, max_m))
+    format!("{}  {:.1}", c.label, 100.0 * auc(&c.distances_m, max_m))
 }
 
 fn legend_header(max_m: f64) -> String {
-    format!("AUC over 0-{} mm", fmt_mm(max_m * 1e3))
+    format!("AUC (%), 0-{} mm", fmt_mm(max_m * 1e3))
 }
 
 fn fmt_mm(v: f64) -> String {
@@ -156,7 +167,12 @@ pub fn curves_layout(curves: &[Curve], max_m: f64, width: u32, height: u32) -> C
     let l = 6 + th + 6 + font::text_width("100", text_scale) as i64 + 10;
     let mut rows: Vec<String> = curves.iter().map(|c| legend_entry(c, max_m)).collect();
     rows.push(legend_header(max_m));
-    let widest = |s: u32| rows.iter().map(|r| font::text_width(r, s)).max().unwrap_or(0) as i64;
+    let widest = |s: u32| {
+        rows.iter()
+            .map(|r| font::text_width(r, s))
+            .max()
+            .unwrap_or(0) as i64
+    };
     let legend_scale = if curves.is_empty() || 24 + widest(2) + 16 <= w * 42 / 100 {
         2.min(text_scale)
     } else {
@@ -217,18 +233,33 @@ pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> Rgb
     let ys = |f: f64| b - ((b - t) as f64 * f).round() as i64;
     // Title, centred over the plot.
     let tw = font::text_width(CURVES_TITLE, lay.title_scale) as i64;
-    font::draw_text(&mut img, ((l + r - tw) / 2).max(2), 8, CURVES_TITLE, black, lay.title_scale);
+    font::draw_text(
+        &mut img,
+        ((l + r - tw) / 2).max(2),
+        8,
+        CURVES_TITLE,
+        black,
+        lay.title_scale,
+    );
     // Grid, ticks and tick numbers.
     let max_mm = max_m * 1e3;
     let x_labels: Vec<String> = (0..=10).map(|k| fmt_mm(max_mm * k as f64 / 10.0)).collect();
-    let widest = x_labels.iter().map(|s| font::text_width(s, ts)).max().unwrap_or(0) as i64;
+    let widest = x_labels
+        .iter()
+        .map(|s| font::text_width(s, ts))
+        .max()
+        .unwrap_or(0) as i64;
     let spacing = ((r - l) as f64 / 10.0).max(1.0);
     let x_step = [1usize, 2, 5, 10]
         .into_iter()
         .find(|s| spacing * *s as f64 >= (widest + 8) as f64)
         .unwrap_or(10);
-    let y_step = if spacing_y(t, b) >= (th + 4) as f64 { 1 } else { 2 };
-    for k in 0..=10usize {
+    let y_step = if spacing_y(t, b) >= (th + 4) as f64 {
+        1
+    } else {
+        2
+    };
+    for (k, label) in x_labels.iter().enumerate() {
         let f = k as f64 / 10.0;
         let c = if k == 0 { black } else { [225, 225, 225] };
         line(&mut img, (xs(f), t), (xs(f), b), 1, c);
@@ -236,7 +267,7 @@ pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> Rgb
         line(&mut img, (xs(f), b), (xs(f), b + 5), 1, black);
         line(&mut img, (l - 5, ys(f)), (l, ys(f)), 1, black);
         if k % x_step == 0 {
-            let s = &x_labels[k];
+            let s = label;
             let w = font::text_width(s, ts) as i64;
             font::draw_text(&mut img, xs(f) - w / 2, b + 8, s, black, ts);
         }
@@ -352,6 +383,9 @@ pub fn draw_overlay(
     (img, inside)
 }
 
+/// Colours of the model axes x, y, z in [`draw_overlay_annotated`].
+pub const AXIS_COLORS: [[u8; 3]; 3] = [[255, 0, 0], [0, 255, 0], [0, 90, 255]];
+
 /// Options of [`draw_overlay_annotated`]; `Default` draws the estimate in green, no GT, the
 /// model axes and a caption with whatever is known.
 #[derive(Debug, Clone, PartialEq)]
@@ -386,16 +420,24 @@ impl Default for OverlayOptions {
     }
 }
 
-fn project(camera: &CameraIntrinsics, pose: &ModelToCamera, p: &Vector3<f64>) -> Option<(f64, f64)> {
+fn project(
+    camera: &CameraIntrinsics,
+    pose: &ModelToCamera,
+    p: &Vector3<f64>,
+) -> Option<(f64, f64)> {
     let x = pose.apply(p);
     if x.z <= 1e-6 || !x.z.is_finite() {
         return None;
     }
-    Some((camera.fx * x.x / x.z + camera.cx, camera.fy * x.y / x.z + camera.cy))
+    Some((
+        camera.fx * x.x / x.z + camera.cx,
+        camera.fy * x.y / x.z + camera.cy,
+    ))
 }
 
 fn clamp_px(v: f64) -> i64 {
-    v.clamp(-1e6, 1e6).round() as i64
+    // Far-off projections are clipped anyway; the bound keeps the line loop short.
+    v.clamp(-2e4, 2e4).round() as i64
 }
 
 /// Like [`draw_overlay`] plus a caption strip below the image (object id, score, `t` in mm, a
@@ -420,18 +462,29 @@ pub fn draw_overlay_annotated(
     let (mut pic, inside) = draw_overlay(&base, camera, pose, points, opts.color);
     if opts.axes {
         let len = opts.axis_length_m.unwrap_or_else(|| {
-            0.5 * points.iter().map(|p| p.norm()).filter(|n| n.is_finite()).fold(0.0, f64::max)
+            0.5 * points
+                .iter()
+                .map(|p| p.norm())
+                .filter(|n| n.is_finite())
+                .fold(0.0, f64::max)
         });
         if len > 0.0 {
             if let Some(o) = project(camera, pose, &Vector3::zeros()) {
-                let cols = [[255, 0, 0], [0, 255, 0], [0, 90, 255]];
-                for (k, c) in cols.iter().enumerate() {
+                let mut segs = Vec::new();
+                for (k, c) in AXIS_COLORS.iter().enumerate() {
                     let mut e = Vector3::zeros();
                     e[k] = len;
                     if let Some(q) = project(camera, pose, &e) {
-                        let (a, b) = ((clamp_px(o.0), clamp_px(o.1)), (clamp_px(q.0), clamp_px(q.1)));
-                        line(&mut pic, a, b, 3, *c);
+                        let a = (clamp_px(o.0), clamp_px(o.1));
+                        segs.push((a, (clamp_px(q.0), clamp_px(q.1)), *c));
                     }
+                }
+                // Dark outlines first so every axis stays visible over points of its colour.
+                for (a, b, _) in &segs {
+                    line(&mut pic, *a, *b, 5, [0, 0, 0]);
+                }
+                for (a, b, c) in &segs {
+                    line(&mut pic, *a, *b, 3, *c);
                 }
             }
         }
@@ -458,9 +511,9 @@ pub fn draw_overlay_annotated(
     let y1 = y0 + row as i64;
     let sq = 7 * s as i64;
     let mut x = 8i64;
-    let mut key = |img: &mut RgbImage, x: &mut i64, c: [u8; 3], text: &str| {
+    let key = |img: &mut RgbImage, x: &mut i64, c: [u8; 3], text: &str| {
         fill_rect(img, *x, y1, sq, sq, c);
-        *x += sq + 4;
+        *x += sq + 3 * s as i64;
         *x += font::draw_text(img, *x, y1, text, white, s) as i64 + 12;
     };
     key(&mut img, &mut x, opts.color, "estimate");
@@ -468,9 +521,10 @@ pub fn draw_overlay_annotated(
         key(&mut img, &mut x, opts.gt_color, "ground truth");
     }
     if opts.axes {
-        key(&mut img, &mut x, [255, 0, 0], "x");
-        key(&mut img, &mut x, [0, 255, 0], "y");
-        key(&mut img, &mut x, [0, 90, 255], "z");
+        x += 8 + font::draw_text(&mut img, x + 8, y1, "axes:", white, s) as i64 + 8;
+        for (c, n) in AXIS_COLORS.iter().zip(["x", "y", "z"]) {
+            key(&mut img, &mut x, *c, n);
+        }
     }
     (img, inside)
 }
@@ -480,6 +534,13 @@ mod tests {
     use super::*;
     use nalgebra::Matrix3;
 
+    fn dump(name: &str, img: &RgbImage) {
+        // Set BIPOSE_PLOT_DUMP=<dir> to look at the test figures.
+        if let Ok(d) = std::env::var("BIPOSE_PLOT_DUMP") {
+            let _ = save_png(&Path::new(&d).join(name), img);
+        }
+    }
+
     #[test]
     fn curve_reaches_the_top_only_when_every_instance_is_below_max() {
         let all = Curve {
@@ -487,18 +548,88 @@ mod tests {
             color: [255, 0, 0],
             distances_m: vec![0.0, 0.0],
         };
-        let img = draw_curves(&[all], 0.1, 200, 150);
-        // At τ = max the curve is at 100 %: the pixel at the right end of the top grid line is red.
-        let (r, t) = (200 - 20, 20);
-        assert_eq!(img.get_pixel(r as u32, t as u32).0, [255, 0, 0]);
+        let lay = curves_layout(std::slice::from_ref(&all), 0.1, 300, 220);
+        let img = draw_curves(&[all], 0.1, 300, 220);
+        // At τ = max the curve is at 100 %: the right end of the top grid line is red.
+        assert_eq!(img.get_pixel(lay.r as u32, lay.t as u32).0, [255, 0, 0]);
         let none = Curve {
             label: "b".into(),
             color: [0, 0, 255],
             distances_m: vec![f64::INFINITY],
         };
-        let img = draw_curves(&[none], 0.1, 200, 150);
-        assert_ne!(img.get_pixel(r as u32, t as u32).0, [0, 0, 255]);
+        let lay = curves_layout(std::slice::from_ref(&none), 0.1, 300, 220);
+        let img = draw_curves(&[none], 0.1, 300, 220);
+        assert_ne!(img.get_pixel(lay.r as u32, lay.t as u32).0, [0, 0, 255]);
         assert!((accuracy_at(&[0.05, 0.2], 0.1) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn auc_is_the_mean_area_under_the_step_curve() {
+        // d = 0.02 of max 0.1 contributes 0.8, d ≥ max and ∞ contribute 0.
+        let d = [0.02, 0.1, f64::INFINITY, 0.0];
+        assert!((auc(&d, 0.1) - (0.8 + 0.0 + 0.0 + 1.0) / 4.0).abs() < 1e-12);
+        // Riemann sum of A(τ) agrees.
+        let n = 100_000;
+        let num: f64 = (0..n)
+            .map(|k| accuracy_at(&d, 0.1 * (k as f64 + 0.5) / n as f64))
+            .sum::<f64>()
+            / n as f64;
+        assert!((num - auc(&d, 0.1)).abs() < 1e-4);
+        assert_eq!(auc(&[], 0.1), 0.0);
+    }
+
+    fn curves3() -> Vec<Curve> {
+        (0..3)
+            .map(|k| Curve {
+                label: format!("obj {k} ADD(-S)"),
+                color: PALETTE[k],
+                distances_m: (0..50).map(|i| 0.002 * i as f64 * (k + 1) as f64).collect(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn curves_png_has_title_ticks_and_a_legend_with_each_colour() {
+        let curves = curves3();
+        let img = draw_curves(&curves, 0.1, 800, 560);
+        dump("curves.png", &img);
+        assert_eq!(img.dimensions(), (800, 560));
+        let lay = curves_layout(&curves, 0.1, 800, 560);
+        assert_eq!(lay.text_scale, 2);
+        let (lx, ly, lw, lh) = lay.legend;
+        assert!(lx > lay.r && lx + lw <= 800 && ly + lh <= 560);
+        let white = [255u8, 255, 255];
+        let in_box = |x0: i64, y0: i64, x1: i64, y1: i64, want: Option<[u8; 3]>| {
+            let mut n = 0;
+            for y in y0.max(0)..y1.min(560) {
+                for x in x0.max(0)..x1.min(800) {
+                    let p = img.get_pixel(x as u32, y as u32).0;
+                    if want.map_or(p != white, |w| p == w) {
+                        n += 1;
+                    }
+                }
+            }
+            n
+        };
+        // Every curve's colour appears in the legend box (its swatch), text ink too.
+        for c in &curves {
+            assert!(
+                in_box(lx, ly, lx + lw, ly + lh, Some(c.color)) >= 20,
+                "{}",
+                c.label
+            );
+        }
+        assert!(in_box(lx + 34, ly + 1, lx + lw - 1, ly + lh - 1, Some([0, 0, 0])) > 100);
+        // Title above the plot, tick numbers below the x axis and left of the y axis.
+        assert!(in_box(0, 0, 800, lay.t - 2, None) > 100);
+        assert!(in_box(lay.l, lay.b + 7, lay.r + 1, 560, None) > 100);
+        assert!(in_box(0, lay.t, lay.l - 6, lay.b, None) > 100);
+        // Nothing but background right of the legend.
+        assert_eq!(in_box(lx + lw + 1, 0, 800, 560, None), 0);
+        // A small canvas still lays out inside itself.
+        let small = curves_layout(&curves, 0.1, 320, 240);
+        assert!(small.l < small.r && small.t < small.b && small.legend.0 + small.legend.2 <= 320);
+        assert_eq!(small.legend_scale, 1);
     }
 
     #[test]
@@ -523,5 +654,119 @@ mod tests {
         assert_eq!(inside, 1);
         assert_eq!(img.get_pixel(32, 24).0, [0, 255, 0]);
         assert_eq!(img.get_pixel(5, 5).0, [0, 0, 0]);
+    }
+
+    #[test]
+    fn annotated_overlay_adds_a_caption_gt_colour_and_axes() {
+        let rgb = RgbImage::from_pixel(640, 480, Rgb([60, 60, 60]));
+        let cam = CameraIntrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 320.0,
+            cy: 240.0,
+            width: 640,
+            height: 480,
+        };
+        let pose = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 0.5));
+        let gt = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.05, 0.0, 0.5));
+        let pts: Vec<Vector3<f64>> = (0..200)
+            .map(|k| {
+                let a = k as f64 * 0.0314;
+                Vector3::new(0.04 * a.cos(), 0.04 * a.sin(), 0.0)
+            })
+            .collect();
+        let opts = OverlayOptions {
+            obj_id: Some(8),
+            score: Some(0.93),
+            gt_pose: Some(gt),
+            ..Default::default()
+        };
+        let (img, inside) = draw_overlay_annotated(&rgb, &cam, &pose, &pts, &opts);
+        dump("overlay.png", &img);
+        assert_eq!(inside, 200);
+        assert_eq!(img.width(), 640);
+        assert!(img.height() > 480);
+        // u = 1000·X + 320 at Z = 0.5: the estimate's point (0.04, 0, 0) → u = 360, the GT's
+        // (0.09, 0, 0) → u = 410 (beyond the estimate's circle).
+        assert_eq!(img.get_pixel(360, 240).0, opts.color);
+        assert_eq!(img.get_pixel(410, 240).0, opts.gt_color);
+        // Axes of length 0.02 m (half the largest radius) → 20 px: x (red) towards +u, y (green)
+        // towards +v.
+        assert_eq!(img.get_pixel(326, 240).0, [255, 0, 0]);
+        assert_eq!(img.get_pixel(320, 246).0, [0, 255, 0]);
+        // Caption strip: white text ink, and the GT colour swatch in the key.
+        let strip: Vec<[u8; 3]> = (480..img.height())
+            .flat_map(|y| (0..640).map(move |x| (x, y)))
+            .map(|(x, y)| img.get_pixel(x, y).0)
+            .collect();
+        assert!(strip.iter().filter(|p| **p == [255, 255, 255]).count() > 200);
+        assert!(strip.iter().filter(|p| **p == opts.gt_color).count() >= 49);
+        // The plain overlay is unchanged: same size as the input.
+        let (plain, _) = draw_overlay(&rgb, &cam, &pose, &pts, [0, 255, 0]);
+        assert_eq!(plain.dimensions(), (640, 480));
+    }
+
+    #[test]
+    fn annotated_overlay_on_a_real_lmo_frame() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo");
+        if !root.join("test/000002").is_dir() {
+            eprintln!("skipping: {} not found", root.display());
+            return;
+        }
+        let ds = bipose_data::bop::BopDataset::open(&root).expect("open lmo");
+        let scene = ds.scene("test", 2).expect("scene 2");
+        let im_id = scene.im_ids()[0];
+        let rgb = ds.load_rgb("test", 2, im_id).expect("rgb");
+        let cam = scene
+            .intrinsics(im_id, rgb.width(), rgb.height())
+            .expect("intrinsics");
+        let gt_idx = 0;
+        let gt = scene.pose(im_id, gt_idx).expect("gt pose");
+        let obj_id = scene.gt[&im_id][gt_idx].obj_id;
+        let model = ds.load_object_model(obj_id, 400, 0).expect("model");
+        let pts: Vec<Vector3<f64>> = model
+            .points
+            .outer_iter()
+            .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
+            .collect();
+        // A wrong estimate: 8° about the camera z axis and 15 mm along x.
+        let rz = nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 8f64.to_radians());
+        let est = ModelToCamera::new(
+            rz.matrix() * gt.cam_r_model,
+            gt.cam_t_model + Vector3::new(0.015, 0.0, 0.0),
+        );
+        let opts = OverlayOptions {
+            obj_id: Some(obj_id),
+            score: Some(0.5),
+            gt_pose: Some(gt),
+            ..Default::default()
+        };
+        let (img, inside) = draw_overlay_annotated(&rgb, &cam, &est, &pts, &opts);
+        dump("overlay-lmo.png", &img);
+        assert_eq!(inside, pts.len());
+        let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
+        assert!(count(opts.gt_color) > 100 && count(opts.color) > 100);
+    }
+
+    #[test]
+    fn ten_curves_fit_the_legend_at_800_by_560() {
+        let curves: Vec<Curve> = (0..10)
+            .map(|k| Curve {
+                label: format!("obj {} ADD(-S)", k + 3),
+                color: PALETTE[k % PALETTE.len()],
+                distances_m: (0..40).map(|i| 0.0006 * (i * (k + 1)) as f64).collect(),
+            })
+            .collect();
+        let lay = curves_layout(&curves, 0.1, 800, 560);
+        assert_eq!(lay.legend_scale, 2);
+        let (_, ly, _, lh) = lay.legend;
+        let row_h = font::text_height(2) as i64 + 5;
+        assert!(ly + 6 + 11 * row_h <= ly + lh && ly + lh <= lay.b);
+        let img = draw_curves(&curves, 0.1, 800, 560);
+        dump("curves-10.png", &img);
+        // The last legend row carries the last curve's swatch.
+        let y = ly + 6 + 10 * row_h + 7;
+        let x = lay.legend.0 + 15;
+        assert_eq!(img.get_pixel(x as u32, y as u32).0, curves[9].color);
     }
 }

@@ -82,40 +82,38 @@ impl Linear {
             });
         }
         let w = f.param(self.weight);
+        // Column offset of every part, then the per-sample row (broadcast parts and bias) first,
+        // so that it enters the first per-point product as its bias (no separate add node).
+        let mut offs = Vec::with_capacity(parts.len());
         let mut off = col_start;
-        let mut points: Option<Var<'g>> = None;
-        let mut row: Option<Var<'g>> = None;
         for part in parts {
-            let c = part.width();
-            let wk = if c == self.in_dim {
+            offs.push(off);
+            off += part.width();
+        }
+        let cols = |off: usize, c: usize| -> Result<Var<'g>> {
+            Ok(if c == self.in_dim {
                 w
             } else {
                 w.slice(1, off, off + c)?
-            }; // [out, c]
-            off += c;
-            match part {
-                Input::Points(x) => {
-                    let y = x.linear(wk, None)?; // [N, out]
-                    points = Some(match points {
-                        Some(acc) => acc.add(y)?,
-                        None => y,
+            }) // [out, c]
+        };
+        let mut row: Option<Var<'g>> = None;
+        for (part, &off) in parts.iter().zip(&offs) {
+            if let Input::Broadcast(g) = part {
+                let c = part.width();
+                let s = g.shape();
+                if s.len() != 2 || s[0] != 1 {
+                    return Err(NnError::Shape {
+                        layer: "linear (broadcast part)".into(),
+                        expected: format!("[1, {c}]"),
+                        got: s,
                     });
                 }
-                Input::Broadcast(g) => {
-                    let s = g.shape();
-                    if s.len() != 2 || s[0] != 1 {
-                        return Err(NnError::Shape {
-                            layer: "linear (broadcast part)".into(),
-                            expected: format!("[1, {c}]"),
-                            got: s,
-                        });
-                    }
-                    let y = g.linear(wk, None)?; // [1, out]
-                    row = Some(match row {
-                        Some(acc) => acc.add(y)?,
-                        None => y,
-                    });
-                }
+                let y = g.linear(cols(off, c)?, None)?; // [1, out]
+                row = Some(match row {
+                    Some(acc) => acc.add(y)?,
+                    None => y,
+                });
             }
         }
         if with_bias {
@@ -127,9 +125,22 @@ impl Linear {
                 });
             }
         }
+        let mut points: Option<Var<'g>> = None;
+        for (part, &off) in parts.iter().zip(&offs) {
+            if let Input::Points(x) = part {
+                let wk = cols(off, part.width())?;
+                points = Some(match points {
+                    Some(acc) => acc.add(x.linear(wk, None)?)?,
+                    // The first per-point product carries the row as its bias: `[N, out]`.
+                    None => match row.take() {
+                        Some(r) => x.linear(wk, Some(r.reshape(&[self.out_dim])?))?,
+                        None => x.linear(wk, None)?,
+                    },
+                });
+            }
+        }
         match (points, row) {
-            (Some(p), Some(r)) => Ok(p.add(r)?), // [N, out] + [1, out]
-            (Some(p), None) => Ok(p),
+            (Some(p), _) => Ok(p),
             (None, Some(r)) => Ok(r),
             (None, None) => Err(NnError::Shape {
                 layer: "linear (columns)".into(),

@@ -7,8 +7,9 @@
 //! Checked on `correspondence_candidates`, `candidates_from_indices`,
 //! `kabsch`, `fuse` (all four fusions) and `icp_point_to_plane`.
 //!
-//! Tests of known bugs are `#[ignore]`d with the file that needs the fix; run
-//! them with `cargo test -p bipose-pose --release --test reliability_degenerate -- --ignored`.
+//! A test pinning a bug found here names the input, the cause and the fix in its
+//! doc comment; such tests were `#[ignore]`d until the owning crate fixed the bug
+//! (all were fixed during the W8 session, see RELIABILITY.md).
 
 use bipose_geom::rotation::{axis_angle, random_rotation};
 use bipose_geom::ModelToCamera;
@@ -318,7 +319,6 @@ fn icp_on_degenerate_scenes_is_finite_or_an_error() {
 /// `inlier_fraction = 0`. The same NaN is reachable with iterations > 0 when
 /// the last update moves every scene point out of `max_correspondence_dist`.
 #[test]
-#[ignore = "bug found by W8 review: ICP returns Ok with rmse = NaN when no inlier is left, fix pending in crates/pose/src/icp.rs (return TooFew, or rmse = +inf)"]
 fn icp_without_inliers_never_reports_nan_rmse() {
     let (mp, mn) = plane_model();
     let far = vec![Vector3::new(5.0, 5.0, 5.0); 20];
@@ -342,7 +342,6 @@ fn icp_without_inliers_never_reports_nan_rmse() {
 /// perfect score for a fit that measured nothing. Documented here as a
 /// degenerate-input finding: a low score (or an error) is expected.
 #[test]
-#[ignore = "finding of W8 review: zero model normals give rmse = 0 (a perfect score), fix pending in crates/pose/src/icp.rs (reject zero normals or count only non-zero-normal inliers)"]
 fn icp_with_zero_model_normals_is_not_a_perfect_fit() {
     let (mp, _) = plane_model();
     let zero = vec![Vector3::zeros(); mp.len()];

@@ -327,7 +327,6 @@ fn ppf_target_on_degenerate_inputs_stays_in_unit_interval() {
 /// Suggested fix: use the fallback axis `+y` when `axis.norm() < 1e-12` (the
 /// angle `acos(n_x)` is then 0 or π, both exact about any axis ⊥ x).
 #[test]
-#[ignore = "bug found by W8 tests: pair_pose is NaN for a normal within 1e-154 of -x, fix pending in crates/ppf/src/pair_pose.rs::to_origin (compare axis.norm() with a tolerance)"]
 fn pair_pose_with_a_normal_next_to_minus_x_is_finite() {
     let a = OrientedPoint::new(
         Vector3::new(0.01, 0.02, 0.5),

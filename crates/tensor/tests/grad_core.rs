@@ -277,7 +277,10 @@ fn linear_relu_matches_linear_then_relu() {
     for (a, b) in g1.iter().zip(g0.iter()) {
         assert_eq!(a.shape(), b.shape());
         let scale = b.iter().fold(1.0f32, |m, v| m.max(v.abs()));
-        assert!(a.iter().zip(b.iter()).all(|(p, q)| (p - q).abs() <= 1e-5 * scale));
+        assert!(a
+            .iter()
+            .zip(b.iter())
+            .all(|(p, q)| (p - q).abs() <= 1e-5 * scale));
     }
     // no_grad: same value, no tape closure needed.
     let g = Graph::no_grad();
@@ -285,7 +288,11 @@ fn linear_relu_matches_linear_then_relu() {
         .constant(x.clone())
         .linear_relu(g.constant(w), Some(g.constant(bias)))
         .unwrap();
-    assert!(y.value().iter().zip(y0.iter()).all(|(a, b)| (a - b).abs() <= 1e-6));
+    assert!(y
+        .value()
+        .iter()
+        .zip(y0.iter())
+        .all(|(a, b)| (a - b).abs() <= 1e-6));
 }
 
 #[test]

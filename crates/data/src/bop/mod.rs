@@ -183,6 +183,15 @@ impl BopScene {
                     got: e.depth_scale.to_string(),
                 });
             }
+            let k = &e.cam_K;
+            if !(k.iter().all(|v| v.is_finite()) && k[0] > 0.0 && k[4] > 0.0) {
+                return Err(DataError::Field {
+                    path: cam_path.clone(),
+                    field: format!("\"{im}\".cam_K"),
+                    expected: "finite entries with fx = K[0] > 0 and fy = K[4] > 0".into(),
+                    got: format!("{k:?}"),
+                });
+            }
         }
         let gt_path = dir.join("scene_gt.json");
         let gt: BTreeMap<u32, Vec<SceneGtEntry>> = if gt_path.exists() {
@@ -571,4 +580,38 @@ pub(crate) fn list_dir(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
         out.push(e.map_err(|e| DataError::io(dir, "list", e))?.path());
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `BopScene::read` rejects a `cam_K` with fx = 0, fy < 0 or all zeros,
+    /// naming the image and field, and accepts a valid one.
+    #[test]
+    fn scene_camera_with_degenerate_cam_k_is_a_field_error() {
+        let dir = std::env::temp_dir().join(format!("bipose-bop-camk-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let write = |k: &str| {
+            let text = format!(r#"{{"7": {{"cam_K": {k}, "depth_scale": 1.0}}}}"#);
+            std::fs::write(dir.join("scene_camera.json"), text).expect("write scene_camera");
+        };
+        write("[572.4, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1]");
+        let ok = BopScene::read(&dir, 0);
+        assert!(ok.is_ok(), "valid cam_K rejected: {ok:?}");
+        for bad in [
+            "[0, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1]",
+            "[572.4, 0, 325.3, 0, -1, 242.0, 0, 0, 1]",
+            "[0, 0, 0, 0, 0, 0, 0, 0, 0]",
+        ] {
+            write(bad);
+            match BopScene::read(&dir, 0) {
+                Err(DataError::Field { field, .. }) => {
+                    assert_eq!(field, "\"7\".cam_K", "{bad}")
+                }
+                other => panic!("{bad}: expected a cam_K field error, got {other:?}"),
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -105,8 +105,29 @@ pub fn write_yaml<T: Serialize>(path: &Path, value: &T) -> Result<(), DataError>
 }
 
 /// Reads a `gt.yml`.
+///
+/// YAML float literals `.nan` / `.inf` parse, so every `cam_R_m2c` and
+/// `cam_t_m2c` value is checked for finiteness ([`DataError::Field`] naming the
+/// frame and entry otherwise).
 pub fn read_gt_yml(path: &Path) -> Result<BTreeMap<u32, Vec<LmGtEntry>>, DataError> {
-    read_yaml(path, "gt.yml")
+    let gt: BTreeMap<u32, Vec<LmGtEntry>> = read_yaml(path, "gt.yml")?;
+    for (frame, list) in &gt {
+        for (i, e) in list.iter().enumerate() {
+            let bad = |name: &str, vals: &[f64]| DataError::Field {
+                path: path.to_path_buf(),
+                field: format!("\"{frame}\"[{i}].{name}"),
+                expected: "finite numbers".into(),
+                got: format!("{vals:?}"),
+            };
+            if !e.cam_R_m2c.iter().all(|v| v.is_finite()) {
+                return Err(bad("cam_R_m2c", &e.cam_R_m2c));
+            }
+            if !e.cam_t_m2c.iter().all(|v| v.is_finite()) {
+                return Err(bad("cam_t_m2c", &e.cam_t_m2c));
+            }
+        }
+    }
+    Ok(gt)
 }
 
 /// Reads a `train.txt` / `test.txt` (one frame number per line).

@@ -244,6 +244,18 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, DataError> {
                         format!("element count `{}` is not a non-negative integer", words[2]),
                     )
                 })?;
+                // A second `vertex` or `face` element would append records
+                // whose attribute sets differ from the first, breaking the
+                // "parallel to positions" invariant of `PlyData`.
+                if matches!(words[1], "vertex" | "face")
+                    && elements.iter().any(|e| e.name == words[1])
+                {
+                    return Err(header_err(
+                        path,
+                        line_no,
+                        format!("a second `{}` element is not supported", words[1]),
+                    ));
+                }
                 elements.push(Element {
                     name: words[1].to_string(),
                     count,

@@ -53,13 +53,24 @@ fn round_up_40(size: i64) -> i64 {
 
 impl CropBox {
     /// Applies the box rule to `[x, y, w, h]` in a `width`×`height` image.
+    ///
+    /// Any `i64` box is accepted: `x + w` and `y + h` saturate instead of
+    /// overflowing. A zero-sized image gives the empty box `0..0 × 0..0`.
     pub fn from_bbox(bbox: [i64; 4], width: u32, height: u32) -> Self {
         let (w_img, h_img) = (width as i64, height as i64);
+        if w_img == 0 || h_img == 0 {
+            return Self {
+                rmin: 0,
+                rmax: 0,
+                cmin: 0,
+                cmax: 0,
+            };
+        }
         let [x, y, w, h] = bbox;
         let rmin = y.clamp(0, h_img - 1);
-        let rmax = (y + h).clamp(0, h_img - 1);
+        let rmax = y.saturating_add(h).clamp(0, h_img - 1);
         let cmin = x.clamp(0, w_img - 1);
-        let cmax = (x + w).clamp(0, w_img - 1);
+        let cmax = x.saturating_add(w).clamp(0, w_img - 1);
         let r_b = round_up_40(rmax - rmin).min(h_img);
         let c_b = round_up_40(cmax - cmin).min(w_img);
         let (rc, cc) = ((rmin + rmax) / 2, (cmin + cmax) / 2);

@@ -98,7 +98,8 @@ pub struct ObjectInfo {
 /// `choose [N]` with S = `cfg.crop_size`, N = `cfg.n_points`.
 ///
 /// # Errors
-/// `Invalid` for a mask of another size than the frame or a zero N / S;
+/// `Invalid` for a mask of another size than the frame, a zero N / S, a 0-pixel
+/// frame, or intrinsics without finite `fx, fy > 0` and finite `cx, cy`;
 /// `EmptyMask` when fewer than `cfg.min_pixels` mask pixels have valid depth.
 pub fn make_sample(
     frame: &Frame,
@@ -130,6 +131,27 @@ pub fn make_sample(
         return Err(DataError::invalid(
             "preprocess config",
             "n_points and crop_size must be positive",
+        ));
+    }
+    if w == 0 || h == 0 {
+        return Err(DataError::invalid(
+            "frame",
+            format!("{}: frame is {w}×{h}, no pixel to sample", what()),
+        ));
+    }
+    let k = &frame.camera;
+    let focal_ok = k.fx.is_finite() && k.fx > 0.0 && k.fy.is_finite() && k.fy > 0.0;
+    if !focal_ok || !k.cx.is_finite() || !k.cy.is_finite() {
+        return Err(DataError::invalid(
+            "camera intrinsics",
+            format!(
+                "{}: need finite fx, fy > 0 and finite cx, cy, got fx {} fy {} cx {} cy {}",
+                what(),
+                k.fx,
+                k.fy,
+                k.cx,
+                k.cy
+            ),
         ));
     }
     let mask_count = mask.count();
