@@ -606,3 +606,74 @@ fn synth_flags_write_the_requested_dataset() {
         "expected A..B",
     );
 }
+
+/// W8: a run whose every step is non-finite skips the steps, stops after `train.max_bad_steps`
+/// in a row with a clear message, and leaves the last good checkpoint as it was.
+#[test]
+fn diverging_run_stops_and_keeps_the_last_good_checkpoint() {
+    let dir = tmp("diverge");
+    let data = dataset(&dir);
+    let cfg = run_config(&dir, 2);
+    let run = dir.join("run");
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run),
+        "--root",
+        s(&data),
+        "--stop-after",
+        "1",
+    ]);
+    // Poison the first weight tensor of the checkpoint with NaN (safetensors: 8-byte header
+    // length, JSON header with data_offsets relative to the data section).
+    let wpath = run.join("last/weights.safetensors");
+    let mut bytes = std::fs::read(&wpath).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let (_, first) = header
+        .as_object()
+        .unwrap()
+        .iter()
+        .find(|(k, _)| k.as_str() != "__metadata__")
+        .unwrap();
+    let off = first["data_offsets"].as_array().unwrap();
+    let (a, b) = (
+        off[0].as_u64().unwrap() as usize,
+        off[1].as_u64().unwrap() as usize,
+    );
+    for chunk in bytes[8 + n + a..8 + n + b].chunks_exact_mut(4) {
+        chunk.copy_from_slice(&f32::NAN.to_le_bytes());
+    }
+    std::fs::write(&wpath, &bytes).unwrap();
+    let state_before = std::fs::read_to_string(run.join("last/state.json")).unwrap();
+    let o = run_with_set(
+        &["train", "--resume", s(&run), "--root", s(&data)],
+        "train.max_bad_steps=2",
+    );
+    assert!(!o.status.success(), "a diverging run must fail");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("training diverged"), "stderr: {err}");
+    assert!(!err.contains("panicked"), "stderr: {err}");
+    let progress = format!("{}{}", String::from_utf8_lossy(&o.stdout), err);
+    assert!(
+        progress.contains("step skipped"),
+        "each bad step is logged: {progress}"
+    );
+    // The last good checkpoint is untouched: same state, still loadable (the poisoned bytes are
+    // the ones we wrote, nothing newer replaced them).
+    assert_eq!(
+        std::fs::read_to_string(run.join("last/state.json")).unwrap(),
+        state_before
+    );
+    assert_eq!(std::fs::read(&wpath).unwrap(), bytes);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Runs `args`, then with `--set KEY=VALUE` appended when the subcommand takes it.
+fn run_with_set(args: &[&str], set: &str) -> Output {
+    let mut v: Vec<&str> = args.to_vec();
+    v.extend(["--set", set]);
+    run(&v)
+}

@@ -415,7 +415,7 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
         });
     }
     let png = opts.out.join("curves.png");
-    save_png(&png, &draw_curves(&curves, table.auc_max_m, 640, 480))?;
+    save_png(&png, &draw_curves(&curves, table.auc_max_m, 800, 560))?;
     files.push(png);
     let legend: Vec<serde_json::Value> = curves
         .iter()

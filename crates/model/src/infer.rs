@@ -15,7 +15,7 @@
 use crate::dataset::{preprocess_config, MODEL_SEED};
 use crate::inference::infer as network_infer;
 use crate::network::{ModelCache, ModelInput};
-use crate::plot::{draw_overlay, save_png};
+use crate::plot::{draw_overlay_annotated, save_png, OverlayOptions};
 use crate::run_dir::{load_checkpoint, read_json, RunError, RunResult};
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
@@ -313,7 +313,13 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
                 .outer_iter()
                 .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
                 .collect();
-            let (img, _) = draw_overlay(&frame.rgb, &frame.camera, &pose, &pts, [0, 255, 0]);
+            let opts = OverlayOptions {
+                obj_id: Some(obj_id),
+                score: Some(confidence(inf.pose_step.spread_deg)),
+                axes: true,
+                ..OverlayOptions::default()
+            };
+            let (img, _) = draw_overlay_annotated(&frame.rgb, &frame.camera, &pose, &pts, &opts);
             save_png(p, &img)?;
             Some(p.clone())
         }

@@ -186,6 +186,9 @@ pub struct EpochRecord {
     pub samples: usize,
     /// Training samples skipped (no valid depth, ...).
     pub skipped: usize,
+    /// Optimiser steps skipped because their loss or gradient was not finite.
+    #[serde(default)]
+    pub bad_steps: usize,
     /// Mean total loss per sample.
     pub loss: f64,
     /// Mean `L_d` per sample.
@@ -531,6 +534,7 @@ mod tests {
             lr: 1e-3,
             samples: 4,
             skipped: 0,
+            bad_steps: 0,
             loss: 1.5 / (epoch + 1) as f64,
             loss_pose: 0.1,
             loss_s2m: 0.2,

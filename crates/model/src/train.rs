@@ -20,6 +20,7 @@
 
 use crate::config::ModelConfig;
 use crate::dataset::{resolve_root, sample_seed, DatasetConfig, Source};
+use crate::error::ModelError;
 use crate::inference::infer;
 use crate::losses::LossBreakdown;
 use crate::network::{ModelCache, ModelInput, Network};
@@ -67,8 +68,79 @@ pub struct TrainSettings {
     /// Clip the global gradient norm of each step to this value (0 = off).
     #[serde(default)]
     pub grad_clip: f32,
+    /// Stop the run after this many optimiser steps in a row whose loss or gradient is not
+    /// finite (each such step is skipped and logged; the last good checkpoint is kept).
+    #[serde(default = "default_max_bad_steps")]
+    pub max_bad_steps: usize,
     /// Seed of every random choice of the run.
     pub seed: u64,
+}
+
+fn default_max_bad_steps() -> usize {
+    10
+}
+
+/// Tracks optimiser steps whose loss or gradient is not finite: each one is skipped; after
+/// `max_in_a_row` of them in a row the run stops (W8: a diverging run must not write NaN weights).
+#[derive(Debug, Clone, Default)]
+pub struct BadStepGuard {
+    max_in_a_row: usize,
+    streak: usize,
+    total: usize,
+}
+
+/// What the training loop does with a step, as decided by [`BadStepGuard::check`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepVerdict {
+    /// Finite loss and gradient: apply the optimiser step.
+    Apply,
+    /// Not finite: skip this step (the message says why), keep training.
+    Skip(String),
+    /// Too many bad steps in a row: stop the run with this message.
+    Stop(String),
+}
+
+impl BadStepGuard {
+    /// A guard that stops after `max_in_a_row` consecutive bad steps (at least 1).
+    pub fn new(max_in_a_row: usize) -> Self {
+        Self {
+            max_in_a_row: max_in_a_row.max(1),
+            streak: 0,
+            total: 0,
+        }
+    }
+
+    /// Bad steps so far in the run.
+    pub fn total(&self) -> usize {
+        self.total
+    }
+
+    /// Classifies one step: `problem` is `None` for a finite step, else what was not finite.
+    pub fn check(&mut self, global_step: u64, problem: Option<String>) -> StepVerdict {
+        match problem {
+            None => {
+                self.streak = 0;
+                StepVerdict::Apply
+            }
+            Some(what) => {
+                self.streak += 1;
+                self.total += 1;
+                let msg = format!(
+                    "step {global_step}: {what}; step skipped ({} bad in a row, {} in the run)",
+                    self.streak, self.total
+                );
+                if self.streak >= self.max_in_a_row {
+                    StepVerdict::Stop(format!(
+                        "training diverged: {} optimiser steps in a row had a non-finite loss or gradient \
+                         (last: {what}); the last good checkpoint is kept (lower train.lr or set train.grad_clip, then --resume)",
+                        self.streak
+                    ))
+                } else {
+                    StepVerdict::Skip(msg)
+                }
+            }
+        }
+    }
 }
 
 /// A whole run config (`configs/*.json`).
@@ -530,6 +602,7 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
     };
     let batch = mcfg.accumulate.max(1);
     let schedule = cfg.schedule();
+    let mut guard = BadStepGuard::new(cfg.train.max_bad_steps);
     let mut records = Vec::new();
     let mut ran = 0usize;
     for epoch in state.epochs_done..cfg.train.epochs {
@@ -547,7 +620,7 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
         let mut order: Vec<usize> = (0..source.train_len().unwrap_or(0)).collect();
         order.shuffle(&mut seeded_rng(sample_seed(seed, epoch as u64, u64::MAX)));
         let mut sum = LossBreakdown::default();
-        let (mut seen, mut skipped) = (0usize, 0usize);
+        let (mut seen, mut skipped, mut bad_steps) = (0usize, 0usize, 0usize);
         let mut k0 = 0;
         while k0 < per_epoch {
             let ks: Vec<usize> = (k0..(k0 + batch).min(per_epoch)).collect();
@@ -578,7 +651,29 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
                         .map_or(&[], |v| v.as_slice()),
                 })
                 .collect();
-            let mut out = train_step(&net, &store, &items, epoch)?;
+            let (out, problem) = match train_step(&net, &store, &items, epoch) {
+                Ok(out) if out.grads.is_finite() => (Some(out), None),
+                Ok(_) => (None, Some("non-finite gradient".to_string())),
+                Err(ModelError::Numeric { what, detail }) => {
+                    (None, Some(format!("non-finite {what} ({detail})")))
+                }
+                Err(e) => return Err(e.into()),
+            };
+            match guard.check(state.global_step, problem) {
+                StepVerdict::Apply => {}
+                StepVerdict::Skip(msg) => {
+                    progress(&TrainEvent::Status(msg));
+                    bad_steps += 1;
+                    continue;
+                }
+                StepVerdict::Stop(msg) => {
+                    return Err(RunError::Config {
+                        key: "training".into(),
+                        detail: msg,
+                    })
+                }
+            }
+            let Some(mut out) = out else { continue };
             if cfg.train.grad_clip > 0.0 {
                 out.grads.clip_global_norm(cfg.train.grad_clip);
             }
@@ -610,6 +705,7 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
             lr,
             samples: seen,
             skipped,
+            bad_steps,
             loss: sum.total as f64 / n,
             loss_pose: sum.pose as f64 / n,
             loss_s2m: sum.s2m as f64 / n,
@@ -756,5 +852,36 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("model.preset"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod bad_step_tests {
+    use super::{BadStepGuard, StepVerdict};
+
+    #[test]
+    fn bad_steps_are_skipped_then_the_run_stops_after_k_in_a_row() {
+        let mut g = BadStepGuard::new(3);
+        assert_eq!(g.check(0, None), StepVerdict::Apply);
+        assert!(matches!(
+            g.check(1, Some("non-finite loss".into())),
+            StepVerdict::Skip(_)
+        ));
+        assert!(matches!(
+            g.check(1, Some("non-finite gradient".into())),
+            StepVerdict::Skip(_)
+        ));
+        // A good step resets the streak.
+        assert_eq!(g.check(1, None), StepVerdict::Apply);
+        assert!(matches!(g.check(2, Some("x".into())), StepVerdict::Skip(_)));
+        assert!(matches!(g.check(2, Some("x".into())), StepVerdict::Skip(_)));
+        match g.check(2, Some("non-finite loss".into())) {
+            StepVerdict::Stop(msg) => {
+                assert!(msg.contains("3 optimiser steps in a row"), "{msg}");
+                assert!(msg.contains("last good checkpoint"), "{msg}");
+            }
+            v => panic!("expected Stop, got {v:?}"),
+        }
+        assert_eq!(g.total(), 5);
     }
 }

@@ -10,7 +10,12 @@ fn preset_files_match_the_code() {
     for name in ["paper", "cpu", "tiny"] {
         let file = dir.join(format!("model-{name}.json"));
         let parsed = ModelConfig::load(&file).unwrap();
-        assert_eq!(parsed, ModelConfig::preset(name).unwrap(), "{} differs from ModelConfig::{name}()", file.display());
+        assert_eq!(
+            parsed,
+            ModelConfig::preset(name).unwrap(),
+            "{} differs from ModelConfig::{name}()",
+            file.display()
+        );
     }
     assert!(ModelConfig::preset("huge").is_err());
 }
