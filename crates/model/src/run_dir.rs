@@ -341,7 +341,28 @@ pub fn save_checkpoint(
     if old.exists() {
         std::fs::remove_dir_all(&old).map_err(io_err(&old))?;
     }
+    remove_stale_siblings(parent, &name);
     Ok(())
+}
+
+/// Removes `NAME.tmp<pid>/` and `NAME.old<pid>/` folders that earlier, killed processes left
+/// behind. Called only once `NAME/` is complete, so none of them is needed any more. Best effort:
+/// a folder that cannot be removed is left for the next save.
+fn remove_stale_siblings(parent: &Path, name: &str) {
+    let Ok(rd) = std::fs::read_dir(parent) else {
+        return;
+    };
+    let (tmp, old) = (format!("{name}.tmp"), format!("{name}.old"));
+    for e in rd.flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        let stale = [&tmp, &old].iter().any(|p| {
+            n.strip_prefix(p.as_str())
+                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+        });
+        if stale && e.path().is_dir() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
 }
 
 /// Resolves what `--checkpoint` names: a run folder (its `best/`, else `last/`) or a checkpoint
@@ -574,5 +595,30 @@ mod tests {
             .to_string()
             .contains("does not exist"));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn stale_tmp_and_old_folders_of_killed_runs_are_removed() {
+        let d = std::env::temp_dir().join(format!("bipose-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        for n in [
+            "last",
+            "last.tmp123",
+            "last.old456",
+            "last.tmpx",
+            "best.old7",
+        ] {
+            std::fs::create_dir_all(d.join(n)).unwrap();
+        }
+        super::remove_stale_siblings(&d, "last");
+        let mut left: Vec<String> = std::fs::read_dir(&d)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        // Only `last.<digits>` siblings go; other names and other checkpoints stay.
+        assert_eq!(left, vec!["best.old7", "last", "last.tmpx"]);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 }
