@@ -161,7 +161,7 @@ fn train_eval_infer_end_to_end() {
     );
     assert!(csv.lines().count() >= 2);
     let png = image::open(ev.join("curves.png")).unwrap();
-    assert_eq!((png.width(), png.height()), (640, 480));
+    assert_eq!((png.width(), png.height()), (800, 560));
 
     // The estimates CSV scores the same through --results.
     let ev2 = dir.join("eval2");
@@ -217,15 +217,14 @@ fn train_eval_infer_end_to_end() {
     assert!(v["ms"]["network"].as_f64().unwrap() > 0.0);
     let rgb = image::open(scene.join("rgb/000001.png")).unwrap().to_rgb8();
     let ov = image::open(&overlay).unwrap().to_rgb8();
-    assert_eq!(rgb.dimensions(), ov.dimensions());
-    assert!(
-        rgb.pixels()
-            .zip(ov.pixels())
-            .filter(|(a, b)| a != b)
-            .count()
-            > 10,
-        "the overlay drew nothing"
-    );
+    // The overlay is the image plus a caption strip below it.
+    assert_eq!(rgb.width(), ov.width());
+    assert!(ov.height() > rgb.height(), "no caption strip");
+    let changed = (0..rgb.height())
+        .flat_map(|y| (0..rgb.width()).map(move |x| (x, y)))
+        .filter(|&(x, y)| rgb.get_pixel(x, y) != ov.get_pixel(x, y))
+        .count();
+    assert!(changed > 10, "the overlay drew nothing");
     // --bbox works too.
     let out = ok(&[
         "infer",
