@@ -446,7 +446,9 @@ impl Network {
                 if let Some(a) = a_m {
                     rest.push(Input::Points(a));
                 }
-                pre.add(self.head_m2s.l1.forward_columns(f, d, &rest, false)?)?
+                self.head_m2s
+                    .l1
+                    .forward_columns_onto(f, d, &rest, false, Some(pre))?
             }
             _ => {
                 let mut parts = vec![Input::Points(ms.f_m), Input::Broadcast(gp)];

@@ -214,11 +214,11 @@ impl ColourCnn {
             });
         }
         let n = choose.len();
-        // Index hw is an appended zero column: the convolution's zero padding.
+        // Index hw stands for the convolution's zero padding; order (point, tap), tap = 3·ky + kx.
         let mut idx = Vec::with_capacity(9 * n);
-        for ky in 0..3usize {
-            for kx in 0..3usize {
-                for &p in choose {
+        for &p in choose {
+            for ky in 0..3usize {
+                for kx in 0..3usize {
                     let (v, u) = (
                         (p / w) as isize + ky as isize - 1,
                         (p % w) as isize + kx as isize - 1,
@@ -234,13 +234,7 @@ impl ColourCnn {
             }
         }
         let flat = x.reshape(&[c, hw])?; // [c1, H·W]
-        let zero = f.constant(ndarray::ArrayD::zeros(vec![c, 1]));
-        let padded = concat(&[flat, zero], 1)?; // [c1, H·W + 1]
-        let nb = padded
-            .index_select(1, &idx)?
-            .reshape(&[c, 9, n])?
-            .permute(&[2, 1, 0])?
-            .reshape(&[n, 9 * c])?; // [N, 9·c1], column k·c1 + c
+        let nb = flat.gather_columns_t(&idx)?.reshape(&[n, 9 * c])?; // [N, 9·c1], column k·c1 + c
         let e = self.cfg.emb;
         let wk = f
             .param(self.dec2.0)

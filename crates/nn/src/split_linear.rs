@@ -70,6 +70,25 @@ impl Linear {
         parts: &[Input<'g>],
         with_bias: bool,
     ) -> Result<Var<'g>> {
+        self.forward_columns_onto(f, col_start, parts, with_bias, None)
+    }
+
+    /// [`Linear::forward_columns`] added onto `init` (e.g. a cached contribution of the other
+    /// columns): `init + Σ parts`, accumulated in one output buffer by the products themselves
+    /// (no separate add node). Each column block of the weight is a strided view
+    /// ([`Var::linear_cols`]), never a copy.
+    ///
+    /// # Shapes
+    /// - `parts`: as in [`Linear::forward_parts`]; `init`: `[N, out]` → `[N, out]` (`[1, out]` when
+    ///   all parts are broadcasts and `init` is `None`)
+    pub fn forward_columns_onto<'g>(
+        &self,
+        f: &Fwd<'g>,
+        col_start: usize,
+        parts: &[Input<'g>],
+        with_bias: bool,
+        init: Option<Var<'g>>,
+    ) -> Result<Var<'g>> {
         let total: usize = parts.iter().map(Input::width).sum();
         if parts.is_empty() || col_start + total > self.in_dim {
             return Err(NnError::Shape {
@@ -90,13 +109,6 @@ impl Linear {
             offs.push(off);
             off += part.width();
         }
-        let cols = |off: usize, c: usize| -> Result<Var<'g>> {
-            Ok(if c == self.in_dim {
-                w
-            } else {
-                w.slice(1, off, off + c)?
-            }) // [out, c]
-        };
         let mut row: Option<Var<'g>> = None;
         for (part, &off) in parts.iter().zip(&offs) {
             if let Input::Broadcast(g) = part {
@@ -109,11 +121,8 @@ impl Linear {
                         got: s,
                     });
                 }
-                let y = g.linear(cols(off, c)?, None)?; // [1, out]
-                row = Some(match row {
-                    Some(acc) => acc.add(y)?,
-                    None => y,
-                });
+                // [1, out], accumulated onto the row so far.
+                row = Some(g.linear_cols(w, off, None, row)?);
             }
         }
         if with_bias {
@@ -125,22 +134,21 @@ impl Linear {
                 });
             }
         }
-        let mut points: Option<Var<'g>> = None;
+        let mut points: Option<Var<'g>> = init;
         for (part, &off) in parts.iter().zip(&offs) {
             if let Input::Points(x) = part {
-                let wk = cols(off, part.width())?;
-                points = Some(match points {
-                    Some(acc) => acc.add(x.linear(wk, None)?)?,
-                    // The first per-point product carries the row as its bias: `[N, out]`.
-                    None => match row.take() {
-                        Some(r) => x.linear(wk, Some(r.reshape(&[self.out_dim])?))?,
-                        None => x.linear(wk, None)?,
-                    },
-                });
+                // The first per-point product carries the row as its bias: `[N, out]`; later
+                // ones accumulate onto the running sum.
+                let bias = match row.take() {
+                    Some(r) => Some(r.reshape(&[self.out_dim])?),
+                    None => None,
+                };
+                points = Some(x.linear_cols(w, off, bias, points)?);
             }
         }
         match (points, row) {
-            (Some(p), _) => Ok(p),
+            (Some(p), Some(r)) => Ok(p.add(r)?),
+            (Some(p), None) => Ok(p),
             (None, Some(r)) => Ok(r),
             (None, None) => Err(NnError::Shape {
                 layer: "linear (columns)".into(),

@@ -11,7 +11,7 @@
 
 use std::sync::Arc;
 
-use ndarray::{Ix2, IxDyn};
+use ndarray::{Axis, Ix2, IxDyn};
 use rayon::prelude::*;
 
 use crate::error::shape_err;
@@ -274,6 +274,156 @@ impl<'g> Var<'g> {
     }
 }
 
+impl<'g> Var<'g> {
+    /// Linear map through a block of the weight's input columns, accumulated onto an optional
+    /// initial value: `Y = Y₀ + X·W[:, c₀..c₀+in]ᵀ + b`. The column block is a strided view of
+    /// `W` handed to the GEMM (no copy of the weight), and `Y₀` is copied once into the output
+    /// which the GEMM then accumulates into (no separate add node). Equal to
+    /// `init.add(self.linear(w.slice(1, c₀, c₀ + in)?, b)?)` up to rounding.
+    ///
+    /// Gradients: `∂L/∂X = G·W[:, c₀..]`, `∂L/∂W[:, c₀..c₀+in] += Gᵀ·X` (other columns untouched),
+    /// `∂L/∂b = Σ_rows G`, `∂L/∂Y₀ = G`.
+    ///
+    /// # Shapes
+    /// `self: [.., in]` (leading dims flattened), `w: [out, in_w]` with `col_start + in ≤ in_w`,
+    /// `b: [out]`, `init`: the output shape `[.., out]` → `[.., out]`.
+    pub fn linear_cols(
+        &self,
+        w: Var<'g>,
+        col_start: usize,
+        b: Option<Var<'g>>,
+        init: Option<Var<'g>>,
+    ) -> Result<Var<'g>> {
+        let op = "linear_cols";
+        self.same_graph(op, &w)?;
+        let x = self.value();
+        let wv = w.value();
+        let sx = x.shape().to_vec();
+        let sw = wv.shape().to_vec();
+        if sx.is_empty() || sw.len() != 2 || col_start + sx[sx.len() - 1] > sw[1] {
+            return Err(shape_err(
+                op,
+                &sx,
+                &sw,
+                format!("need x [.., in] and w [out, in_w] with {col_start} + in <= in_w"),
+            ));
+        }
+        let (out_f, in_f) = (sw[0], sx[sx.len() - 1]);
+        let rows: usize = sx[..sx.len() - 1].iter().product();
+        let mut out_shape = sx.clone();
+        *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
+        let bv = match &b {
+            Some(bb) => {
+                self.same_graph(op, bb)?;
+                let v = bb.value();
+                if v.shape() != [out_f] {
+                    return Err(shape_err(op, &sw, v.shape(), "bias must be [out]"));
+                }
+                Some(v)
+            }
+            None => None,
+        };
+        let iv = match &init {
+            Some(ii) => {
+                self.same_graph(op, ii)?;
+                let v = ii.value();
+                if v.shape() != out_shape.as_slice() {
+                    return Err(shape_err(
+                        op,
+                        &out_shape,
+                        v.shape(),
+                        "init must be [.., out]",
+                    ));
+                }
+                Some(v)
+            }
+            None => None,
+        };
+        let cols = ndarray::Slice::from(col_start..col_start + in_f);
+        let (mut y, beta) = match (&iv, &bv) {
+            (Some(iv), _) => {
+                let mut y = iv
+                    .as_standard_layout()
+                    .into_owned()
+                    .into_shape_with_order(IxDyn(&[rows, out_f]))
+                    .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
+                if let Some(bv) = &bv {
+                    let b1 = bv
+                        .view()
+                        .into_shape_with_order((1, out_f))
+                        .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
+                    y += &b1;
+                }
+                (y, 1.0)
+            }
+            (None, Some(bv)) => {
+                let b1: Vec<f32> = bv.iter().copied().collect();
+                let mut v = Vec::with_capacity(rows * out_f);
+                for _ in 0..rows {
+                    v.extend_from_slice(&b1);
+                }
+                let y = Array::from_shape_vec(IxDyn(&[rows, out_f]), v)
+                    .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
+                (y, 1.0)
+            }
+            (None, None) => (Array::zeros(IxDyn(&[rows, out_f])), 0.0),
+        };
+        {
+            let x2 = as2(&x, rows, in_f).ok_or_else(|| shape_err(op, &sx, &sw, "layout"))?;
+            let w2 = as2(&wv, out_f, sw[1]).ok_or_else(|| shape_err(op, &sx, &sw, "layout"))?;
+            let wc = w2.slice_axis(Axis(1), cols); // [out, in]
+            let y2 = y
+                .view_mut()
+                .into_dimensionality::<Ix2>()
+                .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
+            gemm(1.0, x2, wc.t(), beta, y2);
+        }
+        let y = y
+            .into_shape_with_order(IxDyn(&out_shape))
+            .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
+        let (ix, iw) = (self.id, w.id);
+        let ib = b.map(|bb| bb.id);
+        let ii = init.map(|v| v.id);
+        let mut parents = vec![ix, iw];
+        parents.extend(ib);
+        parents.extend(ii);
+        if !self.g.needs_grad(&parents) {
+            return Ok(self.g.push_op_boxed(y, false, None));
+        }
+        Ok(self.g.push_op(y, &parents, move |g, s| {
+            let (Some(g2), Some(x2), Some(w2)) = (
+                as2(g, rows, out_f),
+                as2(&x, rows, in_f),
+                as2(&wv, out_f, sw[1]),
+            ) else {
+                return;
+            };
+            let wc = w2.slice_axis(Axis(1), cols);
+            if s.wants(ix) {
+                acc_gemm(s, ix, &sx, g2, wc);
+            }
+            if s.wants(iw) {
+                let (slot, _) = s.slot(iw, &sw);
+                if let Ok(mut s2) = slot.view_mut().into_dimensionality::<Ix2>() {
+                    // The slot starts as zeros, so β = 1 is right for a fresh buffer too.
+                    gemm(1.0, g2.t(), x2, 1.0, s2.slice_axis_mut(Axis(1), cols));
+                }
+            }
+            if let Some(ib) = ib {
+                if s.wants(ib) {
+                    let (slot, _) = s.slot(ib, &[out_f]);
+                    for r in g2.outer_iter() {
+                        *slot += &r;
+                    }
+                }
+            }
+            if let Some(ii) = ii {
+                s.acc_view(ii, g.view());
+            }
+        }))
+    }
+}
+
 /// `y ← max(y, 0)` in place, parallel above [`crate::par::PAR_MIN_ELEMS`].
 fn relu_inplace(y: &mut Array) {
     if y.len() >= crate::par::PAR_MIN_ELEMS && rayon::current_num_threads() > 1 {
@@ -286,4 +436,94 @@ fn relu_inplace(y: &mut Array) {
 /// `g · [y > 0]` elementwise (a new array, every element written once).
 fn relu_mask(g: &Array, y: &Array) -> Array {
     crate::par::map2(g, y, |g, y| if y > 0.0 { g } else { 0.0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{Array, Graph};
+    use ndarray::IxDyn;
+
+    /// Deterministic pseudo-random values in `[-1, 1)`.
+    fn arr(shape: &[usize], seed: u32) -> Array {
+        let n: usize = shape.iter().product();
+        let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
+        let v = (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 17;
+                s ^= s << 5;
+                (s as f32 / u32::MAX as f32) * 2.0 - 1.0
+            })
+            .collect();
+        Array::from_shape_vec(IxDyn(shape), v).unwrap_or_else(|_| Array::zeros(IxDyn(shape)))
+    }
+
+    /// `linear_cols` against `init + linear(slice of w)`: values and all four gradients, once
+    /// at a small size and once at a size that takes the parallel GEMM paths.
+    #[test]
+    fn linear_cols_matches_slice_linear_add() {
+        for &(rows, inw, c0, c, out) in &[
+            (3usize, 7usize, 2usize, 3usize, 5usize),
+            (600, 80, 16, 48, 96),
+        ] {
+            let (x, w, b, y0) = (
+                arr(&[rows, c], 1),
+                arr(&[out, inw], 2),
+                arr(&[out], 3),
+                arr(&[rows, out], 4),
+            );
+            let run = |fused: bool| {
+                let g = Graph::new();
+                let (xv, wv, bv, iv) = (
+                    g.variable(x.clone()),
+                    g.variable(w.clone()),
+                    g.variable(b.clone()),
+                    g.variable(y0.clone()),
+                );
+                let y = if fused {
+                    xv.linear_cols(wv, c0, Some(bv), Some(iv)).unwrap()
+                } else {
+                    let ws = wv.slice(1, c0, c0 + c).unwrap();
+                    iv.add(xv.linear(ws, Some(bv)).unwrap()).unwrap()
+                };
+                // A non-uniform upstream gradient.
+                let loss = y.mul(y).unwrap().sum_all();
+                let gr = g.backward(loss).unwrap();
+                let grads: Vec<Array> = [xv, wv, bv, iv]
+                    .iter()
+                    .map(|v| {
+                        gr.get(*v)
+                            .cloned()
+                            .unwrap_or_else(|| Array::zeros(IxDyn(&[0])))
+                    })
+                    .collect();
+                (y.value().as_ref().clone(), grads)
+            };
+            let (y1, g1) = run(true);
+            let (y0r, g0) = run(false);
+            let close = |a: &Array, b: &Array| {
+                a.shape() == b.shape()
+                    && a.iter()
+                        .zip(b.iter())
+                        .all(|(p, q)| (p - q).abs() <= 1e-4 * (1.0 + q.abs()))
+            };
+            assert!(close(&y1, &y0r), "values differ at rows {rows}");
+            for (k, (a, b)) in g1.iter().zip(&g0).enumerate() {
+                assert!(close(a, b), "gradient {k} differs at rows {rows}");
+            }
+            // Weight columns outside the block get no gradient.
+            assert!(g1[1].iter().take(c0).all(|&v| v == 0.0));
+        }
+    }
+
+    #[test]
+    fn linear_cols_rejects_out_of_range_columns() {
+        let g = Graph::no_grad();
+        let x = g.constant(arr(&[2, 3], 5));
+        let w = g.constant(arr(&[4, 5], 6));
+        assert!(x.linear_cols(w, 3, None, None).is_err());
+        assert!(x.linear_cols(w, 2, None, None).is_ok());
+        let bad = g.constant(arr(&[2, 3], 7));
+        assert!(x.linear_cols(w, 0, None, Some(bad)).is_err());
+    }
 }

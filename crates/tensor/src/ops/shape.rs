@@ -209,6 +209,77 @@ impl<'g> Var<'g> {
     }
 }
 
+impl<'g> Var<'g> {
+    /// Gathers columns of a matrix as rows, with zero padding: `y[k, :] = x[:, idx[k]]`, and
+    /// `y[k, :] = 0` where `idx[k] == d` (one past the last column, e.g. a convolution's zero
+    /// padding). The backward pass scatter-adds `∂L/∂y[k, :]` onto column `idx[k]` (padding rows
+    /// are dropped). Equal to `concat([x, 0], 1).index_select(1, idx).transpose(0, 1)` without
+    /// materialising any of the intermediates.
+    ///
+    /// # Shapes
+    /// `self: [c, d]`, `idx`: L indices in `0..=d` → `[L, c]`.
+    pub fn gather_columns_t(&self, idx: &[usize]) -> Result<Var<'g>> {
+        let x = self.value();
+        let in_shape = x.shape().to_vec();
+        if in_shape.len() != 2 {
+            return Err(shape_err(
+                "gather_columns_t",
+                &in_shape,
+                &[idx.len()],
+                "need [c, d]",
+            ));
+        }
+        let (c, d) = (in_shape[0], in_shape[1]);
+        if let Some(&bad) = idx.iter().find(|&&i| i > d) {
+            return Err(TensorError::Invalid {
+                op: "gather_columns_t",
+                detail: format!("index {bad} out of range 0..={d} for shape {in_shape:?}"),
+            });
+        }
+        let x2 = x
+            .view()
+            .into_dimensionality::<ndarray::Ix2>()
+            .map_err(|e| shape_err("gather_columns_t", &in_shape, &[c, d], e.to_string()))?;
+        let xt = x2.t(); // [d, c], rows are strided columns of x
+        let mut v = Vec::with_capacity(idx.len() * c);
+        for &i in idx {
+            if i == d {
+                v.extend(std::iter::repeat_n(0.0f32, c));
+            } else {
+                v.extend(xt.row(i).iter().copied());
+            }
+        }
+        let y = crate::Array::from_shape_vec(IxDyn(&[idx.len(), c]), v).map_err(|e| {
+            shape_err(
+                "gather_columns_t",
+                &in_shape,
+                &[idx.len(), c],
+                e.to_string(),
+            )
+        })?;
+        let idx = idx.to_vec();
+        let id = self.id;
+        Ok(self.g.push_op(y, &[id], move |g, s| {
+            if !s.wants(id) {
+                return;
+            }
+            let (slot, _) = s.slot(id, &in_shape);
+            let (Ok(mut s2), Ok(g2)) = (
+                slot.view_mut().into_dimensionality::<ndarray::Ix2>(),
+                g.view().into_dimensionality::<ndarray::Ix2>(),
+            ) else {
+                return;
+            };
+            for (k, &i) in idx.iter().enumerate() {
+                if i < d {
+                    let mut dst = s2.column_mut(i);
+                    dst += &g2.row(k);
+                }
+            }
+        }))
+    }
+}
+
 /// Concatenates along `axis`.
 ///
 /// # Shapes
@@ -253,4 +324,71 @@ pub fn concat<'g>(xs: &[Var<'g>], axis: usize) -> Result<Var<'g>> {
             off += len;
         }
     }))
+}
+
+#[cfg(test)]
+mod gather_columns_t_tests {
+    use crate::{concat, Array, Graph};
+    use ndarray::IxDyn;
+
+    /// Against `concat([x, 0]).index_select(1, idx).transpose(0, 1)`: values and the gradient
+    /// (with repeated indices and padding entries).
+    #[test]
+    fn gather_columns_t_matches_composite() {
+        let (c, d) = (3usize, 5usize);
+        let xv = Array::from_shape_vec(
+            IxDyn(&[c, d]),
+            (0..c * d).map(|i| (i as f32 * 0.37).sin()).collect(),
+        )
+        .unwrap_or_else(|_| Array::zeros(IxDyn(&[c, d])));
+        let idx = [4usize, 0, 5, 2, 4, 5, 1];
+        let wv = Array::from_shape_vec(
+            IxDyn(&[idx.len(), c]),
+            (0..idx.len() * c).map(|i| 1.0 + i as f32 * 0.1).collect(),
+        )
+        .unwrap_or_else(|_| Array::zeros(IxDyn(&[idx.len(), c])));
+        let run = |fused: bool| {
+            let g = Graph::new();
+            let x = g.variable(xv.clone());
+            let y = if fused {
+                x.gather_columns_t(&idx).unwrap()
+            } else {
+                let z = g.constant(Array::zeros(IxDyn(&[c, 1])));
+                concat(&[x, z], 1)
+                    .unwrap()
+                    .index_select(1, &idx)
+                    .unwrap()
+                    .transpose(0, 1)
+                    .unwrap()
+            };
+            let loss = y.mul(g.constant(wv.clone())).unwrap().sum_all();
+            let gr = g.backward(loss).unwrap();
+            (
+                y.value().as_standard_layout().into_owned(),
+                gr.get(x)
+                    .cloned()
+                    .unwrap_or_else(|| Array::zeros(IxDyn(&[0]))),
+            )
+        };
+        let (y1, g1) = run(true);
+        let (y0, g0) = run(false);
+        assert_eq!(y1.shape(), &[idx.len(), c]);
+        assert!(y1.iter().zip(y0.iter()).all(|(a, b)| (a - b).abs() <= 1e-6));
+        assert!(y1.row_is_zero(2) && !y1.row_is_zero(0));
+        assert_eq!(g1.shape(), g0.shape());
+        assert!(g1.iter().zip(g0.iter()).all(|(a, b)| (a - b).abs() <= 1e-5));
+        let g = Graph::no_grad();
+        assert!(g.constant(xv.clone()).gather_columns_t(&[6]).is_err());
+    }
+
+    trait RowZero {
+        fn row_is_zero(&self, r: usize) -> bool;
+    }
+    impl RowZero for Array {
+        fn row_is_zero(&self, r: usize) -> bool {
+            self.index_axis(ndarray::Axis(0), r)
+                .iter()
+                .all(|&v| v == 0.0)
+        }
+    }
 }
