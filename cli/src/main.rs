@@ -80,9 +80,14 @@ struct EvalArgs {
     /// Score only the first N GT instances.
     #[arg(long, value_name = "N")]
     limit: Option<usize>,
-    /// Refine each network estimate with point-to-plane ICP on the scene points.
+    /// Refine each network estimate with point-to-plane ICP on the scene points
+    /// (same as --set pose.icp=true).
     #[arg(long)]
     icp: bool,
+    /// Change the checkpoint's pose step: pose.fusion=mean|mean_so3|markley|cluster,
+    /// pose.icp=true|false, pose.use_regression=false, pose.num_fps=N, ... (the network is fixed).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
 }
 
 #[derive(Args, Debug)]
@@ -232,6 +237,7 @@ fn main() -> ExitCode {
             a.out,
             a.limit,
             a.icp,
+            a.sets,
         ),
         Command::Infer(a) => progress::infer(
             a.checkpoint,

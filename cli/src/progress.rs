@@ -155,6 +155,7 @@ pub fn eval(
     out: Option<PathBuf>,
     limit: Option<usize>,
     icp: bool,
+    pose_sets: Vec<String>,
 ) -> Result<()> {
     let dataset = DatasetArg::parse(&dataset)?;
     let out = out.unwrap_or_else(|| bipose_model::eval::default_out(&dataset));
@@ -168,6 +169,7 @@ pub fn eval(
         out,
         limit,
         icp,
+        pose_sets,
     };
     let rep = bipose_model::eval::run(&opts, &mut eval_display())?;
     print!("{}", rep.table.to_markdown());

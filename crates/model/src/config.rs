@@ -147,6 +147,10 @@ pub struct PoseConfig {
     pub use_m2s: bool,
     /// Seed of the farthest-point samples' first indices.
     pub seed: u64,
+    /// Refine the fused pose with point-to-plane ICP on the scene points (not part of the paper's
+    /// method; off in the presets, on in the shipped run configs, see benchmarks/accuracy.md).
+    #[serde(default)]
+    pub icp: bool,
 }
 
 /// The whole network configuration.
@@ -242,6 +246,7 @@ impl ModelConfig {
                 use_s2m: true,
                 use_m2s: true,
                 seed: 0,
+                icp: false,
             },
             broadcast_as_bias: true,
             accumulate: 8,

@@ -179,6 +179,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> RunResul
         out: out.join("eval"),
         limit: None,
         icp: opts.icp,
+        pose_sets: Vec::new(),
     };
     let er: EvalReport = crate::eval::run(&eopts, &mut |e| progress(&DemoEvent::Eval(e.clone())))?;
     let eval_s = t2.elapsed().as_secs_f64();

@@ -15,6 +15,7 @@
 //! (accuracy vs threshold of ADD-S and ADD over all instances, and ADD(-S) per object) with its
 //! legend in `curves.json`, and `instances.json` (per-instance errors).
 
+use crate::config::PoseConfig;
 use crate::dataset::{bop_sample, preprocess_config, MaskKind};
 use crate::inference::infer;
 use crate::network::{ModelCache, ModelInput};
@@ -87,8 +88,12 @@ pub struct EvalOptions {
     pub out: PathBuf,
     /// Score at most this many GT instances (the first ones in scene / image order).
     pub limit: Option<usize>,
-    /// Refine every network estimate with ICP ([`crate::infer::refine_icp`]).
+    /// Refine every network estimate with ICP ([`crate::infer::refine_icp`]), whatever the
+    /// checkpoint's `pose.icp` says.
     pub icp: bool,
+    /// `KEY=VALUE` edits of the checkpoint's pose-step config (`pose.fusion=cluster`,
+    /// `pose.icp=false`, ...); the network itself cannot be changed here.
+    pub pose_sets: Vec<String>,
 }
 
 /// Progress of an evaluation.
@@ -256,7 +261,20 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
             what: "--checkpoint".into(),
             detail: "missing".into(),
         })?;
-        let ck = load_checkpoint(ck_path)?;
+        let mut ck = load_checkpoint(ck_path)?;
+        ck.loaded.net.cfg.pose = edit_pose_config(&ck.loaded.net.cfg.pose, &opts.pose_sets)?;
+        let use_icp = opts.icp || ck.loaded.net.cfg.pose.icp;
+        write_json(
+            &opts.out.join("eval_config.json"),
+            &serde_json::json!({
+                "checkpoint": ck_path,
+                "pose": &ck.loaded.net.cfg.pose,
+                "icp": use_icp,
+                "split": &opts.split,
+                "all_instances": opts.all_instances,
+                "limit": opts.limit,
+            }),
+        )?;
         let known: Vec<u32> = ck.objects.keys().copied().collect();
         let before = insts.len();
         insts.retain(|i| known.contains(&i.obj_id));
@@ -299,7 +317,7 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
                         Ok(i) => i,
                         Err(_) => return Ok(None),
                     };
-                    let pose = if opts.icp {
+                    let pose = if use_icp {
                         crate::infer::refine_icp(&inf.pose, &s, m)
                     } else {
                         inf.pose
@@ -438,6 +456,45 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
     })
 }
 
+/// The pose-step config with `KEY=VALUE` edits applied (`pose.fusion=cluster` or `fusion=cluster`).
+pub fn edit_pose_config(pose: &PoseConfig, sets: &[String]) -> RunResult<PoseConfig> {
+    if sets.is_empty() {
+        return Ok(pose.clone());
+    }
+    let mut v = serde_json::json!({ "pose": pose });
+    for s in sets {
+        let s = s.trim();
+        let full = if s.starts_with("pose.") {
+            s.to_string()
+        } else {
+            format!("pose.{s}")
+        };
+        let key = full.split('=').next().unwrap_or_default().to_string();
+        let field = key.trim_start_matches("pose.");
+        if v["pose"].get(field).is_none() {
+            return Err(RunError::Config {
+                key: format!("--set {key}"),
+                detail: format!(
+                    "eval can only change the pose step; known keys: {}",
+                    pose_keys(pose).join(", ")
+                ),
+            });
+        }
+        crate::train::apply_set(&mut v, &full)?;
+    }
+    serde_json::from_value(v["pose"].take()).map_err(|e| RunError::Config {
+        key: "--set".into(),
+        detail: e.to_string(),
+    })
+}
+
+fn pose_keys(pose: &PoseConfig) -> Vec<String> {
+    match serde_json::to_value(pose) {
+        Ok(serde_json::Value::Object(m)) => m.keys().map(|k| format!("pose.{k}")).collect(),
+        _ => Vec::new(),
+    }
+}
+
 fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
@@ -482,5 +539,26 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("--dataset"));
+    }
+
+    #[test]
+    fn pose_sets_change_only_the_pose_step() {
+        let base = crate::config::ModelConfig::tiny().pose;
+        let sets = ["pose.fusion=cluster".to_string(), "icp=true".to_string()];
+        let p = edit_pose_config(&base, &sets).unwrap();
+        assert_eq!(p.fusion, crate::config::FusionMode::Cluster);
+        assert!(p.icp && !base.icp);
+        assert_eq!(p.num_fps, base.num_fps);
+        let e = edit_pose_config(&base, &["pose.widths=3".to_string()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("pose.widths") && e.contains("pose.fusion"),
+            "{e}"
+        );
+        let e = edit_pose_config(&base, &["pose.fusion=blend".to_string()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("blend"), "{e}");
     }
 }

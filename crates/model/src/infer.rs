@@ -298,7 +298,7 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
     let cache_ms = t2.elapsed().as_secs_f64() * 1e3;
     let inf = network_infer(net, store, &sample, &model, &cache)?;
     let t_icp = Instant::now();
-    let pose = if opts.icp {
+    let pose = if opts.icp || net.cfg.pose.icp {
         refine_icp(&inf.pose, &sample, &model)
     } else {
         inf.pose

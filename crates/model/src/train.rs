@@ -157,9 +157,16 @@ pub struct RunConfig {
     pub train: TrainSettings,
 }
 
-/// Deep-merges `patch` into `base` (objects merged key by key, everything else replaced).
+/// Deep-merges `patch` into `base` (objects merged key by key, everything else replaced). An
+/// object whose `kind` tag differs from the base's (a tagged enum such as the temperature
+/// `{"kind": "learnable", "init": 1.0}`) replaces the base object whole.
 pub fn merge_json(base: &mut Value, patch: &Value) {
     match (base, patch) {
+        (Value::Object(b), Value::Object(p))
+            if p.get("kind").is_some_and(|k| b.get("kind") != Some(k)) =>
+        {
+            *b = p.clone();
+        }
         (Value::Object(b), Value::Object(p)) => {
             for (k, v) in p {
                 match b.get_mut(k) {
@@ -755,6 +762,45 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> RunRes
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn merge_replaces_a_tagged_object_whose_kind_changes() {
+        let mut base =
+            serde_json::json!({"t": {"kind": "fixed", "tau": 1.0}, "k": {"a": 1, "b": 2}});
+        merge_json(
+            &mut base,
+            &serde_json::json!({"t": {"kind": "learnable", "init": 0.5}, "k": {"b": 3}}),
+        );
+        assert_eq!(
+            base["t"],
+            serde_json::json!({"kind": "learnable", "init": 0.5})
+        );
+        assert_eq!(base["k"], serde_json::json!({"a": 1, "b": 3}));
+        // Same kind: merged field by field.
+        merge_json(
+            &mut base,
+            &serde_json::json!({"t": {"kind": "learnable", "init": 2.0}}),
+        );
+        assert_eq!(
+            base["t"],
+            serde_json::json!({"kind": "learnable", "init": 2.0})
+        );
+    }
+
+    #[test]
+    fn learnable_temperature_from_the_command_line() {
+        let c = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &[r#"model.attention.map.temperature={"kind":"learnable","init":1.0}"#.to_string()],
+        )
+        .unwrap();
+        let m = c.model_config(&[1, 2]).unwrap();
+        assert!(matches!(
+            m.attention.map.temperature,
+            bipose_attention::Temperature::Learnable { .. }
+        ));
+    }
 
     fn demo_json() -> String {
         serde_json::json!({
