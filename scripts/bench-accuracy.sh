@@ -6,7 +6,7 @@
 #
 # Usage: scripts/bench-accuracy.sh [ROW ...]     (no ROW: every row, in the order below)
 # Environment (defaults = the budget of the published table):
-#   PRESET=tiny  EPOCHS=8  SAMPLES=2000  VAL=64  LR=0.001  SEED=1
+#   PRESET=tiny  EPOCHS=8  SAMPLES=4000  VAL=64  LR=0.001  SEED=1  REUSE=4 (dataset.frame_reuse)
 #   OUT=runs/accuracy  JSON=benchmarks/accuracy.json  KEEP=1 (reuse finished rows)
 #   EVAL_LIMIT=N (score only the first N GT instances: a smoke test, not a benchmark)
 # Needs the LM-O models at $BIPOSE_SHARED_DATA/lmo/models (default ../shared/data), and jq.
@@ -15,7 +15,8 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
 PRESET="${PRESET:-tiny}"
 EPOCHS="${EPOCHS:-8}"
-SAMPLES="${SAMPLES:-2000}"
+SAMPLES="${SAMPLES:-4000}"
+REUSE="${REUSE:-4}"
 VAL="${VAL:-64}"
 LR="${LR:-0.001}"
 SEED="${SEED:-1}"
@@ -39,6 +40,8 @@ train_rows=(
   "lmo-gccn|synth-lmo|model.attention.source=gccn"
   "lmo-weighted|synth-lmo|model.attention.mode=weighted"
   "lmo-tau-learnable|synth-lmo|model.attention.map.temperature={\"kind\":\"learnable\",\"init\":0.1}"
+  # A fresh frame for every sample: 16 000 samples (EPOCHS=8 SAMPLES=2000) fill the same ~10 min.
+  "lmo-full-reuse1|synth-lmo|dataset.frame_reuse=1 train.samples_per_epoch=2000"
 )
 # Evaluation rows: NAME|TRAINED ROW|--set assignments of `bipose eval` (the pose step only).
 eval_rows=(
@@ -50,6 +53,7 @@ eval_rows=(
   "lmo-full-icp|lmo-full|pose.fusion=mean_so3 pose.icp=true"
   "lm-full-icp|lm-full|pose.fusion=mean_so3 pose.icp=true"
   "lmo-no-attention-icp|lmo-no-attention|pose.fusion=mean_so3 pose.icp=true"
+  "lmo-full-reuse1-icp|lmo-full-reuse1|pose.fusion=mean_so3 pose.icp=true"
 )
 for r in "${train_rows[@]}"; do
   n="${r%%|*}"
@@ -115,7 +119,7 @@ for r in "${train_rows[@]}"; do
   fi
   rm -rf "$dir"
   args=(--set "model.preset=$PRESET" --set "train.epochs=$EPOCHS" --set "train.samples_per_epoch=$SAMPLES"
-        --set "train.val_samples=$VAL" --set "train.lr=$LR" --set "train.seed=$SEED"
+        --set "train.val_samples=$VAL" --set "train.lr=$LR" --set "train.seed=$SEED" --set "dataset.frame_reuse=$REUSE"
         --set "train.lr_milestones=[[0,1.0],[$((EPOCHS * 6 / 10)),0.3],[$((EPOCHS * 8 / 10)),0.1]]")
   for s in $sets; do args+=(--set "$s"); done
   echo "== train $name ($ds): ${args[*]}"
@@ -140,7 +144,7 @@ for e in "${eval_rows[@]}"; do
     --slurpfile et "$dir/eval_time.json" --rawfile load "$OUT/$base/load.txt" \
     --slurpfile m <(jq -s . "$OUT/$base/metrics.jsonl") \
     '{name: $name, dataset: $cfg[0].dataset.name, preset: $cfg[0].model.preset, trained_row: $base,
-      train_sets: $train_sets, eval_sets: $eval_sets,
+      train_sets: $train_sets, eval_sets: $eval_sets, frame_reuse: ($cfg[0].dataset.frame_reuse // 1),
       train_samples: ($m[0] | map(.samples) | add), train_epochs: ($m[0] | length),
       train_minutes: (($m[0] | map(.seconds) | add) / 60 * 100 | round / 100),
       final_loss: ($m[0][-1].loss), final_val_ad_pct: ($m[0][-1].val_ad_pct),

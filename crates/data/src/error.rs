@@ -172,22 +172,5 @@ pub(crate) fn read_text(path: &std::path::Path, what: &str) -> Result<String, Da
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
 /// then a rename over the target.
 pub(crate) fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), DataError> {
-    use std::io::Write;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-    let k = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.tmp{}-{k}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).map_err(|e| DataError::io(&tmp, "create", e))?;
-    f.write_all(bytes)
-        .map_err(|e| DataError::io(&tmp, "write", e))?;
-    f.sync_all().map_err(|e| DataError::io(&tmp, "sync", e))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, "rename", e))
+    bipose_geom::io::write_atomic(path, bytes).map_err(|e| DataError::io(path, "write", e))
 }

@@ -11,6 +11,7 @@
 
 pub mod camera;
 pub mod error;
+pub mod io;
 pub mod kdtree;
 pub mod pose;
 pub mod rotation;

@@ -1,6 +1,6 @@
 //! Benchmark of the network on procedural samples.
 //!
-//! `cargo run --release -p bipose-model --example bench -- --preset paper|cpu|tiny [--reps R]`
+//! `cargo run --release -p bipose-model --example bench -- --preset paper|cpu|tiny [--reps R] [--infer-only]`
 //!
 //! Prints, for the preset: inference latency per sample (network with the per-object cache, pose
 //! step, total), training time per sample (forward, backward, Adam; one sample alone and a batch of
@@ -89,6 +89,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         macs.inference_flops() / 1e9,
         macs.inference_flops() / 1e9 / (nw / 1e3)
     );
+
+    if args.iter().any(|a| a == "--infer-only") {
+        return Ok(());
+    }
 
     // Training, one sample.
     let items: Vec<TrainItem<'_>> = samples

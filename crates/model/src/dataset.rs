@@ -26,8 +26,9 @@ use bipose_data::{
 use bipose_tensor::seeded_rng;
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 /// First on-the-fly index of the synthetic validation frames (training uses `0..`).
 pub const VAL_INDEX_BASE: u64 = 1 << 40;
@@ -99,6 +100,16 @@ pub struct DatasetConfig {
     /// Synthetic: the generator's configuration (`out` is replaced by the root).
     #[serde(default)]
     pub synth: Option<SynthConfig>,
+    /// Synthetic: samples drawn from each rendered training frame per epoch (each with its own
+    /// point sample and augmentation). 1 renders a fresh frame for every sample; R > 1 renders
+    /// `samples_per_epoch / R` frames per epoch and keeps them in memory (about 2 MB each at
+    /// 640×480), which cuts the rendering cost R-fold.
+    #[serde(default = "default_frame_reuse")]
+    pub frame_reuse: usize,
+}
+
+fn default_frame_reuse() -> usize {
+    1
 }
 
 impl DatasetConfig {
@@ -112,6 +123,12 @@ impl DatasetConfig {
         };
         if self.name.trim().is_empty() {
             return bad("name", "must not be empty".into());
+        }
+        if !(1..=1024).contains(&self.frame_reuse) {
+            return bad(
+                "frame_reuse",
+                format!("must be in 1..=1024, got {}", self.frame_reuse),
+            );
         }
         if !(0.0..=1.0).contains(&self.min_visib_fract) {
             return bad(
@@ -368,6 +385,16 @@ pub struct Source {
     /// Preprocessing of the samples.
     pub pre: PreprocessConfig,
     kind: Kind,
+    frame_reuse: usize,
+    /// Rendered training frames of the current epoch by frame index (`frame_reuse > 1`).
+    frames: Mutex<FrameCache>,
+}
+
+/// The rendered frames of one epoch.
+#[derive(Default)]
+struct FrameCache {
+    epoch: usize,
+    frames: HashMap<u64, Arc<RenderedFrame>>,
 }
 
 /// Generates the stored test split of a synthetic dataset at `root` unless it is already there
@@ -508,6 +535,8 @@ impl Source {
             symmetries,
             pre: preprocess_config(n_points, crop_size),
             kind,
+            frame_reuse: cfg.frame_reuse.max(1),
+            frames: Mutex::new(FrameCache::default()),
         })
     }
 
@@ -527,16 +556,53 @@ impl Source {
         }
     }
 
-    fn synth_sample(
+    fn lock_frames(&self) -> std::sync::MutexGuard<'_, FrameCache> {
+        self.frames.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Training frame `index` of `epoch`, rendered or, with `frame_reuse > 1`, from the cache.
+    fn training_frame(
         &self,
         cfg: &SynthConfig,
         models: &[SynthModel],
         target: usize,
+        epoch: usize,
+        index: u64,
+    ) -> RunResult<Arc<RenderedFrame>> {
+        if self.frame_reuse <= 1 {
+            return Ok(Arc::new(synth::render_training_sample(
+                cfg, models, target, index,
+            )?));
+        }
+        {
+            let mut c = self.lock_frames();
+            if c.epoch != epoch {
+                c.epoch = epoch;
+                c.frames.clear();
+            }
+            if let Some(f) = c.frames.get(&index) {
+                return Ok(Arc::clone(f));
+            }
+        }
+        // Rendered outside the lock; the frame is a pure function of its index, so a race
+        // between two threads renders it twice but stores the same frame.
+        let f = Arc::new(synth::render_training_sample(cfg, models, target, index)?);
+        let mut c = self.lock_frames();
+        if c.epoch == epoch {
+            c.frames.insert(index, Arc::clone(&f));
+        }
+        Ok(f)
+    }
+
+    fn synth_sample(
+        &self,
+        models: &[SynthModel],
+        target: usize,
+        rf: &RenderedFrame,
         index: u64,
         seed: u64,
     ) -> RunResult<Sample> {
-        let rf = synth::render_training_sample(cfg, models, target, index)?;
-        let (frame, mask) = rendered_to_frame(&rf)?;
+        let (frame, mask) = rendered_to_frame(rf)?;
         let obj_id = models[target].obj_id;
         let info = ObjectInfo {
             obj_id,
@@ -576,11 +642,15 @@ impl Source {
                 models,
                 targets,
             } => {
-                let index = (epoch * per_epoch + k) as u64;
+                // With frame reuse R, sample k uses frame k mod ⌈per_epoch / R⌉: the R samples
+                // of a frame are spread over the epoch, not packed into one step.
+                let frames = per_epoch.div_ceil(self.frame_reuse).max(1);
+                let index = (epoch * per_epoch + k % frames) as u64;
                 let t = targets[(mix64(seed ^ index) % targets.len() as u64) as usize];
                 let mut c = cfg.clone();
                 c.seed = cfg.seed ^ mix64(seed);
-                self.synth_sample(&c, models, t, index, s)
+                let rf = self.training_frame(&c, models, t, epoch, index)?;
+                self.synth_sample(models, t, &rf, index, s)
             }
             Kind::Bop {
                 split_of,
@@ -604,7 +674,9 @@ impl Source {
                 targets,
             } => {
                 let t = targets[k % targets.len()];
-                self.synth_sample(cfg, models, t, VAL_INDEX_BASE + k as u64, s)
+                let index = VAL_INDEX_BASE + k as u64;
+                let rf = synth::render_training_sample(cfg, models, t, index)?;
+                self.synth_sample(models, t, &rf, index, s)
             }
             Kind::Bop {
                 split_of,
@@ -639,6 +711,7 @@ mod tests {
             val_every: 0,
             min_visib_fract: 0.0,
             synth: None,
+            frame_reuse: 1,
         }
     }
 
@@ -677,5 +750,45 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("dataset.synth"));
+    }
+
+    #[test]
+    fn frame_reuse_spreads_one_frame_over_the_epoch() {
+        let root = std::env::temp_dir().join(format!("bipose-reuse-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let mut cfg = crate::demo::demo_config().dataset;
+        let sc = cfg.synth.as_mut().unwrap();
+        sc.test_per_object = 1;
+        let open = |cfg: &DatasetConfig| Source::open(cfg, &root, 64, 32, &|_, _| {}).unwrap();
+        let pose = |s: &Sample| s.gt.unwrap().cam_t_model;
+        // No reuse: every sample its own frame.
+        let src = open(&cfg);
+        let a: Vec<Sample> = (0..4)
+            .map(|k| src.train_sample(1, 0, k, 4, &[]).unwrap())
+            .collect();
+        assert_ne!(pose(&a[0]), pose(&a[2]));
+        // Reuse 2 over 4 samples: frames 0, 1, 0, 1; same pose, different points.
+        cfg.frame_reuse = 2;
+        let src = open(&cfg);
+        let b: Vec<Sample> = (0..4)
+            .map(|k| src.train_sample(1, 0, k, 4, &[]).unwrap())
+            .collect();
+        assert_eq!(pose(&b[0]), pose(&b[2]));
+        assert_eq!(pose(&b[1]), pose(&b[3]));
+        assert_ne!(pose(&b[0]), pose(&b[1]));
+        assert_ne!(b[0].scene_points, b[2].scene_points);
+        // Frame 0 of an epoch is the same frame with or without reuse, and so is its sample.
+        assert_eq!(pose(&a[0]), pose(&b[0]));
+        assert_eq!(a[0].scene_points, b[0].scene_points);
+        // A new epoch renders new frames.
+        let c = src.train_sample(1, 1, 0, 4, &[]).unwrap();
+        assert_ne!(pose(&c), pose(&b[0]));
+        cfg.frame_reuse = 0;
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("dataset.frame_reuse"));
+        let _ = std::fs::remove_dir_all(&root);
     }
 }

@@ -67,6 +67,7 @@ pub fn demo_config() -> RunConfig {
             val_every: 0,
             min_visib_fract: 0.0,
             synth: Some(demo_synth()),
+            frame_reuse: 1,
         },
         train: TrainSettings {
             epochs: 20,

@@ -221,6 +221,7 @@ pub fn eval_root(opts: &EvalOptions) -> RunResult<PathBuf> {
         val_every: 0,
         min_visib_fract: 0.0,
         synth: None,
+        frame_reuse: 1,
     };
     crate::dataset::resolve_root(&dcfg, opts.root.as_deref())
 }
@@ -459,7 +460,7 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
 /// The pose-step config with `KEY=VALUE` edits applied (`pose.fusion=cluster` or `fusion=cluster`).
 pub fn edit_pose_config(pose: &PoseConfig, sets: &[String]) -> RunResult<PoseConfig> {
     if sets.is_empty() {
-        return Ok(pose.clone());
+        return Ok(*pose);
     }
     let mut v = serde_json::json!({ "pose": pose });
     for s in sets {

@@ -494,11 +494,10 @@ impl BopDataset {
         im_id: u32,
         gt_idx: u32,
     ) -> Result<Mask, DataError> {
-        let p = self
-            .scene_dir(split, scene_id)
-            .join("mask_visib")
-            .join(format!("{im_id:06}_{gt_idx:06}.png"));
-        load_mask(&p, MaskRule::NonZero)
+        load_mask(
+            &self.mask_path(split, scene_id, "mask_visib", im_id, gt_idx),
+            MaskRule::NonZero,
+        )
     }
 
     /// The full-silhouette mask `mask/IMID_GTIDX.png`.
@@ -509,11 +508,24 @@ impl BopDataset {
         im_id: u32,
         gt_idx: u32,
     ) -> Result<Mask, DataError> {
-        let p = self
-            .scene_dir(split, scene_id)
-            .join("mask")
-            .join(format!("{im_id:06}_{gt_idx:06}.png"));
-        load_mask(&p, MaskRule::NonZero)
+        load_mask(
+            &self.mask_path(split, scene_id, "mask", im_id, gt_idx),
+            MaskRule::NonZero,
+        )
+    }
+
+    /// `SCENE/<folder>/IMID_GTIDX.png` (`folder`: `mask` or `mask_visib`).
+    fn mask_path(
+        &self,
+        split: &str,
+        scene_id: u32,
+        folder: &str,
+        im_id: u32,
+        gt_idx: u32,
+    ) -> PathBuf {
+        self.scene_dir(split, scene_id)
+            .join(folder)
+            .join(format!("{im_id:06}_{gt_idx:06}.png"))
     }
 
     /// `models/obj_OBJID.ply`.
