@@ -223,6 +223,7 @@ struct DemoArgs {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    bipose_tensor::malloc::keep_freed_memory();
     let result = match cli.command {
         Command::Train(a) => {
             progress::train(a.config, a.sets, a.resume, a.out, a.root, a.stop_after)

@@ -1,6 +1,6 @@
 //! Benchmark of the network on procedural samples.
 //!
-//! `cargo run --release -p bipose-model --example bench -- --preset paper|cpu|tiny [--reps R] [--infer-only]`
+//! `cargo run --release -p bipose-model --example bench -- --preset paper|cpu|tiny [--reps R] [--infer-only] [--default-malloc]`
 //!
 //! Prints, for the preset: inference latency per sample (network with the per-object cache, pose
 //! step, total), training time per sample (forward, backward, Adam; one sample alone and a batch of
@@ -39,6 +39,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .and_then(|i| args.get(i + 1))
             .cloned()
     };
+    if !args.iter().any(|a| a == "--default-malloc") {
+        bipose_tensor::malloc::keep_freed_memory();
+    }
     let preset = get("--preset").unwrap_or_else(|| "cpu".into());
     let reps: usize = get("--reps").and_then(|r| r.parse().ok()).unwrap_or(5);
     let cfg = ModelConfig::preset(&preset)?;

@@ -113,37 +113,21 @@ impl ScoringSet {
         let r = &pose.cam_r_model;
         let u = r.transpose() * pose.cam_t_model;
         // Rows of Rᵀ are the columns of R.
-        let (m00, m01, m02) = (r[(0, 0)] as f32, r[(1, 0)] as f32, r[(2, 0)] as f32);
-        let (m10, m11, m12) = (r[(0, 1)] as f32, r[(1, 1)] as f32, r[(2, 1)] as f32);
-        let (m20, m21, m22) = (r[(0, 2)] as f32, r[(1, 2)] as f32, r[(2, 2)] as f32);
-        let (u0, u1, u2) = (u.x as f32, u.y as f32, u.z as f32);
-        let [xs, ys, zs, cxs, cys, czs] = &self.cols;
-        let mut acc = [0f32; LANES];
-        let mut tmp = [0f32; CHUNK];
-        for base in (0..xs.len()).step_by(CHUNK) {
-            let x = &xs[base..base + CHUNK];
-            let y = &ys[base..base + CHUNK];
-            let z = &zs[base..base + CHUNK];
-            let cx = &cxs[base..base + CHUNK];
-            let cy = &cys[base..base + CHUNK];
-            let cz = &czs[base..base + CHUNK];
-            for k in 0..CHUNK {
-                let ex = m00 * x[k] + m01 * y[k] + m02 * z[k] - u0 - cx[k];
-                let ey = m10 * x[k] + m11 * y[k] + m12 * z[k] - u1 - cy[k];
-                let ez = m20 * x[k] + m21 * y[k] + m22 * z[k] - u2 - cz[k];
-                tmp[k] = (ex * ex + ey * ey + ez * ez).sqrt();
-            }
-            if base + CHUNK > self.len {
-                // The padding entries of the last chunk are not correspondences.
-                tmp[self.len - base..].fill(0.0);
-            }
-            for c in tmp.chunks_exact(LANES) {
-                for (a, v) in acc.iter_mut().zip(c) {
-                    *a += v;
-                }
-            }
-        }
-        acc.iter().map(|&a| a as f64).sum::<f64>() / self.len as f64
+        let m = [
+            r[(0, 0)] as f32,
+            r[(1, 0)] as f32,
+            r[(2, 0)] as f32,
+            r[(0, 1)] as f32,
+            r[(1, 1)] as f32,
+            r[(2, 1)] as f32,
+            r[(0, 2)] as f32,
+            r[(1, 2)] as f32,
+            r[(2, 2)] as f32,
+            u.x as f32,
+            u.y as f32,
+            u.z as f32,
+        ];
+        residual_sum(&self.cols, self.len, &m) / self.len as f64
     }
 
     /// Mean residuals of many candidates, parallel over candidates. A
@@ -164,6 +148,42 @@ impl ScoringSet {
             })
             .collect()
     }
+}
+
+/// `Σ_k ‖Rᵀ·x_k − Rᵀt − c_k‖` over the first `len` entries of the padded columns
+/// `[x, y, z, cx, cy, cz]`, with `m` = the rows of `Rᵀ` followed by `Rᵀt`. Compiled for AVX-512 and
+/// AVX2+FMA besides the baseline and picked at run time (multiversion): the loop over a chunk is
+/// written so that it vectorises to the full register width.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
+fn residual_sum(cols: &[Vec<f32>; 6], len: usize, m: &[f32; 12]) -> f64 {
+    let [m00, m01, m02, m10, m11, m12, m20, m21, m22, u0, u1, u2] = *m;
+    let [xs, ys, zs, cxs, cys, czs] = cols;
+    let mut acc = [0f32; LANES];
+    let mut tmp = [0f32; CHUNK];
+    for base in (0..xs.len()).step_by(CHUNK) {
+        let x = &xs[base..base + CHUNK];
+        let y = &ys[base..base + CHUNK];
+        let z = &zs[base..base + CHUNK];
+        let cx = &cxs[base..base + CHUNK];
+        let cy = &cys[base..base + CHUNK];
+        let cz = &czs[base..base + CHUNK];
+        for k in 0..CHUNK {
+            let ex = m00 * x[k] + m01 * y[k] + m02 * z[k] - u0 - cx[k];
+            let ey = m10 * x[k] + m11 * y[k] + m12 * z[k] - u1 - cy[k];
+            let ez = m20 * x[k] + m21 * y[k] + m22 * z[k] - u2 - cz[k];
+            tmp[k] = (ex * ex + ey * ey + ez * ez).sqrt();
+        }
+        if base + CHUNK > len {
+            // The padding entries of the last chunk are not correspondences.
+            tmp[len - base..].fill(0.0);
+        }
+        for c in tmp.chunks_exact(LANES) {
+            for (a, v) in acc.iter_mut().zip(c) {
+                *a += v;
+            }
+        }
+    }
+    acc.iter().map(|&a| a as f64).sum::<f64>()
 }
 
 #[cfg(test)]

@@ -22,6 +22,7 @@ pub mod error;
 pub mod gemm;
 pub mod graph;
 pub mod init;
+pub mod malloc;
 pub mod ops;
 pub mod par;
 pub mod param_grads;
