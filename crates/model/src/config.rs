@@ -311,6 +311,21 @@ impl ModelConfig {
         }
     }
 
+    /// Small preset for the CPU accuracy benchmark (benchmarks/accuracy.md): N = 256, widths / 4,
+    /// crop 64, one ConvNeXt block per stage, 256 loss points, 50 FPS points per branch.
+    pub fn small() -> Self {
+        let mut c = Self::widths_divided(4);
+        c.name = "small".into();
+        c.n_points = 256;
+        c.crop_size = 64;
+        c.cnn.blocks = 1;
+        c.cnn.layer_scale_init = 0.1;
+        c.loss.loss_points = 256;
+        c.pose.num_fps = 50;
+        c.pose.keep_fraction = 0.1;
+        c
+    }
+
     /// Tiny preset for tests and the demo: N = 128, widths / 8, crop 32, one ConvNeXt block per
     /// stage, two objects, 128 loss points, learnable τ.
     pub fn tiny() -> Self {
@@ -333,10 +348,11 @@ impl ModelConfig {
         match name {
             "paper" => Ok(Self::paper()),
             "cpu" => Ok(Self::cpu()),
+            "small" => Ok(Self::small()),
             "tiny" => Ok(Self::tiny()),
             other => Err(ModelError::Config {
                 key: "preset".into(),
-                detail: format!("unknown preset `{other}` (paper, cpu, tiny)"),
+                detail: format!("unknown preset `{other}` (paper, cpu, small, tiny)"),
             }),
         }
     }
@@ -594,7 +610,7 @@ mod tests {
 
     #[test]
     fn presets_validate_and_round_trip() {
-        for name in ["paper", "cpu", "tiny"] {
+        for name in ["paper", "cpu", "small", "tiny"] {
             let c = ModelConfig::preset(name).unwrap();
             c.validate().unwrap();
             let back = ModelConfig::from_json(&c.to_json(), Path::new("mem")).unwrap();

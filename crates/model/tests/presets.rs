@@ -7,7 +7,7 @@ use std::path::Path;
 #[test]
 fn preset_files_match_the_code() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-    for name in ["paper", "cpu", "tiny"] {
+    for name in ["paper", "cpu", "small", "tiny"] {
         let file = dir.join(format!("model-{name}.json"));
         let parsed = ModelConfig::load(&file).unwrap();
         assert_eq!(

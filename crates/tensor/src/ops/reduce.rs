@@ -51,8 +51,13 @@ impl<'g> Var<'g> {
         } else {
             1.0
         };
-        let mut r: Array = (*x).clone();
-        for &a in axes.iter().rev() {
+        // The first reduction reads the input in place (no copy of it).
+        let mut rev = axes.iter().rev();
+        let mut r: Array = match rev.next() {
+            Some(&a) => x.sum_axis(Axis(a)),
+            None => (*x).clone(),
+        };
+        for &a in rev {
             r = r.sum_axis(Axis(a));
         }
         if scale != 1.0 {

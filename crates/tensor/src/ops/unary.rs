@@ -16,7 +16,7 @@
 //! | tanh | tanh x | 1−y² |
 //! | prelu(a) | x if x > 0 else a·x | 1 or a; ∂/∂a = x if x ≤ 0 |
 //!
-//! `erf` uses Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7, below f32 resolution near 1).
+//! `erf` uses Abramowitz & Stegun 7.1.26 in f32 (|error| ≤ 5.4e-7).
 
 use ndarray::Zip;
 
@@ -25,17 +25,15 @@ use crate::{Array, Result, TensorError, Var};
 /// Clamp bound used by [`Var::acos`].
 pub const ACOS_EPS: f32 = 1e-6;
 
-/// The error function, Abramowitz & Stegun 7.1.26 (max abs error 1.5e-7), evaluated in f64.
+/// The error function, Abramowitz & Stegun 7.1.26 (max abs error 1.5e-7 in exact arithmetic;
+/// evaluated in f32: 5.4e-7 at worst on [-4, 4] against an f64 series, 9 ulp near 1).
 pub fn erf(x: f32) -> f32 {
-    let xd = x as f64;
-    let s = xd.signum();
-    let a = xd.abs();
+    let a = x.abs();
     let t = 1.0 / (1.0 + 0.327_591_1 * a);
     let poly = t
-        * (0.254_829_592
-            + t * (-0.284_496_736
-                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
-    (s * (1.0 - poly * (-a * a).exp())) as f32
+        * (0.254_829_6
+            + t * (-0.284_496_74 + t * (1.421_413_7 + t * (-1.453_152_1 + t * 1.061_405_4))));
+    (1.0 - poly * (-a * a).exp()).copysign(x)
 }
 
 fn gelu_f(x: f32) -> f32 {
@@ -223,5 +221,31 @@ impl<'g> Var<'g> {
                 s.acc(ia, Array::from_elem(ashape.clone(), d));
             }
         }))
+    }
+}
+
+#[cfg(test)]
+mod erf_tests {
+    /// erf by its Maclaurin series in f64 (accurate to ~1e-11 for |x| ≤ 4).
+    fn erf_series(x: f64) -> f64 {
+        let (mut term, mut sum) = (x, x);
+        for n in 1..120 {
+            term *= -x * x / n as f64;
+            sum += term / (2 * n + 1) as f64;
+        }
+        sum * 2.0 / std::f64::consts::PI.sqrt()
+    }
+
+    #[test]
+    fn erf_matches_the_series_within_6e_7() {
+        let mut worst = 0.0f64;
+        for i in -4000..=4000 {
+            let x = i as f64 / 1000.0;
+            let e = (super::erf(x as f32) as f64 - erf_series(x)).abs();
+            worst = worst.max(e);
+        }
+        assert!(worst < 6e-7, "max |erf − series| = {worst:e}");
+        assert!((super::erf(10.0) - 1.0).abs() < 1e-7 && (super::erf(-10.0) + 1.0).abs() < 1e-7);
+        assert!(super::erf(0.0).abs() < 6e-7);
     }
 }
