@@ -151,6 +151,30 @@ pub struct PoseConfig {
     /// method; off in the presets, on in the shipped run configs, see benchmarks/accuracy.md).
     #[serde(default)]
     pub icp: bool,
+    /// ICP starts (≥ 1): the fused pose, then the fused pose turned by `icp_starts − 1` fixed
+    /// rotations spread over SO(3); the refined pose with the best truncated point-to-plane fit
+    /// wins ([`crate::infer::refine_icp_multi`]). 1 = the fused pose only.
+    #[serde(default = "default_icp_starts")]
+    pub icp_starts: usize,
+    /// Where ICP starts: the network's pose, or (a baseline without the network's pose) the
+    /// identity rotation at the scene points' centroid.
+    #[serde(default)]
+    pub icp_init: IcpInit,
+}
+
+fn default_icp_starts() -> usize {
+    1
+}
+
+/// The initial pose of ICP (`pose.icp_init`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IcpInit {
+    /// The network's fused pose.
+    #[default]
+    Network,
+    /// Identity rotation at the centroid of the scene points (no network pose).
+    Centroid,
 }
 
 /// The whole network configuration.
@@ -247,6 +271,8 @@ impl ModelConfig {
                 use_m2s: true,
                 seed: 0,
                 icp: false,
+                icp_starts: 1,
+                icp_init: IcpInit::Network,
             },
             broadcast_as_bias: true,
             accumulate: 8,
@@ -552,6 +578,12 @@ impl ModelConfig {
             return bad(
                 "pose.keep_fraction",
                 format!("must be in (0, 1], got {}", self.pose.keep_fraction),
+            );
+        }
+        if !(1..=4096).contains(&self.pose.icp_starts) {
+            return bad(
+                "pose.icp_starts",
+                format!("must be in 1..=4096, got {}", self.pose.icp_starts),
             );
         }
         if !(self.pose.cluster_angle_deg > 0.0 && self.pose.cluster_angle_deg.is_finite()) {

@@ -88,7 +88,7 @@ pub struct EvalOptions {
     pub out: PathBuf,
     /// Score at most this many GT instances (the first ones in scene / image order).
     pub limit: Option<usize>,
-    /// Refine every network estimate with ICP ([`crate::infer::refine_icp`]), whatever the
+    /// Refine every network estimate with ICP ([`crate::infer::refine_icp_multi`]), whatever the
     /// checkpoint's `pose.icp` says.
     pub icp: bool,
     /// `KEY=VALUE` edits of the checkpoint's pose-step config (`pose.fusion=cluster`,
@@ -264,6 +264,10 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
         })?;
         let mut ck = load_checkpoint(ck_path)?;
         ck.loaded.net.cfg.pose = edit_pose_config(&ck.loaded.net.cfg.pose, &opts.pose_sets)?;
+        ck.loaded.net.cfg.validate().map_err(|e| RunError::Config {
+            key: "--set".into(),
+            detail: e.to_string(),
+        })?;
         let use_icp = opts.icp || ck.loaded.net.cfg.pose.icp;
         write_json(
             &opts.out.join("eval_config.json"),
@@ -319,7 +323,7 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
                         Err(_) => return Ok(None),
                     };
                     let pose = if use_icp {
-                        crate::infer::refine_icp(&inf.pose, &s, m)
+                        crate::infer::refine_icp_multi(&inf.pose, &s, m, &net.cfg.pose)
                     } else {
                         inf.pose
                     };

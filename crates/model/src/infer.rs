@@ -22,7 +22,7 @@ use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
 use bipose_data::Sample;
 use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -136,6 +136,97 @@ pub fn refine_icp(pose: &ModelToCamera, sample: &Sample, model: &ObjectModel) ->
         }
     }
     cur
+}
+
+/// The rotations that turn the base pose for the extra ICP starts: the identity first, then a
+/// fixed, seeded sample of SO(3) (the same for every call).
+pub fn icp_start_rotations(count: usize) -> Vec<Matrix3<f64>> {
+    let mut rng = bipose_tensor::seeded_rng(0x1C9_5EED);
+    let mut out = Vec::with_capacity(count.max(1));
+    out.push(Matrix3::identity());
+    while out.len() < count {
+        out.push(bipose_geom::rotation::random_rotation(&mut rng));
+    }
+    out
+}
+
+/// Mean truncated point-to-plane distance of the scene points to the model at `pose`, in units of
+/// `tau` (0 = every point on the surface, 1 = none within `tau`); lower is better.
+fn icp_fitness(
+    pose: &ModelToCamera,
+    scene: &[Vector3<f64>],
+    tree: &bipose_geom::KdTree3,
+    model: &ObjectModel,
+    tau: f64,
+) -> f64 {
+    if scene.is_empty() || !pose.is_finite() {
+        return f64::INFINITY;
+    }
+    let rt = pose.cam_r_model.transpose();
+    let sum: f64 = scene
+        .iter()
+        .map(|x| {
+            let q = rt * (x - pose.cam_t_model);
+            let (j, d) = tree.nearest(&q);
+            let n = model.normals.row(j);
+            let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+            let p = model.points.row(j);
+            let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let e = if n.norm() > 0.5 {
+                n.dot(&(q - p)).abs()
+            } else {
+                d
+            };
+            e.min(tau) / tau
+        })
+        .sum();
+    sum / scene.len() as f64
+}
+
+/// ICP as configured by `pose` (`icp_init`, `icp_starts`): each start is refined with
+/// [`refine_icp`], and the refined pose with the lowest truncated point-to-plane distance
+/// (0.05·diameter) to the model wins. With one start from the network's pose this is
+/// [`refine_icp`] itself.
+pub fn refine_icp_multi(
+    pose: &ModelToCamera,
+    sample: &Sample,
+    model: &ObjectModel,
+    cfg: &crate::config::PoseConfig,
+) -> ModelToCamera {
+    let base = match cfg.icp_init {
+        crate::config::IcpInit::Network => *pose,
+        crate::config::IcpInit::Centroid => {
+            ModelToCamera::new(Matrix3::identity(), sample.centroid)
+        }
+    };
+    let starts = cfg.icp_starts.max(1);
+    if starts == 1 {
+        return refine_icp(&base, sample, model);
+    }
+    let pts: Vec<Vector3<f64>> = model
+        .points
+        .outer_iter()
+        .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
+        .collect();
+    let Ok(tree) = bipose_geom::KdTree3::new(&pts) else {
+        return refine_icp(&base, sample, model);
+    };
+    let scene: Vec<Vector3<f64>> = sample
+        .scene_points
+        .outer_iter()
+        .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) + sample.centroid)
+        .collect();
+    let tau = 0.05 * model.diameter.max(1e-3);
+    let mut best = (f64::INFINITY, base);
+    for r in icp_start_rotations(starts) {
+        let start = ModelToCamera::new(base.cam_r_model * r, base.cam_t_model);
+        let refined = refine_icp(&start, sample, model);
+        let f = icp_fitness(&refined, &scene, &tree, model, tau);
+        if f < best.0 {
+            best = (f, refined);
+        }
+    }
+    best.1
 }
 
 /// The confidence score from the candidates' spread (degrees): `1 / (1 + spread/10)`.
@@ -299,7 +390,7 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
     let inf = network_infer(net, store, &sample, &model, &cache)?;
     let t_icp = Instant::now();
     let pose = if opts.icp || net.cfg.pose.icp {
-        refine_icp(&inf.pose, &sample, &model)
+        refine_icp_multi(&inf.pose, &sample, &model, &net.cfg.pose)
     } else {
         inf.pose
     };
@@ -348,6 +439,101 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An L of two boxes (no symmetry): `n` surface points with outward normals, centred.
+    fn l_shape(n: usize) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        use rand::Rng;
+        let boxes: [([f64; 3], [f64; 3]); 2] = [
+            ([0.0, 0.0, 0.0], [0.12, 0.03, 0.03]),
+            ([0.0, 0.03, 0.0], [0.03, 0.08, 0.03]),
+        ];
+        let mut rng = bipose_tensor::seeded_rng(7);
+        let (mut p, mut nr) = (Vec::new(), Vec::new());
+        while p.len() < n {
+            let (lo, hi) = boxes[rng.random_range(0..2)];
+            let axis = rng.random_range(0..3);
+            let side = rng.random_range(0..2);
+            let mut q: Vector3<f64> = Vector3::zeros();
+            for c in 0..3 {
+                q[c] = rng.random_range(lo[c]..hi[c]);
+            }
+            q[axis] = if side == 0 { lo[axis] } else { hi[axis] };
+            // Drop the faces where the two boxes touch.
+            if axis == 1 && (q[1] - 0.03).abs() < 1e-9 && q[0] < 0.03 {
+                continue;
+            }
+            let mut nn: Vector3<f64> = Vector3::zeros();
+            nn[axis] = if side == 0 { -1.0 } else { 1.0 };
+            p.push(q);
+            nr.push(nn);
+        }
+        let c = p.iter().fold(Vector3::zeros(), |a, b| a + b) / n as f64;
+        (p.into_iter().map(|q| q - c).collect(), nr)
+    }
+
+    #[test]
+    fn multi_start_icp_recovers_a_pose_single_start_icp_cannot() {
+        let to_arr = |v: &[Vector3<f64>]| {
+            ndarray::Array2::from_shape_fn((v.len(), 3), |(i, c)| v[i][c] as f32)
+        };
+        let (mp, mn) = l_shape(500);
+        let obj = ObjectModel {
+            obj_id: 1,
+            points: to_arr(&mp),
+            normals: to_arr(&mn),
+            colors: ndarray::Array2::zeros((mp.len(), 3)),
+            eval_points: mp.clone(),
+            diameter: 0.15,
+            symmetric: false,
+        };
+        let gt = crate::synthetic::pose([0.4, -0.3, 0.9], [0.02, -0.01, 0.6]);
+        // The scene: 400 of the model's own points, posed (so the model origin is exact).
+        let (sp, sn) = (&mp[..400], &mn[..400]);
+        let cam: Vec<Vector3<f64>> = sp.iter().map(|p| gt.apply(p)).collect();
+        let centroid = cam.iter().fold(Vector3::zeros(), |a, b| a + b) / cam.len() as f64;
+        let centred: Vec<Vector3<f64>> = cam.iter().map(|p| p - centroid).collect();
+        let nrm: Vec<Vector3<f64>> = sn.iter().map(|n| gt.rotate(n)).collect();
+        let s = Sample {
+            obj_id: 1,
+            rgb_crop: ndarray::Array3::zeros((3, 8, 8)),
+            scene_points: to_arr(&centred),
+            scene_normals: to_arr(&nrm),
+            choose: vec![0; centred.len()],
+            centroid,
+            gt: Some(gt),
+            diameter: 0.15,
+            symmetric: false,
+            origin: SampleOrigin {
+                scene_id: 0,
+                im_id: 0,
+                gt_idx: 0,
+            },
+        };
+        let err = |p: &ModelToCamera| {
+            bipose_geom::rotation::rotation_error_deg(&p.cam_r_model, &gt.cam_r_model)
+        };
+        // 120° off about a skew axis, translation right.
+        let off = bipose_geom::rotation::axis_angle(&Vector3::new(1.0, 2.0, 0.5).normalize(), 2.1);
+        let start = ModelToCamera::new(gt.cam_r_model * off, gt.cam_t_model);
+        let mut pc = crate::config::ModelConfig::tiny().pose;
+        let one = refine_icp_multi(&start, &s, &obj, &pc);
+        assert!(
+            err(&one) > 10.0,
+            "one start already succeeds ({:.1}°)",
+            err(&one)
+        );
+        pc.icp_starts = 64;
+        let many = refine_icp_multi(&start, &s, &obj, &pc);
+        assert!(err(&many) < 1.0, "64 starts: {:.2}°", err(&many));
+        assert!((many.cam_t_model - gt.cam_t_model).norm() < 1e-3);
+        // Without the network's pose, from the centroid.
+        pc.icp_init = crate::config::IcpInit::Centroid;
+        let c = refine_icp_multi(&start, &s, &obj, &pc);
+        assert!(err(&c) < 1.0, "centroid start: {:.2}°", err(&c));
+        // The start set is fixed: the same rotations on every call, the identity first.
+        assert_eq!(icp_start_rotations(5), icp_start_rotations(5));
+        assert_eq!(icp_start_rotations(5)[0], Matrix3::identity());
+    }
 
     #[test]
     fn bbox_parsing_checks_every_field() {
