@@ -36,6 +36,14 @@ pub const ROTATION_TOLERANCE: f64 = 1e-3;
 /// tiny or invalid `max_sym_disc_step`.
 pub const MAX_CONTINUOUS_STEPS: usize = 100_000;
 
+/// Most discrete symmetries accepted from a file (the BOP objects have at most 15; the cap keeps
+/// [`Symmetries::transformations`] bounded on a hostile `models_info.json`).
+pub const MAX_DISCRETE: usize = 1024;
+
+/// Most continuous symmetries accepted from a file (a rigid object has at most one axis of
+/// continuous symmetry in BOP, three for a sphere).
+pub const MAX_CONTINUOUS: usize = 3;
+
 /// A model → model rigid symmetry `x ↦ r·x + t`, t in metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SymmetryTransform {
@@ -97,6 +105,26 @@ impl Symmetries {
         discrete_row_major_mm: &[[f64; 16]],
         continuous_mm: &[([f64; 3], [f64; 3])],
     ) -> Result<Self, GeomError> {
+        if discrete_row_major_mm.len() > MAX_DISCRETE {
+            return Err(GeomError::Symmetry {
+                kind: "discrete",
+                index: MAX_DISCRETE,
+                detail: format!(
+                    "{} discrete symmetries, at most {MAX_DISCRETE} are accepted",
+                    discrete_row_major_mm.len()
+                ),
+            });
+        }
+        if continuous_mm.len() > MAX_CONTINUOUS {
+            return Err(GeomError::Symmetry {
+                kind: "continuous",
+                index: MAX_CONTINUOUS,
+                detail: format!(
+                    "{} continuous symmetries, at most {MAX_CONTINUOUS} are accepted",
+                    continuous_mm.len()
+                ),
+            });
+        }
         let mut discrete = Vec::with_capacity(discrete_row_major_mm.len());
         for (index, m) in discrete_row_major_mm.iter().enumerate() {
             let err = |detail: String| GeomError::Symmetry {
@@ -217,6 +245,20 @@ mod tests {
 
     fn close(a: &Matrix3<f64>, b: &Matrix3<f64>) -> bool {
         (a - b).abs().max() < 1e-12
+    }
+
+    #[test]
+    fn too_many_symmetries_are_rejected_by_kind() {
+        let id = [
+            1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ];
+        let many = vec![id; MAX_DISCRETE + 1];
+        let e = Symmetries::from_bop(&many, &[]).unwrap_err().to_string();
+        assert!(e.contains("discrete") && e.contains("1025"), "{e}");
+        assert!(Symmetries::from_bop(&many[..MAX_DISCRETE], &[]).is_ok());
+        let axes = vec![([0.0, 0.0, 1.0], [0.0; 3]); MAX_CONTINUOUS + 1];
+        let e = Symmetries::from_bop(&[], &axes).unwrap_err().to_string();
+        assert!(e.contains("continuous"), "{e}");
     }
 
     #[test]
