@@ -53,7 +53,11 @@ pub fn demo_config() -> RunConfig {
         name: "demo".into(),
         model: ModelSpec {
             preset: "tiny".into(),
-            overrides: Default::default(),
+            // ICP (on unless --no-icp) from 32 starts: benchmarks/accuracy.md.
+            overrides: match serde_json::json!({"pose": {"icp_starts": 32}}) {
+                serde_json::Value::Object(m) => m,
+                _ => Default::default(),
+            },
         },
         dataset: DatasetConfig {
             name: "demo".into(),
@@ -67,7 +71,7 @@ pub fn demo_config() -> RunConfig {
             val_every: 0,
             min_visib_fract: 0.0,
             synth: Some(demo_synth()),
-            frame_reuse: 1,
+            frame_reuse: 4,
         },
         train: TrainSettings {
             epochs: 20,
