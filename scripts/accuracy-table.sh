@@ -12,14 +12,14 @@ for ds in $(jq -r 'map(.dataset) | unique | .[]' "$json"); do
   echo
   printf '| row | training | eval |'
   for o in $objs; do printf ' %s |' "$o"; done
-  printf ' mean ADD(-S) | ADD-S AUC | train min | samples |\n|---|---|---|'
+  printf ' mean ADD(-S) | ADD-S AUC | ADD AUC | train min | samples |\n|---|---|---|'
   for _ in $objs; do printf -- '---:|'; done
-  printf -- '---:|---:|---:|---:|\n'
+  printf -- '---:|---:|---:|---:|---:|\n'
   jq -r --arg ds "$ds" --arg objs "$objs" '
     .[] | select(.dataset == $ds) |
     . as $r |
     "| \(.name) | \(if .train_sets == "" then "default" else .train_sets end) | \(.eval_sets) | " +
     ([$objs | split(" ")[] | ($r.per_object_ad_pct[.] // "–" | tostring)] | join(" | ")) +
-    " | **\(.mean_ad_pct)** | \(.mean_adi_auc_pct) | \(.train_minutes) | \(.train_samples) |"' "$json"
+    " | **\(.mean_ad_pct)** | \(.mean_adi_auc_pct) | \(.mean_add_auc_pct // "–") | \(.train_minutes) | \(.train_samples) |"' "$json"
   echo
 done
