@@ -80,6 +80,9 @@ struct EvalArgs {
     /// Score only the first N GT instances.
     #[arg(long, value_name = "N")]
     limit: Option<usize>,
+    /// Score only this object id (repeatable).
+    #[arg(long = "object", value_name = "ID")]
+    objects: Vec<u32>,
     /// Refine each network estimate with point-to-plane ICP on the scene points
     /// (same as --set pose.icp=true).
     #[arg(long)]
@@ -237,6 +240,7 @@ fn main() -> ExitCode {
             a.split,
             a.out,
             a.limit,
+            a.objects,
             a.icp,
             a.sets,
         ),

@@ -154,6 +154,7 @@ pub fn eval(
     split: String,
     out: Option<PathBuf>,
     limit: Option<usize>,
+    objects: Vec<u32>,
     icp: bool,
     pose_sets: Vec<String>,
 ) -> Result<()> {
@@ -168,6 +169,7 @@ pub fn eval(
         split,
         out,
         limit,
+        objects,
         icp,
         pose_sets,
     };

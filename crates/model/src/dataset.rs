@@ -757,6 +757,7 @@ mod tests {
         let root = std::env::temp_dir().join(format!("bipose-reuse-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         let mut cfg = crate::demo::demo_config().dataset;
+        cfg.frame_reuse = 1;
         let sc = cfg.synth.as_mut().unwrap();
         sc.test_per_object = 1;
         let open = |cfg: &DatasetConfig| Source::open(cfg, &root, 64, 32, &|_, _| {}).unwrap();

@@ -183,6 +183,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> RunResul
         split: "test".into(),
         out: out.join("eval"),
         limit: None,
+        objects: Vec::new(),
         icp: opts.icp,
         pose_sets: Vec::new(),
     };

@@ -88,6 +88,8 @@ pub struct EvalOptions {
     pub out: PathBuf,
     /// Score at most this many GT instances (the first ones in scene / image order).
     pub limit: Option<usize>,
+    /// Score only these object ids (empty = all).
+    pub objects: Vec<u32>,
     /// Refine every network estimate with ICP ([`crate::infer::refine_icp_multi`]), whatever the
     /// checkpoint's `pose.icp` says.
     pub icp: bool,
@@ -240,6 +242,18 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
         None => BopDataset::open(&root)?,
     };
     let (mut insts, used_targets) = gt_instances(&ds, &opts.split, opts.all_instances)?;
+    if !opts.objects.is_empty() {
+        insts.retain(|i| opts.objects.contains(&i.obj_id));
+        if insts.is_empty() {
+            return Err(RunError::Input {
+                what: "--object".into(),
+                detail: format!(
+                    "no GT instance of objects {:?} in split `{}`",
+                    opts.objects, opts.split
+                ),
+            });
+        }
+    }
     progress(&EvalEvent::Status(if used_targets {
         format!("scoring the {} GT instances listed in test_targets_bop19.json (BOP19 convention; --all-instances scores every GT instance)", insts.len())
     } else {

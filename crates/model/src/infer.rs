@@ -184,9 +184,9 @@ fn icp_fitness(
 }
 
 /// ICP as configured by `pose` (`icp_init`, `icp_starts`): each start is refined with
-/// [`refine_icp`], and the refined pose with the lowest truncated point-to-plane distance
-/// (0.05·diameter) to the model wins. With one start from the network's pose this is
-/// [`refine_icp`] itself.
+/// [`refine_icp`] and scored by its mean truncated point-to-plane distance (0.05·diameter) to the
+/// model. Of the refined poses within [`ICP_FIT_TIE`] of the best score, the one nearest to the
+/// starting rotation wins. With one start from the network's pose this is [`refine_icp`] itself.
 pub fn refine_icp_multi(
     pose: &ModelToCamera,
     sample: &Sample,
@@ -217,17 +217,35 @@ pub fn refine_icp_multi(
         .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) + sample.centroid)
         .collect();
     let tau = 0.05 * model.diameter.max(1e-3);
-    let mut best = (f64::INFINITY, base);
-    for r in icp_start_rotations(starts) {
-        let start = ModelToCamera::new(base.cam_r_model * r, base.cam_t_model);
-        let refined = refine_icp(&start, sample, model);
-        let f = icp_fitness(&refined, &scene, &tree, model, tau);
-        if f < best.0 {
-            best = (f, refined);
-        }
+    let refined: Vec<(f64, ModelToCamera)> = icp_start_rotations(starts)
+        .into_iter()
+        .map(|r| {
+            let start = ModelToCamera::new(base.cam_r_model * r, base.cam_t_model);
+            let p = refine_icp(&start, sample, model);
+            (icp_fitness(&p, &scene, &tree, model, tau), p)
+        })
+        .collect();
+    let best_fit = refined.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
+    if !best_fit.is_finite() {
+        return refine_icp(&base, sample, model);
     }
-    best.1
+    // Geometry alone cannot tell near-symmetric poses apart: among the poses that fit about as
+    // well as the best, take the one nearest to the starting rotation (the network's, which has
+    // seen the colours).
+    refined
+        .into_iter()
+        .filter(|x| x.0 <= best_fit + ICP_FIT_TIE)
+        .map(|(_, p)| {
+            let d = bipose_geom::rotation::rotation_error_deg(&p.cam_r_model, &base.cam_r_model);
+            (d, p)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map_or(base, |x| x.1)
 }
+
+/// Fits within this much (in units of the truncation distance) of the best ICP start count as a
+/// tie, broken by closeness to the starting rotation ([`refine_icp_multi`]).
+pub const ICP_FIT_TIE: f64 = 0.01;
 
 /// The confidence score from the candidates' spread (degrees): `1 / (1 + spread/10)`.
 pub fn confidence(spread_deg: f64) -> f64 {
