@@ -182,6 +182,75 @@ fn train_eval_infer_end_to_end() {
     );
     assert!((a - b).abs() < 0.5, "checkpoint {a} vs csv {b}");
 
+    // One object, with the pose step changed from the command line (multi-start ICP).
+    let ev3 = dir.join("eval-obj2");
+    let data_arg = format!("bop:{}", s(&data));
+    ok(&[
+        "eval",
+        "--dataset",
+        &data_arg,
+        "--checkpoint",
+        s(&run_dir),
+        "--out",
+        s(&ev3),
+        "--object",
+        "2",
+        "--set",
+        "pose.icp=true",
+        "--set",
+        "pose.icp_starts=4",
+    ]);
+    let t3: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ev3.join("table.json")).unwrap()).unwrap();
+    let rows = t3["rows"].as_array().unwrap();
+    assert!(
+        rows.len() == 1 && rows[0]["obj_id"].as_u64() == Some(2),
+        "{t3}"
+    );
+    let ec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ev3.join("eval_config.json")).unwrap())
+            .unwrap();
+    assert!(
+        ec["icp"].as_bool() == Some(true) && ec["pose"]["icp_starts"].as_u64() == Some(4),
+        "{ec}"
+    );
+    fails_with(
+        &[
+            "eval",
+            "--dataset",
+            &data_arg,
+            "--checkpoint",
+            s(&run_dir),
+            "--object",
+            "99",
+        ],
+        "--object",
+    );
+    fails_with(
+        &[
+            "eval",
+            "--dataset",
+            &data_arg,
+            "--checkpoint",
+            s(&run_dir),
+            "--set",
+            "pose.bogus=1",
+        ],
+        "pose.bogus",
+    );
+    fails_with(
+        &[
+            "eval",
+            "--dataset",
+            &data_arg,
+            "--checkpoint",
+            s(&run_dir),
+            "--set",
+            "pose.icp_starts=0",
+        ],
+        "icp_starts",
+    );
+
     let scene = data.join("test/000002");
     let overlay = dir.join("overlay.png");
     let out = ok(&[
