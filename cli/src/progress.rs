@@ -184,7 +184,7 @@ pub fn eval(
         rep.table.mean.ad_recall_pct
     );
     if let Some(ms) = rep.ms_per_instance {
-        println!("{ms:.1} ms per instance (preprocessing + network + pose)");
+        println!("{ms:.1} ms per instance (preprocessing, network, pose step, and ICP when on; one of the parallel workers)");
     }
     for f in &rep.files {
         println!("wrote {}", f.display());
