@@ -214,42 +214,14 @@ fn train_eval_infer_end_to_end() {
         ec["icp"].as_bool() == Some(true) && ec["pose"]["icp_starts"].as_u64() == Some(4),
         "{ec}"
     );
-    fails_with(
-        &[
-            "eval",
-            "--dataset",
-            &data_arg,
-            "--checkpoint",
-            s(&run_dir),
-            "--object",
-            "99",
-        ],
-        "--object",
-    );
-    fails_with(
-        &[
-            "eval",
-            "--dataset",
-            &data_arg,
-            "--checkpoint",
-            s(&run_dir),
-            "--set",
-            "pose.bogus=1",
-        ],
-        "pose.bogus",
-    );
-    fails_with(
-        &[
-            "eval",
-            "--dataset",
-            &data_arg,
-            "--checkpoint",
-            s(&run_dir),
-            "--set",
-            "pose.icp_starts=0",
-        ],
-        "icp_starts",
-    );
+    let eval_fails = |extra: [&str; 2], needle: &str| {
+        let mut args = vec!["eval", "--dataset", &data_arg, "--checkpoint", s(&run_dir)];
+        args.extend(extra);
+        fails_with(&args, needle);
+    };
+    eval_fails(["--object", "99"], "--object");
+    eval_fails(["--set", "pose.bogus=1"], "pose.bogus");
+    eval_fails(["--set", "pose.icp_starts=0"], "icp_starts");
 
     let scene = data.join("test/000002");
     let overlay = dir.join("overlay.png");
