@@ -9,6 +9,11 @@
 #   PRESET=tiny  EPOCHS=8  SAMPLES=4000  VAL=64  LR=0.001  SEED=1  REUSE=4 (dataset.frame_reuse)
 #   OUT=runs/accuracy  JSON=benchmarks/accuracy.json  KEEP=1 (reuse finished rows)
 #   EVAL_LIMIT=N (score only the first N GT instances: a smoke test, not a benchmark)
+#   BIN=PATH (where the run's copy of the binary goes; give two concurrent runs two paths)
+#   RAYON_NUM_THREADS=1 runs a row on one core (two rows side by side use 2 cores better than one
+#   row on both); the thread count is recorded per row.
+# A row paused for another measurement may hold its pause in $OUT/<row>.pause_seconds; it is
+# subtracted from train_minutes.
 # Needs the LM-O models at $BIPOSE_SHARED_DATA/lmo/models (default ../shared/data), and jq.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -54,6 +59,16 @@ eval_rows=(
   "lm-full-icp|lm-full|pose.fusion=mean_so3 pose.icp=true"
   "lmo-no-attention-icp|lmo-no-attention|pose.fusion=mean_so3 pose.icp=true"
   "lmo-full-reuse1-icp|lmo-full-reuse1|pose.fusion=mean_so3 pose.icp=true"
+  # ICP from 32 starts (the fused pose and 31 fixed turns of it), the shipped default.
+  "lmo-full-icp32|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=32"
+  "lm-full-icp32|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=32"
+  "lm-full-icp64|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64"
+  "lmo-full-icp64|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64"
+  "lmo-no-attention-icp32|lmo-no-attention|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=32"
+  # The same ICP without the network's pose (identity rotation at the scene centroid): what the
+  # network adds over model-based registration alone.
+  "lmo-icp32-no-network|lmo-full|pose.icp=true pose.icp_starts=32 pose.icp_init=centroid"
+  "lm-icp32-no-network|lm-full|pose.icp=true pose.icp_starts=32 pose.icp_init=centroid"
 )
 for r in "${train_rows[@]}"; do
   n="${r%%|*}"
@@ -70,7 +85,7 @@ want() {
 
 cargo build --release -p bipose
 mkdir -p "$OUT/bin"
-bin="$OUT/bin/bipose"
+bin="${BIN:-$OUT/bin/bipose}"
 cp target/release/bipose "$bin" # a copy: rebuilding the tree during a run does not touch it
 [ -f out/synth-lmo/test_targets_bop19.json ] || [ -d out/synth-lmo/test ] || scripts/synth-lmo.sh out/synth-lmo
 [ -d out/synth-lm/test ] || scripts/synth-lm.sh out/synth-lm
@@ -124,9 +139,11 @@ for r in "${train_rows[@]}"; do
   for s in $sets; do args+=(--set "$s"); done
   echo "== train $name ($ds): ${args[*]}"
   echo "load before: $(cut -d' ' -f1-3 /proc/loadavg)" >"$dir.load"
+  echo "${RAYON_NUM_THREADS:-$(nproc)}" >"$dir.threads"
   "$bin" train --config "configs/$ds.json" --root "out/$ds" --out "$dir" "${args[@]}"
   echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)" >>"$dir.load"
   mv "$dir.load" "$dir/load.txt"
+  mv "$dir.threads" "$dir/threads.txt"
   touch "$dir/done"
   eval_of "$name"
 done
@@ -142,16 +159,21 @@ for e in "${eval_rows[@]}"; do
     --arg eval_sets "$sets" --arg machine "$(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)" \
     --slurpfile cfg "$OUT/$base/run_config.json" --slurpfile tab "$dir/table.json" \
     --slurpfile et "$dir/eval_time.json" --rawfile load "$OUT/$base/load.txt" \
+    --argjson pause "$(cat "$OUT/$base.pause_seconds" 2>/dev/null || echo 0)" \
+    --argjson threads "$(cat "$OUT/$base/threads.txt" 2>/dev/null || nproc)" \
     --slurpfile m <(jq -s . "$OUT/$base/metrics.jsonl") \
     '{name: $name, dataset: $cfg[0].dataset.name, preset: $cfg[0].model.preset, trained_row: $base,
       train_sets: $train_sets, eval_sets: $eval_sets, frame_reuse: ($cfg[0].dataset.frame_reuse // 1),
       train_samples: ($m[0] | map(.samples) | add), train_epochs: ($m[0] | length),
-      train_minutes: (($m[0] | map(.seconds) | add) / 60 * 100 | round / 100),
+      train_minutes: (((($m[0] | map(.seconds) | add) - $pause) / 60) * 100 | round / 100),
+      paused_seconds: $pause, train_threads: $threads,
       final_loss: ($m[0][-1].loss), final_val_ad_pct: ($m[0][-1].val_ad_pct),
       per_object_ad_pct: ($tab[0].rows | map({key: .label, value: (.ad_recall_pct * 100 | round / 100)}) | from_entries),
       mean_ad_pct: ($tab[0].mean.ad_recall_pct * 100 | round / 100),
       all_ad_pct: ($tab[0].all.ad_recall_pct * 100 | round / 100),
       mean_adi_auc_pct: ($tab[0].mean.adi_auc_pct * 100 | round / 100),
+      mean_add_auc_pct: ($tab[0].mean.add_auc_pct * 100 | round / 100),
+      mean_adi_below_2cm_pct: ($tab[0].mean.adi_below_2cm_pct * 100 | round / 100),
       instances: $tab[0].all.count, missing: $tab[0].all.n_missing,
       eval_minutes: ($et[0].eval_seconds / 60 * 100 | round / 100),
       machine: $machine, load: $load}')")
