@@ -111,31 +111,56 @@ pub struct InferOutput {
 /// # Shapes
 /// `sample.scene_points [N, 3]`, `model.points [M, 3]`, `model.normals [M, 3]`.
 pub fn refine_icp(pose: &ModelToCamera, sample: &Sample, model: &ObjectModel) -> ModelToCamera {
-    let v = |a: &ndarray::Array2<f32>| -> Vec<Vector3<f64>> {
-        a.outer_iter()
-            .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
-            .collect()
-    };
-    let (mp, mn) = (v(&model.points), v(&model.normals));
-    let scene: Vec<Vector3<f64>> = v(&sample.scene_points)
-        .into_iter()
-        .map(|p| p + sample.centroid)
-        .collect();
-    let d = model.diameter.max(1e-3);
-    let mut cur = *pose;
-    for k in [0.2, 0.05] {
-        let params = bipose_pose::IcpParams {
-            max_iterations: 30,
-            max_correspondence_dist: k * d,
-            convergence: 1e-7,
-        };
-        if let Ok(out) = bipose_pose::icp_point_to_plane(&mp, &mn, &scene, &cur, &params) {
-            if out.pose.is_finite() && (out.pose.cam_t_model - cur.cam_t_model).norm() < 0.5 * d {
-                cur = out.pose;
-            }
+    IcpInputs::new(sample, model).refine(pose)
+}
+
+/// The f64 point sets ICP works on, converted once per sample (and shared by every start of
+/// [`refine_icp_multi`]).
+struct IcpInputs {
+    /// Model points and normals, model frame.
+    mp: Vec<Vector3<f64>>,
+    mn: Vec<Vector3<f64>>,
+    /// Scene points, camera frame (centroid added back).
+    scene: Vec<Vector3<f64>>,
+    /// The object's diameter (at least 1 mm).
+    d: f64,
+}
+
+impl IcpInputs {
+    fn new(sample: &Sample, model: &ObjectModel) -> Self {
+        let scene = crate::pose_step::vecs(&sample.scene_points)
+            .into_iter()
+            .map(|p| p + sample.centroid)
+            .collect();
+        Self {
+            mp: crate::pose_step::vecs(&model.points),
+            mn: crate::pose_step::vecs(&model.normals),
+            scene,
+            d: model.diameter.max(1e-3),
         }
     }
-    cur
+
+    /// The two-pass refinement of [`refine_icp`].
+    fn refine(&self, pose: &ModelToCamera) -> ModelToCamera {
+        let mut cur = *pose;
+        for k in [0.2, 0.05] {
+            let params = bipose_pose::IcpParams {
+                max_iterations: 30,
+                max_correspondence_dist: k * self.d,
+                convergence: 1e-7,
+            };
+            if let Ok(out) =
+                bipose_pose::icp_point_to_plane(&self.mp, &self.mn, &self.scene, &cur, &params)
+            {
+                if out.pose.is_finite()
+                    && (out.pose.cam_t_model - cur.cam_t_model).norm() < 0.5 * self.d
+                {
+                    cur = out.pose;
+                }
+            }
+        }
+        cur
+    }
 }
 
 /// The rotations that turn the base pose for the extra ICP starts: the identity first, then a
@@ -151,36 +176,34 @@ pub fn icp_start_rotations(count: usize) -> Vec<Matrix3<f64>> {
 }
 
 /// Mean truncated point-to-plane distance of the scene points to the model at `pose`, in units of
-/// `tau` (0 = every point on the surface, 1 = none within `tau`); lower is better.
+/// `tau` (0 = every point on the surface, 1 = none within `tau`); lower is better. `tree` indexes
+/// `inputs.mp`.
 fn icp_fitness(
     pose: &ModelToCamera,
-    scene: &[Vector3<f64>],
+    inputs: &IcpInputs,
     tree: &bipose_geom::KdTree3,
-    model: &ObjectModel,
     tau: f64,
 ) -> f64 {
-    if scene.is_empty() || !pose.is_finite() {
+    if inputs.scene.is_empty() || !pose.is_finite() {
         return f64::INFINITY;
     }
     let rt = pose.cam_r_model.transpose();
-    let sum: f64 = scene
+    let sum: f64 = inputs
+        .scene
         .iter()
         .map(|x| {
             let q = rt * (x - pose.cam_t_model);
             let (j, d) = tree.nearest(&q);
-            let n = model.normals.row(j);
-            let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
-            let p = model.points.row(j);
-            let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let n = inputs.mn[j];
             let e = if n.norm() > 0.5 {
-                n.dot(&(q - p)).abs()
+                n.dot(&(q - inputs.mp[j])).abs()
             } else {
                 d
             };
             e.min(tau) / tau
         })
         .sum();
-    sum / scene.len() as f64
+    sum / inputs.scene.len() as f64
 }
 
 /// ICP as configured by `pose` (`icp_init`, `icp_starts`): each start is refined with
@@ -199,35 +222,26 @@ pub fn refine_icp_multi(
             ModelToCamera::new(Matrix3::identity(), sample.centroid)
         }
     };
+    let inputs = IcpInputs::new(sample, model);
     let starts = cfg.icp_starts.max(1);
     if starts == 1 {
-        return refine_icp(&base, sample, model);
+        return inputs.refine(&base);
     }
-    let pts: Vec<Vector3<f64>> = model
-        .points
-        .outer_iter()
-        .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
-        .collect();
-    let Ok(tree) = bipose_geom::KdTree3::new(&pts) else {
-        return refine_icp(&base, sample, model);
+    let Ok(tree) = bipose_geom::KdTree3::new(&inputs.mp) else {
+        return inputs.refine(&base);
     };
-    let scene: Vec<Vector3<f64>> = sample
-        .scene_points
-        .outer_iter()
-        .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) + sample.centroid)
-        .collect();
-    let tau = 0.05 * model.diameter.max(1e-3);
+    let tau = 0.05 * inputs.d;
     let refined: Vec<(f64, ModelToCamera)> = icp_start_rotations(starts)
         .into_iter()
         .map(|r| {
             let start = ModelToCamera::new(base.cam_r_model * r, base.cam_t_model);
-            let p = refine_icp(&start, sample, model);
-            (icp_fitness(&p, &scene, &tree, model, tau), p)
+            let p = inputs.refine(&start);
+            (icp_fitness(&p, &inputs, &tree, tau), p)
         })
         .collect();
     let best_fit = refined.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
     if !best_fit.is_finite() {
-        return refine_icp(&base, sample, model);
+        return inputs.refine(&base);
     }
     // Geometry alone cannot tell near-symmetric poses apart: among the poses that fit about as
     // well as the best, take the one nearest to the starting rotation (the network's, which has

@@ -36,7 +36,8 @@ pub struct PoseStepOutcome {
     pub spread_deg: f64,
 }
 
-fn vecs(a: &Array2<f32>) -> Vec<Vector3<f64>> {
+/// The rows of an `[n, 3]` array as f64 vectors.
+pub(crate) fn vecs(a: &Array2<f32>) -> Vec<Vector3<f64>> {
     a.outer_iter()
         .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
         .collect()
