@@ -106,6 +106,14 @@ impl Linear {
     /// # Shapes
     /// - `x`: `[N, in]` → `[N, out]`
     pub fn forward<'g>(&self, f: &Fwd<'g>, x: Var<'g>) -> Result<Var<'g>> {
+        self.check_input(&x)?;
+        let w = f.param(self.weight);
+        let b = self.bias.map(|b| f.param(b));
+        Ok(x.linear(w, b)?)
+    }
+
+    /// Errors unless `x` is `[N, in]`.
+    fn check_input(&self, x: &Var<'_>) -> Result<()> {
         let shape = x.shape();
         if shape.len() != 2 || shape[1] != self.in_dim {
             return Err(NnError::Shape {
@@ -114,9 +122,7 @@ impl Linear {
                 got: shape,
             });
         }
-        let w = f.param(self.weight);
-        let b = self.bias.map(|b| f.param(b));
-        Ok(x.linear(w, b)?)
+        Ok(())
     }
 
     /// `relu(X·Wᵀ + b)`.
@@ -124,14 +130,7 @@ impl Linear {
     /// # Shapes
     /// - `x`: `[N, in]` → `[N, out]`
     pub fn forward_relu<'g>(&self, f: &Fwd<'g>, x: Var<'g>) -> Result<Var<'g>> {
-        let shape = x.shape();
-        if shape.len() != 2 || shape[1] != self.in_dim {
-            return Err(NnError::Shape {
-                layer: "linear".into(),
-                expected: format!("[N, {}]", self.in_dim),
-                got: shape,
-            });
-        }
+        self.check_input(&x)?;
         let w = f.param(self.weight);
         let b = self.bias.map(|b| f.param(b));
         Ok(x.linear_relu(w, b)?) // one fused node (see `Var::linear_relu`)

@@ -42,6 +42,26 @@ fn as2(a: &Array, r: usize, c: usize) -> Option<ndarray::ArrayView2<'_, f32>> {
 }
 
 impl<'g> Var<'g> {
+    /// The value of an optional bias `[out]` of a linear op on this graph (`sw`: the weight shape,
+    /// for the error).
+    fn bias_value(
+        &self,
+        op: &'static str,
+        b: Option<&Var<'g>>,
+        sw: &[usize],
+        out_f: usize,
+    ) -> Result<Option<Arc<Array>>> {
+        let Some(bb) = b else {
+            return Ok(None);
+        };
+        self.same_graph(op, bb)?;
+        let v = bb.value();
+        if v.shape() != [out_f] {
+            return Err(shape_err(op, sw, v.shape(), "bias must be [out]"));
+        }
+        Ok(Some(v))
+    }
+
     /// Matrix product.
     ///
     /// # Shapes
@@ -185,17 +205,7 @@ impl<'g> Var<'g> {
         }
         let (out_f, in_f) = (sw[0], sw[1]);
         let rows: usize = sx[..sx.len() - 1].iter().product();
-        let bv = match &b {
-            Some(bb) => {
-                self.same_graph(op, bb)?;
-                let v = bb.value();
-                if v.shape() != [out_f] {
-                    return Err(shape_err(op, &sw, v.shape(), "bias must be [out]"));
-                }
-                Some(v)
-            }
-            None => None,
-        };
+        let bv = self.bias_value(op, b.as_ref(), &sw, out_f)?;
         let mut out_shape = sx.clone();
         *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
         // With a bias the output starts as the bias rows (written once, no zero fill), β = 1.
@@ -312,17 +322,7 @@ impl<'g> Var<'g> {
         let rows: usize = sx[..sx.len() - 1].iter().product();
         let mut out_shape = sx.clone();
         *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
-        let bv = match &b {
-            Some(bb) => {
-                self.same_graph(op, bb)?;
-                let v = bb.value();
-                if v.shape() != [out_f] {
-                    return Err(shape_err(op, &sw, v.shape(), "bias must be [out]"));
-                }
-                Some(v)
-            }
-            None => None,
-        };
+        let bv = self.bias_value(op, b.as_ref(), &sw, out_f)?;
         let iv = match &init {
             Some(ii) => {
                 self.same_graph(op, ii)?;
