@@ -160,6 +160,21 @@ pub struct PoseConfig {
     /// identity rotation at the scene points' centroid.
     #[serde(default)]
     pub icp_init: IcpInit,
+    /// Weight of the colour term in the score that picks the best ICP start (0 = geometry only):
+    /// the mean truncated chromaticity difference between each scene point's pixel and its nearest
+    /// model point's vertex colour ([`crate::infer::refine_icp_multi`]). Chromaticity is
+    /// `rgb / (r + g + b)`, so shading by a white light does not change it; it tells apart the
+    /// near-symmetric poses that geometry alone cannot.
+    #[serde(default)]
+    pub icp_colour_weight: f64,
+    /// Scene and model points of the final ICP stage (0 = only the network's N points). With
+    /// more, the multi-start search still runs on the network's N points, then its
+    /// [`crate::infer::ICP_FINE_CANDIDATES`] best poses are refined and scored again on
+    /// `icp_points` scene points (sampled from the same mask) against `icp_points` model points
+    /// (from the mesh): finer registration than N points allow. Needs the object's mesh (the
+    /// dataset's `models/`, or `infer --model`).
+    #[serde(default)]
+    pub icp_points: usize,
 }
 
 fn default_icp_starts() -> usize {
@@ -273,6 +288,8 @@ impl ModelConfig {
                 icp: false,
                 icp_starts: 1,
                 icp_init: IcpInit::Network,
+                icp_colour_weight: 0.0,
+                icp_points: 0,
             },
             broadcast_as_bias: true,
             accumulate: 8,
@@ -584,6 +601,24 @@ impl ModelConfig {
             return bad(
                 "pose.icp_starts",
                 format!("must be in 1..=4096, got {}", self.pose.icp_starts),
+            );
+        }
+        if self.pose.icp_points != 0 && !(16..=65536).contains(&self.pose.icp_points) {
+            return bad(
+                "pose.icp_points",
+                format!(
+                    "must be 0 (off) or in 16..=65536, got {}",
+                    self.pose.icp_points
+                ),
+            );
+        }
+        if !(self.pose.icp_colour_weight >= 0.0 && self.pose.icp_colour_weight.is_finite()) {
+            return bad(
+                "pose.icp_colour_weight",
+                format!(
+                    "must be finite and ≥ 0, got {}",
+                    self.pose.icp_colour_weight
+                ),
             );
         }
         if !(self.pose.cluster_angle_deg > 0.0 && self.pose.cluster_angle_deg.is_finite()) {

@@ -328,6 +328,20 @@ pub fn bop_sample(
     pre: &PreprocessConfig,
     seed: u64,
 ) -> RunResult<Sample> {
+    Ok(bop_samples(ds, split, inst, mask, pre, None, seed)?.0)
+}
+
+/// [`bop_sample`], and with `dense` a second sample of the same instance from the same frame
+/// load (another point count, for ICP: `pose.icp_points`).
+pub fn bop_samples(
+    ds: &BopDataset,
+    split: &str,
+    inst: &InstanceRef,
+    mask: MaskKind,
+    pre: &PreprocessConfig,
+    dense: Option<&PreprocessConfig>,
+    seed: u64,
+) -> RunResult<(Sample, Option<Sample>)> {
     let scene = ds.scene(split, inst.scene_id)?;
     let frame = ds.load_frame(split, inst.scene_id, inst.im_id)?;
     let m = match mask {
@@ -351,9 +365,14 @@ pub fn bop_sample(
         },
     };
     let mut rng = seeded_rng(seed);
-    Ok(bipose_data::make_sample(
-        &frame, &m, gt, &info, pre, &mut rng,
-    )?)
+    let net = bipose_data::make_sample(&frame, &m, gt, &info, pre, &mut rng)?;
+    let dense = match dense {
+        Some(d) => Some(bipose_data::make_sample(
+            &frame, &m, gt, &info, d, &mut rng,
+        )?),
+        None => None,
+    };
+    Ok((net, dense))
 }
 
 enum Kind {

@@ -16,7 +16,7 @@
 //! legend in `curves.json`, and `instances.json` (per-instance errors).
 
 use crate::config::PoseConfig;
-use crate::dataset::{bop_sample, preprocess_config, MaskKind};
+use crate::dataset::{bop_samples, preprocess_config, MaskKind, MODEL_SEED};
 use crate::inference::infer;
 use crate::network::{ModelCache, ModelInput};
 use crate::plot::{draw_curves, save_png, Curve, PALETTE};
@@ -313,6 +313,19 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
             );
         }
         let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
+        // The fine ICP stage's point sets (`pose.icp_points`): the dataset's meshes, sampled
+        // like the checkpoint's objects but denser.
+        let icp_points = net.cfg.pose.icp_points;
+        let fine_pre =
+            (use_icp && icp_points > 0).then(|| preprocess_config(icp_points, net.cfg.crop_size));
+        let mut fine_models = HashMap::new();
+        if fine_pre.is_some() {
+            for &o in ck.objects.keys() {
+                if insts.iter().any(|i| i.obj_id == o) {
+                    fine_models.insert(o, ds.load_object_model(o, icp_points, MODEL_SEED)?);
+                }
+            }
+        }
         let total = insts.len();
         let mut done = 0usize;
         let mut out: Vec<(InstanceRef, BopEstimate, f64)> = Vec::new();
@@ -326,7 +339,15 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
                         inst.scene_id as u64,
                         ((inst.im_id as u64) << 16) | inst.gt_idx as u64,
                     );
-                    let s = match bop_sample(&ds, &opts.split, inst, MaskKind::Visib, &pre, seed) {
+                    let (s, fine_s) = match bop_samples(
+                        &ds,
+                        &opts.split,
+                        inst,
+                        MaskKind::Visib,
+                        &pre,
+                        fine_pre.as_ref(),
+                        seed,
+                    ) {
                         Ok(s) => s,
                         Err(RunError::Data(DataError::EmptyMask { .. })) => return Ok(None),
                         Err(e) => return Err(e),
@@ -337,7 +358,8 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> RunResul
                         Err(_) => return Ok(None),
                     };
                     let pose = if use_icp {
-                        crate::infer::refine_icp_multi(&inf.pose, &s, m, &net.cfg.pose)
+                        let fine = fine_s.as_ref().zip(fine_models.get(&inst.obj_id));
+                        crate::infer::refine_icp_multi(&inf.pose, &s, m, fine, &net.cfg.pose)
                     } else {
                         inf.pose
                     };

@@ -122,8 +122,47 @@ struct IcpInputs {
     mn: Vec<Vector3<f64>>,
     /// Scene points, camera frame (centroid added back).
     scene: Vec<Vector3<f64>>,
+    /// Chromaticity of each scene point's pixel and of each model point's vertex colour
+    /// ([`chromaticity`]); `None` for a pixel too dark to have one.
+    scene_chroma: Vec<Option<[f64; 3]>>,
+    model_chroma: Vec<Option<[f64; 3]>>,
     /// The object's diameter (at least 1 mm).
     d: f64,
+}
+
+/// Colours darker than this (sum of the three channels on the 0..1 scale) have no reliable
+/// chromaticity and are left out of the colour term.
+const MIN_CHROMA_SUM: f64 = 0.15;
+/// Chromaticity differences (L1) are truncated at this value in the colour term.
+const CHROMA_TAU: f64 = 0.2;
+
+/// `rgb / (r + g + b)` of a colour on the 0..1 scale, `None` when it is too dark (or not finite).
+fn chromaticity(rgb: [f64; 3]) -> Option<[f64; 3]> {
+    let sum = rgb[0] + rgb[1] + rgb[2];
+    (sum.is_finite() && sum >= MIN_CHROMA_SUM).then(|| [rgb[0] / sum, rgb[1] / sum, rgb[2] / sum])
+}
+
+/// The 0..1 colour of every scene point, read from the normalised crop at its pixel.
+fn scene_colours(sample: &Sample) -> Vec<Option<[f64; 3]>> {
+    let crop = &sample.rgb_crop;
+    let (h, w) = (crop.shape()[1], crop.shape()[2]);
+    sample
+        .choose
+        .iter()
+        .map(|&i| {
+            if i >= h * w {
+                return None;
+            }
+            let (r, c) = (i / w, i % w);
+            let ch = |k: usize| {
+                f64::from(
+                    crop[[k, r, c]] * bipose_data::preprocess::crop::IMAGENET_STD[k]
+                        + bipose_data::preprocess::crop::IMAGENET_MEAN[k],
+                )
+            };
+            chromaticity([ch(0), ch(1), ch(2)])
+        })
+        .collect()
 }
 
 impl IcpInputs {
@@ -132,10 +171,18 @@ impl IcpInputs {
             .into_iter()
             .map(|p| p + sample.centroid)
             .collect();
+        let model_chroma = model
+            .colors
+            .rows()
+            .into_iter()
+            .map(|c| chromaticity([f64::from(c[0]), f64::from(c[1]), f64::from(c[2])]))
+            .collect();
         Self {
             mp: crate::pose_step::vecs(&model.points),
             mn: crate::pose_step::vecs(&model.normals),
             scene,
+            scene_chroma: scene_colours(sample),
+            model_chroma,
             d: model.diameter.max(1e-3),
         }
     }
@@ -175,23 +222,28 @@ pub fn icp_start_rotations(count: usize) -> Vec<Matrix3<f64>> {
     out
 }
 
-/// Mean truncated point-to-plane distance of the scene points to the model at `pose`, in units of
-/// `tau` (0 = every point on the surface, 1 = none within `tau`); lower is better. `tree` indexes
-/// `inputs.mp`.
+/// The score of a refined pose, lower is better: the mean truncated point-to-plane distance of
+/// the scene points to the model in units of `tau` (0 = every point on the surface, 1 = none
+/// within `tau`), plus `colour_weight` times the mean truncated chromaticity difference (in units
+/// of [`CHROMA_TAU`]) between each scene point and its nearest model point. A scene point off the
+/// surface (beyond `tau`) or without a chromaticity (too dark, or its model point) counts 1 in the
+/// colour term. `tree` indexes `inputs.mp`.
 fn icp_fitness(
     pose: &ModelToCamera,
     inputs: &IcpInputs,
     tree: &bipose_geom::KdTree3,
     tau: f64,
+    colour_weight: f64,
 ) -> f64 {
     if inputs.scene.is_empty() || !pose.is_finite() {
         return f64::INFINITY;
     }
     let rt = pose.cam_r_model.transpose();
-    let sum: f64 = inputs
+    let (geo, col) = inputs
         .scene
         .iter()
-        .map(|x| {
+        .zip(&inputs.scene_chroma)
+        .map(|(x, cs)| {
             let q = rt * (x - pose.cam_t_model);
             let (j, d) = tree.nearest(&q);
             let n = inputs.mn[j];
@@ -200,20 +252,32 @@ fn icp_fitness(
             } else {
                 d
             };
-            e.min(tau) / tau
+            let c = match (cs, inputs.model_chroma.get(j).copied().flatten()) {
+                (Some(a), Some(b)) if e < tau => {
+                    let l1 = (a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs();
+                    l1.min(CHROMA_TAU) / CHROMA_TAU
+                }
+                _ => 1.0,
+            };
+            (e.min(tau) / tau, c)
         })
-        .sum();
-    sum / inputs.scene.len() as f64
+        .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+    (geo + colour_weight * col) / inputs.scene.len() as f64
 }
 
-/// ICP as configured by `pose` (`icp_init`, `icp_starts`): each start is refined with
-/// [`refine_icp`] and scored by its mean truncated point-to-plane distance (0.05·diameter) to the
-/// model. Of the refined poses within [`ICP_FIT_TIE`] of the best score, the one nearest to the
-/// starting rotation wins. With one start from the network's pose this is [`refine_icp`] itself.
+/// ICP as configured by `pose` (`icp_init`, `icp_starts`, `icp_colour_weight`): each start is
+/// refined with [`refine_icp`] and scored by [`icp_fitness`] (truncation 0.05·diameter). Of the
+/// refined poses within [`ICP_FIT_TIE`] of the best score, the one nearest to the starting
+/// rotation wins. With one start from the network's pose this is [`refine_icp`] itself.
+///
+/// With `fine` (the same instance sampled with `pose.icp_points` scene points, and the object
+/// with as many model points), the [`ICP_FINE_CANDIDATES`] best poses of that search are refined
+/// again on the fine point sets and the same rule picks among them by their fine scores.
 pub fn refine_icp_multi(
     pose: &ModelToCamera,
     sample: &Sample,
     model: &ObjectModel,
+    fine: Option<(&Sample, &ObjectModel)>,
     cfg: &crate::config::PoseConfig,
 ) -> ModelToCamera {
     let base = match cfg.icp_init {
@@ -222,40 +286,67 @@ pub fn refine_icp_multi(
             ModelToCamera::new(Matrix3::identity(), sample.centroid)
         }
     };
-    let inputs = IcpInputs::new(sample, model);
+    let coarse = IcpInputs::new(sample, model);
     let starts = cfg.icp_starts.max(1);
-    if starts == 1 {
-        return inputs.refine(&base);
-    }
-    let Ok(tree) = bipose_geom::KdTree3::new(&inputs.mp) else {
-        return inputs.refine(&base);
+    let w = cfg.icp_colour_weight;
+    let mut found: Vec<(f64, ModelToCamera)> = if starts == 1 {
+        vec![(0.0, coarse.refine(&base))]
+    } else {
+        let Ok(tree) = bipose_geom::KdTree3::new(&coarse.mp) else {
+            return coarse.refine(&base);
+        };
+        let tau = 0.05 * coarse.d;
+        icp_start_rotations(starts)
+            .into_iter()
+            .map(|r| {
+                let start = ModelToCamera::new(base.cam_r_model * r, base.cam_t_model);
+                let p = coarse.refine(&start);
+                (icp_fitness(&p, &coarse, &tree, tau, w), p)
+            })
+            .collect()
     };
-    let tau = 0.05 * inputs.d;
-    let refined: Vec<(f64, ModelToCamera)> = icp_start_rotations(starts)
-        .into_iter()
-        .map(|r| {
-            let start = ModelToCamera::new(base.cam_r_model * r, base.cam_t_model);
-            let p = inputs.refine(&start);
-            (icp_fitness(&p, &inputs, &tree, tau), p)
-        })
-        .collect();
-    let best_fit = refined.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
-    if !best_fit.is_finite() {
-        return inputs.refine(&base);
+    if let Some((fs, fm)) = fine {
+        let fine = IcpInputs::new(fs, fm);
+        if let Ok(tree) = bipose_geom::KdTree3::new(&fine.mp) {
+            found.sort_by(|a, b| a.0.total_cmp(&b.0));
+            found.truncate(ICP_FINE_CANDIDATES);
+            let tau = 0.05 * fine.d;
+            found = found
+                .into_iter()
+                .map(|(_, p)| {
+                    let p = fine.refine(&p);
+                    (icp_fitness(&p, &fine, &tree, tau, w), p)
+                })
+                .collect();
+        }
+    }
+    pick_icp_pose(found, &base).unwrap_or_else(|| coarse.refine(&base))
+}
+
+/// Of the scored poses within [`ICP_FIT_TIE`] of the best score, the one nearest to `base`'s
+/// rotation; `None` when no score is finite.
+fn pick_icp_pose(scored: Vec<(f64, ModelToCamera)>, base: &ModelToCamera) -> Option<ModelToCamera> {
+    let best = scored.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
+    if !best.is_finite() {
+        return None;
     }
     // Geometry alone cannot tell near-symmetric poses apart: among the poses that fit about as
     // well as the best, take the one nearest to the starting rotation (the network's, which has
     // seen the colours).
-    refined
+    scored
         .into_iter()
-        .filter(|x| x.0 <= best_fit + ICP_FIT_TIE)
+        .filter(|x| x.0 <= best + ICP_FIT_TIE)
         .map(|(_, p)| {
             let d = bipose_geom::rotation::rotation_error_deg(&p.cam_r_model, &base.cam_r_model);
             (d, p)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map_or(base, |x| x.1)
+        .map(|x| x.1)
 }
+
+/// How many of the best poses of the multi-start search the fine stage of [`refine_icp_multi`]
+/// refines again (`pose.icp_points`).
+pub const ICP_FINE_CANDIDATES: usize = 8;
 
 /// Fits within this much (in units of the truncation distance) of the best ICP start count as a
 /// tie, broken by closeness to the starting rotation ([`refine_icp_multi`]).
@@ -324,20 +415,23 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
             available: net.cfg.object_ids.clone(),
         });
     }
-    let model: ObjectModel = match &opts.model {
+    let icp_points = net.cfg.pose.icp_points;
+    let (model, fine_model): (ObjectModel, Option<ObjectModel>) = match &opts.model {
         Some(p) => {
             let mesh = bipose_data::mesh::load_mesh(p, 0.001)?;
             let d = mesh.diameter();
-            bipose_data::object_model::build_object_model(
-                obj_id,
-                &mesh,
-                net.cfg.n_points,
-                MODEL_SEED,
-                d,
-                false,
-            )?
+            let build = |n| {
+                bipose_data::object_model::build_object_model(
+                    obj_id, &mesh, n, MODEL_SEED, d, false,
+                )
+            };
+            let fine = match icp_points {
+                0 => None,
+                n => Some(build(n)?),
+            };
+            (build(net.cfg.n_points)?, fine)
         }
-        None => ck.object(obj_id)?.clone(),
+        None => (ck.object(obj_id)?.clone(), None),
     };
     let t0 = Instant::now();
     let cam: CameraJson = read_json(&opts.camera)?;
@@ -394,22 +488,22 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
             gt_idx: 0,
         },
     };
-    let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
-    let sample = bipose_data::make_sample(
-        &frame,
-        &mask,
-        None,
-        &info,
-        &pre,
-        &mut bipose_tensor::seeded_rng(opts.seed),
-    )
-    .map_err(|e| match e {
-        bipose_data::DataError::EmptyMask { what: _, detail } => RunError::Input {
-            what: "crop".into(),
-            detail: format!("no valid depth inside the object region ({detail})"),
-        },
-        other => other.into(),
-    })?;
+    let mut rng = bipose_tensor::seeded_rng(opts.seed);
+    let mut sample_with = |n: usize| {
+        let pre = preprocess_config(n, net.cfg.crop_size);
+        bipose_data::make_sample(&frame, &mask, None, &info, &pre, &mut rng).map_err(|e| match e {
+            bipose_data::DataError::EmptyMask { what: _, detail } => RunError::Input {
+                what: "crop".into(),
+                detail: format!("no valid depth inside the object region ({detail})"),
+            },
+            other => other.into(),
+        })
+    };
+    let sample = sample_with(net.cfg.n_points)?;
+    let fine_sample = match &fine_model {
+        Some(m) => Some(sample_with(m.points.nrows())?),
+        None => None,
+    };
     let pre_ms = t1.elapsed().as_secs_f64() * 1e3;
     let t2 = Instant::now();
     let cache = ModelCache::build(
@@ -422,7 +516,8 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
     let inf = network_infer(net, store, &sample, &model, &cache)?;
     let t_icp = Instant::now();
     let pose = if opts.icp || net.cfg.pose.icp {
-        refine_icp_multi(&inf.pose, &sample, &model, &net.cfg.pose)
+        let fine = fine_sample.as_ref().zip(fine_model.as_ref());
+        refine_icp_multi(&inf.pose, &sample, &model, fine, &net.cfg.pose)
     } else {
         inf.pose
     };
@@ -548,23 +643,179 @@ mod tests {
         let off = bipose_geom::rotation::axis_angle(&Vector3::new(1.0, 2.0, 0.5).normalize(), 2.1);
         let start = ModelToCamera::new(gt.cam_r_model * off, gt.cam_t_model);
         let mut pc = crate::config::ModelConfig::tiny().pose;
-        let one = refine_icp_multi(&start, &s, &obj, &pc);
+        let one = refine_icp_multi(&start, &s, &obj, None, &pc);
         assert!(
             err(&one) > 10.0,
             "one start already succeeds ({:.1}°)",
             err(&one)
         );
         pc.icp_starts = 64;
-        let many = refine_icp_multi(&start, &s, &obj, &pc);
+        let many = refine_icp_multi(&start, &s, &obj, None, &pc);
         assert!(err(&many) < 1.0, "64 starts: {:.2}°", err(&many));
         assert!((many.cam_t_model - gt.cam_t_model).norm() < 1e-3);
         // Without the network's pose, from the centroid.
         pc.icp_init = crate::config::IcpInit::Centroid;
-        let c = refine_icp_multi(&start, &s, &obj, &pc);
+        let c = refine_icp_multi(&start, &s, &obj, None, &pc);
         assert!(err(&c) < 1.0, "centroid start: {:.2}°", err(&c));
         // The start set is fixed: the same rotations on every call, the identity first.
         assert_eq!(icp_start_rotations(5), icp_start_rotations(5));
         assert_eq!(icp_start_rotations(5)[0], Matrix3::identity());
+    }
+
+    fn to_arr(v: &[Vector3<f64>]) -> ndarray::Array2<f32> {
+        ndarray::Array2::from_shape_fn((v.len(), 3), |(i, c)| v[i][c] as f32)
+    }
+
+    /// An object from points, normals and 0..1 colours.
+    fn object(mp: &[Vector3<f64>], mn: &[Vector3<f64>], col: &[[f32; 3]]) -> ObjectModel {
+        ObjectModel {
+            obj_id: 1,
+            points: to_arr(mp),
+            normals: to_arr(mn),
+            colors: ndarray::Array2::from_shape_fn((col.len(), 3), |(i, c)| col[i][c]),
+            eval_points: mp.to_vec(),
+            diameter: 0.15,
+            symmetric: false,
+        }
+    }
+
+    /// A sample of model-frame points and normals seen at `gt`, each point's 0..1 colour in its
+    /// own pixel of a 1-row crop (normalised like the real crops).
+    fn posed_sample(
+        sp: &[Vector3<f64>],
+        sn: &[Vector3<f64>],
+        col: &[[f32; 3]],
+        gt: &ModelToCamera,
+    ) -> Sample {
+        use bipose_data::preprocess::crop::{IMAGENET_MEAN, IMAGENET_STD};
+        let cam: Vec<Vector3<f64>> = sp.iter().map(|p| gt.apply(p)).collect();
+        let centroid = cam.iter().fold(Vector3::zeros(), |a, b| a + b) / cam.len() as f64;
+        let centred: Vec<Vector3<f64>> = cam.iter().map(|p| p - centroid).collect();
+        let nrm: Vec<Vector3<f64>> = sn.iter().map(|n| gt.rotate(n)).collect();
+        let crop = ndarray::Array3::from_shape_fn((3, 1, sp.len()), |(c, _, i)| {
+            (col[i][c] - IMAGENET_MEAN[c]) / IMAGENET_STD[c]
+        });
+        Sample {
+            obj_id: 1,
+            rgb_crop: crop,
+            scene_points: to_arr(&centred),
+            scene_normals: to_arr(&nrm),
+            choose: (0..sp.len()).collect(),
+            centroid,
+            gt: Some(*gt),
+            diameter: 0.15,
+            symmetric: false,
+            origin: SampleOrigin {
+                scene_id: 0,
+                im_id: 0,
+                gt_idx: 0,
+            },
+        }
+    }
+
+    #[test]
+    fn chromaticity_ignores_brightness_and_dark_pixels() {
+        let a = chromaticity([0.6, 0.3, 0.1]).unwrap();
+        let b = chromaticity([0.3, 0.15, 0.05]).unwrap();
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-12));
+        assert!((a.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!(chromaticity([0.05, 0.05, 0.04]).is_none());
+        assert!(chromaticity([f64::NAN, 0.5, 0.5]).is_none());
+    }
+
+    #[test]
+    fn colour_term_tells_apart_poses_geometry_cannot() {
+        // A 10×6×4 cm box (symmetric under half turns about its axes), coloured by octant so
+        // that no turn keeps the colours. The start is the true pose turned half a turn about z,
+        // which fits the geometry exactly as well.
+        let (mp, mn) = box_surface([0.05, 0.03, 0.02], 600, 3);
+        let colour = |p: &Vector3<f64>| p.map(|c| if c > 0.0 { 0.8f32 } else { 0.1 }).into();
+        let mc: Vec<[f32; 3]> = mp.iter().map(colour).collect();
+        let (sp, sn) = box_surface([0.05, 0.03, 0.02], 300, 4);
+        // Only the faces toward the camera (+z of the model, which looks at the camera below).
+        let vis: Vec<usize> = (0..sp.len())
+            .filter(|&i| sn[i].z > 0.5 || sn[i].x.abs() > 0.5)
+            .collect();
+        let sp: Vec<_> = vis.iter().map(|&i| sp[i]).collect();
+        let sn: Vec<_> = vis.iter().map(|&i| sn[i]).collect();
+        let sc: Vec<[f32; 3]> = sp.iter().map(|p| colour(p).map(|c| 0.6 * c)).collect(); // shaded
+        let gt = crate::synthetic::pose([0.3, 0.2, -0.4], [0.01, 0.02, 0.5]);
+        let s = posed_sample(&sp, &sn, &sc, &gt);
+        let obj = object(&mp, &mn, &mc);
+        let half = bipose_geom::rotation::axis_angle(&Vector3::z(), std::f64::consts::PI);
+        let start = ModelToCamera::new(gt.cam_r_model * half, gt.cam_t_model);
+        let err = |p: &ModelToCamera| {
+            bipose_geom::rotation::rotation_error_deg(&p.cam_r_model, &gt.cam_r_model)
+        };
+        let mut pc = crate::config::ModelConfig::tiny().pose;
+        pc.icp_starts = 64;
+        let geo = refine_icp_multi(&start, &s, &obj, None, &pc);
+        assert!(err(&geo) > 170.0, "geometry alone: {:.1}°", err(&geo));
+        pc.icp_colour_weight = 1.0;
+        let col = refine_icp_multi(&start, &s, &obj, None, &pc);
+        assert!(err(&col) < 1.0, "with colour: {:.2}°", err(&col));
+    }
+
+    #[test]
+    fn fine_stage_refines_on_denser_points() {
+        // Coarse: 24 model and 24 scene points; fine: 1000 and 600, all different samples of the
+        // same L-shaped surface.
+        let (all, alln) = l_shape(2600);
+        let grey = vec![[0.5f32; 3]; all.len()];
+        let gt = crate::synthetic::pose([0.4, -0.3, 0.9], [0.02, -0.01, 0.6]);
+        let coarse_obj = object(&all[..24], &alln[..24], &grey[..24]);
+        let fine_obj = object(&all[..1000], &alln[..1000], &grey[..1000]);
+        let coarse_s = posed_sample(&all[2000..2024], &alln[2000..2024], &grey[..24], &gt);
+        let fine_s = posed_sample(&all[2000..2600], &alln[2000..2600], &grey[..600], &gt);
+        let off = bipose_geom::rotation::axis_angle(&Vector3::new(1.0, -1.0, 0.5).normalize(), 0.1);
+        let start = ModelToCamera::new(
+            gt.cam_r_model * off,
+            gt.cam_t_model + Vector3::new(0.004, 0.0, -0.003),
+        );
+        let pc = crate::config::ModelConfig::tiny().pose;
+        let t_err = |p: &ModelToCamera| (p.cam_t_model - gt.cam_t_model).norm();
+        let r_err = |p: &ModelToCamera| {
+            bipose_geom::rotation::rotation_error_deg(&p.cam_r_model, &gt.cam_r_model)
+        };
+        let coarse = refine_icp_multi(&start, &coarse_s, &coarse_obj, None, &pc);
+        let fine = refine_icp_multi(
+            &start,
+            &coarse_s,
+            &coarse_obj,
+            Some((&fine_s, &fine_obj)),
+            &pc,
+        );
+        assert!(
+            t_err(&fine) < 2e-4 && r_err(&fine) < 0.2,
+            "fine: {:.3} mm, {:.3}°",
+            1e3 * t_err(&fine),
+            r_err(&fine)
+        );
+        assert!(
+            t_err(&fine) < 0.5 * t_err(&coarse),
+            "the fine stage should beat the coarse one"
+        );
+    }
+
+    /// `n` points on the surface of the centred box with half-sides `h`, with outward normals.
+    fn box_surface(h: [f64; 3], n: usize, seed: u64) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        use rand::Rng;
+        let mut rng = bipose_tensor::seeded_rng(seed);
+        let (mut p, mut nr) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        while p.len() < n {
+            let axis = rng.random_range(0..3);
+            let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            let mut q: Vector3<f64> = Vector3::zeros();
+            for c in 0..3 {
+                q[c] = rng.random_range(-h[c]..h[c]);
+            }
+            q[axis] = sign * h[axis];
+            let mut nn: Vector3<f64> = Vector3::zeros();
+            nn[axis] = sign;
+            p.push(q);
+            nr.push(nn);
+        }
+        (p, nr)
     }
 
     #[test]
