@@ -48,7 +48,9 @@ train_rows=(
   # A fresh frame for every sample: 16 000 samples (EPOCHS=8 SAMPLES=2000) fill the same ~10 min.
   "lmo-full-reuse1|synth-lmo|dataset.frame_reuse=1 train.samples_per_epoch=2000"
 )
-# Evaluation rows: NAME|TRAINED ROW|--set assignments of `bipose eval` (the pose step only).
+# Evaluation rows: NAME|TRAINED ROW|--set assignments of `bipose eval` (the pose step only)
+# [|DATASET: evaluate on this set instead of the trained row's; the `-val` sets are the validation
+# splits the ICP settings were chosen on].
 eval_rows=(
   "lmo-full|lmo-full|pose.fusion=mean_so3 pose.icp=false"
   "lm-full|lm-full|pose.fusion=mean_so3 pose.icp=false"
@@ -69,6 +71,25 @@ eval_rows=(
   # network adds over model-based registration alone.
   "lmo-icp32-no-network|lmo-full|pose.icp=true pose.icp_starts=32 pose.icp_init=centroid"
   "lm-icp32-no-network|lm-full|pose.icp=true pose.icp_starts=32 pose.icp_init=centroid"
+  # The fine ICP stage: the 8 best of the 64 starts refined again on 1024 scene and model points,
+  # without and with the colour term (the shipped default: both, colour weight 1).
+  "lm-full-fine|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024"
+  "lmo-full-fine|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024"
+  "lm-full-fine-colour|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=1"
+  "lmo-full-fine-colour|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=1"
+  # How the fine stage and the colour weight were chosen: the validation splits (other seeds).
+  "lm-val-icp64|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64|synth-lm-val"
+  "lmo-val-icp64|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64|synth-lmo-val"
+  "lm-val-fine|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024|synth-lm-val"
+  "lmo-val-fine|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024|synth-lmo-val"
+  "lm-val-fine-512|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=512 pose.icp_colour_weight=1|synth-lm-val"
+  "lm-val-fine-2048|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=2048 pose.icp_colour_weight=1|synth-lm-val"
+  "lm-val-fine-colour05|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=0.5|synth-lm-val"
+  "lmo-val-fine-colour05|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=0.5|synth-lmo-val"
+  "lm-val-fine-colour1|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=1|synth-lm-val"
+  "lmo-val-fine-colour1|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=1|synth-lmo-val"
+  "lm-val-fine-colour2|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=2|synth-lm-val"
+  "lmo-val-fine-colour2|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=2|synth-lmo-val"
 )
 for r in "${train_rows[@]}"; do
   n="${r%%|*}"
@@ -90,7 +111,10 @@ cp target/release/bipose "$bin" # a copy: rebuilding the tree during a run does 
 [ -f out/synth-lmo/test_targets_bop19.json ] || [ -d out/synth-lmo/test ] || scripts/synth-lmo.sh out/synth-lmo
 [ -d out/synth-lm/test ] || scripts/synth-lm.sh out/synth-lm
 
-row_field() { local IFS='|'; read -r a b c <<<"$1"; case "$2" in 1) echo "$a" ;; 2) echo "$b" ;; 3) echo "$c" ;; esac; }
+[ -d out/synth-lm-val/test ] || scripts/synth-lm.sh --val
+[ -d out/synth-lmo-val/test ] || scripts/synth-lmo.sh --val
+
+row_field() { local IFS='|'; read -r a b c d <<<"$1"; case "$2" in 1) echo "$a" ;; 2) echo "$b" ;; 3) echo "$c" ;; 4) echo "$d" ;; esac; }
 
 # Evaluates every wanted row whose checkpoint is the trained row $1.
 eval_of() {
@@ -98,7 +122,8 @@ for e in "${eval_rows[@]}"; do
   name="$(row_field "$e" 1)"; base="$(row_field "$e" 2)"; sets="$(row_field "$e" 3)"
   [ "$base" = "$1" ] || continue
   want "$name" || continue
-  ds="$(jq -r .dataset.name "$OUT/$base/run_config.json")"
+  ds="$(row_field "$e" 4)"
+  [ -n "$ds" ] || ds="$(jq -r .dataset.name "$OUT/$base/run_config.json")"
   dir="$OUT/eval/$name"
   if [ "$KEEP" = 1 ] && [ -f "$dir/table.json" ]; then
     echo "== $name: evaluated before ($dir)"
@@ -156,13 +181,13 @@ for e in "${eval_rows[@]}"; do
   [ -f "$dir/table.json" ] || continue
   rows+=("$(jq -n \
     --arg name "$name" --arg base "$base" --arg train_sets "$(row_field "$(printf '%s\n' "${train_rows[@]}" | grep "^$base|")" 3)" \
-    --arg eval_sets "$sets" --arg machine "$(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)" \
+    --arg eval_sets "$sets" --arg eval_ds "$(row_field "$e" 4)" --arg machine "$(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)" \
     --slurpfile cfg "$OUT/$base/run_config.json" --slurpfile tab "$dir/table.json" \
     --slurpfile et "$dir/eval_time.json" --rawfile load "$OUT/$base/load.txt" \
     --argjson pause "$(cat "$OUT/$base.pause_seconds" 2>/dev/null || echo 0)" \
     --argjson threads "$(cat "$OUT/$base/threads.txt" 2>/dev/null || nproc)" \
     --slurpfile m <(jq -s . "$OUT/$base/metrics.jsonl") \
-    '{name: $name, dataset: $cfg[0].dataset.name, preset: $cfg[0].model.preset, trained_row: $base,
+    '{name: $name, dataset: (if $eval_ds == "" then $cfg[0].dataset.name else $eval_ds end), preset: $cfg[0].model.preset, trained_row: $base,
       train_sets: $train_sets, eval_sets: $eval_sets, frame_reuse: ($cfg[0].dataset.frame_reuse // 1),
       train_samples: ($m[0] | map(.samples) | add), train_epochs: ($m[0] | length),
       train_minutes: (((($m[0] | map(.seconds) | add) - $pause) / 60) * 100 | round / 100),

@@ -8,11 +8,19 @@
 # seed domain, which never coincides with the stored test frames.
 #
 # Usage: scripts/synth-lm.sh [OUT]          (from anywhere; default OUT: out/synth-lm)
+#        scripts/synth-lm.sh --val [OUT]    the validation split that ICP settings are chosen on:
+#                                            50 frames per object, seed 2001 (default OUT:
+#                                            out/synth-lm-val); never used for the published table
 # Needs the LM-O models at $BIPOSE_SHARED_DATA/lmo/models (default ../shared/data).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 data="${BIPOSE_SHARED_DATA:-$root/../shared/data}"
-out="${1:-$root/out/synth-lm}"
+seed=1001 count=200 out="$root/out/synth-lm"
+if [ "${1:-}" = --val ]; then
+  seed=2001 count=50 out="$root/out/synth-lm-val"
+  shift
+fi
+out="${1:-$out}"
 models="$data/lmo/models"
 if [ ! -d "$models" ]; then
   echo "synth-lm: $models not found" >&2
@@ -20,4 +28,4 @@ if [ ! -d "$models" ]; then
 fi
 cd "$root"
 cargo run --release -p bipose-data --example synth_dataset -- \
-  --models "$models" --out "$out" --train 0 --test 200 --seed 1001
+  --models "$models" --out "$out" --train 0 --test "$count" --seed "$seed"
