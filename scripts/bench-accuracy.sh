@@ -72,11 +72,14 @@ eval_rows=(
   "lmo-icp32-no-network|lmo-full|pose.icp=true pose.icp_starts=32 pose.icp_init=centroid"
   "lm-icp32-no-network|lm-full|pose.icp=true pose.icp_starts=32 pose.icp_init=centroid"
   # The fine ICP stage: the 8 best of the 64 starts refined again on 1024 scene and model points,
-  # without and with the colour term (the shipped default: both, colour weight 1).
+  # without and with the colour term (weight 1).
   "lm-full-fine|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024"
   "lmo-full-fine|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024"
   "lm-full-fine-colour|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=1"
   "lmo-full-fine-colour|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=1"
+  # The shipped default: colour weight 0.5, the best mean of the two validation splits below.
+  "lm-full-default|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=0.5"
+  "lmo-full-default|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=0.5"
   # How the fine stage and the colour weight were chosen: the validation splits (other seeds).
   "lm-val-icp64|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64|synth-lm-val"
   "lmo-val-icp64|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64|synth-lmo-val"
