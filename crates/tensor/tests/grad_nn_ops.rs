@@ -166,6 +166,8 @@ fn conv_cases() -> Vec<(usize, usize, usize, usize, usize, Conv2dParams)> {
         (4, 4, 3, 6, 6, p(1, 1, 1, 4)), // depthwise
         (3, 3, 7, 8, 8, p(1, 3, 1, 3)), // depthwise 7×7, padding 3 (ConvNeXt)
         (2, 2, 7, 2, 2, p(1, 3, 1, 2)), // depthwise 7×7 on a plane narrower than the kernel reach
+        (3, 3, 3, 7, 6, p(1, 2, 2, 3)), // depthwise, dilation 2, non-square plane
+        (2, 2, 3, 9, 9, p(1, 0, 1, 2)), // depthwise, no padding
         (4, 8, 3, 5, 5, p(2, 1, 1, 4)), // groups = C, channel multiplier 2 (general path)
         (3, 2, 4, 8, 8, p(4, 0, 1, 1)), // patchify stem
         (2, 2, 3, 6, 6, p(2, 2, 2, 2)), // everything at once

@@ -163,6 +163,9 @@ fn for_taps(g: &Geo, mut f: impl FnMut(usize, usize, usize, usize, isize, usize)
 
 /// Depthwise forward of one plane: `y[i, j] += Σ_tap w[tap] · x[i·s − p + u·d, j·s − p + v·d]`.
 fn dw_plane_fwd(x: &[f32], y: &mut [f32], wk: &[f32], g: &Geo) {
+    if g.s == 1 {
+        return dw_plane_fwd_s1(x, y, wk, g);
+    }
     for_taps(g, |i, yi, lo, hi, off, t| {
         let wt = wk[t];
         let xrow = &x[yi * g.w..(yi + 1) * g.w];
@@ -182,6 +185,9 @@ fn dw_plane_fwd(x: &[f32], y: &mut [f32], wk: &[f32], g: &Geo) {
 
 /// Depthwise input gradient of one plane (the transpose of [`dw_plane_fwd`]).
 fn dw_plane_dx(gr: &[f32], dx: &mut [f32], wk: &[f32], g: &Geo) {
+    if g.s == 1 {
+        return dw_plane_dx_s1(gr, dx, wk, g);
+    }
     for_taps(g, |i, yi, lo, hi, off, t| {
         let wt = wk[t];
         let grow = &gr[i * g.wo..(i + 1) * g.wo];
@@ -201,6 +207,9 @@ fn dw_plane_dx(gr: &[f32], dx: &mut [f32], wk: &[f32], g: &Geo) {
 
 /// Depthwise weight gradient of one plane: `dw[tap] += Σ_ij g[i, j] · x[…]`.
 fn dw_plane_dw(gr: &[f32], x: &[f32], dwk: &mut [f32], g: &Geo) {
+    if g.s == 1 {
+        return dw_plane_dw_s1(gr, x, dwk, g);
+    }
     for_taps(g, |i, yi, lo, hi, off, t| {
         let grow = &gr[i * g.wo..(i + 1) * g.wo];
         let xrow = &x[yi * g.w..(yi + 1) * g.w];
@@ -221,6 +230,93 @@ fn dw_plane_dw(gr: &[f32], x: &[f32], dwk: &mut [f32], g: &Geo) {
         };
         dwk[t] += acc;
     });
+}
+
+/// Stride-1 depthwise kernels on a zero-padded copy of the plane: every tap is then one
+/// contiguous row update of `wo` elements (no bounds work per tap), which the compiler vectorises.
+/// The padded plane is `[h + 2p, w + 2p]`; output `(i, j)` of tap `(u, v)` reads padded
+/// `(i + u·d, j + v·d)`.
+fn padded_plane(x: &[f32], g: &Geo) -> (Vec<f32>, usize) {
+    let wp = g.w + 2 * g.p;
+    let mut xp = vec![0.0f32; (g.h + 2 * g.p) * wp];
+    for (r, row) in x.chunks_exact(g.w).enumerate() {
+        xp[(r + g.p) * wp + g.p..][..g.w].copy_from_slice(row);
+    }
+    (xp, wp)
+}
+
+/// [`dw_plane_fwd`] for stride 1.
+fn dw_plane_fwd_s1(x: &[f32], y: &mut [f32], wk: &[f32], g: &Geo) {
+    let (xp, wp) = padded_plane(x, g);
+    for (i, yrow) in y.chunks_exact_mut(g.wo).enumerate() {
+        for u in 0..g.kh {
+            let xr = &xp[(i + u * g.d) * wp..];
+            for v in 0..g.kw {
+                let wt = wk[u * g.kw + v];
+                let xs = &xr[v * g.d..v * g.d + g.wo];
+                for (yv, xv) in yrow.iter_mut().zip(xs) {
+                    *yv += wt * xv;
+                }
+            }
+        }
+    }
+}
+
+/// [`dw_plane_dx`] for stride 1: scattered into a padded buffer, then the border dropped.
+fn dw_plane_dx_s1(gr: &[f32], dx: &mut [f32], wk: &[f32], g: &Geo) {
+    let wp = g.w + 2 * g.p;
+    let mut dp = vec![0.0f32; (g.h + 2 * g.p) * wp];
+    for (i, grow) in gr.chunks_exact(g.wo).enumerate() {
+        for u in 0..g.kh {
+            let base = (i + u * g.d) * wp;
+            for v in 0..g.kw {
+                let wt = wk[u * g.kw + v];
+                let drow = &mut dp[base + v * g.d..base + v * g.d + g.wo];
+                for (dv, gv) in drow.iter_mut().zip(grow) {
+                    *dv += wt * gv;
+                }
+            }
+        }
+    }
+    for (r, row) in dx.chunks_exact_mut(g.w).enumerate() {
+        for (d, s) in row.iter_mut().zip(&dp[(r + g.p) * wp + g.p..]) {
+            *d += s;
+        }
+    }
+}
+
+/// `Σ a[k]·b[k]` with 8 partial sums (vectorisable, unlike one serial f32 sum).
+#[inline]
+fn dot8(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// [`dw_plane_dw`] for stride 1.
+fn dw_plane_dw_s1(gr: &[f32], x: &[f32], dwk: &mut [f32], g: &Geo) {
+    let (xp, wp) = padded_plane(x, g);
+    for u in 0..g.kh {
+        for v in 0..g.kw {
+            let mut acc = 0.0f32;
+            for (i, grow) in gr.chunks_exact(g.wo).enumerate() {
+                let off = (i + u * g.d) * wp + v * g.d;
+                acc += dot8(grow, &xp[off..off + g.wo]);
+            }
+            dwk[u * g.kw + v] += acc;
+        }
+    }
 }
 
 impl<'g> Var<'g> {

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use ndarray::{Axis, Zip};
 
 use crate::error::check_axis;
+use crate::ops::unary::exp_nonpos;
 use crate::{Array, Result, Var};
 
 impl<'g> Var<'g> {
@@ -23,11 +24,12 @@ impl<'g> Var<'g> {
             |xl, mut yl| {
                 let m = xl.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
                 let m = if m.is_finite() { m } else { 0.0 };
-                let mut s = 0.0f32;
-                for (y, &x) in yl.iter_mut().zip(xl.iter()) {
-                    *y = (x - m).exp();
-                    s += *y;
-                }
+                // exp first (a vectorised loop), then the sum.
+                yl.zip_mut_with(&xl, |y, &x| *y = exp_nonpos(x - m));
+                let s = match yl.as_slice() {
+                    Some(ys) => sum8(ys),
+                    None => yl.sum(),
+                };
                 if log {
                     let ls = s.ln();
                     for (y, &x) in yl.iter_mut().zip(xl.iter()) {
@@ -57,7 +59,7 @@ impl<'g> Var<'g> {
                     if log {
                         let sg: f32 = gl.sum();
                         for ((d, &g), &y) in dl.iter_mut().zip(gl.iter()).zip(yl.iter()) {
-                            *d += g - y.exp() * sg;
+                            *d += g - exp_nonpos(y) * sg;
                         }
                     } else {
                         let dot: f32 = gl.iter().zip(yl.iter()).map(|(a, b)| a * b).sum();
@@ -85,4 +87,17 @@ impl<'g> Var<'g> {
     pub fn log_softmax(&self, axis: usize) -> Result<Var<'g>> {
         self.softmax_impl(axis, true)
     }
+}
+
+/// `Σ v` with 8 partial sums, so that the loop vectorises.
+fn sum8(v: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let c = v.chunks_exact(8);
+    let tail: f32 = c.remainder().iter().sum();
+    for x in c {
+        for l in 0..8 {
+            acc[l] += x[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }

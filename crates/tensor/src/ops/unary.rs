@@ -33,7 +33,32 @@ pub fn erf(x: f32) -> f32 {
     let poly = t
         * (0.254_829_6
             + t * (-0.284_496_74 + t * (1.421_413_7 + t * (-1.453_152_1 + t * 1.061_405_4))));
-    (1.0 - poly * (-a * a).exp()).copysign(x)
+    (1.0 - poly * exp_nonpos(-a * a)).copysign(x)
+}
+
+/// `eˣ` for `x ≤ 0` without a libm call, so that loops over it vectorise: `x = n·ln 2 + r` with
+/// `|r| ≤ ln 2 / 2`, `eʳ` by the degree-7 Taylor-like minimax polynomial of Cephes' `expf`, and
+/// `2ⁿ` written into the exponent bits. Relative error ≤ 2e-7 on `[-87, 0]`; below −87 (where
+/// `eˣ` is under f32's normal range) it returns `e⁻⁸⁷`, and NaN stays NaN. Positive inputs are
+/// clamped to 0 (callers pass `x − max` or `−a²`).
+#[inline]
+pub fn exp_nonpos(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    let x = x.clamp(-87.0, 0.0);
+    // Round to nearest for x ≤ 0: truncation of (t − 0.5) toward zero.
+    let n = (x * LOG2E - 0.5) as i32;
+    let nf = n as f32;
+    let r = x - nf * LN2_HI - nf * LN2_LO;
+    let p = 1.987_569_1e-4_f32;
+    let p = p * r + 1.398_199_9e-3;
+    let p = p * r + 8.333_452e-3;
+    let p = p * r + 4.166_579_6e-2;
+    let p = p * r + 0.166_666_65;
+    let p = p * r + 0.5;
+    let er = p * r * r + r + 1.0;
+    er * f32::from_bits(((n + 127) as u32) << 23)
 }
 
 fn gelu_f(x: f32) -> f32 {
@@ -42,7 +67,7 @@ fn gelu_f(x: f32) -> f32 {
 
 fn gelu_df(x: f32) -> f32 {
     let cdf = 0.5 * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2));
-    let pdf = (-0.5 * x * x).exp() * 0.398_942_3; // 1/sqrt(2π)
+    let pdf = exp_nonpos(-0.5 * x * x) * 0.398_942_3; // 1/sqrt(2π)
     cdf + x * pdf
 }
 
@@ -234,6 +259,21 @@ mod erf_tests {
             sum += term / (2 * n + 1) as f64;
         }
         sum * 2.0 / std::f64::consts::PI.sqrt()
+    }
+
+    #[test]
+    fn exp_nonpos_matches_f64_exp() {
+        let mut worst = 0.0f64;
+        for i in 0..=870_000 {
+            let x = -(i as f32) * 1e-4;
+            let want = (x as f64).exp();
+            let rel = ((super::exp_nonpos(x) as f64 - want) / want).abs();
+            worst = worst.max(rel);
+        }
+        assert!(worst < 2e-7, "max relative error {worst:e}");
+        assert_eq!(super::exp_nonpos(0.0), 1.0);
+        assert!(super::exp_nonpos(-1000.0) < 1e-37 && super::exp_nonpos(-1000.0) >= 0.0);
+        assert!(super::exp_nonpos(f32::NAN).is_nan());
     }
 
     #[test]
