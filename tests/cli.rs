@@ -199,6 +199,10 @@ fn train_eval_infer_end_to_end() {
         "pose.icp=true",
         "--set",
         "pose.icp_starts=4",
+        "--set",
+        "pose.icp_points=256",
+        "--set",
+        "pose.icp_colour_weight=0.5",
     ]);
     let t3: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(ev3.join("table.json")).unwrap()).unwrap();
@@ -211,7 +215,9 @@ fn train_eval_infer_end_to_end() {
         serde_json::from_str(&std::fs::read_to_string(ev3.join("eval_config.json")).unwrap())
             .unwrap();
     assert!(
-        ec["icp"].as_bool() == Some(true) && ec["pose"]["icp_starts"].as_u64() == Some(4),
+        ec["icp"].as_bool() == Some(true)
+            && ec["pose"]["icp_starts"].as_u64() == Some(4)
+            && ec["pose"]["icp_points"].as_u64() == Some(256),
         "{ec}"
     );
     let eval_fails = |extra: [&str; 2], needle: &str| {
@@ -222,6 +228,8 @@ fn train_eval_infer_end_to_end() {
     eval_fails(["--object", "99"], "--object");
     eval_fails(["--set", "pose.bogus=1"], "pose.bogus");
     eval_fails(["--set", "pose.icp_starts=0"], "icp_starts");
+    eval_fails(["--set", "pose.icp_points=3"], "icp_points");
+    eval_fails(["--set", "pose.icp_colour_weight=-1"], "icp_colour_weight");
 
     let scene = data.join("test/000002");
     let overlay = dir.join("overlay.png");
@@ -256,6 +264,7 @@ fn train_eval_infer_end_to_end() {
         .sum();
     assert!((q - 1.0).abs() < 1e-6);
     assert!(v["ms"]["network"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["icp_points"].as_u64(), Some(0), "no ICP asked for: {v}");
     let rgb = image::open(scene.join("rgb/000001.png")).unwrap().to_rgb8();
     let ov = image::open(&overlay).unwrap().to_rgb8();
     // The overlay is the image plus a caption strip below it.

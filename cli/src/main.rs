@@ -116,7 +116,8 @@ struct InferArgs {
     /// Object id (required when the checkpoint has several objects).
     #[arg(long, required_unless_present = "model")]
     object: Option<u32>,
-    /// Object mesh in mm (PLY/OBJ) instead of the checkpoint's stored model points.
+    /// Object mesh in mm (PLY/OBJ) instead of the checkpoint's stored model points; also enables
+    /// the fine ICP stage (`pose.icp_points`), which samples the mesh densely.
     #[arg(long)]
     model: Option<PathBuf>,
     /// Draw the posed model points on the colour image into this PNG.

@@ -51,7 +51,8 @@ pub struct InferOptions {
     pub camera: PathBuf,
     /// Object id (class of the network).
     pub object: Option<u32>,
-    /// A mesh in mm to use instead of the checkpoint's stored model points.
+    /// A mesh in mm to use instead of the checkpoint's stored model points (and, sampled with
+    /// `pose.icp_points` points, by the fine ICP stage).
     pub model: Option<PathBuf>,
     /// Draw the posed model points on the colour image here.
     pub overlay: Option<PathBuf>,
@@ -96,6 +97,9 @@ pub struct InferOutput {
     pub score: f64,
     /// Candidates per branch (regression, scene→model, model→scene).
     pub candidates: [usize; 3],
+    /// Scene points of the last ICP stage: 0 without ICP, `pose.icp_points` when its fine stage
+    /// ran (it needs `--model`, the mesh), else the network's N.
+    pub icp_points: usize,
     /// Milliseconds per stage.
     pub ms: StageMs,
     /// The overlay written, if any.
@@ -515,11 +519,17 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
     let cache_ms = t2.elapsed().as_secs_f64() * 1e3;
     let inf = network_infer(net, store, &sample, &model, &cache)?;
     let t_icp = Instant::now();
-    let pose = if opts.icp || net.cfg.pose.icp {
+    let use_icp = opts.icp || net.cfg.pose.icp;
+    let pose = if use_icp {
         let fine = fine_sample.as_ref().zip(fine_model.as_ref());
         refine_icp_multi(&inf.pose, &sample, &model, fine, &net.cfg.pose)
     } else {
         inf.pose
+    };
+    let icp_points = match (use_icp, &fine_sample) {
+        (false, _) => 0,
+        (true, Some(s)) => s.scene_points.nrows(),
+        (true, None) => sample.scene_points.nrows(),
     };
     let icp_ms = t_icp.elapsed().as_secs_f64() * 1e3;
     let (r, t) = pose.to_bop_mm();
@@ -550,6 +560,7 @@ pub fn run(opts: &InferOptions) -> RunResult<InferOutput> {
         quaternion_wxyz: [q.w, q.i, q.j, q.k],
         score: confidence(inf.pose_step.spread_deg),
         candidates: inf.pose_step.num_candidates,
+        icp_points,
         ms: StageMs {
             load: load_ms,
             preprocess: pre_ms,
