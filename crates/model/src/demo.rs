@@ -53,8 +53,9 @@ pub fn demo_config() -> RunConfig {
         name: "demo".into(),
         model: ModelSpec {
             preset: "tiny".into(),
-            // ICP (on unless --no-icp) from 32 starts: benchmarks/accuracy.md.
-            overrides: match serde_json::json!({"pose": {"icp_starts": 32}}) {
+            // ICP (on unless --no-icp) from 32 starts, then its fine stage on 1024 points:
+            // benchmarks/accuracy.md and benchmarks/cli.md.
+            overrides: match serde_json::json!({"pose": {"icp_starts": 32, "icp_points": 1024}}) {
                 serde_json::Value::Object(m) => m,
                 _ => Default::default(),
             },
