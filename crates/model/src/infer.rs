@@ -611,42 +611,12 @@ mod tests {
 
     #[test]
     fn multi_start_icp_recovers_a_pose_single_start_icp_cannot() {
-        let to_arr = |v: &[Vector3<f64>]| {
-            ndarray::Array2::from_shape_fn((v.len(), 3), |(i, c)| v[i][c] as f32)
-        };
         let (mp, mn) = l_shape(500);
-        let obj = ObjectModel {
-            obj_id: 1,
-            points: to_arr(&mp),
-            normals: to_arr(&mn),
-            colors: ndarray::Array2::zeros((mp.len(), 3)),
-            eval_points: mp.clone(),
-            diameter: 0.15,
-            symmetric: false,
-        };
+        let grey = vec![[0.5f32; 3]; mp.len()];
+        let obj = object(&mp, &mn, &grey);
         let gt = crate::synthetic::pose([0.4, -0.3, 0.9], [0.02, -0.01, 0.6]);
         // The scene: 400 of the model's own points, posed (so the model origin is exact).
-        let (sp, sn) = (&mp[..400], &mn[..400]);
-        let cam: Vec<Vector3<f64>> = sp.iter().map(|p| gt.apply(p)).collect();
-        let centroid = cam.iter().fold(Vector3::zeros(), |a, b| a + b) / cam.len() as f64;
-        let centred: Vec<Vector3<f64>> = cam.iter().map(|p| p - centroid).collect();
-        let nrm: Vec<Vector3<f64>> = sn.iter().map(|n| gt.rotate(n)).collect();
-        let s = Sample {
-            obj_id: 1,
-            rgb_crop: ndarray::Array3::zeros((3, 8, 8)),
-            scene_points: to_arr(&centred),
-            scene_normals: to_arr(&nrm),
-            choose: vec![0; centred.len()],
-            centroid,
-            gt: Some(gt),
-            diameter: 0.15,
-            symmetric: false,
-            origin: SampleOrigin {
-                scene_id: 0,
-                im_id: 0,
-                gt_idx: 0,
-            },
-        };
+        let s = posed_sample(&mp[..400], &mn[..400], &grey[..400], &gt);
         let err = |p: &ModelToCamera| {
             bipose_geom::rotation::rotation_error_deg(&p.cam_r_model, &gt.cam_r_model)
         };
