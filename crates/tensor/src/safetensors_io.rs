@@ -72,8 +72,53 @@ pub fn serialize_named(
         .iter()
         .map(|(k, v)| (k.clone(), v.clone()))
         .collect();
-    safetensors::tensor::serialize(views, if meta.is_empty() { None } else { Some(meta) })
-        .map_err(fmt)
+    let raw =
+        safetensors::tensor::serialize(views, if meta.is_empty() { None } else { Some(meta) })
+            .map_err(fmt)?;
+    canonical_header(&raw).map_err(|detail| TensorError::Format {
+        path: path.to_path_buf(),
+        detail,
+    })
+}
+
+/// The same safetensors bytes with the header's keys sorted (tensor names and metadata keys), so
+/// that equal inputs give equal files: `safetensors` takes the metadata as a `HashMap`, whose
+/// order changes from run to run. The data section is unchanged (its offsets are relative to it);
+/// the header is padded with spaces to a multiple of 8 bytes, as `safetensors` writes it.
+fn canonical_header(raw: &[u8]) -> std::result::Result<Vec<u8>, String> {
+    let len_bytes: [u8; 8] = raw
+        .get(..8)
+        .and_then(|b| b.try_into().ok())
+        .ok_or("serialised safetensors shorter than its header length")?;
+    let n = usize::try_from(u64::from_le_bytes(len_bytes)).map_err(|e| e.to_string())?;
+    let header = raw
+        .get(8..8 + n)
+        .ok_or("safetensors header length beyond the buffer")?;
+    let top: BTreeMap<String, serde_json::Value> =
+        serde_json::from_slice(header).map_err(|e| e.to_string())?;
+    let top: BTreeMap<String, serde_json::Value> = top
+        .into_iter()
+        .map(|(k, v)| {
+            let v = match v {
+                serde_json::Value::Object(m) => serde_json::to_value(
+                    m.into_iter()
+                        .collect::<BTreeMap<String, serde_json::Value>>(),
+                )
+                .map_err(|e| e.to_string())?,
+                other => other,
+            };
+            Ok((k, v))
+        })
+        .collect::<std::result::Result<_, String>>()?;
+    let mut h = serde_json::to_vec(&top).map_err(|e| e.to_string())?;
+    while h.len() % 8 != 0 {
+        h.push(b' ');
+    }
+    let mut out = Vec::with_capacity(8 + h.len() + raw.len() - 8 - n);
+    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&raw[8 + n..]);
+    Ok(out)
 }
 
 /// Reads every tensor of a safetensors file as f32 arrays, plus its metadata.

@@ -348,3 +348,32 @@ fn safetensors_layout_follows_the_spec() {
     assert_eq!(vals, vec![1.0, -2.0, 3.5, 4.0]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn equal_stores_give_byte_identical_files() {
+    // `safetensors` takes the metadata as a HashMap; the header is written with sorted keys, so
+    // two saves of the same store and metadata are the same bytes, and they read back.
+    let dir = tmpdir("canonical");
+    let mut s = ParamStore::new();
+    for (i, name) in ["z.w", "a.b", "m"].iter().enumerate() {
+        s.add(
+            name,
+            Array::from_shape_vec(vec![3], vec![i as f32, 1.5, -2.0]).unwrap(),
+        )
+        .unwrap();
+    }
+    let meta: BTreeMap<String, String> = (0..12)
+        .map(|i| (format!("key{i}"), format!("value {i}")))
+        .collect();
+    let (p1, p2) = (dir.join("1.safetensors"), dir.join("2.safetensors"));
+    s.save_safetensors(&p1, &meta).unwrap();
+    s.save_safetensors(&p2, &meta).unwrap();
+    let (b1, b2) = (std::fs::read(&p1).unwrap(), std::fs::read(&p2).unwrap());
+    assert_eq!(b1, b2);
+    let n = u64::from_le_bytes(b1[..8].try_into().unwrap()) as usize;
+    assert_eq!(n % 8, 0, "header padded to 8 bytes");
+    let (arrays, back) = bipose_tensor::safetensors_io::read_named(&p1).unwrap();
+    assert_eq!(back, meta);
+    assert_eq!(arrays["z.w"].as_slice().unwrap(), &[0.0, 1.5, -2.0]);
+    std::fs::remove_dir_all(&dir).ok();
+}
