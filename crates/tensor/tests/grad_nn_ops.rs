@@ -192,6 +192,30 @@ fn conv2d_matches_naive_loops() {
 }
 
 #[test]
+fn conv2d_large_enough_for_the_parallel_paths_matches_naive_loops() {
+    // im2col of 8·3·3 rows × 24·24 columns and a 24×24 depthwise plane per channel: above the
+    // parallel threshold, so the multi-threaded paths run (on a pool of more than one thread).
+    let p = |groups| Conv2dParams {
+        stride: 1,
+        padding: 1,
+        dilation: 1,
+        groups,
+    };
+    for (k, (o, groups)) in [(4usize, 1usize), (8, 8)].into_iter().enumerate() {
+        let (c, h, w) = (8usize, 24usize, 24usize);
+        let x = rand_array(&[1, c, h, w], 700 + k as u64, -1.0, 1.0);
+        let wt = rand_array(&[o, c / groups, 3, 3], 800 + k as u64, -1.0, 1.0);
+        let g = Graph::no_grad();
+        let y = g
+            .constant(x.clone())
+            .conv2d(g.constant(wt.clone()), None, p(groups))
+            .unwrap();
+        let r = naive_conv(&x, &wt, None, p(groups));
+        close(&y.value(), r.as_slice().unwrap(), 1e-4);
+    }
+}
+
+#[test]
 fn conv2d_gradcheck() {
     for (k, &(c, o, ks, h, w, p)) in conv_cases().iter().enumerate() {
         let x = rand_array(&[2, c, h, w], 400 + k as u64, -1.0, 1.0);

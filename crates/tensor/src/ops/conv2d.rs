@@ -75,22 +75,31 @@ fn im2col(x: ArrayView3<f32>, g: &Geo) -> Array2<f32> {
         // Unreachable: both arrays are in standard layout.
         return cols;
     };
-    for c in 0..cg {
+    // One channel's kh·kw rows of `cols` at a time, in parallel for large inputs.
+    let per_channel = g.kh * g.kw * hw;
+    let channel = |(c, cc): (usize, &mut [f32])| {
         let xplane = &xs[c * g.h * g.w..(c + 1) * g.h * g.w];
         for u in 0..g.kh {
             for v in 0..g.kw {
-                let row = (c * g.kh + u) * g.kw + v;
+                let row = u * g.kw + v;
                 let off = (v * g.d) as isize - g.p as isize;
                 let (lo, hi) = col_range(off, g.s, g.w, g.wo);
                 for i in 0..g.ho {
                     let Some(yi) = g.src(i, u, g.h) else { continue };
                     let xrow = &xplane[yi * g.w..(yi + 1) * g.w];
-                    let crow = &mut cs[row * hw + i * g.wo..row * hw + (i + 1) * g.wo];
+                    let crow = &mut cc[row * hw + i * g.wo..row * hw + (i + 1) * g.wo];
                     for (j, cv) in crow.iter_mut().enumerate().take(hi).skip(lo) {
                         *cv = xrow[((j * g.s) as isize + off) as usize];
                     }
                 }
             }
+        }
+    };
+    if per_channel > 0 {
+        if cs.len() >= crate::par::PAR_MIN_ELEMS && rayon::current_num_threads() > 1 {
+            cs.par_chunks_mut(per_channel).enumerate().for_each(channel);
+        } else {
+            cs.chunks_mut(per_channel).enumerate().for_each(channel);
         }
     }
     cols

@@ -240,15 +240,8 @@ impl<'g> Var<'g> {
             .view()
             .into_dimensionality::<ndarray::Ix2>()
             .map_err(|e| shape_err("gather_columns_t", &in_shape, &[c, d], e.to_string()))?;
-        let xt = x2.t(); // [d, c], rows are strided columns of x
-        let mut v = Vec::with_capacity(idx.len() * c);
-        for &i in idx {
-            if i == d {
-                v.extend(std::iter::repeat_n(0.0f32, c));
-            } else {
-                v.extend(xt.row(i).iter().copied());
-            }
-        }
+        let xs = x2.as_standard_layout();
+        let v = gather_columns_t_fwd(xs.as_slice().unwrap_or(&[]), c, d, idx);
         let y = crate::Array::from_shape_vec(IxDyn(&[idx.len(), c]), v).map_err(|e| {
             shape_err(
                 "gather_columns_t",
@@ -278,6 +271,40 @@ impl<'g> Var<'g> {
             }
         }))
     }
+}
+
+/// `out[k, ch] = x[ch, idx[k]]` (0 for `idx[k] == d`) of a row-major `x [c, d]`, parallel over
+/// blocks of output rows. Within a block the channels go 16 at a time, so that each output cache
+/// line is written whole while its 16 source rows stay in cache; reading `x`'s columns one after
+/// the other instead strides by `d` floats on every element.
+fn gather_columns_t_fwd(xs: &[f32], c: usize, d: usize, idx: &[usize]) -> Vec<f32> {
+    use rayon::prelude::*;
+    const ROWS: usize = 256;
+    const CH: usize = 16;
+    let mut v = vec![0.0f32; idx.len() * c];
+    if c == 0 || xs.len() != c * d {
+        return v;
+    }
+    let block = |(out, ids): (&mut [f32], &[usize])| {
+        for cb in (0..c).step_by(CH) {
+            let ce = (cb + CH).min(c);
+            for (r, &i) in ids.iter().enumerate() {
+                if i < d {
+                    for (j, o) in out[r * c + cb..r * c + ce].iter_mut().enumerate() {
+                        *o = xs[(cb + j) * d + i];
+                    }
+                }
+            }
+        }
+    };
+    if v.len() >= crate::par::PAR_MIN_ELEMS && rayon::current_num_threads() > 1 {
+        v.par_chunks_mut(ROWS * c)
+            .zip(idx.par_chunks(ROWS))
+            .for_each(block);
+    } else {
+        v.chunks_mut(ROWS * c).zip(idx.chunks(ROWS)).for_each(block);
+    }
+    v
 }
 
 /// Concatenates along `axis`.
@@ -335,13 +362,18 @@ mod gather_columns_t_tests {
     /// (with repeated indices and padding entries).
     #[test]
     fn gather_columns_t_matches_composite() {
-        let (c, d) = (3usize, 5usize);
+        check(3, 5, &[4, 0, 5, 2, 4, 5, 1]);
+        // Above the parallel threshold, with a channel count that is not a multiple of 16.
+        let idx: Vec<usize> = (0..1500).map(|k| (k * 7919) % 301).collect();
+        check(37, 300, &idx);
+    }
+
+    fn check(c: usize, d: usize, idx: &[usize]) {
         let xv = Array::from_shape_vec(
             IxDyn(&[c, d]),
             (0..c * d).map(|i| (i as f32 * 0.37).sin()).collect(),
         )
         .unwrap_or_else(|_| Array::zeros(IxDyn(&[c, d])));
-        let idx = [4usize, 0, 5, 2, 4, 5, 1];
         let wv = Array::from_shape_vec(
             IxDyn(&[idx.len(), c]),
             (0..idx.len() * c).map(|i| 1.0 + i as f32 * 0.1).collect(),
@@ -351,12 +383,12 @@ mod gather_columns_t_tests {
             let g = Graph::new();
             let x = g.variable(xv.clone());
             let y = if fused {
-                x.gather_columns_t(&idx).unwrap()
+                x.gather_columns_t(idx).unwrap()
             } else {
                 let z = g.constant(Array::zeros(IxDyn(&[c, 1])));
                 concat(&[x, z], 1)
                     .unwrap()
-                    .index_select(1, &idx)
+                    .index_select(1, idx)
                     .unwrap()
                     .transpose(0, 1)
                     .unwrap()
@@ -374,11 +406,16 @@ mod gather_columns_t_tests {
         let (y0, g0) = run(false);
         assert_eq!(y1.shape(), &[idx.len(), c]);
         assert!(y1.iter().zip(y0.iter()).all(|(a, b)| (a - b).abs() <= 1e-6));
-        assert!(y1.row_is_zero(2) && !y1.row_is_zero(0));
+        for (k, &i) in idx.iter().enumerate() {
+            assert_eq!(
+                y1.row_is_zero(k),
+                i == d || (0..c).all(|ch| xv[[ch, i]] == 0.0)
+            );
+        }
         assert_eq!(g1.shape(), g0.shape());
         assert!(g1.iter().zip(g0.iter()).all(|(a, b)| (a - b).abs() <= 1e-5));
         let g = Graph::no_grad();
-        assert!(g.constant(xv.clone()).gather_columns_t(&[6]).is_err());
+        assert!(g.constant(xv.clone()).gather_columns_t(&[d + 1]).is_err());
     }
 
     trait RowZero {
