@@ -225,7 +225,7 @@ pub fn load_gray8(path: &Path) -> Result<image::GrayImage, DataError> {
     }
 }
 
-/// Reads a mask image (8-bit grey or RGB[A]) with `rule`; with
+/// Reads a mask image (8-bit grey or RGB(A)) with `rule`; with
 /// [`MaskRule::Equals`] every colour channel must equal the value.
 pub fn load_mask(path: &Path, rule: MaskRule) -> Result<Mask, DataError> {
     let img = open_image(path, "mask image")?;
@@ -301,7 +301,7 @@ pub fn write_depth_png(
 }
 
 /// Saves an image as PNG atomically (encode in memory, then
-/// [`crate::error::write_atomic`]).
+/// `crate::error::write_atomic`).
 pub fn save_png(path: &Path, img: &DynamicImage) -> Result<(), DataError> {
     let mut bytes = Vec::new();
     img.write_to(

@@ -1,4 +1,4 @@
-//! The network configuration: every size of architecture.md §3 and every **[choice]** as a field,
+//! The network configuration: every size of architecture.md §3 and every **\[choice\]** as a field,
 //! with the named presets `paper`, `cpu` and `tiny`.
 //!
 //! Configs are plain serde structs (`deny_unknown_fields`), so a misspelt key in a JSON file is an
@@ -28,7 +28,7 @@ pub enum AttentionSource {
 pub enum AttentionMode {
     /// Paper-literal: `a_s = M[i, :]`, `a_m = M[:, j]` (N extra channels).
     Rows,
-    /// **[choice]** `a_s = M·[X_m, N_m, F_m]`, `a_m = M̃ᵀ·[X_s, N_s, F_s]` with `M̃` column-normalised.
+    /// **\[choice\]** `a_s = M·[X_m, N_m, F_m]`, `a_m = M̃ᵀ·[X_s, N_s, F_s]` with `M̃` column-normalised.
     Weighted,
 }
 
@@ -92,7 +92,7 @@ pub struct PpfConfig {
 pub enum SymmetricTargets {
     /// BiCo-Net: the network's own detached regression pose (mean of the per-point poses).
     SelfPose,
-    /// **[choice]** the symmetry-equivalent GT pose nearest to the network's regression pose.
+    /// **\[choice\]** the symmetry-equivalent GT pose nearest to the network's regression pose.
     NearestSymmetry,
 }
 
@@ -119,7 +119,7 @@ pub enum FusionMode {
     /// Element-wise mean of all rotations and translations (BiCo-Net, paper-literal; the rotation
     /// part is not exactly a rotation).
     Mean,
-    /// **[choice]** the mean projected onto SO(3).
+    /// **\[choice\]** the mean projected onto SO(3).
     MeanSo3,
     /// Markley's quaternion average.
     Markley,
@@ -222,7 +222,7 @@ pub struct ModelConfig {
     pub loss: LossConfig,
     /// The pose step.
     pub pose: PoseConfig,
-    /// **[choice]** compute broadcast vectors before a linear layer as a per-sample bias (fast,
+    /// **\[choice\]** compute broadcast vectors before a linear layer as a per-sample bias (fast,
     /// same parameters and result); `false` is the paper-literal concatenation.
     pub broadcast_as_bias: bool,
     /// Samples per optimiser step (gradient accumulation; 8).

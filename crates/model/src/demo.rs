@@ -9,7 +9,7 @@
 //! 3. evaluates the best checkpoint on the test split ([`crate::eval`], `OUT/eval`: table,
 //!    results CSV, curve PNG), each estimate refined by point-to-plane ICP
 //!    ([`crate::infer::refine_icp`]) unless `icp` is off;
-//! 4. runs [`crate::infer`] on the first test crop and draws the overlay (`OUT/overlay.png`).
+//! 4. runs [`crate::infer::run`] on the first test crop and draws the overlay (`OUT/overlay.png`).
 //!
 //! The settings (20 epochs of 500 on-the-fly samples, lr 1e-3 with ×0.3 and ×0.1 steps, ICP on)
 //! were chosen on a separately generated validation set (same generator, seed 9999), not on the

@@ -1,7 +1,7 @@
 //! `bipose eval`: scores pose estimates on a dataset's test split.
 //!
 //! Estimates come either from a checkpoint (every scored GT instance is preprocessed with its
-//! **GT visible mask** and run through [`crate::infer`]; an instance whose crop has no valid depth
+//! **GT visible mask** and run through [`crate::infer()`]; an instance whose crop has no valid depth
 //! gets no estimate) or from any method's BOP19 results CSV (`--results`). GT instances are the
 //! ones listed in `test_targets_bop19.json` when the dataset has it (the BOP convention: for each
 //! target `(scene, image, object, inst_count)` the first `inst_count` GT instances of that object

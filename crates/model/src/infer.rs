@@ -6,7 +6,7 @@
 //! (`camera.json`: `fx, fy, cx, cy, width, height, depth_scale`) and the object (an id of the
 //! checkpoint, whose stored model points are used, or a mesh in millimetres).
 //! The sample is preprocessed like the training data (`bipose_data::make_sample`), then
-//! [`crate::infer`] gives the camera-frame pose. Output ([`InferOutput`]): `R` (row-major), `t` in
+//! [`crate::infer()`] gives the camera-frame pose. Output ([`InferOutput`]): `R` (row-major), `t` in
 //! mm, the quaternion (w, x, y, z), a confidence score and the milliseconds of each stage.
 //!
 //! The score is `1 / (1 + s/10°)` with `s` the mean angle between the fused candidates and the
@@ -270,7 +270,7 @@ fn icp_fitness(
 }
 
 /// ICP as configured by `pose` (`icp_init`, `icp_starts`, `icp_colour_weight`): each start is
-/// refined with [`refine_icp`] and scored by [`icp_fitness`] (truncation 0.05·diameter). Of the
+/// refined with [`refine_icp`] and scored by `icp_fitness` (truncation 0.05·diameter). Of the
 /// refined poses within [`ICP_FIT_TIE`] of the best score, the one nearest to the starting
 /// rotation wins. With one start from the network's pose this is [`refine_icp`] itself.
 ///

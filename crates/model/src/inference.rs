@@ -1,5 +1,5 @@
 //! Inference on one sample: the network under `Graph::no_grad` with the per-object
-//! [`ModelCache`], then the pose step ([`crate::pose_step`]); the output pose is in the camera frame
+//! [`ModelCache`], then the pose step ([`crate::pose_step()`]); the output pose is in the camera frame
 //! (centroid added back to the translation).
 
 use crate::error::{ModelError, Result};

@@ -4,8 +4,8 @@
 //! Entry points other crates call:
 //! - [`ModelConfig::preset`] / [`ModelConfig::load`] → [`Network::new`] (parameters in a
 //!   `bipose_tensor::ParamStore`);
-//! - [`train_step`] (a batch of samples → losses + summed gradients);
-//! - [`ModelCache::build`] then [`infer`] (a sample → camera-frame pose + timings);
+//! - [`train_step()`] (a batch of samples → losses + summed gradients);
+//! - [`ModelCache::build`] then [`infer()`] (a sample → camera-frame pose + timings);
 //! - [`checkpoint::save`] / [`checkpoint::load`].
 
 pub mod atomic;

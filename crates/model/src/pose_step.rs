@@ -9,7 +9,7 @@
 //!   normal), FPS on the CAD points.
 //! - Fusion of all candidates ([`crate::config::FusionMode`]).
 //!
-//! Everything here is in the centred camera frame; [`crate::infer`] adds the centroid back.
+//! Everything here is in the centred camera frame; [`crate::infer()`] adds the centroid back.
 
 use crate::config::{FusionMode, ModelConfig};
 use crate::error::{ModelError, Result};

@@ -8,7 +8,7 @@
 //!
 //! Symmetric objects, from `loss.symmetric_from_epoch` on, take the target pose from the
 //! network's own detached regression (BiCo-Net: the plain mean of the per-point rotation matrices
-//! and translations, not orthonormalised) or **[choice]** the symmetry-equivalent GT pose
+//! and translations, not orthonormalised) or **\[choice\]** the symmetry-equivalent GT pose
 //! `(R·S, t)` whose rotation is nearest (Frobenius) to that mean.
 
 use crate::config::{ModelConfig, PpfConfig};
