@@ -93,7 +93,14 @@ eval_rows=(
   "lmo-val-fine-colour1|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=1|synth-lmo-val"
   "lm-val-fine-colour2|lm-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=2|synth-lm-val"
   "lmo-val-fine-colour2|lmo-full|pose.fusion=mean_so3 pose.icp=true pose.icp_starts=64 pose.icp_points=1024 pose.icp_colour_weight=2|synth-lmo-val"
+  # The start count and the tie tolerance, checked on the validation splits with the rest of the
+  # shipped default (they were first picked on test frames, before the splits existed).
 )
+D="pose.fusion=mean_so3 pose.icp=true pose.icp_points=1024 pose.icp_colour_weight=0.5"
+for ds in lm lmo; do
+  for st in 16 32 128; do eval_rows+=("$ds-val-starts$st|$ds-full|$D pose.icp_starts=$st|synth-$ds-val"); done
+  for t in 0 0.02 0.05; do eval_rows+=("$ds-val-tie$t|$ds-full|$D pose.icp_starts=64 pose.icp_tie=$t|synth-$ds-val"); done
+done
 for r in "${train_rows[@]}"; do
   n="${r%%|*}"
   case " ${eval_rows[*]} " in *" $n|$n|"*) ;; *) eval_rows+=("$n|$n|pose.fusion=mean_so3 pose.icp=false") ;; esac

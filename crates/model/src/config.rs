@@ -175,6 +175,14 @@ pub struct PoseConfig {
     /// dataset's `models/`, or `infer --model`).
     #[serde(default)]
     pub icp_points: usize,
+    /// ICP poses whose score is within this much of the best count as a tie, which goes to the
+    /// pose nearest the network's rotation (scores are in units of the truncation distance).
+    #[serde(default = "default_icp_tie")]
+    pub icp_tie: f64,
+}
+
+fn default_icp_tie() -> f64 {
+    crate::infer::ICP_FIT_TIE
 }
 
 fn default_icp_starts() -> usize {
@@ -290,6 +298,7 @@ impl ModelConfig {
                 icp_init: IcpInit::Network,
                 icp_colour_weight: 0.0,
                 icp_points: 0,
+                icp_tie: crate::infer::ICP_FIT_TIE,
             },
             broadcast_as_bias: true,
             accumulate: 8,
@@ -610,6 +619,12 @@ impl ModelConfig {
                     "must be 0 (off) or in 16..=65536, got {}",
                     self.pose.icp_points
                 ),
+            );
+        }
+        if !(self.pose.icp_tie >= 0.0 && self.pose.icp_tie.is_finite()) {
+            return bad(
+                "pose.icp_tie",
+                format!("must be finite and ≥ 0, got {}", self.pose.icp_tie),
             );
         }
         if !(self.pose.icp_colour_weight >= 0.0 && self.pose.icp_colour_weight.is_finite()) {

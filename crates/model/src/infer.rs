@@ -271,7 +271,7 @@ fn icp_fitness(
 
 /// ICP as configured by `pose` (`icp_init`, `icp_starts`, `icp_colour_weight`): each start is
 /// refined with [`refine_icp`] and scored by `icp_fitness` (truncation 0.05·diameter). Of the
-/// refined poses within [`ICP_FIT_TIE`] of the best score, the one nearest to the starting
+/// refined poses within `icp_tie` of the best score, the one nearest to the starting
 /// rotation wins. With one start from the network's pose this is [`refine_icp`] itself.
 ///
 /// With `fine` (the same instance sampled with `pose.icp_points` scene points, and the object
@@ -324,12 +324,16 @@ pub fn refine_icp_multi(
                 .collect();
         }
     }
-    pick_icp_pose(found, &base).unwrap_or_else(|| coarse.refine(&base))
+    pick_icp_pose(found, &base, cfg.icp_tie).unwrap_or_else(|| coarse.refine(&base))
 }
 
-/// Of the scored poses within [`ICP_FIT_TIE`] of the best score, the one nearest to `base`'s
-/// rotation; `None` when no score is finite.
-fn pick_icp_pose(scored: Vec<(f64, ModelToCamera)>, base: &ModelToCamera) -> Option<ModelToCamera> {
+/// Of the scored poses within `tie` of the best score, the one nearest to `base`'s rotation;
+/// `None` when no score is finite.
+fn pick_icp_pose(
+    scored: Vec<(f64, ModelToCamera)>,
+    base: &ModelToCamera,
+    tie: f64,
+) -> Option<ModelToCamera> {
     let best = scored.iter().map(|x| x.0).fold(f64::INFINITY, f64::min);
     if !best.is_finite() {
         return None;
@@ -339,7 +343,7 @@ fn pick_icp_pose(scored: Vec<(f64, ModelToCamera)>, base: &ModelToCamera) -> Opt
     // seen the colours).
     scored
         .into_iter()
-        .filter(|x| x.0 <= best + ICP_FIT_TIE)
+        .filter(|x| x.0 <= best + tie)
         .map(|(_, p)| {
             let d = bipose_geom::rotation::rotation_error_deg(&p.cam_r_model, &base.cam_r_model);
             (d, p)
@@ -352,8 +356,9 @@ fn pick_icp_pose(scored: Vec<(f64, ModelToCamera)>, base: &ModelToCamera) -> Opt
 /// refines again (`pose.icp_points`).
 pub const ICP_FINE_CANDIDATES: usize = 8;
 
-/// Fits within this much (in units of the truncation distance) of the best ICP start count as a
-/// tie, broken by closeness to the starting rotation ([`refine_icp_multi`]).
+/// The default of `pose.icp_tie`: fits within this much (in units of the truncation distance) of
+/// the best ICP start count as a tie, broken by closeness to the starting rotation
+/// ([`refine_icp_multi`]).
 pub const ICP_FIT_TIE: f64 = 0.01;
 
 /// The confidence score from the candidates' spread (degrees): `1 / (1 + spread/10)`.
