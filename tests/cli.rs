@@ -230,6 +230,7 @@ fn train_eval_infer_end_to_end() {
     eval_fails(["--set", "pose.icp_starts=0"], "icp_starts");
     eval_fails(["--set", "pose.icp_points=3"], "icp_points");
     eval_fails(["--set", "pose.icp_colour_weight=-1"], "icp_colour_weight");
+    eval_fails(["--set", "pose.icp_tie=-0.5"], "icp_tie");
 
     let scene = data.join("test/000002");
     let overlay = dir.join("overlay.png");

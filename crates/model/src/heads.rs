@@ -78,7 +78,8 @@ pub struct Head {
 }
 
 impl Head {
-    /// The first layer's pre-activation from the input blocks, fast or paper-literal.
+    /// The first layer's activation `relu(l1(parts))` from the input blocks, fast (one node with
+    /// the ReLU fused) or paper-literal.
     ///
     /// # Shapes
     /// - `parts`: blocks adding up to `in_dim` channels, `n` = N → `[N, h₁]`
@@ -90,17 +91,17 @@ impl Head {
         broadcast_as_bias: bool,
     ) -> Result<Var<'g>> {
         if broadcast_as_bias {
-            Ok(self.l1.forward_parts(f, parts)?)
+            Ok(self.l1.forward_parts_relu(f, parts)?)
         } else {
-            Ok(self.l1.forward_concat(f, n, parts)?)
+            Ok(self.l1.forward_concat(f, n, parts)?.relu())
         }
     }
 
-    /// The rest of the head after the first layer's pre-activation, for class `cls`.
+    /// The rest of the head after the first layer's activation ([`Head::first`]), for class `cls`.
     ///
     /// # Shapes
-    /// - `pre`: `[N, h₁]` → `[N, k]`
-    pub fn finish<'g>(&self, f: &Fwd<'g>, pre: Var<'g>, cls: usize) -> Result<Var<'g>> {
+    /// - `h1`: `[N, h₁]` → `[N, k]`
+    pub fn finish<'g>(&self, f: &Fwd<'g>, h1: Var<'g>, cls: usize) -> Result<Var<'g>> {
         let k = self.cfg.k;
         if cls >= self.cfg.num_obj {
             return Err(ModelError::Input {
@@ -109,7 +110,7 @@ impl Head {
                 got: cls.to_string(),
             });
         }
-        let h = self.l2.forward_relu(f, pre.relu())?; // [N, h₂]
+        let h = self.l2.forward_relu(f, h1)?; // [N, h₂]
         let h = self.l3.forward_relu(f, h)?; // [N, h₃]
         let w = f.param(self.l4.weight).slice(0, cls * k, (cls + 1) * k)?; // [k, h₃]
         let b = match self.l4.bias {

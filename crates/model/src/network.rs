@@ -439,7 +439,7 @@ impl Network {
         } else {
             None
         };
-        let m2s_pre = match (fast, ms.m2s_pre) {
+        let m2s_h1 = match (fast, ms.m2s_pre) {
             (true, Some(pre)) => {
                 let d = cfg.model_encoder.out;
                 let mut rest = vec![Input::Broadcast(gp)];
@@ -448,7 +448,7 @@ impl Network {
                 }
                 self.head_m2s
                     .l1
-                    .forward_columns_onto(f, d, &rest, false, Some(pre))?
+                    .forward_columns_onto_relu(f, d, &rest, false, Some(pre))?
             }
             _ => {
                 let mut parts = vec![Input::Points(ms.f_m), Input::Broadcast(gp)];
@@ -457,8 +457,8 @@ impl Network {
                 }
                 self.head_m2s.first(f, n, &parts, fast)?
             }
-        }; // [N, h1]
-        let m2s = self.head_m2s.finish(f, m2s_pre, cls)?; // [N, 6]
+        }; // [N, h1], after the ReLU
+        let m2s = self.head_m2s.finish(f, m2s_h1, cls)?; // [N, 6]
 
         let points = xs.slice(1, 0, 3)?; // [N, 3]
         Ok(Outputs {

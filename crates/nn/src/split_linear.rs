@@ -46,6 +46,12 @@ impl Linear {
     /// - `parts`: `Points [N, cₖ]` and `Broadcast [1, cₗ]`, `Σ c = in` → `[N, out]`
     ///   (`[1, out]` when every part is a broadcast).
     pub fn forward_parts<'g>(&self, f: &Fwd<'g>, parts: &[Input<'g>]) -> Result<Var<'g>> {
+        self.check_parts(parts)?;
+        self.forward_columns(f, 0, parts, true)
+    }
+
+    /// The parts must cover exactly the layer's input channels.
+    fn check_parts(&self, parts: &[Input<'_>]) -> Result<()> {
         let total: usize = parts.iter().map(Input::width).sum();
         if total != self.in_dim {
             return Err(NnError::Shape {
@@ -54,7 +60,7 @@ impl Linear {
                 got: parts.iter().map(Input::width).collect(),
             });
         }
-        self.forward_columns(f, 0, parts, true)
+        Ok(())
     }
 
     /// The contribution of input columns `[col_start, col_start + Σ cₖ)` to the output, optionally
@@ -74,9 +80,9 @@ impl Linear {
     }
 
     /// [`Linear::forward_columns`] added onto `init` (e.g. a cached contribution of the other
-    /// columns): `init + Σ parts`, accumulated in one output buffer by the products themselves
-    /// (no separate add node). Each column block of the weight is a strided view
-    /// ([`Var::linear_cols`]), never a copy.
+    /// columns): `init + Σ parts`. The per-point parts are one node
+    /// ([`bipose_tensor::linear_cols_multi`]): one output buffer that every product accumulates
+    /// into, each column block of the weight a strided view, never a copy.
     ///
     /// # Shapes
     /// - `parts`: as in [`Linear::forward_parts`]; `init`: `[N, out]` → `[N, out]` (`[1, out]` when
@@ -88,6 +94,42 @@ impl Linear {
         parts: &[Input<'g>],
         with_bias: bool,
         init: Option<Var<'g>>,
+    ) -> Result<Var<'g>> {
+        self.columns(f, col_start, parts, with_bias, init, false)
+    }
+
+    /// `relu(`[`Linear::forward_columns_onto`]`)`, with the ReLU fused into the same node.
+    ///
+    /// # Shapes
+    /// as [`Linear::forward_columns_onto`]
+    pub fn forward_columns_onto_relu<'g>(
+        &self,
+        f: &Fwd<'g>,
+        col_start: usize,
+        parts: &[Input<'g>],
+        with_bias: bool,
+        init: Option<Var<'g>>,
+    ) -> Result<Var<'g>> {
+        self.columns(f, col_start, parts, with_bias, init, true)
+    }
+
+    /// `relu(`[`Linear::forward_parts`]`)`, with the ReLU fused into the per-point node.
+    ///
+    /// # Shapes
+    /// as [`Linear::forward_parts`]
+    pub fn forward_parts_relu<'g>(&self, f: &Fwd<'g>, parts: &[Input<'g>]) -> Result<Var<'g>> {
+        self.check_parts(parts)?;
+        self.columns(f, 0, parts, true, None, true)
+    }
+
+    fn columns<'g>(
+        &self,
+        f: &Fwd<'g>,
+        col_start: usize,
+        parts: &[Input<'g>],
+        with_bias: bool,
+        init: Option<Var<'g>>,
+        relu: bool,
     ) -> Result<Var<'g>> {
         let total: usize = parts.iter().map(Input::width).sum();
         if parts.is_empty() || col_start + total > self.in_dim {
@@ -134,28 +176,40 @@ impl Linear {
                 });
             }
         }
-        let mut points: Option<Var<'g>> = init;
-        for (part, &off) in parts.iter().zip(&offs) {
-            if let Input::Points(x) = part {
-                // The first per-point product carries the row as its bias: `[N, out]`; later
-                // ones accumulate onto the running sum.
-                let bias = match row.take() {
-                    Some(r) => Some(r.reshape(&[self.out_dim])?),
-                    None => None,
-                };
-                points = Some(x.linear_cols(w, off, bias, points)?);
-            }
+        let point_parts: Vec<(Var<'g>, usize)> = parts
+            .iter()
+            .zip(&offs)
+            .filter_map(|(part, &off)| match part {
+                Input::Points(x) => Some((*x, off)),
+                Input::Broadcast(_) => None,
+            })
+            .collect();
+        if point_parts.is_empty() {
+            let r = match (init, row) {
+                (Some(i), Some(r)) => i.add(r)?,
+                (Some(i), None) => i,
+                (None, Some(r)) => r,
+                (None, None) => {
+                    return Err(NnError::Shape {
+                        layer: "linear (columns)".into(),
+                        expected: "a non-empty part list".into(),
+                        got: vec![],
+                    })
+                }
+            };
+            return Ok(if relu { r.relu() } else { r });
         }
-        match (points, row) {
-            (Some(p), Some(r)) => Ok(p.add(r)?),
-            (Some(p), None) => Ok(p),
-            (None, Some(r)) => Ok(r),
-            (None, None) => Err(NnError::Shape {
-                layer: "linear (columns)".into(),
-                expected: "a non-empty part list".into(),
-                got: vec![],
-            }),
-        }
+        let bias = match row {
+            Some(r) => Some(r.reshape(&[self.out_dim])?),
+            None => None,
+        };
+        Ok(bipose_tensor::linear_cols_multi(
+            &point_parts,
+            w,
+            bias,
+            init,
+            relu,
+        )?)
     }
 
     /// The paper-literal path: broadcasts every `Broadcast` part to `n` rows, concatenates all parts

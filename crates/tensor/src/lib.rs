@@ -39,6 +39,7 @@ pub use error::{Result, TensorError};
 pub use graph::{Grads, Graph, Var};
 pub use init::{seeded_rng, Init, VarBuilder};
 pub use ops::conv2d::Conv2dParams;
+pub use ops::matmul::linear_cols_multi;
 pub use ops::shape::concat;
 pub use param_grads::ParamGrads;
 pub use schedule::StepSchedule;

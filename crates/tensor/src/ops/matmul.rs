@@ -424,6 +424,169 @@ impl<'g> Var<'g> {
     }
 }
 
+/// Several column blocks of one weight in one node, with an optional ReLU:
+/// `Y = act(Y₀ + Σᵢ Xᵢ·W[:, cᵢ..cᵢ+inᵢ]ᵀ + b)` for `parts = [(Xᵢ, cᵢ)]`. The output is written
+/// once (from `Y₀` or the bias rows) and every part's GEMM accumulates into it, so a layer split
+/// into several inputs costs no copies of the partial sums and no separate ReLU pass. Equal to a
+/// chain of [`Var::linear_cols`] followed by [`Var::relu`], up to rounding.
+///
+/// Gradients, with `G` masked by `Y > 0` when `relu`: `∂L/∂Xᵢ = G·W[:, cᵢ..]`,
+/// `∂L/∂W[:, cᵢ..cᵢ+inᵢ] += Gᵀ·Xᵢ`, `∂L/∂b = Σ_rows G`, `∂L/∂Y₀ = G`.
+///
+/// # Shapes
+/// `Xᵢ: [rows, inᵢ]` (the same rows), `w: [out, in_w]` with every `cᵢ + inᵢ ≤ in_w`, `b: [out]`,
+/// `init: [rows, out]` → `[rows, out]`.
+///
+/// # Errors
+/// No parts, parts of different graphs or row counts, or a column block outside `w`.
+pub fn linear_cols_multi<'g>(
+    parts: &[(Var<'g>, usize)],
+    w: Var<'g>,
+    b: Option<Var<'g>>,
+    init: Option<Var<'g>>,
+    relu: bool,
+) -> Result<Var<'g>> {
+    let op = "linear_cols_multi";
+    let Some(&(first, _)) = parts.first() else {
+        return Err(crate::TensorError::Invalid {
+            op,
+            detail: "no parts".into(),
+        });
+    };
+    let wv = w.value();
+    let sw = wv.shape().to_vec();
+    first.same_graph(op, &w)?;
+    if sw.len() != 2 {
+        return Err(shape_err(op, &first.shape(), &sw, "need w [out, in_w]"));
+    }
+    let out_f = sw[0];
+    let rows = first.shape().first().copied().unwrap_or(0);
+    let mut xs = Vec::with_capacity(parts.len());
+    for &(x, c0) in parts {
+        first.same_graph(op, &x)?;
+        let xv = x.value();
+        let sx = xv.shape().to_vec();
+        if sx.len() != 2 || sx[0] != rows || c0 + sx[1] > sw[1] {
+            return Err(shape_err(
+                op,
+                &sx,
+                &sw,
+                format!("need x [{rows}, in] and w [out, in_w] with {c0} + in <= in_w"),
+            ));
+        }
+        xs.push((x.id, xv, c0, sx[1]));
+    }
+    let bv = first.bias_value(op, b.as_ref(), &sw, out_f)?;
+    let iv = match &init {
+        Some(ii) => {
+            first.same_graph(op, ii)?;
+            let v = ii.value();
+            if v.shape() != [rows, out_f] {
+                return Err(shape_err(
+                    op,
+                    &[rows, out_f],
+                    v.shape(),
+                    "init must be [rows, out]",
+                ));
+            }
+            Some(v)
+        }
+        None => None,
+    };
+    // The output starts as Y₀ (+ b), or the bias rows, or zeros; every part then adds onto it.
+    let mut y = match (&iv, &bv) {
+        (Some(iv), bv) => {
+            let mut y = iv.as_standard_layout().into_owned();
+            if let Some(bv) = bv {
+                let b1 = bv
+                    .view()
+                    .into_shape_with_order((1, out_f))
+                    .map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?;
+                y += &b1;
+            }
+            y
+        }
+        (None, Some(bv)) => {
+            let b1: Vec<f32> = bv.iter().copied().collect();
+            let mut v = Vec::with_capacity(rows * out_f);
+            for _ in 0..rows {
+                v.extend_from_slice(&b1);
+            }
+            Array::from_shape_vec(IxDyn(&[rows, out_f]), v)
+                .map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?
+        }
+        (None, None) => Array::zeros(IxDyn(&[rows, out_f])),
+    };
+    {
+        let w2 = as2(&wv, out_f, sw[1]).ok_or_else(|| shape_err(op, &sw, &sw, "layout"))?;
+        let mut y2 = y
+            .view_mut()
+            .into_dimensionality::<Ix2>()
+            .map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?;
+        for (_, xv, c0, in_f) in &xs {
+            let x2 =
+                as2(xv, rows, *in_f).ok_or_else(|| shape_err(op, xv.shape(), &sw, "layout"))?;
+            let wc = w2.slice_axis(Axis(1), ndarray::Slice::from(*c0..c0 + in_f));
+            gemm(1.0, x2, wc.t(), 1.0, y2.view_mut());
+        }
+    }
+    if relu {
+        relu_inplace(&mut y);
+    }
+    let iw = w.id;
+    let ib = b.map(|bb| bb.id);
+    let ii = init.map(|v| v.id);
+    let mut parents: Vec<usize> = xs.iter().map(|x| x.0).collect();
+    parents.push(iw);
+    parents.extend(ib);
+    parents.extend(ii);
+    if !first.g.needs_grad(&parents) {
+        return Ok(first.g.push_op_boxed(y, false, None));
+    }
+    let y = Arc::new(y);
+    let yv = relu.then(|| Arc::clone(&y));
+    Ok(first.g.push_op_arc(y, &parents, move |g, s| {
+        let masked;
+        let g: &Array = match &yv {
+            Some(yv) => {
+                masked = relu_mask(g, yv);
+                &masked
+            }
+            None => g,
+        };
+        let (Some(g2), Some(w2)) = (as2(g, rows, out_f), as2(&wv, out_f, sw[1])) else {
+            return;
+        };
+        for (ix, xv, c0, in_f) in &xs {
+            let Some(x2) = as2(xv, rows, *in_f) else {
+                continue;
+            };
+            let cols = ndarray::Slice::from(*c0..c0 + in_f);
+            if s.wants(*ix) {
+                acc_gemm(s, *ix, xv.shape(), g2, w2.slice_axis(Axis(1), cols));
+            }
+            if s.wants(iw) {
+                let (slot, _) = s.slot(iw, &sw);
+                if let Ok(mut s2) = slot.view_mut().into_dimensionality::<Ix2>() {
+                    // The slot starts as zeros, so β = 1 is right for a fresh buffer too.
+                    gemm(1.0, g2.t(), x2, 1.0, s2.slice_axis_mut(Axis(1), cols));
+                }
+            }
+        }
+        if let Some(ib) = ib {
+            if s.wants(ib) {
+                let (slot, _) = s.slot(ib, &[out_f]);
+                for r in g2.outer_iter() {
+                    *slot += &r;
+                }
+            }
+        }
+        if let Some(ii) = ii {
+            s.acc_view(ii, g.view());
+        }
+    }))
+}
+
 /// `y ← max(y, 0)` in place, parallel above [`crate::par::PAR_MIN_ELEMS`].
 fn relu_inplace(y: &mut Array) {
     if y.len() >= crate::par::PAR_MIN_ELEMS && rayon::current_num_threads() > 1 {
@@ -514,6 +677,81 @@ mod tests {
             // Weight columns outside the block get no gradient.
             assert!(g1[1].iter().take(c0).all(|&v| v == 0.0));
         }
+    }
+
+    /// `linear_cols_multi` against `relu(init + Σ linear(slice of w) + b)` built from separate
+    /// nodes: values and every gradient, with and without each optional input, at a small size
+    /// and at one that takes the parallel GEMM paths.
+    #[test]
+    fn linear_cols_multi_matches_separate_nodes() {
+        for &(rows, out) in &[(3usize, 5usize), (600, 96)] {
+            // Two parts at columns 0 and 9 of a 20-column weight (columns 7, 8 and 17.. unused).
+            let (x1, x2) = (arr(&[rows, 7], 11), arr(&[rows, 8], 12));
+            let (w, b, y0) = (arr(&[out, 20], 13), arr(&[out], 14), arr(&[rows, out], 15));
+            for (with_b, with_init, relu) in [
+                (true, true, true),
+                (true, false, true),
+                (false, true, false),
+                (false, false, false),
+            ] {
+                let run = |fused: bool| {
+                    let g = Graph::new();
+                    let v = [&x1, &x2, &w, &b, &y0].map(|a| g.variable(a.clone()));
+                    let bv = with_b.then_some(v[3]);
+                    let iv = with_init.then_some(v[4]);
+                    let y = if fused {
+                        super::linear_cols_multi(&[(v[0], 0), (v[1], 9)], v[2], bv, iv, relu)
+                            .unwrap()
+                    } else {
+                        let p1 = v[0].linear(v[2].slice(1, 0, 7).unwrap(), bv).unwrap();
+                        let p2 = v[1].linear(v[2].slice(1, 9, 17).unwrap(), None).unwrap();
+                        let mut y = p1.add(p2).unwrap();
+                        if let Some(i) = iv {
+                            y = y.add(i).unwrap();
+                        }
+                        if relu {
+                            y.relu()
+                        } else {
+                            y
+                        }
+                    };
+                    let loss = y.mul(y).unwrap().sum_all();
+                    let gr = g.backward(loss).unwrap();
+                    let grads: Vec<Array> = v
+                        .iter()
+                        .map(|x| {
+                            gr.get(*x)
+                                .cloned()
+                                .unwrap_or_else(|| Array::zeros(IxDyn(&[0])))
+                        })
+                        .collect();
+                    (y.value().as_ref().clone(), grads)
+                };
+                let (y1, g1) = run(true);
+                let (y0r, g0) = run(false);
+                let close = |a: &Array, b: &Array| {
+                    a.shape() == b.shape()
+                        && a.iter()
+                            .zip(b.iter())
+                            .all(|(p, q)| (p - q).abs() <= 1e-4 * (1.0 + q.abs()))
+                };
+                let case = format!("rows {rows}, bias {with_b}, init {with_init}, relu {relu}");
+                assert!(close(&y1, &y0r), "values differ: {case}");
+                for (k, (a, b)) in g1.iter().zip(&g0).enumerate() {
+                    assert!(close(a, b), "gradient {k} differs: {case}");
+                }
+                if relu {
+                    assert!(y1.iter().all(|&v| v >= 0.0) && y1.iter().any(|&v| v == 0.0));
+                }
+            }
+        }
+        let g = Graph::no_grad();
+        let w = g.constant(arr(&[4, 5], 6));
+        let x = g.constant(arr(&[2, 3], 5));
+        let short = g.constant(arr(&[3, 2], 7));
+        assert!(super::linear_cols_multi(&[], w, None, None, false).is_err());
+        assert!(super::linear_cols_multi(&[(x, 3)], w, None, None, false).is_err());
+        assert!(super::linear_cols_multi(&[(x, 0), (short, 3)], w, None, None, false).is_err());
     }
 
     #[test]
