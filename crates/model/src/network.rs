@@ -448,7 +448,7 @@ impl Network {
                 }
                 self.head_m2s
                     .l1
-                    .forward_columns_onto_relu(f, d, &rest, false, Some(pre))?
+                    .forward_columns_onto(f, d, &rest, false, Some(pre), true)?
             }
             _ => {
                 let mut parts = vec![Input::Points(ms.f_m), Input::Broadcast(gp)];

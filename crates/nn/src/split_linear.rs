@@ -76,41 +76,7 @@ impl Linear {
         parts: &[Input<'g>],
         with_bias: bool,
     ) -> Result<Var<'g>> {
-        self.forward_columns_onto(f, col_start, parts, with_bias, None)
-    }
-
-    /// [`Linear::forward_columns`] added onto `init` (e.g. a cached contribution of the other
-    /// columns): `init + Σ parts`. The per-point parts are one node
-    /// ([`bipose_tensor::linear_cols_multi`]): one output buffer that every product accumulates
-    /// into, each column block of the weight a strided view, never a copy.
-    ///
-    /// # Shapes
-    /// - `parts`: as in [`Linear::forward_parts`]; `init`: `[N, out]` → `[N, out]` (`[1, out]` when
-    ///   all parts are broadcasts and `init` is `None`)
-    pub fn forward_columns_onto<'g>(
-        &self,
-        f: &Fwd<'g>,
-        col_start: usize,
-        parts: &[Input<'g>],
-        with_bias: bool,
-        init: Option<Var<'g>>,
-    ) -> Result<Var<'g>> {
-        self.columns(f, col_start, parts, with_bias, init, false)
-    }
-
-    /// `relu(`[`Linear::forward_columns_onto`]`)`, with the ReLU fused into the same node.
-    ///
-    /// # Shapes
-    /// as [`Linear::forward_columns_onto`]
-    pub fn forward_columns_onto_relu<'g>(
-        &self,
-        f: &Fwd<'g>,
-        col_start: usize,
-        parts: &[Input<'g>],
-        with_bias: bool,
-        init: Option<Var<'g>>,
-    ) -> Result<Var<'g>> {
-        self.columns(f, col_start, parts, with_bias, init, true)
+        self.forward_columns_onto(f, col_start, parts, with_bias, None, false)
     }
 
     /// `relu(`[`Linear::forward_parts`]`)`, with the ReLU fused into the per-point node.
@@ -119,10 +85,18 @@ impl Linear {
     /// as [`Linear::forward_parts`]
     pub fn forward_parts_relu<'g>(&self, f: &Fwd<'g>, parts: &[Input<'g>]) -> Result<Var<'g>> {
         self.check_parts(parts)?;
-        self.columns(f, 0, parts, true, None, true)
+        self.forward_columns_onto(f, 0, parts, true, None, true)
     }
 
-    fn columns<'g>(
+    /// [`Linear::forward_columns`] added onto `init` (e.g. a cached contribution of the other
+    /// columns), then the ReLU if `relu`: `act(init + Σ parts)`. The per-point parts are one node
+    /// ([`bipose_tensor::linear_cols_multi`]) with the ReLU fused: one output buffer that every
+    /// product accumulates into, each column block of the weight a strided view, never a copy.
+    ///
+    /// # Shapes
+    /// - `parts`: as in [`Linear::forward_parts`]; `init`: `[N, out]` → `[N, out]` (`[1, out]` when
+    ///   all parts are broadcasts and `init` is `None`)
+    pub fn forward_columns_onto<'g>(
         &self,
         f: &Fwd<'g>,
         col_start: usize,

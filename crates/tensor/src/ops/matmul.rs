@@ -244,21 +244,7 @@ impl<'g> Var<'g> {
         let ib = b.map(|bb| bb.id);
         let mut parents = vec![ix, iw];
         parents.extend(ib);
-        if !self.g.needs_grad(&parents) {
-            return Ok(self.g.push_op_boxed(y, false, None));
-        }
-        let y = Arc::new(y);
-        let yv = relu.then(|| Arc::clone(&y));
-        Ok(self.g.push_op_arc(y, &parents, move |g, s| {
-            // ∂L/∂(pre-activation): g itself, or g masked where the output is positive.
-            let masked;
-            let g: &Array = match &yv {
-                Some(yv) => {
-                    masked = relu_mask(g, yv);
-                    &masked
-                }
-                None => g,
-            };
+        Ok(push_linear(self.g, y, &parents, relu, move |g, s| {
             let (Some(g2), Some(x2), Some(w2)) = (
                 as2(g, rows, out_f),
                 as2(&x, rows, in_f),
@@ -286,17 +272,21 @@ impl<'g> Var<'g> {
 
 impl<'g> Var<'g> {
     /// Linear map through a block of the weight's input columns, accumulated onto an optional
-    /// initial value: `Y = Y₀ + X·W[:, c₀..c₀+in]ᵀ + b`. The column block is a strided view of
-    /// `W` handed to the GEMM (no copy of the weight), and `Y₀` is copied once into the output
-    /// which the GEMM then accumulates into (no separate add node). Equal to
-    /// `init.add(self.linear(w.slice(1, c₀, c₀ + in)?, b)?)` up to rounding.
+    /// initial value: `Y = Y₀ + X·W[:, c₀..c₀+in]ᵀ + b`, the one-part case of
+    /// [`linear_cols_multi`]. The column block is a strided view of `W` handed to the GEMM (no copy
+    /// of the weight), and `Y₀` is copied once into the output which the GEMM then accumulates
+    /// into (no separate add node). Equal to `init.add(self.linear(w.slice(1, c₀, c₀ + in)?, b)?)`
+    /// up to rounding.
     ///
     /// Gradients: `∂L/∂X = G·W[:, c₀..]`, `∂L/∂W[:, c₀..c₀+in] += Gᵀ·X` (other columns untouched),
     /// `∂L/∂b = Σ_rows G`, `∂L/∂Y₀ = G`.
     ///
     /// # Shapes
-    /// `self: [.., in]` (leading dims flattened), `w: [out, in_w]` with `col_start + in ≤ in_w`,
-    /// `b: [out]`, `init`: the output shape `[.., out]` → `[.., out]`.
+    /// `self: [rows, in]`, `w: [out, in_w]` with `col_start + in ≤ in_w`, `b: [out]`,
+    /// `init: [rows, out]` → `[rows, out]`.
+    ///
+    /// # Errors
+    /// As [`linear_cols_multi`].
     pub fn linear_cols(
         &self,
         w: Var<'g>,
@@ -304,123 +294,7 @@ impl<'g> Var<'g> {
         b: Option<Var<'g>>,
         init: Option<Var<'g>>,
     ) -> Result<Var<'g>> {
-        let op = "linear_cols";
-        self.same_graph(op, &w)?;
-        let x = self.value();
-        let wv = w.value();
-        let sx = x.shape().to_vec();
-        let sw = wv.shape().to_vec();
-        if sx.is_empty() || sw.len() != 2 || col_start + sx[sx.len() - 1] > sw[1] {
-            return Err(shape_err(
-                op,
-                &sx,
-                &sw,
-                format!("need x [.., in] and w [out, in_w] with {col_start} + in <= in_w"),
-            ));
-        }
-        let (out_f, in_f) = (sw[0], sx[sx.len() - 1]);
-        let rows: usize = sx[..sx.len() - 1].iter().product();
-        let mut out_shape = sx.clone();
-        *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
-        let bv = self.bias_value(op, b.as_ref(), &sw, out_f)?;
-        let iv = match &init {
-            Some(ii) => {
-                self.same_graph(op, ii)?;
-                let v = ii.value();
-                if v.shape() != out_shape.as_slice() {
-                    return Err(shape_err(
-                        op,
-                        &out_shape,
-                        v.shape(),
-                        "init must be [.., out]",
-                    ));
-                }
-                Some(v)
-            }
-            None => None,
-        };
-        let cols = ndarray::Slice::from(col_start..col_start + in_f);
-        let (mut y, beta) = match (&iv, &bv) {
-            (Some(iv), _) => {
-                let mut y = iv
-                    .as_standard_layout()
-                    .into_owned()
-                    .into_shape_with_order(IxDyn(&[rows, out_f]))
-                    .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-                if let Some(bv) = &bv {
-                    let b1 = bv
-                        .view()
-                        .into_shape_with_order((1, out_f))
-                        .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-                    y += &b1;
-                }
-                (y, 1.0)
-            }
-            (None, Some(bv)) => {
-                let b1: Vec<f32> = bv.iter().copied().collect();
-                let mut v = Vec::with_capacity(rows * out_f);
-                for _ in 0..rows {
-                    v.extend_from_slice(&b1);
-                }
-                let y = Array::from_shape_vec(IxDyn(&[rows, out_f]), v)
-                    .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-                (y, 1.0)
-            }
-            (None, None) => (Array::zeros(IxDyn(&[rows, out_f])), 0.0),
-        };
-        {
-            let x2 = as2(&x, rows, in_f).ok_or_else(|| shape_err(op, &sx, &sw, "layout"))?;
-            let w2 = as2(&wv, out_f, sw[1]).ok_or_else(|| shape_err(op, &sx, &sw, "layout"))?;
-            let wc = w2.slice_axis(Axis(1), cols); // [out, in]
-            let y2 = y
-                .view_mut()
-                .into_dimensionality::<Ix2>()
-                .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-            gemm(1.0, x2, wc.t(), beta, y2);
-        }
-        let y = y
-            .into_shape_with_order(IxDyn(&out_shape))
-            .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-        let (ix, iw) = (self.id, w.id);
-        let ib = b.map(|bb| bb.id);
-        let ii = init.map(|v| v.id);
-        let mut parents = vec![ix, iw];
-        parents.extend(ib);
-        parents.extend(ii);
-        if !self.g.needs_grad(&parents) {
-            return Ok(self.g.push_op_boxed(y, false, None));
-        }
-        Ok(self.g.push_op(y, &parents, move |g, s| {
-            let (Some(g2), Some(x2), Some(w2)) = (
-                as2(g, rows, out_f),
-                as2(&x, rows, in_f),
-                as2(&wv, out_f, sw[1]),
-            ) else {
-                return;
-            };
-            let wc = w2.slice_axis(Axis(1), cols);
-            if s.wants(ix) {
-                acc_gemm(s, ix, &sx, g2, wc);
-            }
-            if s.wants(iw) {
-                let (slot, _) = s.slot(iw, &sw);
-                if let Ok(mut s2) = slot.view_mut().into_dimensionality::<Ix2>() {
-                    // The slot starts as zeros, so β = 1 is right for a fresh buffer too.
-                    gemm(1.0, g2.t(), x2, 1.0, s2.slice_axis_mut(Axis(1), cols));
-                }
-            }
-            if let Some(ib) = ib {
-                if s.wants(ib) {
-                    let (slot, _) = s.slot(ib, &[out_f]);
-                    for r in g2.outer_iter() {
-                        *slot += &r;
-                    }
-                }
-            }
-            if let Some(ii) = ii {
-                s.acc_view(ii, g.view());
-            }
-        }))
+        linear_cols_multi(&[(*self, col_start)], w, b, init, false)
     }
 }
 
@@ -540,20 +414,7 @@ pub fn linear_cols_multi<'g>(
     parents.push(iw);
     parents.extend(ib);
     parents.extend(ii);
-    if !first.g.needs_grad(&parents) {
-        return Ok(first.g.push_op_boxed(y, false, None));
-    }
-    let y = Arc::new(y);
-    let yv = relu.then(|| Arc::clone(&y));
-    Ok(first.g.push_op_arc(y, &parents, move |g, s| {
-        let masked;
-        let g: &Array = match &yv {
-            Some(yv) => {
-                masked = relu_mask(g, yv);
-                &masked
-            }
-            None => g,
-        };
+    Ok(push_linear(first.g, y, &parents, relu, move |g, s| {
         let (Some(g2), Some(w2)) = (as2(g, rows, out_f), as2(&wv, out_f, sw[1])) else {
             return;
         };
@@ -585,6 +446,28 @@ pub fn linear_cols_multi<'g>(
             s.acc_view(ii, g.view());
         }
     }))
+}
+
+/// Pushes the output `y` of a linear op (already ReLU'd when `relu`) with parents `parents`. The
+/// backward rule `back` receives `∂L/∂(pre-activation)`: the upstream gradient itself, or masked
+/// by `y > 0` when `relu` (equivalent to the pre-activation being positive). No rule is stored
+/// when no parent needs a gradient.
+fn push_linear<'g>(
+    graph: &'g crate::Graph,
+    y: Array,
+    parents: &[usize],
+    relu: bool,
+    back: impl Fn(&Array, &mut Sink) + 'static,
+) -> Var<'g> {
+    if !graph.needs_grad(parents) {
+        return graph.push_op_boxed(y, false, None);
+    }
+    let y = Arc::new(y);
+    let yv = relu.then(|| Arc::clone(&y));
+    graph.push_op_arc(y, parents, move |g, s| match &yv {
+        Some(yv) => back(&relu_mask(g, yv), s),
+        None => back(g, s),
+    })
 }
 
 /// `y ← max(y, 0)` in place, parallel above [`crate::par::PAR_MIN_ELEMS`].
@@ -621,6 +504,33 @@ mod tests {
         Array::from_shape_vec(IxDyn(shape), v).unwrap_or_else(|_| Array::zeros(IxDyn(shape)))
     }
 
+    /// `y`'s value and the gradients of `Σ y²` (a non-uniform upstream gradient) for `vars`.
+    fn value_and_grads<'g>(
+        g: &'g Graph,
+        y: crate::Var<'g>,
+        vars: &[crate::Var<'g>],
+    ) -> (Array, Vec<Array>) {
+        let loss = y.mul(y).unwrap().sum_all();
+        let gr = g.backward(loss).unwrap();
+        let grads = vars
+            .iter()
+            .map(|v| {
+                gr.get(*v)
+                    .cloned()
+                    .unwrap_or_else(|| Array::zeros(IxDyn(&[0])))
+            })
+            .collect();
+        (y.value().as_ref().clone(), grads)
+    }
+
+    /// Equal shapes and every element within 1e-4 relative.
+    fn close(a: &Array, b: &Array) -> bool {
+        a.shape() == b.shape()
+            && a.iter()
+                .zip(b.iter())
+                .all(|(p, q)| (p - q).abs() <= 1e-4 * (1.0 + q.abs()))
+    }
+
     /// `linear_cols` against `init + linear(slice of w)`: values and all four gradients, once
     /// at a small size and once at a size that takes the parallel GEMM paths.
     #[test]
@@ -649,27 +559,10 @@ mod tests {
                     let ws = wv.slice(1, c0, c0 + c).unwrap();
                     iv.add(xv.linear(ws, Some(bv)).unwrap()).unwrap()
                 };
-                // A non-uniform upstream gradient.
-                let loss = y.mul(y).unwrap().sum_all();
-                let gr = g.backward(loss).unwrap();
-                let grads: Vec<Array> = [xv, wv, bv, iv]
-                    .iter()
-                    .map(|v| {
-                        gr.get(*v)
-                            .cloned()
-                            .unwrap_or_else(|| Array::zeros(IxDyn(&[0])))
-                    })
-                    .collect();
-                (y.value().as_ref().clone(), grads)
+                value_and_grads(&g, y, &[xv, wv, bv, iv])
             };
             let (y1, g1) = run(true);
             let (y0r, g0) = run(false);
-            let close = |a: &Array, b: &Array| {
-                a.shape() == b.shape()
-                    && a.iter()
-                        .zip(b.iter())
-                        .all(|(p, q)| (p - q).abs() <= 1e-4 * (1.0 + q.abs()))
-            };
             assert!(close(&y1, &y0r), "values differ at rows {rows}");
             for (k, (a, b)) in g1.iter().zip(&g0).enumerate() {
                 assert!(close(a, b), "gradient {k} differs at rows {rows}");
@@ -715,26 +608,10 @@ mod tests {
                             y
                         }
                     };
-                    let loss = y.mul(y).unwrap().sum_all();
-                    let gr = g.backward(loss).unwrap();
-                    let grads: Vec<Array> = v
-                        .iter()
-                        .map(|x| {
-                            gr.get(*x)
-                                .cloned()
-                                .unwrap_or_else(|| Array::zeros(IxDyn(&[0])))
-                        })
-                        .collect();
-                    (y.value().as_ref().clone(), grads)
+                    value_and_grads(&g, y, &v)
                 };
                 let (y1, g1) = run(true);
                 let (y0r, g0) = run(false);
-                let close = |a: &Array, b: &Array| {
-                    a.shape() == b.shape()
-                        && a.iter()
-                            .zip(b.iter())
-                            .all(|(p, q)| (p - q).abs() <= 1e-4 * (1.0 + q.abs()))
-                };
                 let case = format!("rows {rows}, bias {with_b}, init {with_init}, relu {relu}");
                 assert!(close(&y1, &y0r), "values differ: {case}");
                 for (k, (a, b)) in g1.iter().zip(&g0).enumerate() {
