@@ -191,6 +191,25 @@ impl IcpInputs {
         }
     }
 
+    /// Each pose refined ([`IcpInputs::refine`]) and scored by [`icp_fitness`] with truncation
+    /// 0.05·diameter; `None` when the model points cannot be indexed.
+    fn refine_scored(
+        &self,
+        poses: impl Iterator<Item = ModelToCamera>,
+        colour_weight: f64,
+    ) -> Option<Vec<(f64, ModelToCamera)>> {
+        let tree = bipose_geom::KdTree3::new(&self.mp).ok()?;
+        let tau = 0.05 * self.d;
+        Some(
+            poses
+                .map(|start| {
+                    let p = self.refine(&start);
+                    (icp_fitness(&p, self, &tree, tau, colour_weight), p)
+                })
+                .collect(),
+        )
+    }
+
     /// The two-pass refinement of [`refine_icp`].
     fn refine(&self, pose: &ModelToCamera) -> ModelToCamera {
         let mut cur = *pose;
@@ -296,32 +315,19 @@ pub fn refine_icp_multi(
     let mut found: Vec<(f64, ModelToCamera)> = if starts == 1 {
         vec![(0.0, coarse.refine(&base))]
     } else {
-        let Ok(tree) = bipose_geom::KdTree3::new(&coarse.mp) else {
-            return coarse.refine(&base);
-        };
-        let tau = 0.05 * coarse.d;
-        icp_start_rotations(starts)
+        let starts = icp_start_rotations(starts)
             .into_iter()
-            .map(|r| {
-                let start = ModelToCamera::new(base.cam_r_model * r, base.cam_t_model);
-                let p = coarse.refine(&start);
-                (icp_fitness(&p, &coarse, &tree, tau, w), p)
-            })
-            .collect()
+            .map(|r| ModelToCamera::new(base.cam_r_model * r, base.cam_t_model));
+        match coarse.refine_scored(starts, w) {
+            Some(f) => f,
+            None => return coarse.refine(&base),
+        }
     };
     if let Some((fs, fm)) = fine {
-        let fine = IcpInputs::new(fs, fm);
-        if let Ok(tree) = bipose_geom::KdTree3::new(&fine.mp) {
-            found.sort_by(|a, b| a.0.total_cmp(&b.0));
-            found.truncate(ICP_FINE_CANDIDATES);
-            let tau = 0.05 * fine.d;
-            found = found
-                .into_iter()
-                .map(|(_, p)| {
-                    let p = fine.refine(&p);
-                    (icp_fitness(&p, &fine, &tree, tau, w), p)
-                })
-                .collect();
+        found.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let best = found.iter().take(ICP_FINE_CANDIDATES).map(|x| x.1);
+        if let Some(f) = IcpInputs::new(fs, fm).refine_scored(best, w) {
+            found = f;
         }
     }
     pick_icp_pose(found, &base, cfg.icp_tie).unwrap_or_else(|| coarse.refine(&base))

@@ -210,16 +210,10 @@ impl<'g> Var<'g> {
         *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
         // With a bias the output starts as the bias rows (written once, no zero fill), β = 1.
         let (mut y, beta) = match &bv {
-            Some(bv) => {
-                let b1: Vec<f32> = bv.iter().copied().collect();
-                let mut v = Vec::with_capacity(rows * out_f);
-                for _ in 0..rows {
-                    v.extend_from_slice(&b1);
-                }
-                let y = Array::from_shape_vec(IxDyn(&[rows, out_f]), v)
-                    .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-                (y, 1.0)
-            }
+            Some(bv) => (
+                bias_rows(bv, rows).map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?,
+                1.0,
+            ),
             None => (Array::zeros(IxDyn(&[rows, out_f])), 0.0),
         };
         {
@@ -381,13 +375,7 @@ pub fn linear_cols_multi<'g>(
             y
         }
         (None, Some(bv)) => {
-            let b1: Vec<f32> = bv.iter().copied().collect();
-            let mut v = Vec::with_capacity(rows * out_f);
-            for _ in 0..rows {
-                v.extend_from_slice(&b1);
-            }
-            Array::from_shape_vec(IxDyn(&[rows, out_f]), v)
-                .map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?
+            bias_rows(bv, rows).map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?
         }
         (None, None) => Array::zeros(IxDyn(&[rows, out_f])),
     };
@@ -446,6 +434,17 @@ pub fn linear_cols_multi<'g>(
             s.acc_view(ii, g.view());
         }
     }))
+}
+
+/// `rows` copies of the bias `[out]` as a `[rows, out]` array: the start of a linear op's output,
+/// written once (no zero fill), which the GEMMs then accumulate into with β = 1.
+fn bias_rows(bv: &Array, rows: usize) -> std::result::Result<Array, ndarray::ShapeError> {
+    let b1: Vec<f32> = bv.iter().copied().collect();
+    let mut v = Vec::with_capacity(rows * b1.len());
+    for _ in 0..rows {
+        v.extend_from_slice(&b1);
+    }
+    Array::from_shape_vec(IxDyn(&[rows, b1.len()]), v)
 }
 
 /// Pushes the output `y` of a linear op (already ReLU'd when `relu`) with parents `parents`. The
