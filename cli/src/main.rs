@@ -1,5 +1,5 @@
 //! The `bipose` command line: argument parsing (clap derive) and progress display only; every
-//! command is a call into `bipose_model::{train, eval, infer, demo}` or `bipose_data::synth`.
+//! command is a call into `bipose_app::{train, eval, infer, demo}` or `bipose_synth`.
 
 mod progress;
 

@@ -2,11 +2,12 @@
 //! and the hand-over of the parsed arguments to the library calls.
 
 use anyhow::Result;
-use bipose_model::demo::{DemoEvent, DemoOptions};
-use bipose_model::eval::{DatasetArg, EvalEvent, EvalOptions};
-use bipose_model::infer::{parse_bbox, InferOptions, Region};
-use bipose_model::run_dir::EpochRecord;
-use bipose_model::train::{RunConfig, TrainEvent, TrainOptions};
+use bipose_app::demo::{DemoEvent, DemoOptions};
+use bipose_app::eval::{DatasetArg, EvalEvent, EvalOptions};
+use bipose_app::infer::{parse_bbox, InferOptions, Region};
+use bipose_app::run_dir::EpochRecord;
+use bipose_app::run_config::RunConfig;
+use bipose_app::train::{TrainEvent, TrainOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -113,7 +114,7 @@ pub fn train(
         stop_after,
     };
     let mut d = TrainDisplay { bar: None };
-    let rep = bipose_model::train::run(&opts, &mut |e| d.on(e))?;
+    let rep = bipose_app::train::run(&opts, &mut |e| d.on(e))?;
     let best = rep
         .best_val_ad_pct
         .map_or_else(|| "-".to_string(), |b| format!("{b:.1} %"));
@@ -159,7 +160,7 @@ pub fn eval(
     pose_sets: Vec<String>,
 ) -> Result<()> {
     let dataset = DatasetArg::parse(&dataset)?;
-    let out = out.unwrap_or_else(|| bipose_model::eval::default_out(&dataset));
+    let out = out.unwrap_or_else(|| bipose_app::eval::default_out(&dataset));
     let opts = EvalOptions {
         dataset,
         root,
@@ -173,7 +174,7 @@ pub fn eval(
         icp,
         pose_sets,
     };
-    let rep = bipose_model::eval::run(&opts, &mut eval_display())?;
+    let rep = bipose_app::eval::run(&opts, &mut eval_display())?;
     print!("{}", rep.table.to_markdown());
     println!(
         "{} GT instances{} ({} without an estimate); ADD(-S)<0.1d ALL {:.2} %, mean over objects {:.2} %",
@@ -224,7 +225,7 @@ pub fn infer(
         seed,
         icp,
     };
-    let out = bipose_model::infer::run(&opts)?;
+    let out = bipose_app::infer::run(&opts)?;
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
 }
@@ -238,10 +239,10 @@ pub fn synth(config: Option<PathBuf>, sets: Vec<String>, out: PathBuf) -> Result
         ),
         None => ("{}".to_string(), PathBuf::from("defaults")),
     };
-    let mut cfg = bipose_model::dataset::synth_config_from_json(&text, &path, &sets)?;
+    let mut cfg = bipose_app::dataset::synth_config_from_json(&text, &path, &sets)?;
     cfg.out = out;
     let pb = bar(0, "rendering [{bar:30}] {pos}/{len} (ETA {eta})");
-    let rep = bipose_data::synth::generate_dataset(&cfg, &|d, t| {
+    let rep = bipose_synth::generate_dataset(&cfg, &|d, t| {
         pb.set_length(t as u64);
         pb.set_position(d as u64);
     })?;
@@ -261,7 +262,7 @@ pub fn synth(config: Option<PathBuf>, sets: Vec<String>, out: PathBuf) -> Result
 /// `bipose masks`.
 pub fn masks(root: PathBuf, split: String, delta_mm: f64) -> Result<()> {
     let pb = bar(0, "masks [{bar:30}] {pos}/{len} (ETA {eta})");
-    let rep = bipose_data::synth::masks::compute_masks_with(&root, &split, delta_mm, &|d, t| {
+    let rep = bipose_synth::masks::compute_masks_with(&root, &split, delta_mm, &|d, t| {
         pb.set_length(t as u64);
         pb.set_position(d as u64);
     })?;
@@ -277,7 +278,7 @@ pub fn masks(root: PathBuf, split: String, delta_mm: f64) -> Result<()> {
 pub fn demo(out: PathBuf, sets: Vec<String>, icp: bool) -> Result<()> {
     let mut d = TrainDisplay { bar: None };
     let mut ev = eval_display();
-    let rep = bipose_model::demo::run(&DemoOptions { out, sets, icp }, &mut |e| match e {
+    let rep = bipose_app::demo::run(&DemoOptions { out, sets, icp }, &mut |e| match e {
         DemoEvent::Status(s) => eprintln!("{s}"),
         DemoEvent::Train(t) => d.on(t),
         DemoEvent::Eval(x) => ev(x),

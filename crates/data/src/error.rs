@@ -127,7 +127,7 @@ pub enum DataError {
 
 impl DataError {
     /// An `Io` error for `path`.
-    pub(crate) fn io(path: impl Into<PathBuf>, op: &'static str, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, op: &'static str, source: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
             op,
@@ -136,7 +136,7 @@ impl DataError {
     }
 
     /// An `Invalid` error.
-    pub(crate) fn invalid(what: impl Into<String>, detail: impl Into<String>) -> Self {
+    pub fn invalid(what: impl Into<String>, detail: impl Into<String>) -> Self {
         Self::Invalid {
             what: what.into(),
             detail: detail.into(),
@@ -146,7 +146,7 @@ impl DataError {
 
 /// Reads a whole file, mapping the error to [`DataError::Io`] (or
 /// [`DataError::Missing`] when it does not exist).
-pub(crate) fn read_bytes(path: &std::path::Path, what: &str) -> Result<Vec<u8>, DataError> {
+pub fn read_bytes(path: &std::path::Path, what: &str) -> Result<Vec<u8>, DataError> {
     std::fs::read(path).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
             DataError::Missing {
@@ -160,7 +160,7 @@ pub(crate) fn read_bytes(path: &std::path::Path, what: &str) -> Result<Vec<u8>, 
 }
 
 /// Reads a whole UTF-8 text file (see [`read_bytes`]).
-pub(crate) fn read_text(path: &std::path::Path, what: &str) -> Result<String, DataError> {
+pub fn read_text(path: &std::path::Path, what: &str) -> Result<String, DataError> {
     let bytes = read_bytes(path, what)?;
     String::from_utf8(bytes).map_err(|e| DataError::Text {
         path: path.to_path_buf(),
@@ -171,6 +171,6 @@ pub(crate) fn read_text(path: &std::path::Path, what: &str) -> Result<String, Da
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder,
 /// then a rename over the target.
-pub(crate) fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), DataError> {
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), DataError> {
     bipose_geom::io::write_atomic(path, bytes).map_err(|e| DataError::io(path, "write", e))
 }

@@ -1,5 +1,5 @@
-//! Dataset readers, meshes, preprocessing, augmentation and the synthetic
-//! BOP-format generator for bipose.
+//! Dataset readers, meshes, preprocessing and augmentation for bipose (the synthetic
+//! generator that writes BOP-format data is the `bipose-synth` crate).
 //!
 //! | module | what |
 //! |---|---|
@@ -13,7 +13,6 @@
 //! | [`augment`] | colour / bbox / pose / depth / background / occluder augmentation |
 //! | [`prefetch`] | `Prefetcher`: ordered, seeded background loading |
 //! | [`source`] | `DatasetConfig` → `DatasetSource` over all layouts |
-//! | [`synth`] | the synthetic BOP-format generator |
 //!
 //! Units: metres everywhere in memory, except `Frame::depth_mm` (millimetres)
 //! and the raw JSON/YAML structs (the files' mm).
@@ -35,7 +34,6 @@ pub mod prefetch;
 pub mod preprocess;
 pub mod sample;
 pub mod source;
-pub mod synth;
 pub mod ycb;
 
 pub use augment::AugmentConfig;

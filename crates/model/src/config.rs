@@ -153,7 +153,7 @@ pub struct PoseConfig {
     pub icp: bool,
     /// ICP starts (≥ 1): the fused pose, then the fused pose turned by `icp_starts − 1` fixed
     /// rotations spread over SO(3); the refined pose with the best truncated point-to-plane fit
-    /// wins ([`crate::infer::refine_icp_multi`]). 1 = the fused pose only.
+    /// wins (`bipose_pose::refine::refine_multi_start`). 1 = the fused pose only.
     #[serde(default = "default_icp_starts")]
     pub icp_starts: usize,
     /// Where ICP starts: the network's pose, or (a baseline without the network's pose) the
@@ -162,14 +162,14 @@ pub struct PoseConfig {
     pub icp_init: IcpInit,
     /// Weight of the colour term in the score that picks the best ICP start (0 = geometry only):
     /// the mean truncated chromaticity difference between each scene point's pixel and its nearest
-    /// model point's vertex colour ([`crate::infer::refine_icp_multi`]). Chromaticity is
+    /// model point's vertex colour (`bipose_pose::refine::refine_multi_start`). Chromaticity is
     /// `rgb / (r + g + b)`, so shading by a white light does not change it; it tells apart the
     /// near-symmetric poses that geometry alone cannot.
     #[serde(default)]
     pub icp_colour_weight: f64,
     /// Scene and model points of the final ICP stage (0 = only the network's N points). With
     /// more, the multi-start search still runs on the network's N points, then its
-    /// [`crate::infer::ICP_FINE_CANDIDATES`] best poses are refined and scored again on
+    /// `bipose_pose::refine::FINE_CANDIDATES` best poses are refined and scored again on
     /// `icp_points` scene points (sampled from the same mask) against `icp_points` model points
     /// (from the mesh): finer registration than N points allow. Needs the object's mesh (the
     /// dataset's `models/`, or `infer --model`).
@@ -182,7 +182,7 @@ pub struct PoseConfig {
 }
 
 fn default_icp_tie() -> f64 {
-    crate::infer::ICP_FIT_TIE
+    bipose_pose::refine::FIT_TIE
 }
 
 fn default_icp_starts() -> usize {
@@ -298,7 +298,7 @@ impl ModelConfig {
                 icp_init: IcpInit::Network,
                 icp_colour_weight: 0.0,
                 icp_points: 0,
-                icp_tie: crate::infer::ICP_FIT_TIE,
+                icp_tie: bipose_pose::refine::FIT_TIE,
             },
             broadcast_as_bias: true,
             accumulate: 8,

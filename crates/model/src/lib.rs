@@ -11,24 +11,16 @@
 pub mod atomic;
 pub mod checkpoint;
 pub mod config;
-pub mod dataset;
-pub mod demo;
 pub mod error;
-pub mod eval;
 pub mod flops;
-pub mod font;
 pub mod heads;
-pub mod infer;
 pub mod inference;
 pub mod losses;
 pub mod network;
-pub mod plot;
 pub mod pose_step;
 pub mod quat;
-pub mod run_dir;
 pub mod synthetic;
 pub mod targets;
-pub mod train;
 pub mod train_step;
 
 pub use config::ModelConfig;

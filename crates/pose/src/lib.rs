@@ -2,13 +2,13 @@
 //! correspondences (Drost pairs over two FPS runs), scoring and filtering by
 //! mean residual, per-point regression candidates, fusion (mean, SO(3)
 //! projection, Markley quaternion average, rotation clustering), Kabsch and
-//! point-to-plane ICP.
+//! point-to-plane ICP, and the multi-start registration after the network ([`refine`]).
 //!
 //! Poses are [`bipose_geom::ModelToCamera`] (`x_cam = R·x_model + t`), metres.
 //!
 //! Modules: [`candidates`] (pairs → Drost poses → best 10 %), [`scoring`]
 //! (mean residual `(1/N) Σ ‖Rᵀ(x − t) − c‖`), [`regression`] (per-point
-//! quaternion + offset poses), [`fusion`], [`mod@kabsch`], [`icp`], [`error`].
+//! quaternion + offset poses), [`fusion`], [`mod@kabsch`], [`icp`], [`refine`], [`error`].
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod candidates;
@@ -16,6 +16,7 @@ pub mod error;
 pub mod fusion;
 pub mod icp;
 pub mod kabsch;
+pub mod refine;
 pub mod regression;
 pub mod scoring;
 
@@ -28,5 +29,6 @@ pub use error::PoseError;
 pub use fusion::{fuse, Fusion, FusionOutcome};
 pub use icp::{icp_point_to_plane, IcpOutcome, IcpParams};
 pub use kabsch::kabsch;
+pub use refine::{refine_multi_start, RefineOutcome, RefineParams, RegistrationSet};
 pub use regression::regression_candidates;
 pub use scoring::ScoringSet;

@@ -1,0 +1,814 @@
+//! Dataset sources for training and evaluation: a config ([`DatasetConfig`]) → a root folder
+//! ([`resolve_root`]) → a [`Source`] that yields preprocessed [`Sample`]s and the per-object
+//! [`ObjectModel`]s.
+//!
+//! Two kinds of source:
+//! - **BOP** (`kind = bop`): training instances are the GT instances of `train_splits` (every
+//!   `val_every`-th one held out for validation), each read from disk (RGB, depth, visible mask) and
+//!   preprocessed (`bipose_data::make_sample`); the test split is read by [`crate::eval`].
+//! - **Synthetic** (`kind = synth`): the stored test split is generated once under the root
+//!   (`bipose_synth::generate_dataset`, train split empty), training frames are rendered on the
+//!   fly from the generator's `Online` stream with a running index, and validation frames from the same
+//!   stream at indices `VAL_INDEX_BASE + k`, so neither ever coincides with a test frame.
+//!
+//! Determinism: the sample of (epoch e, position k) is a pure function of `(seed, e, k)`: its
+//! rendering index is `e·samples_per_epoch + k` and its preprocessing RNG is seeded with
+//! `mix(seed, e, k)` ([`sample_seed`]). Object models are built from the dataset's `models/` folder
+//! with seed 0, so training and evaluation see the same fixed farthest-point sample.
+
+use crate::error::{AppError, AppResult};
+use bipose_synth::seed::mix64;
+use bipose_synth::{RenderedFrame, SynthConfig, SynthModel};
+use bipose_data::{
+    BopDataset, Frame, InstanceRef, Mask, ObjectInfo, ObjectModel, PreprocessConfig, Sample,
+    SampleOrigin,
+};
+use bipose_tensor::seeded_rng;
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+/// First on-the-fly index of the synthetic validation frames (training uses `0..`).
+pub const VAL_INDEX_BASE: u64 = 1 << 40;
+
+/// Seed of the object models' surface sampling (fixed, so every command sees the same points).
+pub const MODEL_SEED: u64 = 0;
+
+/// Which kind of dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DatasetKind {
+    /// A BOP-format dataset on disk.
+    Bop,
+    /// The procedural / mesh-based generator: stored test split, training rendered on the fly.
+    Synth,
+}
+
+/// Which mask selects the scene points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MaskKind {
+    /// `mask_visib/` (the visible part; the BOP and DenseFusion choice).
+    Visib,
+    /// `mask/` (the whole silhouette).
+    Full,
+}
+
+fn default_test_split() -> String {
+    "test".into()
+}
+
+fn default_mask() -> MaskKind {
+    MaskKind::Visib
+}
+
+/// The dataset part of a run config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetConfig {
+    /// Dataset name: the folder looked for under `$BIPOSE_DATA`.
+    pub name: String,
+    /// BOP dataset name for the symmetric-object table (`lm`, `lmo`, `ycbv`); `None` = the root
+    /// folder's name (other names: symmetries from `models_info.json`).
+    #[serde(default)]
+    pub bop_name: Option<String>,
+    /// The root, used when neither `--root` nor `$BIPOSE_DATA/<name>` gives one.
+    #[serde(default)]
+    pub root: Option<PathBuf>,
+    /// BOP or synthetic.
+    pub kind: DatasetKind,
+    /// BOP training splits (e.g. `["train"]`, `["train_real", "train_synt"]`).
+    #[serde(default)]
+    pub train_splits: Vec<String>,
+    /// The test split (`test`).
+    #[serde(default = "default_test_split")]
+    pub test_split: String,
+    /// Object ids to use (empty = every object of the dataset).
+    #[serde(default)]
+    pub objects: Vec<u32>,
+    /// Visible or full masks.
+    #[serde(default = "default_mask")]
+    pub mask: MaskKind,
+    /// BOP: every `val_every`-th training instance is held out for validation (0 = none).
+    #[serde(default)]
+    pub val_every: usize,
+    /// BOP: training instances with a smaller `visib_fract` are skipped (0 = keep all).
+    #[serde(default)]
+    pub min_visib_fract: f64,
+    /// Synthetic: the generator's configuration (`out` is replaced by the root).
+    #[serde(default)]
+    pub synth: Option<SynthConfig>,
+    /// Synthetic: samples drawn from each rendered training frame per epoch (each with its own
+    /// point sample and augmentation). 1 renders a fresh frame for every sample; R > 1 renders
+    /// `samples_per_epoch / R` frames per epoch and keeps them in memory (about 2 MB each at
+    /// 640×480), which cuts the rendering cost R-fold.
+    #[serde(default = "default_frame_reuse")]
+    pub frame_reuse: usize,
+}
+
+fn default_frame_reuse() -> usize {
+    1
+}
+
+impl DatasetConfig {
+    /// Checks the values; the error names the key.
+    pub fn validate(&self) -> AppResult<()> {
+        let bad = |key: &str, detail: String| {
+            Err(AppError::Config {
+                key: format!("dataset.{key}"),
+                detail,
+            })
+        };
+        if self.name.trim().is_empty() {
+            return bad("name", "must not be empty".into());
+        }
+        if !(1..=1024).contains(&self.frame_reuse) {
+            return bad(
+                "frame_reuse",
+                format!("must be in 1..=1024, got {}", self.frame_reuse),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.min_visib_fract) {
+            return bad(
+                "min_visib_fract",
+                format!("must be in [0, 1], got {}", self.min_visib_fract),
+            );
+        }
+        match self.kind {
+            DatasetKind::Bop => {
+                if self.train_splits.is_empty() {
+                    return bad(
+                        "train_splits",
+                        "a BOP dataset needs at least one training split".into(),
+                    );
+                }
+                if self.synth.is_some() {
+                    return bad("synth", "only for kind = synth".into());
+                }
+            }
+            DatasetKind::Synth => match &self.synth {
+                None => return bad("synth", "kind = synth needs the generator config".into()),
+                Some(s) => s.validate().map_err(|e| AppError::Config {
+                    key: "dataset.synth".into(),
+                    detail: e.to_string(),
+                })?,
+            },
+        }
+        Ok(())
+    }
+}
+
+/// Keys of `input` that `known` (the parsed value serialised back) lacks, as dotted paths: the
+/// generator's config ignores unknown keys, so this is how a misspelt one is caught.
+pub fn unknown_keys(
+    input: &serde_json::Value,
+    known: &serde_json::Value,
+    prefix: &str,
+) -> Vec<String> {
+    let mut out = Vec::new();
+    if let (serde_json::Value::Object(i), serde_json::Value::Object(k)) = (input, known) {
+        for (key, v) in i {
+            let path = if prefix.is_empty() {
+                key.clone()
+            } else {
+                format!("{prefix}.{key}")
+            };
+            match k.get(key) {
+                None => out.push(path),
+                Some(kv) => out.extend(unknown_keys(v, kv, &path)),
+            }
+        }
+    }
+    out
+}
+
+/// Parses a generator config from JSON (`SynthConfig`, or a run config whose `dataset.synth` is
+/// taken), with `--set` assignments applied to the generator config; unknown keys are errors.
+pub fn synth_config_from_json(text: &str, path: &Path, sets: &[String]) -> AppResult<SynthConfig> {
+    let mut v: serde_json::Value = serde_json::from_str(text).map_err(|e| AppError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    if let Some(inner) = v.get("dataset").and_then(|d| d.get("synth")) {
+        v = inner.clone();
+    }
+    for s in sets {
+        crate::overrides::apply_set(&mut v, s)?;
+    }
+    parse_synth_value(&v, path, "")
+}
+
+/// Parses and validates a generator config value, rejecting unknown keys (named with `prefix`).
+pub fn parse_synth_value(
+    v: &serde_json::Value,
+    path: &Path,
+    prefix: &str,
+) -> AppResult<SynthConfig> {
+    let cfg: SynthConfig = serde_json::from_value(v.clone()).map_err(|e| AppError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    let back = serde_json::to_value(&cfg).map_err(|e| AppError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    if let Some(k) = unknown_keys(v, &back, prefix).into_iter().next() {
+        return Err(AppError::Config {
+            key: k,
+            detail: "unknown key".into(),
+        });
+    }
+    cfg.validate().map_err(|e| AppError::Config {
+        key: if prefix.is_empty() {
+            "synth".into()
+        } else {
+            prefix.into()
+        },
+        detail: e.to_string(),
+    })?;
+    Ok(cfg)
+}
+
+/// Picks the dataset root: `--root`, else `$BIPOSE_DATA/<name>`, else the config's `root`. For a
+/// BOP dataset the folder must exist; a synthetic one is generated where it is missing. The error
+/// names all three places.
+pub fn resolve_root(cfg: &DatasetConfig, cli_root: Option<&Path>) -> AppResult<PathBuf> {
+    let env = std::env::var_os("BIPOSE_DATA").map(|d| PathBuf::from(d).join(&cfg.name));
+    let must_exist = cfg.kind == DatasetKind::Bop;
+    let ok = |p: &Path| !must_exist || p.is_dir();
+    if let Some(r) = cli_root {
+        if ok(r) {
+            return Ok(r.to_path_buf());
+        }
+    } else if let Some(e) = env.as_deref().filter(|e| e.is_dir()) {
+        return Ok(e.to_path_buf());
+    } else if let Some(c) = cfg.root.as_deref().filter(|c| ok(c)) {
+        return Ok(c.to_path_buf());
+    }
+    let show = |p: Option<&Path>, unset: &str| match p {
+        Some(p) if p.exists() => format!("{} (not a dataset folder)", p.display()),
+        Some(p) => format!("{} does not exist", p.display()),
+        None => unset.to_string(),
+    };
+    Err(AppError::NoDataset {
+        name: cfg.name.clone(),
+        root: show(cli_root, "not given"),
+        env: show(env.as_deref(), "BIPOSE_DATA not set"),
+        config: show(cfg.root.as_deref(), "not set"),
+    })
+}
+
+/// The preprocessing of a network with `n_points` points and `crop_size`² crops.
+pub fn preprocess_config(n_points: usize, crop_size: usize) -> PreprocessConfig {
+    PreprocessConfig {
+        n_points,
+        crop_size,
+        ..PreprocessConfig::default()
+    }
+}
+
+/// The seed of the sample at position `k` of epoch `epoch`.
+pub fn sample_seed(seed: u64, epoch: u64, k: u64) -> u64 {
+    mix64(mix64(mix64(seed) ^ epoch) ^ k)
+}
+
+/// Converts a rendered frame and its first target's visible mask into a [`Frame`] and [`Mask`].
+pub fn rendered_to_frame(rf: &RenderedFrame) -> AppResult<(Frame, Mask)> {
+    let (w, h) = (rf.camera.width, rf.camera.height);
+    let rgb = image::RgbImage::from_raw(w, h, rf.rgb.clone()).ok_or_else(|| AppError::Input {
+        what: "rendered frame".into(),
+        detail: format!("{} bytes for {w}×{h}", rf.rgb.len()),
+    })?;
+    let depth: Vec<f32> = rf.depth_mm.iter().map(|&d| d as f32).collect();
+    let frame = Frame::new(rgb, depth, rf.camera)?;
+    let t = rf.targets.first().ok_or_else(|| AppError::Input {
+        what: "rendered frame".into(),
+        detail: "no target".into(),
+    })?;
+    Ok((
+        frame,
+        Mask {
+            width: w,
+            height: h,
+            pixels: t.mask_visib.clone(),
+        },
+    ))
+}
+
+/// Model-frame rotations of an object's symmetry set (identity first), for
+/// `SymmetricTargets::NearestSymmetry`.
+pub fn symmetry_rotations(ds: &BopDataset, obj_id: u32) -> Vec<Matrix3<f64>> {
+    match ds.models_info().get(&obj_id) {
+        Some(info) if info.symmetries.is_symmetric() => info
+            .symmetries
+            .transformations(0.05)
+            .into_iter()
+            .map(|t| t.r)
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// Opens a BOP root under the configured name.
+pub fn open_bop(cfg: &DatasetConfig, root: &Path) -> AppResult<BopDataset> {
+    Ok(match &cfg.bop_name {
+        Some(n) => BopDataset::open_named(root, n)?,
+        None => BopDataset::open(root)?,
+    })
+}
+
+/// Reads and preprocesses one instance of a BOP split.
+pub fn bop_sample(
+    ds: &BopDataset,
+    split: &str,
+    inst: &InstanceRef,
+    mask: MaskKind,
+    pre: &PreprocessConfig,
+    seed: u64,
+) -> AppResult<Sample> {
+    Ok(bop_samples(ds, split, inst, mask, pre, None, seed)?.0)
+}
+
+/// [`bop_sample`], and with `dense` a second sample of the same instance from the same frame
+/// load (another point count, for ICP: `pose.icp_points`).
+pub fn bop_samples(
+    ds: &BopDataset,
+    split: &str,
+    inst: &InstanceRef,
+    mask: MaskKind,
+    pre: &PreprocessConfig,
+    dense: Option<&PreprocessConfig>,
+    seed: u64,
+) -> AppResult<(Sample, Option<Sample>)> {
+    let scene = ds.scene(split, inst.scene_id)?;
+    let frame = ds.load_frame(split, inst.scene_id, inst.im_id)?;
+    let m = match mask {
+        MaskKind::Visib => ds.load_mask_visib(split, inst.scene_id, inst.im_id, inst.gt_idx)?,
+        MaskKind::Full => ds.load_mask(split, inst.scene_id, inst.im_id, inst.gt_idx)?,
+    };
+    let gt = scene.pose(inst.im_id, inst.gt_idx as usize);
+    let diameter = ds
+        .models_info()
+        .get(&inst.obj_id)
+        .map_or(0.0, |i| i.diameter);
+    let info = ObjectInfo {
+        obj_id: inst.obj_id,
+        diameter,
+        symmetric: ds.is_symmetric(inst.obj_id),
+        bbox: None,
+        origin: SampleOrigin {
+            scene_id: inst.scene_id,
+            im_id: inst.im_id,
+            gt_idx: inst.gt_idx,
+        },
+    };
+    let mut rng = seeded_rng(seed);
+    let net = bipose_data::make_sample(&frame, &m, gt, &info, pre, &mut rng)?;
+    let dense = match dense {
+        Some(d) => Some(bipose_data::make_sample(
+            &frame, &m, gt, &info, d, &mut rng,
+        )?),
+        None => None,
+    };
+    Ok((net, dense))
+}
+
+enum Kind {
+    Synth {
+        cfg: Box<SynthConfig>,
+        models: Vec<SynthModel>,
+        targets: Vec<usize>,
+    },
+    Bop {
+        split_of: Vec<String>,
+        train: Vec<(usize, InstanceRef)>,
+        val: Vec<(usize, InstanceRef)>,
+        mask: MaskKind,
+    },
+}
+
+/// A training / validation source with its object models.
+pub struct Source {
+    /// The dataset root.
+    pub root: PathBuf,
+    /// The opened BOP dataset at the root (for a synthetic source: its generated test split).
+    pub ds: BopDataset,
+    /// Object ids, ascending; the network's class order.
+    pub obj_ids: Vec<u32>,
+    /// The network-side model points by object id.
+    pub models: BTreeMap<u32, ObjectModel>,
+    /// Symmetry rotations by object id.
+    pub symmetries: BTreeMap<u32, Vec<Matrix3<f64>>>,
+    /// Preprocessing of the samples.
+    pub pre: PreprocessConfig,
+    kind: Kind,
+    frame_reuse: usize,
+    /// Rendered training frames of the current epoch by frame index (`frame_reuse > 1`).
+    frames: Mutex<FrameCache>,
+}
+
+/// The rendered frames of one epoch.
+#[derive(Default)]
+struct FrameCache {
+    epoch: usize,
+    frames: HashMap<u64, Arc<RenderedFrame>>,
+}
+
+/// Generates the stored test split of a synthetic dataset at `root` unless it is already there
+/// (`test_targets_bop19.json` present). Returns whether it generated.
+pub fn ensure_synth_test_set(
+    cfg: &SynthConfig,
+    root: &Path,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> AppResult<bool> {
+    if root.join("test_targets_bop19.json").is_file()
+        && root.join("models").join("models_info.json").is_file()
+    {
+        return Ok(false);
+    }
+    let mut c = cfg.clone();
+    c.out = root.to_path_buf();
+    c.train_per_object = 0;
+    bipose_synth::generate_dataset(&c, progress)?;
+    Ok(true)
+}
+
+impl Source {
+    /// Opens the source (generating a synthetic test split where missing).
+    pub fn open(
+        cfg: &DatasetConfig,
+        root: &Path,
+        n_points: usize,
+        crop_size: usize,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> AppResult<Self> {
+        cfg.validate()?;
+        let (kind_partial, ds) = match cfg.kind {
+            DatasetKind::Synth => {
+                let sc = cfg.synth.clone().ok_or_else(|| AppError::Config {
+                    key: "dataset.synth".into(),
+                    detail: "missing".into(),
+                })?;
+                ensure_synth_test_set(&sc, root, progress)?;
+                (None, open_bop(cfg, root)?)
+            }
+            DatasetKind::Bop => (Some(()), open_bop(cfg, root)?),
+        };
+        let available = ds.object_ids();
+        let obj_ids: Vec<u32> = if cfg.objects.is_empty() {
+            available.clone()
+        } else {
+            cfg.objects.clone()
+        };
+        for &o in &obj_ids {
+            if !available.contains(&o) {
+                return Err(AppError::Config {
+                    key: "dataset.objects".into(),
+                    detail: format!(
+                        "object {o} is not in {} (it has {available:?})",
+                        root.display()
+                    ),
+                });
+            }
+        }
+        let mut models = BTreeMap::new();
+        let mut symmetries = BTreeMap::new();
+        for &o in &obj_ids {
+            models.insert(o, ds.load_object_model(o, n_points, MODEL_SEED)?);
+            symmetries.insert(o, symmetry_rotations(&ds, o));
+        }
+        let kind = match kind_partial {
+            None => {
+                let mut sc = cfg.synth.clone().unwrap_or_default();
+                sc.out = root.to_path_buf();
+                let all = bipose_synth::load_models(&sc)?;
+                let targets: Vec<usize> = obj_ids
+                    .iter()
+                    .filter_map(|o| all.iter().position(|m| m.obj_id == *o))
+                    .collect();
+                if targets.len() != obj_ids.len() {
+                    return Err(AppError::Config {
+                        key: "dataset.objects".into(),
+                        detail: format!("the generator's models lack some of {obj_ids:?}"),
+                    });
+                }
+                Kind::Synth {
+                    cfg: Box::new(sc),
+                    models: all,
+                    targets,
+                }
+            }
+            Some(()) => {
+                let mut train = Vec::new();
+                let mut val = Vec::new();
+                let mut n = 0usize;
+                for (si, split) in cfg.train_splits.iter().enumerate() {
+                    for inst in ds.instances(split)? {
+                        if !obj_ids.contains(&inst.obj_id) {
+                            continue;
+                        }
+                        if cfg.min_visib_fract > 0.0 {
+                            let scene = ds.scene(split, inst.scene_id)?;
+                            let vf = scene
+                                .gt_info
+                                .get(&inst.im_id)
+                                .and_then(|l| l.get(inst.gt_idx as usize))
+                                .map_or(1.0, |i| i.visib_fract);
+                            if vf < cfg.min_visib_fract {
+                                continue;
+                            }
+                        }
+                        if cfg.val_every > 0 && n % cfg.val_every == cfg.val_every - 1 {
+                            val.push((si, inst));
+                        } else {
+                            train.push((si, inst));
+                        }
+                        n += 1;
+                    }
+                }
+                if train.is_empty() {
+                    return Err(AppError::Input {
+                        what: "dataset".into(),
+                        detail: format!(
+                            "no training instance of objects {obj_ids:?} in splits {:?} of {}",
+                            cfg.train_splits,
+                            root.display()
+                        ),
+                    });
+                }
+                Kind::Bop {
+                    split_of: cfg.train_splits.clone(),
+                    train,
+                    val,
+                    mask: cfg.mask,
+                }
+            }
+        };
+        Ok(Self {
+            root: root.to_path_buf(),
+            ds,
+            obj_ids,
+            models,
+            symmetries,
+            pre: preprocess_config(n_points, crop_size),
+            kind,
+            frame_reuse: cfg.frame_reuse.max(1),
+            frames: Mutex::new(FrameCache::default()),
+        })
+    }
+
+    /// Number of stored training instances (`None`: an endless synthetic stream).
+    pub fn train_len(&self) -> Option<usize> {
+        match &self.kind {
+            Kind::Synth { .. } => None,
+            Kind::Bop { train, .. } => Some(train.len()),
+        }
+    }
+
+    /// Number of validation samples available (`None`: endless).
+    pub fn val_len(&self) -> Option<usize> {
+        match &self.kind {
+            Kind::Synth { .. } => None,
+            Kind::Bop { val, .. } => Some(val.len()),
+        }
+    }
+
+    fn lock_frames(&self) -> std::sync::MutexGuard<'_, FrameCache> {
+        self.frames.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Training frame `index` of `epoch`, rendered or, with `frame_reuse > 1`, from the cache.
+    fn training_frame(
+        &self,
+        cfg: &SynthConfig,
+        models: &[SynthModel],
+        target: usize,
+        epoch: usize,
+        index: u64,
+    ) -> AppResult<Arc<RenderedFrame>> {
+        if self.frame_reuse <= 1 {
+            return Ok(Arc::new(bipose_synth::render_training_sample(
+                cfg, models, target, index,
+            )?));
+        }
+        {
+            let mut c = self.lock_frames();
+            if c.epoch != epoch {
+                c.epoch = epoch;
+                c.frames.clear();
+            }
+            if let Some(f) = c.frames.get(&index) {
+                return Ok(Arc::clone(f));
+            }
+        }
+        // Rendered outside the lock; the frame is a pure function of its index, so a race
+        // between two threads renders it twice but stores the same frame.
+        let f = Arc::new(bipose_synth::render_training_sample(cfg, models, target, index)?);
+        let mut c = self.lock_frames();
+        if c.epoch == epoch {
+            c.frames.insert(index, Arc::clone(&f));
+        }
+        Ok(f)
+    }
+
+    fn synth_sample(
+        &self,
+        models: &[SynthModel],
+        target: usize,
+        rf: &RenderedFrame,
+        index: u64,
+        seed: u64,
+    ) -> AppResult<Sample> {
+        let (frame, mask) = rendered_to_frame(rf)?;
+        let obj_id = models[target].obj_id;
+        let info = ObjectInfo {
+            obj_id,
+            diameter: self
+                .models
+                .get(&obj_id)
+                .map_or(models[target].diameter_m(), |m| m.diameter),
+            symmetric: self.ds.is_symmetric(obj_id),
+            bbox: None,
+            origin: SampleOrigin {
+                scene_id: obj_id,
+                im_id: (index & 0xffff_ffff) as u32,
+                gt_idx: 0,
+            },
+        };
+        let gt = rf.targets.first().map(|t| t.pose);
+        let mut rng = seeded_rng(seed);
+        Ok(bipose_data::make_sample(
+            &frame, &mask, gt, &info, &self.pre, &mut rng,
+        )?)
+    }
+
+    /// Training sample `k` of epoch `epoch` (`order` is the epoch's permutation of the stored
+    /// instances; ignored by a synthetic source, whose frame index is `epoch·per_epoch + k`).
+    pub fn train_sample(
+        &self,
+        seed: u64,
+        epoch: usize,
+        k: usize,
+        per_epoch: usize,
+        order: &[usize],
+    ) -> AppResult<Sample> {
+        let s = sample_seed(seed, epoch as u64, k as u64);
+        match &self.kind {
+            Kind::Synth {
+                cfg,
+                models,
+                targets,
+            } => {
+                // With frame reuse R, sample k uses frame k mod ⌈per_epoch / R⌉: the R samples
+                // of a frame are spread over the epoch, not packed into one step.
+                let frames = per_epoch.div_ceil(self.frame_reuse).max(1);
+                let index = (epoch * per_epoch + k % frames) as u64;
+                let t = targets[(mix64(seed ^ index) % targets.len() as u64) as usize];
+                let mut c = cfg.clone();
+                c.seed = cfg.seed ^ mix64(seed);
+                let rf = self.training_frame(&c, models, t, epoch, index)?;
+                self.synth_sample(models, t, &rf, index, s)
+            }
+            Kind::Bop {
+                split_of,
+                train,
+                mask,
+                ..
+            } => {
+                let (si, inst) = &train[order.get(k).copied().unwrap_or(k) % train.len()];
+                bop_sample(&self.ds, &split_of[*si], inst, *mask, &self.pre, s)
+            }
+        }
+    }
+
+    /// Validation sample `k` (a fixed set: the same samples every epoch).
+    pub fn val_sample(&self, seed: u64, k: usize) -> AppResult<Sample> {
+        let s = sample_seed(seed, u64::MAX, k as u64);
+        match &self.kind {
+            Kind::Synth {
+                cfg,
+                models,
+                targets,
+            } => {
+                let t = targets[k % targets.len()];
+                let index = VAL_INDEX_BASE + k as u64;
+                let rf = bipose_synth::render_training_sample(cfg, models, t, index)?;
+                self.synth_sample(models, t, &rf, index, s)
+            }
+            Kind::Bop {
+                split_of,
+                val,
+                mask,
+                ..
+            } => {
+                let (si, inst) = val.get(k).ok_or_else(|| AppError::Input {
+                    what: "validation".into(),
+                    detail: format!("sample {k} of {}", val.len()),
+                })?;
+                bop_sample(&self.ds, &split_of[*si], inst, *mask, &self.pre, s)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn synth_cfg(root: Option<PathBuf>) -> DatasetConfig {
+        DatasetConfig {
+            name: "bipose-test-nonexistent".into(),
+            bop_name: None,
+            root,
+            kind: DatasetKind::Bop,
+            train_splits: vec!["train".into()],
+            test_split: "test".into(),
+            objects: vec![],
+            mask: MaskKind::Visib,
+            val_every: 0,
+            min_visib_fract: 0.0,
+            synth: None,
+            frame_reuse: 1,
+        }
+    }
+
+    #[test]
+    fn missing_root_names_all_three_places() {
+        let cfg = synth_cfg(Some(PathBuf::from("/nonexistent/cfg-root")));
+        let err = resolve_root(&cfg, Some(Path::new("/nonexistent/cli-root")))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("--root") && err.contains("BIPOSE_DATA") && err.contains("dataset.root"),
+            "{err}"
+        );
+        assert!(err.contains("/nonexistent/cli-root"), "{err}");
+    }
+
+    #[test]
+    fn sample_seeds_differ_per_position() {
+        assert_ne!(sample_seed(1, 0, 0), sample_seed(1, 0, 1));
+        assert_ne!(sample_seed(1, 0, 1), sample_seed(1, 1, 0));
+        assert_eq!(sample_seed(7, 3, 2), sample_seed(7, 3, 2));
+    }
+
+    #[test]
+    fn bop_without_splits_is_rejected_by_key() {
+        let mut cfg = synth_cfg(None);
+        cfg.train_splits.clear();
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("dataset.train_splits"));
+        cfg.kind = DatasetKind::Synth;
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("dataset.synth"));
+    }
+
+    #[test]
+    fn frame_reuse_spreads_one_frame_over_the_epoch() {
+        let root = std::env::temp_dir().join(format!("bipose-reuse-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let mut cfg = crate::demo::demo_config().dataset;
+        cfg.frame_reuse = 1;
+        let sc = cfg.synth.as_mut().unwrap();
+        sc.test_per_object = 1;
+        let open = |cfg: &DatasetConfig| Source::open(cfg, &root, 64, 32, &|_, _| {}).unwrap();
+        let pose = |s: &Sample| s.gt.unwrap().cam_t_model;
+        // No reuse: every sample its own frame.
+        let src = open(&cfg);
+        let a: Vec<Sample> = (0..4)
+            .map(|k| src.train_sample(1, 0, k, 4, &[]).unwrap())
+            .collect();
+        assert_ne!(pose(&a[0]), pose(&a[2]));
+        // Reuse 2 over 4 samples: frames 0, 1, 0, 1; same pose, different points.
+        cfg.frame_reuse = 2;
+        let src = open(&cfg);
+        let b: Vec<Sample> = (0..4)
+            .map(|k| src.train_sample(1, 0, k, 4, &[]).unwrap())
+            .collect();
+        assert_eq!(pose(&b[0]), pose(&b[2]));
+        assert_eq!(pose(&b[1]), pose(&b[3]));
+        assert_ne!(pose(&b[0]), pose(&b[1]));
+        assert_ne!(b[0].scene_points, b[2].scene_points);
+        // Frame 0 of an epoch is the same frame with or without reuse, and so is its sample.
+        assert_eq!(pose(&a[0]), pose(&b[0]));
+        assert_eq!(a[0].scene_points, b[0].scene_points);
+        // A new epoch renders new frames.
+        let c = src.train_sample(1, 1, 0, 4, &[]).unwrap();
+        assert_ne!(pose(&c), pose(&b[0]));
+        cfg.frame_reuse = 0;
+        assert!(cfg
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("dataset.frame_reuse"));
+        let _ = std::fs::remove_dir_all(&root);
+    }
+}

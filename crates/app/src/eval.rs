@@ -1,0 +1,645 @@
+//! `bipose eval`: scores pose estimates on a dataset's test split.
+//!
+//! Estimates come either from a checkpoint (every scored GT instance is preprocessed with its
+//! **GT visible mask** and run through [`crate::infer()`]; an instance whose crop has no valid depth
+//! gets no estimate) or from any method's BOP19 results CSV (`--results`). GT instances are the
+//! ones listed in `test_targets_bop19.json` when the dataset has it (the BOP convention: for each
+//! target `(scene, image, object, inst_count)` the first `inst_count` GT instances of that object
+//! in that image), or every GT instance with `--all-instances`. Estimates are matched to GT
+//! instances per (scene, image, object) by `bipose_metrics::evaluate::evaluate` (lowest ADD(-S)
+//! first); a GT instance without an estimate counts as a failure (ADD = ADD-S = ∞).
+//!
+//! Scores (`bipose_metrics::table`): per object and mean / ALL, ADD and ADD-S means, ADD(-S) <
+//! 0.1·diameter, ADD-S and ADD AUC up to 0.1 m, ADD-S < 2 cm. Outputs in `--out`: `table.json`,
+//! `table.md`, `results.csv` (the estimates, BOP19 format; checkpoint mode only), `curves.png`
+//! (accuracy vs threshold of ADD-S and ADD over all instances, and ADD(-S) per object) with its
+//! legend in `curves.json`, and `instances.json` (per-instance errors).
+
+use bipose_model::config::PoseConfig;
+use crate::dataset::{bop_samples, preprocess_config, MaskKind, MODEL_SEED};
+use bipose_model::network::{ModelCache, ModelInput};
+use crate::estimate::Estimator;
+use crate::plot::{draw_curves, save_png, Curve, PALETTE};
+use crate::error::{AppError, AppResult};
+use crate::run_dir::{load_checkpoint, write_json};
+use crate::run_config::RunConfig;
+use bipose_data::{BopDataset, DataError, InstanceRef};
+use bipose_metrics::csv::{read_bop_csv, write_bop_csv, BopEstimate};
+use bipose_metrics::evaluate::{evaluate, EvalModel, InstanceResult};
+use bipose_metrics::matching::GtInstance;
+use bipose_metrics::table::{build_table, ObjectRecord, Table};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Which dataset `--dataset` names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum DatasetArg {
+    /// A known dataset: `linemod`, `occ-linemod` or `ycbv` (root from `--root`,
+    /// `$BIPOSE_DATA/<name>` or the checkpoint run's config).
+    Named(String),
+    /// `bop:<dir>`: any BOP dataset at a folder.
+    Bop(PathBuf),
+}
+
+impl DatasetArg {
+    /// Parses `linemod|occ-linemod|ycbv|bop:<dir>`.
+    pub fn parse(s: &str) -> AppResult<Self> {
+        if let Some(d) = s.strip_prefix("bop:") {
+            return Ok(Self::Bop(PathBuf::from(d)));
+        }
+        match s {
+            "linemod" | "occ-linemod" | "ycbv" => Ok(Self::Named(s.to_string())),
+            other => Err(AppError::Input {
+                what: "--dataset".into(),
+                detail: format!("`{other}`: expected linemod, occ-linemod, ycbv or bop:<dir>"),
+            }),
+        }
+    }
+
+    /// The BOP name of a known dataset (`lm`, `lmo`, `ycbv`), for the symmetric-object table.
+    pub fn bop_name(&self) -> Option<&'static str> {
+        match self {
+            Self::Named(n) if n == "linemod" => Some("lm"),
+            Self::Named(n) if n == "occ-linemod" => Some("lmo"),
+            Self::Named(n) if n == "ycbv" => Some("ycbv"),
+            _ => None,
+        }
+    }
+}
+
+/// What `bipose eval` was asked to do.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// The dataset.
+    pub dataset: DatasetArg,
+    /// `--root`.
+    pub root: Option<PathBuf>,
+    /// Estimate with this checkpoint (run folder or checkpoint folder).
+    pub checkpoint: Option<PathBuf>,
+    /// Or score this BOP19 results CSV.
+    pub results: Option<PathBuf>,
+    /// Score every GT instance instead of the BOP19 targets.
+    pub all_instances: bool,
+    /// The split (`test`).
+    pub split: String,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Score at most this many GT instances (the first ones in scene / image order).
+    pub limit: Option<usize>,
+    /// Score only these object ids (empty = all).
+    pub objects: Vec<u32>,
+    /// Refine every network estimate with ICP ([`crate::infer::refine_icp_multi`]), whatever the
+    /// checkpoint's `pose.icp` says.
+    pub icp: bool,
+    /// `KEY=VALUE` edits of the checkpoint's pose-step config (`pose.fusion=cluster`,
+    /// `pose.icp=false`, ...); the network itself cannot be changed here.
+    pub pose_sets: Vec<String>,
+}
+
+/// Progress of an evaluation.
+#[derive(Debug, Clone)]
+pub enum EvalEvent {
+    /// A status line.
+    Status(String),
+    /// Network estimates: `(done, total)` instances.
+    Estimating(usize, usize),
+}
+
+/// The outcome of an evaluation.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    /// The dataset root.
+    pub root: PathBuf,
+    /// Whether the BOP19 targets selected the instances.
+    pub used_targets: bool,
+    /// GT instances scored.
+    pub instances: usize,
+    /// Of them, without an estimate.
+    pub missing: usize,
+    /// The score table.
+    pub table: Table,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+    /// Mean network + pose time per estimate, milliseconds (checkpoint mode).
+    pub ms_per_instance: Option<f64>,
+    /// The instances the network gave no estimate for, with the reason (counted as misses).
+    pub no_estimates: Vec<NoEstimate>,
+}
+
+/// An instance without an estimate and why (checkpoint mode).
+#[derive(Debug, Clone, Serialize)]
+pub struct NoEstimate {
+    /// Scene id.
+    pub scene_id: u32,
+    /// Image id.
+    pub im_id: u32,
+    /// Object id.
+    pub obj_id: u32,
+    /// Index of the GT instance in `scene_gt.json`.
+    pub gt_idx: u32,
+    /// The error, one line.
+    pub reason: String,
+}
+
+impl NoEstimate {
+    fn new(inst: &InstanceRef, e: &AppError) -> Self {
+        Self {
+            scene_id: inst.scene_id,
+            im_id: inst.im_id,
+            obj_id: inst.obj_id,
+            gt_idx: inst.gt_idx as u32,
+            reason: e.to_string().replace('\n', " "),
+        }
+    }
+}
+
+/// The scored GT instances: the BOP19 targets (unless `all`) or every instance of `split`.
+pub fn gt_instances(
+    ds: &BopDataset,
+    split: &str,
+    all: bool,
+) -> AppResult<(Vec<InstanceRef>, bool)> {
+    let every = ds.instances(split)?;
+    if all {
+        return Ok((every, false));
+    }
+    let Some(targets) = ds.test_targets()? else {
+        return Ok((every, false));
+    };
+    let mut by_img: BTreeMap<(u32, u32, u32), Vec<InstanceRef>> = BTreeMap::new();
+    for i in &every {
+        by_img
+            .entry((i.scene_id, i.im_id, i.obj_id))
+            .or_default()
+            .push(*i);
+    }
+    let mut out = Vec::new();
+    for t in targets {
+        if let Some(list) = by_img.get(&(t.scene_id, t.im_id, t.obj_id)) {
+            out.extend(list.iter().take(t.inst_count as usize).copied());
+        }
+    }
+    out.sort();
+    out.dedup();
+    Ok((out, true))
+}
+
+/// Evaluation models (points of `models_eval/` when present, else `models/`) of `obj_ids`.
+pub fn eval_models(ds: &BopDataset, obj_ids: &[u32]) -> AppResult<HashMap<u32, EvalModel>> {
+    obj_ids
+        .par_iter()
+        .map(|&o| {
+            let p = if ds.model_eval_path(o).is_file() {
+                ds.model_eval_path(o)
+            } else {
+                ds.model_path(o)
+            };
+            let mesh = bipose_data::mesh::load_mesh(&p, 0.001)?;
+            let info = ds.models_info().get(&o).ok_or_else(|| AppError::Input {
+                what: "models_info.json".into(),
+                detail: format!("no entry for object {o}"),
+            })?;
+            let m =
+                EvalModel::new(mesh.positions, info.diameter, ds.is_symmetric(o)).map_err(|e| {
+                    AppError::Input {
+                        what: p.display().to_string(),
+                        detail: e.to_string(),
+                    }
+                })?;
+            Ok((o, m))
+        })
+        .collect()
+}
+
+/// The dataset root of an evaluation: `bop:<dir>`, else `--root`, `$BIPOSE_DATA/<name>`, or the
+/// dataset root in the checkpoint run's `run_config.json`.
+pub fn eval_root(opts: &EvalOptions) -> AppResult<PathBuf> {
+    let name = match &opts.dataset {
+        DatasetArg::Bop(d) => {
+            return if d.is_dir() {
+                Ok(d.clone())
+            } else {
+                Err(AppError::Input {
+                    what: "--dataset".into(),
+                    detail: format!("bop:{}: no such folder", d.display()),
+                })
+            };
+        }
+        DatasetArg::Named(n) => n.clone(),
+    };
+    let run_cfg = opts.checkpoint.as_ref().and_then(|c| {
+        [
+            c.join(crate::run_dir::RUN_CONFIG_FILE),
+            c.join("..").join(crate::run_dir::RUN_CONFIG_FILE),
+        ]
+        .into_iter()
+        .find(|p| p.is_file())
+    });
+    let cfg_root = run_cfg
+        .and_then(|p| crate::run_dir::read_json::<RunConfig>(&p).ok())
+        .and_then(|c| c.dataset.root);
+    let dcfg = crate::dataset::DatasetConfig {
+        name,
+        bop_name: None,
+        root: cfg_root,
+        kind: crate::dataset::DatasetKind::Bop,
+        train_splits: vec!["train".into()],
+        test_split: opts.split.clone(),
+        objects: vec![],
+        mask: MaskKind::Visib,
+        val_every: 0,
+        min_visib_fract: 0.0,
+        synth: None,
+        frame_reuse: 1,
+    };
+    crate::dataset::resolve_root(&dcfg, opts.root.as_deref())
+}
+
+/// Runs the evaluation; see the module doc.
+pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResult<EvalReport> {
+    if opts.checkpoint.is_some() == opts.results.is_some() {
+        return Err(AppError::Input {
+            what: "eval".into(),
+            detail: "give exactly one of --checkpoint and --results".into(),
+        });
+    }
+    let root = eval_root(opts)?;
+    let ds = match opts.dataset.bop_name() {
+        Some(n) => BopDataset::open_named(&root, n)?,
+        None => BopDataset::open(&root)?,
+    };
+    let (mut insts, used_targets) = gt_instances(&ds, &opts.split, opts.all_instances)?;
+    if !opts.objects.is_empty() {
+        insts.retain(|i| opts.objects.contains(&i.obj_id));
+        if insts.is_empty() {
+            return Err(AppError::Input {
+                what: "--object".into(),
+                detail: format!(
+                    "no GT instance of objects {:?} in split `{}`",
+                    opts.objects, opts.split
+                ),
+            });
+        }
+    }
+    progress(&EvalEvent::Status(if used_targets {
+        format!("scoring the {} GT instances listed in test_targets_bop19.json (BOP19 convention; --all-instances scores every GT instance)", insts.len())
+    } else {
+        format!(
+            "scoring all {} GT instances of split `{}`",
+            insts.len(),
+            opts.split
+        )
+    }));
+    std::fs::create_dir_all(&opts.out).map_err(crate::run_dir::io_err(&opts.out))?;
+    let mut files = Vec::new();
+    let mut ms_per_instance = None;
+    let mut no_estimates: Vec<NoEstimate> = Vec::new();
+    let estimates: Vec<BopEstimate> = if let Some(csv) = &opts.results {
+        if let Some(l) = opts.limit {
+            insts.truncate(l);
+        }
+        read_bop_csv(csv)?
+    } else {
+        let ck_path = opts.checkpoint.as_ref().ok_or_else(|| AppError::Input {
+            what: "--checkpoint".into(),
+            detail: "missing".into(),
+        })?;
+        let mut ck = load_checkpoint(ck_path)?;
+        ck.loaded.net.cfg.pose = edit_pose_config(&ck.loaded.net.cfg.pose, &opts.pose_sets)?;
+        ck.loaded.net.cfg.validate().map_err(|e| AppError::Config {
+            key: "--set".into(),
+            detail: e.to_string(),
+        })?;
+        let use_icp = opts.icp || ck.loaded.net.cfg.pose.icp;
+        write_json(
+            &opts.out.join("eval_config.json"),
+            &serde_json::json!({
+                "checkpoint": ck_path,
+                "pose": &ck.loaded.net.cfg.pose,
+                "icp": use_icp,
+                "split": &opts.split,
+                "all_instances": opts.all_instances,
+                "limit": opts.limit,
+            }),
+        )?;
+        let known: Vec<u32> = ck.objects.keys().copied().collect();
+        let before = insts.len();
+        insts.retain(|i| known.contains(&i.obj_id));
+        if insts.len() < before {
+            progress(&EvalEvent::Status(format!("{} of {before} instances are of objects the checkpoint lacks ({known:?}); scoring the other {}", before - insts.len(), insts.len())));
+        }
+        if let Some(l) = opts.limit {
+            insts.truncate(l);
+        }
+        let net = &ck.loaded.net;
+        let store = &ck.loaded.store;
+        let mut caches = HashMap::new();
+        for (&o, m) in &ck.objects {
+            caches.insert(
+                o,
+                ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?,
+            );
+        }
+        let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
+        // The fine ICP stage's point sets (`pose.icp_points`): the dataset's meshes, sampled
+        // like the checkpoint's objects but denser.
+        let icp_points = net.cfg.pose.icp_points;
+        let fine_pre =
+            (use_icp && icp_points > 0).then(|| preprocess_config(icp_points, net.cfg.crop_size));
+        let mut fine_models = HashMap::new();
+        if fine_pre.is_some() {
+            for &o in ck.objects.keys() {
+                if insts.iter().any(|i| i.obj_id == o) {
+                    fine_models.insert(o, ds.load_object_model(o, icp_points, MODEL_SEED)?);
+                }
+            }
+        }
+        let total = insts.len();
+        let mut done = 0usize;
+        let mut out: Vec<(InstanceRef, BopEstimate, f64)> = Vec::new();
+        let estimator = Estimator {
+            net,
+            store,
+            register: use_icp,
+        };
+        for chunk in insts.chunks(16) {
+            let part: Vec<AppResult<Result<(InstanceRef, BopEstimate, f64), NoEstimate>>> = chunk
+                .par_iter()
+                .map(|inst| {
+                    let t0 = Instant::now();
+                    let seed = crate::dataset::sample_seed(
+                        0,
+                        inst.scene_id as u64,
+                        ((inst.im_id as u64) << 16) | inst.gt_idx as u64,
+                    );
+                    let (s, fine_s) = match bop_samples(
+                        &ds,
+                        &opts.split,
+                        inst,
+                        MaskKind::Visib,
+                        &pre,
+                        fine_pre.as_ref(),
+                        seed,
+                    ) {
+                        Ok(s) => s,
+                        Err(e @ AppError::Data(DataError::EmptyMask { .. })) => {
+                            return Ok(Err(NoEstimate::new(inst, &e)))
+                        }
+                        Err(e) => return Err(e),
+                    };
+                    let m = &ck.objects[&inst.obj_id];
+                    let fine = fine_s.as_ref().zip(fine_models.get(&inst.obj_id));
+                    let est = match estimator.estimate(&s, m, &caches[&inst.obj_id], fine) {
+                        Ok(e) => e,
+                        Err(e) => return Ok(Err(NoEstimate::new(inst, &e))),
+                    };
+                    let secs = t0.elapsed().as_secs_f64();
+                    Ok(Ok((
+                        *inst,
+                        BopEstimate {
+                            scene_id: inst.scene_id,
+                            im_id: inst.im_id,
+                            obj_id: inst.obj_id,
+                            score: est.score,
+                            pose: est.pose(),
+                            time: secs,
+                        },
+                        secs,
+                    )))
+                })
+                .collect();
+            for p in part {
+                match p? {
+                    Ok(x) => out.push(x),
+                    Err(miss) => {
+                        progress(&EvalEvent::Status(format!(
+                            "no estimate for scene {} image {} object {} (GT {}): {}",
+                            miss.scene_id, miss.im_id, miss.obj_id, miss.gt_idx, miss.reason
+                        )));
+                        no_estimates.push(miss);
+                    }
+                }
+            }
+            done += chunk.len();
+            progress(&EvalEvent::Estimating(done, total));
+        }
+        // BOP: every estimate of an image carries the image's total time.
+        let mut per_image: BTreeMap<(u32, u32), f64> = BTreeMap::new();
+        for (i, _, s) in &out {
+            *per_image.entry((i.scene_id, i.im_id)).or_default() += s;
+        }
+        if !out.is_empty() {
+            ms_per_instance =
+                Some(1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
+        }
+        let ests: Vec<BopEstimate> = out
+            .into_iter()
+            .map(|(i, mut e, _)| {
+                e.time = per_image[&(i.scene_id, i.im_id)];
+                e
+            })
+            .collect();
+        let csv = opts.out.join("results.csv");
+        write_bop_csv(&csv, &ests)?;
+        files.push(csv);
+        ests
+    };
+    let gts: Vec<GtInstance> = insts
+        .iter()
+        .map(|i| {
+            let scene = ds.scene(&opts.split, i.scene_id)?;
+            let pose = scene
+                .pose(i.im_id, i.gt_idx as usize)
+                .ok_or_else(|| AppError::Input {
+                    what: "scene_gt.json".into(),
+                    detail: format!("no pose for {i:?}"),
+                })?;
+            Ok(GtInstance {
+                scene_id: i.scene_id,
+                im_id: i.im_id,
+                obj_id: i.obj_id,
+                pose,
+            })
+        })
+        .collect::<AppResult<_>>()?;
+    let mut obj_ids: Vec<u32> = insts.iter().map(|i| i.obj_id).collect();
+    obj_ids.sort_unstable();
+    obj_ids.dedup();
+    let models = eval_models(&ds, &obj_ids)?;
+    let results: Vec<InstanceResult> = evaluate(&gts, &estimates, &models)?;
+    let records: Vec<ObjectRecord> = results.iter().map(|r| r.record).collect();
+    let table = build_table(&records, 0.1);
+    let missing = results.iter().filter(|r| r.estimate.is_none()).count();
+
+    let tj = opts.out.join("table.json");
+    table.write_json(&tj)?;
+    files.push(tj);
+    let tm = opts.out.join("table.md");
+    bipose_model::atomic::write_atomic(&tm, table.to_markdown().as_bytes())?;
+    files.push(tm);
+    let per: Vec<serde_json::Value> = insts
+        .iter()
+        .zip(&results)
+        .map(|(i, r)| serde_json::json!({"scene_id": i.scene_id, "im_id": i.im_id, "gt_idx": i.gt_idx, "obj_id": i.obj_id,
+            "add_mm": finite_mm(r.record.add_m), "adi_mm": finite_mm(r.record.adi_m), "re_deg": finite(r.re_deg), "te_mm": finite(r.te_mm)}))
+        .collect();
+    let ij = opts.out.join("instances.json");
+    write_json(&ij, &per)?;
+    files.push(ij);
+    let mut curves = vec![
+        Curve {
+            label: "ALL ADD-S".into(),
+            color: PALETTE[0],
+            distances_m: records.iter().map(|r| r.adi_m).collect(),
+        },
+        Curve {
+            label: "ALL ADD".into(),
+            color: PALETTE[1],
+            distances_m: records.iter().map(|r| r.add_m).collect(),
+        },
+    ];
+    for (k, o) in obj_ids.iter().enumerate() {
+        curves.push(Curve {
+            label: format!("obj {o} ADD(-S)"),
+            color: PALETTE[(2 + k) % PALETTE.len()],
+            distances_m: records
+                .iter()
+                .filter(|r| r.obj_id == *o)
+                .map(|r| r.ad_m())
+                .collect(),
+        });
+    }
+    let png = opts.out.join("curves.png");
+    save_png(&png, &draw_curves(&curves, table.auc_max_m, 800, 560))?;
+    files.push(png);
+    let legend: Vec<serde_json::Value> = curves
+        .iter()
+        .map(|c| serde_json::json!({"label": c.label, "rgb": c.color}))
+        .collect();
+    let lj = opts.out.join("curves.json");
+    write_json(
+        &lj,
+        &serde_json::json!({"x": "threshold, metres (0 .. 0.1, grid every 0.01)", "y": "accuracy (0 .. 1, grid every 0.1)", "curves": legend}),
+    )?;
+    files.push(lj);
+    Ok(EvalReport {
+        root,
+        used_targets,
+        instances: insts.len(),
+        missing,
+        table,
+        files,
+        ms_per_instance,
+        no_estimates,
+    })
+}
+
+/// The pose-step config with `KEY=VALUE` edits applied (`pose.fusion=cluster` or `fusion=cluster`).
+pub fn edit_pose_config(pose: &PoseConfig, sets: &[String]) -> AppResult<PoseConfig> {
+    if sets.is_empty() {
+        return Ok(*pose);
+    }
+    let mut v = serde_json::json!({ "pose": pose });
+    for s in sets {
+        let s = s.trim();
+        let full = if s.starts_with("pose.") {
+            s.to_string()
+        } else {
+            format!("pose.{s}")
+        };
+        let key = full.split('=').next().unwrap_or_default().to_string();
+        let field = key.trim_start_matches("pose.");
+        if v["pose"].get(field).is_none() {
+            return Err(AppError::Config {
+                key: format!("--set {key}"),
+                detail: format!(
+                    "eval can only change the pose step; known keys: {}",
+                    pose_keys(pose).join(", ")
+                ),
+            });
+        }
+        crate::overrides::apply_set(&mut v, &full)?;
+    }
+    serde_json::from_value(v["pose"].take()).map_err(|e| AppError::Config {
+        key: "--set".into(),
+        detail: e.to_string(),
+    })
+}
+
+fn pose_keys(pose: &PoseConfig) -> Vec<String> {
+    match serde_json::to_value(pose) {
+        Ok(serde_json::Value::Object(m)) => m.keys().map(|k| format!("pose.{k}")).collect(),
+        _ => Vec::new(),
+    }
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+fn finite_mm(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v * 1000.0)
+}
+
+/// The default output folder of an evaluation: `eval-<dataset>` in the current folder.
+pub fn default_out(dataset: &DatasetArg) -> PathBuf {
+    match dataset {
+        DatasetArg::Named(n) => PathBuf::from(format!("eval-{n}")),
+        DatasetArg::Bop(d) => PathBuf::from(format!(
+            "eval-{}",
+            d.file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "bop".into())
+        )),
+    }
+}
+
+/// True when `path` looks like a BOP dataset root (has `models/models_info.json`).
+pub fn is_bop_root(path: &Path) -> bool {
+    path.join("models").join("models_info.json").is_file()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dataset_names_parse() {
+        assert_eq!(
+            DatasetArg::parse("occ-linemod").unwrap().bop_name(),
+            Some("lmo")
+        );
+        assert_eq!(
+            DatasetArg::parse("bop:/x/y").unwrap(),
+            DatasetArg::Bop(PathBuf::from("/x/y"))
+        );
+        assert!(DatasetArg::parse("coco")
+            .unwrap_err()
+            .to_string()
+            .contains("--dataset"));
+    }
+
+    #[test]
+    fn pose_sets_change_only_the_pose_step() {
+        let base = bipose_model::config::ModelConfig::tiny().pose;
+        let sets = ["pose.fusion=cluster".to_string(), "icp=true".to_string()];
+        let p = edit_pose_config(&base, &sets).unwrap();
+        assert_eq!(p.fusion, bipose_model::config::FusionMode::Cluster);
+        assert!(p.icp && !base.icp);
+        assert_eq!(p.num_fps, base.num_fps);
+        let e = edit_pose_config(&base, &["pose.widths=3".to_string()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("pose.widths") && e.contains("pose.fusion"),
+            "{e}"
+        );
+        let e = edit_pose_config(&base, &["pose.fusion=blend".to_string()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("blend"), "{e}");
+    }
+}

@@ -1,0 +1,31 @@
+//! The bipose application: what the `bipose` commands run, above the network core
+//! (`bipose-model`), the readers (`bipose-data`), the generator (`bipose-synth`) and the metrics.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`error`] | [`AppError`], the one error type of the application |
+//! | [`overrides`] | `--set key.path=value` on JSON configs |
+//! | [`dataset`] | the dataset part of a run config, root resolution, the sample source of training and validation |
+//! | [`run_config`] | the run config of `bipose train` (network, dataset, schedule), validated |
+//! | [`run_dir`] | the run folder: `run_config.json`, `metrics.jsonl`, `last/`, `best/` checkpoints |
+//! | [`estimate`] | the one estimation path: network → pose step → optional registration |
+//! | [`plot`] | pictures: accuracy curves, pose overlays |
+//! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands |
+//!
+//! Modules import downwards in this table only (no module imports one that imports it back).
+
+pub mod dataset;
+pub mod demo;
+pub mod error;
+pub mod estimate;
+pub mod eval;
+pub mod font;
+pub mod infer;
+pub mod overrides;
+pub mod plot;
+pub mod run_config;
+pub mod run_dir;
+pub mod train;
+
+pub use error::{AppError, AppResult};
+pub use run_config::RunConfig;

@@ -1,0 +1,320 @@
+//! The run config of `bipose train` (`configs/*.json`): the network (a preset and overrides),
+//! the dataset and the training schedule, parsed with `--set` overrides and validated; errors name
+//! the key.
+
+use crate::dataset::{DatasetConfig, DatasetKind};
+use crate::error::{AppError, AppResult};
+use crate::overrides::{apply_set, merge_json};
+use bipose_model::config::ModelConfig;
+use bipose_tensor::StepSchedule;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::path::Path;
+
+/// The network part of a run config: a preset and JSON overrides of its fields.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    /// `paper`, `cpu` or `tiny`.
+    pub preset: String,
+    /// Fields of [`ModelConfig`] to replace (nested objects are merged); `object_ids` is always
+    /// set from the dataset.
+    #[serde(default)]
+    pub overrides: serde_json::Map<String, Value>,
+}
+
+/// The training schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainSettings {
+    /// Number of epochs.
+    pub epochs: usize,
+    /// Samples per epoch (0 = every stored training instance once; required > 0 for a synthetic
+    /// source).
+    pub samples_per_epoch: usize,
+    /// Validation samples scored after each epoch (0 = none; `best/` then follows `last/`).
+    pub val_samples: usize,
+    /// Base learning rate.
+    pub lr: f32,
+    /// `(first epoch, factor)` milestones of the step schedule.
+    pub lr_milestones: Vec<(usize, f32)>,
+    /// Clip the global gradient norm of each step to this value (0 = off).
+    #[serde(default)]
+    pub grad_clip: f32,
+    /// Stop the run after this many optimiser steps in a row whose loss or gradient is not
+    /// finite (each such step is skipped and logged; the last good checkpoint is kept).
+    #[serde(default = "default_max_bad_steps")]
+    pub max_bad_steps: usize,
+    /// Seed of every random choice of the run.
+    pub seed: u64,
+}
+
+fn default_max_bad_steps() -> usize {
+    10
+}
+
+/// A whole run config (`configs/*.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Name of the run config.
+    pub name: String,
+    /// The network.
+    pub model: ModelSpec,
+    /// The data.
+    pub dataset: DatasetConfig,
+    /// The schedule.
+    pub train: TrainSettings,
+}
+
+impl RunConfig {
+    /// Parses a run config from JSON text with `--set` assignments applied, and validates it.
+    pub fn from_json(text: &str, path: &Path, sets: &[String]) -> AppResult<Self> {
+        let mut v: Value = serde_json::from_str(text).map_err(|e| AppError::Json {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
+        for s in sets {
+            apply_set(&mut v, s)?;
+        }
+        if let Some(sv) = v
+            .get("dataset")
+            .and_then(|d| d.get("synth"))
+            .filter(|s| !s.is_null())
+        {
+            crate::dataset::parse_synth_value(sv, path, "dataset.synth")?;
+        }
+        let cfg: Self = serde_json::from_value(v).map_err(|e| AppError::Json {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads a run config file (see [`Self::from_json`]).
+    pub fn load(path: &Path, sets: &[String]) -> AppResult<Self> {
+        let text = std::fs::read_to_string(path).map_err(crate::run_dir::io_err(path))?;
+        Self::from_json(&text, path, sets)
+    }
+
+    /// Range checks; the error names the key. Also resolves the network config once.
+    pub fn validate(&self) -> AppResult<()> {
+        let bad = |key: &str, detail: String| {
+            Err(AppError::Config {
+                key: key.into(),
+                detail,
+            })
+        };
+        let t = &self.train;
+        if t.epochs == 0 || t.epochs > 100_000 {
+            return bad(
+                "train.epochs",
+                format!("must be in 1..=100000, got {}", t.epochs),
+            );
+        }
+        if !(t.lr.is_finite() && t.lr > 0.0 && t.lr < 1.0) {
+            return bad("train.lr", format!("must be in (0, 1), got {}", t.lr));
+        }
+        if let Some((e, f)) = t
+            .lr_milestones
+            .iter()
+            .find(|(_, f)| !(f.is_finite() && *f > 0.0))
+        {
+            return bad(
+                "train.lr_milestones",
+                format!("factors must be positive, got ({e}, {f})"),
+            );
+        }
+        if !(t.grad_clip.is_finite() && t.grad_clip >= 0.0) {
+            return bad(
+                "train.grad_clip",
+                format!("must be ≥ 0, got {}", t.grad_clip),
+            );
+        }
+        if self.dataset.kind == DatasetKind::Synth && t.samples_per_epoch == 0 {
+            return bad(
+                "train.samples_per_epoch",
+                "must be > 0 for a synthetic dataset (its stream is endless)".into(),
+            );
+        }
+        self.dataset.validate()?;
+        self.model_config(&[])?;
+        Ok(())
+    }
+
+    /// The network config: the preset with the overrides merged, `object_ids` replaced by
+    /// `obj_ids` when not empty, validated.
+    pub fn model_config(&self, obj_ids: &[u32]) -> AppResult<ModelConfig> {
+        let base = ModelConfig::preset(&self.model.preset).map_err(|e| AppError::Config {
+            key: "model.preset".into(),
+            detail: e.to_string(),
+        })?;
+        let mut v = serde_json::to_value(&base).map_err(|e| AppError::Config {
+            key: "model".into(),
+            detail: e.to_string(),
+        })?;
+        merge_json(&mut v, &Value::Object(self.model.overrides.clone()));
+        if !obj_ids.is_empty() {
+            v["object_ids"] = serde_json::json!(obj_ids);
+        }
+        ModelConfig::from_json(&v.to_string(), Path::new("model.overrides")).map_err(|e| {
+            AppError::Config {
+                key: "model.overrides".into(),
+                detail: e.to_string(),
+            }
+        })
+    }
+
+    /// The step schedule.
+    pub fn schedule(&self) -> StepSchedule {
+        StepSchedule {
+            base_lr: self.train.lr,
+            milestones: self.train.lr_milestones.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merge_replaces_a_tagged_object_whose_kind_changes() {
+        let mut base =
+            serde_json::json!({"t": {"kind": "fixed", "tau": 1.0}, "k": {"a": 1, "b": 2}});
+        merge_json(
+            &mut base,
+            &serde_json::json!({"t": {"kind": "learnable", "init": 0.5}, "k": {"b": 3}}),
+        );
+        assert_eq!(
+            base["t"],
+            serde_json::json!({"kind": "learnable", "init": 0.5})
+        );
+        assert_eq!(base["k"], serde_json::json!({"a": 1, "b": 3}));
+        // Same kind: merged field by field.
+        merge_json(
+            &mut base,
+            &serde_json::json!({"t": {"kind": "learnable", "init": 2.0}}),
+        );
+        assert_eq!(
+            base["t"],
+            serde_json::json!({"kind": "learnable", "init": 2.0})
+        );
+    }
+
+    #[test]
+    fn learnable_temperature_from_the_command_line() {
+        let c = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &[r#"model.attention.map.temperature={"kind":"learnable","init":1.0}"#.to_string()],
+        )
+        .unwrap();
+        let m = c.model_config(&[1, 2]).unwrap();
+        assert!(matches!(
+            m.attention.map.temperature,
+            bipose_attention::Temperature::Learnable { .. }
+        ));
+    }
+
+    fn demo_json() -> String {
+        serde_json::json!({
+            "name": "t",
+            "model": {"preset": "tiny"},
+            "dataset": {"name": "x", "kind": "synth", "synth": {}},
+            "train": {"epochs": 2, "samples_per_epoch": 8, "val_samples": 4, "lr": 1e-3, "lr_milestones": [[0, 1.0], [1, 0.3]], "seed": 1}
+        })
+        .to_string()
+    }
+
+    #[test]
+    fn shipped_run_configs_validate() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        if !dir.is_dir() {
+            eprintln!("skipping: {} not found", dir.display());
+            return;
+        }
+        for name in [
+            "demo",
+            "synth-lm",
+            "synth-lmo",
+            "linemod",
+            "occ-linemod",
+            "ycbv",
+        ] {
+            let c = RunConfig::load(&dir.join(format!("{name}.json")), &[])
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(c.name, name);
+        }
+        let paper = RunConfig::load(&dir.join("linemod.json"), &[]).unwrap();
+        assert_eq!(
+            paper.schedule(),
+            StepSchedule::paper(),
+            "the real-data configs use the paper's schedule"
+        );
+        assert_eq!(paper.model_config(&[1]).unwrap().n_points, 1000);
+    }
+
+    #[test]
+    fn set_reaches_nested_keys_and_model_overrides() {
+        let c = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &[
+                "train.epochs=5".into(),
+                "model.n_points=64".into(),
+                "model.loss.loss_points=32".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.train.epochs, 5);
+        let m = c.model_config(&[3, 4]).unwrap();
+        assert_eq!(m.n_points, 64);
+        assert_eq!(m.loss.loss_points, 32);
+        assert_eq!(m.object_ids, vec![3, 4]);
+        assert!((c.schedule().lr_at(1) - 3e-4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn unknown_and_out_of_range_keys_are_named() {
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["train.epochz=5".into()],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("epochz"), "{e}");
+        let e = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["train.lr=2".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("train.lr"), "{e}");
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["model.crop_size=30".into()],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("crop_size"), "{e}");
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["dataset.synth.test_per_objekt=3".into()],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("dataset.synth.test_per_objekt"), "{e}");
+        let e = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["model.preset=huge".into()],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("model.preset"), "{e}");
+    }
+}
+

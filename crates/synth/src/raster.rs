@@ -1,0 +1,282 @@
+//! A CPU z-buffer triangle rasteriser with perspective-correct interpolation.
+//!
+//! Why our own code: the generator must run on CPU-only machines, in tests and
+//! inside rayon workers, give bit-identical output for a seed, and expose the
+//! z-buffer, the instance id and the triangle/barycentrics of each pixel (for
+//! BOP masks and deferred shading). A GPU or an OpenGL context is not available
+//! here, and software renderers on crates.io are either whole engines or lack
+//! those buffers; the rasteriser itself is about 150 lines.
+//!
+//! # Maths
+//! Vertices are mapped to the camera frame, `x_c = R·x_m + t`, and projected
+//! with the pinhole model, `u = fx·x/z + cx`, `v = fy·y/z + cy` (pixel centres at
+//! integer coordinates, as in BOP). For a screen triangle `(p0, p1, p2)` the edge
+//! function `E(a, b, p) = (b_x − a_x)(p_y − a_y) − (b_y − a_y)(p_x − a_x)` gives the
+//! screen-space barycentrics `λ0 = E(p1, p2, p)/A`, `λ1 = E(p2, p0, p)/A`,
+//! `λ2 = E(p0, p1, p)/A` with `A = E(p0, p1, p2)`; each `λi` is affine in `(u, v)`,
+//! so the per-triangle setup precomputes `λi = a_i·u + b_i·v + c_i` and the inner
+//! loop only adds `a_i` per pixel (no integer edge arithmetic). A pixel is
+//! covered when all `λi ≥ −ε`. For a pinhole camera `1/z` is affine in screen
+//! space, `1/z = Σ λi/zi`, which gives the exact depth of the planar triangle
+//! at the pixel, and the perspective-correct barycentrics `βi = (λi/zi)·z`
+//! interpolate any vertex attribute (normals, colours) correctly.
+//! The depth test keeps the smallest camera `z`. Triangles with a vertex closer
+//! than the near plane are culled (not clipped): the generator keeps all
+//! geometry well beyond it.
+//!
+//! ```
+//! use bipose_synth::raster::{rasterize_mesh, FrameBuffer};
+//! use bipose_data::Mesh;
+//! use bipose_geom::{CameraIntrinsics, ModelToCamera};
+//! use nalgebra::Vector3;
+//! let cam = CameraIntrinsics::linemod();
+//! // A 1 m × 1 m square facing the camera at z = 0.8 m.
+//! let mesh = Mesh {
+//!     positions: vec![Vector3::new(-0.5, -0.5, 0.0), Vector3::new(0.5, -0.5, 0.0),
+//!                     Vector3::new(0.5, 0.5, 0.0), Vector3::new(-0.5, 0.5, 0.0)],
+//!     faces: vec![[0, 1, 2], [0, 2, 3]],
+//!     ..Default::default()
+//! };
+//! let pose = ModelToCamera::new(nalgebra::Matrix3::identity(), Vector3::new(0.0, 0.0, 0.8));
+//! let mut fb = FrameBuffer::for_camera(&cam);
+//! rasterize_mesh(&mut fb, &cam, &mesh, &pose, 1, 0.05);
+//! let centre = fb.index(325, 242);
+//! assert!((fb.depth[centre] - 0.8).abs() < 1e-6);
+//! assert_eq!(fb.instance[centre], 1);
+//! ```
+
+use bipose_geom::{CameraIntrinsics, ModelToCamera};
+
+use bipose_data::mesh::Mesh;
+
+/// Instance id of pixels that no mesh covers.
+pub const NO_INSTANCE: u16 = 0;
+
+/// Tolerance on the barycentric coverage test, so that pixels exactly on a
+/// shared edge are never missed by both triangles.
+const COVER_EPS: f64 = 1e-9;
+
+/// The per-pixel buffers of one rasterised frame (row-major, `v·width + u`).
+///
+/// # Shapes
+/// Every buffer has `width·height` entries.
+#[derive(Debug, Clone)]
+pub struct FrameBuffer {
+    width: usize,
+    height: usize,
+    /// Camera-frame depth `z` in metres of the front surface; `f32::INFINITY` where empty.
+    pub depth: Vec<f32>,
+    /// Instance id of the front surface (`NO_INSTANCE` where empty).
+    pub instance: Vec<u16>,
+    /// Triangle index (into the instance's `faces`) of the front surface.
+    pub triangle: Vec<u32>,
+    /// Perspective-correct barycentrics `(β1, β2)` of vertices 1 and 2 (`β0 = 1 − β1 − β2`).
+    pub bary: Vec<[f32; 2]>,
+}
+
+impl FrameBuffer {
+    /// Empty buffers of `width × height` pixels.
+    pub fn new(width: usize, height: usize) -> Self {
+        let n = width * height;
+        Self {
+            width,
+            height,
+            depth: vec![f32::INFINITY; n],
+            instance: vec![NO_INSTANCE; n],
+            triangle: vec![0; n],
+            bary: vec![[0.0; 2]; n],
+        }
+    }
+
+    /// Empty buffers of the camera's image size.
+    pub fn for_camera(camera: &CameraIntrinsics) -> Self {
+        Self::new(camera.width as usize, camera.height as usize)
+    }
+
+    /// Image width, pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Image height, pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Flat index of pixel `(u, v)`.
+    pub fn index(&self, u: usize, v: usize) -> usize {
+        v * self.width + u
+    }
+
+    /// Resets every pixel to empty.
+    pub fn clear(&mut self) {
+        self.depth.fill(f32::INFINITY);
+        self.instance.fill(NO_INSTANCE);
+        self.triangle.fill(0);
+        self.bary.fill([0.0; 2]);
+    }
+
+    /// Number of pixels whose front surface is `instance`.
+    pub fn count(&self, instance: u16) -> usize {
+        self.instance.iter().filter(|&&i| i == instance).count()
+    }
+}
+
+/// What one call of [`rasterize_mesh`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RasterStats {
+    /// Triangles that reached the pixel loop.
+    pub drawn: usize,
+    /// Triangles culled because a vertex lies in front of the near plane.
+    pub culled_near: usize,
+    /// Triangles skipped as degenerate (zero screen area) or off-screen.
+    pub skipped: usize,
+    /// Pixels that passed the depth test.
+    pub pixels_written: usize,
+}
+
+/// Per-triangle setup: affine coefficients of `λ0, λ1, λ2` and `1/z` in `(u, v)`.
+struct TriangleSetup {
+    l: [[f64; 3]; 3],
+    inv_z: [f64; 3],
+    inv_zi: [f64; 3],
+    bbox: (usize, usize, usize, usize),
+}
+
+/// Affine coefficients `(a, b, c)` of `E(p_a, p_b, p)/area` in `p = (u, v)`.
+fn edge_coeffs(pa: [f64; 2], pb: [f64; 2], inv_area: f64) -> [f64; 3] {
+    let dx = pb[0] - pa[0];
+    let dy = pb[1] - pa[1];
+    [
+        -dy * inv_area,
+        dx * inv_area,
+        (dy * pa[0] - dx * pa[1]) * inv_area,
+    ]
+}
+
+fn setup_triangle(p: [[f64; 3]; 3], width: usize, height: usize) -> Option<TriangleSetup> {
+    let s = [[p[0][0], p[0][1]], [p[1][0], p[1][1]], [p[2][0], p[2][1]]];
+    let area =
+        (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
+    if area.is_nan() || area.abs() <= 1e-12 {
+        return None;
+    }
+    let min_u = s[0][0].min(s[1][0]).min(s[2][0]).ceil().max(0.0);
+    let max_u = s[0][0]
+        .max(s[1][0])
+        .max(s[2][0])
+        .floor()
+        .min(width as f64 - 1.0);
+    let min_v = s[0][1].min(s[1][1]).min(s[2][1]).ceil().max(0.0);
+    let max_v = s[0][1]
+        .max(s[1][1])
+        .max(s[2][1])
+        .floor()
+        .min(height as f64 - 1.0);
+    if !(min_u <= max_u && min_v <= max_v) {
+        return None;
+    }
+    let inv_area = 1.0 / area;
+    let l = [
+        edge_coeffs(s[1], s[2], inv_area),
+        edge_coeffs(s[2], s[0], inv_area),
+        edge_coeffs(s[0], s[1], inv_area),
+    ];
+    let inv_zi = [1.0 / p[0][2], 1.0 / p[1][2], 1.0 / p[2][2]];
+    let mut inv_z = [0.0; 3];
+    for (k, iz) in inv_z.iter_mut().enumerate() {
+        *iz = l[0][k] * inv_zi[0] + l[1][k] * inv_zi[1] + l[2][k] * inv_zi[2];
+    }
+    Some(TriangleSetup {
+        l,
+        inv_z,
+        inv_zi,
+        bbox: (
+            min_u as usize,
+            max_u as usize,
+            min_v as usize,
+            max_v as usize,
+        ),
+    })
+}
+
+/// Rasterises `mesh` at `pose` into `fb` with instance id `instance`, keeping
+/// the nearest surface per pixel. Vertices closer than `near` metres cull
+/// their triangles. `fb` must have the camera's image size (its own size
+/// bounds the pixel loop).
+///
+/// # Shapes
+/// `mesh.positions [V]`, `mesh.faces [F]`; `fb` buffers `[height·width]`.
+pub fn rasterize_mesh(
+    fb: &mut FrameBuffer,
+    camera: &CameraIntrinsics,
+    mesh: &Mesh,
+    pose: &ModelToCamera,
+    instance: u16,
+    near: f64,
+) -> RasterStats {
+    let (w, h) = (fb.width, fb.height);
+    // [V] projected vertices (u, v, z).
+    let projected: Vec<[f64; 3]> = mesh
+        .positions
+        .iter()
+        .map(|x| {
+            let c = pose.apply(x);
+            [
+                camera.fx * c.x / c.z + camera.cx,
+                camera.fy * c.y / c.z + camera.cy,
+                c.z,
+            ]
+        })
+        .collect();
+    let mut stats = RasterStats::default();
+    for (t, face) in mesh.faces.iter().enumerate() {
+        let (Some(a), Some(b), Some(c)) = (
+            projected.get(face[0] as usize),
+            projected.get(face[1] as usize),
+            projected.get(face[2] as usize),
+        ) else {
+            stats.skipped += 1;
+            continue;
+        };
+        // `!(z >= near)` also catches NaN depths.
+        if !(a[2] >= near && b[2] >= near && c[2] >= near) {
+            stats.culled_near += 1;
+            continue;
+        }
+        let Some(s) = setup_triangle([*a, *b, *c], w, h) else {
+            stats.skipped += 1;
+            continue;
+        };
+        stats.drawn += 1;
+        let (u0, u1, v0, v1) = s.bbox;
+        let uf = u0 as f64;
+        for v in v0..=v1 {
+            let vf = v as f64;
+            let mut l0 = s.l[0][0] * uf + s.l[0][1] * vf + s.l[0][2];
+            let mut l1 = s.l[1][0] * uf + s.l[1][1] * vf + s.l[1][2];
+            let mut l2 = s.l[2][0] * uf + s.l[2][1] * vf + s.l[2][2];
+            let mut iz = s.inv_z[0] * uf + s.inv_z[1] * vf + s.inv_z[2];
+            let row = v * w;
+            for idx in row + u0..=row + u1 {
+                if l0 >= -COVER_EPS && l1 >= -COVER_EPS && l2 >= -COVER_EPS && iz > 0.0 {
+                    let z = 1.0 / iz;
+                    let zf = z as f32;
+                    if zf < fb.depth[idx] {
+                        fb.depth[idx] = zf;
+                        fb.instance[idx] = instance;
+                        fb.triangle[idx] = t as u32;
+                        fb.bary[idx] =
+                            [(l1 * s.inv_zi[1] * z) as f32, (l2 * s.inv_zi[2] * z) as f32];
+                        stats.pixels_written += 1;
+                    }
+                }
+                l0 += s.l[0][0];
+                l1 += s.l[1][0];
+                l2 += s.l[2][0];
+                iz += s.inv_z[0];
+            }
+        }
+    }
+    stats
+}
