@@ -3,7 +3,7 @@
 # generator, occluders placed until each target's visib_fract lies in 0.3–0.9 (LM-O-like).
 # Test split: 200 frames per object (scene id = object id), seed 1002 (fixed, so
 # every run writes the same bytes). Training data is not stored: it is rendered
-# on the fly during training with `bipose_data::synth::render_training_sample`,
+# on the fly during training with `bipose_synth::render_training_sample`,
 # from the same configuration (OUT/synth_config.json) and seed, in the `Online`
 # seed domain, which never coincides with the stored test frames.
 #
@@ -27,5 +27,5 @@ if [ ! -d "$models" ]; then
   exit 1
 fi
 cd "$root"
-cargo run --release -p bipose-data --example synth_dataset -- \
+cargo run --release -p bipose-synth --example synth_dataset -- \
   --models "$models" --out "$out" --train 0 --test "$count" --seed "$seed" --visib 0.3..0.9

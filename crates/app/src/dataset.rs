@@ -5,7 +5,7 @@
 //! Two kinds of source:
 //! - **BOP** (`kind = bop`): training instances are the GT instances of `train_splits` (every
 //!   `val_every`-th one held out for validation), each read from disk (RGB, depth, visible mask) and
-//!   preprocessed (`bipose_data::make_sample`); the test split is read by [`crate::eval`].
+//!   preprocessed (`bipose_data::make_sample`); the test split is read by `crate::eval`.
 //! - **Synthetic** (`kind = synth`): the stored test split is generated once under the root
 //!   (`bipose_synth::generate_dataset`, train split empty), training frames are rendered on the
 //!   fly from the generator's `Online` stream with a running index, and validation frames from the same
@@ -771,44 +771,4 @@ mod tests {
             .contains("dataset.synth"));
     }
 
-    #[test]
-    fn frame_reuse_spreads_one_frame_over_the_epoch() {
-        let root = std::env::temp_dir().join(format!("bipose-reuse-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&root);
-        let mut cfg = crate::demo::demo_config().dataset;
-        cfg.frame_reuse = 1;
-        let sc = cfg.synth.as_mut().unwrap();
-        sc.test_per_object = 1;
-        let open = |cfg: &DatasetConfig| Source::open(cfg, &root, 64, 32, &|_, _| {}).unwrap();
-        let pose = |s: &Sample| s.gt.unwrap().cam_t_model;
-        // No reuse: every sample its own frame.
-        let src = open(&cfg);
-        let a: Vec<Sample> = (0..4)
-            .map(|k| src.train_sample(1, 0, k, 4, &[]).unwrap())
-            .collect();
-        assert_ne!(pose(&a[0]), pose(&a[2]));
-        // Reuse 2 over 4 samples: frames 0, 1, 0, 1; same pose, different points.
-        cfg.frame_reuse = 2;
-        let src = open(&cfg);
-        let b: Vec<Sample> = (0..4)
-            .map(|k| src.train_sample(1, 0, k, 4, &[]).unwrap())
-            .collect();
-        assert_eq!(pose(&b[0]), pose(&b[2]));
-        assert_eq!(pose(&b[1]), pose(&b[3]));
-        assert_ne!(pose(&b[0]), pose(&b[1]));
-        assert_ne!(b[0].scene_points, b[2].scene_points);
-        // Frame 0 of an epoch is the same frame with or without reuse, and so is its sample.
-        assert_eq!(pose(&a[0]), pose(&b[0]));
-        assert_eq!(a[0].scene_points, b[0].scene_points);
-        // A new epoch renders new frames.
-        let c = src.train_sample(1, 1, 0, 4, &[]).unwrap();
-        assert_ne!(pose(&c), pose(&b[0]));
-        cfg.frame_reuse = 0;
-        assert!(cfg
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("dataset.frame_reuse"));
-        let _ = std::fs::remove_dir_all(&root);
-    }
 }

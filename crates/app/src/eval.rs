@@ -1,7 +1,7 @@
 //! `bipose eval`: scores pose estimates on a dataset's test split.
 //!
 //! Estimates come either from a checkpoint (every scored GT instance is preprocessed with its
-//! **GT visible mask** and run through [`crate::infer()`]; an instance whose crop has no valid depth
+//! **GT visible mask** and run through [`bipose_model::infer()`]; an instance whose crop has no valid depth
 //! gets no estimate) or from any method's BOP19 results CSV (`--results`). GT instances are the
 //! ones listed in `test_targets_bop19.json` when the dataset has it (the BOP convention: for each
 //! target `(scene, image, object, inst_count)` the first `inst_count` GT instances of that object
@@ -91,7 +91,7 @@ pub struct EvalOptions {
     pub limit: Option<usize>,
     /// Score only these object ids (empty = all).
     pub objects: Vec<u32>,
-    /// Refine every network estimate with ICP ([`crate::infer::refine_icp_multi`]), whatever the
+    /// Refine every network estimate with ICP ([`crate::estimate::register`]), whatever the
     /// checkpoint's `pose.icp` says.
     pub icp: bool,
     /// `KEY=VALUE` edits of the checkpoint's pose-step config (`pose.fusion=cluster`,

@@ -1,7 +1,7 @@
 //! The run folder of `bipose train`.
 //!
 //! Layout of a run folder `RUN/`:
-//! - `run_config.json`: the resolved [`crate::train::RunConfig`] (after `--set`);
+//! - `run_config.json`: the resolved [`crate::run_config::RunConfig`] (after `--set`);
 //! - `metrics.jsonl`: one JSON object per finished epoch ([`EpochRecord`]), appended;
 //! - `last/`: the checkpoint after the last finished epoch: `config.json`, `weights.safetensors`,
 //!   `optimizer.safetensors` (Adam moments and step counts), `objects.json` (the model points the

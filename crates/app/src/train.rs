@@ -4,7 +4,7 @@
 //! effective batch); each batch is one [`bipose_model::train_step()`] (losses and gradients summed over the
 //! samples, BiCo-Net) and one Adam step with the step schedule
 //! `lr(e) = lr · f_k`, `(e_k, f_k)` the last milestone with `e_k ≤ e` (`bipose_tensor::StepSchedule`).
-//! After each epoch the validation samples are run through [`crate::infer()`] and scored with
+//! After each epoch the validation samples are run through [`bipose_model::infer()`] and scored with
 //! ADD(-S) < 0.1·diameter; the checkpoint goes to `last/`, and to `best/` when the validation
 //! score is the best so far (ties: the later epoch).
 //!
