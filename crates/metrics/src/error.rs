@@ -45,6 +45,51 @@ pub enum MetricsError {
         /// Index of the GT instance in the input slice.
         gt_index: usize,
     },
+    /// A BOP dataset file (`models_info.json`, `scene_gt.json`, `test_targets_bop19.json`,
+    /// …) is missing, unreadable or has an invalid field.
+    #[error("{path}: field `{field}`: {detail}")]
+    Dataset {
+        /// The file.
+        path: PathBuf,
+        /// The JSON field, e.g. `"10".symmetries_discrete[0]` or `"3"[1].cam_t_m2c`.
+        field: String,
+        /// Expected versus got.
+        detail: String,
+    },
+    /// An estimate names an object that the dataset does not have.
+    #[error(
+        "estimate {estimate_index} (CSV line {} when read by read_bop_csv): obj_id {obj_id} is \
+         not an object of the dataset (objects: {known:?})",
+        estimate_index + 2
+    )]
+    UnknownResultObject {
+        /// The object id of the estimate.
+        obj_id: u32,
+        /// Index of the estimate in the input slice.
+        estimate_index: usize,
+        /// The dataset's object ids.
+        known: Vec<u32>,
+    },
+    /// An input to a BOP19 error function is inconsistent (sizes, regions, values).
+    #[error("{what}: {detail}")]
+    Input {
+        /// What was checked, e.g. `VSD test depth of scene 2 image 3`.
+        what: String,
+        /// Expected versus got.
+        detail: String,
+    },
+    /// The [`crate::bop19::DepthRenderer`] or [`crate::bop19::TestDepth`] failed.
+    #[error("rendering for VSD: scene {scene_id} image {im_id} obj_id {obj_id}: {detail}")]
+    Render {
+        /// BOP scene id.
+        scene_id: u32,
+        /// BOP image id.
+        im_id: u32,
+        /// BOP object id (0 for the test depth image).
+        obj_id: u32,
+        /// The renderer's message.
+        detail: String,
+    },
 }
 
 /// `Result` with [`MetricsError`].

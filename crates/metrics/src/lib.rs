@@ -5,7 +5,8 @@
 //! - [`recall()`] at a threshold, [`ycb_auc`] (YCB-Video VOCap AUC, 0.1 m);
 //! - [`table`]: per-object / mean / pooled tables (ADD(-S) < k·d, AUCs, < 2 cm), JSON;
 //! - [`csv`]: the BOP19 results CSV reader and writer;
-//! - [`matching`] and [`evaluate`]: estimates to GT instances, per-instance records.
+//! - [`matching`] and [`evaluate`]: estimates to GT instances, per-instance records;
+//! - [`bop19`]: the BOP Challenge 2019 evaluation (MSSD, MSPD, VSD, AR) as bop_toolkit.
 //!
 //! Units: poses and points in metres; `te` and the CSV translations in millimetres.
 //! Tensor-free: depends on `bipose-geom` only.
@@ -19,6 +20,7 @@
 
 mod atomic;
 pub mod auc;
+pub mod bop19;
 pub mod csv;
 pub mod distance;
 pub mod error;

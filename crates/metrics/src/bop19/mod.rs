@@ -1,0 +1,203 @@
+//! The BOP Challenge 2019 pose evaluation (bop_toolkit `scripts/eval_bop19_pose.py`):
+//! AR = mean(AR_VSD, AR_MSSD, AR_MSPD).
+//!
+//! One algorithm per file:
+//!
+//! - [`mssd`]: maximum symmetry-aware surface distance (mm) over the model's
+//!   `models_eval` vertices;
+//! - [`mspd`]: maximum symmetry-aware projection distance (px);
+//! - [`visibility`]: depth → distance images and the `bop19` visibility masks;
+//! - [`vsd`]: visible surface discrepancy over depth maps, and the [`DepthRenderer`] /
+//!   [`TestDepth`] traits the application implements to feed it;
+//! - [`matching`]: valid GT instances, greedy matching under a correctness threshold,
+//!   recall counting (bop_toolkit `pose_matching.match_poses`, `score.calc_recall`);
+//! - [`dataset`]: reading the BOP files the evaluation needs ([`Bop19Data`]);
+//! - [`evaluate`](mod@evaluate): [`Params`] in, [`Outcome`] out.
+//!
+//! # Units
+//! As in bop_toolkit: translations, points, depths and distances in **millimetres**
+//! ([`PoseMm`]), projections in pixels. Estimates come in as [`crate::csv::BopEstimate`]
+//! (t in metres inside bipose) and are converted with `t·1000`.
+//!
+//! # Symmetries
+//! [`bipose_geom::symmetry::Symmetries::transformations`] is bop_toolkit's
+//! `misc.get_symmetry_transformations`: identity first, `⌈π / max_sym_disc_step⌉`
+//! rotations per continuous symmetry (315 for the BOP19 step 0.01), every discrete ×
+//! every continuous `R = R_c·R_d`, `t = R_c·t_d + t_c`. [`symmetries_mm`] converts its
+//! output to millimetres.
+//!
+//! ```
+//! use bipose_metrics::bop19::{mssd::mssd_mm, PoseMm, SymmetryMm};
+//! use nalgebra::{Matrix3, Vector3};
+//! let pts = [Vector3::new(10.0, 0.0, 0.0), Vector3::new(-10.0, 0.0, 0.0)];
+//! let gt = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 500.0));
+//! let est = PoseMm::new(Matrix3::identity(), Vector3::new(3.0, 4.0, 500.0));
+//! // Every vertex moves by the translation error, 5 mm.
+//! assert!((mssd_mm(&est, &gt, &pts, &[SymmetryMm::identity()]) - 5.0).abs() < 1e-12);
+//! ```
+
+pub mod dataset;
+pub mod evaluate;
+pub mod matching;
+pub mod mspd;
+pub mod mssd;
+pub mod visibility;
+pub mod vsd;
+
+pub use dataset::{Bop19Data, EvalObject, GtInstanceMm, ImageGt, Target};
+pub use evaluate::{
+    evaluate, Counts, MetricOutcome, ObjectRecall, Outcome, Params, ThresholdRecall, VsdInputs,
+};
+pub use vsd::{DepthMap, DepthRenderer, PixelRegion, RenderError, TestDepth};
+
+use bipose_geom::symmetry::Symmetries;
+use bipose_geom::ModelToCamera;
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A model → camera pose with the translation in millimetres (BOP's unit).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PoseMm {
+    /// Rotation, model → camera.
+    pub r: Matrix3<f64>,
+    /// Translation, mm.
+    pub t_mm: Vector3<f64>,
+}
+
+impl PoseMm {
+    /// From a rotation and a translation in mm.
+    pub fn new(r: Matrix3<f64>, t_mm: Vector3<f64>) -> Self {
+        Self { r, t_mm }
+    }
+
+    /// From BOP's row-major `cam_R_m2c` and `cam_t_m2c` (mm), values kept as written.
+    pub fn from_bop(r_row_major: &[f64; 9], t_mm: &[f64; 3]) -> Self {
+        Self {
+            r: Matrix3::from_row_slice(r_row_major),
+            t_mm: Vector3::new(t_mm[0], t_mm[1], t_mm[2]),
+        }
+    }
+
+    /// From a bipose pose (t in metres): `t·1000`.
+    pub fn from_pose(pose: &ModelToCamera) -> Self {
+        Self {
+            r: pose.cam_r_model,
+            t_mm: pose.cam_t_model * 1000.0,
+        }
+    }
+
+    /// To a bipose pose (t in metres): `t / 1000`.
+    pub fn to_pose(&self) -> ModelToCamera {
+        ModelToCamera::new(self.r, self.t_mm / 1000.0)
+    }
+
+    /// True when every entry is finite.
+    pub fn is_finite(&self) -> bool {
+        self.r.iter().chain(self.t_mm.iter()).all(|v| v.is_finite())
+    }
+}
+
+/// A model → model symmetry `x ↦ r·x + t`, t in millimetres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SymmetryMm {
+    /// Rotation part.
+    pub r: Matrix3<f64>,
+    /// Translation part, mm.
+    pub t_mm: Vector3<f64>,
+}
+
+impl SymmetryMm {
+    /// The identity.
+    pub fn identity() -> Self {
+        Self {
+            r: Matrix3::identity(),
+            t_mm: Vector3::zeros(),
+        }
+    }
+
+    /// The GT pose composed with this symmetry: `R = R_g·r`, `t = R_g·t + t_g`
+    /// (bop_toolkit `R_gt_sym`, `t_gt_sym`).
+    pub fn apply_to(&self, gt: &PoseMm) -> PoseMm {
+        PoseMm {
+            r: gt.r * self.r,
+            t_mm: gt.r * self.t_mm + gt.t_mm,
+        }
+    }
+}
+
+/// The expanded symmetry set of bop_toolkit `get_symmetry_transformations`, in mm.
+///
+/// # Shapes
+/// Returns `(1 + discrete) · max(1, continuous · ⌈π / max_sym_disc_step⌉)` transforms,
+/// identity first (see [`Symmetries::transformations`]).
+pub fn symmetries_mm(symmetries: &Symmetries, max_sym_disc_step: f64) -> Vec<SymmetryMm> {
+    symmetries
+        .transformations(max_sym_disc_step)
+        .into_iter()
+        .map(|s| SymmetryMm {
+            r: s.r,
+            t_mm: s.t * 1000.0,
+        })
+        .collect()
+}
+
+/// `np.arange(start, stop, step)` for floats as NumPy computes it: `n = ⌈(stop − start) /
+/// step⌉` values `start + i·δ` with `δ = (start + step) − start`. BOP19's thresholds
+/// are `np.arange(0.05, 0.51, 0.05)` (so the third is `0.15000000000000002`) and
+/// `np.arange(5, 51, 5)`.
+pub fn np_arange(start: f64, stop: f64, step: f64) -> Vec<f64> {
+    let n = ((stop - start) / step).ceil();
+    if !(n.is_finite() && n > 0.0) {
+        return Vec::new();
+    }
+    let delta = (start + step) - start;
+    (0..n.min(1e6) as usize)
+        .map(|i| if i == 0 { start } else { start + i as f64 * delta })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arange_matches_numpy_reprs() {
+        let t = np_arange(0.05, 0.51, 0.05);
+        assert_eq!(t.len(), 10);
+        // Python: [str(x) for x in np.arange(0.05, 0.51, 0.05)]
+        let want = [
+            "0.05",
+            "0.1",
+            "0.15000000000000002",
+            "0.2",
+            "0.25",
+            "0.3",
+            "0.35000000000000003",
+            "0.4",
+            "0.45",
+            "0.5",
+        ];
+        for (v, w) in t.iter().zip(want) {
+            assert_eq!(*v, w.parse::<f64>().expect("number"), "{w}");
+        }
+        assert_eq!(
+            np_arange(5.0, 51.0, 5.0),
+            vec![5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0]
+        );
+        assert!(np_arange(1.0, 0.0, 0.1).is_empty());
+        assert!(np_arange(0.0, 1.0, f64::NAN).is_empty());
+    }
+
+    #[test]
+    fn symmetries_in_mm() {
+        // 180° about z with t = (2, 4, 0) mm.
+        let m = [
+            -1.0, 0.0, 0.0, 2.0, 0.0, -1.0, 0.0, 4.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ];
+        let s = Symmetries::from_bop(&[m], &[]).expect("valid");
+        let t = symmetries_mm(&s, 0.01);
+        assert_eq!(t.len(), 2);
+        assert_eq!(t[0], SymmetryMm::identity());
+        assert!((t[1].t_mm - Vector3::new(2.0, 4.0, 0.0)).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,152 @@
+//! MSSD, the maximum symmetry-aware surface distance (bop_toolkit `pose_error.mssd`).
+//!
+//! # Maths
+//! For model vertices `xᵢ` (BOP `models_eval`, mm), the estimate `(R_e, t_e)`, the GT
+//! `(R_g, t_g)` and the object's symmetry set `S` (identity included, see
+//! [`super::symmetries_mm`]):
+//!
+//! `MSSD = min_{(R_s, t_s) ∈ S} maxᵢ ‖(R_e xᵢ + t_e) − (R_g R_s xᵢ + R_g t_s + t_g)‖₂`.
+//!
+//! BOP19 calls a pose correct at threshold `θ` when `MSSD / diameter < θ`, for
+//! `θ ∈ {0.05, 0.10, …, 0.50}`. bop_toolkit `eval_calc_errors.py` skips the computation
+//! and stores `∞` when the bounding spheres do not overlap, `‖t_e − t_g‖ ≥ diameter`
+//! ([`spheres_overlap`]); [`super::evaluate`](mod@super::evaluate) does the same.
+//!
+//! # Computation
+//! Per symmetry the difference is one affine map, `(R_e − R_g R_s) xᵢ + (t_e − R_g t_s −
+//! t_g)`; squared norms are compared and the loop over vertices stops as soon as the
+//! running maximum reaches the best (smallest) maximum found so far, which cannot
+//! change the minimum. The result equals the plain double loop up to rounding of the
+//! affine form (≈1e-13 mm).
+
+use super::{PoseMm, SymmetryMm};
+use nalgebra::Vector3;
+
+/// MSSD in mm (same unit as `points_mm` and the translations).
+///
+/// # Shapes
+/// - `points_mm`: `[n]` model vertices; `symmetries`: `[s]`, identity included.
+///
+/// Returns `∞` for an empty point set or symmetry set, or non-finite input.
+pub fn mssd_mm(
+    est: &PoseMm,
+    gt: &PoseMm,
+    points_mm: &[Vector3<f64>],
+    symmetries: &[SymmetryMm],
+) -> f64 {
+    if points_mm.is_empty() {
+        return f64::INFINITY;
+    }
+    let mut best2 = f64::INFINITY;
+    for s in symmetries {
+        let g = s.apply_to(gt);
+        let a = est.r - g.r;
+        let b = est.t_mm - g.t_mm;
+        let mut worst2: f64 = 0.0;
+        let mut complete = true;
+        for x in points_mm {
+            let d2 = (a * x + b).norm_squared();
+            if d2 > worst2 {
+                worst2 = d2;
+                if worst2 >= best2 {
+                    complete = false;
+                    break;
+                }
+            } else if d2.is_nan() {
+                complete = false;
+                break;
+            }
+        }
+        if complete && worst2 < best2 {
+            best2 = worst2;
+        }
+    }
+    best2.sqrt()
+}
+
+/// bop_toolkit's bounding-sphere test before MSSD (and ADD): `‖t_e − t_g‖ < diameter`.
+pub fn spheres_overlap(est: &PoseMm, gt: &PoseMm, diameter_mm: f64) -> bool {
+    (est.t_mm - gt.t_mm).norm() < diameter_mm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bop19::symmetries_mm;
+    use bipose_geom::rotation::{axis_angle, random_rotation};
+    use bipose_geom::symmetry::Symmetries;
+    use nalgebra::Matrix3;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// The definition, literally: transform both point sets, max of norms, min over S.
+    fn mssd_plain(est: &PoseMm, gt: &PoseMm, pts: &[Vector3<f64>], syms: &[SymmetryMm]) -> f64 {
+        syms.iter()
+            .map(|s| {
+                let g = s.apply_to(gt);
+                pts.iter()
+                    .map(|x| ((est.r * x + est.t_mm) - (g.r * x + g.t_mm)).norm())
+                    .fold(0.0, f64::max)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn cloud(rng: &mut ChaCha8Rng, n: usize) -> Vec<Vector3<f64>> {
+        (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(-50.0..50.0),
+                    rng.random_range(-30.0..30.0),
+                    rng.random_range(-20.0..20.0),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn equals_the_plain_definition_with_symmetries() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let pts = cloud(&mut rng, 400);
+        // A 180° discrete symmetry about z and a continuous one about y (step 0.3 → 11).
+        let m = [
+            -1.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0, -2.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ];
+        let s = Symmetries::from_bop(&[m], &[([0.0, 1.0, 0.0], [0.0, 0.0, 3.0])]).expect("ok");
+        let syms = symmetries_mm(&s, 0.3);
+        assert_eq!(syms.len(), 2 * 11);
+        for _ in 0..50 {
+            let gt = PoseMm::new(random_rotation(&mut rng), Vector3::new(0.0, 0.0, 800.0));
+            let est = PoseMm::new(
+                random_rotation(&mut rng),
+                Vector3::new(rng.random_range(-20.0..20.0), 0.0, 810.0),
+            );
+            let fast = mssd_mm(&est, &gt, &pts, &syms);
+            let slow = mssd_plain(&est, &gt, &pts, &syms);
+            assert!((fast - slow).abs() < 1e-9, "{fast} vs {slow}");
+        }
+    }
+
+    #[test]
+    fn a_symmetric_pose_has_zero_error_and_a_translation_its_length() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let pts = cloud(&mut rng, 100);
+        let gt = PoseMm::new(random_rotation(&mut rng), Vector3::new(10.0, -5.0, 700.0));
+        // Rotation by 90° about the continuous axis z (through the origin) is a symmetry
+        // present in the discretisation when 4 divides the step count (step 0.8 → 4).
+        let s = Symmetries::from_bop(&[], &[([0.0, 0.0, 1.0], [0.0; 3])]).expect("ok");
+        let syms = symmetries_mm(&s, 0.8);
+        let est = PoseMm::new(
+            gt.r * axis_angle(&Vector3::z(), std::f64::consts::FRAC_PI_2),
+            gt.t_mm,
+        );
+        assert!(mssd_mm(&est, &gt, &pts, &syms) < 1e-9);
+        assert!(mssd_mm(&est, &gt, &pts, &[SymmetryMm::identity()]) > 1.0);
+        let shifted = PoseMm::new(gt.r, gt.t_mm + Vector3::new(0.0, 0.0, 7.0));
+        assert!((mssd_mm(&shifted, &gt, &pts, &syms) - 7.0).abs() < 1e-9);
+        assert!(mssd_mm(&shifted, &gt, &[], &syms).is_infinite());
+        assert!(mssd_mm(&shifted, &gt, &pts, &[]).is_infinite());
+        let nan = PoseMm::new(Matrix3::from_element(f64::NAN), gt.t_mm);
+        assert!(mssd_mm(&nan, &gt, &pts, &syms).is_infinite());
+        assert!(spheres_overlap(&shifted, &gt, 7.5) && !spheres_overlap(&shifted, &gt, 7.0));
+    }
+}
