@@ -29,7 +29,7 @@ use super::matching::{match_greedy, valid_gt_mask, Recall};
 use super::mspd::mspd_px;
 use super::mssd::{mssd_mm, spheres_overlap};
 use super::vsd::{projected_region, sphere_projections_overlap, vsd_errors, DepthMap, DepthRenderer, PixelRegion, TestDepth};
-use super::{np_arange, symmetries_mm, PoseMm, SymmetryMm};
+use super::{np_arange, np_mean, symmetries_mm, PoseMm, SymmetryMm};
 use crate::atomic::write_atomic;
 use crate::csv::BopEstimate;
 use crate::error::{MetricsError, Result};
@@ -493,12 +493,9 @@ pub fn evaluate(
     })
 }
 
+/// Averages as bop_toolkit (`np.mean`).
 fn mean(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        0.0
-    } else {
-        v.iter().sum::<f64>() / v.len() as f64
-    }
+    np_mean(v)
 }
 
 /// bop_toolkit's `average_time_per_image`: −1 if any time is negative, else the mean
@@ -604,6 +601,8 @@ fn compute_vsd(
                         gt_cache.insert(g, render(obj_id, &gt.pose)?);
                     }
                     let (Some(de), Some(dg)) = (est_depth.as_ref(), gt_cache.get(&g)) else {
+                        // Unreachable: both were rendered just above.
+                        per_gt.push(vec![1.0; n_tau]);
                         continue;
                     };
                     per_gt.push(vsd_errors(

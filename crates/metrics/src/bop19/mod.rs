@@ -156,9 +156,63 @@ pub fn np_arange(start: f64, stop: f64, step: f64) -> Vec<f64> {
         .collect()
 }
 
+/// `np.mean` of a float64 list, bit for bit: NumPy's pairwise summation (blocks of 8
+/// accumulated in 8 lanes, combined as `((r₀+r₁)+(r₂+r₃))+((r₄+r₅)+(r₆+r₇))`, the tail
+/// added in order, halves of longer lists summed recursively), divided by `n`. bop_toolkit
+/// averages the recalls with `np.mean`; a plain left-to-right sum can differ in the last
+/// bit. 0 for an empty list (NumPy: NaN).
+pub fn np_mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    pairwise_sum(v) / v.len() as f64
+}
+
+fn pairwise_sum(a: &[f64]) -> f64 {
+    let n = a.len();
+    if n < 8 {
+        // NumPy adds from -0.0 for short arrays; equal to 0.0 for a non-empty sum.
+        let mut res = -0.0;
+        for &x in a {
+            res += x;
+        }
+        res
+    } else if n <= 128 {
+        let mut r = [0.0; 8];
+        r.copy_from_slice(&a[..8]);
+        let mut i = 8;
+        while i < n - n % 8 {
+            for (j, rj) in r.iter_mut().enumerate() {
+                *rj += a[i + j];
+            }
+            i += 8;
+        }
+        let mut res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for &x in &a[i..] {
+            res += x;
+        }
+        res
+    } else {
+        let mut n2 = n / 2;
+        n2 -= n2 % 8;
+        pairwise_sum(&a[..n2]) + pairwise_sum(&a[n2..])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn np_mean_hand_cases() {
+        assert_eq!(np_mean(&[]), 0.0);
+        assert_eq!(np_mean(&[1.0, 2.0]), 1.5);
+        // 0.1 ten times: NumPy's 8-lane order gives exactly 1.0 / 10 · 10 here as well.
+        let v = vec![0.1; 10];
+        assert_eq!(np_mean(&v), (((0.1 + 0.1) + (0.1 + 0.1)) + ((0.1 + 0.1) + (0.1 + 0.1)) + 0.1 + 0.1) / 10.0);
+        let long: Vec<f64> = (0..300).map(|i| i as f64).collect();
+        assert_eq!(np_mean(&long), 149.5);
+    }
 
     #[test]
     fn arange_matches_numpy_reprs() {
