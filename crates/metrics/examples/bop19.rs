@@ -44,7 +44,9 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
 
     let t0 = Instant::now();
     let data = Bop19Data::read(&dataset, &split, |_, path| {
-        read_ply(path).map(|p| p.positions).map_err(|e| e.to_string())
+        read_ply(path)
+            .map(|p| p.positions)
+            .map_err(|e| e.to_string())
     })?;
     let estimates = read_bop_csv(&results)?;
     let load_s = t0.elapsed().as_secs_f64();
@@ -52,7 +54,12 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let out = evaluate(&data, &estimates, &Params::for_dataset(&data.name), None)?;
     let eval_s = t1.elapsed().as_secs_f64();
 
-    println!("dataset {} ({} objects, symmetric {:?})", out.dataset, data.objects.len(), out.symmetric_objects);
+    println!(
+        "dataset {} ({} objects, symmetric {:?})",
+        out.dataset,
+        data.objects.len(),
+        out.symmetric_objects
+    );
     println!(
         "estimates {} (evaluated {}, not a target {}, beyond inst_count {}); valid GT instances {}",
         out.counts.estimates,

@@ -107,15 +107,32 @@ fn lmo_megapose_matches_bop_toolkit_and_gt_scores_one() {
         out.counts.valid_gt_instances
     );
     for r in &out.mssd.recalls {
-        eprintln!("  MSSD θ = {:.2}: {}/{}", r.threshold, r.tp_count, r.targets_count);
+        eprintln!(
+            "  MSSD θ = {:.2}: {}/{}",
+            r.threshold, r.tp_count, r.targets_count
+        );
     }
     for r in &out.mspd.recalls {
-        eprintln!("  MSPD θ = {:>2} px: {}/{}", r.threshold, r.tp_count, r.targets_count);
+        eprintln!(
+            "  MSPD θ = {:>2} px: {}/{}",
+            r.threshold, r.tp_count, r.targets_count
+        );
     }
-    assert!((out.mssd.ar - AR_MSSD_MEGAPOSE).abs() < 1e-9, "AR_MSSD {}", out.mssd.ar);
-    assert!((out.mspd.ar - AR_MSPD_MEGAPOSE).abs() < 1e-9, "AR_MSPD {}", out.mspd.ar);
+    assert!(
+        (out.mssd.ar - AR_MSSD_MEGAPOSE).abs() < 1e-9,
+        "AR_MSSD {}",
+        out.mssd.ar
+    );
+    assert!(
+        (out.mspd.ar - AR_MSPD_MEGAPOSE).abs() < 1e-9,
+        "AR_MSPD {}",
+        out.mspd.ar
+    );
     assert!(out.vsd.is_none() && out.ar.is_none());
-    assert!(out.vsd_skipped.as_deref().is_some_and(|s| s.contains("no depth renderer")));
+    assert!(out
+        .vsd_skipped
+        .as_deref()
+        .is_some_and(|s| s.contains("no depth renderer")));
     assert_eq!(out.mssd.per_object.len(), 8);
     // The outcome round-trips through JSON (table.json).
     let back: Outcome = serde_json::from_str(&out.to_json().expect("json")).expect("parse");
@@ -131,7 +148,11 @@ fn lmo_megapose_matches_bop_toolkit_and_gt_scores_one() {
         out.mssd.ar, out.mspd.ar, out.counts.valid_gt_instances
     );
     assert!((out.mssd.ar - 1.0).abs() < 1e-9 && (out.mspd.ar - 1.0).abs() < 1e-9);
-    assert!(out.mssd.per_object.values().all(|o| (o.ar - 1.0).abs() < 1e-12));
+    assert!(out
+        .mssd
+        .per_object
+        .values()
+        .all(|o| (o.ar - 1.0).abs() < 1e-12));
     assert_eq!(out.counts.targets_without_estimate, 0);
 
     // A results row for an object LM-O does not have is an error naming the row.
@@ -177,7 +198,10 @@ fn lmo_megapose_matches_bop_toolkit_and_gt_scores_one() {
     let out = evaluate(&data, &gt_rows, &Params::default(), Some(inputs)).expect("ok");
     assert!(out.vsd.is_none() && out.ar.is_none());
     let reason = out.vsd_skipped.expect("a reason");
-    assert!(reason.contains("no test depth for scene 2 image"), "{reason}");
+    assert!(
+        reason.contains("no test depth for scene 2 image"),
+        "{reason}"
+    );
     assert!((out.mssd.ar - 1.0).abs() < 1e-9);
 }
 
@@ -195,14 +219,20 @@ fn ycbv_megapose_when_ycbv_gt_is_available() {
         );
         return;
     }
-    let Some(csv) = find_csv(&data_dir.join("bop-results"), "cnos-fastsammegapose_ycbv-test_") else {
+    let Some(csv) = find_csv(
+        &data_dir.join("bop-results"),
+        "cnos-fastsammegapose_ycbv-test_",
+    ) else {
         eprintln!("skipping: YCB-V MegaPose CSV not found");
         return;
     };
     let data = load_dataset(&ycbv);
     let ests = read_bop_csv(&csv).unwrap_or_else(|e| panic!("{e}"));
     let out = run(&data, &ests);
-    eprintln!("YCB-V MegaPose: AR_MSSD = {}, AR_MSPD = {}", out.mssd.ar, out.mspd.ar);
+    eprintln!(
+        "YCB-V MegaPose: AR_MSSD = {}, AR_MSPD = {}",
+        out.mssd.ar, out.mspd.ar
+    );
     assert!((out.mssd.ar - 0.57756488).abs() < 1e-8);
     assert!((out.mspd.ar - 0.70538443).abs() < 1e-8);
 }

@@ -36,7 +36,11 @@ struct Plates(BTreeMap<u32, f64>);
 
 impl Plates {
     fn depth_at(&self, a: f64, pose_mm: &PoseMm, cam: &CameraIntrinsics, x: u32, y: u32) -> f32 {
-        let d = Vector3::new((x as f64 - cam.cx) / cam.fx, (y as f64 - cam.cy) / cam.fy, 1.0);
+        let d = Vector3::new(
+            (x as f64 - cam.cx) / cam.fx,
+            (y as f64 - cam.cy) / cam.fy,
+            1.0,
+        );
         let n = pose_mm.r.column(2).into_owned();
         let denom = n.dot(&d);
         if denom.abs() < 1e-12 {
@@ -77,7 +81,11 @@ impl Plates {
         let mut pts = Vec::new();
         for i in 0..=4 {
             for j in 0..=4 {
-                pts.push(Vector3::new(-a + a * i as f64 / 2.0, -a + a * j as f64 / 2.0, 0.0));
+                pts.push(Vector3::new(
+                    -a + a * i as f64 / 2.0,
+                    -a + a * j as f64 / 2.0,
+                    0.0,
+                ));
             }
         }
         pts
@@ -133,8 +141,13 @@ fn dataset(images: Vec<ImageGt>) -> Bop19Data {
         .0
         .iter()
         .map(|(&id, &a)| {
-            let o = EvalObject::new(id, Plates::eval_points(a), 2.0 * a * 2f64.sqrt(), Symmetries::default())
-                .expect("valid");
+            let o = EvalObject::new(
+                id,
+                Plates::eval_points(a),
+                2.0 * a * 2f64.sqrt(),
+                Symmetries::default(),
+            )
+            .expect("valid");
             (id, o)
         })
         .collect();
@@ -158,7 +171,10 @@ fn dataset(images: Vec<ImageGt>) -> Bop19Data {
         width: W,
         height: H,
         objects,
-        images: images.into_iter().map(|im| ((im.scene_id, im.im_id), im)).collect(),
+        images: images
+            .into_iter()
+            .map(|im| ((im.scene_id, im.im_id), im))
+            .collect(),
         targets,
     }
 }
@@ -200,7 +216,13 @@ fn gt_poses_give_zero_error_and_recall_one() {
     let r = bipose_geom::rotation::axis_angle(&Vector3::new(1.0, 0.5, 0.0), 0.4);
     let tilted = PoseMm::new(r, Vector3::new(-60.0, 20.0, 900.0));
     let images = vec![
-        image(0, &[(1, facing(0.0, 0.0, 1000.0)), (2, facing(40.0, 10.0, 800.0))]),
+        image(
+            0,
+            &[
+                (1, facing(0.0, 0.0, 1000.0)),
+                (2, facing(40.0, 10.0, 800.0)),
+            ],
+        ),
         image(1, &[(1, tilted), (2, facing(-30.0, 0.0, 1100.0))]),
     ];
     let p = plates();
@@ -213,18 +235,33 @@ fn gt_poses_give_zero_error_and_recall_one() {
     for im in &images {
         for g in &im.gts {
             let d = full(p.scene(&[(g.obj_id, g.pose)], 0.0));
-            let e = vsd_errors(&full(depths[&(1, im.im_id)].clone()), &camera(), &d, &d, 15.0, &taus(), Some(100.0))
-                .expect("ok");
+            let e = vsd_errors(
+                &full(depths[&(1, im.im_id)].clone()),
+                &camera(),
+                &d,
+                &d,
+                15.0,
+                &taus(),
+                Some(100.0),
+            )
+            .expect("ok");
             assert!(e.iter().all(|&x| x == 0.0), "{e:?}");
         }
     }
     let data = dataset(images.clone());
     let ests: Vec<BopEstimate> = images
         .iter()
-        .flat_map(|im| im.gts.iter().map(move |g| estimate(im.im_id, g.obj_id, &g.pose)))
+        .flat_map(|im| {
+            im.gts
+                .iter()
+                .map(move |g| estimate(im.im_id, g.obj_id, &g.pose))
+        })
         .collect();
     let depth = Depths(depths);
-    let inputs = VsdInputs { renderer: &p, depth: &depth };
+    let inputs = VsdInputs {
+        renderer: &p,
+        depth: &depth,
+    };
     let out = evaluate(&data, &ests, &Params::default(), Some(inputs)).expect("ok");
     let vsd = out.vsd.as_ref().expect("VSD computed");
     assert_eq!(vsd.recalls.len(), 100);
@@ -246,7 +283,16 @@ fn shift_along_the_optical_axis_gives_the_predicted_error() {
     // 10 mm behind: same 50 × 50 pixels, |ΔD| = 10·r ≈ 0.0707·diameter (r ≤ 1.0025): only
     // τ = 0.05 counts the pixels.
     let d_est = full(p.scene(&[(1, facing(0.0, 0.0, 1010.0))], 0.0));
-    let e = vsd_errors(&test, &camera(), &d_est, &d_gt, 15.0, &taus(), Some(diameter)).expect("ok");
+    let e = vsd_errors(
+        &test,
+        &camera(),
+        &d_est,
+        &d_gt,
+        15.0,
+        &taus(),
+        Some(diameter),
+    )
+    .expect("ok");
     let mut want = vec![0.0; 10];
     want[0] = 1.0;
     assert_eq!(e, want);
@@ -255,15 +301,29 @@ fn shift_along_the_optical_axis_gives_the_predicted_error() {
     // the 2500 − 2304 = 196 GT-only pixels always count: 1.0, then 196 / 2500.
     let est50 = facing(0.0, 0.0, 1050.0);
     let d_est = full(p.scene(&[(1, est50)], 0.0));
-    let e = vsd_errors(&test, &camera(), &d_est, &d_gt, 15.0, &taus(), Some(diameter)).expect("ok");
-    let want: Vec<f64> = (0..10).map(|i| if i < 7 { 1.0 } else { 196.0 / 2500.0 }).collect();
+    let e = vsd_errors(
+        &test,
+        &camera(),
+        &d_est,
+        &d_gt,
+        15.0,
+        &taus(),
+        Some(diameter),
+    )
+    .expect("ok");
+    let want: Vec<f64> = (0..10)
+        .map(|i| if i < 7 { 1.0 } else { 196.0 / 2500.0 })
+        .collect();
     assert_eq!(e, want);
 
     // Through evaluate: AR_VSD = 3 τ × 9 θ (0.0784 < θ for θ ≥ 0.10) / 100 = 0.27;
     // MSSD = 50 mm = 0.354·d: correct for θ ≥ 0.40 (3 of 10); MSPD ≤ 1.7 px: 10 of 10.
     let data = dataset(vec![image(0, &[(1, gt)])]);
     let depth = Depths(HashMap::from([((1, 0), p.scene(&[(1, gt)], 0.0))]));
-    let inputs = VsdInputs { renderer: &p, depth: &depth };
+    let inputs = VsdInputs {
+        renderer: &p,
+        depth: &depth,
+    };
     let ests = [estimate(0, 1, &est50)];
     let out = evaluate(&data, &ests, &Params::default(), Some(inputs)).expect("ok");
     let vsd = out.vsd.as_ref().expect("VSD");
@@ -290,7 +350,16 @@ fn an_occluded_object_is_judged_on_its_visible_part() {
     let diameter = 100.0 * 2f64.sqrt();
     // Unoccluded (no depth around the plate): union = columns 291..=345 (55), intersection
     // 296..=340 (45), equal depths: VSD = 10/55 for every τ.
-    let e = vsd_errors(&d_gt, &camera(), &d_est, &d_gt, 15.0, &taus(), Some(diameter)).expect("ok");
+    let e = vsd_errors(
+        &d_gt,
+        &camera(),
+        &d_est,
+        &d_gt,
+        15.0,
+        &taus(),
+        Some(diameter),
+    )
+    .expect("ok");
     assert!(e.iter().all(|&x| (x - 10.0 / 55.0).abs() < 1e-15), "{e:?}");
     // An occluder at 800 mm over every column x < 320: the GT is visible on 320..=345
     // (26 columns), the estimate on 320..=340 (21); its hidden part does not count:
@@ -302,10 +371,28 @@ fn an_occluded_object_is_judged_on_its_visible_part() {
         }
     }
     let occluded = full(occluded);
-    let e = vsd_errors(&occluded, &camera(), &d_est, &d_gt, 15.0, &taus(), Some(diameter)).expect("ok");
+    let e = vsd_errors(
+        &occluded,
+        &camera(),
+        &d_est,
+        &d_gt,
+        15.0,
+        &taus(),
+        Some(diameter),
+    )
+    .expect("ok");
     assert!(e.iter().all(|&x| (x - 5.0 / 26.0).abs() < 1e-15), "{e:?}");
     // And the exact pose under the occluder: error 0.
-    let e = vsd_errors(&occluded, &camera(), &d_gt, &d_gt, 15.0, &taus(), Some(diameter)).expect("ok");
+    let e = vsd_errors(
+        &occluded,
+        &camera(),
+        &d_gt,
+        &d_gt,
+        15.0,
+        &taus(),
+        Some(diameter),
+    )
+    .expect("ok");
     assert!(e.iter().all(|&x| x == 0.0));
 }
 
@@ -328,14 +415,33 @@ fn renderer_failures_and_far_estimates() {
     let data = dataset(vec![image(0, &[(1, gt)])]);
     let depth = Depths(HashMap::from([((1, 0), p.scene(&[(1, gt)], 0.0))]));
     let ests = [estimate(0, 1, &gt)];
-    let e = evaluate(&data, &ests, &Params::default(), Some(VsdInputs { renderer: &Broken, depth: &depth }))
-        .expect_err("renderer error")
-        .to_string();
-    assert!(e.contains("GPU on fire") && e.contains("scene 1 image 0"), "{e}");
+    let e = evaluate(
+        &data,
+        &ests,
+        &Params::default(),
+        Some(VsdInputs {
+            renderer: &Broken,
+            depth: &depth,
+        }),
+    )
+    .expect_err("renderer error")
+    .to_string();
+    assert!(
+        e.contains("GPU on fire") && e.contains("scene 1 image 0"),
+        "{e}"
+    );
     // An estimate whose bounding sphere projects far from the GT's: VSD = 1 without
     // rendering (bop_toolkit's shortcut), so the broken renderer is never called.
     let far = [estimate(0, 1, &facing(900.0, 0.0, 1000.0))];
-    let out = evaluate(&data, &far, &Params::default(), Some(VsdInputs { renderer: &Broken, depth: &depth }))
-        .expect("no rendering needed");
+    let out = evaluate(
+        &data,
+        &far,
+        &Params::default(),
+        Some(VsdInputs {
+            renderer: &Broken,
+            depth: &depth,
+        }),
+    )
+    .expect("no rendering needed");
     assert_eq!(out.vsd.expect("VSD").ar, 0.0);
 }

@@ -158,7 +158,11 @@ fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
 
 fn int_key(path: &Path, key: &str) -> Result<u32> {
     key.parse::<u32>().map_err(|_| {
-        dataset_err(path, format!("key \"{key}\""), "expected a non-negative integer id")
+        dataset_err(
+            path,
+            format!("key \"{key}\""),
+            "expected a non-negative integer id",
+        )
     })
 }
 
@@ -249,9 +253,8 @@ pub fn read_models_info(path: &Path) -> Result<BTreeMap<u32, (f64, Symmetries)>>
                 fixed::<3>(path, field("offset"), &c.offset)?,
             ));
         }
-        let symmetries = Symmetries::from_bop(&discrete, &continuous).map_err(|e| {
-            dataset_err(path, format!("\"{key}\".symmetries"), e.to_string())
-        })?;
+        let symmetries = Symmetries::from_bop(&discrete, &continuous)
+            .map_err(|e| dataset_err(path, format!("\"{key}\".symmetries"), e.to_string()))?;
         out.insert(obj_id, (diameter, symmetries));
     }
     Ok(out)
@@ -301,7 +304,9 @@ impl Bop19Data {
         let infos = read_models_info(&info_path)?;
         let mut objects = BTreeMap::new();
         for (obj_id, (diameter_mm, symmetries)) in infos {
-            let ply = root.join("models_eval").join(format!("obj_{obj_id:06}.ply"));
+            let ply = root
+                .join("models_eval")
+                .join(format!("obj_{obj_id:06}.ply"));
             let points = load_points(obj_id, &ply).map_err(|e| dataset_err(&ply, "vertex", e))?;
             let object = EvalObject::new(obj_id, points, diameter_mm, symmetries)
                 .map_err(|e| dataset_err(&ply, "vertex", e.to_string()))?;
@@ -421,15 +426,27 @@ mod tests {
     }
 
     fn tiny(d: &Path, info: &str) {
-        write(d, "camera.json", r#"{"width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240}"#);
+        write(
+            d,
+            "camera.json",
+            r#"{"width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240}"#,
+        );
         write(d, "models_eval/models_info.json", info);
-        write(d, TARGETS_BOP19, r#"[{"scene_id": 1, "im_id": 0, "obj_id": 3, "inst_count": 1}]"#);
+        write(
+            d,
+            TARGETS_BOP19,
+            r#"[{"scene_id": 1, "im_id": 0, "obj_id": 3, "inst_count": 1}]"#,
+        );
         write(
             d,
             "test/000001/scene_gt.json",
             r#"{"0": [{"cam_R_m2c": [1,0,0,0,1,0,0,0,1], "cam_t_m2c": [0,0,800], "obj_id": 3}]}"#,
         );
-        write(d, "test/000001/scene_gt_info.json", r#"{"0": [{"visib_fract": 0.5}]}"#);
+        write(
+            d,
+            "test/000001/scene_gt_info.json",
+            r#"{"0": [{"visib_fract": 0.5}]}"#,
+        );
         write(
             d,
             "test/000001/scene_camera.json",
@@ -444,7 +461,10 @@ mod tests {
     #[test]
     fn reads_a_tiny_dataset_and_names_bad_fields() {
         let d = temp_dir("ok");
-        tiny(&d, r#"{"3": {"diameter": 50.0, "symmetries_continuous": [{"axis": [0,0,1], "offset": [0,0,0]}]}}"#);
+        tiny(
+            &d,
+            r#"{"3": {"diameter": 50.0, "symmetries_continuous": [{"axis": [0,0,1], "offset": [0,0,0]}]}}"#,
+        );
         let data = Bop19Data::read(&d, "test", pts).expect("valid");
         assert_eq!((data.width, data.height), (640, 480));
         assert_eq!(data.symmetric_objects(), vec![3]);
@@ -454,7 +474,10 @@ mod tests {
         assert_eq!(im.depth_scale, 0.1);
 
         // A discrete symmetry with 15 values.
-        tiny(&d, r#"{"3": {"diameter": 50.0, "symmetries_discrete": [[1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0]]}}"#);
+        tiny(
+            &d,
+            r#"{"3": {"diameter": 50.0, "symmetries_discrete": [[1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0]]}}"#,
+        );
         let e = Bop19Data::read(&d, "test", pts).expect_err("bad symmetry");
         assert!(
             matches!(&e, MetricsError::Dataset { field, .. } if field == "\"3\".symmetries_discrete[0]"),
@@ -462,22 +485,40 @@ mod tests {
         );
         // No diameter.
         tiny(&d, r#"{"3": {"min_x": 0}}"#);
-        let e = Bop19Data::read(&d, "test", pts).expect_err("no diameter").to_string();
-        assert!(e.contains("\"3\".diameter") && e.contains("models_info.json"), "{e}");
+        let e = Bop19Data::read(&d, "test", pts)
+            .expect_err("no diameter")
+            .to_string();
+        assert!(
+            e.contains("\"3\".diameter") && e.contains("models_info.json"),
+            "{e}"
+        );
         // A target object missing from models_info.
         tiny(&d, r#"{"4": {"diameter": 50.0}}"#);
-        let e = Bop19Data::read(&d, "test", pts).expect_err("unknown target object").to_string();
-        assert!(e.contains("[0].obj_id") && e.contains("test_targets_bop19.json"), "{e}");
+        let e = Bop19Data::read(&d, "test", pts)
+            .expect_err("unknown target object")
+            .to_string();
+        assert!(
+            e.contains("[0].obj_id") && e.contains("test_targets_bop19.json"),
+            "{e}"
+        );
         // The loader's failure names the PLY.
         tiny(&d, r#"{"3": {"diameter": 50.0}}"#);
         let e = Bop19Data::read(&d, "test", |_, _| Err("truncated".to_string()))
             .expect_err("loader failed")
             .to_string();
-        assert!(e.contains("obj_000003.ply") && e.contains("truncated"), "{e}");
+        assert!(
+            e.contains("obj_000003.ply") && e.contains("truncated"),
+            "{e}"
+        );
         // scene_gt_info shorter than scene_gt.
         write(&d, "test/000001/scene_gt_info.json", r#"{"0": []}"#);
-        let e = Bop19Data::read(&d, "test", pts).expect_err("short info").to_string();
-        assert!(e.contains("scene_gt_info.json") && e.contains("\"0\""), "{e}");
+        let e = Bop19Data::read(&d, "test", pts)
+            .expect_err("short info")
+            .to_string();
+        assert!(
+            e.contains("scene_gt_info.json") && e.contains("\"0\""),
+            "{e}"
+        );
         std::fs::remove_dir_all(&d).expect("cleanup");
     }
 }

@@ -28,7 +28,10 @@ use super::dataset::Bop19Data;
 use super::matching::{match_greedy, valid_gt_mask, Recall};
 use super::mspd::mspd_px;
 use super::mssd::{mssd_mm, spheres_overlap};
-use super::vsd::{projected_region, sphere_projections_overlap, vsd_errors, DepthMap, DepthRenderer, PixelRegion, TestDepth};
+use super::vsd::{
+    projected_region, sphere_projections_overlap, vsd_errors, DepthMap, DepthRenderer, PixelRegion,
+    TestDepth,
+};
 use super::{np_arange, np_mean, symmetries_mm, PoseMm, SymmetryMm};
 use crate::atomic::write_atomic;
 use crate::csv::BopEstimate;
@@ -99,7 +102,10 @@ impl Params {
             })
         };
         if !(self.max_sym_disc_step.is_finite() && self.max_sym_disc_step > 0.0) {
-            return bad("max_sym_disc_step", format!("{}; expected > 0", self.max_sym_disc_step));
+            return bad(
+                "max_sym_disc_step",
+                format!("{}; expected > 0", self.max_sym_disc_step),
+            );
         }
         for (name, v) in [
             ("mssd_thresholds", &self.mssd_thresholds),
@@ -303,7 +309,10 @@ pub fn evaluate(
     }
     let mut groups: HashMap<(u32, u32, u32), Vec<usize>> = HashMap::new();
     for (i, e) in estimates.iter().enumerate() {
-        groups.entry((e.scene_id, e.im_id, e.obj_id)).or_default().push(i);
+        groups
+            .entry((e.scene_id, e.im_id, e.obj_id))
+            .or_default()
+            .push(i);
     }
     let mut counts = Counts {
         estimates: estimates.len(),
@@ -389,15 +398,19 @@ pub fn evaluate(
     let mut have_vsd = false;
     match vsd {
         None => vsd_skipped = Some("no depth renderer and test depth were given".to_string()),
-        Some(inputs) => match compute_vsd(data, estimates, params, &selected, &mut errors, inputs)? {
+        Some(inputs) => match compute_vsd(data, estimates, params, &selected, &mut errors, inputs)?
+        {
             None => have_vsd = true,
             Some(reason) => vsd_skipped = Some(reason),
         },
     }
     let obj_ids: Vec<u32> = data.objects.keys().copied().collect();
-    let score = |error_type: &str, pairs: Vec<(Option<f64>, f64)>, pick: &dyn Fn(&EstErrors, usize, usize) -> f64| {
+    let score = |error_type: &str,
+                 pairs: Vec<(Option<f64>, f64)>,
+                 pick: &dyn Fn(&EstErrors, usize, usize) -> f64| {
         let mut recalls = Vec::with_capacity(pairs.len());
-        let mut per_obj: BTreeMap<u32, Vec<f64>> = obj_ids.iter().map(|&o| (o, Vec::new())).collect();
+        let mut per_obj: BTreeMap<u32, Vec<f64>> =
+            obj_ids.iter().map(|&o| (o, Vec::new())).collect();
         let mut obj_targets: BTreeMap<u32, usize> = obj_ids.iter().map(|&o| (o, 0)).collect();
         for (pi, &(tau, th)) in pairs.iter().enumerate() {
             let mut r = Recall::default();
@@ -445,7 +458,12 @@ pub fn evaluate(
         MetricOutcome {
             error_type: error_type.to_string(),
             ar: mean(&recalls.iter().map(|r| r.recall).collect::<Vec<_>>()),
-            mean_obj_ar: mean(&recalls.iter().map(|r| r.mean_obj_recall).collect::<Vec<_>>()),
+            mean_obj_ar: mean(
+                &recalls
+                    .iter()
+                    .map(|r| r.mean_obj_recall)
+                    .collect::<Vec<_>>(),
+            ),
             recalls,
             per_object: per_obj
                 .into_iter()
@@ -463,8 +481,12 @@ pub fn evaluate(
         }
     };
     let plain = |ths: &[f64]| ths.iter().map(|&t| (None, t)).collect::<Vec<_>>();
-    let mssd = score("mssd", plain(&params.mssd_thresholds), &|e, slot, _| e.mssd[slot]);
-    let mspd = score("mspd", plain(&params.mspd_thresholds_px), &|e, slot, _| e.mspd[slot]);
+    let mssd = score("mssd", plain(&params.mssd_thresholds), &|e, slot, _| {
+        e.mssd[slot]
+    });
+    let mspd = score("mspd", plain(&params.mspd_thresholds_px), &|e, slot, _| {
+        e.mspd[slot]
+    });
     let vsd_outcome = if have_vsd {
         let n_th = params.vsd_thresholds.len();
         let pairs: Vec<(Option<f64>, f64)> = params
@@ -473,12 +495,18 @@ pub fn evaluate(
             .flat_map(|&tau| params.vsd_thresholds.iter().map(move |&th| (Some(tau), th)))
             .collect();
         Some(score("vsd", pairs, &|e, slot, pi| {
-            e.vsd.get(slot).and_then(|v| v.get(pi / n_th)).copied().unwrap_or(f64::INFINITY)
+            e.vsd
+                .get(slot)
+                .and_then(|v| v.get(pi / n_th))
+                .copied()
+                .unwrap_or(f64::INFINITY)
         }))
     } else {
         None
     };
-    let ar = vsd_outcome.as_ref().map(|v| (v.ar + mssd.ar + mspd.ar) / 3.0);
+    let ar = vsd_outcome
+        .as_ref()
+        .map(|v| (v.ar + mssd.ar + mspd.ar) / 3.0);
     Ok(Outcome {
         dataset: data.name.clone(),
         ar,
@@ -597,8 +625,8 @@ fn compute_vsd(
                     if est_depth.is_none() {
                         est_depth = Some(render(obj_id, &est)?);
                     }
-                    if !gt_cache.contains_key(&g) {
-                        gt_cache.insert(g, render(obj_id, &gt.pose)?);
+                    if let std::collections::hash_map::Entry::Vacant(slot) = gt_cache.entry(g) {
+                        slot.insert(render(obj_id, &gt.pose)?);
                     }
                     let (Some(de), Some(dg)) = (est_depth.as_ref(), gt_cache.get(&g)) else {
                         // Unreachable: both were rendered just above.

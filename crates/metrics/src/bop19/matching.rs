@@ -184,10 +184,19 @@ mod tests {
         // GT 0 invalid: the first estimate takes GT 1, the second finds nothing.
         assert_eq!(match_greedy(&errs, &[false, true], 0.3), vec![false, true]);
         // Equal errors: the lower GT index; errors equal to θ do not count.
-        assert_eq!(match_greedy(&[vec![(0, 0.1), (1, 0.1)]], &[true, true], 0.2), vec![true, false]);
+        assert_eq!(
+            match_greedy(&[vec![(0, 0.1), (1, 0.1)]], &[true, true], 0.2),
+            vec![true, false]
+        );
         assert_eq!(match_greedy(&[vec![(0, 0.2)]], &[true], 0.2), vec![false]);
-        assert_eq!(match_greedy(&[vec![(0, f64::NAN)]], &[true], 0.2), vec![false]);
-        assert_eq!(match_greedy(&[vec![(0, f64::INFINITY)]], &[true], 0.2), vec![false]);
+        assert_eq!(
+            match_greedy(&[vec![(0, f64::NAN)]], &[true], 0.2),
+            vec![false]
+        );
+        assert_eq!(
+            match_greedy(&[vec![(0, f64::INFINITY)]], &[true], 0.2),
+            vec![false]
+        );
     }
 
     #[test]
@@ -197,7 +206,10 @@ mod tests {
         r.add(1, false);
         r.add(2, true);
         assert!((r.recall() - 2.0 / 3.0).abs() < 1e-15);
-        assert_eq!((r.object_recall(1), r.object_recall(2), r.object_recall(9)), (0.5, 1.0, 0.0));
+        assert_eq!(
+            (r.object_recall(1), r.object_recall(2), r.object_recall(9)),
+            (0.5, 1.0, 0.0)
+        );
         assert_eq!(Recall::default().recall(), 0.0);
     }
 }

@@ -152,7 +152,13 @@ pub fn np_arange(start: f64, stop: f64, step: f64) -> Vec<f64> {
     }
     let delta = (start + step) - start;
     (0..n.min(1e6) as usize)
-        .map(|i| if i == 0 { start } else { start + i as f64 * delta })
+        .map(|i| {
+            if i == 0 {
+                start
+            } else {
+                start + i as f64 * delta
+            }
+        })
         .collect()
 }
 
@@ -209,7 +215,10 @@ mod tests {
         assert_eq!(np_mean(&[1.0, 2.0]), 1.5);
         // 0.1 ten times: NumPy's 8-lane order gives exactly 1.0 / 10 · 10 here as well.
         let v = vec![0.1; 10];
-        assert_eq!(np_mean(&v), (((0.1 + 0.1) + (0.1 + 0.1)) + ((0.1 + 0.1) + (0.1 + 0.1)) + 0.1 + 0.1) / 10.0);
+        assert_eq!(
+            np_mean(&v),
+            (((0.1 + 0.1) + (0.1 + 0.1)) + ((0.1 + 0.1) + (0.1 + 0.1)) + 0.1 + 0.1) / 10.0
+        );
         let long: Vec<f64> = (0..300).map(|i| i as f64).collect();
         assert_eq!(np_mean(&long), 149.5);
     }

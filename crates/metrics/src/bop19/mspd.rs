@@ -29,7 +29,11 @@ fn project(m: &Matrix3<f64>, c: &Vector3<f64>, x: &Vector3<f64>) -> Vector2<f64>
 ///
 /// # Shapes
 /// `points_mm [n]` → `[n]`.
-pub fn project_points(k: &Matrix3<f64>, pose: &PoseMm, points_mm: &[Vector3<f64>]) -> Vec<Vector2<f64>> {
+pub fn project_points(
+    k: &Matrix3<f64>,
+    pose: &PoseMm,
+    points_mm: &[Vector3<f64>],
+) -> Vec<Vector2<f64>> {
     let m = k * pose.r;
     let c = k * pose.t_mm;
     points_mm.iter().map(|x| project(&m, &c, x)).collect()
@@ -90,7 +94,9 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn k_lmo() -> Matrix3<f64> {
-        Matrix3::new(572.4114, 0.0, 325.2611, 0.0, 573.57043, 242.04899, 0.0, 0.0, 1.0)
+        Matrix3::new(
+            572.4114, 0.0, 325.2611, 0.0, 573.57043, 242.04899, 0.0, 0.0, 1.0,
+        )
     }
 
     #[test]
@@ -104,7 +110,13 @@ mod tests {
         assert!(mspd_px(&est, &gt, &k_lmo(), &[], &[SymmetryMm::identity()]).is_infinite());
         // A point at the camera centre projects to 0/0: no finite maximum, ∞.
         let centre = PoseMm::new(Matrix3::identity(), Vector3::zeros());
-        let e = mspd_px(&centre, &gt, &k_lmo(), &[Vector3::zeros()], &[SymmetryMm::identity()]);
+        let e = mspd_px(
+            &centre,
+            &gt,
+            &k_lmo(),
+            &[Vector3::zeros()],
+            &[SymmetryMm::identity()],
+        );
         assert!(e.is_infinite());
     }
 
@@ -132,7 +144,10 @@ mod tests {
                     let g = s.apply_to(&gt);
                     let pe = project_points(&k, &est, &pts);
                     let pg = project_points(&k, &g, &pts);
-                    pe.iter().zip(&pg).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max)
+                    pe.iter()
+                        .zip(&pg)
+                        .map(|(a, b)| (a - b).norm())
+                        .fold(0.0, f64::max)
                 })
                 .fold(f64::INFINITY, f64::min);
             let fast = mspd_px(&est, &gt, &k, &pts, &syms);

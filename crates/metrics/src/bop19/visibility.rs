@@ -57,8 +57,14 @@ mod tests {
 
     #[test]
     fn distance_of_the_principal_point_is_the_depth() {
-        assert_eq!(depth_to_distance(800.0, 325.0, 242.0, 500.0, 500.0, 325.0, 242.0), 800.0);
-        assert_eq!(depth_to_distance(0.0, 0.0, 0.0, 500.0, 500.0, 325.0, 242.0), 0.0);
+        assert_eq!(
+            depth_to_distance(800.0, 325.0, 242.0, 500.0, 500.0, 325.0, 242.0),
+            800.0
+        );
+        assert_eq!(
+            depth_to_distance(0.0, 0.0, 0.0, 500.0, 500.0, 325.0, 242.0),
+            0.0
+        );
         // (x − cx)/fx = 0.6, (y − cy)/fy = 0.8: D = z·√(1 + 0.36 + 0.64) = z·√2.
         let d = depth_to_distance(100.0, 600.0, 400.0, 500.0, 500.0, 300.0, 0.0);
         assert!((d - 100.0 * 2f64.sqrt()).abs() < 1e-9);

@@ -86,10 +86,7 @@ impl PixelRegion {
 
     /// True when `(x, y)` is inside.
     pub fn contains(&self, x: u32, y: u32) -> bool {
-        x >= self.x0
-            && y >= self.y0
-            && (x - self.x0) < self.width
-            && (y - self.y0) < self.height
+        x >= self.x0 && y >= self.y0 && (x - self.x0) < self.width && (y - self.y0) < self.height
     }
 
     /// True when the region lies inside a `width × height` image.
@@ -249,12 +246,17 @@ pub fn projected_region(
     if points_mm.is_empty() || width == 0 || height == 0 {
         return PixelRegion::default();
     }
-    let (mut u0, mut u1, mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut u0, mut u1, mut v0, mut v1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     let m = k * pose.r;
     let c = k * pose.t_mm;
     for x in points_mm {
         let z_cam = (pose.r * x + pose.t_mm).z;
-        if !(z_cam > 0.0) {
+        if z_cam.is_nan() || z_cam <= 0.0 {
             return full;
         }
         let p = m * x + c;
@@ -269,8 +271,14 @@ pub fn projected_region(
     }
     let margin = margin_px as f64;
     let (w, h) = (width as f64, height as f64);
-    let (x0, x1) = ((u0.floor() - margin).max(0.0), (u1.ceil() + margin).min(w - 1.0));
-    let (y0, y1) = ((v0.floor() - margin).max(0.0), (v1.ceil() + margin).min(h - 1.0));
+    let (x0, x1) = (
+        (u0.floor() - margin).max(0.0),
+        (u1.ceil() + margin).min(w - 1.0),
+    );
+    let (y0, y1) = (
+        (v0.floor() - margin).max(0.0),
+        (v1.ceil() + margin).min(h - 1.0),
+    );
     if x1 < x0 || y1 < y0 {
         return PixelRegion::default();
     }
@@ -326,7 +334,9 @@ pub fn vsd_masks(
     diameter_mm: Option<f64>,
 ) -> Result<VsdMasks> {
     let (w, h) = (camera.width, camera.height);
-    if depth_test.region != PixelRegion::full(w, h) || depth_test.depth_mm.len() != (w as usize * h as usize) {
+    if depth_test.region != PixelRegion::full(w, h)
+        || depth_test.depth_mm.len() != (w as usize * h as usize)
+    {
         return Err(MetricsError::Input {
             what: "VSD test depth".into(),
             detail: format!(
@@ -398,7 +408,15 @@ pub fn vsd_errors(
     taus: &[f64],
     diameter_mm: Option<f64>,
 ) -> Result<Vec<f64>> {
-    Ok(vsd_masks(depth_test, camera, depth_est, depth_gt, delta_mm, diameter_mm)?.errors(taus))
+    Ok(vsd_masks(
+        depth_test,
+        camera,
+        depth_est,
+        depth_gt,
+        delta_mm,
+        diameter_mm,
+    )?
+    .errors(taus))
 }
 
 #[cfg(test)]
@@ -407,9 +425,27 @@ mod tests {
 
     #[test]
     fn regions() {
-        let a = PixelRegion { x0: 2, y0: 3, width: 4, height: 5 };
-        let b = PixelRegion { x0: 10, y0: 1, width: 1, height: 1 };
-        assert_eq!(a.union(&b), PixelRegion { x0: 2, y0: 1, width: 9, height: 7 });
+        let a = PixelRegion {
+            x0: 2,
+            y0: 3,
+            width: 4,
+            height: 5,
+        };
+        let b = PixelRegion {
+            x0: 10,
+            y0: 1,
+            width: 1,
+            height: 1,
+        };
+        assert_eq!(
+            a.union(&b),
+            PixelRegion {
+                x0: 2,
+                y0: 1,
+                width: 9,
+                height: 7
+            }
+        );
         assert_eq!(a.union(&PixelRegion::default()), a);
         assert!(a.contains(5, 7) && !a.contains(6, 7) && !a.contains(1, 3));
         assert!(a.fits(6, 8) && !a.fits(5, 8));
@@ -424,13 +460,27 @@ mod tests {
     #[test]
     fn projected_region_bounds_the_vertices() {
         let k = Matrix3::new(500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0);
-        let pts = [Vector3::new(-10.0, -10.0, 0.0), Vector3::new(10.0, 20.0, 0.0)];
+        let pts = [
+            Vector3::new(-10.0, -10.0, 0.0),
+            Vector3::new(10.0, 20.0, 0.0),
+        ];
         let pose = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 1000.0));
         // u ∈ [315, 325], v ∈ [235, 250]; margin 1: columns 314..=326, rows 234..=251.
         let r = projected_region(&pts, &pose, &k, 640, 480, 1);
-        assert_eq!(r, PixelRegion { x0: 314, y0: 234, width: 13, height: 18 });
+        assert_eq!(
+            r,
+            PixelRegion {
+                x0: 314,
+                y0: 234,
+                width: 13,
+                height: 18
+            }
+        );
         let behind = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, -1000.0));
-        assert_eq!(projected_region(&pts, &behind, &k, 640, 480, 1), PixelRegion::full(640, 480));
+        assert_eq!(
+            projected_region(&pts, &behind, &k, 640, 480, 1),
+            PixelRegion::full(640, 480)
+        );
         let aside = PoseMm::new(Matrix3::identity(), Vector3::new(5000.0, 0.0, 1000.0));
         assert!(projected_region(&pts, &aside, &k, 640, 480, 1).is_empty());
     }
@@ -439,21 +489,57 @@ mod tests {
     fn sphere_overlap_hand_cases() {
         let a = Vector3::new(0.0, 0.0, 1000.0);
         // Centres 100 mm apart at 1 m, radius 50: 0.1 < 0.05·2 is false (touching).
-        assert!(!sphere_projections_overlap(50.0, &a, &Vector3::new(100.0, 0.0, 1000.0)));
-        assert!(sphere_projections_overlap(50.1, &a, &Vector3::new(100.0, 0.0, 1000.0)));
-        assert!(!sphere_projections_overlap(50.0, &a, &Vector3::new(0.0, 0.0, 0.0)));
+        assert!(!sphere_projections_overlap(
+            50.0,
+            &a,
+            &Vector3::new(100.0, 0.0, 1000.0)
+        ));
+        assert!(sphere_projections_overlap(
+            50.1,
+            &a,
+            &Vector3::new(100.0, 0.0, 1000.0)
+        ));
+        assert!(!sphere_projections_overlap(
+            50.0,
+            &a,
+            &Vector3::new(0.0, 0.0, 0.0)
+        ));
     }
 
     #[test]
     fn bad_inputs_are_errors() {
-        let cam = CameraIntrinsics { fx: 500.0, fy: 500.0, cx: 1.5, cy: 1.5, width: 4, height: 4 };
+        let cam = CameraIntrinsics {
+            fx: 500.0,
+            fy: 500.0,
+            cx: 1.5,
+            cy: 1.5,
+            width: 4,
+            height: 4,
+        };
         let full = DepthMap::full(4, 4, vec![800.0; 16]).expect("ok");
         let small = DepthMap::full(3, 4, vec![800.0; 12]).expect("ok");
         assert!(vsd_errors(&small, &cam, &full, &full, 15.0, &[0.1], None).is_err());
-        let outside = DepthMap::new(PixelRegion { x0: 3, y0: 0, width: 2, height: 1 }, vec![1.0; 2]).expect("ok");
+        let outside = DepthMap::new(
+            PixelRegion {
+                x0: 3,
+                y0: 0,
+                width: 2,
+                height: 1,
+            },
+            vec![1.0; 2],
+        )
+        .expect("ok");
         assert!(vsd_errors(&full, &cam, &outside, &full, 15.0, &[0.1], None).is_err());
         // Nothing rendered at all: union empty → 1.
-        let e = vsd_errors(&full, &cam, &DepthMap::empty(), &DepthMap::empty(), 15.0, &[0.1, 0.2], None);
+        let e = vsd_errors(
+            &full,
+            &cam,
+            &DepthMap::empty(),
+            &DepthMap::empty(),
+            15.0,
+            &[0.1, 0.2],
+            None,
+        );
         assert_eq!(e.expect("ok"), vec![1.0, 1.0]);
     }
 }
