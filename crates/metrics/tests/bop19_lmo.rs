@@ -93,6 +93,7 @@ fn lmo_megapose_matches_bop_toolkit_and_gt_scores_one() {
     let load_s = t0.elapsed().as_secs_f64();
     assert_eq!(data.symmetric_objects(), vec![10, 11]);
     assert_eq!((data.width, data.height), (640, 480));
+    assert!(data.warnings.is_empty(), "{:?}", data.warnings);
 
     let ests = read_bop_csv(&megapose).unwrap_or_else(|e| panic!("{e}"));
     // 1645 estimates: SOURCE.md's "1644 rows" is `wc -l` of a file without a final newline.

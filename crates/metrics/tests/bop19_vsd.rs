@@ -176,6 +176,7 @@ fn dataset(images: Vec<ImageGt>) -> Bop19Data {
             .map(|im| ((im.scene_id, im.im_id), im))
             .collect(),
         targets,
+        warnings: Vec::new(),
     }
 }
 

@@ -138,6 +138,60 @@ pub struct Bop19Data {
     pub images: BTreeMap<(u32, u32), ImageGt>,
     /// The targets, in file order.
     pub targets: Vec<Target>,
+    /// Doubts about the inputs that do not stop the evaluation (copied to the outcome),
+    /// e.g. symmetries in `models/models_info.json` that `models_eval/` lacks.
+    pub warnings: Vec<String>,
+}
+
+/// Symmetric object ids of known BOP datasets (bop_toolkit `dataset_params`
+/// `symmetric_obj_ids`), used only to warn when `models_info.json` disagrees.
+pub fn known_symmetric_ids(dataset: &str) -> Option<&'static [u32]> {
+    match dataset {
+        "lm" => Some(&[3, 7, 10, 11]),
+        "lmo" => Some(&[10, 11]),
+        "ycbv" => Some(&[1, 13, 14, 16, 18, 19, 20, 21]),
+        _ => None,
+    }
+}
+
+/// Warnings about the symmetry information of `objects` (see [`Bop19Data::warnings`]).
+fn symmetry_warnings(root: &Path, name: &str, objects: &BTreeMap<u32, EvalObject>) -> Vec<String> {
+    let mut out = Vec::new();
+    let models_info = root.join("models").join("models_info.json");
+    if models_info.exists() {
+        match read_models_info(&models_info) {
+            Ok(info) => {
+                for (id, (_, sym)) in info {
+                    if let Some(o) = objects.get(&id) {
+                        if sym.is_symmetric() != o.symmetries.is_symmetric() {
+                            out.push(format!(
+                                "object {id}: {} {} symmetries but models_eval/models_info.json {}; \
+                                 evaluated with the models_eval entry (as bop_toolkit)",
+                                models_info.display(),
+                                if sym.is_symmetric() { "lists" } else { "has no" },
+                                if o.symmetries.is_symmetric() { "lists some" } else { "has none" },
+                            ));
+                        }
+                    }
+                }
+            }
+            Err(e) => out.push(format!("could not cross-check symmetries: {e}")),
+        }
+    }
+    if let Some(known) = known_symmetric_ids(name) {
+        let have: Vec<u32> = objects
+            .values()
+            .filter(|o| o.symmetries.is_symmetric())
+            .map(|o| o.obj_id)
+            .collect();
+        if have != known {
+            out.push(format!(
+                "dataset {name}: bop_toolkit's symmetric objects are {known:?}, \
+                 models_eval/models_info.json gives symmetries to {have:?}"
+            ));
+        }
+    }
+    out
 }
 
 fn dataset_err(path: &Path, field: impl Into<String>, detail: impl Into<String>) -> MetricsError {
@@ -389,6 +443,7 @@ impl Bop19Data {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
+        let warnings = symmetry_warnings(root, &name, &objects);
         Ok(Self {
             name,
             width: camera.width,
@@ -396,6 +451,7 @@ impl Bop19Data {
             objects,
             images,
             targets,
+            warnings,
         })
     }
 
@@ -472,6 +528,19 @@ mod tests {
         assert_eq!(im.gts.len(), 1);
         assert_eq!(im.gts[0].pose.t_mm.z, 800.0);
         assert_eq!(im.depth_scale, 0.1);
+        assert!(data.warnings.is_empty(), "{:?}", data.warnings);
+        // models/models_info.json without the symmetry: flagged, models_eval's is used.
+        std::fs::create_dir_all(d.join("models")).expect("dir");
+        write(
+            &d,
+            "models/models_info.json",
+            r#"{"3": {"diameter": 50.0}}"#,
+        );
+        let data = Bop19Data::read(&d, "test", pts).expect("valid");
+        assert_eq!(data.symmetric_objects(), vec![3]);
+        assert_eq!(data.warnings.len(), 1);
+        assert!(data.warnings[0].contains("object 3"), "{:?}", data.warnings);
+        std::fs::remove_file(d.join("models/models_info.json")).expect("rm");
 
         // A discrete symmetry with 15 values.
         tiny(

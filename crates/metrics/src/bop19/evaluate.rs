@@ -216,6 +216,8 @@ pub struct Outcome {
     pub average_time_per_image_s: f64,
     /// Estimate and GT counts.
     pub counts: Counts,
+    /// Doubts about the inputs that did not stop the evaluation ([`Bop19Data::warnings`]).
+    pub warnings: Vec<String>,
     /// The settings used.
     pub params: Params,
 }
@@ -517,6 +519,7 @@ pub fn evaluate(
         symmetric_objects: data.symmetric_objects(),
         average_time_per_image_s: average_time(estimates),
         counts,
+        warnings: data.warnings.clone(),
         params: params.clone(),
     })
 }

@@ -251,6 +251,63 @@ mod tests {
         assert!(np_arange(0.0, 1.0, f64::NAN).is_empty());
     }
 
+    /// bop_toolkit `get_symmetry_transformations`, spelled out independently of
+    /// `bipose_geom`: `n = ⌈π / step⌉`, `R = cos θ I + sin θ [a]ₓ + (1 − cos θ) a aᵀ`
+    /// (`transform.rotation_matrix`, unit axis), `t = −R o + o`, then for each discrete
+    /// (identity first) every continuous: `R_c R_d`, `R_c t_d + t_c`.
+    #[test]
+    fn expansion_matches_bop_toolkit_formula() {
+        let disc = [
+            // 180° about z with an offset (mm), and 180° about x.
+            [
+                -1.0, 0.0, 0.0, 4.0, 0.0, -1.0, 0.0, -2.0, 0.0, 0.0, 1.0, 0.5, 0.0, 0.0, 0.0, 1.0,
+            ],
+            [
+                1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+            ],
+        ];
+        let axis = [0.3, -0.2, 2.0];
+        let offset = [5.0, -7.0, 1.0];
+        let step = 0.05;
+        let s = Symmetries::from_bop(&disc, &[(axis, offset)]).expect("valid");
+        let got = symmetries_mm(&s, step);
+
+        let n = (std::f64::consts::PI / step).ceil() as usize;
+        assert_eq!(n, 63);
+        let a = Vector3::new(axis[0], axis[1], axis[2]).normalize();
+        let o = Vector3::new(offset[0], offset[1], offset[2]);
+        let skew = Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0);
+        let cont: Vec<(Matrix3<f64>, Vector3<f64>)> = (0..n)
+            .map(|i| {
+                let th = i as f64 * (2.0 * std::f64::consts::PI / n as f64);
+                let r = Matrix3::identity() * th.cos()
+                    + skew * th.sin()
+                    + a * a.transpose() * (1.0 - th.cos());
+                (r, -(r * o) + o)
+            })
+            .collect();
+        let mut d: Vec<(Matrix3<f64>, Vector3<f64>)> =
+            vec![(Matrix3::identity(), Vector3::zeros())];
+        for m in &disc {
+            d.push((
+                Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]),
+                Vector3::new(m[3], m[7], m[11]),
+            ));
+        }
+        let mut want = Vec::new();
+        for (rd, td) in &d {
+            for (rc, tc) in &cont {
+                want.push((rc * rd, rc * td + tc));
+            }
+        }
+        assert_eq!(got.len(), want.len());
+        assert_eq!(got.len(), 3 * 63);
+        for (k, (g, (r, t))) in got.iter().zip(&want).enumerate() {
+            assert!((g.r - r).abs().max() < 1e-12, "R of {k}");
+            assert!((g.t_mm - t).abs().max() < 1e-9, "t of {k}");
+        }
+    }
+
     #[test]
     fn symmetries_in_mm() {
         // 180° about z with t = (2, 4, 0) mm.
