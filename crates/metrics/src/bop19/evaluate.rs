@@ -673,3 +673,162 @@ fn compute_vsd(
     }
     Ok(skip)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bop19::{EvalObject, GtInstanceMm, ImageGt, Target};
+    use bipose_geom::symmetry::Symmetries;
+    use nalgebra::{Matrix3, Vector3};
+
+    fn at(x: f64, z: f64) -> PoseMm {
+        PoseMm::new(Matrix3::identity(), Vector3::new(x, 0.0, z))
+    }
+
+    fn est(im_id: u32, obj_id: u32, score: f64, pose: PoseMm) -> BopEstimate {
+        BopEstimate {
+            scene_id: 1,
+            im_id,
+            obj_id,
+            score,
+            pose: pose.to_pose(),
+            time: -1.0,
+        }
+    }
+
+    /// Object 1 three times in image 0 (visibility 0.9, 0.8, 0.05; two wanted), object 2
+    /// once (not a target). Cube corners ±10 mm, diameter set to 100 mm.
+    fn data() -> Bop19Data {
+        let corners: Vec<Vector3<f64>> = (0..8)
+            .map(|c| {
+                let s = |b: usize| if c >> b & 1 == 1 { 10.0 } else { -10.0 };
+                Vector3::new(s(0), s(1), s(2))
+            })
+            .collect();
+        let obj =
+            |id| EvalObject::new(id, corners.clone(), 100.0, Symmetries::default()).expect("valid");
+        let k = Matrix3::new(500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0);
+        let gt = |obj_id, pose, visib_fract| GtInstanceMm {
+            obj_id,
+            pose,
+            visib_fract,
+        };
+        let image = ImageGt {
+            scene_id: 1,
+            im_id: 0,
+            k,
+            depth_scale: 1.0,
+            gts: vec![
+                gt(1, at(0.0, 1000.0), 0.9),
+                gt(2, at(0.0, 600.0), 1.0),
+                gt(1, at(200.0, 1000.0), 0.8),
+                gt(1, at(-200.0, 1000.0), 0.05),
+            ],
+        };
+        Bop19Data {
+            name: "cubes".into(),
+            width: 640,
+            height: 480,
+            objects: BTreeMap::from([(1, obj(1)), (2, obj(2))]),
+            images: BTreeMap::from([((1, 0), image)]),
+            targets: vec![Target {
+                scene_id: 1,
+                im_id: 0,
+                obj_id: 1,
+                inst_count: 2,
+            }],
+            warnings: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn matching_is_per_threshold_top_inst_count_and_most_visible() {
+        let data = data();
+        let ests = [
+            // MSSD to GT 0: 12 mm = 0.12 d.
+            est(0, 1, 0.9, at(0.0, 1012.0)),
+            // MSSD to GT 0: 4 mm = 0.04 d.
+            est(0, 1, 0.8, at(0.0, 1004.0)),
+            // Exactly GT 2, but third by score with inst_count 2: not evaluated.
+            est(0, 1, 0.1, at(200.0, 1000.0)),
+            // Object 2 is not a target; image 5 is not a target image.
+            est(0, 2, 1.0, at(0.0, 600.0)),
+            est(5, 1, 1.0, at(0.0, 600.0)),
+        ];
+        let out = evaluate(&data, &ests, &Params::default(), None).expect("ok");
+        assert_eq!(
+            out.counts,
+            Counts {
+                estimates: 5,
+                evaluated: 2,
+                not_target: 2,
+                beyond_inst_count: 1,
+                targets_without_estimate: 0,
+                gt_instances: 4,
+                valid_gt_instances: 2,
+            }
+        );
+        // θ = 0.05: the 0.9 estimate (0.12) fails, the 0.8 one takes GT 0. θ ≥ 0.15: the
+        // 0.9 estimate takes GT 0 first, the 0.8 one finds GT 2 200 mm away. GT 3 (least
+        // visible) is not a target. 1 of 2 at every threshold.
+        assert!(out
+            .mssd
+            .recalls
+            .iter()
+            .all(|r| r.tp_count == 1 && r.targets_count == 2));
+        assert!((out.mssd.ar - 0.5).abs() < 1e-15);
+        // Per object: object 2 has no targets, recall 0, and bop_toolkit's mean over all
+        // objects includes it.
+        assert_eq!(out.mssd.per_object[&1].targets, 2);
+        assert_eq!(out.mssd.per_object[&2].targets, 0);
+        assert!((out.mssd.mean_obj_ar - 0.25).abs() < 1e-15);
+        assert_eq!(out.average_time_per_image_s, -1.0);
+        // With visib_gt_min = 0 every instance of object 1 is valid (3 targets).
+        let params = Params {
+            visib_gt_min: 0.0,
+            ..Params::default()
+        };
+        let out = evaluate(&data, &ests, &params, None).expect("ok");
+        assert_eq!(out.counts.valid_gt_instances, 3);
+    }
+
+    #[test]
+    fn bad_params_and_unknown_objects_are_errors() {
+        let data = data();
+        let bad = Params {
+            mssd_thresholds: vec![],
+            ..Params::default()
+        };
+        assert!(matches!(
+            evaluate(&data, &[], &bad, None),
+            Err(MetricsError::Input { .. })
+        ));
+        let bad = Params {
+            max_sym_disc_step: 0.0,
+            ..Params::default()
+        };
+        assert!(evaluate(&data, &[], &bad, None).is_err());
+        let e = evaluate(
+            &data,
+            &[est(0, 7, 1.0, at(0.0, 1.0))],
+            &Params::default(),
+            None,
+        )
+        .expect_err("object 7 unknown")
+        .to_string();
+        assert!(
+            e.contains("obj_id 7") && e.contains("CSV line 2") && e.contains("[1, 2]"),
+            "{e}"
+        );
+        // No estimates at all: every target fails, recall 0.
+        let out = evaluate(&data, &[], &Params::default(), None).expect("ok");
+        assert_eq!(
+            (
+                out.mssd.ar,
+                out.mspd.ar,
+                out.counts.targets_without_estimate
+            ),
+            (0.0, 0.0, 1)
+        );
+    }
+}
