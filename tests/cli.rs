@@ -162,6 +162,20 @@ fn train_eval_infer_end_to_end() {
     assert!(csv.lines().count() >= 2);
     let png = image::open(ev.join("curves.png")).unwrap();
     assert_eq!((png.width(), png.height()), (800, 560));
+    // The legend of curves.png prints the table's own AUCs, to the printed digit.
+    let md = std::fs::read_to_string(ev.join("table.md")).unwrap();
+    let all: Vec<&str> = md
+        .lines()
+        .find(|l| l.starts_with("| ALL |"))
+        .unwrap()
+        .split('|')
+        .map(str::trim)
+        .collect();
+    let curves: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ev.join("curves.json")).unwrap()).unwrap();
+    let legend = |k: usize| curves["curves"][k]["legend"].as_str().unwrap().to_string();
+    assert_eq!(legend(0), format!("ALL ADD-S  {}", all[7]), "{md}");
+    assert_eq!(legend(1), format!("ALL ADD  {}", all[8]), "{md}");
 
     // The estimates CSV scores the same through --results.
     let ev2 = dir.join("eval2");

@@ -494,30 +494,34 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
             label: "ALL ADD-S".into(),
             color: PALETTE[0],
             distances_m: records.iter().map(|r| r.adi_m).collect(),
+            auc_pct: table.all.adi_auc_pct,
         },
         Curve {
             label: "ALL ADD".into(),
             color: PALETTE[1],
             distances_m: records.iter().map(|r| r.add_m).collect(),
+            auc_pct: table.all.add_auc_pct,
         },
     ];
     for (k, o) in obj_ids.iter().enumerate() {
+        let distances_m: Vec<f64> = records
+            .iter()
+            .filter(|r| r.obj_id == *o)
+            .map(|r| r.ad_m())
+            .collect();
         curves.push(Curve {
             label: format!("obj {o} ADD(-S)"),
             color: PALETTE[(2 + k) % PALETTE.len()],
-            distances_m: records
-                .iter()
-                .filter(|r| r.obj_id == *o)
-                .map(|r| r.ad_m())
-                .collect(),
+            auc_pct: bipose_metrics::ycb_auc(&distances_m, table.auc_max_m),
+            distances_m,
         });
     }
     let png = opts.out.join("curves.png");
-    save_png(&png, &draw_curves(&curves, table.auc_max_m, 800, 560))?;
+    save_png(&png, &draw_curves(&curves, table.auc_max_m, 800, 560)?)?;
     files.push(png);
     let legend: Vec<serde_json::Value> = curves
         .iter()
-        .map(|c| serde_json::json!({"label": c.label, "rgb": c.color}))
+        .map(|c| serde_json::json!({"label": c.label, "rgb": c.color, "auc_pct": c.auc_pct, "legend": c.legend()}))
         .collect();
     let lj = opts.out.join("curves.json");
     write_json(

@@ -288,7 +288,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
                 axes: true,
                 ..OverlayOptions::default()
             };
-            let (img, _) = draw_overlay_annotated(&frame.rgb, &frame.camera, &pose, &pts, &opts);
+            let (img, _) = draw_overlay_annotated(&frame.rgb, &frame.camera, &pose, &pts, &opts)?;
             save_png(p, &img)?;
             Some(p.clone())
         }

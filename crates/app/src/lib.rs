@@ -19,7 +19,6 @@ pub mod demo;
 pub mod error;
 pub mod estimate;
 pub mod eval;
-pub mod font;
 pub mod infer;
 pub mod overrides;
 pub mod plot;

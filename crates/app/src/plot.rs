@@ -1,28 +1,54 @@
-//! PNG figures drawn pixel by pixel (no plotting crate): accuracy–threshold curves and pose
-//! overlays, labelled with the embedded bitmap font of [`crate::font`].
+//! PNG figures, drawn with the `plotters` crate (bitmap backend, the DejaVu Sans font embedded by
+//! the `dejavu` crate, so a machine without fonts draws the same picture):
 //!
-//! - **Curves**: for a list of per-instance distances `d_i` (metres; ∞ = no estimate) the
-//!   accuracy at threshold `τ` is `A(τ) = |{i : d_i < τ}| / n`, drawn for `τ ∈ [0, max]`. The
-//!   YCB-Video AUC is the area under this curve divided by `max`, which for the step curve is
-//!   exactly `mean_i clamp(1 − d_i/max, 0, 1)` ([`auc`]). The canvas has a title, a grid every
-//!   `max/10` along x (tick numbers in mm) and every 10 % along y (0–100), axis labels, and a
-//!   legend box with each curve's colour, label and AUC (in %, header "AUC (%), 0-max mm").
-//! - **Overlay**: model points `x` posed by `(R, t)` and projected with the pinhole model
-//!   `u = fx·X/Z + cx`, `v = fy·Y/Z + cy`, drawn as 3×3 dots on a copy of the colour image;
-//!   [`draw_overlay_annotated`] adds the GT pose in a second colour, the model axes
-//!   `R·(L e_k) + t` and a caption strip (object id, score, `t` in mm).
+//! - **Curves** ([`draw_curves`]): for per-instance distances `d_i` (metres; ∞ = no estimate) the
+//!   accuracy at threshold `τ` is `A(τ) = |{i : d_i < τ}| / n` ([`bipose_metrics::recall()`]),
+//!   drawn for `τ ∈ [0, max]`. Each legend entry shows the curve's AUC as the caller computed it
+//!   with `bipose_metrics` (the table's own number, printed with the table's two decimals), so
+//!   the picture and `table.md` agree to the printed digit.
+//! - **Overlay** ([`draw_overlay_annotated`]): model points `x` posed by `(R, t)` and projected
+//!   with the pinhole model `u = fx·X/Z + cx`, `v = fy·Y/Z + cy`, drawn as 3×3 dots on a copy of
+//!   the colour image, optionally the GT pose in a second colour, the model axes `R·(L e_k) + t`,
+//!   and a caption strip (object id, score, `t` in mm, a colour key).
 //!
 //! ```
-//! use bipose_model::plot::accuracy_at;
-//! assert!((accuracy_at(&[0.01, 0.03, f64::INFINITY], 0.02) - 1.0 / 3.0).abs() < 1e-12);
+//! use bipose_app::plot::{draw_curves, Curve};
+//! let c = Curve { label: "ALL ADD-S".into(), color: [214, 39, 40], distances_m: vec![0.01, 0.03], auc_pct: 80.0 };
+//! let img = draw_curves(&[c], 0.1, 400, 300).unwrap();
+//! assert_eq!(img.dimensions(), (400, 300));
 //! ```
 
-use crate::font;
 use crate::error::{AppError, AppResult};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
-use image::{Rgb, RgbImage};
+use image::RgbImage;
 use nalgebra::Vector3;
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
 use std::path::Path;
+use std::sync::Once;
+
+/// The font family every picture uses (DejaVu Sans, embedded).
+pub const FONT: &str = "sans-serif";
+
+/// Registers the embedded font with plotters (once per process).
+fn ensure_font() {
+    static FONT_ONCE: Once = Once::new();
+    FONT_ONCE.call_once(|| {
+        // The embedded TTF is valid; a failure would only make text invisible, never crash.
+        let _ = register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
+    });
+}
+
+fn draw_err(what: &str, e: impl std::fmt::Display) -> AppError {
+    AppError::Image {
+        path: what.into(),
+        detail: e.to_string(),
+    }
+}
+
+fn rgb(c: [u8; 3]) -> RGBColor {
+    RGBColor(c[0], c[1], c[2])
+}
 
 /// One curve of an accuracy–threshold plot.
 #[derive(Debug, Clone, PartialEq)]
@@ -33,6 +59,15 @@ pub struct Curve {
     pub color: [u8; 3],
     /// Per-instance distances, metres (∞ for a missing estimate).
     pub distances_m: Vec<f64>,
+    /// Its AUC in percent, as the table reports it (`bipose_metrics`).
+    pub auc_pct: f64,
+}
+
+impl Curve {
+    /// The legend text: the label and the AUC with the table's two decimals.
+    pub fn legend(&self) -> String {
+        format!("{}  {:.2}", self.label, self.auc_pct)
+    }
 }
 
 /// A palette of distinguishable colours for curves.
@@ -49,338 +84,94 @@ pub const PALETTE: [[u8; 3]; 10] = [
     [127, 127, 127],
 ];
 
-/// `A(τ)`: the share of distances strictly below `tau`.
-pub fn accuracy_at(distances_m: &[f64], tau: f64) -> f64 {
-    if distances_m.is_empty() {
-        return 0.0;
-    }
-    distances_m.iter().filter(|d| **d < tau).count() as f64 / distances_m.len() as f64
-}
-
-fn put(img: &mut RgbImage, x: i64, y: i64, c: [u8; 3]) {
-    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-        img.put_pixel(x as u32, y as u32, Rgb(c));
-    }
-}
-
-/// Draws a line of width `w` (Bresenham, square pen).
-fn line(img: &mut RgbImage, (x0, y0): (i64, i64), (x1, y1): (i64, i64), w: i64, c: [u8; 3]) {
-    let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
-    let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
-    let (mut x, mut y, mut err) = (x0, y0, dx + dy);
-    let r = w / 2;
-    loop {
-        for ox in -r..=(w - 1 - r) {
-            for oy in -r..=(w - 1 - r) {
-                put(img, x + ox, y + oy, c);
-            }
-        }
-        if x == x1 && y == y1 {
-            break;
-        }
-        let e2 = 2 * err;
-        if e2 >= dy {
-            err += dy;
-            x += sx;
-        }
-        if e2 <= dx {
-            err += dx;
-            y += sy;
-        }
-    }
-}
-
-/// `AUC = (1/max)·∫₀^max A(τ) dτ = mean_i clamp(1 − d_i/max, 0, 1)` (exact for the step curve;
-/// 0 for an empty list or `max_m ≤ 0`).
-pub fn auc(distances_m: &[f64], max_m: f64) -> f64 {
-    if distances_m.is_empty() || max_m <= 0.0 || max_m.is_nan() {
-        return 0.0;
-    }
-    distances_m
-        .iter()
-        .map(|d| {
-            if d.is_nan() {
-                0.0
-            } else {
-                (1.0 - d / max_m).clamp(0.0, 1.0)
-            }
-        })
-        .sum::<f64>()
-        / distances_m.len() as f64
-}
-
-/// Pixel geometry of a curves canvas: plot rectangle `[l, r] × [t, b]`, text scales and the
-/// legend box.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CurvesLayout {
-    /// Left edge of the plot area (the y axis), pixels.
-    pub l: i64,
-    /// Right edge of the plot area.
-    pub r: i64,
-    /// Top edge (100 %).
-    pub t: i64,
-    /// Bottom edge (0 %, the x axis).
-    pub b: i64,
-    /// Scale of the title text.
-    pub title_scale: u32,
-    /// Scale of tick numbers and axis labels.
-    pub text_scale: u32,
-    /// Scale of the legend text.
-    pub legend_scale: u32,
-    /// Legend box `(x, y, width, height)`; zero width when there are no curves.
-    pub legend: (i64, i64, i64, i64),
-}
-
 /// The title drawn above the curves.
 pub const CURVES_TITLE: &str = "ADD(-S) accuracy vs threshold";
 
-fn legend_entry(c: &Curve, max_m: f64) -> String {
-    format!("{}  {:.1}", c.label, 100.0 * auc(&c.distances_m, max_m))
-}
+/// Samples of the threshold axis per curve.
+const CURVE_SAMPLES: usize = 400;
 
-fn legend_header(max_m: f64) -> String {
-    format!("AUC (%), 0-{} mm", fmt_mm(max_m * 1e3))
-}
-
-fn fmt_mm(v: f64) -> String {
-    if (v - v.round()).abs() < 1e-6 {
-        format!("{:.0}", v)
-    } else if (v * 10.0 - (v * 10.0).round()).abs() < 1e-6 {
-        format!("{:.1}", v)
-    } else {
-        format!("{:.2}", v)
-    }
-}
-
-/// Computes where everything goes on a `width × height` canvas for `curves` (the legend sits to
-/// the right of the plot; its text shrinks to scale 1 when scale 2 would take over 42 % of the
-/// width).
-pub fn curves_layout(curves: &[Curve], max_m: f64, width: u32, height: u32) -> CurvesLayout {
-    let (w, h) = (width as i64, height as i64);
-    let big = width >= 480 && height >= 360;
-    let title_scale = if big { 2 } else { 1 };
-    let text_scale = if big { 2 } else { 1 };
-    let ts = text_scale as i64;
-    let th = font::text_height(text_scale) as i64;
-    let t = 8 + font::text_height(title_scale) as i64 + 10;
-    let b = h - (8 + th + 4 + th + 6);
-    let l = 6 + th + 6 + font::text_width("100", text_scale) as i64 + 10;
-    let mut rows: Vec<String> = curves.iter().map(|c| legend_entry(c, max_m)).collect();
-    rows.push(legend_header(max_m));
-    let widest = |s: u32| {
-        rows.iter()
-            .map(|r| font::text_width(r, s))
-            .max()
-            .unwrap_or(0) as i64
-    };
-    let legend_scale = if curves.is_empty() || 24 + widest(2) + 16 <= w * 42 / 100 {
-        2.min(text_scale)
-    } else {
-        1
-    };
-    let (legend, r) = if curves.is_empty() {
-        ((w, t, 0, 0), w - 10 - 4 * ts)
-    } else {
-        let row_h = font::text_height(legend_scale) as i64 + 5;
-        let lw = 8 + 20 + 6 + widest(legend_scale) + 8;
-        let lh = 6 + row_h * (curves.len() as i64 + 1) + 2;
-        let lx = w - 8 - lw;
-        ((lx, t, lw, lh.min(b - t)), lx - 12 - 3 * ts)
-    };
-    CurvesLayout {
-        l,
-        r: r.max(l + 1),
-        t,
-        b: b.max(t + 1),
-        title_scale,
-        text_scale,
-        legend_scale,
-        legend,
-    }
-}
-
-fn fill_rect(img: &mut RgbImage, x: i64, y: i64, w: i64, h: i64, c: [u8; 3]) {
-    for yy in y..y + h {
-        for xx in x..x + w {
-            put(img, xx, yy, c);
-        }
-    }
-}
-
-fn rect_outline(img: &mut RgbImage, x: i64, y: i64, w: i64, h: i64, c: [u8; 3]) {
-    line(img, (x, y), (x + w - 1, y), 1, c);
-    line(img, (x, y + h - 1), (x + w - 1, y + h - 1), 1, c);
-    line(img, (x, y), (x, y + h - 1), 1, c);
-    line(img, (x + w - 1, y), (x + w - 1, y + h - 1), 1, c);
-}
-
-/// Renders accuracy–threshold curves for `τ ∈ [0, max_m]` on a `width × height` canvas: title,
-/// x axis "threshold (mm)" with tick numbers every `max/10` (thinned when they would collide),
-/// y axis "accuracy (%)" 0–100, grid, and a legend naming each curve with its colour and its AUC
-/// over `[0, max_m]` (see [`auc`]). Sizes around 800 × 560 read best; the geometry is
-/// [`curves_layout`].
+/// Draws the accuracy–threshold curves for `τ ∈ [0, max_m]` on a `width × height` canvas: title,
+/// grid, axis labels (threshold in mm, accuracy in %), and a legend with each curve's AUC.
 ///
-/// # Shapes
-/// Each curve: `[n_instances]` distances.
-pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> RgbImage {
-    let mut img = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
-    let lay = curves_layout(curves, max_m, width, height);
-    let (l, r, t, b) = (lay.l, lay.r, lay.t, lay.b);
-    let ts = lay.text_scale;
-    let th = font::text_height(ts) as i64;
-    let black = [0, 0, 0];
-    let xs = |f: f64| l + ((r - l) as f64 * f).round() as i64;
-    let ys = |f: f64| b - ((b - t) as f64 * f).round() as i64;
-    // Title, centred over the plot.
-    let tw = font::text_width(CURVES_TITLE, lay.title_scale) as i64;
-    font::draw_text(
-        &mut img,
-        ((l + r - tw) / 2).max(2),
-        8,
-        CURVES_TITLE,
-        black,
-        lay.title_scale,
-    );
-    // Grid, ticks and tick numbers.
-    let max_mm = max_m * 1e3;
-    let x_labels: Vec<String> = (0..=10).map(|k| fmt_mm(max_mm * k as f64 / 10.0)).collect();
-    let widest = x_labels
-        .iter()
-        .map(|s| font::text_width(s, ts))
-        .max()
-        .unwrap_or(0) as i64;
-    let spacing = ((r - l) as f64 / 10.0).max(1.0);
-    let x_step = [1usize, 2, 5, 10]
-        .into_iter()
-        .find(|s| spacing * *s as f64 >= (widest + 8) as f64)
-        .unwrap_or(10);
-    let y_step = if spacing_y(t, b) >= (th + 4) as f64 {
-        1
-    } else {
-        2
-    };
-    for (k, label) in x_labels.iter().enumerate() {
-        let f = k as f64 / 10.0;
-        let c = if k == 0 { black } else { [225, 225, 225] };
-        line(&mut img, (xs(f), t), (xs(f), b), 1, c);
-        line(&mut img, (l, ys(f)), (r, ys(f)), 1, c);
-        line(&mut img, (xs(f), b), (xs(f), b + 5), 1, black);
-        line(&mut img, (l - 5, ys(f)), (l, ys(f)), 1, black);
-        if k % x_step == 0 {
-            let s = label;
-            let w = font::text_width(s, ts) as i64;
-            font::draw_text(&mut img, xs(f) - w / 2, b + 8, s, black, ts);
-        }
-        if k % y_step == 0 {
-            let s = format!("{}", k * 10);
-            let w = font::text_width(&s, ts) as i64;
-            font::draw_text(&mut img, l - 8 - w, ys(f) - th * 7 / 18, &s, black, ts);
-        }
-    }
-    line(&mut img, (l, b), (r, b), 1, black);
-    // Axis labels.
-    let xl = "threshold (mm)";
-    let xw = font::text_width(xl, ts) as i64;
-    font::draw_text(&mut img, (l + r - xw) / 2, b + 8 + th + 4, xl, black, ts);
-    let yl = "accuracy (%)";
-    let yw = font::text_width(yl, ts) as i64;
-    font::draw_text_up(&mut img, 6, (t + b + yw) / 2, yl, black, ts);
-    // Curves.
-    let steps = (r - l).max(1) as usize;
-    for c in curves {
-        let mut sorted: Vec<f64> = c.distances_m.clone();
-        sorted.sort_by(|a, b| a.total_cmp(b));
-        let n = sorted.len().max(1) as f64;
-        let mut prev: Option<(i64, i64)> = None;
-        let mut idx = 0usize;
-        for s in 0..=steps {
-            let tau = max_m * s as f64 / steps as f64;
-            while idx < sorted.len() && sorted[idx] < tau {
-                idx += 1;
-            }
-            let p = (xs(s as f64 / steps as f64), ys(idx as f64 / n));
-            if let Some(q) = prev {
-                line(&mut img, q, p, 2, c.color);
-            }
-            prev = Some(p);
-        }
-    }
-    // Legend.
-    if !curves.is_empty() {
-        let (lx, ly, lw, lh) = lay.legend;
-        fill_rect(&mut img, lx, ly, lw, lh, [255, 255, 255]);
-        rect_outline(&mut img, lx, ly, lw, lh, [120, 120, 120]);
-        let ls = lay.legend_scale;
-        let row_h = font::text_height(ls) as i64 + 5;
-        let mut y = ly + 6;
-        let header = legend_header(max_m);
-        font::draw_text(&mut img, lx + 8, y, &header, [90, 90, 90], ls);
-        y += row_h;
+/// # Errors
+/// [`AppError::Image`] when plotters fails (e.g. a canvas too small to lay out).
+pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> AppResult<RgbImage> {
+    ensure_font();
+    let max_mm = if max_m.is_finite() && max_m > 0.0 { max_m * 1e3 } else { 100.0 };
+    let mut buf = vec![255u8; width as usize * height as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| draw_err("curves", e))?;
+        let big = width >= 480;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(CURVES_TITLE, (FONT, if big { 24 } else { 14 }))
+            .margin(if big { 14 } else { 6 })
+            .x_label_area_size(if big { 44 } else { 26 })
+            .y_label_area_size(if big { 56 } else { 34 })
+            .build_cartesian_2d(0f64..max_mm, 0f64..100f64)
+            .map_err(|e| draw_err("curves", e))?;
+        chart
+            .configure_mesh()
+            .x_desc("threshold (mm)")
+            .y_desc("accuracy (%)")
+            .x_labels(11)
+            .y_labels(11)
+            .label_style((FONT, if big { 14 } else { 10 }))
+            .draw()
+            .map_err(|e| draw_err("curves", e))?;
         for c in curves {
-            if y + row_h > ly + lh {
-                break;
-            }
-            let mid = y + (7 * ls as i64) / 2;
-            line(&mut img, (lx + 8, mid), (lx + 27, mid), 3, c.color);
-            font::draw_text(&mut img, lx + 34, y, &legend_entry(c, max_m), black, ls);
-            y += row_h;
+            let colour = rgb(c.color);
+            let pts = (0..=CURVE_SAMPLES).map(|k| {
+                let tau_mm = max_mm * k as f64 / CURVE_SAMPLES as f64;
+                (tau_mm, 100.0 * bipose_metrics::recall(&c.distances_m, tau_mm * 1e-3))
+            });
+            chart
+                .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+                .map_err(|e| draw_err("curves", e))?
+                .label(c.legend())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
         }
+        if !curves.is_empty() {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .label_font((FONT, if big { 14 } else { 10 }))
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()
+                .map_err(|e| draw_err("curves", e))?;
+        }
+        root.present().map_err(|e| draw_err("curves", e))?;
     }
-    img
-}
-
-fn spacing_y(t: i64, b: i64) -> f64 {
-    (b - t) as f64 / 10.0
+    RgbImage::from_raw(width, height, buf).ok_or_else(|| draw_err("curves", "buffer size"))
 }
 
 /// Encodes `img` as PNG and writes it atomically.
 pub fn save_png(path: &Path, img: &RgbImage) -> AppResult<()> {
     let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| AppError::Image {
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .map_err(|e| AppError::Image {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
+    bipose_geom::io::write_atomic(path, &bytes).map_err(|source| AppError::Io {
         path: path.to_path_buf(),
-        detail: e.to_string(),
-    })?;
-    Ok(bipose_model::atomic::write_atomic(path, &bytes)?)
+        source,
+    })
 }
 
-/// Draws `points` (model frame, metres) posed by `pose` onto a copy of `rgb`; returns the image and
-/// the number of points that fell inside it.
-///
-/// # Shapes
-/// `points`: `[n]`.
-pub fn draw_overlay(
-    rgb: &RgbImage,
-    camera: &CameraIntrinsics,
-    pose: &ModelToCamera,
-    points: &[Vector3<f64>],
-    color: [u8; 3],
-) -> (RgbImage, usize) {
-    let mut img = rgb.clone();
-    let mut inside = 0;
-    for p in points {
-        let x = pose.apply(p);
-        if x.z <= 1e-6 {
-            continue;
-        }
-        let (u, v) = (
-            camera.fx * x.x / x.z + camera.cx,
-            camera.fy * x.y / x.z + camera.cy,
-        );
-        let (ui, vi) = (u.round() as i64, v.round() as i64);
-        if ui >= 0 && vi >= 0 && (ui as u32) < img.width() && (vi as u32) < img.height() {
-            inside += 1;
-        }
-        for ox in -1..=1 {
-            for oy in -1..=1 {
-                put(&mut img, ui + ox, vi + oy, color);
-            }
-        }
+/// Pinhole projection of a model point posed by `pose`; `None` behind the camera.
+fn project(camera: &CameraIntrinsics, pose: &ModelToCamera, p: &Vector3<f64>) -> Option<(f64, f64)> {
+    let x = pose.apply(p);
+    if x.z <= 1e-6 || !x.z.is_finite() {
+        return None;
     }
-    (img, inside)
+    Some((camera.fx * x.x / x.z + camera.cx, camera.fy * x.y / x.z + camera.cy))
+}
+
+/// Far-off projections are clipped anyway; the bound keeps the drawing short.
+fn clamp_px(v: f64) -> i32 {
+    v.clamp(-2e4, 2e4).round() as i32
 }
 
 /// Colours of the model axes x, y, z in [`draw_overlay_annotated`].
@@ -420,24 +211,56 @@ impl Default for OverlayOptions {
     }
 }
 
-fn project(
+/// The posed points as 3×3 dots; returns how many fell inside the `w × h` image.
+fn draw_dots<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
     camera: &CameraIntrinsics,
     pose: &ModelToCamera,
-    p: &Vector3<f64>,
-) -> Option<(f64, f64)> {
-    let x = pose.apply(p);
-    if x.z <= 1e-6 || !x.z.is_finite() {
-        return None;
+    points: &[Vector3<f64>],
+    color: [u8; 3],
+    (w, h): (u32, u32),
+) -> AppResult<usize> {
+    let c = rgb(color).filled();
+    let mut inside = 0;
+    for p in points {
+        let Some((u, v)) = project(camera, pose, p) else {
+            continue;
+        };
+        let (ui, vi) = (clamp_px(u), clamp_px(v));
+        if ui >= 0 && vi >= 0 && (ui as u32) < w && (vi as u32) < h {
+            inside += 1;
+        }
+        area.draw(&Rectangle::new([(ui - 1, vi - 1), (ui + 1, vi + 1)], c))
+            .map_err(|e| draw_err("overlay", e))?;
     }
-    Some((
-        camera.fx * x.x / x.z + camera.cx,
-        camera.fy * x.y / x.z + camera.cy,
-    ))
+    Ok(inside)
 }
 
-fn clamp_px(v: f64) -> i64 {
-    // Far-off projections are clipped anyway; the bound keeps the line loop short.
-    v.clamp(-2e4, 2e4).round() as i64
+/// Draws `points` (model frame, metres) posed by `pose` onto a copy of `rgb`; returns the image
+/// and the number of points that fell inside it.
+///
+/// # Shapes
+/// `points`: `[n]`.
+///
+/// # Errors
+/// [`AppError::Image`] when plotters fails.
+pub fn draw_overlay(
+    rgb_img: &RgbImage,
+    camera: &CameraIntrinsics,
+    pose: &ModelToCamera,
+    points: &[Vector3<f64>],
+    color: [u8; 3],
+) -> AppResult<(RgbImage, usize)> {
+    let (w, h) = rgb_img.dimensions();
+    let mut buf = rgb_img.as_raw().clone();
+    let inside = {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let n = draw_dots(&root, camera, pose, points, color, (w, h))?;
+        root.present().map_err(|e| draw_err("overlay", e))?;
+        n
+    };
+    let img = RgbImage::from_raw(w, h, buf).ok_or_else(|| draw_err("overlay", "buffer size"))?;
+    Ok((img, inside))
 }
 
 /// Like [`draw_overlay`] plus a caption strip below the image (object id, score, `t` in mm, a
@@ -448,90 +271,111 @@ fn clamp_px(v: f64) -> i64 {
 ///
 /// # Shapes
 /// `points`: `[n]`.
+///
+/// # Errors
+/// [`AppError::Image`] when plotters fails.
 pub fn draw_overlay_annotated(
-    rgb: &RgbImage,
+    rgb_img: &RgbImage,
     camera: &CameraIntrinsics,
     pose: &ModelToCamera,
     points: &[Vector3<f64>],
     opts: &OverlayOptions,
-) -> (RgbImage, usize) {
-    let base = match &opts.gt_pose {
-        Some(gt) => draw_overlay(rgb, camera, gt, points, opts.gt_color).0,
-        None => rgb.clone(),
-    };
-    let (mut pic, inside) = draw_overlay(&base, camera, pose, points, opts.color);
-    if opts.axes {
-        let len = opts.axis_length_m.unwrap_or_else(|| {
-            0.5 * points
-                .iter()
-                .map(|p| p.norm())
-                .filter(|n| n.is_finite())
-                .fold(0.0, f64::max)
-        });
-        if len > 0.0 {
-            if let Some(o) = project(camera, pose, &Vector3::zeros()) {
-                let mut segs = Vec::new();
-                for (k, c) in AXIS_COLORS.iter().enumerate() {
-                    let mut e = Vector3::zeros();
-                    e[k] = len;
-                    if let Some(q) = project(camera, pose, &e) {
-                        let a = (clamp_px(o.0), clamp_px(o.1));
-                        segs.push((a, (clamp_px(q.0), clamp_px(q.1)), *c));
-                    }
-                }
+) -> AppResult<(RgbImage, usize)> {
+    ensure_font();
+    let (w, h) = rgb_img.dimensions();
+    let big = w >= 480;
+    let font_px: u32 = if big { 18 } else { 10 };
+    let row = font_px + 8;
+    let strip = 8 + 2 * row;
+    let mut buf = vec![20u8; w as usize * (h + strip) as usize * 3];
+    buf[..rgb_img.as_raw().len()].copy_from_slice(rgb_img.as_raw());
+    let inside = {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h + strip)).into_drawing_area();
+        let (pic, cap) = root.split_vertically(h);
+        if let Some(gt) = &opts.gt_pose {
+            draw_dots(&pic, camera, gt, points, opts.gt_color, (w, h))?;
+        }
+        let inside = draw_dots(&pic, camera, pose, points, opts.color, (w, h))?;
+        if opts.axes {
+            let len = opts.axis_length_m.unwrap_or_else(|| {
+                0.5 * points
+                    .iter()
+                    .map(|p| p.norm())
+                    .filter(|n| n.is_finite())
+                    .fold(0.0, f64::max)
+            });
+            if let (true, Some(o)) = (len > 0.0, project(camera, pose, &Vector3::zeros())) {
+                let o = (clamp_px(o.0), clamp_px(o.1));
+                let segs: Vec<_> = AXIS_COLORS
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(k, c)| {
+                        let mut e = Vector3::zeros();
+                        e[k] = len;
+                        project(camera, pose, &e).map(|q| ((clamp_px(q.0), clamp_px(q.1)), *c))
+                    })
+                    .collect();
                 // Dark outlines first so every axis stays visible over points of its colour.
-                for (a, b, _) in &segs {
-                    line(&mut pic, *a, *b, 5, [0, 0, 0]);
+                for (q, _) in &segs {
+                    pic.draw(&PathElement::new(vec![o, *q], BLACK.stroke_width(5)))
+                        .map_err(|e| draw_err("overlay", e))?;
                 }
-                for (a, b, c) in &segs {
-                    line(&mut pic, *a, *b, 3, *c);
+                for (q, c) in &segs {
+                    pic.draw(&PathElement::new(vec![o, *q], rgb(*c).stroke_width(3)))
+                        .map_err(|e| draw_err("overlay", e))?;
                 }
             }
         }
-    }
-    let (w, h) = (pic.width(), pic.height());
-    let s = if w >= 480 { 2 } else { 1 };
-    let row = font::text_height(s) + 6;
-    let strip = 6 + 2 * row;
-    let mut img = RgbImage::from_pixel(w, h + strip, Rgb([20, 20, 20]));
-    image::imageops::replace(&mut img, &pic, 0, 0);
-    let t = pose.cam_t_model * 1e3;
-    let mut caption = Vec::new();
-    if let Some(o) = opts.obj_id {
-        caption.push(format!("obj {o}"));
-    }
-    if let Some(sc) = opts.score {
-        caption.push(format!("score {sc:.3}"));
-    }
-    caption.push(format!("t = ({:.1}, {:.1}, {:.1}) mm", t.x, t.y, t.z));
-    let white = [255, 255, 255];
-    let y0 = h as i64 + 6;
-    font::draw_text(&mut img, 8, y0, &caption.join("  "), white, s);
-    // Colour key.
-    let y1 = y0 + row as i64;
-    let sq = 7 * s as i64;
-    let mut x = 8i64;
-    let key = |img: &mut RgbImage, x: &mut i64, c: [u8; 3], text: &str| {
-        fill_rect(img, *x, y1, sq, sq, c);
-        *x += sq + 3 * s as i64;
-        *x += font::draw_text(img, *x, y1, text, white, s) as i64 + 12;
-    };
-    key(&mut img, &mut x, opts.color, "estimate");
-    if opts.gt_pose.is_some() {
-        key(&mut img, &mut x, opts.gt_color, "ground truth");
-    }
-    if opts.axes {
-        x += 8 + font::draw_text(&mut img, x + 8, y1, "axes:", white, s) as i64 + 8;
-        for (c, n) in AXIS_COLORS.iter().zip(["x", "y", "z"]) {
-            key(&mut img, &mut x, *c, n);
+        let t = pose.cam_t_model * 1e3;
+        let mut caption = Vec::new();
+        if let Some(o) = opts.obj_id {
+            caption.push(format!("obj {o}"));
         }
-    }
-    (img, inside)
+        if let Some(sc) = opts.score {
+            caption.push(format!("score {sc:.3}"));
+        }
+        caption.push(format!("t = ({:.1}, {:.1}, {:.1}) mm", t.x, t.y, t.z));
+        let style = TextStyle::from((FONT, font_px).into_font()).color(&WHITE);
+        cap.draw(&Text::new(caption.join("   "), (8, 6), style.clone()))
+            .map_err(|e| draw_err("overlay", e))?;
+        // Colour key.
+        let y1 = (6 + row) as i32;
+        let sq = (font_px * 7 / 10) as i32;
+        let mut x = 8i32;
+        let key = |x: &mut i32, c: Option<[u8; 3]>, text: &str| -> AppResult<()> {
+            if let Some(c) = c {
+                cap.draw(&Rectangle::new([(*x, y1 + 2), (*x + sq, y1 + 2 + sq)], rgb(c).filled()))
+                    .map_err(|e| draw_err("overlay", e))?;
+                *x += sq + 5;
+            }
+            cap.draw(&Text::new(text.to_string(), (*x, y1), style.clone()))
+                .map_err(|e| draw_err("overlay", e))?;
+            let (tw, _) = cap.estimate_text_size(text, &style).unwrap_or((6 * text.len() as u32, 0));
+            *x += tw as i32 + 14;
+            Ok(())
+        };
+        key(&mut x, Some(opts.color), "estimate")?;
+        if opts.gt_pose.is_some() {
+            key(&mut x, Some(opts.gt_color), "ground truth")?;
+        }
+        if opts.axes {
+            key(&mut x, None, "axes:")?;
+            for (c, n) in AXIS_COLORS.iter().zip(["x", "y", "z"]) {
+                key(&mut x, Some(*c), n)?;
+            }
+        }
+        root.present().map_err(|e| draw_err("overlay", e))?;
+        inside
+    };
+    let img = RgbImage::from_raw(w, h + strip, buf).ok_or_else(|| draw_err("overlay", "buffer size"))?;
+    Ok((img, inside))
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use image::Rgb;
     use nalgebra::Matrix3;
 
     fn dump(name: &str, img: &RgbImage) {
@@ -541,95 +385,59 @@ mod tests {
         }
     }
 
+    fn count(img: &RgbImage, c: [u8; 3]) -> usize {
+        img.pixels().filter(|p| p.0 == c).count()
+    }
+
     #[test]
-    fn curve_reaches_the_top_only_when_every_instance_is_below_max() {
+    fn curves_draw_each_colour_and_the_legend_text_is_the_tables() {
+        let curves: Vec<Curve> = (0..10)
+            .map(|k| Curve {
+                label: format!("obj {k} ADD(-S)"),
+                color: PALETTE[k],
+                distances_m: (0..50).map(|i| 0.002 * (i + k) as f64).collect(),
+                auc_pct: 12.345 + k as f64,
+            })
+            .collect();
+        let img = draw_curves(&curves, 0.1, 800, 560).unwrap();
+        dump("curves.png", &img);
+        assert_eq!(img.dimensions(), (800, 560));
+        for c in &curves {
+            assert!(count(&img, c.color) > 30, "colour {:?} missing", c.color);
+        }
+        // Two decimals, as table.md prints them.
+        assert_eq!(curves[0].legend(), "obj 0 ADD(-S)  12.35");
+        // Text ink (black) exists: title, ticks, legend.
+        assert!(count(&img, [0, 0, 0]) > 500);
+        let small = draw_curves(&curves[..1], 0.1, 320, 240).unwrap();
+        assert_eq!(small.dimensions(), (320, 240));
+        // No curves: still an empty chart, no error.
+        assert!(draw_curves(&[], 0.1, 320, 240).is_ok());
+    }
+
+    #[test]
+    fn a_curve_of_perfect_estimates_reaches_the_top() {
         let all = Curve {
             label: "a".into(),
             color: [255, 0, 0],
             distances_m: vec![0.0, 0.0],
+            auc_pct: 100.0,
         };
-        let lay = curves_layout(std::slice::from_ref(&all), 0.1, 300, 220);
-        let img = draw_curves(&[all], 0.1, 300, 220);
-        // At τ = max the curve is at 100 %: the right end of the top grid line is red.
-        assert_eq!(img.get_pixel(lay.r as u32, lay.t as u32).0, [255, 0, 0]);
         let none = Curve {
             label: "b".into(),
             color: [0, 0, 255],
             distances_m: vec![f64::INFINITY],
+            auc_pct: 0.0,
         };
-        let lay = curves_layout(std::slice::from_ref(&none), 0.1, 300, 220);
-        let img = draw_curves(&[none], 0.1, 300, 220);
-        assert_ne!(img.get_pixel(lay.r as u32, lay.t as u32).0, [0, 0, 255]);
-        assert!((accuracy_at(&[0.05, 0.2], 0.1) - 0.5).abs() < 1e-12);
-    }
-
-    #[test]
-    fn auc_is_the_mean_area_under_the_step_curve() {
-        // d = 0.02 of max 0.1 contributes 0.8, d ≥ max and ∞ contribute 0.
-        let d = [0.02, 0.1, f64::INFINITY, 0.0];
-        assert!((auc(&d, 0.1) - (0.8 + 0.0 + 0.0 + 1.0) / 4.0).abs() < 1e-12);
-        // Riemann sum of A(τ) agrees.
-        let n = 100_000;
-        let num: f64 = (0..n)
-            .map(|k| accuracy_at(&d, 0.1 * (k as f64 + 0.5) / n as f64))
-            .sum::<f64>()
-            / n as f64;
-        assert!((num - auc(&d, 0.1)).abs() < 1e-4);
-        assert_eq!(auc(&[], 0.1), 0.0);
-    }
-
-    fn curves3() -> Vec<Curve> {
-        (0..3)
-            .map(|k| Curve {
-                label: format!("obj {k} ADD(-S)"),
-                color: PALETTE[k],
-                distances_m: (0..50).map(|i| 0.002 * i as f64 * (k + 1) as f64).collect(),
-            })
-            .collect()
-    }
-
-    #[test]
-    fn curves_png_has_title_ticks_and_a_legend_with_each_colour() {
-        let curves = curves3();
-        let img = draw_curves(&curves, 0.1, 800, 560);
-        dump("curves.png", &img);
-        assert_eq!(img.dimensions(), (800, 560));
-        let lay = curves_layout(&curves, 0.1, 800, 560);
-        assert_eq!(lay.text_scale, 2);
-        let (lx, ly, lw, lh) = lay.legend;
-        assert!(lx > lay.r && lx + lw <= 800 && ly + lh <= 560);
-        let white = [255u8, 255, 255];
-        let in_box = |x0: i64, y0: i64, x1: i64, y1: i64, want: Option<[u8; 3]>| {
-            let mut n = 0;
-            for y in y0.max(0)..y1.min(560) {
-                for x in x0.max(0)..x1.min(800) {
-                    let p = img.get_pixel(x as u32, y as u32).0;
-                    if want.map_or(p != white, |w| p == w) {
-                        n += 1;
-                    }
-                }
-            }
-            n
+        let top = draw_curves(std::slice::from_ref(&all), 0.1, 400, 300).unwrap();
+        let bottom = draw_curves(std::slice::from_ref(&none), 0.1, 400, 300).unwrap();
+        let rows = |img: &RgbImage, c: [u8; 3]| -> Vec<u32> {
+            img.enumerate_pixels().filter(|p| p.2 .0 == c).map(|p| p.1).collect()
         };
-        // Every curve's colour appears in the legend box (its swatch), text ink too.
-        for c in &curves {
-            assert!(
-                in_box(lx, ly, lx + lw, ly + lh, Some(c.color)) >= 20,
-                "{}",
-                c.label
-            );
-        }
-        assert!(in_box(lx + 34, ly + 1, lx + lw - 1, ly + lh - 1, Some([0, 0, 0])) > 100);
-        // Title above the plot, tick numbers below the x axis and left of the y axis.
-        assert!(in_box(0, 0, 800, lay.t - 2, None) > 100);
-        assert!(in_box(lay.l, lay.b + 7, lay.r + 1, 560, None) > 100);
-        assert!(in_box(0, lay.t, lay.l - 6, lay.b, None) > 100);
-        // Nothing but background right of the legend.
-        assert_eq!(in_box(lx + lw + 1, 0, 800, 560, None), 0);
-        // A small canvas still lays out inside itself.
-        let small = curves_layout(&curves, 0.1, 320, 240);
-        assert!(small.l < small.r && small.t < small.b && small.legend.0 + small.legend.2 <= 320);
-        assert_eq!(small.legend_scale, 1);
+        let (t, b) = (rows(&top, [255, 0, 0]), rows(&bottom, [0, 0, 255]));
+        let mean = |v: &[u32]| v.iter().map(|&y| f64::from(y)).sum::<f64>() / v.len() as f64;
+        // The perfect curve runs along the top of the plot, the failed one along the bottom.
+        assert!(mean(&t) < mean(&b) - 100.0, "{} vs {}", mean(&t), mean(&b));
     }
 
     #[test]
@@ -650,7 +458,7 @@ mod tests {
             &pose,
             &[Vector3::zeros(), Vector3::new(10.0, 0.0, 0.0)],
             [0, 255, 0],
-        );
+        ).unwrap();
         assert_eq!(inside, 1);
         assert_eq!(img.get_pixel(32, 24).0, [0, 255, 0]);
         assert_eq!(img.get_pixel(5, 5).0, [0, 0, 0]);
@@ -681,7 +489,7 @@ mod tests {
             gt_pose: Some(gt),
             ..Default::default()
         };
-        let (img, inside) = draw_overlay_annotated(&rgb, &cam, &pose, &pts, &opts);
+        let (img, inside) = draw_overlay_annotated(&rgb, &cam, &pose, &pts, &opts).unwrap();
         dump("overlay.png", &img);
         assert_eq!(inside, 200);
         assert_eq!(img.width(), 640);
@@ -702,7 +510,7 @@ mod tests {
         assert!(strip.iter().filter(|p| **p == [255, 255, 255]).count() > 200);
         assert!(strip.iter().filter(|p| **p == opts.gt_color).count() >= 49);
         // The plain overlay is unchanged: same size as the input.
-        let (plain, _) = draw_overlay(&rgb, &cam, &pose, &pts, [0, 255, 0]);
+        let (plain, _) = draw_overlay(&rgb, &cam, &pose, &pts, [0, 255, 0]).unwrap();
         assert_eq!(plain.dimensions(), (640, 480));
     }
 
@@ -741,32 +549,11 @@ mod tests {
             gt_pose: Some(gt),
             ..Default::default()
         };
-        let (img, inside) = draw_overlay_annotated(&rgb, &cam, &est, &pts, &opts);
+        let (img, inside) = draw_overlay_annotated(&rgb, &cam, &est, &pts, &opts).unwrap();
         dump("overlay-lmo.png", &img);
         assert_eq!(inside, pts.len());
         let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
         assert!(count(opts.gt_color) > 100 && count(opts.color) > 100);
     }
 
-    #[test]
-    fn ten_curves_fit_the_legend_at_800_by_560() {
-        let curves: Vec<Curve> = (0..10)
-            .map(|k| Curve {
-                label: format!("obj {} ADD(-S)", k + 3),
-                color: PALETTE[k % PALETTE.len()],
-                distances_m: (0..40).map(|i| 0.0006 * (i * (k + 1)) as f64).collect(),
-            })
-            .collect();
-        let lay = curves_layout(&curves, 0.1, 800, 560);
-        assert_eq!(lay.legend_scale, 2);
-        let (_, ly, _, lh) = lay.legend;
-        let row_h = font::text_height(2) as i64 + 5;
-        assert!(ly + 6 + 11 * row_h <= ly + lh && ly + lh <= lay.b);
-        let img = draw_curves(&curves, 0.1, 800, 560);
-        dump("curves-10.png", &img);
-        // The last legend row carries the last curve's swatch.
-        let y = ly + 6 + 10 * row_h + 7;
-        let x = lay.legend.0 + 15;
-        assert_eq!(img.get_pixel(x as u32, y as u32).0, curves[9].color);
-    }
 }
