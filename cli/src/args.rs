@@ -1,0 +1,330 @@
+//! The command line: clap's derive structs (the `///` comments are the `--help` text) and the one
+//! place where they become the application's option structs.
+
+use bipose_app::demo::DemoOptions;
+use bipose_app::eval::{DatasetArg, EvalOptions};
+use bipose_app::infer::{parse_bbox, InferOptions, Region};
+use bipose_app::run_config::RunConfig;
+use bipose_app::train::TrainOptions;
+use bipose_synth::SynthConfig;
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// bipose: 6D object pose estimation from an RGB-D crop and the object's CAD model
+/// (bidirectional prediction with point-wise attention).
+#[derive(Parser, Debug)]
+#[command(version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Train a network from a run config (configs/*.json) into a run folder.
+    Train(TrainArgs),
+    /// Score a checkpoint, or any method's BOP19 results CSV, on a dataset's test split.
+    Eval(EvalArgs),
+    /// Estimate the pose of one object in one RGB-D image.
+    Infer(InferArgs),
+    /// Generate a synthetic BOP-format dataset.
+    Synth(SynthArgs),
+    /// Compute mask/, mask_visib/ and scene_gt_info.json of a BOP dataset split.
+    Masks(MasksArgs),
+    /// Generate a small dataset, train the tiny preset, evaluate and infer, in one folder.
+    Demo(DemoArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Run config (JSON); optional with --resume (the run's own config is used).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override a config value: key.path=value (JSON or text); `model.X` edits the network config.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Continue the run in this folder from its last checkpoint.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub resume: Option<PathBuf>,
+    /// Run folder of a new run (default: runs/<config name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Dataset root (else $BIPOSE_DATA/<dataset name>, else the config's dataset.root).
+    #[arg(long)]
+    pub root: Option<PathBuf>,
+    /// Stop after this many epochs in this invocation (the run stays resumable).
+    #[arg(long, value_name = "N")]
+    pub stop_after: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// linemod, occ-linemod, ycbv or bop:<dir>.
+    #[arg(long)]
+    pub dataset: String,
+    /// Run folder or checkpoint folder whose network makes the estimates.
+    #[arg(long, conflicts_with = "results")]
+    pub checkpoint: Option<PathBuf>,
+    /// A BOP19 results CSV to score instead (no network).
+    #[arg(long)]
+    pub results: Option<PathBuf>,
+    /// Dataset root (else $BIPOSE_DATA/<name>, else the checkpoint run's dataset.root).
+    #[arg(long)]
+    pub root: Option<PathBuf>,
+    /// Score every GT instance, not only those of test_targets_bop19.json.
+    #[arg(long)]
+    pub all_instances: bool,
+    /// The split to score.
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Output folder (table.json, table.md, results.csv, curves.png); default eval-<dataset>.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Score only the first N GT instances.
+    #[arg(long, value_name = "N")]
+    pub limit: Option<usize>,
+    /// Score only this object id (repeatable).
+    #[arg(long = "object", value_name = "ID")]
+    pub objects: Vec<u32>,
+    /// Refine each network estimate with point-to-plane ICP on the scene points
+    /// (same as --set pose.icp=true).
+    #[arg(long)]
+    pub icp: bool,
+    /// Change the checkpoint's pose step: pose.fusion=mean|mean_so3|markley|cluster,
+    /// pose.icp=true|false, pose.use_regression=false, pose.num_fps=N, ... (the network is fixed).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct InferArgs {
+    /// Run folder or checkpoint folder.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Colour image (PNG or JPEG).
+    #[arg(long)]
+    pub rgb: PathBuf,
+    /// 16-bit depth PNG (scaled by camera.json's depth_scale to mm).
+    #[arg(long)]
+    pub depth: PathBuf,
+    /// Object mask (non-zero = object).
+    #[arg(long, conflicts_with = "bbox", required_unless_present = "bbox")]
+    pub mask: Option<PathBuf>,
+    /// Object box x,y,w,h in pixels (every pixel with depth inside counts as object).
+    #[arg(long)]
+    pub bbox: Option<String>,
+    /// BOP camera.json (fx, fy, cx, cy, width, height, depth_scale).
+    #[arg(long)]
+    pub camera: PathBuf,
+    /// Object id (required when the checkpoint has several objects).
+    #[arg(long, required_unless_present = "model")]
+    pub object: Option<u32>,
+    /// Object mesh in mm (PLY/OBJ) instead of the checkpoint's stored model points; also enables
+    /// the fine ICP stage (`pose.icp_points`), which samples the mesh densely.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Draw the posed model points on the colour image into this PNG.
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+    /// Seed of the scene-point sampling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Refine the pose with point-to-plane ICP on the scene points.
+    #[arg(long)]
+    pub icp: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Generator config (JSON: a SynthConfig, or a run config with dataset.synth); default: the built-in defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Object meshes: `procedural` (the eight built-in objects) or a BOP models/ folder (obj_NNNNNN.ply in mm).
+    #[arg(long, value_name = "DIR|procedural")]
+    pub models: Option<String>,
+    /// Training frames per object.
+    #[arg(long, value_name = "N")]
+    pub train: Option<usize>,
+    /// Test frames per object.
+    #[arg(long, value_name = "M")]
+    pub test: Option<usize>,
+    /// Visible-fraction range of the target, e.g. 0.3..0.9 (places occluders); none = no occluders.
+    #[arg(long, value_name = "A..B")]
+    pub visib: Option<String>,
+    /// Seed of the generator (same seed, same bytes).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override any generator value: key.path=value (applied after the flags above).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Output dataset root.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+impl SynthArgs {
+    /// The named flags as `key=value` overrides, followed by the explicit `--set`s.
+    pub fn overrides(&self) -> Result<Vec<String>, String> {
+        let mut sets = Vec::new();
+        if let Some(m) = &self.models {
+            let v = if m == "procedural" {
+                "\"procedural\"".to_string()
+            } else {
+                serde_json::json!({ "dir": m }).to_string()
+            };
+            sets.push(format!("models={v}"));
+        }
+        if let Some(n) = self.train {
+            sets.push(format!("train_per_object={n}"));
+        }
+        if let Some(n) = self.test {
+            sets.push(format!("test_per_object={n}"));
+        }
+        if let Some(v) = &self.visib {
+            let (a, b) = v
+                .split_once("..")
+                .ok_or_else(|| format!("--visib {v}: expected A..B, e.g. 0.3..0.9"))?;
+            let a: f64 = a
+                .trim()
+                .parse()
+                .map_err(|_| format!("--visib {v}: {a:?} is not a number"))?;
+            let b: f64 = b
+                .trim()
+                .parse()
+                .map_err(|_| format!("--visib {v}: {b:?} is not a number"))?;
+            sets.push(format!("visib_range=[{a},{b}]"));
+        }
+        if let Some(s) = self.seed {
+            sets.push(format!("seed={s}"));
+        }
+        sets.extend(self.sets.iter().cloned());
+        Ok(sets)
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct MasksArgs {
+    /// BOP dataset root.
+    #[arg(long, visible_alias = "dataset")]
+    pub root: PathBuf,
+    /// Split (test, train, ...).
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Visibility tolerance, mm (15; 5 for ITODD and PBR images).
+    #[arg(long, default_value_t = 15.0)]
+    pub delta_mm: f64,
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Override a value of the demo's run config (e.g. train.epochs=2).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Skip the ICP refinement of the estimates in eval and infer.
+    #[arg(long)]
+    pub no_icp: bool,
+}
+
+
+impl TrainArgs {
+    /// The train options: the run config loaded with `--set` (or, on `--resume`, the sets kept
+    /// for the run's own config) and the run folder (`--resume`, `--out`, else `runs/<name>`).
+    pub fn into_options(self) -> anyhow::Result<TrainOptions> {
+        let (config, resume_sets) = match (&self.config, &self.resume) {
+            (Some(c), _) => (Some(RunConfig::load(c, &self.sets)?), vec![]),
+            (None, Some(_)) => (None, self.sets),
+            (None, None) => anyhow::bail!("train needs --config <file> (or --resume <run dir>)"),
+        };
+        let run_dir = match (&self.resume, &self.out, &config) {
+            (Some(r), _, _) => r.clone(),
+            (None, Some(o), _) => o.clone(),
+            (None, None, Some(c)) => PathBuf::from("runs").join(&c.name),
+            (None, None, None) => anyhow::bail!("train needs --out or --resume"),
+        };
+        Ok(TrainOptions {
+            config,
+            resume_sets,
+            run_dir,
+            root: self.root,
+            resume: self.resume.is_some(),
+            stop_after: self.stop_after,
+        })
+    }
+}
+
+impl EvalArgs {
+    /// The eval options (`--out` defaults to `eval-<dataset>`).
+    pub fn into_options(self) -> anyhow::Result<EvalOptions> {
+        let dataset = DatasetArg::parse(&self.dataset)?;
+        let out = self
+            .out
+            .unwrap_or_else(|| bipose_app::eval::default_out(&dataset));
+        Ok(EvalOptions {
+            dataset,
+            root: self.root,
+            checkpoint: self.checkpoint,
+            results: self.results,
+            all_instances: self.all_instances,
+            split: self.split,
+            out,
+            limit: self.limit,
+            objects: self.objects,
+            icp: self.icp,
+            pose_sets: self.sets,
+        })
+    }
+}
+
+impl InferArgs {
+    /// The infer options (the region from `--mask` or `--bbox`).
+    pub fn into_options(self) -> anyhow::Result<InferOptions> {
+        let region = match (self.mask, self.bbox) {
+            (Some(m), _) => Region::Mask(m),
+            (None, Some(b)) => Region::BBox(parse_bbox(&b)?),
+            (None, None) => anyhow::bail!("infer needs --mask or --bbox"),
+        };
+        Ok(InferOptions {
+            checkpoint: self.checkpoint,
+            rgb: self.rgb,
+            depth: self.depth,
+            region,
+            camera: self.camera,
+            object: self.object,
+            model: self.model,
+            overlay: self.overlay,
+            seed: self.seed,
+            icp: self.icp,
+        })
+    }
+}
+
+impl SynthArgs {
+    /// The generator config: `--config` (or the defaults), the named flags and `--set`, `--out`.
+    pub fn into_config(self) -> anyhow::Result<SynthConfig> {
+        let sets = self.overrides().map_err(|e| anyhow::anyhow!(e))?;
+        let (text, path) = match &self.config {
+            Some(p) => (
+                std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+                p.clone(),
+            ),
+            None => ("{}".to_string(), PathBuf::from("defaults")),
+        };
+        let mut cfg = bipose_app::dataset::synth_config_from_json(&text, &path, &sets)?;
+        cfg.out = self.out;
+        Ok(cfg)
+    }
+}
+
+impl DemoArgs {
+    /// The demo options.
+    pub fn into_options(self) -> DemoOptions {
+        DemoOptions {
+            out: self.out,
+            sets: self.sets,
+            icp: !self.no_icp,
+        }
+    }
+}

@@ -1,0 +1,141 @@
+//! What each command does with its parsed arguments: build the options ([`crate::args`]), run the
+//! application with a progress display ([`crate::progress`]), print the report.
+
+use crate::args::{Cli, Command, DemoArgs, EvalArgs, InferArgs, MasksArgs, SynthArgs, TrainArgs};
+use crate::progress::{bar, eval_display, TrainDisplay};
+use anyhow::Result;
+use bipose_app::demo::DemoEvent;
+use std::process::ExitCode;
+
+/// Runs one command; an error is printed as one line and gives exit code 1.
+pub fn run(cli: Cli) -> ExitCode {
+    bipose_tensor::malloc::keep_freed_memory();
+    let result = match cli.command {
+        Command::Train(a) => train(a),
+        Command::Eval(a) => eval(a),
+        Command::Infer(a) => infer(a),
+        Command::Synth(a) => synth(a),
+        Command::Masks(a) => masks(a),
+        Command::Demo(a) => demo(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let msg = format!("{e}").replace('\n', " ");
+            eprintln!("error: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// `bipose train`.
+fn train(a: TrainArgs) -> Result<()> {
+    let opts = a.into_options()?;
+    let mut d = TrainDisplay::default();
+    let rep = bipose_app::train::run(&opts, &mut |e| d.on(e))?;
+    let best = rep
+        .best_val_ad_pct
+        .map_or_else(|| "-".to_string(), |b| format!("{b:.1} %"));
+    println!(
+        "trained {} epochs ({} steps) in {:.1} s; best validation ADD(-S)<0.1d {best}; run folder {}",
+        rep.epochs_done,
+        rep.global_step,
+        rep.seconds,
+        rep.run_dir.display()
+    );
+    Ok(())
+}
+
+/// `bipose eval`.
+fn eval(a: EvalArgs) -> Result<()> {
+    let opts = a.into_options()?;
+    let rep = bipose_app::eval::run(&opts, &mut eval_display())?;
+    print!("{}", rep.table.to_markdown());
+    println!(
+        "{} GT instances{} ({} without an estimate); ADD(-S)<0.1d ALL {:.2} %, mean over objects {:.2} %",
+        rep.instances,
+        if rep.used_targets { " from test_targets_bop19.json" } else { "" },
+        rep.missing,
+        rep.table.all.ad_recall_pct,
+        rep.table.mean.ad_recall_pct
+    );
+    if let Some(ms) = rep.ms_per_instance {
+        println!("{ms:.1} ms per instance (preprocessing, network, pose step, and ICP when on; one of the parallel workers)");
+    }
+    for f in &rep.files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// `bipose infer`.
+fn infer(a: InferArgs) -> Result<()> {
+    let out = bipose_app::infer::run(&a.into_options()?)?;
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
+
+/// `bipose synth`.
+fn synth(a: SynthArgs) -> Result<()> {
+    let cfg = a.into_config()?;
+    let pb = bar(0, "rendering [{bar:30}] {pos}/{len} (ETA {eta})");
+    let rep = bipose_synth::generate_dataset(&cfg, &|d, t| {
+        pb.set_length(t as u64);
+        pb.set_position(d as u64);
+    })?;
+    pb.finish_and_clear();
+    println!(
+        "wrote {} train and {} test frames of objects {:?} to {} in {:.1} s (mean visib_fract {:.2})",
+        rep.train_frames,
+        rep.test_frames,
+        rep.obj_ids,
+        rep.out.display(),
+        rep.seconds,
+        rep.mean_visib_fract_test
+    );
+    Ok(())
+}
+
+/// `bipose masks`.
+fn masks(a: MasksArgs) -> Result<()> {
+    let pb = bar(0, "masks [{bar:30}] {pos}/{len} (ETA {eta})");
+    let rep = bipose_synth::masks::compute_masks_with(&a.root, &a.split, a.delta_mm, &|d, t| {
+        pb.set_length(t as u64);
+        pb.set_position(d as u64);
+    })?;
+    pb.finish_and_clear();
+    println!(
+        "{} scenes, {} images, {} instances (mean visib_fract {:.3}) in {:.1} s",
+        rep.scenes, rep.images, rep.instances, rep.mean_visib_fract, rep.seconds
+    );
+    Ok(())
+}
+
+/// `bipose demo`.
+fn demo(a: DemoArgs) -> Result<()> {
+    let mut d = TrainDisplay::default();
+    let mut ev = eval_display();
+    let rep = bipose_app::demo::run(&a.into_options(), &mut |e| match e {
+        DemoEvent::Status(s) => eprintln!("{s}"),
+        DemoEvent::Train(t) => d.on(t),
+        DemoEvent::Eval(x) => ev(x),
+    })?;
+    print!("{}", rep.table_markdown);
+    println!(
+        "demo: ADD(-S)<0.1d on {} held-out test instances: {:.1} % (mean over objects {:.1} %); {} epochs",
+        rep.test_instances, rep.test_ad_pct, rep.test_ad_mean_pct, rep.epochs
+    );
+    println!(
+        "time: generate {:.1} s, train {:.1} s, eval {:.1} s, infer {:.1} s, total {:.1} s",
+        rep.seconds[0], rep.seconds[1], rep.seconds[2], rep.seconds[3], rep.seconds[4]
+    );
+    println!(
+        "infer on the first test crop: t = {:?} mm, score {:.2}",
+        rep.infer.t_mm, rep.infer.score
+    );
+    println!(
+        "wrote {}/{{eval/table.json, eval/curves.png, eval/results.csv, overlay.png, demo.json}}",
+        rep.out.display()
+    );
+    Ok(())
+}
