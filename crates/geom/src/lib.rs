@@ -5,7 +5,7 @@
 //! readers convert millimetres on the way in and writers convert back.
 //! Quaternions are (w, x, y, z).
 //!
-//! Modules: [`pose`] (the `ModelToCamera` type), [`camera`] (pinhole intrinsics),
+//! Modules: [`pose`] (the `ModelToCamera` and `CameraToModel` types), [`camera`] (pinhole intrinsics),
 //! [`rotation`] (random rotations, quaternions, angular error), [`symmetry`]
 //! (BOP object symmetries), [`kdtree`] (nearest neighbours).
 
@@ -20,5 +20,5 @@ pub mod symmetry;
 pub use camera::CameraIntrinsics;
 pub use error::GeomError;
 pub use kdtree::KdTree3;
-pub use pose::ModelToCamera;
+pub use pose::{CameraToModel, ModelToCamera};
 pub use symmetry::{ContinuousSymmetry, Symmetries, SymmetryTransform};

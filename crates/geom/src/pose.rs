@@ -1,8 +1,11 @@
 //! Rigid poses with their frames in the type.
 //!
-//! `ModelToCamera` maps model coordinates into the camera frame:
-//! `x_cam = cam_r_model · x_model + cam_t_model`. Its inverse maps camera to
-//! model; composition follows the usual matrix order `(a ∘ b)(x) = a(b(x))`.
+//! [`ModelToCamera`] maps model coordinates into the camera frame:
+//! `x_cam = cam_r_model · x_model + cam_t_model` (BOP `cam_R_m2c`, `cam_t_m2c`). Its inverse is a
+//! [`CameraToModel`], `x_model = model_r_cam · x_cam + model_t_cam`, a different type, so a
+//! camera → model transform is never passed where a model → camera one is meant. Composition
+//! follows the matrix order `(a ∘ b)(x) = a(b(x))`; [`ModelToCamera::compose`] composes a pose
+//! with a motion of the model frame (`T ∘ M`, both model → camera after the motion).
 //!
 //! ```
 //! use bipose_geom::ModelToCamera;
@@ -78,11 +81,19 @@ impl ModelToCamera {
         self.cam_r_model * n_model
     }
 
-    /// The inverse transform, as a `ModelToCamera` whose "model" is the camera
-    /// (camera → model). `p.inverse().apply(&p.apply(&x)) == x`.
-    pub fn inverse(&self) -> ModelToCamera {
+    /// The inverse transform (camera → model). `p.inverse().apply(&p.apply(&x)) == x`.
+    pub fn inverse(&self) -> CameraToModel {
         let rt = self.cam_r_model.transpose();
-        ModelToCamera::new(rt, -(rt * self.cam_t_model))
+        CameraToModel::new(rt, -(rt * self.cam_t_model))
+    }
+
+    /// The relative transform `self⁻¹ ∘ other` as a rotation and translation of the model frame:
+    /// a point `x` of `other`'s model frame lands at `R·x + t` in `self`'s model frame (the
+    /// estimate-frame coordinates of GT-posed points in ADD-S).
+    pub fn relative_to(&self, other: &ModelToCamera) -> (Matrix3<f64>, Vector3<f64>) {
+        let rt = self.cam_r_model.transpose();
+        // Same operation order as inverting then composing (bit-identical to it).
+        (rt * other.cam_r_model, rt * other.cam_t_model + (-(rt * self.cam_t_model)))
     }
 
     /// Maps a camera-frame point into the model frame: `Rᵀ(x − t)`.
@@ -90,7 +101,8 @@ impl ModelToCamera {
         self.cam_r_model.transpose() * (x_cam - self.cam_t_model)
     }
 
-    /// Composition `self ∘ other`: first `other`, then `self`.
+    /// Composition `self ∘ other`: first `other` (a motion of the model frame, given as a
+    /// rotation and translation in a `ModelToCamera`), then `self`.
     pub fn compose(&self, other: &ModelToCamera) -> ModelToCamera {
         ModelToCamera::new(
             self.cam_r_model * other.cam_r_model,
@@ -133,6 +145,49 @@ impl ModelToCamera {
     }
 }
 
+/// A rigid transform from the camera frame to the model frame:
+/// `x_model = model_r_cam · x_cam + model_t_cam`, metres. The inverse of a [`ModelToCamera`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CameraToModel {
+    /// Rotation, camera → model.
+    pub model_r_cam: Matrix3<f64>,
+    /// Translation of the camera origin in the model frame, metres.
+    pub model_t_cam: Vector3<f64>,
+}
+
+impl CameraToModel {
+    /// A transform from a rotation and a translation (metres).
+    pub fn new(model_r_cam: Matrix3<f64>, model_t_cam: Vector3<f64>) -> Self {
+        Self {
+            model_r_cam,
+            model_t_cam,
+        }
+    }
+
+    /// Maps a camera-frame point into the model frame.
+    pub fn apply(&self, x_cam: &Vector3<f64>) -> Vector3<f64> {
+        self.model_r_cam * x_cam + self.model_t_cam
+    }
+
+    /// The inverse transform (model → camera).
+    pub fn inverse(&self) -> ModelToCamera {
+        let rt = self.model_r_cam.transpose();
+        ModelToCamera::new(rt, -(rt * self.model_t_cam))
+    }
+
+    /// A motion `x ↦ R·x + t` of the model frame applied after this transform:
+    /// `x_model' = R·(model_r_cam·x_cam + model_t_cam) + t`.
+    pub fn then_in_model(&self, r: &Matrix3<f64>, t: &Vector3<f64>) -> CameraToModel {
+        CameraToModel::new(r * self.model_r_cam, r * self.model_t_cam + t)
+    }
+
+    /// True when every entry is finite.
+    pub fn is_finite(&self) -> bool {
+        self.model_r_cam.iter().all(|v| v.is_finite())
+            && self.model_t_cam.iter().all(|v| v.is_finite())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -151,9 +206,9 @@ mod tests {
         let q = p.inverse().inverse();
         assert!((p.cam_r_model - q.cam_r_model).norm() < 1e-12);
         assert!((p.cam_t_model - q.cam_t_model).norm() < 1e-12);
-        let id = p.compose(&p.inverse());
-        assert!((id.cam_r_model - Matrix3::identity()).norm() < 1e-12);
-        assert!(id.cam_t_model.norm() < 1e-12);
+        let (r, t) = p.relative_to(&p);
+        assert!((r - Matrix3::identity()).norm() < 1e-12);
+        assert!(t.norm() < 1e-12);
     }
 
     #[test]
@@ -192,13 +247,16 @@ mod tests {
             let ii = a.inverse().inverse();
             assert!((ii.cam_r_model - a.cam_r_model).abs().max() < 1e-12);
             assert!((ii.cam_t_model - a.cam_t_model).norm() < 1e-12);
-            // T⁻¹ ∘ T = id, and camera_to_model agrees with the inverse
-            let id = a.inverse().compose(&a);
-            assert!(
-                (id.cam_r_model - Matrix3::identity()).abs().max() < 1e-12
-                    && id.cam_t_model.norm() < 1e-12
-            );
-            assert!((a.camera_to_model(&a.apply(&x)) - x).norm() < 1e-12);
+            // T⁻¹(T(x)) = x, and camera_to_model agrees with the inverse
+            assert!((a.inverse().apply(&a.apply(&x)) - x).norm() < 1e-12);
+            assert!((a.camera_to_model(&a.apply(&x)) - a.inverse().apply(&a.apply(&x))).norm() < 1e-12);
+            // relative_to: a⁻¹ ∘ b maps b's model frame into a's
+            let (rr, rt) = a.relative_to(&b);
+            assert!((rr * x + rt - a.inverse().apply(&b.apply(&x))).norm() < 1e-12);
+            // then_in_model: a motion M of the model frame after the inverse
+            let m = random_pose(&mut rng);
+            let s = a.inverse().then_in_model(&m.cam_r_model, &m.cam_t_model);
+            assert!((s.apply(&x) - m.apply(&a.inverse().apply(&x))).norm() < 1e-12);
             // (a ∘ b) ∘ c = a ∘ (b ∘ c) and (a ∘ b)⁻¹ = b⁻¹ ∘ a⁻¹
             let l = a.compose(&b).compose(&c);
             let r = a.compose(&b.compose(&c));
@@ -207,8 +265,9 @@ mod tests {
                     && (l.cam_t_model - r.cam_t_model).norm() < 1e-12
             );
             let inv = a.compose(&b).inverse();
-            let inv2 = b.inverse().compose(&a.inverse());
-            assert!((inv.cam_t_model - inv2.cam_t_model).norm() < 1e-12);
+            let y = inv.apply(&x);
+            let y2 = b.inverse().apply(&a.inverse().apply(&x));
+            assert!((y - y2).norm() < 1e-12);
             // errors are zero on themselves and symmetric
             assert!(a.rotation_error_deg(&a) < 1e-5 && a.translation_error_m(&a) == 0.0);
             assert!((a.rotation_error_deg(&b) - b.rotation_error_deg(&a)).abs() < 1e-9);

@@ -100,8 +100,8 @@ pub fn adi_with_tree(
         return adi(est, gt, pts);
     }
     // Estimate-frame coordinates of the GT-posed points: R̂ᵀ(R x + t − t̂).
-    let rel = est.inverse().compose(gt);
-    let sum: f64 = pts.iter().map(|x| tree.nearest(&rel.apply(x)).1).sum();
+    let (rr, rt) = est.relative_to(gt);
+    let sum: f64 = pts.iter().map(|x| tree.nearest(&(rr * x + rt)).1).sum();
     sum / pts.len() as f64
 }
 

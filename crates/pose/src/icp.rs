@@ -36,7 +36,7 @@
 //! ```
 
 use bipose_geom::rotation::axis_angle;
-use bipose_geom::{KdTree3, ModelToCamera};
+use bipose_geom::{CameraToModel, KdTree3, ModelToCamera};
 use nalgebra::{Matrix6, Vector3, Vector6};
 
 use crate::error::PoseError;
@@ -88,7 +88,7 @@ fn linearise(
     pts: &[Vector3<f64>],
     nrm: &[Vector3<f64>],
     scene: &[Vector3<f64>],
-    s: &ModelToCamera,
+    s: &CameraToModel,
     max_d: f64,
 ) -> Linearisation {
     let mut lin = Linearisation {
@@ -220,7 +220,7 @@ pub fn icp_point_to_plane(
             });
         }
         let dr = axis_angle(&omega, omega.norm());
-        s = ModelToCamera::new(dr, delta).compose(&s);
+        s = s.then_in_model(&dr, &delta);
         iterations += 1;
         lin = linearise(
             &tree,

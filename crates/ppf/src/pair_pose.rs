@@ -33,6 +33,36 @@ use nalgebra::{Matrix3, Rotation3, Unit, Vector3};
 /// Below this `‖(0, n_z, −n_y)‖` the normal is treated as ±x (axis +y).
 const AXIS_EPS: f64 = 1e-12;
 
+/// `T_{p→g}`: the rigid transform from the frame of an oriented point (the model's or the
+/// scene's) to the canonical pair frame g, `x_g = g_r_src · x_src + g_t_src`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToPairFrame {
+    /// Rotation, source frame → g.
+    pub g_r_src: Matrix3<f64>,
+    /// Translation, metres.
+    pub g_t_src: Vector3<f64>,
+}
+
+impl ToPairFrame {
+    /// The identity (the source frame is g).
+    pub fn identity() -> Self {
+        Self {
+            g_r_src: Matrix3::identity(),
+            g_t_src: Vector3::zeros(),
+        }
+    }
+
+    /// Maps a source-frame point into g.
+    pub fn apply(&self, x: &Vector3<f64>) -> Vector3<f64> {
+        self.g_r_src * x + self.g_t_src
+    }
+
+    /// Rotates a source-frame direction into g.
+    pub fn rotate(&self, n: &Vector3<f64>) -> Vector3<f64> {
+        self.g_r_src * n
+    }
+}
+
 /// A point with its unit normal.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct OrientedPoint {
@@ -51,7 +81,7 @@ impl OrientedPoint {
 
 /// `T_{p→g}`: moves `o.p` to the origin and its normal onto `+x`. A zero or
 /// non-finite normal is treated as `+x` (identity rotation).
-pub fn to_origin(o: &OrientedPoint) -> ModelToCamera {
+pub fn to_origin(o: &OrientedPoint) -> ToPairFrame {
     let len = o.n.norm();
     let n = if len > 0.0 && len.is_finite() {
         o.n / len
@@ -69,11 +99,14 @@ pub fn to_origin(o: &OrientedPoint) -> ModelToCamera {
     };
     let angle = n.x.clamp(-1.0, 1.0).acos();
     let r: Matrix3<f64> = *Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle).matrix();
-    ModelToCamera::new(r, -(r * o.p))
+    ToPairFrame {
+        g_r_src: r,
+        g_t_src: -(r * o.p),
+    }
 }
 
 /// `α = atan2(−q_z, q_y)` with `q = T_{p1→g}·p2`, given `T_{p1→g}`.
-pub fn alpha(t_p1_g: &ModelToCamera, p2: &Vector3<f64>) -> f64 {
+pub fn alpha(t_p1_g: &ToPairFrame, p2: &Vector3<f64>) -> f64 {
     let q = t_p1_g.apply(p2);
     (-q.z).atan2(q.y)
 }
@@ -108,8 +141,13 @@ pub fn pair_pose(
     let t_s = to_origin(s_r);
     let t_m = to_origin(m_r);
     let a = wrap(alpha(&t_m, &m_i.p) - alpha(&t_s, &s_i.p));
-    let rx = ModelToCamera::new(rot_x(a), Vector3::zeros());
-    t_s.inverse().compose(&rx.compose(&t_m))
+    // T = T_s⁻¹ · R_x · T_m, evaluated in the order of the matrix products:
+    // rotation R_sᵀ·(R_x·R_m), translation R_sᵀ·(R_x·t_m) − R_sᵀ·t_s.
+    let rx = rot_x(a);
+    let rs_t = t_s.g_r_src.transpose();
+    let r_mid = rx * t_m.g_r_src;
+    let t_mid = rx * t_m.g_t_src + Vector3::zeros();
+    ModelToCamera::new(rs_t * r_mid, rs_t * t_mid + (-(rs_t * t_s.g_t_src)))
 }
 
 #[cfg(test)]
@@ -168,7 +206,7 @@ mod tests {
             let t = to_origin(&o);
             assert!(t.apply(&o.p).norm() < 1e-12);
             assert!((t.rotate(&n) - Vector3::x()).norm() < 1e-12, "n = {n:?}");
-            assert!((t.cam_r_model.determinant() - 1.0).abs() < 1e-12);
+            assert!((t.g_r_src.determinant() - 1.0).abs() < 1e-12);
         }
     }
 
@@ -201,7 +239,7 @@ mod tests {
 
     #[test]
     fn alpha_is_angle_into_xy_half_plane() {
-        let t = ModelToCamera::identity();
+        let t = ToPairFrame::identity();
         for (p, want) in [
             (Vector3::new(0.3, 1.0, 0.0), 0.0),
             (Vector3::new(0.0, 0.0, 1.0), -std::f64::consts::FRAC_PI_2),
