@@ -308,17 +308,17 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
             detail: "missing".into(),
         })?;
         let mut ck = load_checkpoint(ck_path)?;
-        ck.loaded.net.cfg.pose = edit_pose_config(&ck.loaded.net.cfg.pose, &opts.pose_sets)?;
-        ck.loaded.net.cfg.validate().map_err(|e| AppError::Config {
+        ck.net.cfg.pose = edit_pose_config(&ck.net.cfg.pose, &opts.pose_sets)?;
+        ck.net.cfg.validate().map_err(|e| AppError::Config {
             key: "--set".into(),
             detail: e.to_string(),
         })?;
-        let use_icp = opts.icp || ck.loaded.net.cfg.pose.icp;
+        let use_icp = opts.icp || ck.net.cfg.pose.icp;
         write_json(
             &opts.out.join("eval_config.json"),
             &serde_json::json!({
                 "checkpoint": ck_path,
-                "pose": &ck.loaded.net.cfg.pose,
+                "pose": &ck.net.cfg.pose,
                 "icp": use_icp,
                 "split": &opts.split,
                 "all_instances": opts.all_instances,
@@ -334,8 +334,8 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
         if let Some(l) = opts.limit {
             insts.truncate(l);
         }
-        let net = &ck.loaded.net;
-        let store = &ck.loaded.store;
+        let net = &ck.net;
+        let store = &ck.store;
         let mut caches = HashMap::new();
         for (&o, m) in &ck.objects {
             caches.insert(
@@ -478,7 +478,7 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
     table.write_json(&tj)?;
     files.push(tj);
     let tm = opts.out.join("table.md");
-    bipose_model::atomic::write_atomic(&tm, table.to_markdown().as_bytes())?;
+    crate::run_dir::write_atomic(&tm, table.to_markdown().as_bytes())?;
     files.push(tm);
     let per: Vec<serde_json::Value> = insts
         .iter()

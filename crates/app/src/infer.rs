@@ -139,8 +139,8 @@ fn bbox_mask(b: [i64; 4], w: u32, h: u32) -> Mask {
 pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
     let t_all = Instant::now();
     let ck = load_checkpoint(&opts.checkpoint)?;
-    let net = &ck.loaded.net;
-    let store = &ck.loaded.store;
+    let net = &ck.net;
+    let store = &ck.store;
     let obj_id = match opts.object {
         Some(o) => o,
         None if net.cfg.object_ids.len() == 1 => net.cfg.object_ids[0],
@@ -176,7 +176,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             };
             (build(net.cfg.n_points)?, fine)
         }
-        None => (ck.object(obj_id)?.clone(), None),
+        None => (crate::run_dir::checkpoint_object(&ck, obj_id)?.clone(), None),
     };
     let t0 = Instant::now();
     let cam: CameraJson = read_json(&opts.camera)?;

@@ -154,10 +154,7 @@ pub fn save_png(path: &Path, img: &RgbImage) -> AppResult<()> {
             path: path.to_path_buf(),
             detail: e.to_string(),
         })?;
-    bipose_geom::io::write_atomic(path, &bytes).map_err(|source| AppError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    crate::run_dir::write_atomic(path, &bytes)
 }
 
 /// Pinhole projection of a model point posed by `pose`; `None` behind the camera.

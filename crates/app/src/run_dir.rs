@@ -15,14 +15,11 @@
 //! leaves `NAME.old<pid>/`, which [`RunDir::checkpoint`] falls back to).
 
 use bipose_model::checkpoint;
+pub use bipose_model::checkpoint::{StoredObject, TrainState};
 use crate::error::{AppError, AppResult};
 use bipose_model::error::ModelError;
-use bipose_model::network::Network;
 use bipose_data::ObjectModel;
-use bipose_tensor::{Adam, ParamStore};
-use ndarray::Array2;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -33,6 +30,12 @@ pub fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> AppError + '_ {
         path: path.to_path_buf(),
         source,
     }
+}
+
+/// Writes `bytes` to `path` atomically ([`bipose_geom::io::write_atomic`], the one
+/// implementation), with the path in the error.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> AppResult<()> {
+    bipose_geom::io::write_atomic(path, bytes).map_err(io_err(path))
 }
 
 /// Reads and parses a JSON file into `T`.
@@ -50,7 +53,7 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> AppResult<()> {
         path: path.to_path_buf(),
         detail: e.to_string(),
     })?;
-    Ok(bipose_model::atomic::write_atomic(path, text.as_bytes())?)
+    write_atomic(path, text.as_bytes())
 }
 
 /// File name of the resolved run config.
@@ -58,29 +61,13 @@ pub const RUN_CONFIG_FILE: &str = "run_config.json";
 /// File name of the metrics log.
 pub const METRICS_FILE: &str = "metrics.jsonl";
 /// File name of the training counters inside a checkpoint.
-pub const STATE_FILE: &str = "state.json";
+pub const STATE_FILE: &str = checkpoint::STATE_FILE;
 /// File name of the object model points inside a checkpoint.
-pub const OBJECTS_FILE: &str = "objects.json";
+pub const OBJECTS_FILE: &str = checkpoint::OBJECTS_FILE;
 /// The checkpoint of the last finished epoch.
 pub const LAST: &str = "last";
 /// The checkpoint with the best validation score.
 pub const BEST: &str = "best";
-
-/// The training counters saved with every checkpoint; `--resume` continues from them.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TrainState {
-    /// Epochs finished (the next epoch to run is this value).
-    pub epochs_done: usize,
-    /// Optimiser steps taken.
-    pub global_step: u64,
-    /// Best validation ADD(-S) < 0.1d so far, percent (`None` before the first validation).
-    pub best_val_ad_pct: Option<f64>,
-    /// The epoch (0-based) of the best checkpoint.
-    pub best_epoch: Option<usize>,
-    /// Seed of the run.
-    pub seed: u64,
-}
 
 /// One line of `metrics.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -118,162 +105,6 @@ pub struct EpochRecord {
     pub seconds: f64,
 }
 
-/// The model points of one object as stored in `objects.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StoredObject {
-    /// Object id.
-    pub obj_id: u32,
-    /// Diameter, metres.
-    pub diameter: f64,
-    /// ADD-S object.
-    pub symmetric: bool,
-    /// `[N][3]` model points, metres.
-    pub points: Vec<[f32; 3]>,
-    /// `[N][3]` unit normals.
-    pub normals: Vec<[f32; 3]>,
-    /// `[N][3]` colours, 0..1.
-    pub colors: Vec<[f32; 3]>,
-}
-
-fn rows(a: &Array2<f32>) -> Vec<[f32; 3]> {
-    a.outer_iter().map(|r| [r[0], r[1], r[2]]).collect()
-}
-
-fn array(v: &[[f32; 3]]) -> Array2<f32> {
-    let mut a = Array2::<f32>::zeros((v.len(), 3));
-    for (i, p) in v.iter().enumerate() {
-        for k in 0..3 {
-            a[[i, k]] = p[k];
-        }
-    }
-    a
-}
-
-impl StoredObject {
-    /// Copies the network-side arrays of an [`ObjectModel`].
-    pub fn from_model(m: &ObjectModel) -> Self {
-        Self {
-            obj_id: m.obj_id,
-            diameter: m.diameter,
-            symmetric: m.symmetric,
-            points: rows(&m.points),
-            normals: rows(&m.normals),
-            colors: rows(&m.colors),
-        }
-    }
-
-    /// Back to an [`ObjectModel`]; its `eval_points` are the stored points (f64).
-    pub fn to_model(&self) -> ObjectModel {
-        let points = array(&self.points);
-        let eval_points = self
-            .points
-            .iter()
-            .map(|p| nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
-            .collect();
-        ObjectModel {
-            obj_id: self.obj_id,
-            points,
-            normals: array(&self.normals),
-            colors: array(&self.colors),
-            eval_points,
-            diameter: self.diameter,
-            symmetric: self.symmetric,
-        }
-    }
-}
-
-/// A checkpoint folder loaded with its objects and counters.
-pub struct LoadedCheckpoint {
-    /// The folder it was read from.
-    pub dir: PathBuf,
-    /// Network, weights and metadata.
-    pub loaded: checkpoint::Loaded,
-    /// The objects' model points, by id.
-    pub objects: BTreeMap<u32, ObjectModel>,
-    /// The counters (absent in a checkpoint written by other tools).
-    pub state: Option<TrainState>,
-}
-
-impl LoadedCheckpoint {
-    /// The object `obj_id`, or [`AppError::UnknownObject`].
-    pub fn object(&self, obj_id: u32) -> AppResult<&ObjectModel> {
-        self.objects
-            .get(&obj_id)
-            .ok_or_else(|| AppError::UnknownObject {
-                obj_id,
-                available: self.objects.keys().copied().collect(),
-            })
-    }
-}
-
-/// Writes a complete checkpoint (weights, optimiser, config, objects, state) into `dir`, replacing
-/// it atomically (see the module doc).
-pub fn save_checkpoint(
-    dir: &Path,
-    net: &Network,
-    store: &ParamStore,
-    adam: Option<&Adam>,
-    objects: &[ObjectModel],
-    state: &TrainState,
-) -> AppResult<()> {
-    let parent = dir
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "checkpoint".into());
-    let pid = std::process::id();
-    let tmp = parent.join(format!("{name}.tmp{pid}"));
-    let old = parent.join(format!("{name}.old{pid}"));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(io_err(&tmp))?;
-    }
-    let mut meta = BTreeMap::new();
-    meta.insert(
-        "bipose.epochs_done".to_string(),
-        state.epochs_done.to_string(),
-    );
-    meta.insert(
-        "bipose.global_step".to_string(),
-        state.global_step.to_string(),
-    );
-    checkpoint::save(&tmp, net, store, adam, &meta)?;
-    let stored: Vec<StoredObject> = objects.iter().map(StoredObject::from_model).collect();
-    write_json(&tmp.join(OBJECTS_FILE), &stored)?;
-    write_json(&tmp.join(STATE_FILE), state)?;
-    if dir.exists() {
-        std::fs::rename(dir, &old).map_err(io_err(dir))?;
-    }
-    std::fs::rename(&tmp, dir).map_err(io_err(dir))?;
-    if old.exists() {
-        std::fs::remove_dir_all(&old).map_err(io_err(&old))?;
-    }
-    remove_stale_siblings(parent, &name);
-    Ok(())
-}
-
-/// Removes `NAME.tmp<pid>/` and `NAME.old<pid>/` folders that earlier, killed processes left
-/// behind. Called only once `NAME/` is complete, so none of them is needed any more. Best effort:
-/// a folder that cannot be removed is left for the next save.
-fn remove_stale_siblings(parent: &Path, name: &str) {
-    let Ok(rd) = std::fs::read_dir(parent) else {
-        return;
-    };
-    let (tmp, old) = (format!("{name}.tmp"), format!("{name}.old"));
-    for e in rd.flatten() {
-        let n = e.file_name().to_string_lossy().into_owned();
-        let stale = [&tmp, &old].iter().any(|p| {
-            n.strip_prefix(p.as_str())
-                .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
-        });
-        if stale && e.path().is_dir() {
-            let _ = std::fs::remove_dir_all(e.path());
-        }
-    }
-}
-
 /// Resolves what `--checkpoint` names: a run folder (its `best/`, else `last/`) or a checkpoint
 /// folder (one with `config.json`).
 pub fn resolve_checkpoint(path: &Path) -> AppResult<PathBuf> {
@@ -302,10 +133,21 @@ pub fn resolve_checkpoint(path: &Path) -> AppResult<PathBuf> {
     })
 }
 
+/// A loaded checkpoint (the one format: `bipose_model::checkpoint`).
+pub type LoadedCheckpoint = checkpoint::Loaded;
+
+/// The object `obj_id` of a checkpoint, or [`AppError::UnknownObject`].
+pub fn checkpoint_object(ck: &LoadedCheckpoint, obj_id: u32) -> AppResult<&ObjectModel> {
+    ck.objects.get(&obj_id).ok_or_else(|| AppError::UnknownObject {
+        obj_id,
+        available: ck.objects.keys().copied().collect(),
+    })
+}
+
 /// Loads a checkpoint folder (see [`resolve_checkpoint`] for what `path` may name).
 pub fn load_checkpoint(path: &Path) -> AppResult<LoadedCheckpoint> {
     let dir = resolve_checkpoint(path)?;
-    let loaded = checkpoint::load(&dir).map_err(|e| match e {
+    checkpoint::load(&dir).map_err(|e| match e {
         ModelError::Tensor(t) => {
             let preset = bipose_model::config::ModelConfig::load(&dir.join(checkpoint::CONFIG_FILE))
                 .map(|c| c.name)
@@ -319,38 +161,14 @@ pub fn load_checkpoint(path: &Path) -> AppResult<LoadedCheckpoint> {
                 got: t.to_string(),
             }
         }
-        other => other.into(),
-    })?;
-    let obj_path = dir.join(OBJECTS_FILE);
-    let stored: Vec<StoredObject> = read_json(&obj_path)?;
-    let n = loaded.net.cfg.n_points;
-    let mut objects = BTreeMap::new();
-    for s in stored {
-        if s.points.len() != n || s.normals.len() != n || s.colors.len() != n {
-            return Err(AppError::Checkpoint {
-                path: obj_path.clone(),
-                expected: format!("{n} points, normals and colours for object {}", s.obj_id),
-                got: format!(
-                    "{}, {}, {}",
-                    s.points.len(),
-                    s.normals.len(),
-                    s.colors.len()
-                ),
-            });
+        ModelError::ConfigFile { path, detail } if path.ends_with(checkpoint::OBJECTS_FILE) => {
+            AppError::Checkpoint {
+                path,
+                expected: "the objects the network was trained with".into(),
+                got: detail,
+            }
         }
-        objects.insert(s.obj_id, s.to_model());
-    }
-    let sp = dir.join(STATE_FILE);
-    let state = if sp.is_file() {
-        Some(read_json(&sp)?)
-    } else {
-        None
-    };
-    Ok(LoadedCheckpoint {
-        dir,
-        loaded,
-        objects,
-        state,
+        other => other.into(),
     })
 }
 
@@ -381,7 +199,7 @@ impl RunDir {
     }
 
     /// `RUN/last` or `RUN/best`; falls back to a `NAME.old*` folder left by a crash between the
-    /// two renames of [`save_checkpoint`].
+    /// two renames of `bipose_model::checkpoint::save`.
     pub fn checkpoint(&self, name: &str) -> PathBuf {
         let p = self.root.join(name);
         if p.exists() {
@@ -429,10 +247,7 @@ impl RunDir {
             text.push_str(&line);
             text.push('\n');
         }
-        Ok(bipose_model::atomic::write_atomic(
-            &self.metrics_path(),
-            text.as_bytes(),
-        )?)
+        write_atomic(&self.metrics_path(), text.as_bytes())
     }
 
     /// Appends one record to the metrics log (one `write` of a whole line, then `fsync`).
@@ -504,30 +319,5 @@ mod tests {
             .to_string()
             .contains("does not exist"));
         std::fs::remove_dir_all(&dir).unwrap();
-    }
-
-    #[test]
-    fn stale_tmp_and_old_folders_of_killed_runs_are_removed() {
-        let d = std::env::temp_dir().join(format!("bipose-stale-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        for n in [
-            "last",
-            "last.tmp123",
-            "last.old456",
-            "last.tmpx",
-            "best.old7",
-        ] {
-            std::fs::create_dir_all(d.join(n)).unwrap();
-        }
-        super::remove_stale_siblings(&d, "last");
-        let mut left: Vec<String> = std::fs::read_dir(&d)
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .collect();
-        left.sort();
-        // Only `last.<digits>` siblings go; other names and other checkpoints stay.
-        assert_eq!(left, vec!["best.old7", "last", "last.tmpx"]);
-        std::fs::remove_dir_all(&d).unwrap();
     }
 }

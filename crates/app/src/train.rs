@@ -26,7 +26,8 @@ use bipose_model::inference::infer;
 use bipose_model::losses::LossBreakdown;
 use bipose_model::network::{ModelCache, ModelInput, Network};
 use crate::error::{AppError, AppResult};
-use crate::run_dir::{load_checkpoint, read_json, save_checkpoint, write_json, EpochRecord, RunDir, TrainState, BEST, LAST};
+use bipose_model::checkpoint;
+use crate::run_dir::{load_checkpoint, read_json, write_json, EpochRecord, RunDir, TrainState, BEST, LAST};
 use bipose_model::train_step::{train_step, TrainItem};
 use bipose_data::{DataError, Sample};
 use bipose_tensor::{seeded_rng, Adam, AdamConfig, ParamStore};
@@ -330,15 +331,15 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
     if opts.resume {
         let last = run.checkpoint(LAST);
         let ck = load_checkpoint(&last)?;
-        if ck.loaded.net.cfg != mcfg {
+        if ck.net.cfg != mcfg {
             return Err(AppError::Checkpoint {
                 path: last,
                 expected: format!("network config `{}` of the run config", mcfg.name),
-                got: format!("`{}` (differs)", ck.loaded.net.cfg.name),
+                got: format!("`{}` (differs)", ck.net.cfg.name),
             });
         }
-        net = ck.loaded.net;
-        store = ck.loaded.store;
+        net = ck.net;
+        store = ck.store;
         if !bipose_model::checkpoint::load_optimizer(&ck.dir, &store, &mut adam)? {
             return Err(AppError::Checkpoint {
                 path: ck.dir.clone(),
@@ -502,16 +503,16 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
             state.best_val_ad_pct = val.map(|v| v.0);
             state.best_epoch = Some(epoch);
         }
-        save_checkpoint(
+        checkpoint::save(
             &run.checkpoint(LAST),
             &net,
             &store,
             Some(&adam),
             &objects,
-            &state,
+            Some(&state),
         )?;
         if improved {
-            save_checkpoint(&run.root.join(BEST), &net, &store, None, &objects, &state)?;
+            checkpoint::save(&run.root.join(BEST), &net, &store, None, &objects, Some(&state))?;
         }
         run.append_metrics(&rec)?;
         progress(&TrainEvent::EpochEnd(rec.clone()));

@@ -681,7 +681,12 @@ impl ModelConfig {
 
     /// Writes the config as JSON, atomically (temp file + rename).
     pub fn save(&self, path: &Path) -> Result<()> {
-        crate::atomic::write_atomic(path, self.to_json().as_bytes())
+        bipose_geom::io::write_atomic(path, self.to_json().as_bytes()).map_err(|source| {
+            ModelError::Io {
+                path: path.to_path_buf(),
+                source,
+            }
+        })
     }
 }
 

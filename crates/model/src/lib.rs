@@ -8,7 +8,6 @@
 //! - [`ModelCache::build`] then [`infer()`] (a sample → camera-frame pose + timings);
 //! - [`checkpoint::save`] / [`checkpoint::load`].
 
-pub mod atomic;
 pub mod checkpoint;
 pub mod config;
 pub mod error;

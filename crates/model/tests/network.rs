@@ -10,7 +10,6 @@ use bipose_model::config::{AttentionMode, AttentionSource, ModelConfig, Symmetri
 use bipose_model::{checkpoint, ModelCache, ModelInput, Network, SceneInput};
 use bipose_nn::Fwd;
 use bipose_tensor::{seeded_rng, Array, Graph, ParamStore};
-use std::collections::BTreeMap;
 
 fn build(cfg: &ModelConfig) -> (Network, ParamStore) {
     let mut store = ParamStore::new();
@@ -361,19 +360,33 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let cfg = ModelConfig::tiny();
     let (net, store) = build(&cfg);
     let dir = std::env::temp_dir().join(format!("bipose_ckpt_test_{}", std::process::id()));
-    let mut meta = BTreeMap::new();
-    meta.insert("epoch".to_string(), "3".to_string());
+    let state = checkpoint::TrainState {
+        epochs_done: 3,
+        global_step: 30,
+        best_val_ad_pct: Some(12.5),
+        best_epoch: Some(2),
+        seed: 7,
+    };
+    let obj = common::object(cfg.object_ids[0], cfg.n_points, 5);
     let mut adam = bipose_tensor::Adam::new(bipose_tensor::AdamConfig::default());
-    checkpoint::save(&dir, &net, &store, Some(&adam), &meta).unwrap();
+    checkpoint::save(&dir, &net, &store, Some(&adam), std::slice::from_ref(&obj), Some(&state)).unwrap();
     let loaded = checkpoint::load(&dir).unwrap();
     assert_eq!(loaded.net.cfg, cfg);
-    assert_eq!(loaded.metadata.get("epoch").map(String::as_str), Some("3"));
+    assert_eq!(loaded.metadata.get("bipose.epochs_done").map(String::as_str), Some("3"));
+    assert_eq!(loaded.state.as_ref(), Some(&state));
+    let back = &loaded.objects[&obj.obj_id];
+    assert_eq!((&back.points, &back.normals, &back.colors), (&obj.points, &obj.normals, &obj.colors));
+    assert!(checkpoint::load_optimizer(&dir, &loaded.store, &mut adam).unwrap());
+    // Saving again replaces the folder whole and leaves no temporary sibling.
+    checkpoint::save(&dir, &net, &store, None, std::slice::from_ref(&obj), None).unwrap();
+    assert!(checkpoint::load(&dir).unwrap().state.is_none());
+    assert!(!dir.join(checkpoint::OPTIMIZER_FILE).exists());
     let a = outputs(&net, &store, &cfg);
     let b = outputs(&loaded.net, &loaded.store, &cfg);
     for (x, y) in a.iter().zip(b.iter()) {
         assert!(max_abs_diff(x, y) == 0.0);
     }
-    assert!(checkpoint::load_optimizer(&dir, &loaded.store, &mut adam).unwrap());
+    assert!(!checkpoint::load_optimizer(&dir, &loaded.store, &mut adam).unwrap());
     // A checkpoint of another preset does not load into this layout.
     let other = ModelConfig {
         object_ids: vec![1, 2, 3],
@@ -381,7 +394,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     };
     let (onet, ostore) = build(&other);
     let dir2 = dir.join("other");
-    checkpoint::save(&dir2, &onet, &ostore, None, &BTreeMap::new()).unwrap();
+    checkpoint::save(&dir2, &onet, &ostore, None, &[], None).unwrap();
     std::fs::copy(
         dir.join(checkpoint::CONFIG_FILE),
         dir2.join(checkpoint::CONFIG_FILE),
