@@ -1,0 +1,161 @@
+//! GEMM throughput: our packed kernel against the `matrixmultiply` fallback path, alternated.
+//!
+//! ```text
+//! cargo run --release -p bipose-tensor --example gemm -- --m 1000 --k 512 --n 1024 --threads 2
+//!     [--ta] [--tb] [--samples 9] [--kernel avx512|avx2]
+//! ```
+//! `--ta`: A is the transposed view of a row-major `[k, m]` array (the weight-gradient form
+//! `Gᵀ·X`); `--tb`: B is the transposed view of a row-major `[n, k]` array (the `X·Wᵀ` of a
+//! linear layer). Each sample repeats the product until it lasts ≥ 50 ms; the two paths'
+//! samples alternate in one process on one rayon pool of `--threads` threads; the table shows
+//! the median of `--samples` (≥ 7) samples, GFLOP/s = 2·m·k·n / t. The last line is exactly
+//! `gflops=<number>` for our kernel.
+
+#![allow(clippy::unwrap_used)]
+
+use std::time::Instant;
+
+use bipose_tensor::gemm::{gemm_with, Epilogue, Kernel};
+use ndarray::{Array2, ArrayView2};
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "n/a".into())
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Deterministic values in [-1, 1).
+fn filled(r: usize, c: usize, seed: u64) -> Array2<f32> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    Array2::from_shape_simple_fn((r, c), || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    })
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut m = 1000usize;
+    let mut k = 512usize;
+    let mut n = 1024usize;
+    let mut threads = 2usize;
+    let mut samples = 9usize;
+    let (mut ta, mut tb) = (false, false);
+    let mut ours = Kernel::Avx512;
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        let mut num = |name: &str| -> usize {
+            it.next()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("{name} needs a number"))
+        };
+        match a.as_str() {
+            "--m" => m = num("--m"),
+            "--k" => k = num("--k"),
+            "--n" => n = num("--n"),
+            "--threads" => threads = num("--threads"),
+            "--samples" => samples = num("--samples").max(7),
+            "--ta" => ta = true,
+            "--tb" => tb = true,
+            "--kernel" => {
+                ours = match it.next().map(String::as_str) {
+                    Some("avx2") => Kernel::Avx2,
+                    Some("avx512") => Kernel::Avx512,
+                    other => panic!("--kernel avx512|avx2, got {other:?}"),
+                }
+            }
+            other => panic!("unknown argument {other}; see the example's doc"),
+        }
+    }
+    let ours = ours.clamped();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let a_store = if ta { filled(k, m, 1) } else { filled(m, k, 1) };
+    let b_store = if tb { filled(n, k, 2) } else { filled(k, n, 2) };
+    let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
+    let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
+    let mut c = Array2::<f32>::zeros((m, n));
+    let flops = 2.0 * (m as f64) * (k as f64) * (n as f64);
+    let paths = [
+        (ours, format!("ours ({ours:?})")),
+        (Kernel::Fallback, "matrixmultiply path".into()),
+    ];
+    println!(
+        "gemm ({m}×{k})·({k}×{n}){}{}, {threads} thread(s), load average at start: {}",
+        if ta { " A=transposed view" } else { "" },
+        if tb { " B=transposed view" } else { "" },
+        loadavg()
+    );
+    let run = |kern: Kernel, reps: usize, c: &mut Array2<f32>| -> f64 {
+        pool.install(|| {
+            let t = Instant::now();
+            for _ in 0..reps {
+                gemm_with(kern, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
+            }
+            t.elapsed().as_secs_f64() / reps as f64
+        })
+    };
+    // Warm-up and repetition count per path (≥ 50 ms per sample).
+    let reps: Vec<usize> = paths
+        .iter()
+        .map(|(kern, _)| {
+            run(*kern, 1, &mut c);
+            let one = run(*kern, 1, &mut c).max(1e-7);
+            ((0.05 / one).ceil() as usize).max(1)
+        })
+        .collect();
+    let mut times = vec![Vec::new(); paths.len()];
+    for _ in 0..samples {
+        for (i, (kern, _)) in paths.iter().enumerate() {
+            times[i].push(run(*kern, reps[i], &mut c));
+        }
+    }
+    // Agreement of the two paths on this product.
+    let mut c0 = Array2::<f32>::zeros((m, n));
+    let mut c1 = Array2::<f32>::zeros((m, n));
+    pool.install(|| {
+        gemm_with(ours, 1.0, a, b, 0.0, c0.view_mut(), Epilogue::default());
+        gemm_with(
+            Kernel::Fallback,
+            1.0,
+            a,
+            b,
+            0.0,
+            c1.view_mut(),
+            Epilogue::default(),
+        );
+    });
+    let maxdiff = c0
+        .iter()
+        .zip(c1.iter())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
+    println!("| path | median ms | min ms | GFLOP/s (median) | samples × reps |");
+    println!("|---|---|---|---|---|");
+    let med: Vec<f64> = times.iter().map(|t| median(t.clone())).collect();
+    for (i, (_, name)) in paths.iter().enumerate() {
+        let min = times[i].iter().copied().fold(f64::INFINITY, f64::min);
+        println!(
+            "| {name} | {:.3} | {:.3} | {:.1} | {samples} × {} |",
+            med[i] * 1e3,
+            min * 1e3,
+            flops / med[i] / 1e9,
+            reps[i]
+        );
+    }
+    println!(
+        "ratio ours/matrixmultiply (throughput): {:.2}; max |ours − matrixmultiply| = {maxdiff:.2e}",
+        med[1] / med[0]
+    );
+    println!("load average at end: {}", loadavg());
+    println!("gflops={:.1}", flops / med[0] / 1e9);
+}

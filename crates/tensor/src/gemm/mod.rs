@@ -1,0 +1,708 @@
+//! f32 GEMM `C ← act(α·A·B + β·C + bias)` with packed panels and register-blocked SIMD kernels.
+//!
+//! # Algorithm (BLIS-style, row-major orientation)
+//! ```text
+//! for jc in 0..n step NC                    (column block of B and C)
+//!   for pc in 0..k step KC                  (depth block)
+//!     pack B[pc.., jc..] into NR-wide micro-panels   — one buffer shared by all threads
+//!     split the tiles of the block across the rayon threads (row panels, or column panels
+//!     for short outputs); per thread:
+//!       for each row panel ir (MR rows):  pack A[ir.., pc..] into an MR × KC micro-panel (L1)
+//!         for each column panel jr (NR columns): micro-kernel on the MR × NR tile of C
+//! ```
+//! The A micro-panel stays in L1 while the B micro-panels stream from the packed block, which is
+//! sized (KC × NC floats = 512 KiB) to stay in the 1 MiB L2 of each core.
+//!
+//! The micro-kernels ([`Kernel::Avx512`]: 12 × 32 tile, [`Kernel::Avx2`]: 6 × 16) accumulate one
+//! depth block in registers and apply the epilogue when they store the tile: `α·acc + β·C + bias`
+//! on the first depth block (C is not read when β = 0, so garbage/NaN in C is overwritten),
+//! `α·acc + C` on later ones, and the ReLU on the last. Edge tiles use AVX-512 masked loads and
+//! stores (AVX2 and strided outputs: a scalar store of a register tile). [`Kernel::Fallback`] is
+//! the previous `matrixmultiply::sgemm` path (module `fallback`), used on CPUs without AVX2+FMA
+//! and on non-x86 targets.
+//!
+//! # Determinism
+//! Every element of C is produced by one kernel call per depth block, which sums its `p` in order,
+//! and the depth blocks are applied in order; the split of tiles across threads only decides *who*
+//! computes a tile, never the order of any sum. Results are therefore bit-identical run to run and
+//! for any thread count (for a fixed kernel). No atomics, no reductions across threads.
+//!
+//! The kernel is chosen once per process by runtime feature detection (overridable with the
+//! environment variable `BIPOSE_GEMM=avx512|avx2|fallback`, clamped to what the CPU supports),
+//! and per call with [`gemm_with`] or per scope with [`with_kernel`] (tests, benchmarks).
+
+// The GEMM is the crate's unsafe code: SIMD intrinsics and raw-pointer packing / tile stores.
+#![allow(unsafe_code)]
+
+mod fallback;
+#[cfg(target_arch = "x86_64")]
+mod kernel_avx2;
+#[cfg(target_arch = "x86_64")]
+mod kernel_avx512;
+mod pack;
+
+use std::cell::Cell;
+use std::sync::OnceLock;
+
+use ndarray::{Array2, ArrayView2, ArrayViewMut2};
+use rayon::prelude::*;
+
+use pack::MatPtr;
+
+/// Products with at least this many multiply-adds (`m·n·k`) are split across rayon threads.
+pub const PAR_MIN_FLOPS: usize = 1 << 21;
+/// Smallest row (or column) block handed to one thread by the fallback path.
+const MIN_BLOCK: usize = 16;
+
+/// Fused work done when the GEMM stores C: `C ← act(α·A·B + β·C + bias)`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Epilogue<'a> {
+    /// Added to every row of C (one value per column of C, i.e. per output channel); length `n`.
+    pub bias: Option<&'a [f32]>,
+    /// `max(·, 0)` after the bias (NaN becomes 0, as with `f32::max`).
+    pub relu: bool,
+}
+
+/// The GEMM implementation used for a call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// Packed panels, AVX-512F 12 × 32 micro-kernel.
+    Avx512,
+    /// Packed panels, AVX2+FMA 6 × 16 micro-kernel.
+    Avx2,
+    /// `matrixmultiply::sgemm` per thread block, epilogue as a separate pass.
+    Fallback,
+}
+
+impl Kernel {
+    /// Whether this CPU can run the kernel.
+    pub fn is_available(self) -> bool {
+        match self {
+            Kernel::Fallback => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// This kernel if available, else the best available one below it
+    /// (AVX-512 → AVX2 → fallback).
+    pub fn clamped(self) -> Kernel {
+        let order = [Kernel::Avx512, Kernel::Avx2, Kernel::Fallback];
+        let start = order.iter().position(|&k| k == self).unwrap_or(2);
+        order[start..]
+            .iter()
+            .copied()
+            .find(|k| k.is_available())
+            .unwrap_or(Kernel::Fallback)
+    }
+
+    /// The process default: the best kernel the CPU supports, or `BIPOSE_GEMM`
+    /// (`avx512`, `avx2`, `fallback`) clamped to what it supports. Detected once.
+    pub fn default_kernel() -> Kernel {
+        static DEFAULT: OnceLock<Kernel> = OnceLock::new();
+        *DEFAULT.get_or_init(|| {
+            let want = match std::env::var("BIPOSE_GEMM").as_deref() {
+                Ok("avx2") => Kernel::Avx2,
+                Ok("fallback") | Ok("matrixmultiply") => Kernel::Fallback,
+                _ => Kernel::Avx512,
+            };
+            want.clamped()
+        })
+    }
+
+    /// The kernel a [`gemm`] call on this thread uses now: the [`with_kernel`] override if one is
+    /// active, else [`Kernel::default_kernel`].
+    pub fn current() -> Kernel {
+        FORCED
+            .with(Cell::get)
+            .unwrap_or_else(Kernel::default_kernel)
+    }
+}
+
+thread_local! {
+    static FORCED: Cell<Option<Kernel>> = const { Cell::new(None) };
+    /// The packed-B buffer of GEMMs started on this thread (taken while in use, so a nested GEMM
+    /// run by work stealing on the same thread simply allocates its own).
+    static B_BUF: Cell<Vec<f32>> = const { Cell::new(Vec::new()) };
+}
+
+/// Runs `f` with every [`gemm`] / [`gemm_ex`] call *started on this thread* using `kernel`
+/// (clamped to what the CPU supports). Calls started on other rayon threads inside `f` (e.g. an
+/// outer `par_iter` over GEMMs) keep the default. Restores the previous setting afterwards.
+pub fn with_kernel<R>(kernel: Kernel, f: impl FnOnce() -> R) -> R {
+    struct Restore(Option<Kernel>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            FORCED.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(FORCED.with(|c| c.replace(Some(kernel.clamped()))));
+    f()
+}
+
+/// `C ← α·A·B + β·C`, parallel over the current rayon pool when the product is large.
+///
+/// # Shapes
+/// `a: [m, k]`, `b: [k, n]`, `c: [m, n]`; any strides, including transposed and stepped views
+/// (C's must not alias — guaranteed for an `ArrayViewMut2`).
+///
+/// # Panics
+/// If the shapes disagree: callers validate user shapes first, so this is an internal invariant.
+pub fn gemm(alpha: f32, a: ArrayView2<f32>, b: ArrayView2<f32>, beta: f32, c: ArrayViewMut2<f32>) {
+    gemm_with(Kernel::current(), alpha, a, b, beta, c, Epilogue::default());
+}
+
+/// `C ← act(α·A·B + β·C + bias)` with the fused [`Epilogue`].
+///
+/// # Shapes
+/// As [`gemm`]; `epi.bias` has length `n`.
+///
+/// # Panics
+/// If the shapes disagree.
+pub fn gemm_ex(
+    alpha: f32,
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    beta: f32,
+    c: ArrayViewMut2<f32>,
+    epi: Epilogue<'_>,
+) {
+    gemm_with(Kernel::current(), alpha, a, b, beta, c, epi);
+}
+
+/// Single-threaded `C ← α·A·B + β·C` (the current kernel, no rayon).
+///
+/// # Shapes
+/// As [`gemm`].
+pub fn gemm_serial(
+    alpha: f32,
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    beta: f32,
+    mut c: ArrayViewMut2<f32>,
+) {
+    let (m, n, k) = check(&a, &b, c.dim(), Epilogue::default());
+    match Kernel::current() {
+        Kernel::Fallback => fallback::serial(alpha, a, b, beta, c, Epilogue::default()),
+        kern => {
+            let cm = MatMut::of(&mut c);
+            // SAFETY: `cm` addresses the live, uniquely borrowed `c` of shape (m, n).
+            unsafe {
+                packed(
+                    kern,
+                    m,
+                    n,
+                    k,
+                    alpha,
+                    MatPtr::of(&a),
+                    MatPtr::of(&b),
+                    beta,
+                    cm,
+                    Epilogue::default(),
+                    1,
+                )
+            }
+        }
+    }
+}
+
+/// [`gemm_ex`] with an explicit kernel (clamped to what the CPU supports).
+///
+/// # Shapes
+/// As [`gemm_ex`].
+///
+/// # Panics
+/// If the shapes disagree.
+pub fn gemm_with(
+    kernel: Kernel,
+    alpha: f32,
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    beta: f32,
+    mut c: ArrayViewMut2<f32>,
+    epi: Epilogue<'_>,
+) {
+    let (m, n, k) = check(&a, &b, c.dim(), epi);
+    match kernel.clamped() {
+        Kernel::Fallback => fallback::gemm(alpha, a, b, beta, c, epi),
+        kern => {
+            let cm = MatMut::of(&mut c);
+            // SAFETY: `cm` addresses the live, uniquely borrowed `c` of shape (m, n).
+            unsafe {
+                packed(
+                    kern,
+                    m,
+                    n,
+                    k,
+                    alpha,
+                    MatPtr::of(&a),
+                    MatPtr::of(&b),
+                    beta,
+                    cm,
+                    epi,
+                    threads_for(m, n, k),
+                )
+            }
+        }
+    }
+}
+
+/// A new `[m, n]` array `act(α·A·B + bias)`, every element written once by the GEMM (no zero
+/// fill first).
+///
+/// # Shapes
+/// `a: [m, k]`, `b: [k, n]`, `epi.bias` of length `n`.
+///
+/// # Panics
+/// If the shapes disagree.
+pub fn gemm_new(
+    alpha: f32,
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    epi: Epilogue<'_>,
+) -> Array2<f32> {
+    let (m, n) = (a.dim().0, b.dim().1);
+    let (_, _, k) = check(&a, &b, (m, n), epi);
+    match Kernel::current() {
+        Kernel::Fallback => {
+            let mut c = Array2::zeros((m, n));
+            fallback::gemm(alpha, a, b, 0.0, c.view_mut(), epi);
+            c
+        }
+        kern => {
+            let mut c = Array2::<f32>::uninit((m, n));
+            let cm = MatMut {
+                ptr: c.as_mut_ptr().cast::<f32>(),
+                rs: n as isize,
+                cs: 1,
+            };
+            // SAFETY: `cm` addresses the standard-layout (m, n) buffer of `c`. With β = 0 the
+            // packed path never reads C, and it writes every element (each tile of the first
+            // depth block, or the K = 0 fill), so `c` is fully initialised afterwards;
+            // `MaybeUninit<f32>` has the layout of `f32`.
+            unsafe {
+                packed(
+                    kern,
+                    m,
+                    n,
+                    k,
+                    alpha,
+                    MatPtr::of(&a),
+                    MatPtr::of(&b),
+                    0.0,
+                    cm,
+                    epi,
+                    threads_for(m, n, k),
+                );
+                c.assume_init()
+            }
+        }
+    }
+}
+
+/// Shape check shared by the entry points; returns `(m, n, k)`.
+fn check(
+    a: &ArrayView2<f32>,
+    b: &ArrayView2<f32>,
+    cdim: (usize, usize),
+    epi: Epilogue<'_>,
+) -> (usize, usize, usize) {
+    let (m, k) = a.dim();
+    let (k2, n) = b.dim();
+    assert!(
+        k == k2 && cdim == (m, n) && epi.bias.is_none_or(|v| v.len() == n),
+        "gemm: internal shape invariant violated"
+    );
+    (m, n, k)
+}
+
+/// Threads to split a product over: the current pool's size for products of at least
+/// [`PAR_MIN_FLOPS`] multiply-adds, else 1.
+fn threads_for(m: usize, n: usize, k: usize) -> usize {
+    if m.saturating_mul(n).saturating_mul(k) >= PAR_MIN_FLOPS {
+        rayon::current_num_threads().max(1)
+    } else {
+        1
+    }
+}
+
+/// A writable strided matrix: element `(i, j)` at `ptr + i·rs + j·cs`.
+#[derive(Clone, Copy)]
+struct MatMut {
+    ptr: *mut f32,
+    rs: isize,
+    cs: isize,
+}
+
+// SAFETY: built only from a uniquely borrowed view that outlives the GEMM; the driver hands
+// disjoint tiles of it to different threads, so no element is accessed by two threads.
+unsafe impl Send for MatMut {}
+// SAFETY: as above (threads write disjoint tiles only).
+unsafe impl Sync for MatMut {}
+
+impl MatMut {
+    fn of(c: &mut ArrayViewMut2<f32>) -> MatMut {
+        MatMut {
+            ptr: c.as_mut_ptr(),
+            rs: c.strides()[0],
+            cs: c.strides()[1],
+        }
+    }
+
+    /// Pointer to element `(i, j)`.
+    ///
+    /// # Safety
+    /// `(i, j)` must lie inside the matrix.
+    #[inline(always)]
+    unsafe fn at(self, i: usize, j: usize) -> *mut f32 {
+        // SAFETY: the caller keeps (i, j) inside the matrix, so the offset stays in its buffer.
+        unsafe { self.ptr.offset(i as isize * self.rs + j as isize * self.cs) }
+    }
+}
+
+impl MatPtr {
+    fn of(a: &ArrayView2<f32>) -> MatPtr {
+        MatPtr {
+            ptr: a.as_ptr(),
+            rs: a.strides()[0],
+            cs: a.strides()[1],
+        }
+    }
+}
+
+/// A raw pointer to the shared packed-B buffer (threads write disjoint micro-panels of it while
+/// packing, then only read it).
+#[derive(Clone, Copy)]
+struct BufPtr(*mut f32);
+// SAFETY: see the type's doc: writes are to disjoint panels, separated from the reads by the
+// join of the packing loop.
+unsafe impl Send for BufPtr {}
+// SAFETY: as above.
+unsafe impl Sync for BufPtr {}
+
+impl BufPtr {
+    #[inline(always)]
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+/// One output tile handed to a micro-kernel, with its epilogue.
+pub(crate) struct Tile {
+    /// Element (0, 0) of the tile in C.
+    c: *mut f32,
+    rs: isize,
+    cs: isize,
+    /// Valid rows (≤ MR) and columns (≤ NR).
+    mr: usize,
+    nr: usize,
+    alpha: f32,
+    /// Factor of the old C value; 0 means C is not read.
+    cscale: f32,
+    /// The bias of the tile's first column, or null.
+    bias: *const f32,
+    relu: bool,
+}
+
+/// A register-blocked micro-kernel and its blocking parameters.
+pub(crate) trait Micro {
+    /// Rows of the micro-tile (A micro-panel height).
+    const MR: usize;
+    /// Columns of the micro-tile (B micro-panel width).
+    const NR: usize;
+    /// Depth block.
+    const KC: usize;
+    /// Column block (a multiple of `NR`).
+    const NC: usize;
+    /// Computes one tile over a packed depth block `kc` and stores it with its epilogue.
+    ///
+    /// # Safety
+    /// The kernel's CPU features must be available; `a` holds `MR·kc` packed floats, `b`
+    /// `NR·kc`; `t` describes a writable `mr × nr` block of C (and `nr` bias floats if set).
+    unsafe fn run(kc: usize, a: *const f32, b: *const f32, t: &Tile);
+}
+
+/// The largest `MR·KC` of the kernels (size of the per-thread A micro-panel buffer).
+const A_PANEL: usize = 12 * 256;
+
+/// Scalar store of a register tile `buf` (row stride `ld`) with the epilogue of `t`; the same
+/// operations and rounding as the kernels' vector stores (`α·acc`, then one FMA with the old C).
+///
+/// # Safety
+/// `t` describes a writable `mr × nr` block of C (and `nr` bias floats if set); `buf` holds at
+/// least `mr` rows of `ld ≥ nr` floats.
+pub(crate) unsafe fn store_tile_scalar(buf: &[f32], ld: usize, t: &Tile) {
+    for i in 0..t.mr {
+        for j in 0..t.nr {
+            // SAFETY: (i, j) is inside the tile by the loop bounds and the contract.
+            unsafe {
+                let cp = t.c.offset(i as isize * t.rs + j as isize * t.cs);
+                let mut v = t.alpha * buf[i * ld + j];
+                if t.cscale != 0.0 {
+                    v = t.cscale.mul_add(*cp, v);
+                }
+                if !t.bias.is_null() {
+                    v += *t.bias.add(j);
+                }
+                if t.relu {
+                    v = v.max(0.0);
+                }
+                *cp = v;
+            }
+        }
+    }
+}
+
+/// `C ← act(β·C + bias)` (the K = 0 product), never reading C when β = 0.
+///
+/// # Safety
+/// `c` addresses a writable `m × n` matrix.
+unsafe fn scale_only_raw(beta: f32, c: MatMut, m: usize, n: usize, epi: Epilogue<'_>) {
+    for i in 0..m {
+        for j in 0..n {
+            // SAFETY: (i, j) inside the m × n matrix.
+            unsafe {
+                let cp = c.at(i, j);
+                let mut v = if beta == 0.0 { 0.0 } else { beta * *cp };
+                if let Some(bias) = epi.bias {
+                    v += bias[j];
+                }
+                if epi.relu {
+                    v = v.max(0.0);
+                }
+                *cp = v;
+            }
+        }
+    }
+}
+
+/// Safe wrapper of [`scale_only_raw`] for the fallback path.
+fn scale_only(beta: f32, mut c: ArrayViewMut2<f32>, epi: Epilogue<'_>) {
+    let (m, n) = c.dim();
+    let cm = MatMut::of(&mut c);
+    // SAFETY: `cm` addresses the live, uniquely borrowed (m, n) view `c`.
+    unsafe { scale_only_raw(beta, cm, m, n, epi) }
+}
+
+/// Dispatches the packed path to the kernel's monomorphised driver.
+///
+/// # Safety
+/// `a`, `b`, `c` address live `m × k`, `k × n`, `m × n` matrices, C writable and not overlapping
+/// A or B; `kern` is available on this CPU and not [`Kernel::Fallback`].
+#[allow(clippy::too_many_arguments)]
+unsafe fn packed(
+    kern: Kernel,
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f32,
+    a: MatPtr,
+    b: MatPtr,
+    beta: f32,
+    c: MatMut,
+    epi: Epilogue<'_>,
+    threads: usize,
+) {
+    // SAFETY (all arms): forwarded contract; the kernel was clamped to an available one.
+    unsafe {
+        match kern {
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                drive::<kernel_avx512::Avx512>(m, n, k, alpha, a, b, beta, c, epi, threads)
+            }
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => drive::<kernel_avx2::Avx2>(m, n, k, alpha, a, b, beta, c, epi, threads),
+            _ => unreachable!("gemm: packed path without a SIMD kernel"),
+        }
+    }
+}
+
+/// `[start, end)` of part `w` of `total` items split into `parts` near-equal contiguous ranges.
+fn split(total: usize, parts: usize, w: usize) -> (usize, usize) {
+    (total * w / parts, total * (w + 1) / parts)
+}
+
+/// Runs `f(w)` for `w in 0..workers`, on the rayon pool when `workers > 1`.
+fn for_workers(workers: usize, f: impl Fn(usize) + Sync + Send) {
+    if workers > 1 {
+        (0..workers).into_par_iter().for_each(f);
+    } else {
+        f(0);
+    }
+}
+
+/// 64-byte aligned per-thread A micro-panel.
+#[repr(C, align(64))]
+struct APanel([f32; A_PANEL]);
+
+/// The packed driver (see the module doc for the loop nest).
+///
+/// # Safety
+/// As [`packed`], with `K`'s CPU features available.
+#[allow(clippy::too_many_arguments)]
+unsafe fn drive<K: Micro>(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f32,
+    a: MatPtr,
+    b: MatPtr,
+    beta: f32,
+    c: MatMut,
+    epi: Epilogue<'_>,
+    threads: usize,
+) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        // SAFETY: forwarded contract.
+        unsafe { scale_only_raw(beta, c, m, n, epi) };
+        return;
+    }
+    debug_assert!(K::MR * K::KC <= A_PANEL && K::NC % K::NR == 0);
+    let (mr_max, nr_max) = (K::MR, K::NR);
+    let nc_max = K::NC.min(n.div_ceil(nr_max) * nr_max);
+    let kc_max = K::KC.min(k);
+    // The packed-B buffer, 64-byte aligned inside the Vec.
+    let mut bvec = B_BUF.with(Cell::take);
+    let need = kc_max * nc_max + 16;
+    if bvec.len() < need {
+        bvec = vec![0.0; need];
+    }
+    let align = bvec.as_ptr().align_offset(64).min(15);
+    let bbuf = BufPtr(bvec[align..].as_mut_ptr());
+    let bias = epi.bias.map_or(std::ptr::null(), <[f32]>::as_ptr);
+    let bias = BufPtr(bias.cast_mut());
+    let mp = m.div_ceil(mr_max);
+
+    for jc in (0..n).step_by(nc_max) {
+        let nc = nc_max.min(n - jc);
+        let np = nc.div_ceil(nr_max);
+        for pc in (0..k).step_by(kc_max) {
+            let kc = kc_max.min(k - pc);
+            let (first, last) = (pc == 0, pc + kc == k);
+            // Pack B[pc..pc+kc, jc..jc+nc], micro-panels split across the threads.
+            let pw = threads.min(np);
+            for_workers(pw, |w| {
+                let (p0, p1) = split(np, pw, w);
+                for jp in p0..p1 {
+                    let j = jp * nr_max;
+                    // SAFETY: the block B[pc.., jc + j..] of kc × nr lies inside B; panel jp of
+                    // the buffer (kc·NR floats at jp·kc·NR) lies inside it (need ≥ kc·nc_max)
+                    // and is written by this worker only.
+                    unsafe {
+                        let src = MatPtr {
+                            ptr: b.at(pc, jc + j),
+                            ..b
+                        };
+                        pack::pack_b(
+                            src,
+                            kc,
+                            nr_max.min(nc - j),
+                            nr_max,
+                            bbuf.get().add(jp * kc * nr_max),
+                        );
+                    }
+                }
+            });
+            // Split the mp × np tiles by row panels, or by column panels when that balances
+            // better (short outputs); the split never changes any sum's order.
+            let by_rows = mp.div_ceil(threads) * np <= np.div_ceil(threads) * mp;
+            let cw = threads.min(if by_rows { mp } else { np });
+            for_workers(cw, |w| {
+                let ((r0, r1), (c0, c1)) = if by_rows {
+                    (split(mp, cw, w), (0, np))
+                } else {
+                    ((0, mp), split(np, cw, w))
+                };
+                let mut apanel = APanel([0.0; A_PANEL]);
+                let ap = apanel.0.as_mut_ptr();
+                let bb = bbuf.get().cast_const();
+                for ip in r0..r1 {
+                    let i = ip * mr_max;
+                    let mr = mr_max.min(m - i);
+                    // SAFETY: A[i.., pc..] of mr × kc lies inside A; the panel buffer holds
+                    // MR·KC ≥ MR·kc floats.
+                    unsafe {
+                        let src = MatPtr {
+                            ptr: a.at(i, pc),
+                            ..a
+                        };
+                        pack::pack_a(src, mr, kc, mr_max, ap);
+                    }
+                    for jp in c0..c1 {
+                        let j = jp * nr_max;
+                        let nr = nr_max.min(nc - j);
+                        // SAFETY: the tile C[i..i+mr, jc+j..jc+j+nr] lies inside C and belongs
+                        // to this worker alone (disjoint row or column panel ranges); the bias
+                        // has n ≥ jc + j + nr floats; the packed panels were written above
+                        // (the packing loop has joined). K's features are available (contract).
+                        unsafe {
+                            let t = Tile {
+                                c: c.at(i, jc + j),
+                                rs: c.rs,
+                                cs: c.cs,
+                                mr,
+                                nr,
+                                alpha,
+                                cscale: if first { beta } else { 1.0 },
+                                bias: if first && !bias.get().is_null() {
+                                    bias.get().add(jc + j).cast_const()
+                                } else {
+                                    std::ptr::null()
+                                },
+                                relu: last && epi.relu,
+                            };
+                            K::run(kc, ap, bb.add(jp * kc * nr_max), &t);
+                        }
+                    }
+                }
+            });
+        }
+    }
+    B_BUF.with(|cell| {
+        let old = cell.take();
+        cell.set(if old.len() > bvec.len() { old } else { bvec });
+    });
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use ndarray::Array2;
+
+    fn naive(a: &ArrayView2<f32>, b: &ArrayView2<f32>) -> Array2<f32> {
+        let (m, k) = a.dim();
+        let n = b.dim().1;
+        Array2::from_shape_fn((m, n), |(i, j)| (0..k).map(|p| a[[i, p]] * b[[p, j]]).sum())
+    }
+
+    #[test]
+    fn strided_and_parallel_match_naive() {
+        let a = Array2::from_shape_fn((300, 70), |(i, j)| ((i * 7 + j * 3) % 11) as f32 - 5.0);
+        let b = Array2::from_shape_fn((120, 70), |(i, j)| ((i * 5 + j) % 13) as f32 * 0.1);
+        // a · bᵀ with bᵀ as a strided view; big enough to go parallel.
+        let mut c = Array2::from_elem((300, 120), 1.0);
+        gemm(2.0, a.view(), b.t(), 1.0, c.view_mut());
+        let r = naive(&a.view(), &b.t());
+        for ((i, j), v) in c.indexed_iter() {
+            assert!((v - (2.0 * r[[i, j]] + 1.0)).abs() < 1e-3, "{i} {j}");
+        }
+        // short wide output goes through the column split
+        let a1 = a.slice(ndarray::s![..4, ..]);
+        let bb = Array2::from_shape_fn((70, 9000), |(i, j)| ((i + j) % 5) as f32);
+        let mut c1 = Array2::zeros((4, 9000));
+        gemm(1.0, a1, bb.view(), 0.0, c1.view_mut());
+        let r1 = naive(&a1, &bb.view());
+        assert!(c1.iter().zip(r1.iter()).all(|(x, y)| (x - y).abs() < 1e-3));
+    }
+}
