@@ -6,8 +6,9 @@
 //!   `∂L/∂X = G·W`, `∂L/∂W = Gᵀ·X`, `∂L/∂b = Σ_rows G`.
 //! * `linear_relu`: `Y = max(X·Wᵀ + b, 0)`; the same rules with `G` replaced by `G ⊙ [Y > 0]`.
 //!
-//! Transposes are strided views handed to `sgemm` (no copies); gradients that already have a
-//! buffer are accumulated in place with `β = 1`.
+//! Transposes are strided views handed to the GEMM (no copies); gradients that already have a
+//! buffer are accumulated in place with `β = 1`. The linear ops' bias add and ReLU are fused into
+//! the GEMM's store ([`crate::gemm::Epilogue`]), so their output is written exactly once.
 
 use std::sync::Arc;
 
@@ -15,7 +16,7 @@ use ndarray::{Axis, Ix2, IxDyn};
 use rayon::prelude::*;
 
 use crate::error::shape_err;
-use crate::gemm::gemm;
+use crate::gemm::{gemm, gemm_ex, gemm_new, Epilogue};
 use crate::graph::Sink;
 use crate::{Array, Result, Var};
 
@@ -183,7 +184,7 @@ impl<'g> Var<'g> {
     }
 
     /// Fused `Y = relu(X·Wᵀ + b)`: one node instead of a linear and a relu node. The ReLU is applied
-    /// in place on the product and the backward pass masks `∂L/∂Y` with `Y > 0` (equivalent to the
+    /// by the GEMM when it stores the product and the backward pass masks `∂L/∂Y` with `Y > 0` (equivalent to the
     /// pre-activation being positive) before the two products, so the results equal
     /// `self.linear(w, b)?.relu()` exactly.
     ///
@@ -208,29 +209,21 @@ impl<'g> Var<'g> {
         let bv = self.bias_value(op, b.as_ref(), &sw, out_f)?;
         let mut out_shape = sx.clone();
         *out_shape.last_mut().unwrap_or(&mut 0) = out_f;
-        // With a bias the output starts as the bias rows (written once, no zero fill), β = 1.
-        let (mut y, beta) = match &bv {
-            Some(bv) => (
-                bias_rows(bv, rows).map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?,
-                1.0,
-            ),
-            None => (Array::zeros(IxDyn(&[rows, out_f])), 0.0),
-        };
-        {
+        // One GEMM writes the output once, with the bias add and the ReLU fused into its store
+        // (no zero fill, no bias rows, no separate ReLU pass).
+        let bias = bv.as_deref().map(bias_vec);
+        let y = {
             let x2 = as2(&x, rows, in_f).ok_or_else(|| shape_err(op, &sx, &sw, "layout"))?;
             let w2 = wv
                 .view()
                 .into_dimensionality::<Ix2>()
                 .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-            let y2 = y
-                .view_mut()
-                .into_dimensionality::<Ix2>()
-                .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
-            gemm(1.0, x2, w2.t(), beta, y2);
-        }
-        if relu {
-            relu_inplace(&mut y);
-        }
+            let epi = Epilogue {
+                bias: bias.as_deref(),
+                relu,
+            };
+            gemm_new(1.0, x2, w2.t(), epi).into_dyn()
+        };
         let y = y
             .into_shape_with_order(IxDyn(&out_shape))
             .map_err(|e| shape_err(op, &sx, &sw, e.to_string()))?;
@@ -294,7 +287,7 @@ impl<'g> Var<'g> {
 
 /// Several column blocks of one weight in one node, with an optional ReLU:
 /// `Y = act(Y₀ + Σᵢ Xᵢ·W[:, cᵢ..cᵢ+inᵢ]ᵀ + b)` for `parts = [(Xᵢ, cᵢ)]`. The output is written
-/// once (from `Y₀` or the bias rows) and every part's GEMM accumulates into it, so a layer split
+/// once (a copy of `Y₀`, or the first part's GEMM) and every further part's GEMM accumulates into it, so a layer split
 /// into several inputs costs no copies of the partial sums and no separate ReLU pass. Equal to a
 /// chain of [`Var::linear_cols`] followed by [`Var::relu`], up to rounding.
 ///
@@ -361,40 +354,38 @@ pub fn linear_cols_multi<'g>(
         }
         None => None,
     };
-    // The output starts as Y₀ (+ b), or the bias rows, or zeros; every part then adds onto it.
-    let mut y = match (&iv, &bv) {
-        (Some(iv), bv) => {
-            let mut y = iv.as_standard_layout().into_owned();
-            if let Some(bv) = bv {
-                let b1 = bv
-                    .view()
-                    .into_shape_with_order((1, out_f))
-                    .map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?;
-                y += &b1;
-            }
-            y
-        }
-        (None, Some(bv)) => {
-            bias_rows(bv, rows).map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?
-        }
-        (None, None) => Array::zeros(IxDyn(&[rows, out_f])),
+    // The output starts as a copy of Y₀ (or is written by the first part's GEMM); every part's
+    // GEMM accumulates onto it. The bias is fused into the first part's store and the ReLU into
+    // the last part's.
+    let bias = bv.as_deref().map(bias_vec);
+    let mut y: Option<ndarray::Array2<f32>> = match &iv {
+        Some(iv) => Some(
+            iv.view()
+                .into_dimensionality::<Ix2>()
+                .map_err(|e| shape_err(op, &[rows, out_f], iv.shape(), e.to_string()))?
+                .to_owned(),
+        ),
+        None => None,
     };
     {
         let w2 = as2(&wv, out_f, sw[1]).ok_or_else(|| shape_err(op, &sw, &sw, "layout"))?;
-        let mut y2 = y
-            .view_mut()
-            .into_dimensionality::<Ix2>()
-            .map_err(|e| shape_err(op, &[rows, out_f], &sw, e.to_string()))?;
-        for (_, xv, c0, in_f) in &xs {
+        for (pi, (_, xv, c0, in_f)) in xs.iter().enumerate() {
             let x2 =
                 as2(xv, rows, *in_f).ok_or_else(|| shape_err(op, xv.shape(), &sw, "layout"))?;
             let wc = w2.slice_axis(Axis(1), ndarray::Slice::from(*c0..c0 + in_f));
-            gemm(1.0, x2, wc.t(), 1.0, y2.view_mut());
+            let epi = Epilogue {
+                bias: if pi == 0 { bias.as_deref() } else { None },
+                relu: relu && pi + 1 == xs.len(),
+            };
+            match &mut y {
+                Some(y) => gemm_ex(1.0, x2, wc.t(), 1.0, y.view_mut(), epi),
+                None => y = Some(gemm_new(1.0, x2, wc.t(), epi)),
+            }
         }
     }
-    if relu {
-        relu_inplace(&mut y);
-    }
+    let y = y
+        .map(ndarray::Array2::into_dyn)
+        .unwrap_or_else(|| Array::zeros(IxDyn(&[rows, out_f])));
     let iw = w.id;
     let ib = b.map(|bb| bb.id);
     let ii = init.map(|v| v.id);
@@ -436,15 +427,9 @@ pub fn linear_cols_multi<'g>(
     }))
 }
 
-/// `rows` copies of the bias `[out]` as a `[rows, out]` array: the start of a linear op's output,
-/// written once (no zero fill), which the GEMMs then accumulate into with β = 1.
-fn bias_rows(bv: &Array, rows: usize) -> std::result::Result<Array, ndarray::ShapeError> {
-    let b1: Vec<f32> = bv.iter().copied().collect();
-    let mut v = Vec::with_capacity(rows * b1.len());
-    for _ in 0..rows {
-        v.extend_from_slice(&b1);
-    }
-    Array::from_shape_vec(IxDyn(&[rows, b1.len()]), v)
+/// The bias `[out]` as a contiguous slice for the GEMM epilogue.
+fn bias_vec(bv: &Array) -> Vec<f32> {
+    bv.iter().copied().collect()
 }
 
 /// Pushes the output `y` of a linear op (already ReLU'd when `relu`) with parents `parents`. The
@@ -467,15 +452,6 @@ fn push_linear<'g>(
         Some(yv) => back(&relu_mask(g, yv), s),
         None => back(g, s),
     })
-}
-
-/// `y ← max(y, 0)` in place, parallel above [`crate::par::PAR_MIN_ELEMS`].
-fn relu_inplace(y: &mut Array) {
-    if y.len() >= crate::par::PAR_MIN_ELEMS && rayon::current_num_threads() > 1 {
-        y.par_mapv_inplace(|v| v.max(0.0));
-    } else {
-        y.mapv_inplace(|v| v.max(0.0));
-    }
 }
 
 /// `g · [y > 0]` elementwise (a new array, every element written once).
