@@ -24,6 +24,19 @@ fn loadavg() -> String {
         .unwrap_or_else(|_| "n/a".into())
 }
 
+/// CPU time (ns) of all this process's threads so far, from `/proc/self/task/*/schedstat`
+/// (0 where unavailable). Unlike wall time it excludes time spent waiting for a CPU, so it shows
+/// what the kernel does when it runs, even on a loaded machine.
+fn cpu_ns() -> u64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return 0;
+    };
+    dir.filter_map(|e| e.ok())
+        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next().and_then(|v| v.parse::<u64>().ok()))
+        .sum()
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
@@ -95,13 +108,16 @@ fn main() {
         if tb { " B=transposed view" } else { "" },
         loadavg()
     );
-    let run = |kern: Kernel, reps: usize, c: &mut Array2<f32>| -> f64 {
+    // (wall seconds, CPU seconds of all threads) per call.
+    let run = |kern: Kernel, reps: usize, c: &mut Array2<f32>| -> (f64, f64) {
         pool.install(|| {
+            let cpu0 = cpu_ns();
             let t = Instant::now();
             for _ in 0..reps {
                 gemm_with(kern, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
             }
-            t.elapsed().as_secs_f64() / reps as f64
+            let wall = t.elapsed().as_secs_f64() / reps as f64;
+            (wall, (cpu_ns() - cpu0) as f64 * 1e-9 / reps as f64)
         })
     };
     // Warm-up and repetition count per path (≥ 50 ms per sample).
@@ -109,14 +125,17 @@ fn main() {
         .iter()
         .map(|(kern, _)| {
             run(*kern, 1, &mut c);
-            let one = run(*kern, 1, &mut c).max(1e-7);
+            let one = run(*kern, 1, &mut c).0.max(1e-7);
             ((0.05 / one).ceil() as usize).max(1)
         })
         .collect();
     let mut times = vec![Vec::new(); paths.len()];
+    let mut cpu = vec![Vec::new(); paths.len()];
     for _ in 0..samples {
         for (i, (kern, _)) in paths.iter().enumerate() {
-            times[i].push(run(*kern, reps[i], &mut c));
+            let (w, t) = run(*kern, reps[i], &mut c);
+            times[i].push(w);
+            cpu[i].push(t);
         }
     }
     // Agreement of the two paths on this product.
@@ -139,16 +158,19 @@ fn main() {
         .zip(c1.iter())
         .map(|(x, y)| (x - y).abs())
         .fold(0f32, f32::max);
-    println!("| path | median ms | min ms | GFLOP/s (median) | samples × reps |");
-    println!("|---|---|---|---|---|");
+    println!(
+        "| path | median ms | min ms | GFLOP/s (median) | CPU ms (median, all threads) | samples × reps |"
+    );
+    println!("|---|---|---|---|---|---|");
     let med: Vec<f64> = times.iter().map(|t| median(t.clone())).collect();
     for (i, (_, name)) in paths.iter().enumerate() {
         let min = times[i].iter().copied().fold(f64::INFINITY, f64::min);
         println!(
-            "| {name} | {:.3} | {:.3} | {:.1} | {samples} × {} |",
+            "| {name} | {:.3} | {:.3} | {:.1} | {:.3} | {samples} × {} |",
             med[i] * 1e3,
             min * 1e3,
             flops / med[i] / 1e9,
+            median(cpu[i].clone()) * 1e3,
             reps[i]
         );
     }

@@ -96,7 +96,12 @@ unsafe fn kernel(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
             (zero, zero)
         }
     };
-    for (i, row) in acc.iter().enumerate().take(t.mr) {
+    // A constant-trip loop with an early exit (not `take(mr)`), so that it is unrolled and the
+    // accumulators are stored straight from their registers.
+    for (i, row) in acc.iter().enumerate() {
+        if i >= t.mr {
+            break;
+        }
         // SAFETY: row i < mr of the tile; with cs = 1 its nr elements are contiguous from
         // c + i·rs, and the masks cover exactly the first nr of the 32 lanes.
         unsafe {

@@ -430,7 +430,7 @@ pub(crate) trait Micro {
 }
 
 /// The largest `MR·KC` of the kernels (size of the per-thread A micro-panel buffer).
-const A_PANEL: usize = 12 * 256;
+const A_PANEL: usize = 12 * 512;
 
 /// Scalar store of a register tile `buf` (row stride `ld`) with the epilogue of `t`; the same
 /// operations and rounding as the kernels' vector stores (`α·acc`, then one FMA with the old C).
@@ -542,6 +542,16 @@ fn for_workers(workers: usize, f: impl Fn(usize) + Sync + Send) {
 #[repr(C, align(64))]
 struct APanel([f32; A_PANEL]);
 
+/// TEMPORARY tuning hook: `BIPOSE_GEMM_KC` / `BIPOSE_GEMM_NC`.
+fn tune(kc: usize, nc: usize) -> (usize, usize) {
+    static T: OnceLock<(Option<usize>, Option<usize>)> = OnceLock::new();
+    let t = T.get_or_init(|| {
+        let g = |v: &str| std::env::var(v).ok().and_then(|s| s.parse().ok());
+        (g("BIPOSE_GEMM_KC"), g("BIPOSE_GEMM_NC"))
+    });
+    (t.0.unwrap_or(kc).min(512), t.1.unwrap_or(nc))
+}
+
 /// The packed driver (see the module doc for the loop nest).
 ///
 /// # Safety
@@ -569,8 +579,9 @@ unsafe fn drive<K: Micro>(
     }
     debug_assert!(K::MR * K::KC <= A_PANEL && K::NC % K::NR == 0);
     let (mr_max, nr_max) = (K::MR, K::NR);
-    let nc_max = K::NC.min(n.div_ceil(nr_max) * nr_max);
-    let kc_max = K::KC.min(k);
+    let (kc_cfg, nc_cfg) = tune(K::KC, K::NC);
+    let nc_max = nc_cfg.min(n.div_ceil(nr_max) * nr_max);
+    let kc_max = kc_cfg.min(k);
     // The packed-B buffer, 64-byte aligned inside the Vec.
     let mut bvec = B_BUF.with(Cell::take);
     let need = kc_max * nc_max + 16;
