@@ -66,7 +66,6 @@ fn main() {
     let mut samples = 9usize;
     let (mut ta, mut tb) = (false, false);
     let mut ours = Kernel::Avx512;
-    let mut compare: Vec<(usize, usize, bool)> = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut num = |name: &str| -> usize {
@@ -81,17 +80,6 @@ fn main() {
             "--threads" => threads = num("--threads"),
             "--samples" => samples = num("--samples").max(7),
             "--ta" => ta = true,
-            "--compare" => {
-                compare = it
-                    .next()
-                    .unwrap()
-                    .split(';')
-                    .map(|c| {
-                        let v: Vec<usize> = c.split(',').map(|x| x.parse().unwrap()).collect();
-                        (v[0], v[1], v[2] != 0)
-                    })
-                    .collect()
-            }
             "--tb" => tb = true,
             "--kernel" => {
                 ours = match it.next().map(String::as_str) {
@@ -113,36 +101,6 @@ fn main() {
     let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
     let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
     let mut c = Array2::<f32>::zeros((m, n));
-    if !compare.is_empty() {
-        let mut cpu = vec![Vec::new(); compare.len()];
-        let mut wall = vec![Vec::new(); compare.len()];
-        for _ in 0..samples {
-            for (i, &(kc, nc, d)) in compare.iter().enumerate() {
-                bipose_tensor::gemm::set_tuning(kc, nc, d);
-                pool.install(|| {
-                    gemm_with(ours, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
-                    let c0 = cpu_ns();
-                    let t = Instant::now();
-                    for _ in 0..5 {
-                        gemm_with(ours, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
-                    }
-                    wall[i].push(t.elapsed().as_secs_f64() / 5.0);
-                    cpu[i].push((cpu_ns() - c0) as f64 * 1e-9 / 5.0);
-                });
-            }
-        }
-        let flops = 2.0 * (m as f64) * (k as f64) * (n as f64);
-        for (i, cfg) in compare.iter().enumerate() {
-            let mn = wall[i].iter().copied().fold(f64::INFINITY, f64::min);
-            println!(
-                "{cfg:?}: cpu-median {:.1} GFLOP/cpu-s, wall-min {:.1} GFLOP/s, wall-median {:.1}",
-                flops / median(cpu[i].clone()) / 1e9,
-                flops / mn / 1e9,
-                flops / median(wall[i].clone()) / 1e9
-            );
-        }
-        return;
-    }
     let flops = 2.0 * (m as f64) * (k as f64) * (n as f64);
     let paths = [
         (ours, format!("ours ({ours:?})")),

@@ -21,48 +21,30 @@ impl Micro for Avx2 {
     const NC: usize = 512;
 
     #[inline(always)]
-    unsafe fn run(kc: usize, a: *const f32, lda: Option<isize>, b: *const f32, t: &Tile) {
+    unsafe fn run(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
         // SAFETY: the driver only selects this kernel after `is_x86_feature_detected!` reported
         // both "avx2" and "fma"; the pointer contract is forwarded unchanged.
-        unsafe {
-            match lda {
-                None => kernel::<false>(kc, a, 0, b, t),
-                Some(lda) => kernel::<true>(kc, a, lda, b, t),
-            }
-        }
+        unsafe { kernel(kc, a, b, t) }
     }
 }
 
 /// `t ← epilogue(Σ_p a[p·6 + i] · b[p·16 + j])` for the `t.mr × t.nr` tile.
 ///
 /// # Safety
-/// AVX2 and FMA must be available; `a` must hold the packed `6·kc` floats (`DIRECT = false`), or
-/// (`DIRECT = true`) address a full 6-row block of A with unit column stride and row stride
-/// `lda`; `b` `16·kc` floats; `t` must
+/// AVX2 and FMA must be available; `a` must hold `6·kc` floats, `b` `16·kc` floats; `t` must
 /// describe a writable `mr × nr` block of C (and `t.bias`, when not null, `nr` readable floats).
 #[target_feature(enable = "avx2,fma")]
-unsafe fn kernel<const DIRECT: bool>(
-    kc: usize,
-    a: *const f32,
-    lda: isize,
-    b: *const f32,
-    t: &Tile,
-) {
+unsafe fn kernel(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
     let mut acc = [[_mm256_setzero_ps(); 2]; MR];
-    // SAFETY: reads stay inside the packed panels, or the A block (i < MR, p < kc), per the
-    // contract.
+    // SAFETY: reads stay inside the packed panels (p < kc), per the contract.
     unsafe {
         for p in 0..kc {
             let bp = b.add(p * NR);
             let b0 = _mm256_loadu_ps(bp);
             let b1 = _mm256_loadu_ps(bp.add(8));
-            let ap = if DIRECT { a.add(p) } else { a.add(p * MR) };
+            let ap = a.add(p * MR);
             for (i, row) in acc.iter_mut().enumerate() {
-                let ai = if DIRECT {
-                    _mm256_broadcast_ss(&*ap.offset(i as isize * lda))
-                } else {
-                    _mm256_broadcast_ss(&*ap.add(i))
-                };
+                let ai = _mm256_broadcast_ss(&*ap.add(i));
                 row[0] = _mm256_fmadd_ps(ai, b0, row[0]);
                 row[1] = _mm256_fmadd_ps(ai, b1, row[1]);
             }

@@ -26,48 +26,30 @@ impl Micro for Avx512 {
     const NC: usize = 512;
 
     #[inline(always)]
-    unsafe fn run(kc: usize, a: *const f32, lda: Option<isize>, b: *const f32, t: &Tile) {
+    unsafe fn run(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
         // SAFETY: the driver only selects this kernel after `is_x86_feature_detected!("avx512f")`
         // returned true; the pointer contract is forwarded unchanged.
-        unsafe {
-            match lda {
-                None => kernel::<false>(kc, a, 0, b, t),
-                Some(lda) => kernel::<true>(kc, a, lda, b, t),
-            }
-        }
+        unsafe { kernel(kc, a, b, t) }
     }
 }
 
 /// `t ← epilogue(Σ_p a[p·12 + i] · b[p·32 + j])` for the `t.mr × t.nr` tile.
 ///
 /// # Safety
-/// AVX-512F must be available; `a` must hold the packed `12·kc` floats (`DIRECT = false`), or
-/// (`DIRECT = true`) address a full 12-row block of A with unit column stride and row stride
-/// `lda`; `b` `32·kc` floats; `t` must
+/// AVX-512F must be available; `a` must hold `12·kc` floats, `b` `32·kc` floats; `t` must
 /// describe a writable `mr × nr` block of C (and `t.bias`, when not null, `nr` readable floats).
 #[target_feature(enable = "avx512f")]
-unsafe fn kernel<const DIRECT: bool>(
-    kc: usize,
-    a: *const f32,
-    lda: isize,
-    b: *const f32,
-    t: &Tile,
-) {
+unsafe fn kernel(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
     let mut acc = [[_mm512_setzero_ps(); 2]; MR];
-    // SAFETY: reads stay inside the packed panels, or the A block (i < MR, p < kc), per the
-    // contract.
+    // SAFETY: reads stay inside the packed panels (p < kc), per the contract.
     unsafe {
         for p in 0..kc {
             let bp = b.add(p * NR);
             let b0 = _mm512_loadu_ps(bp);
             let b1 = _mm512_loadu_ps(bp.add(16));
-            let ap = if DIRECT { a.add(p) } else { a.add(p * MR) };
+            let ap = a.add(p * MR);
             for (i, row) in acc.iter_mut().enumerate() {
-                let ai = if DIRECT {
-                    _mm512_set1_ps(*ap.offset(i as isize * lda))
-                } else {
-                    _mm512_set1_ps(*ap.add(i))
-                };
+                let ai = _mm512_set1_ps(*ap.add(i));
                 row[0] = _mm512_fmadd_ps(ai, b0, row[0]);
                 row[1] = _mm512_fmadd_ps(ai, b1, row[1]);
             }

@@ -421,19 +421,16 @@ pub(crate) trait Micro {
     const KC: usize;
     /// Column block (a multiple of `NR`).
     const NC: usize;
-    /// Computes one tile over a depth block `kc` and stores it with its epilogue. A is the packed
-    /// micro-panel (`lda = None`) or, for a full `MR`-row block of a row-major A, read in place
-    /// (`lda = Some(row stride)`, unit column stride).
+    /// Computes one tile over a packed depth block `kc` and stores it with its epilogue.
     ///
     /// # Safety
-    /// The kernel's CPU features must be available; `a` holds `MR·kc` packed floats (or addresses
-    /// an `MR × kc` block with row stride `lda` and unit column stride), `b` holds `NR·kc`; `t`
-    /// describes a writable `mr × nr` block of C (and `nr` bias floats if set).
-    unsafe fn run(kc: usize, a: *const f32, lda: Option<isize>, b: *const f32, t: &Tile);
+    /// The kernel's CPU features must be available; `a` holds `MR·kc` packed floats, `b`
+    /// `NR·kc`; `t` describes a writable `mr × nr` block of C (and `nr` bias floats if set).
+    unsafe fn run(kc: usize, a: *const f32, b: *const f32, t: &Tile);
 }
 
 /// The largest `MR·KC` of the kernels (size of the per-thread A micro-panel buffer).
-const A_PANEL: usize = 12 * 512;
+const A_PANEL: usize = 12 * 256;
 
 /// Scalar store of a register tile `buf` (row stride `ld`) with the epilogue of `t`; the same
 /// operations and rounding as the kernels' vector stores (`α·acc`, then one FMA with the old C).
@@ -545,28 +542,6 @@ fn for_workers(workers: usize, f: impl Fn(usize) + Sync + Send) {
 #[repr(C, align(64))]
 struct APanel([f32; A_PANEL]);
 
-/// TEMPORARY tuning hook for the benchmark: depth block, column block, direct-A flag
-/// (0 = defaults).
-#[doc(hidden)]
-pub fn set_tuning(kc: usize, nc: usize, direct_a: bool) {
-    use std::sync::atomic::Ordering::Relaxed;
-    TUNE_KC.store(kc, Relaxed);
-    TUNE_NC.store(nc, Relaxed);
-    TUNE_DIRECT.store(direct_a, Relaxed);
-}
-static TUNE_KC: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-static TUNE_NC: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-static TUNE_DIRECT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
-
-fn tune(kc: usize, nc: usize) -> (usize, usize) {
-    use std::sync::atomic::Ordering::Relaxed;
-    let (k2, n2) = (TUNE_KC.load(Relaxed), TUNE_NC.load(Relaxed));
-    (
-        if k2 == 0 { kc } else { k2.min(512) },
-        if n2 == 0 { nc } else { n2 },
-    )
-}
-
 /// The packed driver (see the module doc for the loop nest).
 ///
 /// # Safety
@@ -594,9 +569,8 @@ unsafe fn drive<K: Micro>(
     }
     debug_assert!(K::MR * K::KC <= A_PANEL && K::NC % K::NR == 0);
     let (mr_max, nr_max) = (K::MR, K::NR);
-    let (kc_cfg, nc_cfg) = tune(K::KC, K::NC);
-    let nc_max = nc_cfg.min(n.div_ceil(nr_max) * nr_max);
-    let kc_max = kc_cfg.min(k);
+    let nc_max = K::NC.min(n.div_ceil(nr_max) * nr_max);
+    let kc_max = K::KC.min(k);
     // The packed-B buffer, 64-byte aligned inside the Vec.
     let mut bvec = B_BUF.with(Cell::take);
     let need = kc_max * nc_max + 16;
@@ -655,33 +629,22 @@ unsafe fn drive<K: Micro>(
                 for ip in r0..r1 {
                     let i = ip * mr_max;
                     let mr = mr_max.min(m - i);
-                    // A full row panel of a row-major A is read in place (its MR rows stay in
-                    // L1 across the column panels); others are packed.
-                    let direct = a.cs == 1
-                        && mr == mr_max
-                        && TUNE_DIRECT.load(std::sync::atomic::Ordering::Relaxed);
                     // SAFETY: A[i.., pc..] of mr × kc lies inside A; the panel buffer holds
                     // MR·KC ≥ MR·kc floats.
-                    let (a_tile, lda) = unsafe {
-                        if direct {
-                            (a.at(i, pc), Some(a.rs))
-                        } else {
-                            let src = MatPtr {
-                                ptr: a.at(i, pc),
-                                ..a
-                            };
-                            pack::pack_a(src, mr, kc, mr_max, ap);
-                            (ap.cast_const(), None)
-                        }
-                    };
+                    unsafe {
+                        let src = MatPtr {
+                            ptr: a.at(i, pc),
+                            ..a
+                        };
+                        pack::pack_a(src, mr, kc, mr_max, ap);
+                    }
                     for jp in c0..c1 {
                         let j = jp * nr_max;
                         let nr = nr_max.min(nc - j);
                         // SAFETY: the tile C[i..i+mr, jc+j..jc+j+nr] lies inside C and belongs
                         // to this worker alone (disjoint row or column panel ranges); the bias
                         // has n ≥ jc + j + nr floats; the packed panels were written above
-                        // (the packing loop has joined), or A is read in place as a full
-                        // MR × kc block with unit column stride. K's features are available.
+                        // (the packing loop has joined). K's features are available (contract).
                         unsafe {
                             let t = Tile {
                                 c: c.at(i, jc + j),
@@ -698,7 +661,7 @@ unsafe fn drive<K: Micro>(
                                 },
                                 relu: last && epi.relu,
                             };
-                            K::run(kc, a_tile, lda, bb.add(jp * kc * nr_max), &t);
+                            K::run(kc, ap, bb.add(jp * kc * nr_max), &t);
                         }
                     }
                 }
