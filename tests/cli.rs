@@ -727,3 +727,233 @@ fn run_with_set(args: &[&str], set: &str) -> Output {
     v.extend(["--set", set]);
     run(&v)
 }
+
+/// `Some(paths)` when every path exists; else skip (`None`), or fail when
+/// `BIPOSE_REQUIRE_DATA=1`.
+fn require_data(paths: &[PathBuf]) -> Option<()> {
+    let missing: Vec<String> = paths
+        .iter()
+        .filter(|p| !p.exists())
+        .map(|p| p.display().to_string())
+        .collect();
+    if missing.is_empty() {
+        return Some(());
+    }
+    assert!(
+        std::env::var("BIPOSE_REQUIRE_DATA").as_deref() != Ok("1"),
+        "BIPOSE_REQUIRE_DATA=1 but missing: {missing:?}"
+    );
+    eprintln!("skipping: not found: {missing:?}");
+    None
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// W14: `bipose eval --results` on bop_toolkit's MegaPose LM-O CSV gives bop_toolkit's
+/// AR_MSSD and AR_MSPD in `table.json` (`bop19`); LM-O in shared data has no depth images, so
+/// VSD is skipped with the reason, and the ADD tables are still there. `--dataset lmo` is not
+/// a name `DatasetArg::parse` accepts; `occ-linemod` is LM-O's.
+#[test]
+fn bop19_ar_of_megapose_on_lmo_matches_bop_toolkit() {
+    let lmo = shared().join("lmo");
+    let results = shared().join("bop-results");
+    let csv = std::fs::read_dir(&results).ok().and_then(|rd| {
+        let mut v: Vec<PathBuf> = rd
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("cnos-fastsammegapose_lmo-test_"))
+            })
+            .collect();
+        v.sort();
+        v.into_iter().next()
+    });
+    let csv = csv.unwrap_or_else(|| results.join("cnos-fastsammegapose_lmo-test_<uuid>.csv"));
+    if require_data(&[lmo.join("test_targets_bop19.json"), csv.clone()]).is_none() {
+        return;
+    }
+    let dir = tmp("bop19-lmo");
+    let t0 = std::time::Instant::now();
+    let o = run(&[
+        "eval",
+        "--dataset",
+        "occ-linemod",
+        "--root",
+        s(&lmo),
+        "--results",
+        s(&csv),
+        "--out",
+        s(&dir.join("t")),
+    ]);
+    let secs = t0.elapsed().as_secs_f64();
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{out}\n{err}");
+    eprintln!("bipose eval (ADD + BOP19 MSSD/MSPD of 1445 LM-O targets): {secs:.1} s\n{err}");
+    let t = json(&dir.join("t/table.json"));
+    let b = &t["bop19"];
+    let ar_mssd = b["mssd"]["ar"].as_f64().unwrap();
+    let ar_mspd = b["mspd"]["ar"].as_f64().unwrap();
+    assert!((ar_mssd - 0.49411764705882344).abs() < 1e-9, "{ar_mssd}");
+    assert!((ar_mspd - 0.6067128027681661).abs() < 1e-9, "{ar_mspd}");
+    assert!(b["vsd"].is_null() && b["ar"].is_null(), "{}", b["vsd"]);
+    let why = b["vsd_skipped"].as_str().unwrap();
+    assert!(why.contains("no test depth"), "{why}");
+    assert!(err.contains("VSD skipped"), "{err}");
+    // Per object and per threshold.
+    assert_eq!(b["mssd"]["per_object"].as_object().unwrap().len(), 8);
+    assert_eq!(b["mspd"]["recalls"].as_array().unwrap().len(), 10);
+    assert!(t["bop19_skipped"].is_null());
+    // Printed beside the ADD table, and the ADD table is unchanged in shape.
+    assert!(out.contains("AR_MSSD 0.4941") && out.contains("AR_MSPD 0.6067"), "{out}");
+    assert!(out.contains("| ALL | 1445 | - | 0.4941 | 0.6067 | - |"), "{out}");
+    assert!(out.contains("ADD(-S)<0.1d ALL"), "{out}");
+    assert_eq!(t["all"]["count"].as_u64(), Some(1445));
+    let png = image::open(dir.join("t/bop_recall.png")).unwrap();
+    assert!(png.width() > 600);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// One line of a BOP19 results CSV for a GT entry of `scene_gt.json`, t shifted by `dz` mm.
+fn gt_line(scene: u32, im: &str, g: &serde_json::Value, dz: f64) -> String {
+    let nums = |v: &serde_json::Value| -> Vec<f64> {
+        v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    };
+    let r = nums(&g["cam_R_m2c"]);
+    let mut t = nums(&g["cam_t_m2c"]);
+    t[2] += dz;
+    let join = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" ");
+    format!(
+        "{scene},{im},{},1.0,{},{},-1",
+        g["obj_id"].as_u64().unwrap(),
+        join(&r),
+        join(&t)
+    )
+}
+
+/// Every GT instance of `data/test` as a results CSV, t_z + `dz` mm.
+fn gt_csv(data: &Path, path: &Path, dz: f64) {
+    let mut lines = vec!["scene_id,im_id,obj_id,score,R,t,time".to_string()];
+    let mut scenes: Vec<PathBuf> = std::fs::read_dir(data.join("test"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    scenes.sort();
+    for sc in scenes {
+        let scene: u32 = sc.file_name().unwrap().to_str().unwrap().parse().unwrap();
+        let gt = json(&sc.join("scene_gt.json"));
+        for (im, list) in gt.as_object().unwrap() {
+            for g in list.as_array().unwrap() {
+                lines.push(gt_line(scene, im, g, dz));
+            }
+        }
+    }
+    std::fs::write(path, lines.join("\n")).unwrap();
+}
+
+/// W14: VSD end to end on a `bipose synth` dataset with depth: its GT as results scores
+/// AR_VSD = AR_MSSD = AR_MSPD = AR = 1; the GT 20 mm further along the optical axis scores
+/// AR < 1. Bad inputs: a result for an object the dataset lacks, and `--no-bop-ar`, leave the
+/// ADD tables and say why in one line.
+#[test]
+fn bop19_vsd_on_synthetic_depth_scores_gt_one_and_a_shift_less() {
+    let dir = tmp("bop19-vsd");
+    let data = dir.join("data");
+    ok(&[
+        "synth",
+        "--models",
+        "procedural",
+        "--train",
+        "0",
+        "--test",
+        "2",
+        "--visib",
+        "0.4..0.9",
+        "--seed",
+        "14",
+        "--set",
+        "obj_ids=[1,2]",
+        "--set",
+        r#"camera={"fx": 286.0, "fy": 287.0, "cx": 160.0, "cy": 120.0, "width": 320, "height": 240}"#,
+        "--set",
+        "distance_range=[0.45,0.75]",
+        "--set",
+        "view.min_pixels=150",
+        "--out",
+        s(&data),
+    ]);
+    assert!(data.join("test/000001/depth/000000.png").is_file());
+    let ds = format!("bop:{}", s(&data));
+    let eval = |csv: &Path, out: &str, extra: &[&str]| -> (serde_json::Value, String, String) {
+        let mut args = vec![
+            "eval",
+            "--dataset",
+            &ds,
+            "--results",
+            s(csv),
+            "--out",
+            s(&dir.join(out)),
+        ];
+        args.extend(extra);
+        let o = run(&args);
+        let (so, se) = (
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        );
+        assert!(o.status.success(), "{so}\n{se}");
+        assert!(!se.contains("panicked"), "{se}");
+        (json(&dir.join(out).join("table.json")), so, se)
+    };
+    let gt = dir.join("gt.csv");
+    gt_csv(&data, &gt, 0.0);
+    let (t, out, err) = eval(&gt, "gt", &[]);
+    let b = &t["bop19"];
+    assert!(b["vsd_skipped"].is_null(), "{}\n{err}", b["vsd_skipped"]);
+    for k in ["vsd", "mssd", "mspd"] {
+        assert_eq!(b[k]["ar"].as_f64(), Some(1.0), "AR_{k}\n{out}\n{err}");
+    }
+    assert_eq!(b["ar"].as_f64(), Some(1.0));
+    assert_eq!(b["vsd"]["recalls"].as_array().unwrap().len(), 100);
+    assert_eq!(b["counts"]["valid_gt_instances"].as_u64(), Some(4));
+    assert!(out.contains("BOP19 AR 1.0000"), "{out}");
+    assert!(dir.join("gt/bop_recall.png").is_file());
+
+    let shifted = dir.join("shifted.csv");
+    gt_csv(&data, &shifted, 20.0);
+    let (t, out, _) = eval(&shifted, "shifted", &[]);
+    let b = &t["bop19"];
+    let (ar, vsd, mssd) = (
+        b["ar"].as_f64().unwrap(),
+        b["vsd"]["ar"].as_f64().unwrap(),
+        b["mssd"]["ar"].as_f64().unwrap(),
+    );
+    assert!(ar < 1.0 && vsd < 1.0 && mssd < 1.0, "AR {ar}, VSD {vsd}, MSSD {mssd}\n{out}");
+    assert!(vsd > 0.0, "{vsd}");
+
+    // A result for object 99, which the dataset lacks: one line, ADD tables as before.
+    let mut text = std::fs::read_to_string(&gt).unwrap();
+    text.push_str("\n1,0,99,1.0,1 0 0 0 1 0 0 0 1,0 0 500,-1");
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, text).unwrap();
+    let (t, out, err) = eval(&bad, "bad", &[]);
+    assert!(t["bop19"].is_null());
+    let why = t["bop19_skipped"].as_str().unwrap();
+    assert!(why.contains("99"), "{why}");
+    assert_eq!(
+        err.lines().filter(|l| l.contains("BOP19 AR not computed")).count(),
+        1,
+        "{err}"
+    );
+    assert!((t["all"]["ad_recall_pct"].as_f64().unwrap() - 100.0).abs() < 1e-9);
+    assert!(out.contains("ADD(-S)<0.1d ALL"), "{out}");
+    assert!(!dir.join("bad/bop_recall.png").exists());
+
+    let (t, _, _) = eval(&gt, "off", &["--no-bop-ar"]);
+    assert!(t["bop19"].is_null());
+    assert!(t["bop19_skipped"].as_str().unwrap().contains("--no-bop-ar"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

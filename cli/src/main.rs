@@ -91,6 +91,9 @@ struct EvalArgs {
     /// pose.icp=true|false, pose.use_regression=false, pose.num_fps=N, ... (the network is fixed).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+    /// Skip the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD, AR; on by default, needs test_targets_bop19.json).
+    #[arg(long)]
+    no_bop_ar: bool,
 }
 
 #[derive(Args, Debug)]
@@ -244,6 +247,7 @@ fn main() -> ExitCode {
             a.objects,
             a.icp,
             a.sets,
+            a.no_bop_ar,
         ),
         Command::Infer(a) => progress::infer(
             a.checkpoint,

@@ -158,6 +158,7 @@ pub fn eval(
     objects: Vec<u32>,
     icp: bool,
     pose_sets: Vec<String>,
+    no_bop_ar: bool,
 ) -> Result<()> {
     let dataset = DatasetArg::parse(&dataset)?;
     let out = out.unwrap_or_else(|| bipose_app::eval::default_out(&dataset));
@@ -174,7 +175,8 @@ pub fn eval(
         icp,
         pose_sets,
     };
-    let rep = bipose_app::eval::run(&opts, &mut eval_display())?;
+    let bop = bipose_app::eval::BopArOptions { enabled: !no_bop_ar };
+    let rep = bipose_app::eval::run_with(&opts, bop, &mut eval_display())?;
     print!("{}", rep.table.to_markdown());
     println!(
         "{} GT instances{} ({} without an estimate); ADD(-S)<0.1d ALL {:.2} %, mean over objects {:.2} %",
@@ -184,6 +186,7 @@ pub fn eval(
         rep.table.all.ad_recall_pct,
         rep.table.mean.ad_recall_pct
     );
+    print!("{}", rep.bop19_text.as_deref().unwrap_or_default());
     if let Some(ms) = rep.ms_per_instance {
         println!("{ms:.1} ms per instance (preprocessing, network, pose step, and ICP when on; one of the parallel workers)");
     }

@@ -14,6 +14,16 @@
 //! `table.md`, `results.csv` (the estimates, BOP19 format; checkpoint mode only), `curves.png`
 //! (accuracy vs threshold of ADD-S and ADD over all instances, and ADD(-S) per object) with its
 //! legend in `curves.json`, and `instances.json` (per-instance errors).
+//!
+//! BOP19 (on by default, [`BopArOptions`]; `--no-bop-ar` skips it): the same estimates are
+//! scored as bop_toolkit's `eval_bop19_pose.py` does ([`crate::bop_ar`]) over the targets of the
+//! scored instances: AR_MSSD, AR_MSPD, and AR_VSD and AR when the split has depth images.
+//! `table.json` gets a `bop19` field (the [`Outcome`]: AR per error, per object, the recall at
+//! each threshold, counts, warnings, params; `null` when not computed) and `bop19_skipped`
+//! (why, or `null`); `table.md` and the printed output get the BOP19 table, and
+//! `bop_recall.png` the recall-vs-threshold curves ([`crate::recall_plot`]). A BOP19 problem
+//! (no targets file, a result for an object the dataset lacks, unreadable models) is one
+//! status line; the ADD tables come out regardless.
 
 use bipose_model::config::PoseConfig;
 use crate::dataset::{bop_samples, preprocess_config, MaskKind, MODEL_SEED};
@@ -23,14 +33,17 @@ use crate::plot::{draw_curves, save_png, Curve, PALETTE};
 use crate::error::{AppError, AppResult};
 use crate::run_dir::{load_checkpoint, write_json};
 use crate::run_config::RunConfig;
+use crate::{bop_ar, recall_plot};
 use bipose_data::{BopDataset, DataError, InstanceRef};
 use bipose_metrics::csv::{read_bop_csv, write_bop_csv, BopEstimate};
 use bipose_metrics::evaluate::{evaluate, EvalModel, InstanceResult};
+use bipose_metrics::bop19::dataset::TARGETS_BOP19;
+use bipose_metrics::bop19::{Outcome, Params};
 use bipose_metrics::matching::GtInstance;
 use bipose_metrics::table::{build_table, ObjectRecord, Table};
 use rayon::prelude::*;
 use serde::Serialize;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -127,6 +140,12 @@ pub struct EvalReport {
     pub ms_per_instance: Option<f64>,
     /// The instances the network gave no estimate for, with the reason (counted as misses).
     pub no_estimates: Vec<NoEstimate>,
+    /// The BOP19 score ([`crate::bop_ar`]), also in `table.json` as `bop19`.
+    pub bop19: Option<Outcome>,
+    /// Why there is no BOP19 score (also `bop19_skipped` in `table.json`).
+    pub bop19_skipped: Option<String>,
+    /// The BOP19 summary line and per-object table as printed ([`bop19_text`]).
+    pub bop19_text: Option<String>,
 }
 
 /// An instance without an estimate and why (checkpoint mode).
@@ -258,8 +277,44 @@ pub fn eval_root(opts: &EvalOptions) -> AppResult<PathBuf> {
     crate::dataset::resolve_root(&dcfg, opts.root.as_deref())
 }
 
-/// Runs the evaluation; see the module doc.
+/// `bipose eval`'s BOP19 switch. Kept apart from [`EvalOptions`] so that callers that build
+/// the options field by field keep compiling; [`run`] uses the default (on).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BopArOptions {
+    /// Compute the BOP19 AR (`--no-bop-ar` turns it off). Needs `test_targets_bop19.json`.
+    pub enabled: bool,
+}
+
+impl Default for BopArOptions {
+    fn default() -> Self {
+        Self { enabled: true }
+    }
+}
+
+/// The BOP19 part of an evaluation: the outcome, or why there is none.
+#[derive(Debug, Clone, Default)]
+pub struct Bop19Step {
+    /// The BOP19 outcome (AR_MSSD, AR_MSPD, and AR_VSD / AR when the split has depth).
+    pub outcome: Option<Outcome>,
+    /// Why the BOP19 score was not computed (`--no-bop-ar`, no targets, a bad input).
+    pub skipped: Option<String>,
+    /// Seconds spent reading the dataset and scoring.
+    pub seconds: f64,
+}
+
+/// Runs the evaluation with the BOP19 AR on; see the module doc.
 pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResult<EvalReport> {
+    run_with(opts, BopArOptions::default(), progress)
+}
+
+/// Runs the evaluation; see the module doc. Steps: open the dataset, select the GT instances,
+/// get the estimates (results CSV or checkpoint), score ADD / ADD-S, score BOP19, write the
+/// outputs.
+pub fn run_with(
+    opts: &EvalOptions,
+    bop: BopArOptions,
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> AppResult<EvalReport> {
     if opts.checkpoint.is_some() == opts.results.is_some() {
         return Err(AppError::Input {
             what: "eval".into(),
@@ -271,7 +326,58 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
         Some(n) => BopDataset::open_named(&root, n)?,
         None => BopDataset::open(&root)?,
     };
-    let (mut insts, used_targets) = gt_instances(&ds, &opts.split, opts.all_instances)?;
+    let (mut insts, used_targets) = select_instances(opts, &ds, progress)?;
+    std::fs::create_dir_all(&opts.out).map_err(crate::run_dir::io_err(&opts.out))?;
+    let mut files = Vec::new();
+    let est = match &opts.results {
+        Some(csv) => {
+            if let Some(l) = opts.limit {
+                insts.truncate(l);
+            }
+            Estimates {
+                list: read_bop_csv(csv)?,
+                ..Estimates::default()
+            }
+        }
+        None => checkpoint_estimates(opts, &ds, &mut insts, progress)?,
+    };
+    files.extend(est.files.iter().cloned());
+    let (records, results, obj_ids) = add_scores(opts, &ds, &insts, &est.list)?;
+    let table = build_table(&records, 0.1);
+    let missing = results.iter().filter(|r| r.estimate.is_none()).count();
+    let bop19 = if bop.enabled {
+        bop19_step(opts, &root, &insts, &est.list, progress)
+    } else {
+        Bop19Step {
+            skipped: Some("turned off (--no-bop-ar)".into()),
+            ..Bop19Step::default()
+        }
+    };
+    files.extend(write_outputs(
+        opts, &table, &bop19, &insts, &results, &records, &obj_ids, progress,
+    )?);
+    Ok(EvalReport {
+        root,
+        used_targets,
+        instances: insts.len(),
+        missing,
+        table,
+        files,
+        ms_per_instance: est.ms_per_instance,
+        no_estimates: est.no_estimates,
+        bop19_text: bop19.outcome.as_ref().map(bop19_text),
+        bop19: bop19.outcome,
+        bop19_skipped: bop19.skipped,
+    })
+}
+
+/// Step 2: the scored GT instances (targets or all, `--object`), announced.
+fn select_instances(
+    opts: &EvalOptions,
+    ds: &BopDataset,
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> AppResult<(Vec<InstanceRef>, bool)> {
+    let (mut insts, used_targets) = gt_instances(ds, &opts.split, opts.all_instances)?;
     if !opts.objects.is_empty() {
         insts.retain(|i| opts.objects.contains(&i.obj_id));
         if insts.is_empty() {
@@ -293,160 +399,182 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
             opts.split
         )
     }));
-    std::fs::create_dir_all(&opts.out).map_err(crate::run_dir::io_err(&opts.out))?;
-    let mut files = Vec::new();
-    let mut ms_per_instance = None;
+    Ok((insts, used_targets))
+}
+
+/// The estimates of an evaluation and what making them produced.
+#[derive(Default)]
+struct Estimates {
+    list: Vec<BopEstimate>,
+    ms_per_instance: Option<f64>,
+    no_estimates: Vec<NoEstimate>,
+    files: Vec<PathBuf>,
+}
+
+/// Step 3 (checkpoint mode): the network's estimates of `insts` (restricted to the
+/// checkpoint's objects and `--limit`), written to `results.csv`.
+fn checkpoint_estimates(
+    opts: &EvalOptions,
+    ds: &BopDataset,
+    insts: &mut Vec<InstanceRef>,
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> AppResult<Estimates> {
     let mut no_estimates: Vec<NoEstimate> = Vec::new();
-    let estimates: Vec<BopEstimate> = if let Some(csv) = &opts.results {
-        if let Some(l) = opts.limit {
-            insts.truncate(l);
-        }
-        read_bop_csv(csv)?
-    } else {
-        let ck_path = opts.checkpoint.as_ref().ok_or_else(|| AppError::Input {
-            what: "--checkpoint".into(),
-            detail: "missing".into(),
-        })?;
-        let mut ck = load_checkpoint(ck_path)?;
-        ck.loaded.net.cfg.pose = edit_pose_config(&ck.loaded.net.cfg.pose, &opts.pose_sets)?;
-        ck.loaded.net.cfg.validate().map_err(|e| AppError::Config {
-            key: "--set".into(),
-            detail: e.to_string(),
-        })?;
-        let use_icp = opts.icp || ck.loaded.net.cfg.pose.icp;
-        write_json(
-            &opts.out.join("eval_config.json"),
-            &serde_json::json!({
-                "checkpoint": ck_path,
-                "pose": &ck.loaded.net.cfg.pose,
-                "icp": use_icp,
-                "split": &opts.split,
-                "all_instances": opts.all_instances,
-                "limit": opts.limit,
-            }),
-        )?;
-        let known: Vec<u32> = ck.objects.keys().copied().collect();
-        let before = insts.len();
-        insts.retain(|i| known.contains(&i.obj_id));
-        if insts.len() < before {
-            progress(&EvalEvent::Status(format!("{} of {before} instances are of objects the checkpoint lacks ({known:?}); scoring the other {}", before - insts.len(), insts.len())));
-        }
-        if let Some(l) = opts.limit {
-            insts.truncate(l);
-        }
-        let net = &ck.loaded.net;
-        let store = &ck.loaded.store;
-        let mut caches = HashMap::new();
-        for (&o, m) in &ck.objects {
-            caches.insert(
-                o,
-                ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?,
-            );
-        }
-        let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
-        // The fine ICP stage's point sets (`pose.icp_points`): the dataset's meshes, sampled
-        // like the checkpoint's objects but denser.
-        let icp_points = net.cfg.pose.icp_points;
-        let fine_pre =
-            (use_icp && icp_points > 0).then(|| preprocess_config(icp_points, net.cfg.crop_size));
-        let mut fine_models = HashMap::new();
-        if fine_pre.is_some() {
-            for &o in ck.objects.keys() {
-                if insts.iter().any(|i| i.obj_id == o) {
-                    fine_models.insert(o, ds.load_object_model(o, icp_points, MODEL_SEED)?);
-                }
+    let ck_path = opts.checkpoint.as_ref().ok_or_else(|| AppError::Input {
+        what: "--checkpoint".into(),
+        detail: "missing".into(),
+    })?;
+    let mut ck = load_checkpoint(ck_path)?;
+    ck.loaded.net.cfg.pose = edit_pose_config(&ck.loaded.net.cfg.pose, &opts.pose_sets)?;
+    ck.loaded.net.cfg.validate().map_err(|e| AppError::Config {
+        key: "--set".into(),
+        detail: e.to_string(),
+    })?;
+    let use_icp = opts.icp || ck.loaded.net.cfg.pose.icp;
+    write_json(
+        &opts.out.join("eval_config.json"),
+        &serde_json::json!({
+            "checkpoint": ck_path,
+            "pose": &ck.loaded.net.cfg.pose,
+            "icp": use_icp,
+            "split": &opts.split,
+            "all_instances": opts.all_instances,
+            "limit": opts.limit,
+        }),
+    )?;
+    let known: Vec<u32> = ck.objects.keys().copied().collect();
+    let before = insts.len();
+    insts.retain(|i| known.contains(&i.obj_id));
+    if insts.len() < before {
+        progress(&EvalEvent::Status(format!("{} of {before} instances are of objects the checkpoint lacks ({known:?}); scoring the other {}", before - insts.len(), insts.len())));
+    }
+    if let Some(l) = opts.limit {
+        insts.truncate(l);
+    }
+    let net = &ck.loaded.net;
+    let store = &ck.loaded.store;
+    let mut caches = HashMap::new();
+    for (&o, m) in &ck.objects {
+        caches.insert(
+            o,
+            ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?,
+        );
+    }
+    let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
+    // The fine ICP stage's point sets (`pose.icp_points`): the dataset's meshes, sampled
+    // like the checkpoint's objects but denser.
+    let icp_points = net.cfg.pose.icp_points;
+    let fine_pre =
+        (use_icp && icp_points > 0).then(|| preprocess_config(icp_points, net.cfg.crop_size));
+    let mut fine_models = HashMap::new();
+    if fine_pre.is_some() {
+        for &o in ck.objects.keys() {
+            if insts.iter().any(|i| i.obj_id == o) {
+                fine_models.insert(o, ds.load_object_model(o, icp_points, MODEL_SEED)?);
             }
         }
-        let total = insts.len();
-        let mut done = 0usize;
-        let mut out: Vec<(InstanceRef, BopEstimate, f64)> = Vec::new();
-        let estimator = Estimator {
-            net,
-            store,
-            register: use_icp,
-        };
-        for chunk in insts.chunks(16) {
-            let part: Vec<AppResult<Result<(InstanceRef, BopEstimate, f64), NoEstimate>>> = chunk
-                .par_iter()
-                .map(|inst| {
-                    let t0 = Instant::now();
-                    let seed = crate::dataset::sample_seed(
-                        0,
-                        inst.scene_id as u64,
-                        ((inst.im_id as u64) << 16) | inst.gt_idx as u64,
-                    );
-                    let (s, fine_s) = match bop_samples(
-                        &ds,
-                        &opts.split,
-                        inst,
-                        MaskKind::Visib,
-                        &pre,
-                        fine_pre.as_ref(),
-                        seed,
-                    ) {
-                        Ok(s) => s,
-                        Err(e @ AppError::Data(DataError::EmptyMask { .. })) => {
-                            return Ok(Err(NoEstimate::new(inst, &e)))
-                        }
-                        Err(e) => return Err(e),
-                    };
-                    let m = &ck.objects[&inst.obj_id];
-                    let fine = fine_s.as_ref().zip(fine_models.get(&inst.obj_id));
-                    let est = match estimator.estimate(&s, m, &caches[&inst.obj_id], fine) {
-                        Ok(e) => e,
-                        Err(e) => return Ok(Err(NoEstimate::new(inst, &e))),
-                    };
-                    let secs = t0.elapsed().as_secs_f64();
-                    Ok(Ok((
-                        *inst,
-                        BopEstimate {
-                            scene_id: inst.scene_id,
-                            im_id: inst.im_id,
-                            obj_id: inst.obj_id,
-                            score: est.score,
-                            pose: est.pose(),
-                            time: secs,
-                        },
-                        secs,
-                    )))
-                })
-                .collect();
-            for p in part {
-                match p? {
-                    Ok(x) => out.push(x),
-                    Err(miss) => {
-                        progress(&EvalEvent::Status(format!(
-                            "no estimate for scene {} image {} object {} (GT {}): {}",
-                            miss.scene_id, miss.im_id, miss.obj_id, miss.gt_idx, miss.reason
-                        )));
-                        no_estimates.push(miss);
+    }
+    let total = insts.len();
+    let mut done = 0usize;
+    let mut out: Vec<(InstanceRef, BopEstimate, f64)> = Vec::new();
+    let estimator = Estimator {
+        net,
+        store,
+        register: use_icp,
+    };
+    for chunk in insts.chunks(16) {
+        let part: Vec<AppResult<Result<(InstanceRef, BopEstimate, f64), NoEstimate>>> = chunk
+            .par_iter()
+            .map(|inst| {
+                let t0 = Instant::now();
+                let seed = crate::dataset::sample_seed(
+                    0,
+                    inst.scene_id as u64,
+                    ((inst.im_id as u64) << 16) | inst.gt_idx as u64,
+                );
+                let (s, fine_s) = match bop_samples(
+                    ds,
+                    &opts.split,
+                    inst,
+                    MaskKind::Visib,
+                    &pre,
+                    fine_pre.as_ref(),
+                    seed,
+                ) {
+                    Ok(s) => s,
+                    Err(e @ AppError::Data(DataError::EmptyMask { .. })) => {
+                        return Ok(Err(NoEstimate::new(inst, &e)))
                     }
-                }
-            }
-            done += chunk.len();
-            progress(&EvalEvent::Estimating(done, total));
-        }
-        // BOP: every estimate of an image carries the image's total time.
-        let mut per_image: BTreeMap<(u32, u32), f64> = BTreeMap::new();
-        for (i, _, s) in &out {
-            *per_image.entry((i.scene_id, i.im_id)).or_default() += s;
-        }
-        if !out.is_empty() {
-            ms_per_instance =
-                Some(1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
-        }
-        let ests: Vec<BopEstimate> = out
-            .into_iter()
-            .map(|(i, mut e, _)| {
-                e.time = per_image[&(i.scene_id, i.im_id)];
-                e
+                    Err(e) => return Err(e),
+                };
+                let m = &ck.objects[&inst.obj_id];
+                let fine = fine_s.as_ref().zip(fine_models.get(&inst.obj_id));
+                let est = match estimator.estimate(&s, m, &caches[&inst.obj_id], fine) {
+                    Ok(e) => e,
+                    Err(e) => return Ok(Err(NoEstimate::new(inst, &e))),
+                };
+                let secs = t0.elapsed().as_secs_f64();
+                Ok(Ok((
+                    *inst,
+                    BopEstimate {
+                        scene_id: inst.scene_id,
+                        im_id: inst.im_id,
+                        obj_id: inst.obj_id,
+                        score: est.score,
+                        pose: est.pose(),
+                        time: secs,
+                    },
+                    secs,
+                )))
             })
             .collect();
-        let csv = opts.out.join("results.csv");
-        write_bop_csv(&csv, &ests)?;
-        files.push(csv);
-        ests
-    };
+        for p in part {
+            match p? {
+                Ok(x) => out.push(x),
+                Err(miss) => {
+                    progress(&EvalEvent::Status(format!(
+                        "no estimate for scene {} image {} object {} (GT {}): {}",
+                        miss.scene_id, miss.im_id, miss.obj_id, miss.gt_idx, miss.reason
+                    )));
+                    no_estimates.push(miss);
+                }
+            }
+        }
+        done += chunk.len();
+        progress(&EvalEvent::Estimating(done, total));
+    }
+    // BOP: every estimate of an image carries the image's total time.
+    let mut per_image: BTreeMap<(u32, u32), f64> = BTreeMap::new();
+    for (i, _, s) in &out {
+        *per_image.entry((i.scene_id, i.im_id)).or_default() += s;
+    }
+    let ms_per_instance = (!out.is_empty())
+        .then(|| 1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
+    let list: Vec<BopEstimate> = out
+        .into_iter()
+        .map(|(i, mut e, _)| {
+            e.time = per_image[&(i.scene_id, i.im_id)];
+            e
+        })
+        .collect();
+    let csv = opts.out.join("results.csv");
+    write_bop_csv(&csv, &list)?;
+    Ok(Estimates {
+        list,
+        ms_per_instance,
+        no_estimates,
+        files: vec![csv],
+    })
+}
+
+/// Step 4: ADD / ADD-S of every scored instance (its best-matching estimate or none), the
+/// per-instance records, and the scored object ids.
+fn add_scores(
+    opts: &EvalOptions,
+    ds: &BopDataset,
+    insts: &[InstanceRef],
+    estimates: &[BopEstimate],
+) -> AppResult<(Vec<ObjectRecord>, Vec<InstanceResult>, Vec<u32>)> {
     let gts: Vec<GtInstance> = insts
         .iter()
         .map(|i| {
@@ -468,21 +596,140 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
     let mut obj_ids: Vec<u32> = insts.iter().map(|i| i.obj_id).collect();
     obj_ids.sort_unstable();
     obj_ids.dedup();
-    let models = eval_models(&ds, &obj_ids)?;
-    let results: Vec<InstanceResult> = evaluate(&gts, &estimates, &models)?;
+    let models = eval_models(ds, &obj_ids)?;
+    let results: Vec<InstanceResult> = evaluate(&gts, estimates, &models)?;
     let records: Vec<ObjectRecord> = results.iter().map(|r| r.record).collect();
-    let table = build_table(&records, 0.1);
-    let missing = results.iter().filter(|r| r.estimate.is_none()).count();
+    Ok((records, results, obj_ids))
+}
 
+/// Step 5: the BOP19 score of `estimates` over the targets of the scored instances
+/// ([`crate::bop_ar`]). Never fails: a problem (no targets file, a result for an unknown
+/// object, a bad models_info, unreadable depth) becomes one status line and `skipped`, so
+/// the ADD tables still come out.
+pub fn bop19_step(
+    opts: &EvalOptions,
+    root: &Path,
+    insts: &[InstanceRef],
+    estimates: &[BopEstimate],
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> Bop19Step {
+    let t0 = Instant::now();
+    let result = (|| -> AppResult<Result<Outcome, String>> {
+        if !root.join(TARGETS_BOP19).is_file() {
+            return Ok(Err(format!(
+                "{} has no {TARGETS_BOP19} (BOP19 scores its targets)",
+                root.display()
+            )));
+        }
+        let (mut data, meshes) = bop_ar::read_bop19(root, &opts.split)?;
+        let keys: BTreeSet<(u32, u32, u32)> = insts
+            .iter()
+            .map(|i| (i.scene_id, i.im_id, i.obj_id))
+            .collect();
+        let all = data.targets.len();
+        data.targets
+            .retain(|t| keys.contains(&(t.scene_id, t.im_id, t.obj_id)));
+        if data.targets.len() < all {
+            progress(&EvalEvent::Status(format!(
+                "BOP19: scoring the {} of {all} targets whose instances are scored here",
+                data.targets.len()
+            )));
+        }
+        let name = opts
+            .dataset
+            .bop_name()
+            .map_or_else(|| data.name.clone(), str::to_string);
+        let params = Params::for_dataset(&name);
+        let out = bop_ar::score(&data, &meshes, root, &opts.split, estimates, &params, true)?;
+        Ok(Ok(out))
+    })();
+    let seconds = t0.elapsed().as_secs_f64();
+    let (outcome, skipped) = match result {
+        Ok(Ok(out)) => {
+            for w in &out.warnings {
+                progress(&EvalEvent::Status(format!("BOP19 warning: {w}")));
+            }
+            if let Some(why) = &out.vsd_skipped {
+                progress(&EvalEvent::Status(format!(
+                    "BOP19: VSD skipped: {why}; AR needs VSD, so only AR_MSSD and AR_MSPD are given"
+                )));
+            }
+            progress(&EvalEvent::Status(format!(
+                "BOP19: {} valid targets scored in {seconds:.1} s",
+                out.counts.valid_gt_instances
+            )));
+            (Some(out), None)
+        }
+        Ok(Err(why)) => (None, Some(why)),
+        Err(e) => (None, Some(e.to_string().replace('\n', " "))),
+    };
+    if let Some(why) = &skipped {
+        progress(&EvalEvent::Status(format!(
+            "BOP19 AR not computed: {why}; the ADD tables follow"
+        )));
+    }
+    Bop19Step {
+        outcome,
+        skipped,
+        seconds,
+    }
+}
+
+/// The BOP19 lines `bipose eval` prints and appends to `table.md`: the summary line, the VSD
+/// skip reason when there is one, and the per-object table.
+pub fn bop19_text(out: &Outcome) -> String {
+    let mut s = format!("\n{}\n", bop_ar::summary_line(out));
+    if let Some(why) = &out.vsd_skipped {
+        s.push_str(&format!("VSD skipped: {why}\n"));
+    }
+    s.push('\n');
+    s.push_str(&bop_ar::markdown(out));
+    s
+}
+
+/// Step 6: `table.json` (the ADD table with `bop19` and `bop19_skipped`), `table.md`,
+/// `instances.json`, `curves.png` + `curves.json`, and `bop_recall.png` when BOP19 ran.
+#[allow(clippy::too_many_arguments)]
+fn write_outputs(
+    opts: &EvalOptions,
+    table: &Table,
+    bop19: &Bop19Step,
+    insts: &[InstanceRef],
+    results: &[InstanceResult],
+    records: &[ObjectRecord],
+    obj_ids: &[u32],
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> AppResult<Vec<PathBuf>> {
+    let mut files = Vec::new();
     let tj = opts.out.join("table.json");
-    table.write_json(&tj)?;
+    let mut tv = serde_json::to_value(table).map_err(|e| AppError::Json {
+        path: tj.clone(),
+        detail: e.to_string(),
+    })?;
+    if let Some(obj) = tv.as_object_mut() {
+        obj.insert(
+            "bop19".into(),
+            serde_json::to_value(&bop19.outcome).map_err(|e| AppError::Json {
+                path: tj.clone(),
+                detail: e.to_string(),
+            })?,
+        );
+        obj.insert("bop19_skipped".into(), serde_json::json!(bop19.skipped));
+    }
+    write_json(&tj, &tv)?;
     files.push(tj);
     let tm = opts.out.join("table.md");
-    bipose_model::atomic::write_atomic(&tm, table.to_markdown().as_bytes())?;
+    let mut md = table.to_markdown();
+    match (&bop19.outcome, &bop19.skipped) {
+        (Some(out), _) => md.push_str(&bop19_text(out)),
+        (None, Some(why)) => md.push_str(&format!("\nBOP19 AR not computed: {why}\n")),
+        (None, None) => {}
+    }
+    bipose_model::atomic::write_atomic(&tm, md.as_bytes())?;
     files.push(tm);
     let per: Vec<serde_json::Value> = insts
         .iter()
-        .zip(&results)
+        .zip(results)
         .map(|(i, r)| serde_json::json!({"scene_id": i.scene_id, "im_id": i.im_id, "gt_idx": i.gt_idx, "obj_id": i.obj_id,
             "add_mm": finite_mm(r.record.add_m), "adi_mm": finite_mm(r.record.adi_m), "re_deg": finite(r.re_deg), "te_mm": finite(r.te_mm)}))
         .collect();
@@ -525,16 +772,16 @@ pub fn run(opts: &EvalOptions, progress: &mut dyn FnMut(&EvalEvent)) -> AppResul
         &serde_json::json!({"x": "threshold, metres (0 .. 0.1, grid every 0.01)", "y": "accuracy (0 .. 1, grid every 0.1)", "curves": legend}),
     )?;
     files.push(lj);
-    Ok(EvalReport {
-        root,
-        used_targets,
-        instances: insts.len(),
-        missing,
-        table,
-        files,
-        ms_per_instance,
-        no_estimates,
-    })
+    if let Some(out) = &bop19.outcome {
+        let bp = opts.out.join("bop_recall.png");
+        match recall_plot::save_recall_png(&bp, out) {
+            Ok(()) => files.push(bp),
+            Err(e) => progress(&EvalEvent::Status(format!(
+                "bop_recall.png not written: {e}"
+            ))),
+        }
+    }
+    Ok(files)
 }
 
 /// The pose-step config with `KEY=VALUE` edits applied (`pose.fusion=cluster` or `fusion=cluster`).

@@ -10,10 +10,13 @@
 //! | [`run_dir`] | the run folder: `run_config.json`, `metrics.jsonl`, `last/`, `best/` checkpoints |
 //! | [`estimate`] | the one estimation path: network → pose step → optional registration |
 //! | [`plot`] | pictures: accuracy curves, pose overlays |
+//! | [`bop_ar`] | the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD) with the rasteriser and dataset-depth adapters |
+//! | [`recall_plot`] | `bop_recall.png`: BOP19 recall vs threshold (plotters) |
 //! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands |
 //!
 //! Modules import downwards in this table only (no module imports one that imports it back).
 
+pub mod bop_ar;
 pub mod dataset;
 pub mod demo;
 pub mod error;
@@ -23,6 +26,7 @@ pub mod font;
 pub mod infer;
 pub mod overrides;
 pub mod plot;
+pub mod recall_plot;
 pub mod run_config;
 pub mod run_dir;
 pub mod train;

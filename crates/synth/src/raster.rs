@@ -280,3 +280,113 @@ pub fn rasterize_mesh(
     }
     stats
 }
+
+/// The camera-frame depth `z` of `mesh` alone at `pose`, for the pixels
+/// `[x0, x0 + width) × [y0, y0 + height)` only (row-major over that region,
+/// `0.0` where the mesh is absent), z-buffered as [`rasterize_mesh`] does: the
+/// same projection, coverage test and near-plane culling, but no other buffer
+/// and a pixel loop bounded by the region. Depth is in the unit of the mesh and
+/// the pose translation (millimetres for BOP `models_eval` meshes with a pose in mm).
+///
+/// Pixel `(u, v)` of the region is image pixel `(x0 + u, y0 + v)`: vertices are
+/// projected in image coordinates and shifted by `(−x0, −y0)`, an integer shift of
+/// the pixel centres, so a pixel gets the depth the full-image [`rasterize_mesh`]
+/// gives it up to floating-point rounding (the edge coefficients are computed from
+/// shifted coordinates; a pixel centre exactly on a silhouette edge may differ).
+///
+/// # Shapes
+/// `mesh.positions [V]`, `mesh.faces [F]`; returns `[height·width]`.
+///
+/// ```
+/// use bipose_synth::raster::{rasterize_depth_region, rasterize_mesh, FrameBuffer};
+/// use bipose_data::Mesh;
+/// use bipose_geom::{CameraIntrinsics, ModelToCamera};
+/// use nalgebra::Vector3;
+/// let cam = CameraIntrinsics::linemod();
+/// let mesh = Mesh {
+///     positions: vec![Vector3::new(-0.05, -0.05, 0.0), Vector3::new(0.05, -0.05, 0.0),
+///                     Vector3::new(0.05, 0.05, 0.0), Vector3::new(-0.05, 0.05, 0.0)],
+///     faces: vec![[0, 1, 2], [0, 2, 3]],
+///     ..Default::default()
+/// };
+/// let pose = ModelToCamera::new(nalgebra::Matrix3::identity(), Vector3::new(0.0, 0.0, 0.8));
+/// let mut fb = FrameBuffer::for_camera(&cam);
+/// rasterize_mesh(&mut fb, &cam, &mesh, &pose, 1, 0.05);
+/// let d = rasterize_depth_region(&cam, &mesh, &pose, (300, 220, 50, 40), 0.05);
+/// for v in 0..40 {
+///     for u in 0..50 {
+///         let full = fb.depth[fb.index(300 + u, 220 + v)];
+///         let want = if full.is_finite() { full } else { 0.0 };
+///         assert!((d[v * 50 + u] - want).abs() < 1e-6);
+///     }
+/// }
+/// ```
+pub fn rasterize_depth_region(
+    camera: &CameraIntrinsics,
+    mesh: &Mesh,
+    pose: &ModelToCamera,
+    (x0, y0, width, height): (usize, usize, usize, usize),
+    near: f64,
+) -> Vec<f32> {
+    let mut depth = vec![f32::INFINITY; width * height];
+    if width == 0 || height == 0 {
+        return Vec::new();
+    }
+    let (ox, oy) = (x0 as f64, y0 as f64);
+    // [V] projected vertices (u − x0, v − y0, z).
+    let projected: Vec<[f64; 3]> = mesh
+        .positions
+        .iter()
+        .map(|x| {
+            let c = pose.apply(x);
+            [
+                camera.fx * c.x / c.z + camera.cx - ox,
+                camera.fy * c.y / c.z + camera.cy - oy,
+                c.z,
+            ]
+        })
+        .collect();
+    for face in &mesh.faces {
+        let (Some(a), Some(b), Some(c)) = (
+            projected.get(face[0] as usize),
+            projected.get(face[1] as usize),
+            projected.get(face[2] as usize),
+        ) else {
+            continue;
+        };
+        if !(a[2] >= near && b[2] >= near && c[2] >= near) {
+            continue;
+        }
+        let Some(s) = setup_triangle([*a, *b, *c], width, height) else {
+            continue;
+        };
+        let (u0, u1, v0, v1) = s.bbox;
+        let uf = u0 as f64;
+        for v in v0..=v1 {
+            let vf = v as f64;
+            let mut l0 = s.l[0][0] * uf + s.l[0][1] * vf + s.l[0][2];
+            let mut l1 = s.l[1][0] * uf + s.l[1][1] * vf + s.l[1][2];
+            let mut l2 = s.l[2][0] * uf + s.l[2][1] * vf + s.l[2][2];
+            let mut iz = s.inv_z[0] * uf + s.inv_z[1] * vf + s.inv_z[2];
+            let row = v * width;
+            for d in &mut depth[row + u0..=row + u1] {
+                if l0 >= -COVER_EPS && l1 >= -COVER_EPS && l2 >= -COVER_EPS && iz > 0.0 {
+                    let zf = (1.0 / iz) as f32;
+                    if zf < *d {
+                        *d = zf;
+                    }
+                }
+                l0 += s.l[0][0];
+                l1 += s.l[1][0];
+                l2 += s.l[2][0];
+                iz += s.inv_z[0];
+            }
+        }
+    }
+    for d in &mut depth {
+        if !d.is_finite() {
+            *d = 0.0;
+        }
+    }
+    depth
+}

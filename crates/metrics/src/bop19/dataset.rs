@@ -8,6 +8,7 @@
 //! | `camera.json` | image `width`, `height` (MSPD's `640 / width` factor, VSD sizes) |
 //! | `models_eval/models_info.json` | `diameter` (mm), `symmetries_discrete`, `symmetries_continuous` |
 //! | `models_eval/obj_OBJID.ply` | the evaluation vertices (mm), read by the caller's loader |
+//! | `models/…` | instead of `models_eval/` when that has no `models_info.json` ([`eval_models_dir`]) |
 //! | `test_targets_bop19.json` | `scene_id`, `im_id`, `obj_id`, `inst_count` |
 //! | `SPLIT/SCENE/scene_gt.json` | GT `cam_R_m2c`, `cam_t_m2c` (mm), `obj_id` per image |
 //! | `SPLIT/SCENE/scene_gt_info.json` | `visib_fract` per GT instance |
@@ -275,6 +276,18 @@ struct SceneCameraRaw {
     depth_scale: Option<f64>,
 }
 
+/// The folder of the evaluation meshes and their `models_info.json`: `ROOT/models_eval`
+/// (bop_toolkit's `model_type = "eval"`), or `ROOT/models` when the dataset has no
+/// `models_eval/models_info.json` (bipose synth writes `models/` only; the evaluation then
+/// says so in [`Bop19Data::warnings`]).
+pub fn eval_models_dir(root: &Path) -> PathBuf {
+    let eval = root.join("models_eval");
+    if !eval.join("models_info.json").is_file() && root.join("models").join("models_info.json").is_file() {
+        return root.join("models");
+    }
+    eval
+}
+
 /// Reads `models_eval/models_info.json` into diameters (mm) and symmetries.
 pub fn read_models_info(path: &Path) -> Result<BTreeMap<u32, (f64, Symmetries)>> {
     let raw: BTreeMap<String, ModelInfoRaw> = read_json(path)?;
@@ -354,13 +367,12 @@ impl Bop19Data {
         F: FnMut(u32, &Path) -> std::result::Result<Vec<Vector3<f64>>, String>,
     {
         let camera: CameraRaw = read_json(&root.join("camera.json"))?;
-        let info_path = root.join("models_eval").join("models_info.json");
+        let models_dir = eval_models_dir(root);
+        let info_path = models_dir.join("models_info.json");
         let infos = read_models_info(&info_path)?;
         let mut objects = BTreeMap::new();
         for (obj_id, (diameter_mm, symmetries)) in infos {
-            let ply = root
-                .join("models_eval")
-                .join(format!("obj_{obj_id:06}.ply"));
+            let ply = models_dir.join(format!("obj_{obj_id:06}.ply"));
             let points = load_points(obj_id, &ply).map_err(|e| dataset_err(&ply, "vertex", e))?;
             let object = EvalObject::new(obj_id, points, diameter_mm, symmetries)
                 .map_err(|e| dataset_err(&ply, "vertex", e.to_string()))?;
@@ -443,7 +455,16 @@ impl Bop19Data {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let warnings = symmetry_warnings(root, &name, &objects);
+        let mut warnings = Vec::new();
+        if !models_dir.ends_with("models_eval") {
+            warnings.push(format!(
+                "{} has no models_eval/models_info.json: evaluated with the meshes of {} \
+                 (bop_toolkit reads models_eval/)",
+                root.display(),
+                models_dir.display()
+            ));
+        }
+        warnings.extend(symmetry_warnings(root, &name, &objects));
         Ok(Self {
             name,
             width: camera.width,
@@ -512,6 +533,33 @@ mod tests {
 
     fn pts(_: u32, _: &Path) -> std::result::Result<Vec<Vector3<f64>>, String> {
         Ok(vec![Vector3::new(1.0, 2.0, 3.0)])
+    }
+
+    /// A dataset with `models/` only (bipose synth output) is read from `models/`, with a
+    /// warning; `models_eval/` wins when both exist.
+    #[test]
+    fn models_dir_falls_back_to_models_with_a_warning() {
+        let d = temp_dir("models-only");
+        tiny(&d, r#"{"3": {"diameter": 50.0}}"#);
+        std::fs::create_dir_all(d.join("models")).expect("dir");
+        std::fs::rename(
+            d.join("models_eval/models_info.json"),
+            d.join("models/models_info.json"),
+        )
+        .expect("move");
+        assert_eq!(eval_models_dir(&d), d.join("models"));
+        let mut seen = Vec::new();
+        let data = Bop19Data::read(&d, "test", |id, p| {
+            seen.push((id, p.to_path_buf()));
+            pts(id, p)
+        })
+        .expect("valid");
+        assert_eq!(seen, vec![(3, d.join("models").join("obj_000003.ply"))]);
+        assert_eq!(data.warnings.len(), 1, "{:?}", data.warnings);
+        assert!(data.warnings[0].contains("no models_eval"), "{:?}", data.warnings);
+        write(&d, "models_eval/models_info.json", r#"{"3": {"diameter": 50.0}}"#);
+        assert_eq!(eval_models_dir(&d), d.join("models_eval"));
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]
