@@ -94,7 +94,7 @@ fn plain_panel(m: &MetricOutcome, title: &str, x_desc: &str) -> Panel {
             Series {
                 label: format!("mean over objects: {}", fmt_ar(Some(m.mean_obj_ar))),
                 color: ORANGE_,
-                width: 2,
+                width: 1,
                 points: points(&rs, |r| r.mean_obj_recall),
             },
         ],
@@ -145,7 +145,7 @@ fn vsd_panel(out: &Outcome) -> Panel {
         Series {
             label: format!("mean over objects: {}", fmt_ar(Some(m.mean_obj_ar))),
             color: ORANGE_,
-            width: 2,
+            width: 1,
             points: mean_over_tau(m, |r| r.mean_obj_recall),
         },
     ];
