@@ -889,6 +889,7 @@ fn bop19_vsd_on_synthetic_depth_scores_gt_one_and_a_shift_less() {
     assert!(data.join("test/000001/depth/000000.png").is_file());
     let ds = format!("bop:{}", s(&data));
     let eval = |csv: &Path, out: &str, extra: &[&str]| -> (serde_json::Value, String, String) {
+        let out_dir = dir.join(out);
         let mut args = vec![
             "eval",
             "--dataset",
@@ -896,7 +897,7 @@ fn bop19_vsd_on_synthetic_depth_scores_gt_one_and_a_shift_less() {
             "--results",
             s(csv),
             "--out",
-            s(&dir.join(out)),
+            s(&out_dir),
         ];
         args.extend(extra);
         let o = run(&args);
