@@ -2,7 +2,7 @@
 //! place where they become the application's option structs.
 
 use bipose_app::demo::DemoOptions;
-use bipose_app::eval::{DatasetArg, EvalOptions};
+use bipose_app::eval::{BopArOptions, DatasetArg, EvalOptions};
 use bipose_app::infer::{parse_bbox, InferOptions, Region};
 use bipose_app::run_config::RunConfig;
 use bipose_app::train::TrainOptions;
@@ -94,6 +94,9 @@ pub struct EvalArgs {
     /// pose.icp=true|false, pose.use_regression=false, pose.num_fps=N, ... (the network is fixed).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Skip the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD, AR; on by default, needs test_targets_bop19.json).
+    #[arg(long)]
+    pub no_bop_ar: bool,
 }
 
 #[derive(Args, Debug)]
@@ -256,13 +259,16 @@ impl TrainArgs {
 }
 
 impl EvalArgs {
-    /// The eval options (`--out` defaults to `eval-<dataset>`).
-    pub fn into_options(self) -> anyhow::Result<EvalOptions> {
+    /// The eval options (`--out` defaults to `eval-<dataset>`) and whether the BOP19 score runs.
+    pub fn into_options(self) -> anyhow::Result<(EvalOptions, BopArOptions)> {
         let dataset = DatasetArg::parse(&self.dataset)?;
         let out = self
             .out
             .unwrap_or_else(|| bipose_app::eval::default_out(&dataset));
-        Ok(EvalOptions {
+        let bop = BopArOptions {
+            enabled: !self.no_bop_ar,
+        };
+        Ok((EvalOptions {
             dataset,
             root: self.root,
             checkpoint: self.checkpoint,
@@ -274,7 +280,7 @@ impl EvalArgs {
             objects: self.objects,
             icp: self.icp,
             pose_sets: self.sets,
-        })
+        }, bop))
     }
 }
 

@@ -48,8 +48,8 @@ fn train(a: TrainArgs) -> Result<()> {
 
 /// `bipose eval`.
 fn eval(a: EvalArgs) -> Result<()> {
-    let opts = a.into_options()?;
-    let rep = bipose_app::eval::run(&opts, &mut eval_display())?;
+    let (opts, bop) = a.into_options()?;
+    let rep = bipose_app::eval::run_with(&opts, bop, &mut eval_display())?;
     print!("{}", rep.table.to_markdown());
     println!(
         "{} GT instances{} ({} without an estimate); ADD(-S)<0.1d ALL {:.2} %, mean over objects {:.2} %",
@@ -59,6 +59,7 @@ fn eval(a: EvalArgs) -> Result<()> {
         rep.table.all.ad_recall_pct,
         rep.table.mean.ad_recall_pct
     );
+    print!("{}", rep.bop19_text.as_deref().unwrap_or_default());
     if let Some(ms) = rep.ms_per_instance {
         println!("{ms:.1} ms per instance (preprocessing, network, pose step, and ICP when on; one of the parallel workers)");
     }

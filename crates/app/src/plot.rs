@@ -25,18 +25,26 @@ use nalgebra::Vector3;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use std::path::Path;
-use std::sync::Once;
+use std::sync::OnceLock;
 
 /// The font family every picture uses (DejaVu Sans, embedded).
 pub const FONT: &str = "sans-serif";
 
-/// Registers the embedded font with plotters (once per process).
-fn ensure_font() {
-    static FONT_ONCE: Once = Once::new();
-    FONT_ONCE.call_once(|| {
-        // The embedded TTF is valid; a failure would only make text invisible, never crash.
-        let _ = register_font(FONT, FontStyle::Normal, dejavu::sans::regular());
-    });
+/// Registers the embedded DejaVu Sans as plotters' [`FONT`] (once per process).
+///
+/// # Errors
+/// [`AppError::Input`] if the embedded font does not load (never expected).
+pub fn ensure_font() -> AppResult<()> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
+            .map_err(|_| "the embedded DejaVu Sans font does not load".to_string())
+    })
+    .clone()
+    .map_err(|detail| AppError::Input {
+        what: "pictures".into(),
+        detail,
+    })
 }
 
 fn draw_err(what: &str, e: impl std::fmt::Display) -> AppError {
@@ -96,7 +104,7 @@ const CURVE_SAMPLES: usize = 400;
 /// # Errors
 /// [`AppError::Image`] when plotters fails (e.g. a canvas too small to lay out).
 pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> AppResult<RgbImage> {
-    ensure_font();
+    ensure_font()?;
     let max_mm = if max_m.is_finite() && max_m > 0.0 { max_m * 1e3 } else { 100.0 };
     let mut buf = vec![255u8; width as usize * height as usize * 3];
     {
@@ -278,7 +286,7 @@ pub fn draw_overlay_annotated(
     points: &[Vector3<f64>],
     opts: &OverlayOptions,
 ) -> AppResult<(RgbImage, usize)> {
-    ensure_font();
+    ensure_font()?;
     let (w, h) = rgb_img.dimensions();
     let big = w >= 480;
     let font_px: u32 = if big { 18 } else { 10 };
