@@ -94,22 +94,19 @@ pub fn farthest_point_sampling(
 mod tests {
     use super::*;
 
-    fn lcg_points(n: usize, seed: u64) -> Vec<Vector3<f64>> {
-        let mut s = seed;
-        let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64) / ((1u64 << 53) as f64)
-        };
+    use bipose_testkit::Rng;
+
+    /// `n` points uniform in the unit cube `[0, 1)³`.
+    fn random_points(n: usize, seed: u64) -> Vec<Vector3<f64>> {
+        let mut rng = bipose_testkit::rng(seed);
         (0..n)
-            .map(|_| Vector3::new(next(), next(), next()))
+            .map(|_| Vector3::new(rng.random(), rng.random(), rng.random()))
             .collect()
     }
 
     #[test]
     fn indices_distinct_start_at_first_and_deterministic() {
-        let pts = lcg_points(500, 3);
+        let pts = random_points(500, 3);
         let a = farthest_point_sampling(&pts, 100, 17).unwrap();
         let b = farthest_point_sampling(&pts, 100, 17).unwrap();
         assert_eq!(a, b);
@@ -122,7 +119,7 @@ mod tests {
 
     #[test]
     fn second_point_is_farthest_from_first_and_min_gap_shrinks() {
-        let pts = lcg_points(300, 9);
+        let pts = random_points(300, 9);
         let idx = farthest_point_sampling(&pts, 30, 5).unwrap();
         let far = (0..pts.len())
             .max_by(|&i, &j| {
@@ -166,7 +163,7 @@ mod tests {
 
     #[test]
     fn errors() {
-        let pts = lcg_points(5, 1);
+        let pts = random_points(5, 1);
         assert_eq!(
             farthest_point_sampling(&pts, 6, 0),
             Err(PpfError::TooManySamples {

@@ -108,15 +108,9 @@ mod tests {
 
     #[test]
     fn matches_brute_force() {
-        let mut s = 12345u64;
-        let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
-        };
+        let mut rng = bipose_testkit::rng(12345);
         let pts: Vec<Vector3<f64>> = (0..400)
-            .map(|_| Vector3::new(next(), next(), next()) * 0.2)
+            .map(|_| bipose_testkit::random_centered(&mut rng) * 0.2)
             .collect();
         let g = RadiusGrid::new(&pts, 0.03);
         for q in pts.iter().take(50) {

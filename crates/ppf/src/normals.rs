@@ -276,19 +276,11 @@ pub fn normals_at_pixels(
 mod tests {
     use super::*;
 
-    fn rng(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64) / ((1u64 << 53) as f64)
-        }
-    }
+    use bipose_testkit::Rng;
 
     #[test]
     fn plane_normals_face_viewpoint() {
-        let mut r = rng(7);
+        let mut rng = bipose_testkit::rng(7);
         // Random points on the tilted plane n·x = 0.5 with n = (1,1,1)/√3.
         let n = Vector3::new(1.0, 1.0, 1.0).normalize();
         let (a, b) = (
@@ -296,7 +288,7 @@ mod tests {
             Vector3::new(1.0, 1.0, -2.0).normalize(),
         );
         let pts: Vec<_> = (0..800)
-            .map(|_| n * 0.5 + a * (r() * 0.2) + b * (r() * 0.2))
+            .map(|_| n * 0.5 + a * (rng.random::<f64>() * 0.2) + b * (rng.random::<f64>() * 0.2))
             .collect();
         for (view, want) in [(Vector3::zeros(), -n), (n * 2.0, n)] {
             let nr = estimate_normals(&pts, &NormalParams::default(), &view);
@@ -309,16 +301,8 @@ mod tests {
 
     #[test]
     fn sphere_normals_radial_and_oriented() {
-        let mut r = rng(11);
         let rad = 0.1;
-        let pts: Vec<_> = (0..3000)
-            .map(|_| {
-                let z = 2.0 * r() - 1.0;
-                let phi = 2.0 * std::f64::consts::PI * r();
-                let s = (1.0 - z * z).sqrt();
-                Vector3::new(s * phi.cos(), s * phi.sin(), z) * rad
-            })
-            .collect();
+        let (pts, _) = bipose_testkit::sphere_surface(&mut bipose_testkit::rng(11), 3000, rad);
         // Viewpoint at the centre: normals point inward.
         let nr = estimate_normals(&pts, &NormalParams::default(), &Vector3::zeros());
         let mut worst: f64 = 1.0;

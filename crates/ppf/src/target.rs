@@ -322,6 +322,7 @@ pub fn ppf_target_f32(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::{abs_diff_eq, assert_abs_diff_eq};
     use std::f64::consts::PI;
 
     #[test]
@@ -332,7 +333,8 @@ mod tests {
             worst = worst.max((fast_acos(x) - x.acos()).abs());
         }
         assert!(worst < 3e-8, "worst {worst}");
-        assert!((fast_acos(1.5) - 0.0).abs() < 1e-8 && (fast_acos(-7.0) - PI).abs() < 1e-8);
+        assert_abs_diff_eq!(fast_acos(1.5), 0.0, epsilon = 1e-8);
+        assert_abs_diff_eq!(fast_acos(-7.0), PI, epsilon = 1e-8);
     }
 
     #[test]
@@ -340,7 +342,7 @@ mod tests {
         let x = vec![Vector3::new(0.1, -0.2, 0.3)];
         let n = vec![Vector3::new(1.0, 2.0, -2.0)];
         let w = ppf_target(&x, &n, &x, &n, &PpfTargetParams::default());
-        assert!((w[0] - 1.0).abs() < 1e-6, "{}", w[0]);
+        assert_abs_diff_eq!(w[0], 1.0, epsilon = 1e-6);
     }
 
     #[test]
@@ -369,7 +371,7 @@ mod tests {
             };
             let w = ppf_target(&xs, &ns, &xm, &nm, &p);
             assert!(
-                (w[0] as f64 - 1.0 / denom).abs() < 1e-6,
+                abs_diff_eq!(w[0] as f64, 1.0 / denom, epsilon = 1e-6),
                 "{ud} {utd} {ut}: {} vs {}",
                 w[0],
                 1.0 / denom
@@ -379,37 +381,27 @@ mod tests {
         let xm2 = vec![Vector3::new(0.0, 0.0, 0.02)];
         let nm2 = vec![-Vector3::z()];
         let f = pair_feature(&xs[0], &ns[0], &xm2[0], &nm2[0], false);
-        assert!(
-            (f.d - 0.02).abs() < 1e-12 && f.theta_d.abs() < 1e-12 && (f.theta - PI).abs() < 1e-12
-        );
+        assert_abs_diff_eq!(f.d, 0.02, epsilon = 1e-12);
+        assert_abs_diff_eq!(f.theta_d, 0.0, epsilon = 1e-12);
+        assert_abs_diff_eq!(f.theta, PI, epsilon = 1e-12);
         let w = ppf_target(&xs, &ns, &xm2, &nm2, &PpfTargetParams::default());
-        assert!((w[0] as f64 - 1.0 / (1.0 + 2.0 + 50.0 * PI)).abs() < 1e-6);
+        assert_abs_diff_eq!(w[0] as f64, 1.0 / (1.0 + 2.0 + 50.0 * PI), epsilon = 1e-6);
         // Unoriented: θ = π folds to 0.
         let pu = PpfTargetParams {
             unoriented_normals: true,
             ..Default::default()
         };
         let wu = ppf_target(&xs, &ns, &xm2, &nm2, &pu);
-        assert!((wu[0] as f64 - 1.0 / 3.0).abs() < 1e-6);
+        assert_abs_diff_eq!(wu[0] as f64, 1.0 / 3.0, epsilon = 1e-6);
         // Flipping the scene normal changes nothing when unoriented.
         let wf = ppf_target(&xs, &[-Vector3::z()], &xm2, &nm2, &pu);
-        assert!((wf[0] - wu[0]).abs() < 1e-7);
-    }
-
-    fn rng(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64) / ((1u64 << 53) as f64) - 0.5
-        }
+        assert_abs_diff_eq!(wf[0], wu[0], epsilon = 1e-7);
     }
 
     #[test]
     fn matrix_matches_scalar_reference() {
-        let mut r = rng(5);
-        let mut v = |s: f64| Vector3::new(r(), r(), r()) * s;
+        let mut rng = bipose_testkit::rng(5);
+        let mut v = |s: f64| bipose_testkit::random_centered(&mut rng) * s;
         let xs: Vec<_> = (0..37).map(|_| v(0.1)).collect();
         let ns: Vec<_> = (0..37).map(|_| v(1.0)).collect();
         let mut xm: Vec<_> = (0..23).map(|_| v(0.1)).collect();
@@ -428,7 +420,10 @@ mod tests {
                         &pair_feature(&xs[i], &ns[i], &xm[j], &nm[j], unoriented),
                         &p,
                     );
-                    assert!((w[i * 23 + j] as f64 - want).abs() < 1e-6, "({i},{j})");
+                    assert!(
+                        abs_diff_eq!(w[i * 23 + j] as f64, want, epsilon = 1e-6),
+                        "({i},{j})"
+                    );
                 }
             }
             let wf = ppf_target_f32(
@@ -477,6 +472,6 @@ mod tests {
         );
         assert_eq!(w.len(), 9);
         let want = 1.0 / (1.0 + 50.0 * 0.0 + 50.0 * PI / 2.0);
-        assert!((w[0] as f64 - want).abs() < 1e-6);
+        assert_abs_diff_eq!(w[0] as f64, want, epsilon = 1e-6);
     }
 }

@@ -1,6 +1,6 @@
 //! Normals on a real YCB-Video depth frame (`shared/data/ycbv-original`,
 //! frame 000001, camera 1 intrinsics, depth = png / 10000 m). Skips when the
-//! data folder is absent.
+//! data folder is absent (fails instead with `BIPOSE_REQUIRE_DATA=1`).
 //!
 //! Checks: every valid pixel gets a unit normal facing the camera; on the
 //! gelatin box (class 8, a box with planar faces) the depth-map normals and
@@ -10,20 +10,18 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
-
 use bipose_geom::CameraIntrinsics;
 use bipose_ppf::{estimate_normals, farthest_point_sampling, normals_from_depth, NormalParams};
 use nalgebra::Vector3;
 
 #[test]
 fn ycbv_depth_normals_agree_with_cloud_normals() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ycbv-original/data");
-    let (dp, lp) = (dir.join("000001-depth.png"), dir.join("000001-label.png"));
-    if !dp.exists() || !lp.exists() {
-        eprintln!("skipping: {} not found", dp.display());
+    let (Some(dp), Some(lp)) = (
+        bipose_testkit::shared_data("ycbv-original/data/000001-depth.png"),
+        bipose_testkit::shared_data("ycbv-original/data/000001-label.png"),
+    ) else {
         return;
-    }
+    };
     let depth_img = image::open(&dp).expect("depth png");
     let depth16 = depth_img.as_luma16().expect("16-bit depth");
     let label_img = image::open(&lp).expect("label png");

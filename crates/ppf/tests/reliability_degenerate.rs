@@ -6,31 +6,15 @@
 //! in (0, 1] — never NaN. Checked on `estimate_normals`, `normals_from_depth`,
 //! `farthest_point_sampling`, `pair_pose` and `ppf_target`.
 //!
-//! The crate has no `rand` dependency, so the seeded cases use a small LCG.
+//! The seeded cases use the shared test RNG (`bipose_testkit::rng`, ChaCha8).
 
 use bipose_geom::CameraIntrinsics;
 use bipose_ppf::{
     estimate_normals, farthest_point_sampling, normals_from_depth, pair_pose, ppf_target,
     NormalParams, OrientedPoint, PpfTargetParams,
 };
+use bipose_testkit::{ChaCha8Rng, Rng};
 use nalgebra::{Matrix3, Vector3};
-
-/// Uniform numbers in [0, 1) from a 64-bit LCG (Knuth's constants).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((self.0 >> 11) as f64) / ((1u64 << 53) as f64)
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        ((self.next() * n as f64) as usize).min(n - 1)
-    }
-}
 
 fn unit_or_fallback_ok(n: &Vector3<f64>) -> bool {
     n.iter().all(|v| v.is_finite()) && (n.norm() - 1.0).abs() < 1e-9
@@ -226,10 +210,13 @@ fn pair_pose_on_degenerate_pairs_is_a_finite_rigid_motion() {
     }
     assert_eq!(tested, 9 * 49);
     // Seeded random pairs drawn from the same degenerate pools.
-    let mut rng = Lcg(804);
+    let mut rng = bipose_testkit::rng(804);
     for _ in 0..2000 {
-        let pick = |rng: &mut Lcg| {
-            OrientedPoint::new(positions[rng.below(3)], normals[rng.below(normals.len())])
+        let pick = |rng: &mut ChaCha8Rng| {
+            OrientedPoint::new(
+                positions[rng.random_range(0..3)],
+                normals[rng.random_range(0..normals.len())],
+            )
         };
         let (a, b, c, d) = (
             pick(&mut rng),
