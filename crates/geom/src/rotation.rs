@@ -161,6 +161,7 @@ pub fn nearest_rotation(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::assert_abs_diff_eq;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -174,7 +175,7 @@ mod tests {
         for _ in 0..5000 {
             let r = random_rotation(&mut rng);
             assert!(orthonormality_error(&r) < 1e-12);
-            assert!((r.determinant() - 1.0).abs() < 1e-12);
+            assert_abs_diff_eq!(r.determinant(), 1.0, epsilon = 1e-12);
         }
     }
 
@@ -216,18 +217,16 @@ mod tests {
             let r = random_rotation(&mut rng);
             let q = quat_from_matrix(&r);
             let norm: f64 = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-            assert!((norm - 1.0).abs() < 1e-12);
+            assert_abs_diff_eq!(norm, 1.0, epsilon = 1e-12);
             assert!(q[0] >= 0.0);
             let back = matrix_from_quat(&q);
-            assert!((back - r).abs().max() < 1e-12, "case {i}");
+            assert!(approx::abs_diff_eq!(back, r, epsilon = 1e-12), "case {i}");
             // Quaternion → matrix → quaternion (up to the sign convention w ≥ 0).
             let q2 = quat_from_matrix(&matrix_from_quat(&q));
-            let diff: f64 = q
-                .iter()
-                .zip(&q2)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            assert!(diff < 1e-12, "case {i}: {q:?} vs {q2:?}");
+            assert!(
+                approx::abs_diff_eq!(&q[..], &q2[..], epsilon = 1e-12),
+                "case {i}: {q:?} vs {q2:?}"
+            );
         }
     }
 
@@ -242,7 +241,7 @@ mod tests {
         ] {
             let r = axis_angle(&axis, std::f64::consts::PI);
             let back = matrix_from_quat(&quat_from_matrix(&r));
-            assert!((back - r).abs().max() < 1e-12, "axis {axis}");
+            assert!(approx::abs_diff_eq!(back, r, epsilon = 1e-12), "axis {axis}");
         }
     }
 
@@ -250,11 +249,10 @@ mod tests {
     fn matrix_from_quat_normalises_and_handles_zero() {
         let q = [2.0, 0.0, 0.0, 2.0]; // 90° about z after normalisation
         let r = matrix_from_quat(&q);
-        assert!(
-            (r - axis_angle(&Vector3::z(), std::f64::consts::FRAC_PI_2))
-                .abs()
-                .max()
-                < 1e-12
+        assert_abs_diff_eq!(
+            r,
+            axis_angle(&Vector3::z(), std::f64::consts::FRAC_PI_2),
+            epsilon = 1e-12
         );
         assert!((matrix_from_quat(&[0.0; 4]) - Matrix3::identity()).norm() < 1e-15);
     }
@@ -271,11 +269,7 @@ mod tests {
             let base = random_rotation(&mut rng);
             let turned = axis_angle(&axis, angle) * base;
             let err = rotation_error_deg(&turned, &base);
-            assert!(
-                (err - angle.to_degrees()).abs() < 1e-6,
-                "{err} vs {}",
-                angle.to_degrees()
-            );
+            assert_abs_diff_eq!(err, angle.to_degrees(), epsilon = 1e-6);
         }
     }
 
@@ -285,7 +279,8 @@ mod tests {
         let r = random_rotation(&mut rng);
         let noisy = r + Matrix3::from_fn(|i, j| 1e-4 * ((i * 3 + j) as f64 - 4.0));
         let p = nearest_rotation(&noisy).expect("finite input");
-        assert!(orthonormality_error(&p) < 1e-12 && (p.determinant() - 1.0).abs() < 1e-12);
+        assert!(orthonormality_error(&p) < 1e-12);
+        assert_abs_diff_eq!(p.determinant(), 1.0, epsilon = 1e-12);
         assert!(rotation_error_deg(&p, &r) < 0.05);
         assert!(nearest_rotation(&Matrix3::from_element(f64::NAN)).is_none());
     }

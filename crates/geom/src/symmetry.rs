@@ -241,10 +241,9 @@ impl Symmetries {
 mod tests {
     use super::*;
     use std::f64::consts::{FRAC_PI_2, PI};
-    use std::path::Path;
 
     fn close(a: &Matrix3<f64>, b: &Matrix3<f64>) -> bool {
-        (a - b).abs().max() < 1e-12
+        approx::abs_diff_eq!(a, b, epsilon = 1e-12)
     }
 
     #[test]
@@ -352,12 +351,10 @@ mod tests {
 
     #[test]
     fn real_lmo_models_info() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data/lmo/models/models_info.json");
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            eprintln!("skipping: {} not found", path.display());
+        let Some(path) = bipose_testkit::shared_data("lmo/models/models_info.json") else {
             return;
         };
+        let text = std::fs::read_to_string(&path).expect("readable models_info.json");
         let info: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
         let obj = info.as_object().expect("object");
         let mut n_symmetric = 0;
@@ -374,7 +371,7 @@ mod tests {
                 assert_eq!(t.len(), 2);
                 // Both are near-180° turns about z (eggbox, glue).
                 let angle = crate::rotation::rotation_error_deg(&t[1].r, &Matrix3::identity());
-                assert!((angle - 180.0).abs() < 2.0, "object {id}: {angle}");
+                assert!(approx::abs_diff_eq!(angle, 180.0, epsilon = 2.0), "object {id}: {angle}");
             }
         }
         assert_eq!(n_symmetric, 2);
