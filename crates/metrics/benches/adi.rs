@@ -1,34 +1,24 @@
-//! ADD-S timing: KD-tree (per-pose tree, as bop_toolkit; and a prebuilt model-frame
-//! tree) against brute force, on 1000 and 10 000 model points.
+//! ADD-S timing (criterion): KD-tree (per-pose tree, as bop_toolkit; and a prebuilt
+//! model-frame tree) against brute force, on 1000 and 10 000 model points (the rows of
+//! `benchmarks/metrics.md`: benchmark `<method>/<points> <estimate>`).
 //!
-//! Run: `cargo bench -p bipose-metrics --bench adi` (release profile). Prints a
-//! markdown table of the median over repetitions.
+//! Run: `cargo bench -p bipose-metrics --bench adi` (quick check: `-- --test`). The ADD-S
+//! values of the table (mm) are printed once per row set, before timing.
+
+use std::hint::black_box;
 
 use bipose_geom::{rotation::random_rotation, KdTree3, ModelToCamera};
 use bipose_metrics::{adi, adi_brute_force, adi_with_tree};
+use bipose_testkit::Rng;
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector3;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use std::hint::black_box;
-use std::time::Instant;
 
-fn median_ms(reps: usize, mut f: impl FnMut() -> f64) -> (f64, f64) {
-    let mut times = Vec::with_capacity(reps);
-    let mut last = 0.0;
-    for _ in 0..reps {
-        let t = Instant::now();
-        last = black_box(f());
-        times.push(t.elapsed().as_secs_f64() * 1000.0);
-    }
-    times.sort_by(f64::total_cmp);
-    (times[reps / 2], last)
-}
-
-fn main() {
-    let mut rng = ChaCha8Rng::seed_from_u64(2026);
-    println!("| points | estimate | method | median ms | ADD-S (mm) |");
-    println!("|---:|---|---|---:|---:|");
+fn bench(c: &mut Criterion) {
+    let mut rng = bipose_testkit::rng(2026);
+    let mut g = c.benchmark_group("adi");
+    g.sample_size(10);
     for n in [1000usize, 10_000] {
+        // Uniform in a 10×8×6 cm box (the same points as the former hand-timed bench).
         let pts: Vec<Vector3<f64>> = (0..n)
             .map(|_| {
                 Vector3::new(
@@ -49,29 +39,38 @@ fn main() {
         );
         let far = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.025, -0.012, 0.81));
         for (label, est) in [("near", near), ("random", far)] {
-            let reps_brute = if n > 5000 { 5 } else { 21 };
-            let (t_tree, v_tree) = median_ms(21, || adi(&est, &gt, &pts));
-            let (t_build, _) = median_ms(21, || KdTree3::new(&pts).map_or(0.0, |t| t.len() as f64));
             let tree = KdTree3::new(&pts).expect("finite points");
-            let (t_pre, v_pre) = median_ms(21, || adi_with_tree(&est, &gt, &pts, &tree));
-            let (t_brute, v_brute) = median_ms(reps_brute, || adi_brute_force(&est, &gt, &pts));
+            let (v_tree, v_pre, v_brute) = (
+                adi(&est, &gt, &pts),
+                adi_with_tree(&est, &gt, &pts, &tree),
+                adi_brute_force(&est, &gt, &pts),
+            );
             assert!((v_tree - v_brute).abs() < 1e-12 && (v_pre - v_brute).abs() < 1e-12);
-            let row = |method: &str, t: f64, v: Option<f64>| {
-                let v = v.map_or_else(|| "-".to_string(), |v| format!("{:.3}", v * 1e3));
-                println!("| {n} | {label} | {method} | {t:.3} | {v} |");
-            };
-            row(
-                "`adi` (KD-tree over estimate-posed points, built per call)",
-                t_tree,
-                Some(v_tree),
+            eprintln!("{n} points, {label}: ADD-S {:.3} mm", v_tree * 1e3);
+            let row = format!("{n} {label}");
+            g.bench_function(
+                BenchmarkId::new(
+                    "`adi` (KD-tree over estimate-posed points, built per call)",
+                    &row,
+                ),
+                |b| b.iter(|| adi(black_box(&est), &gt, &pts)),
             );
-            row("`KdTree3::new` alone (tree build)", t_build, None);
-            row(
-                "`adi_with_tree` (prebuilt model-frame tree)",
-                t_pre,
-                Some(v_pre),
+            g.bench_function(
+                BenchmarkId::new("`KdTree3::new` alone (tree build)", &row),
+                |b| b.iter(|| KdTree3::new(black_box(&pts))),
             );
-            row("`adi_brute_force` (n² distances)", t_brute, Some(v_brute));
+            g.bench_function(
+                BenchmarkId::new("`adi_with_tree` (prebuilt model-frame tree)", &row),
+                |b| b.iter(|| adi_with_tree(black_box(&est), &gt, &pts, &tree)),
+            );
+            g.bench_function(
+                BenchmarkId::new("`adi_brute_force` (n² distances)", &row),
+                |b| b.iter(|| adi_brute_force(black_box(&est), &gt, &pts)),
+            );
         }
     }
+    g.finish();
 }
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

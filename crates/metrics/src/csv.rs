@@ -26,7 +26,6 @@
 //! assert!((back[0].pose.cam_t_model - row.pose.cam_t_model).norm() < 1e-12);
 //! ```
 
-use crate::atomic::write_atomic;
 use crate::error::{MetricsError, Result};
 use bipose_geom::ModelToCamera;
 use nalgebra::{Matrix3, Vector3};
@@ -277,7 +276,10 @@ pub fn write_bop_csv(path: &Path, rows: &[BopEstimate]) -> Result<()> {
         },
         other => other,
     })?;
-    write_atomic(path, text.as_bytes())
+    bipose_geom::io::write_atomic(path, text.as_bytes()).map_err(|source| MetricsError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Reads and validates a BOP19 results CSV.

@@ -17,7 +17,6 @@
 //! assert!((ycb_auc(&d, 0.1) - 200.0 / 3.0).abs() < 1e-9);
 //! ```
 
-mod atomic;
 pub mod auc;
 pub mod csv;
 pub mod distance;

@@ -22,7 +22,6 @@
 //! assert!((t.all.ad_recall_pct - 200.0 / 3.0).abs() < 1e-9); // 2 of 3 instances
 //! ```
 
-use crate::atomic::write_atomic;
 use crate::auc::{ycb_auc, YCB_AUC_MAX_M};
 use crate::error::{MetricsError, Result};
 use crate::recall::{recall, recall_with_thresholds};
@@ -218,7 +217,10 @@ impl Table {
             path: PathBuf::from(path),
             source,
         })?;
-        write_atomic(path, text.as_bytes())
+        bipose_geom::io::write_atomic(path, text.as_bytes()).map_err(|source| MetricsError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 }
 

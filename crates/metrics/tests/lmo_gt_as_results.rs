@@ -5,7 +5,7 @@
 //! The evaluation points here are the 8 corners of each object's 3-D bounding box
 //! from `models_info.json` (the meshes need the data crate's PLY reader); any point
 //! set gives zero error for identical poses, and the corners make wrong matches show.
-//! Skips when `../shared/data` is absent.
+//! Skips when `../shared/data` is absent (fails instead with `BIPOSE_REQUIRE_DATA=1`).
 
 use bipose_geom::ModelToCamera;
 use bipose_metrics::csv::read_bop_csv;
@@ -23,20 +23,20 @@ fn read_json(path: &Path) -> Option<serde_json::Value> {
 
 #[test]
 fn lmo_gt_csv_scores_100_percent() {
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    let csv = data.join("bop-results/gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv");
-    let (Some(info), Some(scene_gt), Some(targets)) = (
-        read_json(&data.join("lmo/models/models_info.json")),
-        read_json(&data.join("lmo/test/000002/scene_gt.json")),
-        read_json(&data.join("lmo/test_targets_bop19.json")),
+    use bipose_testkit::shared_data;
+    let (Some(csv), Some(info), Some(scene_gt), Some(targets)) = (
+        shared_data("bop-results/gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv"),
+        shared_data("lmo/models/models_info.json"),
+        shared_data("lmo/test/000002/scene_gt.json"),
+        shared_data("lmo/test_targets_bop19.json"),
     ) else {
-        eprintln!("skipping: {} not found", data.display());
         return;
     };
-    if !csv.exists() {
-        eprintln!("skipping: {} not found", csv.display());
-        return;
-    }
+    let (info, scene_gt, targets) = (
+        read_json(&info).expect("valid models_info.json"),
+        read_json(&scene_gt).expect("valid scene_gt.json"),
+        read_json(&targets).expect("valid test_targets_bop19.json"),
+    );
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().expect("number");
     let mut models = HashMap::new();
     for (id, m) in info.as_object().expect("object") {

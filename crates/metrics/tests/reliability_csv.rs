@@ -175,11 +175,10 @@ fn csv_fixture_mutants_keep_the_reader_writer_contract() {
 
 #[test]
 fn real_results_mutants_keep_the_reader_writer_contract() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/bop-results");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        eprintln!("skipping: {} not found", dir.display());
+    let Some(dir) = bipose_testkit::shared_data("bop-results") else {
         return;
     };
+    let entries = std::fs::read_dir(&dir).expect("read bop-results");
     let mut files: Vec<_> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "csv"))
