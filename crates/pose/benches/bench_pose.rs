@@ -1,10 +1,12 @@
-//! Timing of candidate scoring (2×10⁴ candidates × 1000 points), the full
-//! matching branch (2 FPS runs of 100, 9900 pairs, N = 1000), fusion and ICP.
+//! Criterion timings of candidate scoring (2×10⁴ candidates × 1000 points), the full
+//! matching branch (2 FPS runs of 100, 9900 pairs, N = 1000), fusion and ICP (the rows of
+//! `benchmarks/ppf-pose.md`, section bipose-pose).
 //!
-//! Run: `cargo run --release -p bipose-pose --example bench_pose`
-//! Prints the median over repeated runs, in milliseconds.
+//! Run: `cargo bench -p bipose-pose --bench bench_pose` (quick check: `-- --test`;
+//! single-thread rows: `RAYON_NUM_THREADS=1`). Criterion measures wall time only; the
+//! former CPU-time column is not reproduced.
 
-use std::time::Instant;
+use std::hint::black_box;
 
 use bipose_geom::rotation::random_rotation;
 use bipose_geom::ModelToCamera;
@@ -13,57 +15,18 @@ use bipose_pose::{
     ScoringSet,
 };
 use bipose_ppf::OrientedPoint;
+use bipose_testkit::random_centered;
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::Vector3;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
-/// Total CPU time (ns) of all threads of this process, from
-/// `/proc/self/task/*/schedstat` (Linux); 0 when unavailable.
-fn cpu_ns() -> u64 {
-    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
-        return 0;
-    };
-    dir.filter_map(|e| e.ok())
-        .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
-        .filter_map(|s| {
-            s.split_whitespace()
-                .next()
-                .and_then(|v| v.parse::<u64>().ok())
-        })
-        .sum()
-}
-
-/// (median wall ms, mean CPU ms over all threads) of `reps` runs after one warm-up.
-fn median_ms(reps: usize, mut f: impl FnMut()) -> (f64, f64) {
-    f();
-    let c0 = cpu_ns();
-    let mut t: Vec<f64> = (0..reps)
-        .map(|_| {
-            let s = Instant::now();
-            f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    let cpu = (cpu_ns() - c0) as f64 / 1e6 / reps as f64;
-    t.sort_by(|a, b| a.total_cmp(b));
-    (t[reps / 2], cpu)
-}
-
-fn main() {
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
+fn bench(c: &mut Criterion) {
+    let mut rng = bipose_testkit::rng(1);
     let n = 1000;
-    let r3 = |rng: &mut ChaCha8Rng| {
-        Vector3::new(
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-        )
-    };
-    // Ellipsoid model with normals.
+    // Ellipsoid model with normals (directions from the cube, as the former example).
     let a = Vector3::new(0.08, 0.05, 0.03);
     let model: Vec<OrientedPoint> = (0..n)
         .map(|_| {
-            let p = r3(&mut rng).normalize().component_mul(&a);
+            let p = random_centered(&mut rng).normalize().component_mul(&a);
             OrientedPoint::new(
                 p,
                 Vector3::new(p.x / (a.x * a.x), p.y / (a.y * a.y), p.z / (a.z * a.z)).normalize(),
@@ -73,93 +36,60 @@ fn main() {
     let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.01, 0.02, -0.01));
     let scene: Vec<OrientedPoint> = model
         .iter()
-        .map(|m| OrientedPoint::new(gt.apply(&m.p) + r3(&mut rng) * 0.004, gt.rotate(&m.n)))
+        .map(|m| {
+            OrientedPoint::new(
+                gt.apply(&m.p) + random_centered(&mut rng) * 0.004,
+                gt.rotate(&m.n),
+            )
+        })
         .collect();
     let xs: Vec<_> = scene.iter().map(|o| o.p).collect();
     let cs: Vec<_> = model.iter().map(|o| o.p).collect();
     let set = ScoringSet::new(&xs, &cs).expect("scoring set");
     let cands: Vec<ModelToCamera> = (0..20_000)
-        .map(|_| ModelToCamera::new(random_rotation(&mut rng), r3(&mut rng) * 0.1))
+        .map(|_| ModelToCamera::new(random_rotation(&mut rng), random_centered(&mut rng) * 0.1))
         .collect();
-    let mut sink = 0.0;
-    let t_score = median_ms(21, || sink += set.residuals(&cands)[11]);
     let p = CandidateParams::default();
-    let t_branch = median_ms(11, || {
-        sink += correspondence_candidates(&scene, &model, &p)
-            .map(|o| o.candidates[0].residual)
-            .unwrap_or(0.0)
-    });
     let kept: Vec<ModelToCamera> = correspondence_candidates(&scene, &model, &p)
         .map(|o| o.candidates.iter().map(|c| c.pose).collect())
         .unwrap_or_default();
-    let mut three: Vec<ModelToCamera> = Vec::new();
-    for _ in 0..3 {
-        three.extend_from_slice(&kept);
-    }
-    let t_mean = median_ms(21, || {
-        sink += fuse(&three, &Fusion::MeanSo3)
-            .map(|o| o.spread_deg)
-            .unwrap_or(0.0)
-    });
-    let t_mark = median_ms(21, || {
-        sink += fuse(&three, &Fusion::QuaternionMarkley)
-            .map(|o| o.spread_deg)
-            .unwrap_or(0.0)
-    });
-    let t_clu = median_ms(11, || {
-        sink += fuse(&three, &Fusion::Cluster { angle_deg: 10.0 })
-            .map(|o| o.spread_deg)
-            .unwrap_or(0.0)
-    });
+    let three: Vec<ModelToCamera> = kept.iter().cycle().take(3 * kept.len()).copied().collect();
+    let n3 = format!("{} candidates", three.len());
     let mp: Vec<_> = model.iter().map(|o| o.p).collect();
     let mn: Vec<_> = model.iter().map(|o| o.n).collect();
     let init = ModelToCamera::new(
         gt.cam_r_model,
         gt.cam_t_model + Vector3::new(0.003, 0.0, 0.0),
     );
-    let t_icp = median_ms(11, || {
-        sink += icp_point_to_plane(&mp, &mn, &xs, &init, &IcpParams::default())
-            .map(|o| o.rmse)
-            .unwrap_or(0.0)
-    });
-    println!("threads: {}", rayon::current_num_threads());
-    println!("| operation | size | wall median ms | CPU ms per run (all threads) |");
-    println!("|---|---|---|---|");
-    let n3 = three.len();
-    let rows = [
-        (
-            "ScoringSet::residuals".to_string(),
-            "20000 candidates x 1000 points".to_string(),
-            t_score,
+
+    let mut g = c.benchmark_group("bench_pose");
+    g.sample_size(20);
+    g.bench_function(
+        BenchmarkId::new("ScoringSet::residuals", "20000 candidates x 1000 points"),
+        |b| b.iter(|| set.residuals(black_box(&cands))),
+    );
+    g.bench_function(
+        BenchmarkId::new(
+            "correspondence_candidates (FPS 2x100, pair poses, scoring, keep 10 %)",
+            "N = 1000, 9900 pairs",
         ),
-        (
-            "correspondence_candidates (FPS 2x100, pair poses, scoring, keep 10 %)".to_string(),
-            "N = 1000, 9900 pairs".to_string(),
-            t_branch,
-        ),
-        (
-            "fuse MeanSo3".to_string(),
-            format!("{n3} candidates"),
-            t_mean,
-        ),
-        (
-            "fuse QuaternionMarkley".to_string(),
-            format!("{n3} candidates"),
-            t_mark,
-        ),
-        (
-            "fuse Cluster 10 deg".to_string(),
-            format!("{n3} candidates"),
-            t_clu,
-        ),
-        (
-            "icp_point_to_plane (init 3 mm off)".to_string(),
-            "1000 model, 1000 scene".to_string(),
-            t_icp,
-        ),
-    ];
-    for (op, size, (wall, cpu)) in rows {
-        println!("| {op} | {size} | {wall:.3} | {cpu:.3} |");
+        |b| b.iter(|| correspondence_candidates(black_box(&scene), &model, &p)),
+    );
+    for (name, f) in [
+        ("fuse MeanSo3", Fusion::MeanSo3),
+        ("fuse QuaternionMarkley", Fusion::QuaternionMarkley),
+        ("fuse Cluster 10 deg", Fusion::Cluster { angle_deg: 10.0 }),
+    ] {
+        g.bench_function(BenchmarkId::new(name, &n3), |b| {
+            b.iter(|| fuse(black_box(&three), &f))
+        });
     }
-    eprintln!("(checksum {sink})");
+    g.bench_function(
+        BenchmarkId::new("icp_point_to_plane (init 3 mm off)", "1000 model, 1000 scene"),
+        |b| b.iter(|| icp_point_to_plane(&mp, &mn, black_box(&xs), &init, &IcpParams::default())),
+    );
+    g.finish();
 }
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

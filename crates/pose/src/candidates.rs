@@ -255,11 +255,7 @@ mod tests {
         (0..n)
             .map(|_| {
                 let d = loop {
-                    let v = Vector3::new(
-                        rng.random::<f64>() - 0.5,
-                        rng.random::<f64>() - 0.5,
-                        rng.random::<f64>() - 0.5,
-                    );
+                    let v = bipose_testkit::random_centered(rng);
                     if v.norm() > 0.05 && v.norm() < 0.5 {
                         break v.normalize();
                     }

@@ -202,21 +202,13 @@ mod tests {
 
     fn is_rotation(r: &Matrix3<f64>) -> bool {
         (r.transpose() * r - Matrix3::identity()).norm() < 1e-9
-            && (r.determinant() - 1.0).abs() < 1e-9
+            && approx::abs_diff_eq!(r.determinant(), 1.0, epsilon = 1e-9)
     }
 
     fn perturb(rng: &mut ChaCha8Rng, p: &ModelToCamera, deg: f64, m: f64) -> ModelToCamera {
-        let axis = Vector3::new(
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-        );
+        let axis = bipose_testkit::random_centered(rng);
         let dr = axis_angle(&axis, (rng.random::<f64>() * deg).to_radians());
-        let dt = Vector3::new(
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-        ) * m;
+        let dt = bipose_testkit::random_centered(rng) * m;
         ModelToCamera::new(dr * p.cam_r_model, p.cam_t_model + dt)
     }
 

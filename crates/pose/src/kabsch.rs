@@ -111,6 +111,7 @@ pub fn kabsch(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use approx::assert_abs_diff_eq;
     use bipose_geom::rotation::{random_rotation, rotation_error_deg};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -126,20 +127,14 @@ mod tests {
             );
             let n = 3 + case % 20;
             let src: Vec<_> = (0..n)
-                .map(|_| {
-                    Vector3::new(
-                        rng.random::<f64>() - 0.5,
-                        rng.random::<f64>() - 0.5,
-                        rng.random::<f64>() - 0.5,
-                    ) * 0.2
-                })
+                .map(|_| bipose_testkit::random_centered(&mut rng) * 0.2)
                 .collect();
             let dst: Vec<_> = src.iter().map(|s| gt.apply(s)).collect();
             let est = kabsch(&src, &dst, None).unwrap();
             worst = worst
                 .max((est.cam_r_model - gt.cam_r_model).norm())
                 .max((est.cam_t_model - gt.cam_t_model).norm());
-            assert!((est.cam_r_model.determinant() - 1.0).abs() < 1e-9);
+            assert_abs_diff_eq!(est.cam_r_model.determinant(), 1.0, epsilon = 1e-9);
         }
         assert!(worst < 1e-9, "worst {worst}");
     }

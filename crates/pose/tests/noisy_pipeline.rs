@@ -51,11 +51,7 @@ fn run_cases(cases: usize, n: usize, num_fps: usize) -> usize {
         let model = ellipsoid(&mut rng, n);
         let gt = ModelToCamera::new(
             random_rotation(&mut rng),
-            Vector3::new(
-                rng.random::<f64>() - 0.5,
-                rng.random::<f64>() - 0.5,
-                rng.random::<f64>() - 0.5,
-            ) * 0.1,
+            bipose_testkit::random_centered(&mut rng) * 0.1,
         );
         let mut scene = Vec::with_capacity(n);
         let mut canon = Vec::with_capacity(n);
@@ -65,12 +61,8 @@ fn run_cases(cases: usize, n: usize, num_fps: usize) -> usize {
             scene.push(OrientedPoint::new(sp, sn));
             if rng.random::<f64>() < 0.2 {
                 // Outlier: a random point in the bounding box, random normal.
-                let p = Vector3::new(
-                    rng.random::<f64>() - 0.5,
-                    rng.random::<f64>() - 0.5,
-                    rng.random::<f64>() - 0.5,
-                )
-                .component_mul(&Vector3::new(0.16, 0.10, 0.06));
+                let p = bipose_testkit::random_centered(&mut rng)
+                    .component_mul(&Vector3::new(0.16, 0.10, 0.06));
                 let nn = gauss3(&mut rng, &Normal::new(0.0, 1.0).unwrap()).normalize();
                 canon.push(OrientedPoint::new(p, nn));
             } else {

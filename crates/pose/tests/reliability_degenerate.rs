@@ -379,11 +379,7 @@ fn random_degenerate_mixtures_never_give_nan() {
             rng.random::<f64>() - 0.5,
             0.5 + rng.random::<f64>(),
         );
-        let dir = Vector3::new(
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-            rng.random::<f64>() - 0.5,
-        );
+        let dir = bipose_testkit::random_centered(&mut rng);
         let pts: Vec<Vector3<f64>> = (0..n)
             .map(|_| match rng.random_range(0..3) {
                 0 => base,
