@@ -2,20 +2,12 @@
 #![allow(dead_code)]
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-/// The shared real-data folder, or `None` (with a skip message) when absent.
-pub fn shared_data(sub: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(sub);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} not found", p.display());
-        None
-    }
-}
+/// The shared real-data folder, or `None` (with a skip message) when absent; panics
+/// instead under `BIPOSE_REQUIRE_DATA=1` (see `bipose_testkit::shared_data`).
+#[allow(unused_imports)]
+pub use bipose_testkit::shared_data;
 
 /// A fresh, unique temporary folder for fixtures.
 pub fn temp_dir(tag: &str) -> PathBuf {

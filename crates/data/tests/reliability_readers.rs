@@ -36,18 +36,9 @@ use rand_chacha::ChaCha8Rng;
 
 // ---------------------------------------------------------------- helpers
 
-/// The shared real-data folder, or `None` (with a skip message) when absent.
-fn shared(sub: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(sub);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping real-data part: {} not found", p.display());
-        None
-    }
-}
+// The shared real-data folder, or `None` (with a skip message) when absent; panics
+// instead under `BIPOSE_REQUIRE_DATA=1`.
+use bipose_testkit::shared_data as shared;
 
 /// A fresh temporary folder, removed on drop.
 struct TempDir(PathBuf);

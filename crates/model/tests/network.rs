@@ -68,7 +68,11 @@ fn check_shapes(cfg: &ModelConfig) {
     // Unit normals and quaternions.
     for idx in [1, 2, 5] {
         for row in o[idx].outer_iter() {
-            assert!((row.iter().map(|v| v * v).sum::<f32>().sqrt() - 1.0).abs() < 1e-4);
+            approx::assert_abs_diff_eq!(
+                row.iter().map(|v| v * v).sum::<f32>().sqrt(),
+                1.0,
+                epsilon = 1e-4
+            );
         }
     }
 }

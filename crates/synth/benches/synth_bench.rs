@@ -1,14 +1,19 @@
-//! Times the synthetic renderer on one core: one 640×480 frame with three
-//! objects (LM-O ape, duck, glue when `../shared/data` exists, else
-//! procedural objects at detail 5), by stage, and whole generated frames.
+//! Criterion timings of the synthetic renderer on one core: one 640×480 frame with three
+//! objects (LM-O ape, duck, glue when `../shared/data` exists, else procedural objects at
+//! detail 5), by stage, and whole generated frames (the rows of `benchmarks/synth.md`:
+//! benchmark `synth_bench/<stage>`).
 //!
 //! ```text
-//! RAYON_NUM_THREADS=1 cargo run --release -p bipose-data --example synth_bench
+//! RAYON_NUM_THREADS=1 cargo bench -p bipose-synth --bench synth_bench
 //! ```
+//!
+//! (quick check: append `-- --test`). Each stage row times that stage alone inside a full
+//! frame pipeline (the other stages run untimed), as the former hand-timed example did.
 
-use std::path::Path;
-use std::time::Instant;
+use std::cell::RefCell;
+use std::time::{Duration, Instant};
 
+use bipose_geom::ModelToCamera;
 use bipose_synth::background::{draw_background, NoiseTexture, TexturedPlane};
 use bipose_synth::config::{ModelSource, SynthConfig};
 use bipose_synth::models::{load_models, SynthModel};
@@ -16,21 +21,22 @@ use bipose_synth::noise::{color_to_rgb8, depth_to_mm};
 use bipose_synth::raster::{rasterize_mesh, FrameBuffer};
 use bipose_synth::seed::{frame_rng, frame_seed, SeedDomain};
 use bipose_synth::shading::{shade, Light, Placed};
-use bipose_synth::{render_frame, SynthError};
-use bipose_geom::ModelToCamera;
+use bipose_synth::render_frame;
+use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Rotation3, Vector3};
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
+/// Stage names, in pipeline order; "total" is their sum.
+const STAGES: [&str; 6] = [
+    "clear buffers",
+    "rasterise 3 objects",
+    "shade",
+    "background planes",
+    "depth noise",
+    "colour noise",
+];
 
-fn min(v: &[f64]) -> f64 {
-    v.iter().copied().fold(f64::INFINITY, f64::min)
-}
-
-fn main() -> Result<(), SynthError> {
-    let lmo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo/models");
+fn bench(c: &mut Criterion) {
+    let lmo = bipose_testkit::shared_data_root().join("lmo/models");
     let (cfg, label) = if lmo.exists() {
         (
             SynthConfig {
@@ -50,9 +56,9 @@ fn main() -> Result<(), SynthError> {
             "procedural 1, 3, 5 (detail 5)",
         )
     };
-    let models: Vec<SynthModel> = load_models(&cfg)?;
+    let models: Vec<SynthModel> = load_models(&cfg).expect("synth models");
     let tris: Vec<usize> = models.iter().map(|m| m.mesh.faces.len()).collect();
-    println!("objects: {label}, triangles {tris:?}");
+    eprintln!("objects: {label}, triangles {tris:?}");
     let cam = cfg.camera;
     let poses = [
         ModelToCamera::new(
@@ -94,11 +100,12 @@ fn main() -> Result<(), SynthError> {
         ambient: 0.4,
         diffuse: 0.6,
     };
-    let mut fb = FrameBuffer::for_camera(&cam);
-    let (mut t_clear, mut t_raster, mut t_shade, mut t_bg, mut t_depth, mut t_rgb, mut t_total) =
-        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
-    let mut rng = frame_rng(3);
-    for _ in 0..60 {
+    let fb = RefCell::new(FrameBuffer::for_camera(&cam));
+    let rng = RefCell::new(frame_rng(3));
+    // One frame through the whole pipeline; the time of each stage.
+    let frame = || -> [Duration; 6] {
+        let mut fb = fb.borrow_mut();
+        let mut rng = rng.borrow_mut();
         let t0 = Instant::now();
         fb.clear();
         let t1 = Instant::now();
@@ -128,33 +135,25 @@ fn main() -> Result<(), SynthError> {
             4.0,
         );
         let t4 = Instant::now();
-        let depth = depth_to_mm(&fb.depth, &shaded.normal, &cam, &cfg.depth_noise, &mut rng);
+        let depth = depth_to_mm(&fb.depth, &shaded.normal, &cam, &cfg.depth_noise, &mut *rng);
         let t5 = Instant::now();
-        let rgb = color_to_rgb8(&shaded.color, &cfg.color_noise, &mut rng);
+        let rgb = color_to_rgb8(&shaded.color, &cfg.color_noise, &mut *rng);
         let t6 = Instant::now();
         std::hint::black_box((&depth, &rgb));
-        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1000.0;
-        t_clear.push(ms(t0, t1));
-        t_raster.push(ms(t1, t2));
-        t_shade.push(ms(t2, t3));
-        t_bg.push(ms(t3, t4));
-        t_depth.push(ms(t4, t5));
-        t_rgb.push(ms(t5, t6));
-        t_total.push(ms(t0, t6));
+        [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5]
+    };
+    let mut g = c.benchmark_group("synth_bench");
+    g.sample_size(10);
+    for (k, name) in STAGES.iter().enumerate() {
+        g.bench_function(*name, |b| {
+            b.iter_custom(|iters| (0..iters).map(|_| frame()[k]).sum())
+        });
     }
-    println!("| stage | median ms | min ms |\n|---|---|---|");
-    for (name, v) in [
-        ("clear buffers", t_clear),
-        ("rasterise 3 objects", t_raster),
-        ("shade", t_shade),
-        ("background planes", t_bg),
-        ("depth noise", t_depth),
-        ("colour noise", t_rgb),
-        ("total", t_total),
-    ] {
-        println!("| {name} | {:.2} | {:.2} |", median(v.clone()), min(&v));
-    }
-    // Whole frames as the generator makes them (viewpoint sampling, occluder retries, GT).
+    g.bench_function("total, 3 objects", |b| {
+        b.iter_custom(|iters| (0..iters).map(|_| frame().iter().sum::<Duration>()).sum())
+    });
+    // Whole frames as the generator makes them (viewpoint sampling, occluder retries, GT),
+    // cycling over the same 30 seeds and 3 targets as before.
     for (name, visib) in [
         ("render_frame, no occluders", None),
         ("render_frame, visib 0.3..0.9", Some((0.3, 0.9))),
@@ -163,23 +162,23 @@ fn main() -> Result<(), SynthError> {
             visib_range: visib,
             ..cfg.clone()
         };
-        let mut times = Vec::new();
-        for i in 0..30u64 {
-            let t = Instant::now();
-            let f = render_frame(
-                &models,
-                (i % 3) as usize,
-                &cfg,
-                frame_seed(0, SeedDomain::Bench, 0, i),
-            )?;
-            times.push(t.elapsed().as_secs_f64() * 1000.0);
-            std::hint::black_box(f);
-        }
-        println!(
-            "| {name} (30 frames) | {:.2} | {:.2} |",
-            median(times.clone()),
-            min(&times)
-        );
+        let mut i = 0u64;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let f = render_frame(
+                    &models,
+                    (i % 3) as usize,
+                    &cfg,
+                    frame_seed(0, SeedDomain::Bench, 0, i),
+                )
+                .expect("frame");
+                i = (i + 1) % 30;
+                f
+            })
+        });
     }
-    Ok(())
+    g.finish();
 }
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,8 +1,6 @@
 //! Frame tests: back-projected depth lands on the mesh, visible fractions of
 //! occluded targets fall in range, GT info matches the masks, seeds reproduce.
 
-use std::path::Path;
-
 use bipose_synth::config::{ColorNoise, DepthNoise, ModelSource, SynthConfig};
 use bipose_synth::frame::{mask_bbox, render_frame};
 use bipose_synth::models::{load_models, procedural_models, SynthModel};
@@ -136,11 +134,9 @@ fn backprojected_depth_lands_on_the_mesh() {
 
 #[test]
 fn backprojected_depth_lands_on_lmo_meshes() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo/models");
-    if !dir.exists() {
-        eprintln!("skipping: {} not found", dir.display());
+    let Some(dir) = bipose_testkit::shared_data("lmo/models") else {
         return;
-    }
+    };
     let cfg = SynthConfig {
         models: ModelSource::Dir(dir),
         obj_ids: vec![1],
