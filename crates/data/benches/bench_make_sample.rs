@@ -99,7 +99,14 @@ fn bench_lmo_models(c: &mut Criterion) {
         );
         g.bench_function(BenchmarkId::new("object model N=1000", &id_label), |b| {
             b.iter(|| {
-                bipose_data::object_model::build_object_model(id, black_box(&m), 1000, 0, 0.1, false)
+                bipose_data::object_model::build_object_model(
+                    id,
+                    black_box(&m),
+                    1000,
+                    0,
+                    0.1,
+                    false,
+                )
             })
         });
     }

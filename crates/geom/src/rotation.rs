@@ -241,7 +241,10 @@ mod tests {
         ] {
             let r = axis_angle(&axis, std::f64::consts::PI);
             let back = matrix_from_quat(&quat_from_matrix(&r));
-            assert!(approx::abs_diff_eq!(back, r, epsilon = 1e-12), "axis {axis}");
+            assert!(
+                approx::abs_diff_eq!(back, r, epsilon = 1e-12),
+                "axis {axis}"
+            );
         }
     }
 

@@ -371,7 +371,10 @@ mod tests {
                 assert_eq!(t.len(), 2);
                 // Both are near-180° turns about z (eggbox, glue).
                 let angle = crate::rotation::rotation_error_deg(&t[1].r, &Matrix3::identity());
-                assert!(approx::abs_diff_eq!(angle, 180.0, epsilon = 2.0), "object {id}: {angle}");
+                assert!(
+                    approx::abs_diff_eq!(angle, 180.0, epsilon = 2.0),
+                    "object {id}: {angle}"
+                );
             }
         }
         assert_eq!(n_symmetric, 2);

@@ -45,6 +45,6 @@ proptest! {
         prop_assert!(s <= a + 1e-12, "ADD-S {} > ADD {}", s, a);
         // The KD-tree search is exact: same value as brute force.
         let b = adi_brute_force(&est, &gt, &pts);
-        prop_assert!((s - b).abs() < 1e-12, "KD-tree {} vs brute force {}", s, b);
+        approx::assert_abs_diff_eq!(s, b, epsilon = 1e-12);
     }
 }

@@ -85,7 +85,10 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.bench_function(
-        BenchmarkId::new("icp_point_to_plane (init 3 mm off)", "1000 model, 1000 scene"),
+        BenchmarkId::new(
+            "icp_point_to_plane (init 3 mm off)",
+            "1000 model, 1000 scene",
+        ),
         |b| b.iter(|| icp_point_to_plane(&mp, &mn, black_box(&xs), &init, &IcpParams::default())),
     );
     g.finish();

@@ -29,16 +29,19 @@ fn bench(c: &mut Criterion) {
     let (xm, nm) = sphere(n);
     let p = PpfTargetParams::default();
     let mut g = c.benchmark_group("bench_ppf");
-    g.bench_function(BenchmarkId::new("ppf_target (all terms)", "1000 x 1000"), |b| {
-        b.iter(|| ppf_target(black_box(&xs), &ns, &xm, &nm, &p))
-    });
+    g.bench_function(
+        BenchmarkId::new("ppf_target (all terms)", "1000 x 1000"),
+        |b| b.iter(|| ppf_target(black_box(&xs), &ns, &xm, &nm, &p)),
+    );
     g.bench_function(
         BenchmarkId::new("farthest_point_sampling", "100 of 1000"),
         |b| b.iter(|| farthest_point_sampling(black_box(&xs), 100, 0)),
     );
     g.bench_function(
         BenchmarkId::new("estimate_normals (2 cm, 30 nn)", "1000"),
-        |b| b.iter(|| estimate_normals(black_box(&xs), &NormalParams::default(), &Vector3::zeros())),
+        |b| {
+            b.iter(|| estimate_normals(black_box(&xs), &NormalParams::default(), &Vector3::zeros()))
+        },
     );
     // A full 640×480 frame of a tilted plane (every pixel valid).
     let k = CameraIntrinsics::ycbv_uw();

@@ -19,9 +19,9 @@ use bipose_synth::config::{ModelSource, SynthConfig};
 use bipose_synth::models::{load_models, SynthModel};
 use bipose_synth::noise::{color_to_rgb8, depth_to_mm};
 use bipose_synth::raster::{rasterize_mesh, FrameBuffer};
+use bipose_synth::render_frame;
 use bipose_synth::seed::{frame_rng, frame_seed, SeedDomain};
 use bipose_synth::shading::{shade, Light, Placed};
-use bipose_synth::render_frame;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Rotation3, Vector3};
 

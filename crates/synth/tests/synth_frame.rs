@@ -1,11 +1,11 @@
 //! Frame tests: back-projected depth lands on the mesh, visible fractions of
 //! occluded targets fall in range, GT info matches the masks, seeds reproduce.
 
+use bipose_data::Mesh;
 use bipose_synth::config::{ColorNoise, DepthNoise, ModelSource, SynthConfig};
 use bipose_synth::frame::{mask_bbox, render_frame};
 use bipose_synth::models::{load_models, procedural_models, SynthModel};
 use bipose_synth::render_training_sample;
-use bipose_data::Mesh;
 use nalgebra::Vector3;
 
 /// Distance from `p` to triangle `(a, b, c)` (Ericson, Real-Time Collision Detection §5.1.5).

@@ -244,6 +244,9 @@ mod tests {
             return;
         }
         assert!(shared_data("no-such-folder-for-bipose-tests").is_none());
-        assert_eq!(shared_data_root().file_name().and_then(|s| s.to_str()), Some("data"));
+        assert_eq!(
+            shared_data_root().file_name().and_then(|s| s.to_str()),
+            Some("data")
+        );
     }
 }
