@@ -33,7 +33,6 @@ use super::vsd::{
     TestDepth,
 };
 use super::{np_arange, np_mean, symmetries_mm, PoseMm, SymmetryMm};
-use crate::atomic::write_atomic;
 use crate::csv::BopEstimate;
 use crate::error::{MetricsError, Result};
 use bipose_geom::CameraIntrinsics;
@@ -240,7 +239,10 @@ impl Outcome {
             },
             other => other,
         })?;
-        write_atomic(path, text.as_bytes())
+        bipose_geom::io::write_atomic(path, text.as_bytes()).map_err(|source| MetricsError::Io {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 }
 
