@@ -82,6 +82,7 @@ pub fn demo_config() -> RunConfig {
             val_samples: 32,
             lr: 1e-3,
             lr_milestones: vec![(0, 1.0), (12, 0.3), (16, 0.1)],
+            warmup_steps: 0,
             grad_clip: 0.0,
             max_bad_steps: 10,
             seed: 1,

@@ -7,20 +7,24 @@
 //! | [`overrides`] | `--set key.path=value` on JSON configs |
 //! | [`dataset`] | the dataset part of a run config, root resolution, the sample source of training and validation |
 //! | [`run_config`] | the run config of `bipose train` (network, dataset, schedule), validated |
+//! | [`diagnostics`] | per-branch validation diagnostics of training (accuracy, correspondence errors, attention) |
 //! | [`run_dir`] | the run folder: `run_config.json`, `metrics.jsonl`, `last/`, `best/` checkpoints |
 //! | [`estimate`] | the one estimation path: network → pose step → optional registration |
 //! | [`plot`] | pictures: accuracy curves, pose overlays |
+//! | [`learning_curve`] | `learning_curve.png` of a run: per-branch validation accuracy vs samples seen |
 //! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands |
 //!
 //! Modules import downwards in this table only (no module imports one that imports it back).
 
 pub mod dataset;
 pub mod demo;
+pub mod diagnostics;
 pub mod error;
 pub mod estimate;
 pub mod eval;
 pub mod font;
 pub mod infer;
+pub mod learning_curve;
 pub mod overrides;
 pub mod plot;
 pub mod run_config;

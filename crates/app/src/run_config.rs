@@ -36,8 +36,13 @@ pub struct TrainSettings {
     pub val_samples: usize,
     /// Base learning rate.
     pub lr: f32,
-    /// `(first epoch, factor)` milestones of the step schedule.
+    /// `(first epoch, factor)` milestones of the step schedule. "Constant, then lower for the last
+    /// ~15 %" is `[[0, 1.0], [⌊0.85·epochs⌋, 0.1]]`.
     pub lr_milestones: Vec<(usize, f32)>,
+    /// Linear learning-rate warm-up over the first this-many optimiser steps of the run
+    /// (`lr · min(1, (step + 1) / warmup_steps)` on top of the step schedule; 0 = off).
+    #[serde(default)]
+    pub warmup_steps: u64,
     /// Clip the global gradient norm of each step to this value (0 = off).
     #[serde(default)]
     pub grad_clip: f32,
@@ -166,6 +171,18 @@ impl RunConfig {
         })
     }
 
+    /// The learning rate of optimiser step `global_step` (0-based) in `epoch`: the step schedule
+    /// times the linear warm-up factor.
+    pub fn lr_at_step(&self, epoch: usize, global_step: u64) -> f32 {
+        let base = self.schedule().lr_at(epoch);
+        let w = self.train.warmup_steps;
+        if w == 0 || global_step >= w {
+            base
+        } else {
+            base * (global_step + 1) as f32 / w as f32
+        }
+    }
+
     /// The step schedule.
     pub fn schedule(&self) -> StepSchedule {
         StepSchedule {
@@ -275,6 +292,18 @@ mod tests {
         assert_eq!(m.loss.loss_points, 32);
         assert_eq!(m.object_ids, vec![3, 4]);
         assert!((c.schedule().lr_at(1) - 3e-4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn warmup_ramps_the_first_steps_then_follows_the_schedule() {
+        let c = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["train.warmup_steps=4".into()])
+            .unwrap();
+        assert!((c.lr_at_step(0, 0) - 0.25e-3).abs() < 1e-9);
+        assert!((c.lr_at_step(0, 3) - 1e-3).abs() < 1e-9);
+        assert!((c.lr_at_step(1, 10) - 3e-4).abs() < 1e-9);
+        let off = RunConfig::from_json(&demo_json(), Path::new("t.json"), &[]).unwrap();
+        assert_eq!(off.train.warmup_steps, 0);
+        assert!((off.lr_at_step(0, 0) - 1e-3).abs() < 1e-9);
     }
 
     #[test]

@@ -83,7 +83,7 @@ pub struct TrainState {
 }
 
 /// One line of `metrics.jsonl`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EpochRecord {
     /// The epoch (0-based).
     pub epoch: usize,
@@ -116,6 +116,18 @@ pub struct EpochRecord {
     pub val_ad_mean_mm: Option<f64>,
     /// Wall time of the epoch, seconds.
     pub seconds: f64,
+    /// Training samples seen from the start of the run to the end of this epoch.
+    #[serde(default)]
+    pub samples_total: u64,
+    /// Mean `L_r` (direct rotation term) per sample.
+    #[serde(default)]
+    pub loss_rot: f64,
+    /// The learnable attention temperature τ at the end of the epoch (`None`: fixed or none).
+    #[serde(default)]
+    pub tau: Option<f64>,
+    /// Validation diagnostics per branch (keys `val_ad_pct_reg`, … flattened into the line).
+    #[serde(default, flatten)]
+    pub diag: crate::diagnostics::ValDiagnostics,
 }
 
 /// The model points of one object as stored in `objects.json`.
@@ -474,6 +486,7 @@ mod tests {
             val_ad_pct: Some(50.0),
             val_ad_mean_mm: Some(12.0),
             seconds: 1.0,
+            ..Default::default()
         }
     }
 

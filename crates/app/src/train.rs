@@ -5,8 +5,10 @@
 //! samples, BiCo-Net) and one Adam step with the step schedule
 //! `lr(e) = lr · f_k`, `(e_k, f_k)` the last milestone with `e_k ≤ e` (`bipose_tensor::StepSchedule`).
 //! After each epoch the validation samples are run through [`bipose_model::infer()`] and scored with
-//! ADD(-S) < 0.1·diameter; the checkpoint goes to `last/`, and to `best/` when the validation
-//! score is the best so far (ties: the later epoch).
+//! ADD(-S) < 0.1·diameter, with the per-branch diagnostics of [`crate::diagnostics`] (in
+//! `metrics.jsonl` and printed) and `learning_curve.png` redrawn ([`crate::learning_curve`]); the
+//! checkpoint goes to `last/`, and to `best/` when the validation score is the best so far (ties:
+//! the later epoch). `train.warmup_steps` ramps the learning rate linearly over the first steps.
 //!
 //! **Resume.** Every random choice is a function of `(seed, epoch, position)`
 //! ([`crate::dataset::sample_seed`]), the network is initialised from `seed`, and the checkpoint
@@ -27,6 +29,7 @@ use bipose_model::losses::LossBreakdown;
 use bipose_model::network::{ModelCache, ModelInput, Network};
 use crate::error::{AppError, AppResult};
 use crate::run_dir::{load_checkpoint, read_json, save_checkpoint, write_json, EpochRecord, RunDir, TrainState, BEST, LAST};
+use crate::diagnostics::{sample_diagnostics, SampleDiagnostics, ValDiagnostics};
 use bipose_model::train_step::{train_step, TrainItem};
 use bipose_data::{DataError, Sample};
 use bipose_tensor::{seeded_rng, Adam, AdamConfig, ParamStore};
@@ -165,7 +168,19 @@ pub struct TrainReport {
     pub seconds: f64,
 }
 
-/// Validation score: (ADD(-S) < 0.1d percent, mean ADD(-S) mm) over `n` samples.
+/// What the validation of one epoch gives.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Validation {
+    /// ADD(-S) < 0.1d of the fused pose, percent.
+    pub ad_pct: f64,
+    /// Mean ADD(-S), mm.
+    pub ad_mean_mm: f64,
+    /// The per-branch diagnostics ([`crate::diagnostics`]).
+    pub diag: ValDiagnostics,
+}
+
+/// Validation of `n` samples: ADD(-S) < 0.1d and mean ADD(-S) of the fused pose, and the
+/// per-branch diagnostics ([`crate::diagnostics`]).
 pub fn validate_network(
     net: &Network,
     store: &ParamStore,
@@ -173,7 +188,7 @@ pub fn validate_network(
     seed: u64,
     n: usize,
     progress: &mut dyn FnMut(&TrainEvent),
-) -> AppResult<Option<(f64, f64)>> {
+) -> AppResult<Option<Validation>> {
     let n = source.val_len().map_or(n, |l| l.min(n));
     if n == 0 {
         return Ok(None);
@@ -188,11 +203,13 @@ pub fn validate_network(
     let mut hits = 0usize;
     let mut sum = 0.0;
     let mut scored = 0usize;
+    let mut diags = Vec::new();
     let chunk = rayon::current_num_threads().max(1) * 2;
     let mut k0 = 0;
     while k0 < n {
         let ks: Vec<usize> = (k0..(k0 + chunk).min(n)).collect();
-        let res: Vec<AppResult<Option<(f64, f64)>>> = ks
+        type One = Option<(f64, f64, Option<SampleDiagnostics>)>;
+        let res: Vec<AppResult<One>> = ks
             .par_iter()
             .map(|&k| {
                 let s = match source.val_sample(seed, k) {
@@ -205,16 +222,17 @@ pub fn validate_network(
                     what: "validation".into(),
                     detail: "sample without GT".into(),
                 })?;
-                let est = match infer(net, store, &s, m, &caches[&s.obj_id]) {
-                    Ok(i) => i.pose,
-                    Err(_) => return Ok(Some((f64::INFINITY, s.diameter))),
+                let inf = match infer(net, store, &s, m, &caches[&s.obj_id]) {
+                    Ok(i) => i,
+                    Err(_) => return Ok(Some((f64::INFINITY, s.diameter, None))),
                 };
-                let d = bipose_metrics::ad(&est, &gt, &m.eval_points, m.symmetric);
-                Ok(Some((d, m.diameter)))
+                let d = bipose_metrics::ad(&inf.pose, &gt, &m.eval_points, m.symmetric);
+                let diag = sample_diagnostics(&net.cfg, &inf, &s, m, &gt);
+                Ok(Some((d, m.diameter, Some(diag))))
             })
             .collect();
         for r in res {
-            if let Some((d, diam)) = r? {
+            if let Some((d, diam, diag)) = r? {
                 scored += 1;
                 if d < 0.1 * diam {
                     hits += 1;
@@ -222,6 +240,10 @@ pub fn validate_network(
                 if d.is_finite() {
                     sum += d;
                 }
+                diags.push(diag.unwrap_or_else(|| SampleDiagnostics {
+                    hit: [Some(false); 4],
+                    ..Default::default()
+                }));
             }
         }
         k0 += ks.len();
@@ -230,10 +252,11 @@ pub fn validate_network(
     if scored == 0 {
         return Ok(None);
     }
-    Ok(Some((
-        100.0 * hits as f64 / scored as f64,
-        1000.0 * sum / scored as f64,
-    )))
+    Ok(Some(Validation {
+        ad_pct: 100.0 * hits as f64 / scored as f64,
+        ad_mean_mm: 1000.0 * sum / scored as f64,
+        diag: ValDiagnostics::aggregate(&diags),
+    }))
 }
 
 fn is_skippable(e: &AppError) -> bool {
@@ -378,6 +401,7 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
     };
     let batch = mcfg.accumulate.max(1);
     let schedule = cfg.schedule();
+    let mut samples_total: u64 = run.read_metrics()?.iter().map(|r| r.samples as u64).sum();
     let mut guard = BadStepGuard::new(cfg.train.max_bad_steps);
     let mut records = Vec::new();
     let mut ran = 0usize;
@@ -453,7 +477,7 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
             if cfg.train.grad_clip > 0.0 {
                 out.grads.clip_global_norm(cfg.train.grad_clip);
             }
-            adam.step(&mut store, &out.grads, lr)?;
+            adam.step(&mut store, &out.grads, cfg.lr_at_step(epoch, state.global_step))?;
             state.global_step += 1;
             sum = sum.add(&out.total());
             seen += samples.len();
@@ -464,6 +488,7 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
                 s2m: sum.s2m / n,
                 m2s: sum.m2s / n,
                 att: sum.att / n,
+                rot: sum.rot / n,
             };
             progress(&TrainEvent::Step {
                 done: k0,
@@ -475,6 +500,12 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
         let train_s = t0.elapsed().as_secs_f64();
         let val = validate_network(&net, &store, &source, seed, cfg.train.val_samples, progress)?;
         let n = seen.max(1) as f64;
+        samples_total += seen as u64;
+        let tau = net
+            .attention
+            .as_ref()
+            .and_then(|a| a.log_tau)
+            .map(|id| (store.value(id).iter().next().copied().unwrap_or(0.0) as f64).exp());
         let rec = EpochRecord {
             epoch,
             global_step: state.global_step,
@@ -488,18 +519,28 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
             loss_m2s: sum.m2s as f64 / n,
             loss_att: sum.att as f64 / n,
             samples_per_s: (seen + skipped) as f64 / train_s.max(1e-9),
-            val_ad_pct: val.map(|v| v.0),
-            val_ad_mean_mm: val.map(|v| v.1),
+            val_ad_pct: val.as_ref().map(|v| v.ad_pct),
+            val_ad_mean_mm: val.as_ref().map(|v| v.ad_mean_mm),
             seconds: t0.elapsed().as_secs_f64(),
+            samples_total,
+            loss_rot: sum.rot as f64 / n,
+            tau,
+            diag: val.as_ref().map(|v| v.diag.clone()).unwrap_or_default(),
         };
+        if val.is_some() {
+            progress(&TrainEvent::Status(format!(
+                "epoch {epoch} ({samples_total} samples): {}",
+                rec.diag.line()
+            )));
+        }
         state.epochs_done = epoch + 1;
-        let improved = match (val, state.best_val_ad_pct) {
+        let improved = match (val.as_ref().map(|v| v.ad_pct), state.best_val_ad_pct) {
             (None, _) => true,
             (Some(_), None) => true,
-            (Some((v, _)), Some(b)) => v >= b,
+            (Some(v), Some(b)) => v >= b,
         };
         if improved {
-            state.best_val_ad_pct = val.map(|v| v.0);
+            state.best_val_ad_pct = val.as_ref().map(|v| v.ad_pct);
             state.best_epoch = Some(epoch);
         }
         save_checkpoint(
@@ -514,6 +555,11 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
             save_checkpoint(&run.root.join(BEST), &net, &store, None, &objects, &state)?;
         }
         run.append_metrics(&rec)?;
+        let curve = run.root.join(crate::learning_curve::LEARNING_CURVE_FILE);
+        if let Err(e) = crate::learning_curve::write(&curve, &run.read_metrics()?, &cfg.name) {
+            // The picture is a convenience; a failure to draw it must not stop the run.
+            progress(&TrainEvent::Status(format!("learning curve not drawn: {e}")));
+        }
         progress(&TrainEvent::EpochEnd(rec.clone()));
         records.push(rec);
         ran += 1;

@@ -86,6 +86,15 @@ impl AttentionMap {
     /// # Shapes
     /// - `a`: `[N, C]`, `b`: `[M, C]` → `[N, M]`, rows summing to 1
     pub fn forward<'g>(&self, f: &Fwd<'g>, a: Var<'g>, b: Var<'g>) -> Result<Var<'g>> {
+        Ok(self.logits(f, a, b)?.softmax(1)?) // [N, M]
+    }
+
+    /// The logits `A·Bᵀ / τ` before the row softmax (the KL attention loss takes their
+    /// `log_softmax`, which is exact where `log(softmax)` would underflow).
+    ///
+    /// # Shapes
+    /// - `a`: `[N, C]`, `b`: `[M, C]` → `[N, M]`
+    pub fn logits<'g>(&self, f: &Fwd<'g>, a: Var<'g>, b: Var<'g>) -> Result<Var<'g>> {
         let (sa, sb) = (a.shape(), b.shape());
         if sa.len() != 2 || sb.len() != 2 || sa[1] != sb[1] {
             return Err(AttentionError::Shape {
@@ -99,6 +108,6 @@ impl AttentionMap {
             Some(id) => logits.mul(f.param(id).neg().exp())?, // · 1/τ
             None => logits.mul_scalar(1.0 / self.tau),
         };
-        Ok(logits.softmax(1)?) // [N, M]
+        Ok(logits)
     }
 }

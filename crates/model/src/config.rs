@@ -5,7 +5,7 @@
 //! error naming the key; [`ModelConfig::validate`] checks the values and names the offending key.
 
 use crate::error::{ModelError, Result};
-use bipose_attention::{AttentionMapConfig, PsnConfig, Temperature};
+use bipose_attention::{AttentionLoss, AttentionMapConfig, PsnConfig, Temperature};
 use bipose_nn::{ColourCnnConfig, PointNetFusionConfig};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -48,6 +48,42 @@ pub struct AttentionConfig {
     pub for_matching: bool,
     /// Attention features fed to the regression head (paper Table IV).
     pub for_regression: bool,
+    /// The attention loss: `mse` (paper-literal `mean (M − W)²`, default) or `kl` (rows of `W`
+    /// normalised to distributions, `mean_i KL(W_i ‖ M_i)`; weight `loss.phi[3]`, which for `kl`
+    /// should be O(0.1–1), not the paper's 0.01). See `bipose_attention::loss`.
+    #[serde(default)]
+    pub loss: AttentionLoss,
+    /// Exponent `p` of the KL target `W^p / Σ W^p` (1 = plain row normalisation; larger = peakier
+    /// target). Only used by `loss = kl`.
+    #[serde(default = "default_one")]
+    pub kl_target_power: f32,
+}
+
+fn default_one() -> f32 {
+    1.0
+}
+
+/// The rotation output of the regression head (`heads.rotation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum RotationRepr {
+    /// A unit quaternion per point (4 outputs, paper-literal, default).
+    #[default]
+    #[serde(rename = "quat")]
+    Quat,
+    /// The continuous 6D representation (Zhou et al. 2019): two 3-vectors `a`, `b` →
+    /// `b₁ = a/‖a‖`, `b₂ = normalize(b − (b₁·b)b₁)`, `b₃ = b₁ × b₂`, `R = [b₁ b₂ b₃]` (columns).
+    #[serde(rename = "6d")]
+    SixD,
+}
+
+impl RotationRepr {
+    /// Outputs per point of the rotation part.
+    pub fn width(self) -> usize {
+        match self {
+            RotationRepr::Quat => 4,
+            RotationRepr::SixD => 6,
+        }
+    }
 }
 
 /// Widths of the three pooled global features (architecture §3.7).
@@ -68,6 +104,9 @@ pub struct GlobalConfig {
 pub struct HeadsConfig {
     /// The three hidden widths.
     pub hidden: [usize; 3],
+    /// The regression head's rotation output (`quat`, default, or `6d`).
+    #[serde(default)]
+    pub rotation: RotationRepr,
 }
 
 /// The PPF target `W = 1 / (1 + γ₁·d + γ₂·θ_d + γ₃·θ)` (architecture §5).
@@ -110,6 +149,13 @@ pub struct LossConfig {
     pub symmetric_targets: SymmetricTargets,
     /// First epoch (0-based) at which symmetric objects use ADD-S and the symmetric targets (1).
     pub symmetric_from_epoch: usize,
+    /// **\[choice\]** Weight of a direct rotation term `L_r = mean_k ‖R_k − R_gt‖_F²` over the
+    /// per-point rotations of the regression head, added to `L` (0 = off, the paper). Only for
+    /// asymmetric objects (and symmetric ones under `symmetric_targets = nearest_symmetry`, against
+    /// the nearest equivalent GT rotation). Unlike `L_d` its gradient does not scale with the
+    /// object's size.
+    #[serde(default)]
+    pub rotation_weight: f32,
 }
 
 /// Fusion of the pose candidates (architecture §6).
@@ -125,6 +171,11 @@ pub enum FusionMode {
     Markley,
     /// Densest rotation cluster (within `cluster_angle_deg`), then its SO(3)-projected mean.
     Cluster,
+    /// **\[choice\]** Every candidate of every branch scored by one common residual, the mean
+    /// truncated distance of the scene points mapped into the model frame by the candidate to their
+    /// nearest model point (`crate::pose_step::fit_residual`); the best `fusion_top_k` are kept,
+    /// those within `cluster_angle_deg` of the best one averaged (SO(3)-projected mean).
+    BestResidual,
 }
 
 /// The pose step (architecture §6).
@@ -145,8 +196,24 @@ pub struct PoseConfig {
     pub use_s2m: bool,
     /// Use the model→scene matching branch's candidates.
     pub use_m2s: bool,
-    /// Seed of the farthest-point samples' first indices.
+    /// Seed of the farthest-point samples' first indices (and of the RANSAC triplets).
     pub seed: u64,
+    /// Candidates kept by `fusion = best_residual` before the average (≥ 1).
+    #[serde(default = "default_top_k")]
+    pub fusion_top_k: usize,
+    /// **\[choice\]** Add per matching branch the Kabsch/Umeyama pose over all N predicted
+    /// correspondences (no normals needed) to the Drost pair candidates (off = paper).
+    #[serde(default)]
+    pub kabsch_all: bool,
+    /// **\[choice\]** Per matching branch, this many seeded random triplets of correspondences, each
+    /// a Kabsch pose scored by the branch's correspondence residual; the best `keep_fraction` are
+    /// candidates, plus a Kabsch refit on the inliers of the best one (residual <
+    /// `ransac_inlier_frac`·diameter). 0 = off (paper).
+    #[serde(default)]
+    pub ransac_triplets: usize,
+    /// Inlier threshold of the RANSAC refit, as a fraction of the object diameter.
+    #[serde(default = "default_inlier_frac")]
+    pub ransac_inlier_frac: f32,
     /// Refine the fused pose with point-to-plane ICP on the scene points (not part of the paper's
     /// method; off in the presets, on in the shipped run configs, see benchmarks/accuracy.md).
     #[serde(default)]
@@ -179,6 +246,14 @@ pub struct PoseConfig {
     /// pose nearest the network's rotation (scores are in units of the truncation distance).
     #[serde(default = "default_icp_tie")]
     pub icp_tie: f64,
+}
+
+fn default_top_k() -> usize {
+    10
+}
+
+fn default_inlier_frac() -> f32 {
+    0.1
 }
 
 fn default_icp_tie() -> f64 {
@@ -261,6 +336,8 @@ impl ModelConfig {
                 mode: AttentionMode::Rows,
                 for_matching: true,
                 for_regression: true,
+                loss: AttentionLoss::Mse,
+                kl_target_power: 1.0,
             },
             global: GlobalConfig {
                 g1: [512, 1024],
@@ -269,6 +346,7 @@ impl ModelConfig {
             },
             heads: HeadsConfig {
                 hidden: [1024, 512, 128],
+                rotation: RotationRepr::Quat,
             },
             ppf: PpfConfig {
                 gamma: [100.0, 50.0, 50.0],
@@ -283,6 +361,7 @@ impl ModelConfig {
                 loss_points: 500,
                 symmetric_targets: SymmetricTargets::SelfPose,
                 symmetric_from_epoch: 1,
+                rotation_weight: 0.0,
             },
             pose: PoseConfig {
                 num_fps: 100,
@@ -293,6 +372,10 @@ impl ModelConfig {
                 use_s2m: true,
                 use_m2s: true,
                 seed: 0,
+                fusion_top_k: 10,
+                kabsch_all: false,
+                ransac_triplets: 0,
+                ransac_inlier_frac: 0.1,
                 icp: false,
                 icp_starts: 1,
                 icp_init: IcpInit::Network,
@@ -348,6 +431,7 @@ impl ModelConfig {
             },
             heads: HeadsConfig {
                 hidden: p.heads.hidden.map(s),
+                ..p.heads
             },
             ..p
         }
@@ -648,6 +732,33 @@ impl ModelConfig {
                 "at least one branch must give candidates".into(),
             );
         }
+        if !(self.attention.kl_target_power > 0.0 && self.attention.kl_target_power.is_finite()) {
+            return bad(
+                "attention.kl_target_power",
+                format!("must be positive, got {}", self.attention.kl_target_power),
+            );
+        }
+        if !(self.loss.rotation_weight >= 0.0 && self.loss.rotation_weight.is_finite()) {
+            return bad(
+                "loss.rotation_weight",
+                format!("must be ≥ 0, got {}", self.loss.rotation_weight),
+            );
+        }
+        if self.pose.fusion_top_k == 0 {
+            return bad("pose.fusion_top_k", "must be ≥ 1".into());
+        }
+        if self.pose.ransac_triplets > 100_000 {
+            return bad(
+                "pose.ransac_triplets",
+                format!("must be ≤ 100000, got {}", self.pose.ransac_triplets),
+            );
+        }
+        if !(self.pose.ransac_inlier_frac > 0.0 && self.pose.ransac_inlier_frac.is_finite()) {
+            return bad(
+                "pose.ransac_inlier_frac",
+                format!("must be positive, got {}", self.pose.ransac_inlier_frac),
+            );
+        }
         if self.accumulate == 0 {
             return bad("accumulate", "must be ≥ 1".into());
         }
@@ -724,6 +835,38 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("scene_encoder.col_in"));
+    }
+
+    #[test]
+    fn new_keys_default_to_the_paper_and_parse() {
+        // A config written before these keys existed still loads, with the paper's behaviour.
+        let mut v: serde_json::Value =
+            serde_json::from_str(&ModelConfig::tiny().to_json()).unwrap();
+        for (sec, key) in [
+            ("attention", "loss"),
+            ("attention", "kl_target_power"),
+            ("heads", "rotation"),
+            ("loss", "rotation_weight"),
+            ("pose", "fusion_top_k"),
+            ("pose", "kabsch_all"),
+            ("pose", "ransac_triplets"),
+            ("pose", "ransac_inlier_frac"),
+        ] {
+            v[sec].as_object_mut().unwrap().remove(key);
+        }
+        let c = ModelConfig::from_json(&v.to_string(), Path::new("old")).unwrap();
+        assert_eq!(c, ModelConfig::tiny());
+        assert_eq!(c.attention.loss, AttentionLoss::Mse);
+        assert_eq!(c.heads.rotation, RotationRepr::Quat);
+        v["attention"]["loss"] = serde_json::json!("kl");
+        v["heads"]["rotation"] = serde_json::json!("6d");
+        v["pose"]["fusion"] = serde_json::json!("best_residual");
+        let c = ModelConfig::from_json(&v.to_string(), Path::new("new")).unwrap();
+        assert_eq!(c.attention.loss, AttentionLoss::Kl);
+        assert_eq!(c.heads.rotation, RotationRepr::SixD);
+        assert_eq!(c.pose.fusion, FusionMode::BestResidual);
+        v["heads"]["rotation"] = serde_json::json!("euler");
+        assert!(ModelConfig::from_json(&v.to_string(), Path::new("bad")).is_err());
     }
 
     #[test]

@@ -79,7 +79,7 @@ impl MacCount {
         };
         let heads = n * hc(i_s, 6).macs_per_point(fs + a_s_m)
             + g.g1[1] * h1
-            + n * hc(i_r, 7).macs_per_point(fs + a_s_r)
+            + n * hc(i_r, cfg.heads.rotation.width() + 3).macs_per_point(fs + a_s_r)
             + (g.g2[1] + g.gp[1]) * h1
             + n * hc(i_m, 6).macs_per_point(a_m)
             + g.gp[1] * h1;

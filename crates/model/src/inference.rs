@@ -15,7 +15,7 @@ use std::time::Instant;
 /// The network's per-point predictions as plain arrays.
 ///
 /// # Shapes
-/// all `[N, 3]` except `quat [N, 4]`.
+/// all `[N, 3]` except `quat [N, 4]` and `attention [N, N]`.
 #[derive(Debug, Clone)]
 pub struct Predictions {
     /// Scene points in the model frame.
@@ -30,6 +30,8 @@ pub struct Predictions {
     pub m2s_xyz: Array2<f32>,
     /// Model normals in the camera frame.
     pub m2s_nrm: Array2<f32>,
+    /// The attention map (rows: scene points, columns: model points), when the network has one.
+    pub attention: Option<Array2<f32>>,
 }
 
 impl Predictions {
@@ -51,6 +53,10 @@ impl Predictions {
             trans: two(out.trans)?,
             m2s_xyz: two(out.m2s_xyz)?,
             m2s_nrm: two(out.m2s_nrm)?,
+            attention: match out.attention {
+                Some(a) => Some(two(a)?),
+                None => None,
+            },
         })
     }
 }
@@ -73,8 +79,11 @@ pub struct Inference {
     pub pose: ModelToCamera,
     /// The same pose in the centred frame the network works in.
     pub pose_centred: ModelToCamera,
-    /// Diagnostics of the pose step.
+    /// Diagnostics of the pose step (its poses in the centred frame).
     pub pose_step: PoseStepOutcome,
+    /// Each branch's candidates fused alone (regression, scene→model, model→scene), camera frame
+    /// (centroid added back); `None` where the branch is off or its fusion failed.
+    pub branch_poses: [Option<ModelToCamera>; 3],
     /// The per-point predictions.
     pub predictions: Predictions,
     /// Timings.
@@ -110,14 +119,14 @@ pub fn infer(
     let outcome = pose_step(&net.cfg, &predictions, sample, model)?;
     let t2 = Instant::now();
     let pose_centred = outcome.pose;
-    let pose = ModelToCamera::new(
-        pose_centred.cam_r_model,
-        pose_centred.cam_t_model + sample.centroid,
-    );
+    let uncentre = |p: &ModelToCamera| ModelToCamera::new(p.cam_r_model, p.cam_t_model + sample.centroid);
+    let pose = uncentre(&pose_centred);
+    let branch_poses = outcome.branch_poses.map(|b| b.as_ref().map(uncentre));
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     Ok(Inference {
         pose,
         pose_centred,
+        branch_poses,
         pose_step: outcome,
         predictions,
         timings: InferTimings {

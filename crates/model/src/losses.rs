@@ -8,7 +8,8 @@
 //!   objects, the GT-transformed point nearest to the prediction (ADD-S; the nearest index is found
 //!   outside the graph and the target gathered as a constant, [`adds_target`]).
 //! - The attention loss is in `bipose_attention::loss`.
-//! - `L = φ₁·L_d + φ₂·L_s + φ₃·L_m + φ₄·L_att`.
+//! - `L = φ₁·L_d + φ₂·L_s + φ₃·L_m + φ₄·L_att (+ w_r·L_r)`, `L_r` the optional direct rotation
+//!   term ([`rotation_loss`], `loss.rotation_weight`).
 
 use crate::error::{ModelError, Result};
 use crate::quat::quat_to_stacked_matrices;
@@ -57,9 +58,21 @@ pub fn pose_loss<'g>(
     points_t: Var<'g>,
     target: Var<'g>,
 ) -> Result<Var<'g>> {
-    let n = quat.shape()[0];
+    pose_loss_matrices(quat_to_stacked_matrices(quat)?, trans, points_t, target)
+}
+
+/// [`pose_loss`] with the rotations given as stacked matrices (any rotation representation).
+///
+/// # Shapes
+/// - `r`: `[3N, 3]` (row `3k + r` is row r of `R_k`), the rest as [`pose_loss`] → one element
+pub fn pose_loss_matrices<'g>(
+    r: Var<'g>,
+    trans: Var<'g>,
+    points_t: Var<'g>,
+    target: Var<'g>,
+) -> Result<Var<'g>> {
+    let n = trans.shape()[0];
     let m = points_t.shape()[1];
-    let r = quat_to_stacked_matrices(quat)?; // [3N, 3]
     let pred = r.matmul(points_t)?.reshape(&[n, 3, m])?; // [N, 3, M]
     let pred = pred.add(trans.reshape(&[n, 3, 1])?)?; // [N, 3, M]
     let d = pred.sub(target)?; // [N, 3, M]
@@ -68,6 +81,25 @@ pub fn pose_loss<'g>(
         .add_scalar(DIST_EPS)
         .sqrt()
         .mean_all())
+}
+
+/// The direct rotation term `mean_k ‖R_k − R_gt‖_F²` (summed over the 9 entries, averaged over
+/// the N poses).
+///
+/// # Shapes
+/// - `r`: `[3N, 3]` stacked, `r_gt`: the target rotation → one element
+pub fn rotation_loss<'g>(r: Var<'g>, r_gt: &nalgebra::Matrix3<f64>) -> Result<Var<'g>> {
+    let n = r.shape()[0] / 3;
+    let mut t = Array2::<f32>::zeros((3 * n, 3));
+    for k in 0..n {
+        for a in 0..3 {
+            for b in 0..3 {
+                t[[3 * k + a, b]] = r_gt[(a, b)] as f32;
+            }
+        }
+    }
+    let d = r.sub(r.graph().constant(t.into_dyn()))?;
+    Ok(d.mul(d)?.sum_all().mul_scalar(1.0 / n.max(1) as f32))
 }
 
 /// The points `R·p + t` as a `[1, 3, M]` target (ADD).
@@ -171,6 +203,8 @@ pub struct LossBreakdown {
     pub m2s: f32,
     /// `L_att` (0 without attention).
     pub att: f32,
+    /// `L_r` (the direct rotation term, 0 when `loss.rotation_weight = 0`).
+    pub rot: f32,
 }
 
 impl LossBreakdown {
@@ -182,6 +216,7 @@ impl LossBreakdown {
             s2m: self.s2m + o.s2m,
             m2s: self.m2s + o.m2s,
             att: self.att + o.att,
+            rot: self.rot + o.rot,
         }
     }
 }

@@ -3,15 +3,16 @@
 //! `a_m`; and the three heads
 //!
 //! - scene→model `[F_s, g1, a_s]` → per scene point its model-frame coordinate and unit normal,
-//! - regression `[F_s, g2, gp, a_s]` → per scene point a unit quaternion (w, x, y, z) and a
-//!   translation offset (`t = point + offset`),
+//! - regression `[F_s, g2, gp, a_s]` → per scene point a rotation (a unit quaternion (w, x, y, z),
+//!   or with `heads.rotation = 6d` the continuous 6D representation) and a translation offset
+//!   (`t = point + offset`),
 //! - model→scene `[F_m, gp, a_m]` → per model point its centred camera-frame coordinate and normal.
 //!
 //! Everything that depends only on the object (model encoder, `g2`, the model-side PSN layers
 //! before the exterior concatenation, and the `F_m` columns of the model→scene head's first layer)
 //! is computed by [`Network::encode_model`] and can be cached per object ([`ModelCache`]).
 
-use crate::config::{AttentionMode, AttentionSource, ModelConfig};
+use crate::config::{AttentionMode, AttentionSource, ModelConfig, RotationRepr};
 use crate::error::{ModelError, Result};
 use crate::heads::{Head, HeadConfig};
 use bipose_attention::{gccn_features, AttentionMap, Psn, PsnLocal};
@@ -190,8 +191,12 @@ pub struct Outputs<'g> {
     pub s2m_xyz: Var<'g>,
     /// Scene normals in the model frame, unit: `[N, 3]`.
     pub s2m_nrm: Var<'g>,
-    /// Per-point rotation, unit quaternion (w, x, y, z): `[N, 4]`.
+    /// Per-point rotation, unit quaternion (w, x, y, z): `[N, 4]`. With `heads.rotation = 6d`
+    /// a constant (no gradient) computed from [`Outputs::rot`].
     pub quat: Var<'g>,
+    /// Per-point rotation matrices, stacked (row `3k + r` is row r of `R_k`): `[3N, 3]`; the pose
+    /// loss goes through these.
+    pub rot: Var<'g>,
     /// Per-point translation `point + offset` (centred camera frame): `[N, 3]`.
     pub trans: Var<'g>,
     /// Model points in the centred camera frame: `[N, 3]`.
@@ -200,6 +205,8 @@ pub struct Outputs<'g> {
     pub m2s_nrm: Var<'g>,
     /// The attention map `[N, N]` (rows: scene points), when the network has one.
     pub attention: Option<Var<'g>>,
+    /// The logits of the attention map before the row softmax `[N, N]`.
+    pub attention_logits: Option<Var<'g>>,
 }
 
 /// The network: layer handles into a [`ParamStore`] plus the config.
@@ -271,7 +278,7 @@ impl Network {
             num_obj: cfg.num_obj(),
         };
         let head_s2m = hc(i_s, 6).init(vb.pp("head_s2m"))?;
-        let head_reg = hc(i_r, 7).init(vb.pp("head_reg"))?;
+        let head_reg = hc(i_r, cfg.heads.rotation.width() + 3).init(vb.pp("head_reg"))?;
         let head_m2s = hc(i_m, 6).init(vb.pp("head_m2s"))?;
         Ok(Self {
             cfg: cfg.clone(),
@@ -382,13 +389,18 @@ impl Network {
                         psn.model.forward_literal(f, ms.geo, s_loc.global)?,
                     )
                 }; // [N, P], [N, P]
-                Some(map.forward(f, f_sa, f_ma)?) // [N, N]
+                Some(map.logits(f, f_sa, f_ma)?) // [N, N]
             }
             (Some(map), AttentionSource::Gccn) => {
                 let (a, b) = gccn_features(f_s, ms.f_m)?;
-                Some(map.forward(f, a, b)?) // [N, N]
+                Some(map.logits(f, a, b)?) // [N, N]
             }
             _ => None,
+        };
+        let attention_logits = attention;
+        let attention = match attention_logits {
+            Some(l) => Some(l.softmax(1)?),
+            None => None,
         };
         let (a_s, a_m) = match attention {
             Some(m) => match cfg.attention.mode {
@@ -431,7 +443,19 @@ impl Network {
         }
         let reg = self
             .head_reg
-            .finish(f, self.head_reg.first(f, n, &parts, fast)?, cls)?; // [N, 7]
+            .finish(f, self.head_reg.first(f, n, &parts, fast)?, cls)?; // [N, 4 + 3] or [N, 6 + 3]
+        let rw = cfg.heads.rotation.width();
+        let (quat, rot) = match cfg.heads.rotation {
+            RotationRepr::Quat => {
+                let q = unit_rows(reg.slice(1, 0, 4)?)?; // [N, 4]
+                (q, crate::quat::quat_to_stacked_matrices(q)?)
+            }
+            RotationRepr::SixD => {
+                let r = crate::quat::sixd_to_stacked_matrices(reg.slice(1, 0, 6)?)?; // [3N, 3]
+                let q = crate::quat::quats_of_stacked(&r.value());
+                (f.constant(q.into_dyn()), r)
+            }
+        };
 
         // Model→scene head.
         let a_m = if cfg.attention.for_matching {
@@ -464,11 +488,13 @@ impl Network {
         Ok(Outputs {
             s2m_xyz: s2m.slice(1, 0, 3)?,
             s2m_nrm: unit_rows(s2m.slice(1, 3, 6)?)?,
-            quat: unit_rows(reg.slice(1, 0, 4)?)?,
-            trans: points.add(reg.slice(1, 4, 7)?)?,
+            quat,
+            rot,
+            trans: points.add(reg.slice(1, rw, rw + 3)?)?,
             m2s_xyz: m2s.slice(1, 0, 3)?,
             m2s_nrm: unit_rows(m2s.slice(1, 3, 6)?)?,
             attention,
+            attention_logits,
         })
     }
 

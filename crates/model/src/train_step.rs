@@ -1,7 +1,8 @@
 //! One training step over a batch of samples: data-parallel across cores (rayon), one
 //! [`Graph`] per sample on each worker over the shared `&ParamStore`, gradients summed.
 //!
-//! The loss of a sample is `L = φ₁·L_d + φ₂·L_s + φ₃·L_m + φ₄·L_att` ([`crate::losses`]); like
+//! The loss of a sample is `L = φ₁·L_d + φ₂·L_s + φ₃·L_m + φ₄·L_att (+ w_r·L_r)`
+//! ([`crate::losses`]; `L_att` MSE or KL by `attention.loss`); like
 //! BiCo-Net the losses (and gradients) of the samples of one optimiser step are summed, not
 //! averaged. Gradient accumulation to an effective batch (`accumulate` = 8) is done by the caller
 //! with `bipose_tensor::GradAccumulator`.
@@ -9,13 +10,14 @@
 use crate::config::SymmetricTargets;
 use crate::error::{ModelError, Result};
 use crate::losses::{
-    add_target, adds_target, correspondence_loss, points_transposed, pose_loss, LossBreakdown,
+    add_target, adds_target, correspondence_loss, points_transposed, pose_loss_matrices,
+    rotation_loss, LossBreakdown,
 };
 use crate::network::{ModelInput, Network, Outputs, SceneInput};
 use crate::targets::{
     centred_gt, correspondence_targets, mean_regression_pose, nearest_symmetric_pose,
 };
-use bipose_attention::attention_loss;
+use bipose_attention::{attention_kl, attention_loss, row_distribution, AttentionLoss};
 use bipose_data::{ObjectModel, Sample};
 use bipose_nn::Fwd;
 use bipose_tensor::{Graph, ParamGrads, ParamStore, Var};
@@ -134,8 +136,8 @@ pub fn sample_loss<'g>(
     } else {
         add_target(gt_pts.view())
     };
-    let l_d = pose_loss(
-        out.quat,
+    let l_d = pose_loss_matrices(
+        out.rot,
         out.trans,
         f.constant(points_transposed(pts)),
         f.constant(target),
@@ -147,10 +149,31 @@ pub fn sample_loss<'g>(
         .add(l_s.mul_scalar(phi[1]))?
         .add(l_m.mul_scalar(phi[2]))?;
     let mut att = 0.0;
-    if let (Some(map), Some(w)) = (out.attention, tg.attention) {
-        let l_att = attention_loss(map, f.constant(w))?;
+    if let (Some(map), Some(logits), Some(w)) = (out.attention, out.attention_logits, tg.attention)
+    {
+        let l_att = match cfg.attention.loss {
+            AttentionLoss::Mse => attention_loss(map, f.constant(w))?,
+            AttentionLoss::Kl => attention_kl(
+                logits,
+                &row_distribution(&w, cfg.attention.kl_target_power)?,
+            )?,
+        };
         att = l_att.item()?;
         total = total.add(l_att.mul_scalar(phi[3]))?;
+    }
+    let mut rot = 0.0;
+    let rw = cfg.loss.rotation_weight;
+    let rot_target = if !sample.symmetric {
+        Some(gt.cam_r_model)
+    } else if sym && cfg.loss.symmetric_targets == SymmetricTargets::NearestSymmetry {
+        Some(target_pose.cam_r_model)
+    } else {
+        None
+    };
+    if let (true, Some(r_gt)) = (rw > 0.0, rot_target) {
+        let l_r = rotation_loss(out.rot, &r_gt)?;
+        rot = l_r.item()?;
+        total = total.add(l_r.mul_scalar(rw))?;
     }
     let lb = LossBreakdown {
         total: total.item()?,
@@ -158,6 +181,7 @@ pub fn sample_loss<'g>(
         s2m: l_s.item()?,
         m2s: l_m.item()?,
         att,
+        rot,
     };
     if !lb.total.is_finite() {
         return Err(ModelError::Numeric {
