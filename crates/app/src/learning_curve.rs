@@ -92,10 +92,15 @@ pub fn render(curves: &[Curve], title: &str) -> Result<Vec<u8>, String> {
             .x_desc("training samples seen")
             .y_desc("validation ADD(-S) < 0.1d, %")
             .label_style(("sans-serif", 14))
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.0}"))
             .axis_desc_style(("sans-serif", 16))
             .draw()
             .map_err(|e| e.to_string())?;
-        for (k, (name, pts)) in curves.iter().enumerate() {
+        // The branches first, the fused line (index 0) last so that it stays visible on top.
+        let order: Vec<usize> = (1..curves.len()).chain((!curves.is_empty()).then_some(0)).collect();
+        for k in order {
+            let (name, pts) = &curves[k];
             if pts.is_empty() {
                 continue;
             }
