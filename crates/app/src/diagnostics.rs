@@ -57,6 +57,10 @@ pub struct SampleDiagnostics {
     pub att_log_n: Option<f64>,
     /// Fraction of rows whose argmax lies within 0.1d of the GT-nearest model point.
     pub att_hit: Option<f64>,
+    /// Mean row entropy of the attention target the loss compares with: the PPF target `W`
+    /// normalised per row (raised to `attention.kl_target_power` for `loss = kl`), nats. Where it
+    /// is near log N the target itself is nearly uniform, and so will M be.
+    pub att_target_entropy: Option<f64>,
 }
 
 /// The epoch's validation diagnostics (means over the scored samples), as stored in
@@ -102,6 +106,8 @@ pub struct ValDiagnostics {
     pub val_att_log_n: Option<f64>,
     /// Attention argmax hit rate, percent.
     pub val_att_hit_pct: Option<f64>,
+    /// Mean row entropy of the row-normalised attention target, nats.
+    pub val_att_target_entropy: Option<f64>,
 }
 
 fn rows(a: ArrayView2<f32>) -> Vec<Vector3<f64>> {
@@ -228,7 +234,7 @@ pub fn sample_diagnostics(
         model.points.view(),
         model.normals.view(),
         &gt_c,
-        false,
+        pr_has_attention(inf),
     );
     let two = |a: &bipose_tensor::Array| -> Array2<f32> {
         a.clone()
@@ -259,8 +265,24 @@ pub fn sample_diagnostics(
             out.att_log_n = Some((m.ncols() as f64).ln());
             out.att_hit = Some(hit);
         }
+        let power = match cfg.attention.loss {
+            bipose_attention::AttentionLoss::Kl => cfg.attention.kl_target_power,
+            bipose_attention::AttentionLoss::Mse => 1.0,
+        };
+        if let Some(p) = tg.attention.as_ref().and_then(|w| bipose_attention::row_distribution(w, power).ok()) {
+            let n = p.shape()[0].max(1) as f64;
+            let h: f64 = p
+                .iter()
+                .map(|&v| if v > 0.0 { -(v as f64) * (v as f64).ln() } else { 0.0 })
+                .sum();
+            out.att_target_entropy = Some(h / n);
+        }
     }
     out
+}
+
+fn pr_has_attention(inf: &Inference) -> bool {
+    inf.predictions.attention.is_some()
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
@@ -301,6 +323,7 @@ impl ValDiagnostics {
             val_att_entropy: mean(s.iter().filter_map(|d| d.att_entropy)),
             val_att_log_n: mean(s.iter().filter_map(|d| d.att_log_n)),
             val_att_hit_pct: mean(s.iter().filter_map(|d| d.att_hit)).map(|v| 100.0 * v),
+            val_att_target_entropy: mean(s.iter().filter_map(|d| d.att_target_entropy)),
         }
     }
 
@@ -310,7 +333,7 @@ impl ValDiagnostics {
         format!(
             "val ADD(-S)<0.1d %: reg {} s2m {} m2s {} fused {} | oracle %: reg {} s2m {} m2s {} | \
              rot err °: reg {} s2m {} m2s {} fused {} | s2m {} mm {}° | m2s {} mm {}° | \
-             attention H {} / log N {}, argmax hit {} %",
+             attention H {} / log N {} (target {}), argmax hit {} %",
             f(self.val_ad_pct_reg),
             f(self.val_ad_pct_s2m),
             f(self.val_ad_pct_m2s),
@@ -328,6 +351,7 @@ impl ValDiagnostics {
             f(self.val_m2s_nrm_deg),
             self.val_att_entropy.map_or("-".into(), |v| format!("{v:.3}")),
             self.val_att_log_n.map_or("-".into(), |v| format!("{v:.3}")),
+            self.val_att_target_entropy.map_or("-".into(), |v| format!("{v:.3}")),
             f(self.val_att_hit_pct),
         )
     }
