@@ -249,3 +249,55 @@ pub fn train_step(
         grads,
     })
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::config::{ModelConfig, RotationRepr};
+    use crate::synthetic;
+    use bipose_attention::Temperature;
+    use bipose_tensor::seeded_rng;
+
+    fn grads_with(cfg: &ModelConfig) -> (LossBreakdown, ParamGrads, ParamStore) {
+        let mut store = ParamStore::new();
+        let net = Network::new(cfg, &mut store, &mut seeded_rng(3)).unwrap();
+        let obj = synthetic::object(cfg.object_ids[0], cfg.n_points, 1);
+        let gt = synthetic::pose([0.3, -0.2, 0.5], [0.01, -0.02, 0.7]);
+        let s = synthetic::sample(cfg, &obj, &gt, 2);
+        let item = TrainItem {
+            sample: &s,
+            model: &obj,
+            symmetries: &[],
+        };
+        let (lb, _, g) = sample_grads(&net, &store, &item, 0).unwrap();
+        (lb, g, store)
+    }
+
+    #[test]
+    fn six_d_kl_and_rotation_term_give_finite_losses_and_gradients() {
+        let mut cfg = ModelConfig::tiny();
+        cfg.heads.rotation = RotationRepr::SixD;
+        cfg.attention.loss = AttentionLoss::Kl;
+        cfg.attention.kl_target_power = 4.0;
+        cfg.attention.map.temperature = Temperature::Learnable { init: 0.1 };
+        cfg.loss.phi[3] = 1.0;
+        cfg.loss.rotation_weight = 0.05;
+        let (lb, g, store) = grads_with(&cfg);
+        assert!(lb.total.is_finite() && g.is_finite());
+        assert!(lb.rot > 0.0 && lb.rot <= 8.0 + 1e-4, "{lb:?}");
+        assert!(lb.att > 0.0, "KL against a non-uniform target is positive: {lb:?}");
+        let want = lb.pose + lb.s2m + lb.m2s + lb.att + 0.05 * lb.rot;
+        assert!((lb.total - want).abs() < 1e-4 * want.max(1.0), "{lb:?}");
+        // The attention temperature and the regression head's last layer get gradients.
+        for name in ["attention.log_tau", "head_reg.l4.weight"] {
+            let id = store.id(name).unwrap();
+            let gv = g.get(id).unwrap_or_else(|| panic!("no gradient for {name}"));
+            assert!(gv.iter().any(|v| *v != 0.0), "{name}");
+        }
+        // The paper's defaults: no rotation term, MSE attention.
+        let (lb, _, _) = grads_with(&ModelConfig::tiny());
+        assert_eq!(lb.rot, 0.0);
+        assert!(lb.att > 0.0 && lb.att < 0.1, "{lb:?}");
+    }
+}
