@@ -7,11 +7,13 @@
 //! | [`overrides`] | `--set key.path=value` on JSON configs |
 //! | [`dataset`] | the dataset part of a run config, root resolution, the sample source of training and validation |
 //! | [`run_config`] | the run config of `bipose train` (network, dataset, schedule), validated |
+//! | [`diagnostics`] | per-branch validation diagnostics of training (accuracy, correspondence errors, attention) |
 //! | [`run_dir`] | the run folder: `run_config.json`, `metrics.jsonl`, `last/`, `best/` checkpoints |
 //! | [`estimate`] | the one estimation path: network → pose step → optional registration |
 //! | [`plot`] | pictures: accuracy curves, pose overlays |
 //! | [`bop_ar`] | the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD) with the rasteriser and dataset-depth adapters |
 //! | [`recall_plot`] | `bop_recall.png`: BOP19 recall vs threshold (plotters) |
+//! | [`learning_curve`] | `learning_curve.png` of a run: per-branch validation accuracy vs samples seen |
 //! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands |
 //!
 //! Modules import downwards in this table only (no module imports one that imports it back).
@@ -19,10 +21,12 @@
 pub mod bop_ar;
 pub mod dataset;
 pub mod demo;
+pub mod diagnostics;
 pub mod error;
 pub mod estimate;
 pub mod eval;
 pub mod infer;
+pub mod learning_curve;
 pub mod overrides;
 pub mod plot;
 pub mod recall_plot;

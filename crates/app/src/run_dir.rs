@@ -70,7 +70,7 @@ pub const LAST: &str = "last";
 pub const BEST: &str = "best";
 
 /// One line of `metrics.jsonl`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EpochRecord {
     /// The epoch (0-based).
     pub epoch: usize,
@@ -103,6 +103,18 @@ pub struct EpochRecord {
     pub val_ad_mean_mm: Option<f64>,
     /// Wall time of the epoch, seconds.
     pub seconds: f64,
+    /// Training samples seen from the start of the run to the end of this epoch.
+    #[serde(default)]
+    pub samples_total: u64,
+    /// Mean `L_r` (direct rotation term) per sample.
+    #[serde(default)]
+    pub loss_rot: f64,
+    /// The learnable attention temperature τ at the end of the epoch (`None`: fixed or none).
+    #[serde(default)]
+    pub tau: Option<f64>,
+    /// Validation diagnostics per branch (keys `val_ad_pct_reg`, … flattened into the line).
+    #[serde(default, flatten)]
+    pub diag: crate::diagnostics::ValDiagnostics,
 }
 
 /// Resolves what `--checkpoint` names: a run folder (its `best/`, else `last/`) or a checkpoint
@@ -289,6 +301,7 @@ mod tests {
             val_ad_pct: Some(50.0),
             val_ad_mean_mm: Some(12.0),
             seconds: 1.0,
+            ..Default::default()
         }
     }
 

@@ -1,7 +1,8 @@
 //! One training step over a batch of samples: data-parallel across cores (rayon), one
 //! [`Graph`] per sample on each worker over the shared `&ParamStore`, gradients summed.
 //!
-//! The loss of a sample is `L = φ₁·L_d + φ₂·L_s + φ₃·L_m + φ₄·L_att` ([`crate::losses`]); like
+//! The loss of a sample is `L = φ₁·L_d + φ₂·L_s + φ₃·L_m + φ₄·L_att (+ w_r·L_r)`
+//! ([`crate::losses`]; `L_att` MSE or KL by `attention.loss`); like
 //! BiCo-Net the losses (and gradients) of the samples of one optimiser step are summed, not
 //! averaged. Gradient accumulation to an effective batch (`accumulate` = 8) is done by the caller
 //! with `bipose_tensor::GradAccumulator`.
@@ -9,13 +10,14 @@
 use crate::config::SymmetricTargets;
 use crate::error::{ModelError, Result};
 use crate::losses::{
-    add_target, adds_target, correspondence_loss, points_transposed, pose_loss, LossBreakdown,
+    add_target, adds_target, correspondence_loss, points_transposed, pose_loss_matrices,
+    rotation_loss, LossBreakdown,
 };
 use crate::network::{ModelInput, Network, Outputs, SceneInput};
 use crate::targets::{
     centred_gt, correspondence_targets, mean_regression_pose, nearest_symmetric_pose,
 };
-use bipose_attention::attention_loss;
+use bipose_attention::{attention_kl, attention_loss, row_distribution, AttentionLoss};
 use bipose_data::{ObjectModel, Sample};
 use bipose_nn::Fwd;
 use bipose_tensor::{Graph, ParamGrads, ParamStore, Var};
@@ -134,8 +136,8 @@ pub fn sample_loss<'g>(
     } else {
         add_target(gt_pts.view())
     };
-    let l_d = pose_loss(
-        out.quat,
+    let l_d = pose_loss_matrices(
+        out.rot,
         out.trans,
         f.constant(points_transposed(pts)),
         f.constant(target),
@@ -147,10 +149,31 @@ pub fn sample_loss<'g>(
         .add(l_s.mul_scalar(phi[1]))?
         .add(l_m.mul_scalar(phi[2]))?;
     let mut att = 0.0;
-    if let (Some(map), Some(w)) = (out.attention, tg.attention) {
-        let l_att = attention_loss(map, f.constant(w))?;
+    if let (Some(map), Some(logits), Some(w)) = (out.attention, out.attention_logits, tg.attention)
+    {
+        let l_att = match cfg.attention.loss {
+            AttentionLoss::Mse => attention_loss(map, f.constant(w))?,
+            AttentionLoss::Kl => attention_kl(
+                logits,
+                &row_distribution(&w, cfg.attention.kl_target_power)?,
+            )?,
+        };
         att = l_att.item()?;
         total = total.add(l_att.mul_scalar(phi[3]))?;
+    }
+    let mut rot = 0.0;
+    let rw = cfg.loss.rotation_weight;
+    let rot_target = if !sample.symmetric {
+        Some(gt.cam_r_model)
+    } else if sym && cfg.loss.symmetric_targets == SymmetricTargets::NearestSymmetry {
+        Some(target_pose.cam_r_model)
+    } else {
+        None
+    };
+    if let (true, Some(r_gt)) = (rw > 0.0, rot_target) {
+        let l_r = rotation_loss(out.rot, &r_gt)?;
+        rot = l_r.item()?;
+        total = total.add(l_r.mul_scalar(rw))?;
     }
     let lb = LossBreakdown {
         total: total.item()?,
@@ -158,6 +181,7 @@ pub fn sample_loss<'g>(
         s2m: l_s.item()?,
         m2s: l_m.item()?,
         att,
+        rot,
     };
     if !lb.total.is_finite() {
         return Err(ModelError::Numeric {
@@ -224,4 +248,56 @@ pub fn train_step(
         timings,
         grads,
     })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::config::{ModelConfig, RotationRepr};
+    use crate::synthetic;
+    use bipose_attention::Temperature;
+    use bipose_tensor::seeded_rng;
+
+    fn grads_with(cfg: &ModelConfig) -> (LossBreakdown, ParamGrads, ParamStore) {
+        let mut store = ParamStore::new();
+        let net = Network::new(cfg, &mut store, &mut seeded_rng(3)).unwrap();
+        let obj = synthetic::object(cfg.object_ids[0], cfg.n_points, 1);
+        let gt = synthetic::pose([0.3, -0.2, 0.5], [0.01, -0.02, 0.7]);
+        let s = synthetic::sample(cfg, &obj, &gt, 2);
+        let item = TrainItem {
+            sample: &s,
+            model: &obj,
+            symmetries: &[],
+        };
+        let (lb, _, g) = sample_grads(&net, &store, &item, 0).unwrap();
+        (lb, g, store)
+    }
+
+    #[test]
+    fn six_d_kl_and_rotation_term_give_finite_losses_and_gradients() {
+        let mut cfg = ModelConfig::tiny();
+        cfg.heads.rotation = RotationRepr::SixD;
+        cfg.attention.loss = AttentionLoss::Kl;
+        cfg.attention.kl_target_power = 4.0;
+        cfg.attention.map.temperature = Temperature::Learnable { init: 0.1 };
+        cfg.loss.phi[3] = 1.0;
+        cfg.loss.rotation_weight = 0.05;
+        let (lb, g, store) = grads_with(&cfg);
+        assert!(lb.total.is_finite() && g.is_finite());
+        assert!(lb.rot > 0.0 && lb.rot <= 8.0 + 1e-4, "{lb:?}");
+        assert!(lb.att > 0.0, "KL against a non-uniform target is positive: {lb:?}");
+        let want = lb.pose + lb.s2m + lb.m2s + lb.att + 0.05 * lb.rot;
+        assert!((lb.total - want).abs() < 1e-4 * want.max(1.0), "{lb:?}");
+        // The attention temperature and the regression head's last layer get gradients.
+        for name in ["attention.log_tau", "head_reg.l4.weight"] {
+            let id = store.id(name).unwrap();
+            let gv = g.get(id).unwrap_or_else(|| panic!("no gradient for {name}"));
+            assert!(gv.iter().any(|v| *v != 0.0), "{name}");
+        }
+        // The paper's defaults: no rotation term, MSE attention.
+        let (lb, _, _) = grads_with(&ModelConfig::tiny());
+        assert_eq!(lb.rot, 0.0);
+        assert!(lb.att > 0.0 && lb.att < 0.1, "{lb:?}");
+    }
 }
