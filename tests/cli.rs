@@ -958,3 +958,63 @@ fn bop19_vsd_on_synthetic_depth_scores_gt_one_and_a_shift_less() {
     assert!(t["bop19_skipped"].as_str().unwrap().contains("--no-bop-ar"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// W14 bad input: LM-O whose `models_eval/models_info.json` lost the symmetries of objects 10
+/// and 11 (a copy with links to the shared files). The BOP19 score is still computed (the GT
+/// as results scores 1 either way) and the doubt is named in one line per warning, in stderr
+/// and in `table.json` (`bop19.warnings`); the ADD tables come out as before.
+#[test]
+fn bop19_names_a_models_info_without_symmetries() {
+    let lmo = shared().join("lmo");
+    let csv = shared().join("bop-results/gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv");
+    if require_data(&[lmo.join("models_eval/models_info.json"), csv.clone()]).is_none() {
+        return;
+    }
+    let dir = tmp("bop19-nosym");
+    let root = dir.join("lmo");
+    std::fs::create_dir_all(root.join("models_eval")).unwrap();
+    for f in ["camera.json", "test_targets_bop19.json", "test", "models"] {
+        std::os::unix::fs::symlink(lmo.join(f).canonicalize().unwrap(), root.join(f)).unwrap();
+    }
+    let mut info = json(&lmo.join("models_eval/models_info.json"));
+    for (id, m) in info.as_object_mut().unwrap() {
+        m.as_object_mut().unwrap().remove("symmetries_discrete");
+        let ply = format!("obj_{:06}.ply", id.parse::<u32>().unwrap());
+        std::os::unix::fs::symlink(
+            lmo.join("models_eval").join(&ply).canonicalize().unwrap(),
+            root.join("models_eval").join(&ply),
+        )
+        .unwrap();
+    }
+    std::fs::write(
+        root.join("models_eval/models_info.json"),
+        serde_json::to_string(&info).unwrap(),
+    )
+    .unwrap();
+    let o = run(&[
+        "eval",
+        "--dataset",
+        &format!("bop:{}", s(&root)),
+        "--results",
+        s(&csv),
+        "--out",
+        s(&dir.join("t")),
+    ]);
+    let (out, err) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(o.status.success(), "{out}\n{err}");
+    let warn: Vec<&str> = err.lines().filter(|l| l.starts_with("BOP19 warning")).collect();
+    assert!(
+        warn.iter().any(|l| l.contains("[10, 11]")),
+        "expected a line naming bop_toolkit's symmetric objects: {err}"
+    );
+    let t = json(&dir.join("t/table.json"));
+    let b = &t["bop19"];
+    assert_eq!(b["mssd"]["ar"].as_f64(), Some(1.0));
+    assert!(b["symmetric_objects"].as_array().unwrap().is_empty());
+    assert_eq!(b["warnings"].as_array().unwrap().len(), warn.len());
+    assert_eq!(t["all"]["count"].as_u64(), Some(1445));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

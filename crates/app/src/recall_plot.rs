@@ -242,7 +242,7 @@ fn paint(
             chart
                 .configure_series_labels()
                 .position(SeriesLabelPosition::LowerRight)
-                .background_style(WHITE.mix(0.85))
+                .background_style(WHITE.mix(0.6))
                 .border_style(BLACK)
                 .label_font(("sans-serif", 12))
                 .draw()?;
