@@ -777,8 +777,10 @@ fn bop19_ar_of_megapose_on_lmo_matches_bop_toolkit() {
         let mut v: Vec<PathBuf> = rd
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
-                p.file_name()
-                    .is_some_and(|n| n.to_string_lossy().starts_with("cnos-fastsammegapose_lmo-test_"))
+                p.file_name().is_some_and(|n| {
+                    n.to_string_lossy()
+                        .starts_with("cnos-fastsammegapose_lmo-test_")
+                })
             })
             .collect();
         v.sort();
@@ -823,8 +825,14 @@ fn bop19_ar_of_megapose_on_lmo_matches_bop_toolkit() {
     assert_eq!(b["mspd"]["recalls"].as_array().unwrap().len(), 10);
     assert!(t["bop19_skipped"].is_null());
     // Printed beside the ADD table, and the ADD table is unchanged in shape.
-    assert!(out.contains("AR_MSSD 0.4941") && out.contains("AR_MSPD 0.6067"), "{out}");
-    assert!(out.contains("| ALL | 1445 | - | 0.4941 | 0.6067 | - |"), "{out}");
+    assert!(
+        out.contains("AR_MSSD 0.4941") && out.contains("AR_MSPD 0.6067"),
+        "{out}"
+    );
+    assert!(
+        out.contains("| ALL | 1445 | - | 0.4941 | 0.6067 | - |"),
+        "{out}"
+    );
     assert!(out.contains("ADD(-S)<0.1d ALL"), "{out}");
     assert_eq!(t["all"]["count"].as_u64(), Some(1445));
     let png = image::open(dir.join("t/bop_recall.png")).unwrap();
@@ -835,12 +843,21 @@ fn bop19_ar_of_megapose_on_lmo_matches_bop_toolkit() {
 /// One line of a BOP19 results CSV for a GT entry of `scene_gt.json`, t shifted by `dz` mm.
 fn gt_line(scene: u32, im: &str, g: &serde_json::Value, dz: f64) -> String {
     let nums = |v: &serde_json::Value| -> Vec<f64> {
-        v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
     };
     let r = nums(&g["cam_R_m2c"]);
     let mut t = nums(&g["cam_t_m2c"]);
     t[2] += dz;
-    let join = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" ");
+    let join = |v: &[f64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
     format!(
         "{scene},{im},{},1.0,{},{},-1",
         g["obj_id"].as_u64().unwrap(),
@@ -946,7 +963,10 @@ fn bop19_vsd_on_synthetic_depth_scores_gt_one_and_a_shift_less() {
         b["vsd"]["ar"].as_f64().unwrap(),
         b["mssd"]["ar"].as_f64().unwrap(),
     );
-    assert!(ar < 1.0 && vsd < 1.0 && mssd < 1.0, "AR {ar}, VSD {vsd}, MSSD {mssd}\n{out}");
+    assert!(
+        ar < 1.0 && vsd < 1.0 && mssd < 1.0,
+        "AR {ar}, VSD {vsd}, MSSD {mssd}\n{out}"
+    );
     assert!(vsd > 0.0, "{vsd}");
 
     // A result for object 99, which the dataset lacks: one line, ADD tables as before.
@@ -959,7 +979,9 @@ fn bop19_vsd_on_synthetic_depth_scores_gt_one_and_a_shift_less() {
     let why = t["bop19_skipped"].as_str().unwrap();
     assert!(why.contains("99"), "{why}");
     assert_eq!(
-        err.lines().filter(|l| l.contains("BOP19 AR not computed")).count(),
+        err.lines()
+            .filter(|l| l.contains("BOP19 AR not computed"))
+            .count(),
         1,
         "{err}"
     );
@@ -1019,7 +1041,10 @@ fn bop19_names_a_models_info_without_symmetries() {
         String::from_utf8_lossy(&o.stderr),
     );
     assert!(o.status.success(), "{out}\n{err}");
-    let warn: Vec<&str> = err.lines().filter(|l| l.starts_with("BOP19 warning")).collect();
+    let warn: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("BOP19 warning"))
+        .collect();
     assert!(
         warn.iter().any(|l| l.contains("[10, 11]")),
         "expected a line naming bop_toolkit's symmetric objects: {err}"

@@ -231,7 +231,6 @@ pub struct DemoArgs {
     pub no_icp: bool,
 }
 
-
 impl TrainArgs {
     /// The train options: the run config loaded with `--set` (or, on `--resume`, the sets kept
     /// for the run's own config) and the run folder (`--resume`, `--out`, else `runs/<name>`).
@@ -268,19 +267,22 @@ impl EvalArgs {
         let bop = BopArOptions {
             enabled: !self.no_bop_ar,
         };
-        Ok((EvalOptions {
-            dataset,
-            root: self.root,
-            checkpoint: self.checkpoint,
-            results: self.results,
-            all_instances: self.all_instances,
-            split: self.split,
-            out,
-            limit: self.limit,
-            objects: self.objects,
-            icp: self.icp,
-            pose_sets: self.sets,
-        }, bop))
+        Ok((
+            EvalOptions {
+                dataset,
+                root: self.root,
+                checkpoint: self.checkpoint,
+                results: self.results,
+                all_instances: self.all_instances,
+                split: self.split,
+                out,
+                limit: self.limit,
+                objects: self.objects,
+                icp: self.icp,
+                pose_sets: self.sets,
+            },
+            bop,
+        ))
     }
 }
 

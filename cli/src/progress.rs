@@ -98,4 +98,3 @@ pub fn eval_display() -> impl FnMut(&EvalEvent) {
         }
     }
 }
-

@@ -283,8 +283,8 @@ pub fn markdown(out: &Outcome) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bipose_metrics::bop19::{EvalObject, GtInstanceMm, ImageGt, PoseMm, Target};
     use bipose_geom::symmetry::Symmetries;
+    use bipose_metrics::bop19::{EvalObject, GtInstanceMm, ImageGt, PoseMm, Target};
     use nalgebra::{Matrix3, Vector3};
 
     /// A 40 mm cube (12 triangles) centred at the origin.
@@ -337,7 +337,9 @@ mod tests {
             width: 60,
             height: 60,
         };
-        let d = r.render_depth(1, &pose, &camera(), region).expect("renders");
+        let d = r
+            .render_depth(1, &pose, &camera(), region)
+            .expect("renders");
         assert_eq!(d.region, region);
         // The front face z = 500 − 20 mm covers |x − 80.3| ≤ 500·20/480 ≈ 20.8 px: columns
         // 60..=101, rows 40..=81; the side faces are seen from inside their planes (hidden).
@@ -431,7 +433,10 @@ mod tests {
         std::fs::remove_file(depth_dir.join("000000.png")).expect("rm");
         let out = score(&data, &meshes, &dir, "test", &[est(gt)], &p, true).expect("ok");
         let why = out.vsd_skipped.as_deref().expect("skipped");
-        assert!(why.contains("no test depth") && why.contains("depth/IIIIII.png"), "{why}");
+        assert!(
+            why.contains("no test depth") && why.contains("depth/IIIIII.png"),
+            "{why}"
+        );
         assert_eq!((out.mssd.ar, out.mspd.ar, out.ar), (1.0, 1.0, None));
         let md = markdown(&out);
         assert!(md.contains("| ALL | 1 | - | 1.0000 | 1.0000 | - |"), "{md}");

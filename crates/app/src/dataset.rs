@@ -17,12 +17,12 @@
 //! with seed 0, so training and evaluation see the same fixed farthest-point sample.
 
 use crate::error::{AppError, AppResult};
-use bipose_synth::seed::mix64;
-use bipose_synth::{RenderedFrame, SynthConfig, SynthModel};
 use bipose_data::{
     BopDataset, Frame, InstanceRef, Mask, ObjectInfo, ObjectModel, PreprocessConfig, Sample,
     SampleOrigin,
 };
+use bipose_synth::seed::mix64;
+use bipose_synth::{RenderedFrame, SynthConfig, SynthModel};
 use bipose_tensor::seeded_rng;
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
@@ -605,7 +605,9 @@ impl Source {
         }
         // Rendered outside the lock; the frame is a pure function of its index, so a race
         // between two threads renders it twice but stores the same frame.
-        let f = Arc::new(bipose_synth::render_training_sample(cfg, models, target, index)?);
+        let f = Arc::new(bipose_synth::render_training_sample(
+            cfg, models, target, index,
+        )?);
         let mut c = self.lock_frames();
         if c.epoch == epoch {
             c.frames.insert(index, Arc::clone(&f));
@@ -770,5 +772,4 @@ mod tests {
             .to_string()
             .contains("dataset.synth"));
     }
-
 }

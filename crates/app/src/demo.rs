@@ -18,11 +18,11 @@
 //! [`demo_config`] is the run config (the same as `configs/demo.json`, checked by a test).
 
 use crate::dataset::{DatasetConfig, DatasetKind, MaskKind};
+use crate::error::AppResult;
 use crate::eval::{DatasetArg, EvalEvent, EvalOptions, EvalReport};
 use crate::infer::{InferOptions, InferOutput, Region};
-use crate::error::{AppResult};
-use crate::run_dir::{write_json};
 use crate::run_config::{ModelSpec, RunConfig, TrainSettings};
+use crate::run_dir::write_json;
 use crate::train::{TrainEvent, TrainOptions, TrainReport};
 use bipose_synth::SynthConfig;
 use serde::Serialize;

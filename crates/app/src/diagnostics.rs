@@ -195,9 +195,8 @@ pub fn sample_diagnostics(
 ) -> SampleDiagnostics {
     let d = model.diameter;
     let thr = 0.1 * d;
-    let ad = |p: &ModelToCamera, pts: &[Vector3<f64>]| {
-        bipose_metrics::ad(p, gt, pts, model.symmetric)
-    };
+    let ad =
+        |p: &ModelToCamera, pts: &[Vector3<f64>]| bipose_metrics::ad(p, gt, pts, model.symmetric);
     let all = &model.eval_points;
     let mut out = SampleDiagnostics::default();
     let on = [cfg.pose.use_regression, cfg.pose.use_s2m, cfg.pose.use_m2s];
@@ -269,11 +268,21 @@ pub fn sample_diagnostics(
             bipose_attention::AttentionLoss::Kl => cfg.attention.kl_target_power,
             bipose_attention::AttentionLoss::Mse => 1.0,
         };
-        if let Some(p) = tg.attention.as_ref().and_then(|w| bipose_attention::row_distribution(w, power).ok()) {
+        if let Some(p) = tg
+            .attention
+            .as_ref()
+            .and_then(|w| bipose_attention::row_distribution(w, power).ok())
+        {
             let n = p.shape()[0].max(1) as f64;
             let h: f64 = p
                 .iter()
-                .map(|&v| if v > 0.0 { -(v as f64) * (v as f64).ln() } else { 0.0 })
+                .map(|&v| {
+                    if v > 0.0 {
+                        -(v as f64) * (v as f64).ln()
+                    } else {
+                        0.0
+                    }
+                })
                 .sum();
             out.att_target_entropy = Some(h / n);
         }
@@ -349,9 +358,11 @@ impl ValDiagnostics {
             f(self.val_s2m_nrm_deg),
             f(self.val_m2s_xyz_mm),
             f(self.val_m2s_nrm_deg),
-            self.val_att_entropy.map_or("-".into(), |v| format!("{v:.3}")),
+            self.val_att_entropy
+                .map_or("-".into(), |v| format!("{v:.3}")),
             self.val_att_log_n.map_or("-".into(), |v| format!("{v:.3}")),
-            self.val_att_target_entropy.map_or("-".into(), |v| format!("{v:.3}")),
+            self.val_att_target_entropy
+                .map_or("-".into(), |v| format!("{v:.3}")),
             f(self.val_att_hit_pct),
         )
     }
@@ -373,7 +384,10 @@ mod tests {
         let q = array![[0.1f32, 0.03, 0.2], [0.0, -0.3, 0.05]];
         let m = array![[1.0f32, 0.0, 0.0], [0.6, 0.8, 0.0]];
         let (e, a) = correspondence_errors(q.view(), m.view(), p.view(), n.view());
-        assert!((1000.0 * e - 15.0).abs() < 1e-3 && (a - 45.0).abs() < 1e-3, "{e} {a}");
+        assert!(
+            (1000.0 * e - 15.0).abs() < 1e-3 && (a - 45.0).abs() < 1e-3,
+            "{e} {a}"
+        );
     }
 
     fn points(k: usize) -> Vec<Vector3<f64>> {
@@ -393,7 +407,10 @@ mod tests {
     #[test]
     fn attention_on_the_gt_nearest_point_hits_every_row_with_zero_entropy() {
         let model = points(16);
-        let scene: Vec<_> = [3usize, 7, 11].iter().map(|&j| model[j] + Vector3::new(0.0, 0.0, 1e-4)).collect();
+        let scene: Vec<_> = [3usize, 7, 11]
+            .iter()
+            .map(|&j| model[j] + Vector3::new(0.0, 0.0, 1e-4))
+            .collect();
         let mut m = Array2::<f32>::zeros((3, 16));
         for (i, &j) in [3usize, 7, 11].iter().enumerate() {
             m[[i, j]] = 1.0;

@@ -12,7 +12,9 @@ use bipose_data::{ObjectModel, Sample};
 use bipose_geom::ModelToCamera;
 use bipose_model::config::{IcpInit, PoseConfig};
 use bipose_model::{Inference, ModelCache, Network};
-use bipose_pose::refine::{chromaticity, refine_multi_start, RefineOutcome, RefineParams, RegistrationSet};
+use bipose_pose::refine::{
+    chromaticity, refine_multi_start, RefineOutcome, RefineParams, RegistrationSet,
+};
 use bipose_tensor::ParamStore;
 use nalgebra::{Matrix3, Vector3};
 use ndarray::Array2;
@@ -110,7 +112,11 @@ pub fn refine_params(cfg: &PoseConfig) -> RefineParams {
 
 /// The registration start: the network's pose, or (`icp_init = centroid`, registration without
 /// the network) the identity rotation at the scene points' centroid.
-pub fn registration_base(cfg: &PoseConfig, network_pose: &ModelToCamera, sample: &Sample) -> ModelToCamera {
+pub fn registration_base(
+    cfg: &PoseConfig,
+    network_pose: &ModelToCamera,
+    sample: &Sample,
+) -> ModelToCamera {
     match cfg.icp_init {
         IcpInit::Network => *network_pose,
         IcpInit::Centroid => ModelToCamera::new(Matrix3::identity(), sample.centroid),
@@ -196,11 +202,21 @@ impl Estimator<'_> {
         let network = bipose_model::infer(self.net, self.store, sample, model, cache)?;
         let t = std::time::Instant::now();
         let refined = if self.register {
-            Some(register(&self.net.cfg.pose, &network.pose, sample, model, fine)?)
+            Some(register(
+                &self.net.cfg.pose,
+                &network.pose,
+                sample,
+                model,
+                fine,
+            )?)
         } else {
             None
         };
-        let refine_ms = if self.register { t.elapsed().as_secs_f64() * 1e3 } else { 0.0 };
+        let refine_ms = if self.register {
+            t.elapsed().as_secs_f64() * 1e3
+        } else {
+            0.0
+        };
         Ok(Estimate {
             score: confidence(network.pose_step.spread_deg),
             network,

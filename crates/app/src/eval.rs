@@ -25,22 +25,22 @@
 //! (no targets file, a result for an object the dataset lacks, unreadable models) is one
 //! status line; the ADD tables come out regardless.
 
-use bipose_model::config::PoseConfig;
 use crate::dataset::{bop_samples, preprocess_config, MaskKind, MODEL_SEED};
-use bipose_model::network::{ModelCache, ModelInput};
+use crate::error::{AppError, AppResult};
 use crate::estimate::Estimator;
 use crate::plot::{draw_curves, save_png, Curve, PALETTE};
-use crate::error::{AppError, AppResult};
-use crate::run_dir::{load_checkpoint, write_json};
 use crate::run_config::RunConfig;
+use crate::run_dir::{load_checkpoint, write_json};
 use crate::{bop_ar, recall_plot};
 use bipose_data::{BopDataset, DataError, InstanceRef};
-use bipose_metrics::csv::{read_bop_csv, write_bop_csv, BopEstimate};
-use bipose_metrics::evaluate::{evaluate, EvalModel, InstanceResult};
 use bipose_metrics::bop19::dataset::TARGETS_BOP19;
 use bipose_metrics::bop19::{Outcome, Params};
+use bipose_metrics::csv::{read_bop_csv, write_bop_csv, BopEstimate};
+use bipose_metrics::evaluate::{evaluate, EvalModel, InstanceResult};
 use bipose_metrics::matching::GtInstance;
 use bipose_metrics::table::{build_table, ObjectRecord, Table};
+use bipose_model::config::PoseConfig;
+use bipose_model::network::{ModelCache, ModelInput};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -548,8 +548,8 @@ fn checkpoint_estimates(
     for (i, _, s) in &out {
         *per_image.entry((i.scene_id, i.im_id)).or_default() += s;
     }
-    let ms_per_instance = (!out.is_empty())
-        .then(|| 1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
+    let ms_per_instance =
+        (!out.is_empty()).then(|| 1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
     let list: Vec<BopEstimate> = out
         .into_iter()
         .map(|(i, mut e, _)| {

@@ -13,15 +13,15 @@
 //! result ([`crate::estimate::confidence`]): 1 when every candidate agrees, ½ at 10° of spread.
 
 use crate::dataset::{preprocess_config, MODEL_SEED};
-use crate::estimate::Estimator;
-use bipose_model::network::{ModelCache, ModelInput};
-use crate::plot::{draw_overlay_annotated, save_png, OverlayOptions};
 use crate::error::{AppError, AppResult};
+use crate::estimate::Estimator;
+use crate::plot::{draw_overlay_annotated, save_png, OverlayOptions};
 use crate::run_dir::{load_checkpoint, read_json};
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
 use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
 use bipose_geom::CameraIntrinsics;
+use bipose_model::network::{ModelCache, ModelInput};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -176,7 +176,10 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             };
             (build(net.cfg.n_points)?, fine)
         }
-        None => (crate::run_dir::checkpoint_object(&ck, obj_id)?.clone(), None),
+        None => (
+            crate::run_dir::checkpoint_object(&ck, obj_id)?.clone(),
+            None,
+        ),
     };
     let t0 = Instant::now();
     let cam: CameraJson = read_json(&opts.camera)?;
@@ -259,7 +262,12 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
     )?;
     let cache_ms = t2.elapsed().as_secs_f64() * 1e3;
     let use_icp = opts.icp || net.cfg.pose.icp;
-    let est = Estimator { net, store, register: use_icp }.estimate(
+    let est = Estimator {
+        net,
+        store,
+        register: use_icp,
+    }
+    .estimate(
         &sample,
         &model,
         &cache,
@@ -322,8 +330,8 @@ mod tests {
     use crate::estimate::confidence;
     use bipose_data::Sample;
     use bipose_geom::ModelToCamera;
-    use nalgebra::Matrix3;
     use bipose_pose::refine::start_rotations as icp_start_rotations;
+    use nalgebra::Matrix3;
 
     /// The registration of `start` as eval and infer run it.
     fn refine_icp_multi(
@@ -333,7 +341,9 @@ mod tests {
         fine: Option<(&Sample, &ObjectModel)>,
         pc: &bipose_model::config::PoseConfig,
     ) -> ModelToCamera {
-        crate::estimate::register(pc, start, s, obj, fine).unwrap().pose
+        crate::estimate::register(pc, start, s, obj, fine)
+            .unwrap()
+            .pose
     }
 
     /// An L of two boxes (no symmetry): `n` surface points with outward normals, centred.

@@ -98,7 +98,9 @@ pub fn render(curves: &[Curve], title: &str) -> Result<Vec<u8>, String> {
             .draw()
             .map_err(|e| e.to_string())?;
         // The branches first, the fused line (index 0) last so that it stays visible on top.
-        let order: Vec<usize> = (1..curves.len()).chain((!curves.is_empty()).then_some(0)).collect();
+        let order: Vec<usize> = (1..curves.len())
+            .chain((!curves.is_empty()).then_some(0))
+            .collect();
         for k in order {
             let (name, pts) = &curves[k];
             if pts.is_empty() {
@@ -140,8 +142,11 @@ pub fn write(path: &Path, records: &[EpochRecord], title: &str) -> AppResult<()>
     let img = image::RgbImage::from_raw(w, h, buf)
         .ok_or_else(|| plot_err("buffer size does not match the picture", path))?;
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| plot_err(e, path))?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| plot_err(e, path))?;
     bipose_geom::io::write_atomic(path, &bytes).map_err(crate::run_dir::io_err(path))?;
     Ok(())
 }
@@ -183,11 +188,19 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("bipose-lc-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join(LEARNING_CURVE_FILE);
-        write(&p, &[rec(0, 10.0, 5.0), rec(1, 30.0, 8.0), rec(2, 45.0, 9.0)], "test").unwrap();
+        write(
+            &p,
+            &[rec(0, 10.0, 5.0), rec(1, 30.0, 8.0), rec(2, 45.0, 9.0)],
+            "test",
+        )
+        .unwrap();
         let img = image::open(&p).unwrap().to_rgb8();
         assert_eq!(img.dimensions(), SIZE);
         let dark = img.pixels().filter(|p| p.0.iter().all(|&v| v < 80)).count();
-        let red = img.pixels().filter(|p| p.0[0] > 200 && p.0[1] < 60 && p.0[2] < 60).count();
+        let red = img
+            .pixels()
+            .filter(|p| p.0[0] > 200 && p.0[1] < 60 && p.0[2] < 60)
+            .count();
         assert!(dark > 1000, "axes, text and the fused line: {dark}");
         assert!(red > 50, "the regression line: {red}");
         std::fs::remove_dir_all(&dir).unwrap();

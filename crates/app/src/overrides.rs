@@ -66,4 +66,3 @@ pub fn apply_set(root: &mut Value, assignment: &str) -> AppResult<()> {
     }
     Ok(())
 }
-

@@ -105,7 +105,11 @@ const CURVE_SAMPLES: usize = 400;
 /// [`AppError::Image`] when plotters fails (e.g. a canvas too small to lay out).
 pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> AppResult<RgbImage> {
     ensure_font()?;
-    let max_mm = if max_m.is_finite() && max_m > 0.0 { max_m * 1e3 } else { 100.0 };
+    let max_mm = if max_m.is_finite() && max_m > 0.0 {
+        max_m * 1e3
+    } else {
+        100.0
+    };
     let mut buf = vec![255u8; width as usize * height as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
@@ -131,13 +135,18 @@ pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> App
             let colour = rgb(c.color);
             let pts = (0..=CURVE_SAMPLES).map(|k| {
                 let tau_mm = max_mm * k as f64 / CURVE_SAMPLES as f64;
-                (tau_mm, 100.0 * bipose_metrics::recall(&c.distances_m, tau_mm * 1e-3))
+                (
+                    tau_mm,
+                    100.0 * bipose_metrics::recall(&c.distances_m, tau_mm * 1e-3),
+                )
             });
             chart
                 .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
                 .map_err(|e| draw_err("curves", e))?
                 .label(c.legend())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+                });
         }
         if !curves.is_empty() {
             chart
@@ -157,21 +166,31 @@ pub fn draw_curves(curves: &[Curve], max_m: f64, width: u32, height: u32) -> App
 /// Encodes `img` as PNG and writes it atomically.
 pub fn save_png(path: &Path, img: &RgbImage) -> AppResult<()> {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| AppError::Image {
-            path: path.to_path_buf(),
-            detail: e.to_string(),
-        })?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| AppError::Image {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
     crate::run_dir::write_atomic(path, &bytes)
 }
 
 /// Pinhole projection of a model point posed by `pose`; `None` behind the camera.
-fn project(camera: &CameraIntrinsics, pose: &ModelToCamera, p: &Vector3<f64>) -> Option<(f64, f64)> {
+fn project(
+    camera: &CameraIntrinsics,
+    pose: &ModelToCamera,
+    p: &Vector3<f64>,
+) -> Option<(f64, f64)> {
     let x = pose.apply(p);
     if x.z <= 1e-6 || !x.z.is_finite() {
         return None;
     }
-    Some((camera.fx * x.x / x.z + camera.cx, camera.fy * x.y / x.z + camera.cy))
+    Some((
+        camera.fx * x.x / x.z + camera.cx,
+        camera.fy * x.y / x.z + camera.cy,
+    ))
 }
 
 /// Far-off projections are clipped anyway; the bound keeps the drawing short.
@@ -349,13 +368,18 @@ pub fn draw_overlay_annotated(
         let mut x = 8i32;
         let key = |x: &mut i32, c: Option<[u8; 3]>, text: &str| -> AppResult<()> {
             if let Some(c) = c {
-                cap.draw(&Rectangle::new([(*x, y1 + 2), (*x + sq, y1 + 2 + sq)], rgb(c).filled()))
-                    .map_err(|e| draw_err("overlay", e))?;
+                cap.draw(&Rectangle::new(
+                    [(*x, y1 + 2), (*x + sq, y1 + 2 + sq)],
+                    rgb(c).filled(),
+                ))
+                .map_err(|e| draw_err("overlay", e))?;
                 *x += sq + 5;
             }
             cap.draw(&Text::new(text.to_string(), (*x, y1), style.clone()))
                 .map_err(|e| draw_err("overlay", e))?;
-            let (tw, _) = cap.estimate_text_size(text, &style).unwrap_or((6 * text.len() as u32, 0));
+            let (tw, _) = cap
+                .estimate_text_size(text, &style)
+                .unwrap_or((6 * text.len() as u32, 0));
             *x += tw as i32 + 14;
             Ok(())
         };
@@ -372,7 +396,8 @@ pub fn draw_overlay_annotated(
         root.present().map_err(|e| draw_err("overlay", e))?;
         inside
     };
-    let img = RgbImage::from_raw(w, h + strip, buf).ok_or_else(|| draw_err("overlay", "buffer size"))?;
+    let img =
+        RgbImage::from_raw(w, h + strip, buf).ok_or_else(|| draw_err("overlay", "buffer size"))?;
     Ok((img, inside))
 }
 
@@ -437,7 +462,10 @@ mod tests {
         let top = draw_curves(std::slice::from_ref(&all), 0.1, 400, 300).unwrap();
         let bottom = draw_curves(std::slice::from_ref(&none), 0.1, 400, 300).unwrap();
         let rows = |img: &RgbImage, c: [u8; 3]| -> Vec<u32> {
-            img.enumerate_pixels().filter(|p| p.2 .0 == c).map(|p| p.1).collect()
+            img.enumerate_pixels()
+                .filter(|p| p.2 .0 == c)
+                .map(|p| p.1)
+                .collect()
         };
         let (t, b) = (rows(&top, [255, 0, 0]), rows(&bottom, [0, 0, 255]));
         let mean = |v: &[u32]| v.iter().map(|&y| f64::from(y)).sum::<f64>() / v.len() as f64;
@@ -463,7 +491,8 @@ mod tests {
             &pose,
             &[Vector3::zeros(), Vector3::new(10.0, 0.0, 0.0)],
             [0, 255, 0],
-        ).unwrap();
+        )
+        .unwrap();
         assert_eq!(inside, 1);
         assert_eq!(img.get_pixel(32, 24).0, [0, 255, 0]);
         assert_eq!(img.get_pixel(5, 5).0, [0, 0, 0]);
@@ -560,5 +589,4 @@ mod tests {
         let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
         assert!(count(opts.gt_color) > 100 && count(opts.color) > 100);
     }
-
 }

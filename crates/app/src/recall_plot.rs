@@ -75,7 +75,11 @@ fn plain_panel(m: &MetricOutcome, title: &str, x_desc: &str) -> Panel {
         x_max: x_max(m),
         series: vec![
             Series {
-                label: format!("ALL: AR_{} {}", m.error_type.to_uppercase(), fmt_ar(Some(m.ar))),
+                label: format!(
+                    "ALL: AR_{} {}",
+                    m.error_type.to_uppercase(),
+                    fmt_ar(Some(m.ar))
+                ),
                 color: BLUE_,
                 width: 3,
                 points: points(&rs, |r| r.recall),
@@ -182,11 +186,7 @@ fn wrap(text: &str, n: usize) -> Vec<String> {
     lines
 }
 
-fn paint(
-    buf: &mut [u8],
-    title: &str,
-    panels: &[Panel],
-) -> Result<(), Box<dyn std::error::Error>> {
+fn paint(buf: &mut [u8], title: &str, panels: &[Panel]) -> Result<(), Box<dyn std::error::Error>> {
     let root = BitMapBackend::with_buffer(buf, (WIDTH, HEIGHT)).into_drawing_area();
     root.fill(&WHITE)?;
     let (top, rest) = root.split_vertically(34);

@@ -296,8 +296,12 @@ mod tests {
 
     #[test]
     fn warmup_ramps_the_first_steps_then_follows_the_schedule() {
-        let c = RunConfig::from_json(&demo_json(), Path::new("t.json"), &["train.warmup_steps=4".into()])
-            .unwrap();
+        let c = RunConfig::from_json(
+            &demo_json(),
+            Path::new("t.json"),
+            &["train.warmup_steps=4".into()],
+        )
+        .unwrap();
         assert!((c.lr_at_step(0, 0) - 0.25e-3).abs() < 1e-9);
         assert!((c.lr_at_step(0, 3) - 1e-3).abs() < 1e-9);
         assert!((c.lr_at_step(1, 10) - 3e-4).abs() < 1e-9);
@@ -346,4 +350,3 @@ mod tests {
         assert!(e.contains("model.preset"), "{e}");
     }
 }
-

@@ -14,15 +14,14 @@
 //! either the old or the new complete folder (between the two renames, neither: a crash there
 //! leaves `NAME.old<pid>/`, which [`RunDir::checkpoint`] falls back to).
 
+use crate::error::{AppError, AppResult};
+use bipose_data::ObjectModel;
 use bipose_model::checkpoint;
 pub use bipose_model::checkpoint::{StoredObject, TrainState};
-use crate::error::{AppError, AppResult};
 use bipose_model::error::ModelError;
-use bipose_data::ObjectModel;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-
 
 /// An [`AppError::Io`] for `path`.
 pub fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> AppError + '_ {
@@ -150,10 +149,12 @@ pub type LoadedCheckpoint = checkpoint::Loaded;
 
 /// The object `obj_id` of a checkpoint, or [`AppError::UnknownObject`].
 pub fn checkpoint_object(ck: &LoadedCheckpoint, obj_id: u32) -> AppResult<&ObjectModel> {
-    ck.objects.get(&obj_id).ok_or_else(|| AppError::UnknownObject {
-        obj_id,
-        available: ck.objects.keys().copied().collect(),
-    })
+    ck.objects
+        .get(&obj_id)
+        .ok_or_else(|| AppError::UnknownObject {
+            obj_id,
+            available: ck.objects.keys().copied().collect(),
+        })
 }
 
 /// Loads a checkpoint folder (see [`resolve_checkpoint`] for what `path` may name).
@@ -161,9 +162,10 @@ pub fn load_checkpoint(path: &Path) -> AppResult<LoadedCheckpoint> {
     let dir = resolve_checkpoint(path)?;
     checkpoint::load(&dir).map_err(|e| match e {
         ModelError::Tensor(t) => {
-            let preset = bipose_model::config::ModelConfig::load(&dir.join(checkpoint::CONFIG_FILE))
-                .map(|c| c.name)
-                .unwrap_or_default();
+            let preset =
+                bipose_model::config::ModelConfig::load(&dir.join(checkpoint::CONFIG_FILE))
+                    .map(|c| c.name)
+                    .unwrap_or_default();
             AppError::Checkpoint {
                 path: dir.clone(),
                 expected: format!(

@@ -20,19 +20,21 @@
 //! (`model.X` is shorthand for `model.overrides.X`), and [`RunConfig::validate`] range-checks the
 //! values, naming the key.
 
+use crate::dataset::{resolve_root, sample_seed, Source};
+use crate::diagnostics::{sample_diagnostics, SampleDiagnostics, ValDiagnostics};
+use crate::error::{AppError, AppResult};
 use crate::overrides::apply_set;
 use crate::run_config::RunConfig;
-use crate::dataset::{resolve_root, sample_seed, Source};
+use crate::run_dir::{
+    load_checkpoint, read_json, write_json, EpochRecord, RunDir, TrainState, BEST, LAST,
+};
+use bipose_data::{DataError, Sample};
+use bipose_model::checkpoint;
 use bipose_model::error::ModelError;
 use bipose_model::inference::infer;
 use bipose_model::losses::LossBreakdown;
 use bipose_model::network::{ModelCache, ModelInput, Network};
-use crate::error::{AppError, AppResult};
-use bipose_model::checkpoint;
-use crate::run_dir::{load_checkpoint, read_json, write_json, EpochRecord, RunDir, TrainState, BEST, LAST};
-use crate::diagnostics::{sample_diagnostics, SampleDiagnostics, ValDiagnostics};
 use bipose_model::train_step::{train_step, TrainItem};
-use bipose_data::{DataError, Sample};
 use bipose_tensor::{seeded_rng, Adam, AdamConfig, ParamStore};
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
@@ -478,7 +480,11 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
             if cfg.train.grad_clip > 0.0 {
                 out.grads.clip_global_norm(cfg.train.grad_clip);
             }
-            adam.step(&mut store, &out.grads, cfg.lr_at_step(epoch, state.global_step))?;
+            adam.step(
+                &mut store,
+                &out.grads,
+                cfg.lr_at_step(epoch, state.global_step),
+            )?;
             state.global_step += 1;
             sum = sum.add(&out.total());
             seen += samples.len();
@@ -553,13 +559,22 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
             Some(&state),
         )?;
         if improved {
-            checkpoint::save(&run.root.join(BEST), &net, &store, None, &objects, Some(&state))?;
+            checkpoint::save(
+                &run.root.join(BEST),
+                &net,
+                &store,
+                None,
+                &objects,
+                Some(&state),
+            )?;
         }
         run.append_metrics(&rec)?;
         let curve = run.root.join(crate::learning_curve::LEARNING_CURVE_FILE);
         if let Err(e) = crate::learning_curve::write(&curve, &run.read_metrics()?, &cfg.name) {
             // The picture is a convenience; a failure to draw it must not stop the run.
-            progress(&TrainEvent::Status(format!("learning curve not drawn: {e}")));
+            progress(&TrainEvent::Status(format!(
+                "learning curve not drawn: {e}"
+            )));
         }
         progress(&TrainEvent::EpochEnd(rec.clone()));
         records.push(rec);

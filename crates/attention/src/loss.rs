@@ -37,7 +37,13 @@ pub fn row_distribution(w: &Array, power: f32) -> Result<Array> {
             got: w.shape().to_vec(),
         });
     }
-    let mut p = w.mapv(|v| if power == 1.0 { v.max(0.0) } else { v.max(0.0).powf(power) });
+    let mut p = w.mapv(|v| {
+        if power == 1.0 {
+            v.max(0.0)
+        } else {
+            v.max(0.0).powf(power)
+        }
+    });
     let m = p.shape()[1];
     for mut row in p.outer_iter_mut() {
         let s: f32 = row.iter().sum();
@@ -73,7 +79,10 @@ pub fn attention_kl<'g>(logits: Var<'g>, p: &Array) -> Result<Var<'g>> {
         / n as f32;
     let log_m = logits.log_softmax(1)?; // [N, M]
     let g = logits.graph();
-    let cross = log_m.mul(g.constant(p.clone()))?.sum_all().mul_scalar(-1.0 / n as f32);
+    let cross = log_m
+        .mul(g.constant(p.clone()))?
+        .sum_all()
+        .mul_scalar(-1.0 / n as f32);
     Ok(cross.add_scalar(neg_entropy))
 }
 

@@ -93,7 +93,10 @@ impl ModelToCamera {
     pub fn relative_to(&self, other: &ModelToCamera) -> (Matrix3<f64>, Vector3<f64>) {
         let rt = self.cam_r_model.transpose();
         // Same operation order as inverting then composing (bit-identical to it).
-        (rt * other.cam_r_model, rt * other.cam_t_model + (-(rt * self.cam_t_model)))
+        (
+            rt * other.cam_r_model,
+            rt * other.cam_t_model + (-(rt * self.cam_t_model)),
+        )
     }
 
     /// Maps a camera-frame point into the model frame: `Rᵀ(x − t)`.
@@ -249,7 +252,9 @@ mod tests {
             assert!((ii.cam_t_model - a.cam_t_model).norm() < 1e-12);
             // T⁻¹(T(x)) = x, and camera_to_model agrees with the inverse
             assert!((a.inverse().apply(&a.apply(&x)) - x).norm() < 1e-12);
-            assert!((a.camera_to_model(&a.apply(&x)) - a.inverse().apply(&a.apply(&x))).norm() < 1e-12);
+            assert!(
+                (a.camera_to_model(&a.apply(&x)) - a.inverse().apply(&a.apply(&x))).norm() < 1e-12
+            );
             // relative_to: a⁻¹ ∘ b maps b's model frame into a's
             let (rr, rt) = a.relative_to(&b);
             assert!((rr * x + rt - a.inverse().apply(&b.apply(&x))).norm() < 1e-12);

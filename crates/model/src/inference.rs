@@ -119,7 +119,8 @@ pub fn infer(
     let outcome = pose_step(&net.cfg, &predictions, sample, model)?;
     let t2 = Instant::now();
     let pose_centred = outcome.pose;
-    let uncentre = |p: &ModelToCamera| ModelToCamera::new(p.cam_r_model, p.cam_t_model + sample.centroid);
+    let uncentre =
+        |p: &ModelToCamera| ModelToCamera::new(p.cam_r_model, p.cam_t_model + sample.centroid);
     let pose = uncentre(&pose_centred);
     let branch_poses = outcome.branch_poses.map(|b| b.as_ref().map(uncentre));
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;

@@ -237,12 +237,7 @@ fn fuse_with(
         },
         FusionMode::BestResidual => {
             let fit = fit.ok_or_else(|| ModelError::Pose("best_residual: no fit set".into()))?;
-            return fuse_best_residual(
-                cands,
-                fit,
-                pc.fusion_top_k,
-                pc.cluster_angle_deg as f64,
-            );
+            return fuse_best_residual(cands, fit, pc.fusion_top_k, pc.cluster_angle_deg as f64);
         }
     };
     fuse(cands, &fusion).map_err(pose_err)
@@ -353,7 +348,11 @@ mod tests {
         (0..n)
             .map(|k| {
                 let a = k as f64 * 0.37;
-                Vector3::new(0.05 * a.cos(), 0.03 * (1.3 * a).sin(), 0.02 * (0.7 * a).cos() + 0.001 * k as f64)
+                Vector3::new(
+                    0.05 * a.cos(),
+                    0.03 * (1.3 * a).sin(),
+                    0.02 * (0.7 * a).cos() + 0.001 * k as f64,
+                )
             })
             .collect()
     }
@@ -369,7 +368,10 @@ mod tests {
     fn kabsch_candidates_recover_the_pose_despite_outliers() {
         let src = cloud(60);
         let p = pose();
-        let mut dst: Vec<_> = src.iter().map(|s| p.cam_r_model * s + p.cam_t_model).collect();
+        let mut dst: Vec<_> = src
+            .iter()
+            .map(|s| p.cam_r_model * s + p.cam_t_model)
+            .collect();
         for k in (0..60).step_by(4) {
             dst[k] += Vector3::new(0.08, -0.05, 0.1); // a quarter are wrong
         }
@@ -386,17 +388,27 @@ mod tests {
         assert_eq!(c, kabsch_candidates(&src, &dst, &pc, 0.005, 7).unwrap());
         pc.kabsch_all = false;
         pc.ransac_triplets = 0;
-        assert!(kabsch_candidates(&src, &dst, &pc, 0.005, 7).unwrap().is_empty());
+        assert!(kabsch_candidates(&src, &dst, &pc, 0.005, 7)
+            .unwrap()
+            .is_empty());
     }
 
     #[test]
     fn best_residual_keeps_the_candidates_that_fit_the_scene() {
         let model = cloud(80);
         let p = pose();
-        let scene: Vec<_> = model.iter().map(|m| p.cam_r_model * m + p.cam_t_model).collect();
+        let scene: Vec<_> = model
+            .iter()
+            .map(|m| p.cam_r_model * m + p.cam_t_model)
+            .collect();
         let fit = FitSet::new(&scene, &model, 0.01).unwrap();
         assert!(fit.residual(&p) < 1e-9);
-        let far = ModelToCamera::new(Rotation3::from_euler_angles(2.0, 0.0, 0.0).matrix().clone_owned(), p.cam_t_model);
+        let far = ModelToCamera::new(
+            Rotation3::from_euler_angles(2.0, 0.0, 0.0)
+                .matrix()
+                .clone_owned(),
+            p.cam_t_model,
+        );
         assert!(fit.residual(&far) > 1e-3);
         // Many bad candidates, a few good: the mean would be off, best_residual is not.
         let mut c = vec![far; 30];

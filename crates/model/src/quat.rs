@@ -106,8 +106,18 @@ mod tests {
         let x = Array::from_shape_vec(
             vec![2, 6],
             vec![
-                a[0] as f32, a[1] as f32, a[2] as f32, b[0] as f32, b[1] as f32, b[2] as f32,
-                0.3, -0.2, 0.9, 0.5, 0.5, -0.1,
+                a[0] as f32,
+                a[1] as f32,
+                a[2] as f32,
+                b[0] as f32,
+                b[1] as f32,
+                b[2] as f32,
+                0.3,
+                -0.2,
+                0.9,
+                0.5,
+                0.5,
+                -0.1,
             ],
         )
         .unwrap();
@@ -120,7 +130,12 @@ mod tests {
         assert!((second.transpose() * second - Matrix3::identity()).norm() < 1e-5);
         assert!((second.determinant() - 1.0).abs() < 1e-5);
         let q = quats_of_stacked(&v);
-        let back = quat_to_matrix([q[[0, 0]] as f64, q[[0, 1]] as f64, q[[0, 2]] as f64, q[[0, 3]] as f64]);
+        let back = quat_to_matrix([
+            q[[0, 0]] as f64,
+            q[[0, 1]] as f64,
+            q[[0, 2]] as f64,
+            q[[0, 3]] as f64,
+        ]);
         assert!((back - r).norm() < 1e-5);
     }
 
@@ -128,9 +143,13 @@ mod tests {
     fn quat_and_stacked_matrices_agree() {
         let q = [0.8f64, 0.2, -0.5, 0.1];
         let nq = (q.iter().map(|v| v * v).sum::<f64>()).sqrt();
-        let qa = Array::from_shape_vec(vec![1, 4], q.iter().map(|v| (v / nq) as f32).collect()).unwrap();
+        let qa =
+            Array::from_shape_vec(vec![1, 4], q.iter().map(|v| (v / nq) as f32).collect()).unwrap();
         let g = Graph::no_grad();
-        let m = quat_to_stacked_matrices(g.constant(qa)).unwrap().value().clone();
+        let m = quat_to_stacked_matrices(g.constant(qa))
+            .unwrap()
+            .value()
+            .clone();
         let want = quat_to_matrix(q);
         let got = Matrix3::from_fn(|i, j| m[[i, j]] as f64);
         assert!((got - want).norm() < 1e-5);

@@ -286,13 +286,18 @@ mod tests {
         let (lb, g, store) = grads_with(&cfg);
         assert!(lb.total.is_finite() && g.is_finite());
         assert!(lb.rot > 0.0 && lb.rot <= 8.0 + 1e-4, "{lb:?}");
-        assert!(lb.att > 0.0, "KL against a non-uniform target is positive: {lb:?}");
+        assert!(
+            lb.att > 0.0,
+            "KL against a non-uniform target is positive: {lb:?}"
+        );
         let want = lb.pose + lb.s2m + lb.m2s + lb.att + 0.05 * lb.rot;
         assert!((lb.total - want).abs() < 1e-4 * want.max(1.0), "{lb:?}");
         // The attention temperature and the regression head's last layer get gradients.
         for name in ["attention.log_tau", "head_reg.l4.weight"] {
             let id = store.id(name).unwrap();
-            let gv = g.get(id).unwrap_or_else(|| panic!("no gradient for {name}"));
+            let gv = g
+                .get(id)
+                .unwrap_or_else(|| panic!("no gradient for {name}"));
             assert!(gv.iter().any(|v| *v != 0.0), "{name}");
         }
         // The paper's defaults: no rotation term, MSE attention.

@@ -373,13 +373,30 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     };
     let obj = common::object(cfg.object_ids[0], cfg.n_points, 5);
     let mut adam = bipose_tensor::Adam::new(bipose_tensor::AdamConfig::default());
-    checkpoint::save(&dir, &net, &store, Some(&adam), std::slice::from_ref(&obj), Some(&state)).unwrap();
+    checkpoint::save(
+        &dir,
+        &net,
+        &store,
+        Some(&adam),
+        std::slice::from_ref(&obj),
+        Some(&state),
+    )
+    .unwrap();
     let loaded = checkpoint::load(&dir).unwrap();
     assert_eq!(loaded.net.cfg, cfg);
-    assert_eq!(loaded.metadata.get("bipose.epochs_done").map(String::as_str), Some("3"));
+    assert_eq!(
+        loaded
+            .metadata
+            .get("bipose.epochs_done")
+            .map(String::as_str),
+        Some("3")
+    );
     assert_eq!(loaded.state.as_ref(), Some(&state));
     let back = &loaded.objects[&obj.obj_id];
-    assert_eq!((&back.points, &back.normals, &back.colors), (&obj.points, &obj.normals, &obj.colors));
+    assert_eq!(
+        (&back.points, &back.normals, &back.colors),
+        (&obj.points, &obj.normals, &obj.colors)
+    );
     assert!(checkpoint::load_optimizer(&dir, &loaded.store, &mut adam).unwrap());
     // Saving again replaces the folder whole and leaves no temporary sibling.
     checkpoint::save(&dir, &net, &store, None, std::slice::from_ref(&obj), None).unwrap();

@@ -130,14 +130,30 @@ impl<'a> RegistrationSet<'a> {
 
     fn check(&self) -> Result<(), PoseError> {
         let pairs = [
-            ("refine: model normals vs points", self.model_points.len(), self.model_normals.len()),
-            ("refine: model chromaticities vs points", self.model_points.len(), self.model_chroma.len()),
-            ("refine: scene chromaticities vs points", self.scene_points.len(), self.scene_chroma.len()),
+            (
+                "refine: model normals vs points",
+                self.model_points.len(),
+                self.model_normals.len(),
+            ),
+            (
+                "refine: model chromaticities vs points",
+                self.model_points.len(),
+                self.model_chroma.len(),
+            ),
+            (
+                "refine: scene chromaticities vs points",
+                self.scene_points.len(),
+                self.scene_chroma.len(),
+            ),
         ];
         for (i, (what, expected, got)) in pairs.into_iter().enumerate() {
             // The chromaticity slices may be empty (no colour).
             if got != expected && !(i > 0 && got == 0) {
-                return Err(PoseError::LengthMismatch { what, expected, got });
+                return Err(PoseError::LengthMismatch {
+                    what,
+                    expected,
+                    got,
+                });
             }
         }
         if !self.diameter.is_finite() || self.diameter <= 0.0 {
@@ -317,7 +333,10 @@ pub fn refine_multi_start(
             value: 0.0,
         });
     }
-    for (what, v) in [("refine tie", p.tie), ("refine colour_weight", p.colour_weight)] {
+    for (what, v) in [
+        ("refine tie", p.tie),
+        ("refine colour_weight", p.colour_weight),
+    ] {
         if !v.is_finite() || v < 0.0 {
             return Err(PoseError::InvalidParam { what, value: v });
         }
@@ -353,7 +372,13 @@ pub fn refine_multi_start(
         let starts = start_rotations(p.starts)
             .into_iter()
             .enumerate()
-            .map(|(i, r)| (i, ModelToCamera::new(base.cam_r_model * r, base.cam_t_model), 0));
+            .map(|(i, r)| {
+                (
+                    i,
+                    ModelToCamera::new(base.cam_r_model * r, base.cam_t_model),
+                    0,
+                )
+            });
         refine_scored(coarse, starts, p)?
     };
     let fine_ran = if let Some(f) = fine {
@@ -399,7 +424,12 @@ fn pick_with_tie(scored: &[Scored], base: &ModelToCamera, tie: f64) -> Option<Sc
     scored
         .iter()
         .filter(|x| x.score <= best + tie)
-        .map(|x| (rotation_error_deg(&x.pose.cam_r_model, &base.cam_r_model), *x))
+        .map(|x| {
+            (
+                rotation_error_deg(&x.pose.cam_r_model, &base.cam_r_model),
+                *x,
+            )
+        })
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|x| x.1)
 }
@@ -432,12 +462,18 @@ mod tests {
         ));
         let bad_d = RegistrationSet::geometric(&p, &n, &p, f64::NAN);
         assert!(refine_multi_start(&base, &bad_d, None, &RefineParams::default()).is_err());
-        let zero = RefineParams { starts: 0, ..RefineParams::default() };
+        let zero = RefineParams {
+            starts: 0,
+            ..RefineParams::default()
+        };
         assert!(refine_multi_start(&base, &good, None, &zero).is_err());
         let nan_pose = ModelToCamera::new(Matrix3::identity(), Vector3::new(f64::NAN, 0.0, 0.0));
         assert!(refine_multi_start(&nan_pose, &good, None, &RefineParams::default()).is_err());
         let empty = RegistrationSet::geometric(&[], &[], &p, 0.1);
-        let many = RefineParams { starts: 4, ..RefineParams::default() };
+        let many = RefineParams {
+            starts: 4,
+            ..RefineParams::default()
+        };
         assert!(refine_multi_start(&base, &empty, None, &many).is_err());
     }
 
@@ -450,5 +486,4 @@ mod tests {
         assert!(chromaticity([0.05, 0.05, 0.04]).is_none());
         assert!(chromaticity([f64::NAN, 0.5, 0.5]).is_none());
     }
-
 }

@@ -1,10 +1,10 @@
 //! Procedural objects: sizes, model frame, exact diameters, and that the
 //! declared symmetries (and only those) map each shape onto itself.
 
+use bipose_data::Mesh;
 use bipose_synth::config::SynthConfig;
 use bipose_synth::model_info::{exact_diameter, Symmetry};
 use bipose_synth::procedural::procedural_objects;
-use bipose_data::Mesh;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 /// Mean over vertices of the distance to the nearest vertex of the same

@@ -1,11 +1,11 @@
 //! Rasteriser tests: analytic depth of a tilted plane and a rotated box,
 //! perspective-correct attribute interpolation, near-plane culling.
 
+use bipose_data::Mesh;
+use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use bipose_synth::primitives::MeshBuilder;
 use bipose_synth::raster::{rasterize_mesh, FrameBuffer, NO_INSTANCE};
 use bipose_synth::shading::{shade, Light, Placed};
-use bipose_data::Mesh;
-use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 fn ray(cam: &CameraIntrinsics, u: usize, v: usize) -> Vector3<f64> {

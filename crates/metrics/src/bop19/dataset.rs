@@ -282,7 +282,9 @@ struct SceneCameraRaw {
 /// says so in [`Bop19Data::warnings`]).
 pub fn eval_models_dir(root: &Path) -> PathBuf {
     let eval = root.join("models_eval");
-    if !eval.join("models_info.json").is_file() && root.join("models").join("models_info.json").is_file() {
+    if !eval.join("models_info.json").is_file()
+        && root.join("models").join("models_info.json").is_file()
+    {
         return root.join("models");
     }
     eval
@@ -556,8 +558,16 @@ mod tests {
         .expect("valid");
         assert_eq!(seen, vec![(3, d.join("models").join("obj_000003.ply"))]);
         assert_eq!(data.warnings.len(), 1, "{:?}", data.warnings);
-        assert!(data.warnings[0].contains("no models_eval"), "{:?}", data.warnings);
-        write(&d, "models_eval/models_info.json", r#"{"3": {"diameter": 50.0}}"#);
+        assert!(
+            data.warnings[0].contains("no models_eval"),
+            "{:?}",
+            data.warnings
+        );
+        write(
+            &d,
+            "models_eval/models_info.json",
+            r#"{"3": {"diameter": 50.0}}"#,
+        );
         assert_eq!(eval_models_dir(&d), d.join("models_eval"));
         let _ = std::fs::remove_dir_all(&d);
     }
