@@ -57,30 +57,14 @@ pub fn mspd_px(
         return f64::INFINITY;
     }
     let proj_est = project_points(k, est, points_mm);
-    let mut best2 = f64::INFINITY;
-    for s in symmetries {
+    let best2 = super::min_over_symmetries_of_max_sq(symmetries, |s| {
         let g = s.apply_to(gt);
-        let m = k * g.r;
-        let c = k * g.t_mm;
-        let mut worst2: f64 = 0.0;
-        let mut complete = true;
-        for (x, pe) in points_mm.iter().zip(&proj_est) {
-            let d2 = (pe - project(&m, &c, x)).norm_squared();
-            if d2 > worst2 {
-                worst2 = d2;
-                if worst2 >= best2 {
-                    complete = false;
-                    break;
-                }
-            } else if d2.is_nan() {
-                complete = false;
-                break;
-            }
-        }
-        if complete && worst2 < best2 {
-            best2 = worst2;
-        }
-    }
+        let (m, c) = (k * g.r, k * g.t_mm);
+        points_mm
+            .iter()
+            .zip(&proj_est)
+            .map(move |(x, pe)| (pe - project(&m, &c, x)).norm_squared())
+    });
     best2.sqrt()
 }
 

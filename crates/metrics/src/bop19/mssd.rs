@@ -37,30 +37,11 @@ pub fn mssd_mm(
     if points_mm.is_empty() {
         return f64::INFINITY;
     }
-    let mut best2 = f64::INFINITY;
-    for s in symmetries {
+    let best2 = super::min_over_symmetries_of_max_sq(symmetries, |s| {
         let g = s.apply_to(gt);
-        let a = est.r - g.r;
-        let b = est.t_mm - g.t_mm;
-        let mut worst2: f64 = 0.0;
-        let mut complete = true;
-        for x in points_mm {
-            let d2 = (a * x + b).norm_squared();
-            if d2 > worst2 {
-                worst2 = d2;
-                if worst2 >= best2 {
-                    complete = false;
-                    break;
-                }
-            } else if d2.is_nan() {
-                complete = false;
-                break;
-            }
-        }
-        if complete && worst2 < best2 {
-            best2 = worst2;
-        }
-    }
+        let (a, b) = (est.r - g.r, est.t_mm - g.t_mm);
+        points_mm.iter().map(move |x| (a * x + b).norm_squared())
+    });
     best2.sqrt()
 }
 
