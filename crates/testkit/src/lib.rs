@@ -154,10 +154,16 @@ pub fn shared_data(sub: &str) -> Option<PathBuf> {
     } else {
         shared_data_root().join(sub)
     };
+    found_or_skip(p, data_required())
+}
+
+/// `Some(p)` when `p` exists; otherwise a panic when `required`, else `None` with the
+/// skip message.
+fn found_or_skip(p: PathBuf, required: bool) -> Option<PathBuf> {
     if p.exists() {
         return Some(p);
     }
-    if data_required() {
+    if required {
         panic!(
             "BIPOSE_REQUIRE_DATA=1 but the test data {} is not found",
             p.display()
@@ -248,5 +254,17 @@ mod tests {
             shared_data_root().file_name().and_then(|s| s.to_str()),
             Some("data")
         );
+    }
+
+    #[test]
+    fn missing_data_skips_or_panics_when_required() {
+        let missing = shared_data_root().join("no-such-folder-for-bipose-tests");
+        assert!(found_or_skip(missing.clone(), false).is_none());
+        let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+        assert_eq!(found_or_skip(here.clone(), true), Some(here));
+        let err = std::panic::catch_unwind(|| found_or_skip(missing, true))
+            .expect_err("required data must panic");
+        let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(msg.contains("no-such-folder-for-bipose-tests"), "{msg}");
     }
 }
