@@ -15,7 +15,7 @@
 
 use std::time::Instant;
 
-use bipose_tensor::gemm::{gemm_with, Epilogue, Kernel};
+use bipose_tensor::gemm::{fma_peak_gflops, gemm_with, Epilogue, Kernel};
 use ndarray::{Array2, ArrayView2};
 
 fn loadavg() -> String {
@@ -182,6 +182,16 @@ fn main() {
         "ratio ours/matrixmultiply (throughput): {:.2}; max |ours − matrixmultiply| = {maxdiff:.2e}",
         med[1] / med[0]
     );
+    // The machine's ceiling in the same run: FMA chains on every thread of the pool at once.
+    let peaks: Vec<Option<f64>> = pool.broadcast(|_| fma_peak_gflops(0.3));
+    if peaks.iter().all(Option::is_some) {
+        let peak: f64 = peaks.iter().flatten().sum();
+        println!(
+            "FMA peak of the {threads} thread(s), same run: {peak:.1} GFLOP/s; ours = {:.0} % of it, matrixmultiply path = {:.0} %",
+            100.0 * flops / med[0] / 1e9 / peak,
+            100.0 * flops / med[1] / 1e9 / peak
+        );
+    }
     println!("load average at end: {}", loadavg());
     println!("gflops={:.1}", flops / med[0] / 1e9);
 }

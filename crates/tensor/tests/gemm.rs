@@ -367,3 +367,15 @@ fn deterministic_across_runs_and_threads() {
         }
     }
 }
+
+#[test]
+fn fma_peak_probe_reports_a_finite_positive_rate_exactly_where_avx512_exists() {
+    use bipose_tensor::gemm::{fma_peak_gflops, Kernel};
+    match fma_peak_gflops(0.01) {
+        Some(g) => {
+            assert!(Kernel::Avx512.is_available());
+            assert!(g.is_finite() && g > 1.0, "{g} GFLOP/s");
+        }
+        None => assert!(!Kernel::Avx512.is_available()),
+    }
+}

@@ -16,6 +16,9 @@ pub(super) const MR: usize = 12;
 /// Columns of the micro-tile (two `zmm` vectors).
 pub(super) const NR: usize = 32;
 
+/// How many depth steps ahead the kernel prefetches the packed B rows into L1.
+const B_AHEAD: usize = 8;
+
 /// The AVX-512 kernel's type for the generic driver.
 pub(super) struct Avx512;
 
@@ -41,10 +44,24 @@ impl Micro for Avx512 {
 #[target_feature(enable = "avx512f")]
 unsafe fn kernel(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
     let mut acc = [[_mm512_setzero_ps(); 2]; MR];
-    // SAFETY: reads stay inside the packed panels (p < kc), per the contract.
+    // Prefetch the C tile (read by the epilogue, written by the store) while the depth loop runs.
+    if t.cs == 1 {
+        for i in 0..t.mr {
+            // SAFETY: prefetches never fault; the addresses are rows of the tile.
+            unsafe {
+                let cp = t.c.offset(i as isize * t.rs).cast::<i8>();
+                _mm_prefetch::<_MM_HINT_T0>(cp);
+                _mm_prefetch::<_MM_HINT_T0>(cp.add(64));
+            }
+        }
+    }
+    // SAFETY: reads stay inside the packed panels (p < kc), per the contract; prefetches beyond
+    // the panel's end never fault.
     unsafe {
         for p in 0..kc {
             let bp = b.add(p * NR);
+            _mm_prefetch::<_MM_HINT_T0>(bp.add(B_AHEAD * NR).cast::<i8>());
+            _mm_prefetch::<_MM_HINT_T0>(bp.add(B_AHEAD * NR + 16).cast::<i8>());
             let b0 = _mm512_loadu_ps(bp);
             let b1 = _mm512_loadu_ps(bp.add(16));
             let ap = a.add(p * MR);
@@ -124,4 +141,82 @@ unsafe fn kernel(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
             _mm512_mask_storeu_ps(cp.add(16), m1, v1);
         }
     }
+}
+
+/// The machine's AVX-512 FMA throughput probe: 24 independent `zmm` FMA chains (as many
+/// accumulators as the micro-kernel keeps) run `iters` times with no memory traffic, written in
+/// assembly so the compiler can neither fold nor reorder it. Returns the number of floating-point
+/// operations done (2 per lane per FMA).
+///
+/// # Safety
+/// AVX-512F must be available.
+#[target_feature(enable = "avx512f")]
+pub(super) unsafe fn fma_chains(iters: usize) -> f64 {
+    if iters == 0 {
+        return 0.0;
+    }
+    // SAFETY: register-only AVX-512F instructions (checked by the caller); every register it
+    // writes is declared as clobbered; no memory is touched.
+    unsafe {
+        std::arch::asm!(
+            "vxorps zmm30, zmm30, zmm30",
+            "vxorps zmm31, zmm31, zmm31",
+            "2:",
+            "vfmadd231ps zmm0, zmm30, zmm31",
+            "vfmadd231ps zmm1, zmm30, zmm31",
+            "vfmadd231ps zmm2, zmm30, zmm31",
+            "vfmadd231ps zmm3, zmm30, zmm31",
+            "vfmadd231ps zmm4, zmm30, zmm31",
+            "vfmadd231ps zmm5, zmm30, zmm31",
+            "vfmadd231ps zmm6, zmm30, zmm31",
+            "vfmadd231ps zmm7, zmm30, zmm31",
+            "vfmadd231ps zmm8, zmm30, zmm31",
+            "vfmadd231ps zmm9, zmm30, zmm31",
+            "vfmadd231ps zmm10, zmm30, zmm31",
+            "vfmadd231ps zmm11, zmm30, zmm31",
+            "vfmadd231ps zmm12, zmm30, zmm31",
+            "vfmadd231ps zmm13, zmm30, zmm31",
+            "vfmadd231ps zmm14, zmm30, zmm31",
+            "vfmadd231ps zmm15, zmm30, zmm31",
+            "vfmadd231ps zmm16, zmm30, zmm31",
+            "vfmadd231ps zmm17, zmm30, zmm31",
+            "vfmadd231ps zmm18, zmm30, zmm31",
+            "vfmadd231ps zmm19, zmm30, zmm31",
+            "vfmadd231ps zmm20, zmm30, zmm31",
+            "vfmadd231ps zmm21, zmm30, zmm31",
+            "vfmadd231ps zmm22, zmm30, zmm31",
+            "vfmadd231ps zmm23, zmm30, zmm31",
+            "dec {n}",
+            "jnz 2b",
+            n = inout(reg) iters => _,
+            out("zmm0") _,
+            out("zmm1") _,
+            out("zmm2") _,
+            out("zmm3") _,
+            out("zmm4") _,
+            out("zmm5") _,
+            out("zmm6") _,
+            out("zmm7") _,
+            out("zmm8") _,
+            out("zmm9") _,
+            out("zmm10") _,
+            out("zmm11") _,
+            out("zmm12") _,
+            out("zmm13") _,
+            out("zmm14") _,
+            out("zmm15") _,
+            out("zmm16") _,
+            out("zmm17") _,
+            out("zmm18") _,
+            out("zmm19") _,
+            out("zmm20") _,
+            out("zmm21") _,
+            out("zmm22") _,
+            out("zmm23") _,
+            out("zmm30") _,
+            out("zmm31") _,
+            options(nomem, nostack),
+        );
+    }
+    iters as f64 * 24.0 * 16.0 * 2.0
 }

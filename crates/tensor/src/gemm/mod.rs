@@ -49,6 +49,25 @@ use rayon::prelude::*;
 
 use pack::MatPtr;
 
+/// The AVX-512 FMA throughput of the core this thread runs on, in GFLOP/s: independent `zmm`
+/// FMA chains with no memory traffic, repeated for about `seconds` and timed by wall clock. This
+/// is the ceiling a GEMM kernel is measured against on the same machine, in the same run (the
+/// host's speed varies from day to day). `None` where AVX-512F is unavailable.
+pub fn fma_peak_gflops(seconds: f64) -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    if Kernel::Avx512.is_available() {
+        let start = std::time::Instant::now();
+        let mut flops = 0.0f64;
+        while start.elapsed().as_secs_f64() < seconds {
+            // SAFETY: AVX-512F availability was checked just above.
+            flops += unsafe { kernel_avx512::fma_chains(1 << 16) };
+        }
+        return Some(flops / start.elapsed().as_secs_f64() / 1e9);
+    }
+    let _ = seconds;
+    None
+}
+
 /// Products with at least this many multiply-adds (`m·n·k`) are split across rayon threads.
 pub const PAR_MIN_FLOPS: usize = 1 << 21;
 /// Smallest row (or column) block handed to one thread by the fallback path.
