@@ -1,10 +1,55 @@
-//! Progress display of the commands: indicatif bars on a terminal, one line per epoch otherwise.
+//! Progress display of the commands: indicatif bars on a terminal; otherwise (a log file, CI) a
+//! plain line at most once a minute, so a long run shows that it is alive and how far it is.
 
 use bipose_app::eval::EvalEvent;
 use bipose_app::run_dir::EpochRecord;
 use bipose_app::train::TrainEvent;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+
+/// How often a non-terminal progress line is printed.
+const LOG_EVERY: Duration = Duration::from_secs(60);
+
+/// Rate-limited plain progress lines for when stderr is not a terminal.
+struct LogLines {
+    on: bool,
+    last: Option<Instant>,
+}
+
+impl LogLines {
+    fn new() -> Self {
+        LogLines {
+            on: !std::io::stderr().is_terminal(),
+            last: None,
+        }
+    }
+
+    /// Prints `line()` if stderr is not a terminal and a minute has passed since the last one
+    /// (the first call only starts the clock).
+    fn tick(&mut self, line: impl FnOnce() -> String) {
+        if !self.on {
+            return;
+        }
+        let now = Instant::now();
+        match self.last {
+            None => self.last = Some(now),
+            Some(t) if now.duration_since(t) >= LOG_EVERY => {
+                self.last = Some(now);
+                eprintln!("{}", line());
+            }
+            Some(_) => {}
+        }
+    }
+}
+
+fn eta(done: usize, total: usize, per_s: f64) -> String {
+    if per_s <= 0.0 || done >= total {
+        return "–".into();
+    }
+    let s = ((total - done) as f64 / per_s).round() as u64;
+    format!("{}:{:02}", s / 60, s % 60)
+}
 
 /// A progress bar on a terminal (hidden otherwise).
 pub fn bar(len: u64, template: &str) -> ProgressBar {
@@ -30,9 +75,20 @@ fn epoch_line(r: &EpochRecord) -> String {
 }
 
 /// Shows the events of one training run.
-#[derive(Default)]
 pub struct TrainDisplay {
     bar: Option<ProgressBar>,
+    epoch: (usize, usize),
+    log: LogLines,
+}
+
+impl Default for TrainDisplay {
+    fn default() -> Self {
+        TrainDisplay {
+            bar: None,
+            epoch: (0, 0),
+            log: LogLines::new(),
+        }
+    }
 }
 
 impl TrainDisplay {
@@ -52,13 +108,23 @@ impl TrainDisplay {
                 );
                 pb.set_prefix(format!("epoch {}/{epochs} lr {lr:.1e}", epoch + 1));
                 self.bar = Some(pb);
+                self.epoch = (*epoch, *epochs);
             }
             TrainEvent::Step {
                 done,
+                total,
                 samples_per_s,
                 mean,
-                ..
             } => {
+                let (epoch, epochs) = self.epoch;
+                self.log.tick(|| {
+                    format!(
+                        "epoch {}/{epochs}: {done}/{total} samples, {samples_per_s:.1}/s, loss {:.4}, epoch ETA {}",
+                        epoch + 1,
+                        mean.total,
+                        eta(*done, *total, *samples_per_s)
+                    )
+                });
                 if let Some(pb) = &self.bar {
                     pb.set_position(*done as u64);
                     pb.set_message(format!(
@@ -85,9 +151,11 @@ impl TrainDisplay {
 /// Shows the events of an evaluation.
 pub fn eval_display() -> impl FnMut(&EvalEvent) {
     let mut pb: Option<ProgressBar> = None;
+    let mut log = LogLines::new();
     move |e| match e {
         EvalEvent::Status(s) => eprintln!("{s}"),
         EvalEvent::Estimating(d, t) => {
+            log.tick(|| format!("estimating: {d}/{t} instances"));
             let b = pb.get_or_insert_with(|| {
                 bar(*t as u64, "estimating [{bar:30}] {pos}/{len} (ETA {eta})")
             });
@@ -96,5 +164,41 @@ pub fn eval_display() -> impl FnMut(&EvalEvent) {
                 b.finish_and_clear();
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eta_is_minutes_and_seconds_of_the_remaining_samples() {
+        assert_eq!(eta(100, 8000, 25.0), "5:16");
+        assert_eq!(eta(8000, 8000, 25.0), "–");
+        assert_eq!(eta(0, 10, 0.0), "–");
+    }
+
+    #[test]
+    fn log_lines_start_the_clock_then_wait_a_minute() {
+        let mut l = LogLines {
+            on: true,
+            last: None,
+        };
+        let mut printed = 0;
+        l.tick(|| {
+            printed += 1;
+            String::new()
+        });
+        l.tick(|| {
+            printed += 1;
+            String::new()
+        });
+        assert_eq!(printed, 0, "no line before a minute has passed");
+        l.last = Instant::now().checked_sub(LOG_EVERY);
+        l.tick(|| {
+            printed += 1;
+            "line".into()
+        });
+        assert_eq!(printed, 1);
     }
 }
