@@ -270,20 +270,7 @@ pub fn draw_recall(out: &Outcome) -> AppResult<RgbImage> {
 
 /// Draws [`draw_recall`] and writes it as PNG to `path` (atomically).
 pub fn save_recall_png(path: &Path, out: &Outcome) -> AppResult<()> {
-    let img = draw_recall(out)?;
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| AppError::Image {
-        path: path.to_path_buf(),
-        detail: e.to_string(),
-    })?;
-    bipose_geom::io::write_atomic(path, &bytes).map_err(|source| AppError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    crate::plot::save_png(path, &draw_recall(out)?)
 }
 
 #[cfg(test)]

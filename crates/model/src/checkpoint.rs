@@ -141,7 +141,12 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
         path: path.to_path_buf(),
         detail: e.to_string(),
     })?;
-    bipose_geom::io::write_atomic(path, text.as_bytes()).map_err(io(path))
+    write_atomic(path, text.as_bytes())
+}
+
+/// Writes `bytes` to `path` atomically ([`bipose_geom::io::write_atomic`]).
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    bipose_geom::io::write_atomic(path, bytes).map_err(io(path))
 }
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
@@ -183,9 +188,11 @@ pub fn save(
         meta.insert("bipose.epochs_done".to_string(), s.epochs_done.to_string());
         meta.insert("bipose.global_step".to_string(), s.global_step.to_string());
     }
-    store.save_safetensors(&tmp.join(WEIGHTS_FILE), &meta)?;
+    let weights = tmp.join(WEIGHTS_FILE);
+    write_atomic(&weights, &store.to_safetensors(&weights, &meta)?)?;
     if let Some(a) = adam {
-        a.save(store, &tmp.join(OPTIMIZER_FILE))?;
+        let opt = tmp.join(OPTIMIZER_FILE);
+        write_atomic(&opt, &a.to_safetensors(store, &opt)?)?;
     }
     net.cfg.save(&tmp.join(CONFIG_FILE))?;
     let stored: Vec<StoredObject> = objects.iter().map(StoredObject::from_model).collect();

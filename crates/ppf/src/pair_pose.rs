@@ -155,14 +155,11 @@ mod tests {
     use super::*;
     use nalgebra::{Quaternion, UnitQuaternion};
 
+    /// Uniform values in `[-1, 1)` from the workspace's seeded test RNG.
     fn rng(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((s >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
-        }
+        use rand::Rng;
+        let mut r = bipose_testkit::rng(seed);
+        move || r.random_range(-1.0..1.0)
     }
 
     fn unit(r: &mut impl FnMut() -> f64) -> Vector3<f64> {

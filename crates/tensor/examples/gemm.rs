@@ -46,15 +46,11 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Deterministic values in [-1, 1).
+/// Deterministic values in [-1, 1) from the crate's seeded RNG.
 fn filled(r: usize, c: usize, seed: u64) -> Array2<f32> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    Array2::from_shape_simple_fn((r, c), || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-    })
+    use rand::Rng;
+    let mut rng = bipose_tensor::seeded_rng(seed);
+    Array2::from_shape_simple_fn((r, c), || rng.random_range(-1.0..1.0))
 }
 
 fn main() {

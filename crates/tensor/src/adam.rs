@@ -15,7 +15,7 @@ use std::path::Path;
 use ndarray::Zip;
 
 use crate::error::shape_err;
-use crate::safetensors_io::{read_named, serialize_named, write_atomic};
+use crate::safetensors_io::{read_named, serialize_named};
 use crate::{Array, ParamGrads, ParamId, ParamStore, Result, TensorError};
 
 /// Adam hyper-parameters (`lr` is the default; [`Adam::step`] takes the scheduled one).
@@ -158,8 +158,9 @@ impl Adam {
         Ok(())
     }
 
-    /// Saves m, v and the step counts (names from `store`) to `path`, atomically.
-    pub fn save(&self, store: &ParamStore, path: &Path) -> Result<()> {
+    /// m, v and the step counts (names from `store`) as safetensors bytes for the file `path`
+    /// (named in errors; the caller writes the bytes, atomically).
+    pub fn to_safetensors(&self, store: &ParamStore, path: &Path) -> Result<Vec<u8>> {
         let mut named = Vec::new();
         let mut steps = BTreeMap::new();
         for (i, st) in self.state.iter().enumerate() {
@@ -197,11 +198,10 @@ impl Adam {
                 self.cfg.decoupled_weight_decay
             ),
         );
-        let bytes = serialize_named(path, &named, &meta)?;
-        write_atomic(path, &bytes)
+        serialize_named(path, &named, &meta)
     }
 
-    /// Loads the state saved by [`Adam::save`]; every state tensor must name a parameter of
+    /// Loads the state saved by [`Adam::to_safetensors`]; every state tensor must name a parameter of
     /// `store` with the same shape. The configuration is kept. Nothing changes on error.
     pub fn load(&mut self, store: &ParamStore, path: &Path) -> Result<()> {
         let (mut tensors, meta) = read_named(path)?;

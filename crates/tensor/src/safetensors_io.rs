@@ -7,39 +7,11 @@
 //! temporary file in the same directory is written, synced, then renamed over the target.
 
 use std::collections::{BTreeMap, HashMap};
-use std::io::Write;
 use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::{Array, ParamStore, Result, TensorError};
-
-/// Writes `bytes` to `path` atomically (temp file in the same folder + rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |source| TensorError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| TensorError::Format {
-            path: path.to_path_buf(),
-            detail: "path has no file name".into(),
-        })?
-        .to_string_lossy()
-        .into_owned();
-    let tmp = path.with_file_name(format!(".{name}.tmp.{}", std::process::id()));
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if res.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    res.map_err(io)
-}
 
 /// Little-endian bytes of an array in row-major order.
 fn to_bytes(a: &Array) -> Vec<u8> {
@@ -159,12 +131,17 @@ pub fn read_named(path: &Path) -> Result<(BTreeMap<String, Array>, BTreeMap<Stri
 }
 
 impl ParamStore {
-    /// Saves all parameters (insertion order) and `metadata` to `path`, atomically.
-    pub fn save_safetensors(&self, path: &Path, metadata: &BTreeMap<String, String>) -> Result<()> {
+    /// All parameters (insertion order) and `metadata` as safetensors bytes, for the file
+    /// `path` (named in errors). This crate writes no files: the owner of the output (the
+    /// checkpoint) writes the bytes atomically.
+    pub fn to_safetensors(
+        &self,
+        path: &Path,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<Vec<u8>> {
         let named: Vec<(String, &Array)> =
             self.iter().map(|(_, n, v)| (n.to_string(), v)).collect();
-        let bytes = serialize_named(path, &named, metadata)?;
-        write_atomic(path, &bytes)
+        serialize_named(path, &named, metadata)
     }
 
     /// Loads every parameter from `path`; the file must hold exactly this store's names with the

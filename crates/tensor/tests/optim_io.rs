@@ -5,6 +5,11 @@
 mod common;
 use std::collections::BTreeMap;
 
+/// Writes a test file (the crate itself writes no files; the checkpoint writes atomically).
+fn write_file(path: &std::path::Path, bytes: Vec<u8>) {
+    std::fs::write(path, bytes).unwrap();
+}
+
 use bipose_tensor::{
     seeded_rng, Adam, AdamConfig, Array, GradAccumulator, Graph, Init, ParamGrads, ParamId,
     ParamStore, StepSchedule, TensorError, VarBuilder,
@@ -174,10 +179,14 @@ fn save_load_params_and_adam_resume_exactly() {
     }
     let mut meta = BTreeMap::new();
     meta.insert("epoch".to_string(), "3".to_string());
-    store
-        .save_safetensors(&dir.join("model.safetensors"), &meta)
-        .unwrap();
-    adam.save(&store, &dir.join("adam.safetensors")).unwrap();
+    write_file(
+        &dir.join("model.safetensors"),
+        store
+            .to_safetensors(&dir.join("model.safetensors"), &meta)
+            .unwrap(),
+    );
+    let adam_path = dir.join("adam.safetensors");
+    write_file(&adam_path, adam.to_safetensors(&store, &adam_path).unwrap());
 
     let mut store2 = ParamStore::new();
     xor_mlp(&mut store2, 999); // same names, different values
@@ -214,7 +223,7 @@ fn load_errors_name_the_tensor() {
     let path = dir.join("a.safetensors");
     let mut s = ParamStore::new();
     s.add("enc.w", Array::zeros(vec![2, 3])).unwrap();
-    s.save_safetensors(&path, &BTreeMap::new()).unwrap();
+    write_file(&path, s.to_safetensors(&path, &BTreeMap::new()).unwrap());
     let mut other = ParamStore::new();
     other.add("enc.w", Array::zeros(vec![3, 2])).unwrap();
     let e = other.load_safetensors(&path).unwrap_err();
@@ -326,7 +335,7 @@ fn safetensors_layout_follows_the_spec() {
         .unwrap();
     let mut meta = BTreeMap::new();
     meta.insert("k".to_string(), "v".to_string());
-    s.save_safetensors(&path, &meta).unwrap();
+    write_file(&path, s.to_safetensors(&path, &meta).unwrap());
     let bytes = std::fs::read(&path).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
@@ -366,8 +375,8 @@ fn equal_stores_give_byte_identical_files() {
         .map(|i| (format!("key{i}"), format!("value {i}")))
         .collect();
     let (p1, p2) = (dir.join("1.safetensors"), dir.join("2.safetensors"));
-    s.save_safetensors(&p1, &meta).unwrap();
-    s.save_safetensors(&p2, &meta).unwrap();
+    write_file(&p1, s.to_safetensors(&p1, &meta).unwrap());
+    write_file(&p2, s.to_safetensors(&p2, &meta).unwrap());
     let (b1, b2) = (std::fs::read(&p1).unwrap(), std::fs::read(&p2).unwrap());
     assert_eq!(b1, b2);
     let n = u64::from_le_bytes(b1[..8].try_into().unwrap()) as usize;

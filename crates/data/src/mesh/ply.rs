@@ -487,25 +487,11 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
     };
     let mut saw_vertex = false;
     for el in &header.elements {
-        let element_err = |body: &Body, rec: u64, detail: String| DataError::Ply {
-            path: path.to_path_buf(),
-            element: el.name.clone(),
-            location: if format == PlyFormat::Ascii {
-                "line"
-            } else {
-                "record"
-            },
-            line: if format == PlyFormat::Ascii {
-                body.line
-            } else {
-                rec as usize
-            },
-            detail,
-        };
+        let ctx = ElementCtx { path, el, format };
         let min_bytes = el.min_record_bytes(format) as u64;
         let remaining = body.remaining() as u64;
         if el.count.saturating_mul(min_bytes) > remaining {
-            return Err(element_err(
+            return Err(ctx.err(
                 &body,
                 0,
                 format!(
@@ -516,175 +502,18 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
                 ),
             ));
         }
-        // The count now fits in the file, hence in usize.
-        let n = el.count as usize;
         match el.name.as_str() {
             "vertex" => {
                 saw_vertex = true;
-                let slots: Vec<Slot> = el.props.iter().map(|p| vertex_slot(&p.name)).collect();
-                for want in 0..3 {
-                    if !slots.contains(&Slot::Pos(want)) {
-                        return Err(element_err(
-                            &body,
-                            0,
-                            format!("no property `{}`", ["x", "y", "z"][want]),
-                        ));
-                    }
-                }
-                let has_n = (0..3).all(|k| slots.contains(&Slot::Normal(k)));
-                let has_c = (0..3).all(|k| slots.contains(&Slot::Color(k)));
-                let has_t = (0..2).all(|k| slots.contains(&Slot::Tex(k)));
-                let mut color_div = [1.0f64; 3];
-                for (p, s) in el.props.iter().zip(&slots) {
-                    match (s, p.kind) {
-                        (Slot::Color(k), Kind::Scalar(t)) => color_div[*k] = t.color_divisor(),
-                        (Slot::Skip, _) => {}
-                        (_, Kind::List { .. }) => {
-                            return Err(element_err(
-                                &body,
-                                0,
-                                format!("property `{}` must be a scalar, not a list", p.name),
-                            ))
-                        }
-                        _ => {}
-                    }
-                }
-                out.positions.reserve(n);
-                if has_n {
-                    out.normals.reserve(n);
-                }
-                if has_c {
-                    out.colors.reserve(n);
-                }
-                if has_t {
-                    out.texcoords.reserve(n);
-                }
-                for rec in 0..el.count {
-                    let (mut p, mut nn, mut c, mut t) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 2]);
-                    for (prop, slot) in el.props.iter().zip(&slots) {
-                        match prop.kind {
-                            Kind::Scalar(ty) => {
-                                let v = body.read(ty).map_err(|d| element_err(&body, rec, d))?;
-                                match *slot {
-                                    Slot::Pos(k) => p[k] = v,
-                                    Slot::Normal(k) => nn[k] = v,
-                                    Slot::Color(k) => c[k] = v / color_div[k],
-                                    Slot::Tex(k) => t[k] = v,
-                                    Slot::Skip => {}
-                                }
-                            }
-                            Kind::List { count, item } => skip_list(&mut body, count, item)
-                                .map_err(|d| element_err(&body, rec, d))?,
-                        }
-                    }
-                    if !p.iter().all(|v| v.is_finite()) {
-                        return Err(element_err(
-                            &body,
-                            rec,
-                            format!("non-finite position {p:?}"),
-                        ));
-                    }
-                    if has_n && !nn.iter().all(|v| v.is_finite()) {
-                        return Err(element_err(&body, rec, format!("non-finite normal {nn:?}")));
-                    }
-                    if has_c && !c.iter().all(|v| v.is_finite()) {
-                        return Err(element_err(&body, rec, format!("non-finite colour {c:?}")));
-                    }
-                    if has_t && !t.iter().all(|v| v.is_finite()) {
-                        return Err(element_err(
-                            &body,
-                            rec,
-                            format!("non-finite texture coordinate {t:?}"),
-                        ));
-                    }
-                    out.positions.push(Vector3::from(p));
-                    if has_n {
-                        out.normals.push(Vector3::from(nn));
-                    }
-                    if has_c {
-                        out.colors.push(Vector3::from(c));
-                    }
-                    if has_t {
-                        out.texcoords.push(t);
-                    }
-                }
+                read_vertices(&ctx, &mut body, &mut out)?;
             }
             "face" => {
-                let idx_prop = el
-                    .props
-                    .iter()
-                    .position(|p| p.name == "vertex_indices" || p.name == "vertex_index")
-                    .ok_or_else(|| {
-                        element_err(&body, 0, "no list property `vertex_indices`".into())
-                    })?;
-                if !matches!(el.props[idx_prop].kind, Kind::List { .. }) {
-                    return Err(element_err(
-                        &body,
-                        0,
-                        "`vertex_indices` must be a list".into(),
-                    ));
-                }
-                let nv = out.positions.len() as u64;
                 if !saw_vertex {
-                    return Err(element_err(
-                        &body,
-                        0,
-                        "face element before the vertex element".into(),
-                    ));
+                    return Err(ctx.err(&body, 0, "face element before the vertex element".into()));
                 }
-                out.faces.reserve(n);
-                let mut poly: Vec<u32> = Vec::with_capacity(8);
-                for rec in 0..el.count {
-                    for (pi, prop) in el.props.iter().enumerate() {
-                        match prop.kind {
-                            Kind::Scalar(ty) => {
-                                body.read(ty).map_err(|d| element_err(&body, rec, d))?;
-                            }
-                            Kind::List { count, item } if pi == idx_prop => {
-                                let k = body.read(count).map_err(|d| element_err(&body, rec, d))?;
-                                if !(3.0..=1.0e6).contains(&k) {
-                                    return Err(element_err(
-                                        &body,
-                                        rec,
-                                        format!("face with {k} vertices (need ≥ 3)"),
-                                    ));
-                                }
-                                poly.clear();
-                                for _ in 0..k as usize {
-                                    let v =
-                                        body.read(item).map_err(|d| element_err(&body, rec, d))?;
-                                    if v < 0.0 || v >= nv as f64 || v.fract() != 0.0 {
-                                        return Err(element_err(
-                                            &body,
-                                            rec,
-                                            format!("vertex index {v} outside 0..{nv}"),
-                                        ));
-                                    }
-                                    poly.push(v as u32);
-                                }
-                                for j in 1..poly.len() - 1 {
-                                    out.faces.push([poly[0], poly[j], poly[j + 1]]);
-                                }
-                            }
-                            Kind::List { count, item } => skip_list(&mut body, count, item)
-                                .map_err(|d| element_err(&body, rec, d))?,
-                        }
-                    }
-                }
+                read_faces(&ctx, &mut body, &mut out)?;
             }
-            _ => {
-                for rec in 0..el.count {
-                    for prop in &el.props {
-                        match prop.kind {
-                            Kind::Scalar(ty) => {
-                                body.read(ty).map_err(|d| element_err(&body, rec, d))?;
-                            }
-                            Kind::List { count, item } => skip_list(&mut body, count, item)
-                                .map_err(|d| element_err(&body, rec, d))?,
-                        }
-                    }
-                }
-            }
+            _ => skip_element(&ctx, &mut body)?,
         }
     }
     if !saw_vertex {
@@ -694,8 +523,192 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
             "no `vertex` element",
         ));
     }
-    // Anything left over means the header under-declared its counts.
-    match format {
+    check_no_trailing_data(bytes, &mut body, path)?;
+    Ok(out)
+}
+
+/// The element being read, for its error messages.
+struct ElementCtx<'a> {
+    path: &'a Path,
+    el: &'a Element,
+    format: PlyFormat,
+}
+
+impl ElementCtx<'_> {
+    /// An error in record `rec` (binary) or at the body's current line (ASCII).
+    fn err(&self, body: &Body, rec: u64, detail: String) -> DataError {
+        let ascii = self.format == PlyFormat::Ascii;
+        DataError::Ply {
+            path: self.path.to_path_buf(),
+            element: self.el.name.clone(),
+            location: if ascii { "line" } else { "record" },
+            line: if ascii { body.line } else { rec as usize },
+            detail,
+        }
+    }
+}
+
+/// Reads the `vertex` element: positions (required), normals, colours and texture coordinates
+/// when all their components are present; every value must be finite.
+fn read_vertices(ctx: &ElementCtx, body: &mut Body, out: &mut PlyData) -> Result<(), DataError> {
+    let el = ctx.el;
+    // The count fits in the file (checked by the caller), hence in usize.
+    let n = el.count as usize;
+    let slots: Vec<Slot> = el.props.iter().map(|p| vertex_slot(&p.name)).collect();
+    for want in 0..3 {
+        if !slots.contains(&Slot::Pos(want)) {
+            return Err(ctx.err(body, 0, format!("no property `{}`", ["x", "y", "z"][want])));
+        }
+    }
+    let has_n = (0..3).all(|k| slots.contains(&Slot::Normal(k)));
+    let has_c = (0..3).all(|k| slots.contains(&Slot::Color(k)));
+    let has_t = (0..2).all(|k| slots.contains(&Slot::Tex(k)));
+    let mut color_div = [1.0f64; 3];
+    for (p, s) in el.props.iter().zip(&slots) {
+        match (s, p.kind) {
+            (Slot::Color(k), Kind::Scalar(t)) => color_div[*k] = t.color_divisor(),
+            (Slot::Skip, _) => {}
+            (_, Kind::List { .. }) => {
+                return Err(ctx.err(
+                    body,
+                    0,
+                    format!("property `{}` must be a scalar, not a list", p.name),
+                ))
+            }
+            _ => {}
+        }
+    }
+    out.positions.reserve(n);
+    if has_n {
+        out.normals.reserve(n);
+    }
+    if has_c {
+        out.colors.reserve(n);
+    }
+    if has_t {
+        out.texcoords.reserve(n);
+    }
+    for rec in 0..el.count {
+        let (mut p, mut nn, mut c, mut t) = ([0.0; 3], [0.0; 3], [0.0; 3], [0.0; 2]);
+        for (prop, slot) in el.props.iter().zip(&slots) {
+            match prop.kind {
+                Kind::Scalar(ty) => {
+                    let v = body.read(ty).map_err(|d| ctx.err(body, rec, d))?;
+                    match *slot {
+                        Slot::Pos(k) => p[k] = v,
+                        Slot::Normal(k) => nn[k] = v,
+                        Slot::Color(k) => c[k] = v / color_div[k],
+                        Slot::Tex(k) => t[k] = v,
+                        Slot::Skip => {}
+                    }
+                }
+                Kind::List { count, item } => {
+                    skip_list(body, count, item).map_err(|d| ctx.err(body, rec, d))?
+                }
+            }
+        }
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(ctx.err(body, rec, format!("non-finite position {p:?}")));
+        }
+        if has_n && !nn.iter().all(|v| v.is_finite()) {
+            return Err(ctx.err(body, rec, format!("non-finite normal {nn:?}")));
+        }
+        if has_c && !c.iter().all(|v| v.is_finite()) {
+            return Err(ctx.err(body, rec, format!("non-finite colour {c:?}")));
+        }
+        if has_t && !t.iter().all(|v| v.is_finite()) {
+            return Err(ctx.err(body, rec, format!("non-finite texture coordinate {t:?}")));
+        }
+        out.positions.push(Vector3::from(p));
+        if has_n {
+            out.normals.push(Vector3::from(nn));
+        }
+        if has_c {
+            out.colors.push(Vector3::from(c));
+        }
+        if has_t {
+            out.texcoords.push(t);
+        }
+    }
+    Ok(())
+}
+
+/// Reads the `face` element (after the vertices): polygons of ≥ 3 existing vertex indices,
+/// fanned into triangles.
+fn read_faces(ctx: &ElementCtx, body: &mut Body, out: &mut PlyData) -> Result<(), DataError> {
+    let el = ctx.el;
+    let idx_prop = el
+        .props
+        .iter()
+        .position(|p| p.name == "vertex_indices" || p.name == "vertex_index")
+        .ok_or_else(|| ctx.err(body, 0, "no list property `vertex_indices`".into()))?;
+    if !matches!(el.props[idx_prop].kind, Kind::List { .. }) {
+        return Err(ctx.err(body, 0, "`vertex_indices` must be a list".into()));
+    }
+    let nv = out.positions.len() as u64;
+    // The count fits in the file (checked by the caller), hence in usize.
+    out.faces.reserve(el.count as usize);
+    let mut poly: Vec<u32> = Vec::with_capacity(8);
+    for rec in 0..el.count {
+        for (pi, prop) in el.props.iter().enumerate() {
+            match prop.kind {
+                Kind::Scalar(ty) => {
+                    body.read(ty).map_err(|d| ctx.err(body, rec, d))?;
+                }
+                Kind::List { count, item } if pi == idx_prop => {
+                    let k = body.read(count).map_err(|d| ctx.err(body, rec, d))?;
+                    if !(3.0..=1.0e6).contains(&k) {
+                        return Err(ctx.err(
+                            body,
+                            rec,
+                            format!("face with {k} vertices (need ≥ 3)"),
+                        ));
+                    }
+                    poly.clear();
+                    for _ in 0..k as usize {
+                        let v = body.read(item).map_err(|d| ctx.err(body, rec, d))?;
+                        if v < 0.0 || v >= nv as f64 || v.fract() != 0.0 {
+                            return Err(ctx.err(
+                                body,
+                                rec,
+                                format!("vertex index {v} outside 0..{nv}"),
+                            ));
+                        }
+                        poly.push(v as u32);
+                    }
+                    for j in 1..poly.len() - 1 {
+                        out.faces.push([poly[0], poly[j], poly[j + 1]]);
+                    }
+                }
+                Kind::List { count, item } => {
+                    skip_list(body, count, item).map_err(|d| ctx.err(body, rec, d))?
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Reads past every record of an element bipose does not use.
+fn skip_element(ctx: &ElementCtx, body: &mut Body) -> Result<(), DataError> {
+    for rec in 0..ctx.el.count {
+        for prop in &ctx.el.props {
+            match prop.kind {
+                Kind::Scalar(ty) => {
+                    body.read(ty).map_err(|d| ctx.err(body, rec, d))?;
+                }
+                Kind::List { count, item } => {
+                    skip_list(body, count, item).map_err(|d| ctx.err(body, rec, d))?
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Anything left after the last declared element means the header under-declared its counts.
+fn check_no_trailing_data(bytes: &[u8], body: &mut Body, path: &Path) -> Result<(), DataError> {
+    match body.format {
         PlyFormat::Ascii => {
             let line = body.line;
             if let Some(tok) = body.next_token() {
@@ -724,7 +737,7 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<PlyData, DataError> {
             }
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 fn skip_list(body: &mut Body, count: Scalar, item: Scalar) -> Result<(), String> {

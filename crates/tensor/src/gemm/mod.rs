@@ -205,12 +205,39 @@ pub fn gemm_serial(
     a: ArrayView2<f32>,
     b: ArrayView2<f32>,
     beta: f32,
-    mut c: ArrayViewMut2<f32>,
+    c: ArrayViewMut2<f32>,
 ) {
-    let (m, n, k) = check(&a, &b, c.dim(), Epilogue::default());
-    match Kernel::current() {
-        Kernel::Fallback => fallback::serial(alpha, a, b, beta, c, Epilogue::default()),
+    run_kernel(
+        Kernel::current(),
+        alpha,
+        a,
+        b,
+        beta,
+        c,
+        Epilogue::default(),
+        true,
+    );
+}
+
+/// One product on `kernel` (already clamped to the CPU): on this thread only when `serial`,
+/// else split across the rayon threads as [`threads_for`] decides.
+#[allow(clippy::too_many_arguments)]
+fn run_kernel(
+    kernel: Kernel,
+    alpha: f32,
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    beta: f32,
+    mut c: ArrayViewMut2<f32>,
+    epi: Epilogue<'_>,
+    serial: bool,
+) {
+    let (m, n, k) = check(&a, &b, c.dim(), epi);
+    match kernel {
+        Kernel::Fallback if serial => fallback::serial(alpha, a, b, beta, c, epi),
+        Kernel::Fallback => fallback::gemm(alpha, a, b, beta, c, epi),
         kern => {
+            let threads = if serial { 1 } else { threads_for(m, n, k) };
             let cm = MatMut::of(&mut c);
             // SAFETY: `cm` addresses the live, uniquely borrowed `c` of shape (m, n).
             unsafe {
@@ -224,8 +251,8 @@ pub fn gemm_serial(
                     MatPtr::of(&b),
                     beta,
                     cm,
-                    Epilogue::default(),
-                    1,
+                    epi,
+                    threads,
                 )
             }
         }
@@ -245,32 +272,10 @@ pub fn gemm_with(
     a: ArrayView2<f32>,
     b: ArrayView2<f32>,
     beta: f32,
-    mut c: ArrayViewMut2<f32>,
+    c: ArrayViewMut2<f32>,
     epi: Epilogue<'_>,
 ) {
-    let (m, n, k) = check(&a, &b, c.dim(), epi);
-    match kernel.clamped() {
-        Kernel::Fallback => fallback::gemm(alpha, a, b, beta, c, epi),
-        kern => {
-            let cm = MatMut::of(&mut c);
-            // SAFETY: `cm` addresses the live, uniquely borrowed `c` of shape (m, n).
-            unsafe {
-                packed(
-                    kern,
-                    m,
-                    n,
-                    k,
-                    alpha,
-                    MatPtr::of(&a),
-                    MatPtr::of(&b),
-                    beta,
-                    cm,
-                    epi,
-                    threads_for(m, n, k),
-                )
-            }
-        }
-    }
+    run_kernel(kernel.clamped(), alpha, a, b, beta, c, epi, false);
 }
 
 /// A new `[m, n]` array `act(α·A·B + bias)`, every element written once by the GEMM (no zero

@@ -8,7 +8,7 @@
 //! back to `∂L/∂x` by col2im; `∂L/∂bias = Σ_{b,i,j} G`. Depthwise convolutions (groups = C = O)
 //! use direct loops, parallel over channels.
 
-use ndarray::{s, Array2, ArrayView3, ArrayViewMut3, Axis, Ix4, IxDyn};
+use ndarray::{s, Array2, Array4, ArrayView3, ArrayView4, ArrayViewMut3, Axis, Ix4, IxDyn};
 use rayon::prelude::*;
 
 use crate::error::shape_err;
@@ -328,21 +328,28 @@ fn dw_plane_dw_s1(gr: &[f32], x: &[f32], dwk: &mut [f32], g: &Geo) {
     }
 }
 
-impl<'g> Var<'g> {
-    /// 2-D convolution.
-    ///
-    /// # Shapes
-    /// `self: [B, C, H, W]`, `w: [O, C/groups, kh, kw]`, `b: [O]` → `[B, O, H', W']`.
-    pub fn conv2d(&self, w: Var<'g>, b: Option<Var<'g>>, p: Conv2dParams) -> Result<Var<'g>> {
-        self.same_graph("conv2d", &w)?;
-        let x = self.value();
-        let wv = w.value();
-        let (sx, sw) = (x.shape().to_vec(), wv.shape().to_vec());
+/// The validated shapes of one [`Var::conv2d`] call.
+#[derive(Clone, Copy)]
+struct ConvShape {
+    bsz: usize,
+    c: usize,
+    o: usize,
+    /// Input channels per group.
+    cg: usize,
+    /// Output channels per group.
+    og: usize,
+    groups: usize,
+    geo: Geo,
+}
+
+impl ConvShape {
+    /// Checks `x: [B, C, H, W]` against `w: [O, C/groups, kh, kw]` and `p`.
+    fn new(sx: &[usize], sw: &[usize], p: Conv2dParams) -> Result<Self> {
         if sx.len() != 4 || sw.len() != 4 {
             return Err(shape_err(
                 "conv2d",
-                &sx,
-                &sw,
+                sx,
+                sw,
                 "need x [B,C,H,W] and w [O,C/groups,kh,kw]",
             ));
         }
@@ -358,8 +365,8 @@ impl<'g> Var<'g> {
         if c % gr != 0 || o % gr != 0 || cg != c / gr {
             return Err(shape_err(
                 "conv2d",
-                &sx,
-                &sw,
+                sx,
+                sw,
                 format!(
                     "groups={gr}: need C % groups == 0, O % groups == 0 and w.shape[1] == C/groups"
                 ),
@@ -370,29 +377,223 @@ impl<'g> Var<'g> {
         if kh == 0 || kw == 0 || h + 2 * p.padding < span_h || wd + 2 * p.padding < span_w {
             return Err(shape_err(
                 "conv2d",
-                &sx,
-                &sw,
+                sx,
+                sw,
                 format!("kernel larger than padded input ({p:?})"),
             ));
         }
-        let ho = (h + 2 * p.padding - span_h) / p.stride + 1;
-        let wo = (wd + 2 * p.padding - span_w) / p.stride + 1;
         let geo = Geo {
             h,
             w: wd,
             kh,
             kw,
-            ho,
-            wo,
+            ho: (h + 2 * p.padding - span_h) / p.stride + 1,
+            wo: (wd + 2 * p.padding - span_w) / p.stride + 1,
             s: p.stride,
             p: p.padding,
             d: p.dilation,
         };
+        Ok(ConvShape {
+            bsz,
+            c,
+            o,
+            cg,
+            og: o / gr,
+            groups: gr,
+            geo,
+        })
+    }
+
+    /// One weight per channel and group (groups = C = O): the direct-loop path.
+    fn depthwise(&self) -> bool {
+        self.cg == 1 && self.og == 1
+    }
+}
+
+/// Forward of a depthwise convolution: `y[b, c] = Σ_uv w[c, 0, u, v] x[b, c, ..]`, one task per
+/// `(b, c)` plane of the contiguous buffers.
+fn forward_depthwise(xs: &[f32], ws: &[f32], ys: &mut [f32], cs: &ConvShape) {
+    let g = &cs.geo;
+    let kk = g.kh * g.kw;
+    ys.par_chunks_mut(g.ho * g.wo)
+        .enumerate()
+        .for_each(|(pl, yp)| {
+            let ch = pl % cs.c;
+            dw_plane_fwd(
+                &xs[pl * g.h * g.w..(pl + 1) * g.h * g.w],
+                yp,
+                &ws[ch * kk..(ch + 1) * kk],
+                g,
+            );
+        });
+}
+
+/// Forward of the general (grouped) convolution: per batch entry and group, im2col and one GEMM
+/// `Y_g = W_g · cols`.
+fn forward_grouped(
+    x4: ArrayView4<f32>,
+    w4: ArrayView4<f32>,
+    y: &mut Array4<f32>,
+    cs: &ConvShape,
+    err: impl Fn(ndarray::ShapeError) -> TensorError,
+) -> Result<()> {
+    let (cg, og, g) = (cs.cg, cs.og, &cs.geo);
+    let wmats: Vec<_> = (0..cs.groups)
+        .map(|gi| {
+            w4.slice(s![gi * og..(gi + 1) * og, .., .., ..])
+                .into_shape_with_order((og, cg * g.kh * g.kw))
+                .map_err(&err)
+        })
+        .collect::<Result<_>>()?;
+    let parts: Vec<_> = y.outer_iter_mut().zip(x4.outer_iter()).collect();
+    parts.into_par_iter().for_each(|(mut yb, xb)| {
+        for (gi, wg) in wmats.iter().enumerate() {
+            let cols = im2col(xb.slice(s![gi * cg..(gi + 1) * cg, .., ..]), g);
+            // Invariant: a contiguous channel block of a standard-layout array.
+            if let Ok(yg) = yb
+                .slice_mut(s![gi * og..(gi + 1) * og, .., ..])
+                .into_shape_with_order((og, g.ho * g.wo))
+            {
+                gemm(1.0, wg.view(), cols.view(), 0.0, yg);
+            }
+        }
+    });
+    Ok(())
+}
+
+/// Adds `bias[o]` to every output plane `o`.
+fn add_bias(y: &mut Array4<f32>, bias: &Array) {
+    for mut yb in y.outer_iter_mut() {
+        for (mut plane, &bo) in yb.outer_iter_mut().zip(bias.iter()) {
+            plane += bo;
+        }
+    }
+}
+
+/// Backward of a depthwise convolution into `dx` and/or `dw` (slices of the sink's slots).
+fn backward_depthwise(
+    gs: &[f32],
+    xs: &[f32],
+    ws: &[f32],
+    dx: Option<&mut [f32]>,
+    dw: Option<&mut [f32]>,
+    cs: &ConvShape,
+) {
+    let g = &cs.geo;
+    let kk = g.kh * g.kw;
+    let (plane_in, plane_out) = (g.h * g.w, g.ho * g.wo);
+    if let Some(dxs) = dx {
+        dxs.par_chunks_mut(plane_in)
+            .enumerate()
+            .for_each(|(pl, dp)| {
+                let ch = pl % cs.c;
+                dw_plane_dx(
+                    &gs[pl * plane_out..(pl + 1) * plane_out],
+                    dp,
+                    &ws[ch * kk..(ch + 1) * kk],
+                    g,
+                );
+            });
+    }
+    if let Some(dws) = dw {
+        dws.par_chunks_mut(kk).enumerate().for_each(|(ch, dwk)| {
+            for bi in 0..cs.bsz {
+                let pl = bi * cs.c + ch;
+                dw_plane_dw(
+                    &gs[pl * plane_out..(pl + 1) * plane_out],
+                    &xs[pl * plane_in..(pl + 1) * plane_in],
+                    dwk,
+                    g,
+                );
+            }
+        });
+    }
+}
+
+/// Backward of the general convolution: one task per batch entry with its own dW partial
+/// (`G_g · colsᵀ`) and dx slab (col2im of `W_gᵀ · G_g`); the partials are summed in batch order.
+fn backward_grouped(
+    g4: ArrayView4<f32>,
+    x4: ArrayView4<f32>,
+    w4: ArrayView4<f32>,
+    sw: &[usize],
+    want_x: bool,
+    want_w: bool,
+    cs: &ConvShape,
+) -> (Option<Array>, Option<Array4<f32>>) {
+    let (c, cg, og, geo) = (cs.c, cs.cg, cs.og, &cs.geo);
+    let k = cg * geo.kh * geo.kw;
+    let per_batch: Vec<(Option<Array>, Option<ndarray::Array3<f32>>)> = (0..cs.bsz)
+        .into_par_iter()
+        .map(|bi| {
+            let mut dw = want_w.then(|| Array::zeros(IxDyn(sw)));
+            let mut dx = want_x.then(|| ndarray::Array3::<f32>::zeros((c, geo.h, geo.w)));
+            for gi in 0..cs.groups {
+                let Ok(gg) = g4
+                    .slice(s![bi, gi * og..(gi + 1) * og, .., ..])
+                    .into_shape_with_order((og, geo.ho * geo.wo))
+                else {
+                    continue;
+                };
+                if let Some(dw) = dw.as_mut() {
+                    let cols = im2col(x4.slice(s![bi, gi * cg..(gi + 1) * cg, .., ..]), geo);
+                    if let Ok(dwg) = dw
+                        .slice_axis_mut(Axis(0), ndarray::Slice::from(gi * og..(gi + 1) * og))
+                        .into_shape_with_order((og, k))
+                    {
+                        gemm(1.0, gg, cols.t(), 1.0, dwg);
+                    }
+                }
+                if let Some(dx) = dx.as_mut() {
+                    if let Ok(wg) = w4
+                        .slice(s![gi * og..(gi + 1) * og, .., .., ..])
+                        .into_shape_with_order((og, k))
+                    {
+                        let mut dcols = Array2::<f32>::zeros((k, geo.ho * geo.wo));
+                        gemm(1.0, wg.t(), gg, 0.0, dcols.view_mut());
+                        col2im(
+                            &dcols,
+                            dx.slice_mut(s![gi * cg..(gi + 1) * cg, .., ..]),
+                            geo,
+                        );
+                    }
+                }
+            }
+            (dw, dx)
+        })
+        .collect();
+    let mut dw: Option<Array> = None;
+    let mut dx = want_x.then(|| Array4::<f32>::zeros((cs.bsz, c, geo.h, geo.w)));
+    for (bi, (dwb, dxb)) in per_batch.into_iter().enumerate() {
+        if let Some(dwb) = dwb {
+            match dw.as_mut() {
+                Some(d) => *d += &dwb,
+                None => dw = Some(dwb),
+            }
+        }
+        if let (Some(dx), Some(dxb)) = (dx.as_mut(), dxb) {
+            dx.index_axis_mut(Axis(0), bi).assign(&dxb);
+        }
+    }
+    (dw, dx)
+}
+
+impl<'g> Var<'g> {
+    /// 2-D convolution.
+    ///
+    /// # Shapes
+    /// `self: [B, C, H, W]`, `w: [O, C/groups, kh, kw]`, `b: [O]` → `[B, O, H', W']`.
+    pub fn conv2d(&self, w: Var<'g>, b: Option<Var<'g>>, p: Conv2dParams) -> Result<Var<'g>> {
+        self.same_graph("conv2d", &w)?;
+        let x = self.value();
+        let wv = w.value();
+        let (sx, sw) = (x.shape().to_vec(), wv.shape().to_vec());
+        let cs = ConvShape::new(&sx, &sw, p)?;
         let bias = match &b {
             Some(bb) => {
                 self.same_graph("conv2d", bb)?;
                 let v = bb.value();
-                if v.shape() != [o] {
+                if v.shape() != [cs.o] {
                     return Err(shape_err("conv2d", &sw, v.shape(), "bias must be [O]"));
                 }
                 Some(v)
@@ -400,60 +601,21 @@ impl<'g> Var<'g> {
             None => None,
         };
         let err = |e: ndarray::ShapeError| shape_err("conv2d", &sx, &sw, e.to_string());
-        let x4 = x.view().into_dimensionality::<Ix4>().map_err(err)?;
-        let w4 = wv.view().into_dimensionality::<Ix4>().map_err(err)?;
-        let og = o / gr;
-        let depthwise = cg == 1 && og == 1;
-        let mut y = ndarray::Array4::<f32>::zeros((bsz, o, ho, wo));
-        if depthwise {
-            // y[b, c] = Σ_uv w[c, 0, u, v] x[b, c, ..], one task per (b, c) plane.
-            let xs = x
-                .as_slice()
-                .ok_or_else(|| shape_err("conv2d", &sx, &sw, "input not contiguous"))?;
-            let ws = wv
-                .as_slice()
-                .ok_or_else(|| shape_err("conv2d", &sx, &sw, "weight not contiguous"))?;
-            let ys = y
-                .as_slice_mut()
-                .ok_or_else(|| shape_err("conv2d", &sx, &sw, "output not contiguous"))?;
-            let kk = kh * kw;
-            ys.par_chunks_mut(ho * wo).enumerate().for_each(|(pl, yp)| {
-                let ch = pl % c;
-                dw_plane_fwd(
-                    &xs[pl * h * wd..(pl + 1) * h * wd],
-                    yp,
-                    &ws[ch * kk..(ch + 1) * kk],
-                    &geo,
-                );
-            });
+        let not_contiguous =
+            |what: &str| shape_err("conv2d", &sx, &sw, format!("{what} not contiguous"));
+        let mut y = Array4::<f32>::zeros((cs.bsz, cs.o, cs.geo.ho, cs.geo.wo));
+        if cs.depthwise() {
+            let xs = x.as_slice().ok_or_else(|| not_contiguous("input"))?;
+            let ws = wv.as_slice().ok_or_else(|| not_contiguous("weight"))?;
+            let ys = y.as_slice_mut().ok_or_else(|| not_contiguous("output"))?;
+            forward_depthwise(xs, ws, ys, &cs);
         } else {
-            let wmats: Vec<_> = (0..gr)
-                .map(|gi| {
-                    w4.slice(s![gi * og..(gi + 1) * og, .., .., ..])
-                        .into_shape_with_order((og, cg * kh * kw))
-                        .map_err(err)
-                })
-                .collect::<Result<_>>()?;
-            let parts: Vec<_> = y.outer_iter_mut().zip(x4.outer_iter()).collect();
-            parts.into_par_iter().for_each(|(mut yb, xb)| {
-                for (gi, wg) in wmats.iter().enumerate() {
-                    let cols = im2col(xb.slice(s![gi * cg..(gi + 1) * cg, .., ..]), &geo);
-                    // Invariant: a contiguous channel block of a standard-layout array.
-                    if let Ok(yg) = yb
-                        .slice_mut(s![gi * og..(gi + 1) * og, .., ..])
-                        .into_shape_with_order((og, ho * wo))
-                    {
-                        gemm(1.0, wg.view(), cols.view(), 0.0, yg);
-                    }
-                }
-            });
+            let x4 = x.view().into_dimensionality::<Ix4>().map_err(err)?;
+            let w4 = wv.view().into_dimensionality::<Ix4>().map_err(err)?;
+            forward_grouped(x4, w4, &mut y, &cs, err)?;
         }
         if let Some(bv) = &bias {
-            for mut yb in y.outer_iter_mut() {
-                for (mut plane, &bo) in yb.outer_iter_mut().zip(bv.iter()) {
-                    plane += bo;
-                }
-            }
+            add_bias(&mut y, bv);
         }
         let (ix, iw) = (self.id, w.id);
         let ib = b.map(|bb| bb.id);
@@ -474,107 +636,26 @@ impl<'g> Var<'g> {
                 }
             }
             let (want_x, want_w) = (s.wants(ix), s.wants(iw));
-            if depthwise {
+            if cs.depthwise() {
                 let (Some(xs), Some(ws), Some(gs)) = (x.as_slice(), wv.as_slice(), g.as_slice())
                 else {
                     return;
                 };
-                let kk = kh * kw;
-                let (plane_in, plane_out) = (h * wd, ho * wo);
                 if want_x {
                     let (slot, _) = s.slot(ix, &sx);
-                    let Some(dxs) = slot.as_slice_mut() else {
-                        return;
-                    };
-                    dxs.par_chunks_mut(plane_in)
-                        .enumerate()
-                        .for_each(|(pl, dp)| {
-                            let ch = pl % c;
-                            dw_plane_dx(
-                                &gs[pl * plane_out..(pl + 1) * plane_out],
-                                dp,
-                                &ws[ch * kk..(ch + 1) * kk],
-                                &geo,
-                            );
-                        });
+                    if let Some(dxs) = slot.as_slice_mut() {
+                        backward_depthwise(gs, xs, ws, Some(dxs), None, &cs);
+                    }
                 }
                 if want_w {
                     let (slot, _) = s.slot(iw, &sw);
-                    let Some(dws) = slot.as_slice_mut() else {
-                        return;
-                    };
-                    dws.par_chunks_mut(kk).enumerate().for_each(|(ch, dwk)| {
-                        for bi in 0..bsz {
-                            let pl = bi * c + ch;
-                            dw_plane_dw(
-                                &gs[pl * plane_out..(pl + 1) * plane_out],
-                                &xs[pl * plane_in..(pl + 1) * plane_in],
-                                dwk,
-                                &geo,
-                            );
-                        }
-                    });
+                    if let Some(dws) = slot.as_slice_mut() {
+                        backward_depthwise(gs, xs, ws, None, Some(dws), &cs);
+                    }
                 }
                 return;
             }
-            let k = cg * kh * kw;
-            // One task per batch entry: its own dW partial and its own dx slab; summed after.
-            let per_batch: Vec<(Option<Array>, Option<ndarray::Array3<f32>>)> = (0..bsz)
-                .into_par_iter()
-                .map(|bi| {
-                    let mut dw = want_w.then(|| Array::zeros(IxDyn(&sw)));
-                    let mut dx = want_x.then(|| ndarray::Array3::<f32>::zeros((c, h, wd)));
-                    for gi in 0..gr {
-                        let Ok(gg) = g4
-                            .slice(s![bi, gi * og..(gi + 1) * og, .., ..])
-                            .into_shape_with_order((og, ho * wo))
-                        else {
-                            continue;
-                        };
-                        if let Some(dw) = dw.as_mut() {
-                            let cols =
-                                im2col(x4.slice(s![bi, gi * cg..(gi + 1) * cg, .., ..]), &geo);
-                            if let Ok(dwg) = dw
-                                .slice_axis_mut(
-                                    Axis(0),
-                                    ndarray::Slice::from(gi * og..(gi + 1) * og),
-                                )
-                                .into_shape_with_order((og, k))
-                            {
-                                gemm(1.0, gg, cols.t(), 1.0, dwg);
-                            }
-                        }
-                        if let Some(dx) = dx.as_mut() {
-                            if let Ok(wg) = w4
-                                .slice(s![gi * og..(gi + 1) * og, .., .., ..])
-                                .into_shape_with_order((og, k))
-                            {
-                                let mut dcols = Array2::<f32>::zeros((k, ho * wo));
-                                gemm(1.0, wg.t(), gg, 0.0, dcols.view_mut());
-                                col2im(
-                                    &dcols,
-                                    dx.slice_mut(s![gi * cg..(gi + 1) * cg, .., ..]),
-                                    &geo,
-                                );
-                            }
-                        }
-                    }
-                    (dw, dx)
-                })
-                .collect();
-            let mut dw: Option<Array> = None;
-            let mut dx = want_x.then(|| ndarray::Array4::<f32>::zeros((bsz, c, h, wd)));
-            for (bi, (dwb, dxb)) in per_batch.into_iter().enumerate() {
-                if let Some(dwb) = dwb {
-                    match dw.as_mut() {
-                        Some(d) => *d += &dwb,
-                        None => dw = Some(dwb),
-                    }
-                }
-                if let (Some(dx), Some(dxb)) = (dx.as_mut(), dxb) {
-                    dx.index_axis_mut(Axis(0), bi).assign(&dxb);
-                }
-            }
+            let (dw, dx) = backward_grouped(g4, x4, w4, &sw, want_x, want_w, &cs);
             if let Some(dw) = dw {
                 s.acc(iw, dw);
             }

@@ -466,16 +466,10 @@ mod tests {
 
     /// Deterministic pseudo-random values in `[-1, 1)`.
     fn arr(shape: &[usize], seed: u32) -> Array {
+        use rand::Rng;
         let n: usize = shape.iter().product();
-        let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
-        let v = (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 17;
-                s ^= s << 5;
-                (s as f32 / u32::MAX as f32) * 2.0 - 1.0
-            })
-            .collect();
+        let mut rng = crate::seeded_rng(u64::from(seed));
+        let v = (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect();
         Array::from_shape_vec(IxDyn(shape), v).unwrap_or_else(|_| Array::zeros(IxDyn(shape)))
     }
 
