@@ -385,8 +385,10 @@ fn resumed_run_equals_uninterrupted_run() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `../shared/data` (the data-dependent tests skip without it, and fail instead under
+/// `BIPOSE_REQUIRE_DATA=1`, which `.ci/run` sets when the folder exists).
 fn shared() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+    bipose_testkit::shared_data_root()
 }
 
 fn ad_pct(table: &Path) -> (f64, u64, u64) {
@@ -403,8 +405,7 @@ fn ad_pct(table: &Path) -> (f64, u64, u64) {
 fn gt_results_csv_scores_100_percent_on_lmo_targets() {
     let lmo = shared().join("lmo");
     let csv = shared().join("bop-results/gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv");
-    if !lmo.is_dir() || !csv.is_file() {
-        eprintln!("skipping: {} or {} not found", lmo.display(), csv.display());
+    if require_data(&[lmo.clone(), csv.clone()]).is_none() {
         return;
     }
     let dir = tmp("lmo");
@@ -742,24 +743,7 @@ fn run_with_set(args: &[&str], set: &str) -> Output {
     run(&v)
 }
 
-/// `Some(paths)` when every path exists; else skip (`None`), or fail when
-/// `BIPOSE_REQUIRE_DATA=1`.
-fn require_data(paths: &[PathBuf]) -> Option<()> {
-    let missing: Vec<String> = paths
-        .iter()
-        .filter(|p| !p.exists())
-        .map(|p| p.display().to_string())
-        .collect();
-    if missing.is_empty() {
-        return Some(());
-    }
-    assert!(
-        std::env::var("BIPOSE_REQUIRE_DATA").as_deref() != Ok("1"),
-        "BIPOSE_REQUIRE_DATA=1 but missing: {missing:?}"
-    );
-    eprintln!("skipping: not found: {missing:?}");
-    None
-}
+use bipose_testkit::require_paths as require_data;
 
 fn json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()

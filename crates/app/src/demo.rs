@@ -284,11 +284,8 @@ mod tests {
     fn demo_config_validates_and_matches_the_file() {
         let c = demo_config();
         c.validate().unwrap();
+        // A file of the repository: required, never skipped.
         let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/demo.json");
-        if !file.is_file() {
-            eprintln!("skipping: {} not found", file.display());
-            return;
-        }
         let parsed = RunConfig::load(&file, &[]).unwrap();
         assert_eq!(parsed, c, "configs/demo.json differs from demo_config()");
     }

@@ -550,11 +550,11 @@ mod tests {
 
     #[test]
     fn annotated_overlay_on_a_real_lmo_frame() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo");
-        if !root.join("test/000002").is_dir() {
-            eprintln!("skipping: {} not found", root.display());
+        // Skips without `../shared/data`, fails instead under `BIPOSE_REQUIRE_DATA=1`.
+        let Some(scene_dir) = bipose_testkit::shared_data("lmo/test/000002") else {
             return;
-        }
+        };
+        let root = scene_dir.join("../..");
         let ds = bipose_data::bop::BopDataset::open(&root).expect("open lmo");
         let scene = ds.scene("test", 2).expect("scene 2");
         let im_id = scene.im_ids()[0];

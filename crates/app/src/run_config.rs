@@ -248,11 +248,8 @@ mod tests {
 
     #[test]
     fn shipped_run_configs_validate() {
+        // Files of the repository: required, never skipped.
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-        if !dir.is_dir() {
-            eprintln!("skipping: {} not found", dir.display());
-            return;
-        }
         for name in [
             "demo",
             "synth-lm",

@@ -420,11 +420,11 @@ mod tests {
 
     #[test]
     fn real_bop_results_read_without_error() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/bop-results");
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            eprintln!("skipping: {} not found", dir.display());
+        // Skips without `../shared/data`, fails instead under `BIPOSE_REQUIRE_DATA=1`.
+        let Some(dir) = bipose_testkit::shared_data("bop-results") else {
             return;
         };
+        let entries = std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
         let mut files: Vec<PathBuf> = entries
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|x| x == "csv"))

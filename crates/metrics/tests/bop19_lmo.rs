@@ -14,33 +14,12 @@ use bipose_data::mesh::ply::read_ply;
 use bipose_metrics::bop19::{evaluate, Bop19Data, Outcome, Params, TestDepth};
 use bipose_metrics::csv::{read_bop_csv, BopEstimate};
 use bipose_metrics::MetricsError;
+use bipose_testkit::{require_paths as require, shared_data_root as shared_data};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 const AR_MSSD_MEGAPOSE: f64 = 0.49411764705882344;
 const AR_MSPD_MEGAPOSE: f64 = 0.6067128027681661;
-
-fn shared_data() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data")
-}
-
-/// `Some(())` when every path exists; otherwise skip (print and `None`) or, with
-/// `BIPOSE_REQUIRE_DATA=1`, panic.
-fn require(paths: &[PathBuf]) -> Option<()> {
-    let missing: Vec<String> = paths
-        .iter()
-        .filter(|p| !p.exists())
-        .map(|p| p.display().to_string())
-        .collect();
-    if missing.is_empty() {
-        return Some(());
-    }
-    if std::env::var("BIPOSE_REQUIRE_DATA").is_ok_and(|v| v == "1") {
-        panic!("BIPOSE_REQUIRE_DATA=1 but missing: {missing:?}");
-    }
-    eprintln!("skipping: not found: {missing:?}");
-    None
-}
 
 fn load_dataset(root: &Path) -> Bop19Data {
     Bop19Data::read(root, "test", |_, path| {
@@ -206,27 +185,22 @@ fn lmo_megapose_matches_bop_toolkit_and_gt_scores_one() {
     assert!((out.mssd.ar - 1.0).abs() < 1e-9);
 }
 
+/// The YCB-V MegaPose CSV needs the BOP YCB-V test GT (models_eval, scene_gt, targets),
+/// which `../shared/data` does not hold (`ycbv-original/` has two raw frames only), so this
+/// test is ignored rather than skipped: run it with `--ignored` where `../shared/data/ycbv`
+/// exists (it fails, naming the missing files, where it does not). bop_toolkit's published
+/// values are AR_MSSD 0.57756488, AR_MSPD 0.70538443.
 #[test]
+#[ignore = "needs ../shared/data/ycbv (the BOP YCB-V test GT), which shared/data does not hold"]
 fn ycbv_megapose_when_ycbv_gt_is_available() {
-    // The YCB-V MegaPose CSV needs the BOP YCB-V test GT (models_eval, scene_gt, targets),
-    // which shared/data does not hold (ycbv-original/ has two raw frames only).
     let data_dir = shared_data();
     let ycbv = data_dir.join("ycbv");
-    if !ycbv.join("test_targets_bop19.json").exists() {
-        eprintln!(
-            "skipping: {} (BOP YCB-V test GT) not found; bop_toolkit's published values are \
-             AR_MSSD 0.57756488, AR_MSPD 0.70538443",
-            ycbv.display()
-        );
-        return;
-    }
-    let Some(csv) = find_csv(
-        &data_dir.join("bop-results"),
-        "cnos-fastsammegapose_ycbv-test_",
-    ) else {
-        eprintln!("skipping: YCB-V MegaPose CSV not found");
-        return;
-    };
+    let results = data_dir.join("bop-results");
+    let csv = find_csv(&results, "cnos-fastsammegapose_ycbv-test_")
+        .unwrap_or_else(|| results.join("cnos-fastsammegapose_ycbv-test_<uuid>.csv"));
+    let needed = [ycbv.join("test_targets_bop19.json"), csv.clone()];
+    let missing: Vec<_> = needed.iter().filter(|p| !p.exists()).collect();
+    assert!(missing.is_empty(), "not found: {missing:?}");
     let data = load_dataset(&ycbv);
     let ests = read_bop_csv(&csv).unwrap_or_else(|e| panic!("{e}"));
     let out = run(&data, &ests);

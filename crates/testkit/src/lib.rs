@@ -9,7 +9,10 @@
 //!   [`ellipsoid_surface`].
 //! - [`shared_data`]: the `../shared/data` locator of the data-dependent tests. A missing
 //!   folder skips the test (`None`, with `skipping: <path> not found` on stderr), unless
-//!   `BIPOSE_REQUIRE_DATA=1` is set, where it panics with the missing path.
+//!   `BIPOSE_REQUIRE_DATA=1` is set, where it panics with the missing path;
+//!   [`require_paths`] does the same for a list of paths (all of them must exist).
+//!   `.ci/run` sets the variable whenever `../shared/data` exists, so CI cannot pass by
+//!   skipping. Files of the repository itself (`configs/`, …) are never skipped on.
 //!
 //! ```
 //! use bipose_testkit::{rng, sphere_surface, Rng};
@@ -173,6 +176,31 @@ fn found_or_skip(p: PathBuf, required: bool) -> Option<PathBuf> {
     None
 }
 
+/// `Some(())` when every path in `paths` exists. Otherwise `None` after printing
+/// `skipping: not found: [<paths>]` to stderr — or, with `BIPOSE_REQUIRE_DATA=1`, a panic
+/// naming every missing path. For tests that need several files of `../shared/data`
+/// (build them from [`shared_data_root`]).
+pub fn require_paths(paths: &[PathBuf]) -> Option<()> {
+    all_found_or_skip(paths, data_required())
+}
+
+/// [`require_paths`] with the requirement given.
+fn all_found_or_skip(paths: &[PathBuf], required: bool) -> Option<()> {
+    let missing: Vec<String> = paths
+        .iter()
+        .filter(|p| !p.exists())
+        .map(|p| p.display().to_string())
+        .collect();
+    if missing.is_empty() {
+        return Some(());
+    }
+    if required {
+        panic!("BIPOSE_REQUIRE_DATA=1 but the test data is not found: {missing:?}");
+    }
+    eprintln!("skipping: not found: {missing:?}");
+    None
+}
+
 /// Whether `BIPOSE_REQUIRE_DATA=1` is set.
 pub fn data_required() -> bool {
     std::env::var("BIPOSE_REQUIRE_DATA").is_ok_and(|v| v.trim() == "1")
@@ -266,5 +294,17 @@ mod tests {
             .expect_err("required data must panic");
         let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
         assert!(msg.contains("no-such-folder-for-bipose-tests"), "{msg}");
+    }
+
+    #[test]
+    fn a_list_with_one_missing_path_skips_or_panics_naming_it() {
+        let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+        let missing = shared_data_root().join("no-such-file-for-bipose-tests.json");
+        assert_eq!(all_found_or_skip(&[here.clone()], true), Some(()));
+        assert!(all_found_or_skip(&[here.clone(), missing.clone()], false).is_none());
+        let err = std::panic::catch_unwind(|| all_found_or_skip(&[here, missing], true))
+            .expect_err("required data must panic");
+        let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(msg.contains("no-such-file-for-bipose-tests.json"), "{msg}");
     }
 }
