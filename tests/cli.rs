@@ -1041,3 +1041,111 @@ fn bop19_names_a_models_info_without_symmetries() {
     assert_eq!(t["all"]["count"].as_u64(), Some(1445));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Waits up to 120 s for `p` to exist.
+fn wait_for(p: &Path) {
+    let t0 = std::time::Instant::now();
+    while !p.exists() {
+        assert!(t0.elapsed().as_secs() < 120, "{} did not appear", p.display());
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+/// Sends SIGINT (what Ctrl-C sends) to a child.
+fn sigint(child: &std::process::Child) {
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(st.success());
+}
+
+/// W13 items 3 and 4 end to end. A run gets SIGINT right after it started (its lock and
+/// `metrics.jsonl` exist), finishes the running optimiser step, writes `last/` mid-epoch, exits
+/// with 130 and says how to resume. While it runs, a second `bipose train` on the same folder
+/// stops with one line naming the first one's pid. Then a resumed run gets two SIGINTs at once
+/// and exits at once; its lock, left behind, is taken over as stale by the next `--resume`,
+/// which trains to the end: the weights equal those of an uninterrupted run.
+#[test]
+fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one() {
+    let dir = tmp("sigint");
+    let data = dataset(&dir);
+    let cfg = run_config(&dir, 2);
+    // 24 optimiser steps per epoch, so that the stop lands inside the first epoch.
+    let sets = [
+        "--set",
+        "train.samples_per_epoch=48",
+        "--set",
+        "model.accumulate=2",
+    ];
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let train = |out: &Path| -> Vec<String> {
+        let mut v: Vec<String> = ["train", "--config", s(&cfg), "--out", s(out), "--root", s(&data)]
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        v.extend(sets.iter().map(|x| x.to_string()));
+        v
+    };
+    let resume: Vec<&str> = vec!["train", "--resume", s(&b), "--root", s(&data)];
+    let ta = train(&a);
+    ok(&ta.iter().map(String::as_str).collect::<Vec<_>>());
+
+    let piped = |args: &[&str]| {
+        bin()
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("the binary starts")
+    };
+    let tb = train(&b);
+    let child = piped(&tb.iter().map(String::as_str).collect::<Vec<_>>());
+    wait_for(&b.join("metrics.jsonl"));
+    // One writer per run folder: the lock is held until the first run returns.
+    fails_with(&resume, &format!("in use by process {}", child.id()));
+    sigint(&child);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.starts_with("interrupted: last/ holds epoch 1 at sample ")
+            && last.ends_with(&format!("resume with: bipose train --resume {}", s(&b))),
+        "{err}"
+    );
+    assert!(!b.join(".lock").exists(), "the lock is removed on exit");
+    let state = json(&b.join("last/state.json"));
+    assert_eq!(state["epochs_done"].as_u64(), Some(0), "{state}");
+    let next = state["partial_epoch"]["next_sample"].as_u64().unwrap();
+    assert!((2..48).contains(&next), "{state}");
+    // `last/` loads (`--stop-after 0` reads it and trains nothing).
+    let mut check = resume.clone();
+    check.extend(["--stop-after", "0"]);
+    ok(&check);
+
+    // Two SIGINTs at once: exit at once, nothing corrupted; the lock is left behind.
+    let child = piped(&resume);
+    wait_for(&b.join(".lock"));
+    sigint(&child);
+    sigint(&child);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let stale = b.join(".lock").exists();
+    let o = run(&resume);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    if stale {
+        assert!(err.contains("took over the stale lock"), "{err}");
+    }
+    assert!(!b.join(".lock").exists());
+    let wa = safetensors(&a.join("last/weights.safetensors"));
+    let wb = safetensors(&b.join("last/weights.safetensors"));
+    assert!(wa == wb, "interrupted + resumed weights differ from the uninterrupted run");
+    let oa = safetensors(&a.join("last/optimizer.safetensors"));
+    let ob = safetensors(&b.join("last/optimizer.safetensors"));
+    assert!(oa == ob, "optimiser states differ");
+    assert_eq!(json(&b.join("last/state.json")), json(&a.join("last/state.json")));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

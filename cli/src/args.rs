@@ -253,6 +253,7 @@ impl TrainArgs {
             root: self.root,
             resume: self.resume.is_some(),
             stop_after: self.stop_after,
+            stop: None,
         })
     }
 }

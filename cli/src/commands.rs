@@ -6,20 +6,26 @@ use crate::progress::{bar, eval_display, TrainDisplay};
 use anyhow::Result;
 use bipose_app::demo::DemoEvent;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
+
+/// Exit code of a run stopped by Ctrl-C / SIGTERM (128 + SIGINT, the shell's convention).
+const INTERRUPTED: u8 = 130;
 
 /// Runs one command; an error is printed as one line and gives exit code 1.
 pub fn run(cli: Cli) -> ExitCode {
     bipose_tensor::malloc::keep_freed_memory();
+    let done = |r: Result<()>| r.map(|()| ExitCode::SUCCESS);
     let result = match cli.command {
         Command::Train(a) => train(a),
-        Command::Eval(a) => eval(a),
-        Command::Infer(a) => infer(a),
-        Command::Synth(a) => synth(a),
-        Command::Masks(a) => masks(a),
-        Command::Demo(a) => demo(a),
+        Command::Eval(a) => done(eval(a)),
+        Command::Infer(a) => done(infer(a)),
+        Command::Synth(a) => done(synth(a)),
+        Command::Masks(a) => done(masks(a)),
+        Command::Demo(a) => done(demo(a)),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             let msg = format!("{e}").replace('\n', " ");
             eprintln!("error: {msg}");
@@ -28,11 +34,46 @@ pub fn run(cli: Cli) -> ExitCode {
     }
 }
 
+/// The stop flag of `bipose train`: the first Ctrl-C (SIGINT) or SIGTERM raises it (training
+/// finishes the running step and writes `last/`); a second one exits at once with code 130.
+/// Exiting mid-write is safe: checkpoints and JSON files are replaced atomically, so the old
+/// `last/` stays valid, and the run folder's lock, left behind, is taken over as stale.
+fn stop_on_ctrl_c() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let hits = AtomicUsize::new(0);
+    ctrlc::set_handler(move || {
+        if hits.fetch_add(1, Ordering::SeqCst) == 0 {
+            flag.store(true, Ordering::SeqCst);
+            eprintln!(
+                "stopping after the current step and saving last/ (press Ctrl-C again to exit at once)"
+            );
+        } else {
+            eprintln!("exiting at once; last/ keeps the previous checkpoint");
+            std::process::exit(i32::from(INTERRUPTED));
+        }
+    })?;
+    Ok(stop)
+}
+
 /// `bipose train`.
-fn train(a: TrainArgs) -> Result<()> {
-    let opts = a.into_options()?;
+fn train(a: TrainArgs) -> Result<ExitCode> {
+    let mut opts = a.into_options()?;
+    opts.stop = Some(stop_on_ctrl_c()?);
     let mut d = TrainDisplay::default();
     let rep = bipose_app::train::run(&opts, &mut |e| d.on(e))?;
+    d.finish();
+    if let Some(i) = &rep.interrupted {
+        eprintln!(
+            "interrupted: last/ holds epoch {} at sample {}/{} (step {}); resume with: {}",
+            i.epoch + 1,
+            i.samples_done,
+            i.samples,
+            i.global_step,
+            rep.resume_command()
+        );
+        return Ok(ExitCode::from(INTERRUPTED));
+    }
     let best = rep
         .best_val_ad_pct
         .map_or_else(|| "-".to_string(), |b| format!("{b:.1} %"));
@@ -43,7 +84,7 @@ fn train(a: TrainArgs) -> Result<()> {
         rep.seconds,
         rep.run_dir.display()
     );
-    Ok(())
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `bipose eval`.

@@ -80,6 +80,13 @@ impl TrainDisplay {
             }
         }
     }
+
+    /// Clears a bar left open by an interrupted epoch.
+    pub fn finish(&mut self) {
+        if let Some(pb) = self.bar.take() {
+            pb.finish_and_clear();
+        }
+    }
 }
 
 /// Shows the events of an evaluation.

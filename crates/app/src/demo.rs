@@ -172,6 +172,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
         root: Some(data.clone()),
         resume: false,
         stop_after: None,
+        stop: None,
     };
     let tr: TrainReport =
         crate::train::run(&topts, &mut |e| progress(&DemoEvent::Train(e.clone())))?;

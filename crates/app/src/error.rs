@@ -87,6 +87,16 @@ pub enum AppError {
         /// What is wrong.
         detail: String,
     },
+    /// The run folder is locked by another live process ([`crate::run_lock`]).
+    #[error("{path}: the run folder is in use by {} ({detail})", lock_owner(*.pid))]
+    Locked {
+        /// The lock file.
+        path: PathBuf,
+        /// The owner's process id (`None` when the lock file could not be read).
+        pid: Option<u32>,
+        /// Where and since when, and what to do.
+        detail: String,
+    },
     /// An image could not be written.
     #[error("{path}: image: {detail}")]
     Image {
@@ -95,6 +105,10 @@ pub enum AppError {
         /// The encoder's message.
         detail: String,
     },
+}
+
+fn lock_owner(pid: Option<u32>) -> String {
+    pid.map_or_else(|| "another process".to_string(), |p| format!("process {p}"))
 }
 
 /// Result alias of the run commands.

@@ -9,6 +9,7 @@
 //! | [`run_config`] | the run config of `bipose train` (network, dataset, schedule), validated |
 //! | [`diagnostics`] | per-branch validation diagnostics of training (accuracy, correspondence errors, attention) |
 //! | [`run_dir`] | the run folder: `run_config.json`, `metrics.jsonl`, `last/`, `best/` checkpoints |
+//! | [`run_lock`] | one writer per run folder: the `RUN/.lock` file of `bipose train` |
 //! | [`estimate`] | the one estimation path: network → pose step → optional registration |
 //! | [`plot`] | pictures: accuracy curves, pose overlays |
 //! | [`bop_ar`] | the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD) with the rasteriser and dataset-depth adapters |
@@ -32,6 +33,7 @@ pub mod plot;
 pub mod recall_plot;
 pub mod run_config;
 pub mod run_dir;
+pub mod run_lock;
 pub mod train;
 
 pub use error::{AppError, AppResult};

@@ -28,8 +28,10 @@ use crate::run_config::RunConfig;
 use crate::run_dir::{
     load_checkpoint, read_json, write_json, EpochRecord, RunDir, TrainState, BEST, LAST,
 };
-use bipose_data::{DataError, Sample};
-use bipose_model::checkpoint;
+use crate::run_lock::RunLock;
+use bipose_data::{DataError, ObjectModel, Sample};
+use bipose_model::checkpoint::{self, PartialEpoch};
+use bipose_model::config::ModelConfig;
 use bipose_model::error::ModelError;
 use bipose_model::inference::infer;
 use bipose_model::losses::LossBreakdown;
@@ -39,6 +41,8 @@ use bipose_tensor::{seeded_rng, Adam, AdamConfig, ParamStore};
 use rand::seq::SliceRandom;
 use rayon::prelude::*;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Tracks optimiser steps whose loss or gradient is not finite: each one is skipped; after
@@ -119,6 +123,10 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Stop after this many epochs in this invocation (the run stays resumable).
     pub stop_after: Option<usize>,
+    /// Raised (by the CLI's Ctrl-C handler) to stop after the running optimiser step: `last/`
+    /// is then written with the position inside the epoch, and `--resume` continues from there.
+    /// The library never installs signal handlers itself.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// Progress of a run, for the CLI's display.
@@ -169,6 +177,8 @@ pub struct TrainReport {
     pub records: Vec<EpochRecord>,
     /// Wall time of this invocation, seconds.
     pub seconds: f64,
+    /// `Some` when [`TrainOptions::stop`] ended the run early (`last/` holds where it stopped).
+    pub interrupted: Option<Interruption>,
 }
 
 /// What the validation of one epoch gives.
@@ -266,61 +276,117 @@ fn is_skippable(e: &AppError) -> bool {
     matches!(e, AppError::Data(DataError::EmptyMask { .. }))
 }
 
-/// Runs (or resumes) training; see the module doc.
-pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppResult<TrainReport> {
-    let start = Instant::now();
-    let run = RunDir::create(&opts.run_dir)?;
-    let cfg = if opts.resume {
-        let p = run.run_config_path();
-        if !p.is_file() {
-            return Err(AppError::Input {
-                what: "--resume".into(),
-                detail: format!(
-                    "{} has no {}",
-                    opts.run_dir.display(),
-                    crate::run_dir::RUN_CONFIG_FILE
-                ),
-            });
+/// Where an interrupted run stopped ([`TrainReport::interrupted`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Interruption {
+    /// The epoch (0-based) that was running, or the next one when the stop came between epochs.
+    pub epoch: usize,
+    /// Samples of that epoch done (0 between epochs).
+    pub samples_done: usize,
+    /// Samples in the epoch.
+    pub samples: usize,
+    /// Optimiser steps taken in total.
+    pub global_step: u64,
+}
+
+impl TrainReport {
+    /// The command that continues this run: `bipose train --resume <run dir>`.
+    pub fn resume_command(&self) -> String {
+        format!("bipose train --resume {}", self.run_dir.display())
+    }
+}
+
+/// Everything one invocation trains with: the config, the data, the network and optimiser,
+/// and the counters that go into the checkpoint.
+struct Trainer {
+    cfg: RunConfig,
+    run: RunDir,
+    source: Source,
+    net: Network,
+    store: ParamStore,
+    adam: Adam,
+    state: TrainState,
+    objects: Vec<ObjectModel>,
+    /// Samples per epoch.
+    per_epoch: usize,
+    /// Samples per optimiser step.
+    batch: usize,
+    /// Training samples from the start of the run to the end of the last finished epoch.
+    samples_total: u64,
+    guard: BadStepGuard,
+}
+
+/// How [`Trainer::train_epoch`] ended.
+enum EpochEnd {
+    /// Every sample of the epoch was seen.
+    Finished(PartialEpoch),
+    /// The stop flag was raised; the epoch stopped after the step that was running.
+    Interrupted(PartialEpoch),
+}
+
+/// The config of a resumed run: `RUN/run_config.json`, with `--config` (which may change
+/// only `train.epochs`) and the `--set` assignments applied.
+fn resumed_config(opts: &TrainOptions, run: &RunDir) -> AppResult<RunConfig> {
+    let p = run.run_config_path();
+    if !p.is_file() {
+        return Err(AppError::Input {
+            what: "--resume".into(),
+            detail: format!(
+                "{} has no {}",
+                opts.run_dir.display(),
+                crate::run_dir::RUN_CONFIG_FILE
+            ),
+        });
+    }
+    let saved: RunConfig = read_json(&p)?;
+    let mut v = serde_json::to_value(&saved).map_err(|e| AppError::Json {
+        path: p.clone(),
+        detail: e.to_string(),
+    })?;
+    if let Some(c) = &opts.config {
+        // An explicit config on resume must be the run's own config, except for the schedule length.
+        let mut a = c.clone();
+        a.train.epochs = saved.train.epochs;
+        if a != saved {
+            return Err(AppError::Config { key: "--config".into(), detail: format!("differs from the run's {} (resume with the same config, or without --config)", p.display()) });
         }
-        let saved: RunConfig = read_json(&p)?;
-        let mut v = serde_json::to_value(&saved).map_err(|e| AppError::Json {
-            path: p.clone(),
-            detail: e.to_string(),
-        })?;
-        if let Some(c) = &opts.config {
-            // An explicit config on resume must be the run's own config, except for the schedule length.
-            let mut a = c.clone();
-            a.train.epochs = saved.train.epochs;
-            if a != saved {
-                return Err(AppError::Config { key: "--config".into(), detail: format!("differs from the run's {} (resume with the same config, or without --config)", p.display()) });
-            }
-            v["train"]["epochs"] = serde_json::json!(c.train.epochs);
-        }
-        for s in &opts.resume_sets {
-            apply_set(&mut v, s)?;
-        }
-        let c: RunConfig = serde_json::from_value(v).map_err(|e| AppError::Json {
-            path: p.clone(),
-            detail: e.to_string(),
-        })?;
-        c.validate()?;
-        c
-    } else {
-        let c = opts.config.clone().ok_or_else(|| AppError::Input {
-            what: "--config".into(),
-            detail: "needed unless --resume".into(),
-        })?;
-        if run.checkpoint(LAST).exists() {
-            return Err(AppError::Input {
-                what: "--out".into(),
-                detail: format!(
-                    "{} already holds a run (use --resume to continue it, or another --out)",
-                    opts.run_dir.display()
-                ),
-            });
-        }
-        c
-    };
+        v["train"]["epochs"] = serde_json::json!(c.train.epochs);
+    }
+    for s in &opts.resume_sets {
+        apply_set(&mut v, s)?;
+    }
+    let c: RunConfig = serde_json::from_value(v).map_err(|e| AppError::Json {
+        path: p.clone(),
+        detail: e.to_string(),
+    })?;
+    c.validate()?;
+    Ok(c)
+}
+
+/// The config of a new run (`--config`); the run folder must not hold a run yet.
+fn new_config(opts: &TrainOptions, run: &RunDir) -> AppResult<RunConfig> {
+    let c = opts.config.clone().ok_or_else(|| AppError::Input {
+        what: "--config".into(),
+        detail: "needed unless --resume".into(),
+    })?;
+    if run.checkpoint(LAST).exists() {
+        return Err(AppError::Input {
+            what: "--out".into(),
+            detail: format!(
+                "{} already holds a run (use --resume to continue it, or another --out)",
+                opts.run_dir.display()
+            ),
+        });
+    }
+    Ok(c)
+}
+
+/// Opens the dataset of `cfg` (root from `--root`, `$BIPOSE_DATA` or the config).
+fn open_source(
+    cfg: &RunConfig,
+    opts: &TrainOptions,
+    progress: &mut dyn FnMut(&TrainEvent),
+) -> AppResult<Source> {
     let root = resolve_root(&cfg.dataset, opts.root.as_deref())?;
     let pre_cfg = cfg.model_config(&[])?;
     progress(&TrainEvent::Status(format!(
@@ -328,7 +394,7 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
         cfg.dataset.name,
         root.display()
     )));
-    let source = Source::open(
+    Source::open(
         &cfg.dataset,
         &root,
         pre_cfg.n_points,
@@ -336,257 +402,413 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
         &|d, t| {
             let _ = (d, t);
         },
-    )?;
-    let mcfg = cfg.model_config(&source.obj_ids)?;
-    let seed = cfg.train.seed;
+    )
+}
 
-    let mut store = ParamStore::new();
-    let mut net = Network::new(&mcfg, &mut store, &mut seeded_rng(seed))?;
-    let mut adam = Adam::new(AdamConfig {
-        lr: cfg.train.lr,
-        ..AdamConfig::default()
-    });
-    let mut state = TrainState {
-        epochs_done: 0,
-        global_step: 0,
-        best_val_ad_pct: None,
-        best_epoch: None,
-        seed,
-    };
-    if opts.resume {
-        let last = run.checkpoint(LAST);
-        let ck = load_checkpoint(&last)?;
-        if ck.net.cfg != mcfg {
-            return Err(AppError::Checkpoint {
-                path: last,
-                expected: format!("network config `{}` of the run config", mcfg.name),
-                got: format!("`{}` (differs)", ck.net.cfg.name),
-            });
-        }
-        net = ck.net;
-        store = ck.store;
-        if !bipose_model::checkpoint::load_optimizer(&ck.dir, &store, &mut adam)? {
-            return Err(AppError::Checkpoint {
-                path: ck.dir.clone(),
-                expected: "optimizer.safetensors".into(),
-                got: "none".into(),
-            });
-        }
-        state = ck.state.ok_or_else(|| AppError::Checkpoint {
+/// Replaces the fresh network, optimiser and counters with those of `RUN/last/`, checks that
+/// the checkpoint belongs to `mcfg`, drops the metrics lines after the checkpoint and rewrites
+/// the run config (which `--set` may have changed).
+fn resume_from_last(
+    run: &RunDir,
+    cfg: &RunConfig,
+    mcfg: &ModelConfig,
+    adam: &mut Adam,
+    progress: &mut dyn FnMut(&TrainEvent),
+) -> AppResult<(Network, ParamStore, TrainState)> {
+    let last = run.checkpoint(LAST);
+    let ck = load_checkpoint(&last)?;
+    if ck.net.cfg != *mcfg {
+        return Err(AppError::Checkpoint {
+            path: last,
+            expected: format!("network config `{}` of the run config", mcfg.name),
+            got: format!("`{}` (differs)", ck.net.cfg.name),
+        });
+    }
+    if !bipose_model::checkpoint::load_optimizer(&ck.dir, &ck.store, adam)? {
+        return Err(AppError::Checkpoint {
             path: ck.dir.clone(),
-            expected: "state.json".into(),
+            expected: "optimizer.safetensors".into(),
             got: "none".into(),
-        })?;
-        let kept: Vec<EpochRecord> = run
-            .read_metrics()?
-            .into_iter()
-            .filter(|r| r.epoch < state.epochs_done)
-            .collect();
-        run.write_metrics(&kept)?;
-        write_json(&run.run_config_path(), &cfg)?;
-        progress(&TrainEvent::Status(format!(
+        });
+    }
+    let state = ck.state.ok_or_else(|| AppError::Checkpoint {
+        path: ck.dir.clone(),
+        expected: "state.json".into(),
+        got: "none".into(),
+    })?;
+    let kept: Vec<EpochRecord> = run
+        .read_metrics()?
+        .into_iter()
+        .filter(|r| r.epoch < state.epochs_done)
+        .collect();
+    run.write_metrics(&kept)?;
+    write_json(&run.run_config_path(), cfg)?;
+    progress(&TrainEvent::Status(match &state.partial_epoch {
+        None => format!(
             "resuming after epoch {} (step {})",
             state.epochs_done, state.global_step
-        )));
-    } else {
-        write_json(&run.run_config_path(), &cfg)?;
-        run.write_metrics(&[])?;
-    }
-    let objects: Vec<_> = source
-        .obj_ids
-        .iter()
-        .map(|o| source.models[o].clone())
-        .collect();
-    let per_epoch = if cfg.train.samples_per_epoch > 0 {
-        cfg.train.samples_per_epoch
-    } else {
-        source.train_len().unwrap_or(0)
-    };
-    let batch = mcfg.accumulate.max(1);
-    let schedule = cfg.schedule();
-    let mut samples_total: u64 = run.read_metrics()?.iter().map(|r| r.samples as u64).sum();
-    let mut guard = BadStepGuard::new(cfg.train.max_bad_steps);
-    let mut records = Vec::new();
-    let mut ran = 0usize;
-    for epoch in state.epochs_done..cfg.train.epochs {
-        if opts.stop_after.is_some_and(|s| ran >= s) {
-            break;
-        }
-        let t0 = Instant::now();
-        let lr = schedule.lr_at(epoch);
-        progress(&TrainEvent::EpochStart {
-            epoch,
-            epochs: cfg.train.epochs,
-            samples: per_epoch,
-            lr,
+        ),
+        Some(p) => format!(
+            "resuming epoch {} at sample {} (step {}; interrupted there)",
+            state.epochs_done, p.next_sample, state.global_step
+        ),
+    }));
+    Ok((ck.net, ck.store, state))
+}
+
+impl Trainer {
+    /// Reads the config, opens the dataset, builds the network from the seed, and on
+    /// `--resume` loads `last/`; a new run writes its config and an empty metrics log.
+    fn open(
+        opts: &TrainOptions,
+        run: RunDir,
+        progress: &mut dyn FnMut(&TrainEvent),
+    ) -> AppResult<Self> {
+        let cfg = if opts.resume {
+            resumed_config(opts, &run)?
+        } else {
+            new_config(opts, &run)?
+        };
+        let source = open_source(&cfg, opts, progress)?;
+        let mcfg = cfg.model_config(&source.obj_ids)?;
+        let seed = cfg.train.seed;
+        let mut store = ParamStore::new();
+        let mut net = Network::new(&mcfg, &mut store, &mut seeded_rng(seed))?;
+        let mut adam = Adam::new(AdamConfig {
+            lr: cfg.train.lr,
+            ..AdamConfig::default()
         });
-        let mut order: Vec<usize> = (0..source.train_len().unwrap_or(0)).collect();
-        order.shuffle(&mut seeded_rng(sample_seed(seed, epoch as u64, u64::MAX)));
-        let mut sum = LossBreakdown::default();
-        let (mut seen, mut skipped, mut bad_steps) = (0usize, 0usize, 0usize);
-        let mut k0 = 0;
-        while k0 < per_epoch {
-            let ks: Vec<usize> = (k0..(k0 + batch).min(per_epoch)).collect();
-            let made: Vec<AppResult<Sample>> = ks
-                .par_iter()
-                .map(|&k| source.train_sample(seed, epoch, k, per_epoch, &order))
-                .collect();
-            let mut samples = Vec::with_capacity(made.len());
-            for m in made {
-                match m {
-                    Ok(s) => samples.push(s),
-                    Err(e) if is_skippable(&e) => skipped += 1,
-                    Err(e) => return Err(e),
-                }
-            }
-            k0 += ks.len();
-            if samples.is_empty() {
-                continue;
-            }
-            let items: Vec<TrainItem<'_>> = samples
-                .iter()
-                .map(|s| TrainItem {
-                    sample: s,
-                    model: &source.models[&s.obj_id],
-                    symmetries: source
-                        .symmetries
-                        .get(&s.obj_id)
-                        .map_or(&[], |v| v.as_slice()),
-                })
-                .collect();
-            let (out, problem) = match train_step(&net, &store, &items, epoch) {
-                Ok(out) if out.grads.is_finite() => (Some(out), None),
-                Ok(_) => (None, Some("non-finite gradient".to_string())),
-                Err(ModelError::Numeric { what, detail }) => {
-                    (None, Some(format!("non-finite {what} ({detail})")))
-                }
-                Err(e) => return Err(e.into()),
-            };
-            match guard.check(state.global_step, problem) {
-                StepVerdict::Apply => {}
-                StepVerdict::Skip(msg) => {
-                    progress(&TrainEvent::Status(msg));
-                    bad_steps += 1;
-                    continue;
-                }
-                StepVerdict::Stop(msg) => {
-                    return Err(AppError::Config {
-                        key: "training".into(),
-                        detail: msg,
-                    })
-                }
-            }
-            let Some(mut out) = out else { continue };
-            if cfg.train.grad_clip > 0.0 {
-                out.grads.clip_global_norm(cfg.train.grad_clip);
-            }
-            adam.step(
-                &mut store,
-                &out.grads,
-                cfg.lr_at_step(epoch, state.global_step),
-            )?;
-            state.global_step += 1;
-            sum = sum.add(&out.total());
-            seen += samples.len();
-            let n = seen.max(1) as f32;
-            let mean = LossBreakdown {
-                total: sum.total / n,
-                pose: sum.pose / n,
-                s2m: sum.s2m / n,
-                m2s: sum.m2s / n,
-                att: sum.att / n,
-                rot: sum.rot / n,
-            };
-            progress(&TrainEvent::Step {
-                done: k0,
-                total: per_epoch,
-                samples_per_s: k0 as f64 / t0.elapsed().as_secs_f64().max(1e-9),
-                mean,
-            });
+        let mut state = TrainState {
+            epochs_done: 0,
+            global_step: 0,
+            best_val_ad_pct: None,
+            best_epoch: None,
+            seed,
+            partial_epoch: None,
+        };
+        if opts.resume {
+            (net, store, state) = resume_from_last(&run, &cfg, &mcfg, &mut adam, progress)?;
+        } else {
+            write_json(&run.run_config_path(), &cfg)?;
+            run.write_metrics(&[])?;
         }
+        let objects = source
+            .obj_ids
+            .iter()
+            .map(|o| source.models[o].clone())
+            .collect();
+        let per_epoch = if cfg.train.samples_per_epoch > 0 {
+            cfg.train.samples_per_epoch
+        } else {
+            source.train_len().unwrap_or(0)
+        };
+        let samples_total = run.read_metrics()?.iter().map(|r| r.samples as u64).sum();
+        let mut guard = BadStepGuard::new(cfg.train.max_bad_steps);
+        if let Some(p) = &state.partial_epoch {
+            guard.streak = p.bad_streak;
+        }
+        Ok(Self {
+            batch: mcfg.accumulate.max(1),
+            cfg,
+            run,
+            source,
+            net,
+            store,
+            adam,
+            state,
+            objects,
+            per_epoch,
+            samples_total,
+            guard,
+        })
+    }
+
+    /// Trains epoch `epoch` from `progress_in` (all zero, or where an interrupted invocation
+    /// stopped) to its end, or until `stop` is raised (checked after every optimiser step).
+    fn train_epoch(
+        &mut self,
+        epoch: usize,
+        t0: Instant,
+        mut p: PartialEpoch,
+        stop: Option<&AtomicBool>,
+        progress: &mut dyn FnMut(&TrainEvent),
+    ) -> AppResult<EpochEnd> {
+        let seed = self.cfg.train.seed;
+        let mut order: Vec<usize> = (0..self.source.train_len().unwrap_or(0)).collect();
+        order.shuffle(&mut seeded_rng(sample_seed(seed, epoch as u64, u64::MAX)));
+        while p.next_sample < self.per_epoch {
+            self.train_batch(epoch, t0, &order, &mut p, progress)?;
+            if stop.is_some_and(|s| s.load(Ordering::SeqCst)) && p.next_sample < self.per_epoch {
+                p.bad_streak = self.guard.streak;
+                return Ok(EpochEnd::Interrupted(p));
+            }
+        }
+        Ok(EpochEnd::Finished(p))
+    }
+
+    /// One batch of `batch` samples at `p.next_sample`: the samples, one [`train_step()`], the
+    /// divergence guard, one Adam step; updates the epoch's running sums in `p`.
+    fn train_batch(
+        &mut self,
+        epoch: usize,
+        t0: Instant,
+        order: &[usize],
+        p: &mut PartialEpoch,
+        progress: &mut dyn FnMut(&TrainEvent),
+    ) -> AppResult<()> {
+        let (seed, per_epoch) = (self.cfg.train.seed, self.per_epoch);
+        let k0 = p.next_sample;
+        let ks: Vec<usize> = (k0..(k0 + self.batch).min(per_epoch)).collect();
+        let made: Vec<AppResult<Sample>> = ks
+            .par_iter()
+            .map(|&k| self.source.train_sample(seed, epoch, k, per_epoch, order))
+            .collect();
+        let mut samples = Vec::with_capacity(made.len());
+        for m in made {
+            match m {
+                Ok(s) => samples.push(s),
+                Err(e) if is_skippable(&e) => p.skipped += 1,
+                Err(e) => return Err(e),
+            }
+        }
+        p.next_sample += ks.len();
+        if samples.is_empty() {
+            return Ok(());
+        }
+        let items: Vec<TrainItem<'_>> = samples
+            .iter()
+            .map(|s| TrainItem {
+                sample: s,
+                model: &self.source.models[&s.obj_id],
+                symmetries: self
+                    .source
+                    .symmetries
+                    .get(&s.obj_id)
+                    .map_or(&[], |v| v.as_slice()),
+            })
+            .collect();
+        let (out, problem) = match train_step(&self.net, &self.store, &items, epoch) {
+            Ok(out) if out.grads.is_finite() => (Some(out), None),
+            Ok(_) => (None, Some("non-finite gradient".to_string())),
+            Err(ModelError::Numeric { what, detail }) => {
+                (None, Some(format!("non-finite {what} ({detail})")))
+            }
+            Err(e) => return Err(e.into()),
+        };
+        match self.guard.check(self.state.global_step, problem) {
+            StepVerdict::Apply => {}
+            StepVerdict::Skip(msg) => {
+                progress(&TrainEvent::Status(msg));
+                p.bad_steps += 1;
+                return Ok(());
+            }
+            StepVerdict::Stop(msg) => {
+                return Err(AppError::Config {
+                    key: "training".into(),
+                    detail: msg,
+                })
+            }
+        }
+        let Some(mut out) = out else { return Ok(()) };
+        if self.cfg.train.grad_clip > 0.0 {
+            out.grads.clip_global_norm(self.cfg.train.grad_clip);
+        }
+        self.adam.step(
+            &mut self.store,
+            &out.grads,
+            self.cfg.lr_at_step(epoch, self.state.global_step),
+        )?;
+        self.state.global_step += 1;
+        p.loss_sum = p.loss_sum.add(&out.total());
+        p.seen += samples.len();
+        let n = p.seen.max(1) as f32;
+        let sum = &p.loss_sum;
+        let mean = LossBreakdown {
+            total: sum.total / n,
+            pose: sum.pose / n,
+            s2m: sum.s2m / n,
+            m2s: sum.m2s / n,
+            att: sum.att / n,
+            rot: sum.rot / n,
+        };
+        progress(&TrainEvent::Step {
+            done: p.next_sample,
+            total: per_epoch,
+            samples_per_s: p.next_sample as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+            mean,
+        });
+        Ok(())
+    }
+
+    /// The end of epoch `epoch`: validation, the [`EpochRecord`], `last/` (and `best/` when the
+    /// validation score is the best so far), the metrics line and the learning curve.
+    fn finish_epoch(
+        &mut self,
+        epoch: usize,
+        lr: f32,
+        t0: Instant,
+        p: &PartialEpoch,
+        progress: &mut dyn FnMut(&TrainEvent),
+    ) -> AppResult<EpochRecord> {
         let train_s = t0.elapsed().as_secs_f64();
-        let val = validate_network(&net, &store, &source, seed, cfg.train.val_samples, progress)?;
+        let (seed, cfg) = (self.cfg.train.seed, &self.cfg);
+        let val = validate_network(
+            &self.net,
+            &self.store,
+            &self.source,
+            seed,
+            cfg.train.val_samples,
+            progress,
+        )?;
+        let (seen, sum) = (p.seen, &p.loss_sum);
         let n = seen.max(1) as f64;
-        samples_total += seen as u64;
-        let tau = net
+        self.samples_total += seen as u64;
+        let tau = self
+            .net
             .attention
             .as_ref()
             .and_then(|a| a.log_tau)
-            .map(|id| (store.value(id).iter().next().copied().unwrap_or(0.0) as f64).exp());
+            .map(|id| (self.store.value(id).iter().next().copied().unwrap_or(0.0) as f64).exp());
         let rec = EpochRecord {
             epoch,
-            global_step: state.global_step,
+            global_step: self.state.global_step,
             lr,
             samples: seen,
-            skipped,
-            bad_steps,
+            skipped: p.skipped,
+            bad_steps: p.bad_steps,
             loss: sum.total as f64 / n,
             loss_pose: sum.pose as f64 / n,
             loss_s2m: sum.s2m as f64 / n,
             loss_m2s: sum.m2s as f64 / n,
             loss_att: sum.att as f64 / n,
-            samples_per_s: (seen + skipped) as f64 / train_s.max(1e-9),
+            samples_per_s: (seen + p.skipped) as f64 / train_s.max(1e-9),
             val_ad_pct: val.as_ref().map(|v| v.ad_pct),
             val_ad_mean_mm: val.as_ref().map(|v| v.ad_mean_mm),
             seconds: t0.elapsed().as_secs_f64(),
-            samples_total,
+            samples_total: self.samples_total,
             loss_rot: sum.rot as f64 / n,
             tau,
             diag: val.as_ref().map(|v| v.diag.clone()).unwrap_or_default(),
         };
         if val.is_some() {
             progress(&TrainEvent::Status(format!(
-                "epoch {epoch} ({samples_total} samples): {}",
+                "epoch {epoch} ({} samples): {}",
+                self.samples_total,
                 rec.diag.line()
             )));
         }
-        state.epochs_done = epoch + 1;
-        let improved = match (val.as_ref().map(|v| v.ad_pct), state.best_val_ad_pct) {
+        self.state.epochs_done = epoch + 1;
+        self.state.partial_epoch = None;
+        let improved = match (val.as_ref().map(|v| v.ad_pct), self.state.best_val_ad_pct) {
             (None, _) => true,
             (Some(_), None) => true,
             (Some(v), Some(b)) => v >= b,
         };
         if improved {
-            state.best_val_ad_pct = val.as_ref().map(|v| v.ad_pct);
-            state.best_epoch = Some(epoch);
+            self.state.best_val_ad_pct = val.as_ref().map(|v| v.ad_pct);
+            self.state.best_epoch = Some(epoch);
         }
-        checkpoint::save(
-            &run.checkpoint(LAST),
-            &net,
-            &store,
-            Some(&adam),
-            &objects,
-            Some(&state),
-        )?;
+        self.save(LAST, true)?;
         if improved {
-            checkpoint::save(
-                &run.root.join(BEST),
-                &net,
-                &store,
-                None,
-                &objects,
-                Some(&state),
-            )?;
+            self.save(BEST, false)?;
         }
-        run.append_metrics(&rec)?;
-        let curve = run.root.join(crate::learning_curve::LEARNING_CURVE_FILE);
-        if let Err(e) = crate::learning_curve::write(&curve, &run.read_metrics()?, &cfg.name) {
+        self.run.append_metrics(&rec)?;
+        let curve = self.run.root.join(crate::learning_curve::LEARNING_CURVE_FILE);
+        if let Err(e) =
+            crate::learning_curve::write(&curve, &self.run.read_metrics()?, &self.cfg.name)
+        {
             // The picture is a convenience; a failure to draw it must not stop the run.
             progress(&TrainEvent::Status(format!(
                 "learning curve not drawn: {e}"
             )));
         }
         progress(&TrainEvent::EpochEnd(rec.clone()));
-        records.push(rec);
-        ran += 1;
+        Ok(rec)
+    }
+
+    /// Writes the checkpoint `RUN/<name>/` atomically (with Adam's state when `with_optimizer`).
+    fn save(&self, name: &str, with_optimizer: bool) -> AppResult<()> {
+        let dir = if name == LAST {
+            self.run.checkpoint(LAST)
+        } else {
+            self.run.root.join(name)
+        };
+        checkpoint::save(
+            &dir,
+            &self.net,
+            &self.store,
+            with_optimizer.then_some(&self.adam),
+            &self.objects,
+            Some(&self.state),
+        )?;
+        Ok(())
+    }
+}
+
+/// Runs (or resumes) training; see the module doc. Holds the run folder's lock
+/// ([`crate::run_lock`]) from start to return.
+pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppResult<TrainReport> {
+    let start = Instant::now();
+    let run = RunDir::create(&opts.run_dir)?;
+    let (_lock, how) = RunLock::acquire(&run.root)?;
+    if let Some(line) = how.report(&run.root.join(crate::run_lock::LOCK_FILE)) {
+        progress(&TrainEvent::Status(line));
+    }
+    let mut t = Trainer::open(opts, run, progress)?;
+    let stop = opts.stop.as_deref();
+    let stopped = || stop.is_some_and(|s| s.load(Ordering::SeqCst));
+    let schedule = t.cfg.schedule();
+    let mut records = Vec::new();
+    let mut interrupted = None;
+    let mut ran = 0usize;
+    for epoch in t.state.epochs_done..t.cfg.train.epochs {
+        if opts.stop_after.is_some_and(|s| ran >= s) {
+            break;
+        }
+        if stopped() {
+            interrupted = Some(Interruption {
+                epoch,
+                samples_done: 0,
+                samples: t.per_epoch,
+                global_step: t.state.global_step,
+            });
+            break;
+        }
+        let t0 = Instant::now();
+        let lr = schedule.lr_at(epoch);
+        progress(&TrainEvent::EpochStart {
+            epoch,
+            epochs: t.cfg.train.epochs,
+            samples: t.per_epoch,
+            lr,
+        });
+        let from = t.state.partial_epoch.take().unwrap_or_default();
+        match t.train_epoch(epoch, t0, from, stop, progress)? {
+            EpochEnd::Finished(p) => {
+                records.push(t.finish_epoch(epoch, lr, t0, &p, progress)?);
+                ran += 1;
+            }
+            EpochEnd::Interrupted(p) => {
+                interrupted = Some(Interruption {
+                    epoch,
+                    samples_done: p.next_sample,
+                    samples: t.per_epoch,
+                    global_step: t.state.global_step,
+                });
+                t.state.partial_epoch = Some(p);
+                t.save(LAST, true)?;
+                break;
+            }
+        }
     }
     Ok(TrainReport {
         run_dir: opts.run_dir.clone(),
-        epochs_done: state.epochs_done,
-        global_step: state.global_step,
-        best_val_ad_pct: state.best_val_ad_pct,
+        epochs_done: t.state.epochs_done,
+        global_step: t.state.global_step,
+        best_val_ad_pct: t.state.best_val_ad_pct,
         records,
         seconds: start.elapsed().as_secs_f64(),
+        interrupted,
     })
 }
 

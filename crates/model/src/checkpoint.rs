@@ -48,6 +48,30 @@ pub struct TrainState {
     pub best_epoch: Option<usize>,
     /// Seed of the run.
     pub seed: u64,
+    /// Progress inside epoch `epochs_done` when training was interrupted there (Ctrl-C); `None`
+    /// (and absent from `state.json`) for a checkpoint written at the end of an epoch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial_epoch: Option<PartialEpoch>,
+}
+
+/// Where an interrupted epoch stopped: resuming continues it at `next_sample` with these
+/// running sums, so the run goes on exactly as if it had not been interrupted (every sample is
+/// a function of `(seed, epoch, position)`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartialEpoch {
+    /// Position of the next sample in the epoch (the samples before it are done).
+    pub next_sample: usize,
+    /// Samples trained on so far in the epoch.
+    pub seen: usize,
+    /// Samples skipped so far (no valid depth, ...).
+    pub skipped: usize,
+    /// Optimiser steps skipped so far because their loss or gradient was not finite.
+    pub bad_steps: usize,
+    /// Bad steps in a row at the interruption (the divergence guard's streak).
+    pub bad_streak: usize,
+    /// Sum of the per-sample losses so far.
+    pub loss_sum: crate::losses::LossBreakdown,
 }
 
 /// The model points of one object as stored in `objects.json`.

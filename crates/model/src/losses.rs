@@ -191,7 +191,7 @@ pub fn adds_target(
 }
 
 /// The loss values of one sample.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LossBreakdown {
     /// `φ₁·L_d + φ₂·L_s + φ₃·L_m + φ₄·L_att`.
     pub total: f32,

@@ -370,6 +370,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         best_val_ad_pct: Some(12.5),
         best_epoch: Some(2),
         seed: 7,
+        partial_epoch: None,
     };
     let obj = common::object(cfg.object_ids[0], cfg.n_points, 5);
     let mut adam = bipose_tensor::Adam::new(bipose_tensor::AdamConfig::default());
