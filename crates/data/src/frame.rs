@@ -147,10 +147,30 @@ fn open_image(path: &Path, what: &str) -> Result<DynamicImage, DataError> {
             what: what.to_string(),
         });
     }
-    image::open(path).map_err(|e| DataError::Image {
+    let err = |e: image::ImageError| DataError::Image {
         path: path.to_path_buf(),
         detail: e.to_string(),
-    })
+    };
+    let reader = image::ImageReader::open(path)
+        .map_err(|e| err(e.into()))?
+        .with_guessed_format()
+        .map_err(|e| err(e.into()))?;
+    check_image_size(path, reader.into_dimensions().map_err(err)?)?;
+    image::open(path).map_err(err)
+}
+
+/// [`crate::limits::MAX_IMAGE_SIDE`] on the `(width, height)` of an image header.
+pub fn check_image_size(path: &Path, (w, h): (u32, u32)) -> Result<(), DataError> {
+    let max = crate::limits::MAX_IMAGE_SIDE;
+    if w > max || h > max {
+        return Err(DataError::Field {
+            path: path.to_path_buf(),
+            field: "image width × height".into(),
+            expected: format!("at most {max} pixels a side (bipose_data::limits::MAX_IMAGE_SIDE)"),
+            got: format!("{w} × {h}"),
+        });
+    }
+    Ok(())
 }
 
 fn color_name(img: &DynamicImage) -> String {

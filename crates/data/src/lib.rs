@@ -27,6 +27,7 @@ pub mod augment;
 pub mod bop;
 pub mod error;
 pub mod frame;
+pub mod limits;
 pub mod linemod;
 pub mod mesh;
 pub mod object_model;

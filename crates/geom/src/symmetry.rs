@@ -44,6 +44,13 @@ pub const MAX_DISCRETE: usize = 1024;
 /// continuous symmetry in BOP, three for a sphere).
 pub const MAX_CONTINUOUS: usize = 3;
 
+/// Most combinations `(1 + discrete) · max(1, continuous)` accepted from a file. Real objects
+/// have either up to 15 discrete symmetries and no axis, or one axis and at most one flip (4);
+/// the cap keeps [`Symmetries::transformations`] at most `MAX_SYMMETRY_COMBINATIONS · n`
+/// transforms (≈ 31 MB at bop_toolkit's `max_sym_disc_step = 0.01`, `n = 315`), where the two
+/// per-kind caps alone would allow 3 075 · n.
+pub const MAX_SYMMETRY_COMBINATIONS: usize = MAX_DISCRETE + 1;
+
 /// A model → model rigid symmetry `x ↦ r·x + t`, t in metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SymmetryTransform {
@@ -121,6 +128,19 @@ impl Symmetries {
                 index: MAX_CONTINUOUS,
                 detail: format!(
                     "{} continuous symmetries, at most {MAX_CONTINUOUS} are accepted",
+                    continuous_mm.len()
+                ),
+            });
+        }
+        let combinations = (1 + discrete_row_major_mm.len()) * continuous_mm.len().max(1);
+        if combinations > MAX_SYMMETRY_COMBINATIONS {
+            return Err(GeomError::Symmetry {
+                kind: "continuous",
+                index: 0,
+                detail: format!(
+                    "{} discrete with {} continuous symmetries make {combinations} combinations, \
+                     at most {MAX_SYMMETRY_COMBINATIONS} are accepted",
+                    discrete_row_major_mm.len(),
                     continuous_mm.len()
                 ),
             });
@@ -258,6 +278,20 @@ mod tests {
         let axes = vec![([0.0, 0.0, 1.0], [0.0; 3]); MAX_CONTINUOUS + 1];
         let e = Symmetries::from_bop(&[], &axes).unwrap_err().to_string();
         assert!(e.contains("continuous"), "{e}");
+    }
+
+    #[test]
+    fn too_many_combinations_of_discrete_and_continuous_are_rejected() {
+        let id = [
+            1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ];
+        let axes = vec![([0.0, 0.0, 1.0], [0.0; 3]); 2];
+        // (1 + 512) · 2 = 1026 > MAX_SYMMETRY_COMBINATIONS; (1 + 511) · 2 = 1024 is accepted.
+        let many = vec![id; 512];
+        let e = Symmetries::from_bop(&many, &axes).unwrap_err().to_string();
+        assert!(e.contains("1026 combinations"), "{e}");
+        let s = Symmetries::from_bop(&many[..511], &axes).unwrap();
+        assert_eq!(s.transformations(1.0).len(), 512 * 2 * 4);
     }
 
     #[test]

@@ -201,6 +201,31 @@ pub fn save(
         std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    if let Err(e) = write_folder(&tmp, net, store, adam, objects, state) {
+        // E.g. the disk is full: free what was written; `dir` is untouched.
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if dir.exists() {
+        std::fs::rename(dir, &old).map_err(io(dir))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(io(dir))?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(io(&old))?;
+    }
+    remove_stale_siblings(parent, &name);
+    Ok(())
+}
+
+/// The files of a checkpoint, written into the (new, empty) folder `tmp`.
+fn write_folder(
+    tmp: &Path,
+    net: &Network,
+    store: &ParamStore,
+    adam: Option<&Adam>,
+    objects: &[ObjectModel],
+    state: Option<&TrainState>,
+) -> Result<()> {
     let mut meta = BTreeMap::new();
     meta.insert("bipose.config".to_string(), net.cfg.name.clone());
     if let Some(s) = state {
@@ -217,14 +242,6 @@ pub fn save(
     if let Some(s) = state {
         write_json(&tmp.join(STATE_FILE), s)?;
     }
-    if dir.exists() {
-        std::fs::rename(dir, &old).map_err(io(dir))?;
-    }
-    std::fs::rename(&tmp, dir).map_err(io(dir))?;
-    if old.exists() {
-        std::fs::remove_dir_all(&old).map_err(io(&old))?;
-    }
-    remove_stale_siblings(parent, &name);
     Ok(())
 }
 

@@ -167,6 +167,22 @@ pub struct BopScene {
     pub gt_info: BTreeMap<u32, Vec<SceneGtInfoEntry>>,
 }
 
+/// [`crate::limits::MAX_IMAGES_PER_SCENE`] on the image ids of one scene file.
+fn check_images(path: &Path, images: usize) -> Result<(), DataError> {
+    if images > crate::limits::MAX_IMAGES_PER_SCENE {
+        return Err(DataError::Field {
+            path: path.to_path_buf(),
+            field: "image ids".into(),
+            expected: format!(
+                "at most {} images (bipose_data::limits::MAX_IMAGES_PER_SCENE)",
+                crate::limits::MAX_IMAGES_PER_SCENE
+            ),
+            got: images.to_string(),
+        });
+    }
+    Ok(())
+}
+
 impl BopScene {
     /// Reads the scene folder `dir` (`scene_gt.json` and `scene_gt_info.json`
     /// are optional; a present gt_info must be parallel to scene_gt).
@@ -174,6 +190,7 @@ impl BopScene {
         let cam_path = dir.join("scene_camera.json");
         let camera: BTreeMap<u32, SceneCameraEntry> =
             int_keys(&cam_path, read_json(&cam_path, "scene_camera.json")?)?;
+        check_images(&cam_path, camera.len())?;
         for (im, e) in &camera {
             if !(e.depth_scale.is_finite() && e.depth_scale > 0.0) {
                 return Err(DataError::Field {
@@ -205,6 +222,26 @@ impl BopScene {
         } else {
             BTreeMap::new()
         };
+        for (path, images, lists) in [
+            (&gt_path, gt.len(), gt.iter().map(|(i, l)| (*i, l.len())).collect::<Vec<_>>()),
+            (&info_path, gt_info.len(), gt_info.iter().map(|(i, l)| (*i, l.len())).collect()),
+        ] {
+            check_images(path, images)?;
+            if let Some((im, n)) = lists
+                .into_iter()
+                .find(|&(_, n)| n > crate::limits::MAX_INSTANCES_PER_IMAGE)
+            {
+                return Err(DataError::Field {
+                    path: path.clone(),
+                    field: format!("\"{im}\""),
+                    expected: format!(
+                        "at most {} instances (bipose_data::limits::MAX_INSTANCES_PER_IMAGE)",
+                        crate::limits::MAX_INSTANCES_PER_IMAGE
+                    ),
+                    got: format!("{n} entries"),
+                });
+            }
+        }
         if !gt_info.is_empty() {
             for (im, list) in &gt {
                 let got = gt_info.get(im).map_or(0, |l| l.len());

@@ -10,6 +10,49 @@ use nalgebra::Vector3;
 use crate::error::DataError;
 use crate::mesh::Mesh;
 
+/// Counts the `v` and `f` lines (one pass over the file, no allocation per line) against
+/// [`crate::limits::MAX_MESH_VERTICES`] and [`crate::limits::MAX_MESH_FACES`] before `tobj`
+/// builds the mesh. A face line counts once (triangulating a polygon adds more).
+fn check_counts(path: &Path) -> Result<(), DataError> {
+    use std::io::BufRead;
+    let io = |e: std::io::Error| DataError::Text {
+        path: path.to_path_buf(),
+        line: 0,
+        detail: format!("OBJ: {e}"),
+    };
+    let mut r = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+    let (mut v, mut f) = (0u64, 0u64);
+    let mut line = Vec::new();
+    let mut line_no = 0usize;
+    loop {
+        line.clear();
+        if r.read_until(b'\n', &mut line).map_err(io)? == 0 {
+            return Ok(());
+        }
+        line_no += 1;
+        let (what, count, limit) = match line.get(..2) {
+            Some(b"v " | b"v\t") => {
+                v += 1;
+                ("vertex (`v`)", v, crate::limits::MAX_MESH_VERTICES)
+            }
+            Some(b"f " | b"f\t") => {
+                f += 1;
+                ("face (`f`)", f, crate::limits::MAX_MESH_FACES)
+            }
+            _ => continue,
+        };
+        if count > limit {
+            return Err(DataError::Text {
+                path: path.to_path_buf(),
+                line: line_no,
+                detail: format!(
+                    "OBJ: more than {limit} {what} lines (bipose_data::limits)"
+                ),
+            });
+        }
+    }
+}
+
 /// Reads an OBJ file into a [`Mesh`] (positions in file units).
 pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
     if !path.exists() {
@@ -18,6 +61,7 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
             what: "OBJ mesh".into(),
         });
     }
+    check_counts(path)?;
     let opts = tobj::LoadOptions {
         single_index: true,
         triangulate: true,

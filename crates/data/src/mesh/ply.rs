@@ -256,6 +256,21 @@ fn parse_header(bytes: &[u8], path: &Path) -> Result<Header, DataError> {
                         format!("a second `{}` element is not supported", words[1]),
                     ));
                 }
+                let limit = match words[1] {
+                    "vertex" => Some(crate::limits::MAX_MESH_VERTICES),
+                    "face" => Some(crate::limits::MAX_MESH_FACES),
+                    _ => None,
+                };
+                if let Some(limit) = limit.filter(|&l| count > l) {
+                    return Err(header_err(
+                        path,
+                        line_no,
+                        format!(
+                            "element {} count {count} is above the limit {limit} (bipose_data::limits)",
+                            words[1]
+                        ),
+                    ));
+                }
                 elements.push(Element {
                     name: words[1].to_string(),
                     count,
