@@ -635,6 +635,40 @@ pub(crate) fn list_dir(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
 mod tests {
     use super::*;
 
+    /// `bipose_data::limits::MAX_IMAGES_PER_SCENE` (a file over it would be tens of MB, so the
+    /// check is called directly) and `MAX_INSTANCES_PER_IMAGE` through `BopScene::read`.
+    #[test]
+    fn scene_lists_over_the_limits_are_field_errors_naming_the_file() {
+        use crate::limits::{MAX_IMAGES_PER_SCENE, MAX_INSTANCES_PER_IMAGE};
+        let p = Path::new("scene_camera.json");
+        assert!(check_images(p, MAX_IMAGES_PER_SCENE).is_ok());
+        let e = check_images(p, MAX_IMAGES_PER_SCENE + 1).unwrap_err();
+        assert!(
+            matches!(&e, DataError::Field { field, .. } if field == "image ids"),
+            "{e:?}"
+        );
+        let dir = std::env::temp_dir().join(format!("bipose-bop-limits-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        std::fs::write(
+            dir.join("scene_camera.json"),
+            r#"{"7": {"cam_K": [572.4, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1], "depth_scale": 1.0}}"#,
+        )
+        .expect("write scene_camera");
+        let entry = r#"{"cam_R_m2c": [1,0,0,0,1,0,0,0,1], "cam_t_m2c": [0,0,500], "obj_id": 1}"#;
+        let gt = |n: usize| format!(r#"{{"7": [{}]}}"#, vec![entry; n].join(","));
+        std::fs::write(dir.join("scene_gt.json"), gt(MAX_INSTANCES_PER_IMAGE)).expect("write");
+        assert!(BopScene::read(&dir, 0).is_ok());
+        std::fs::write(dir.join("scene_gt.json"), gt(MAX_INSTANCES_PER_IMAGE + 1)).expect("write");
+        let e = BopScene::read(&dir, 0).expect_err("over the limit");
+        let msg = e.to_string();
+        assert!(
+            matches!(&e, DataError::Field { field, .. } if field == "\"7\""),
+            "{e:?}"
+        );
+        assert!(msg.contains("scene_gt.json") && msg.contains("10001 entries"), "{msg}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// `BopScene::read` rejects a `cam_K` with fx = 0, fy < 0 or all zeros,
     /// naming the image and field, and accepts a valid one.
     #[test]

@@ -13,7 +13,7 @@ use crate::mesh::Mesh;
 /// Counts the `v` and `f` lines (one pass over the file, no allocation per line) against
 /// [`crate::limits::MAX_MESH_VERTICES`] and [`crate::limits::MAX_MESH_FACES`] before `tobj`
 /// builds the mesh. A face line counts once (triangulating a polygon adds more).
-fn check_counts(path: &Path) -> Result<(), DataError> {
+fn check_counts(path: &Path, max_vertices: u64, max_faces: u64) -> Result<(), DataError> {
     use std::io::BufRead;
     let io = |e: std::io::Error| DataError::Text {
         path: path.to_path_buf(),
@@ -33,11 +33,11 @@ fn check_counts(path: &Path) -> Result<(), DataError> {
         let (what, count, limit) = match line.get(..2) {
             Some(b"v " | b"v\t") => {
                 v += 1;
-                ("vertex (`v`)", v, crate::limits::MAX_MESH_VERTICES)
+                ("vertex (`v`)", v, max_vertices)
             }
             Some(b"f " | b"f\t") => {
                 f += 1;
-                ("face (`f`)", f, crate::limits::MAX_MESH_FACES)
+                ("face (`f`)", f, max_faces)
             }
             _ => continue,
         };
@@ -61,7 +61,11 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
             what: "OBJ mesh".into(),
         });
     }
-    check_counts(path)?;
+    check_counts(
+        path,
+        crate::limits::MAX_MESH_VERTICES,
+        crate::limits::MAX_MESH_FACES,
+    )?;
     let opts = tobj::LoadOptions {
         single_index: true,
         triangulate: true,
@@ -142,4 +146,29 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
         mesh.colors.clear();
     }
     Ok(mesh)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The count check on lowered limits (a file over the real ones would be gigabytes).
+    #[test]
+    fn too_many_vertex_or_face_lines_are_an_error_naming_file_and_line() {
+        let dir = std::env::temp_dir().join(format!("bipose-obj-limits-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.obj");
+        std::fs::write(&p, "# t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1 2 3\nf 1 3 2\n").unwrap();
+        assert!(check_counts(&p, 3, 2).is_ok());
+        let e = check_counts(&p, 2, 2).unwrap_err();
+        assert!(matches!(e, DataError::Text { line: 4, .. }), "{e:?}");
+        let msg = e.to_string();
+        assert!(msg.contains("m.obj") && msg.contains("more than 2 vertex"), "{msg}");
+        let e = check_counts(&p, 3, 1).unwrap_err().to_string();
+        assert!(e.contains("more than 1 face"), "{e}");
+        // The real limits accept it, and the reader reads it.
+        assert_eq!(read_obj(&p).unwrap().positions.len(), 3);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
