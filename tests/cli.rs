@@ -1046,7 +1046,11 @@ fn bop19_names_a_models_info_without_symmetries() {
 fn wait_for(p: &Path) {
     let t0 = std::time::Instant::now();
     while !p.exists() {
-        assert!(t0.elapsed().as_secs() < 120, "{} did not appear", p.display());
+        assert!(
+            t0.elapsed().as_secs() < 120,
+            "{} did not appear",
+            p.display()
+        );
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
 }
@@ -1080,10 +1084,18 @@ fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one(
     ];
     let (a, b) = (dir.join("a"), dir.join("b"));
     let train = |out: &Path| -> Vec<String> {
-        let mut v: Vec<String> = ["train", "--config", s(&cfg), "--out", s(out), "--root", s(&data)]
-            .iter()
-            .map(|x| x.to_string())
-            .collect();
+        let mut v: Vec<String> = [
+            "train",
+            "--config",
+            s(&cfg),
+            "--out",
+            s(out),
+            "--root",
+            s(&data),
+        ]
+        .iter()
+        .map(|x| x.to_string())
+        .collect();
         v.extend(sets.iter().map(|x| x.to_string()));
         v
     };
@@ -1142,10 +1154,16 @@ fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one(
     assert!(!b.join(".lock").exists());
     let wa = safetensors(&a.join("last/weights.safetensors"));
     let wb = safetensors(&b.join("last/weights.safetensors"));
-    assert!(wa == wb, "interrupted + resumed weights differ from the uninterrupted run");
+    assert!(
+        wa == wb,
+        "interrupted + resumed weights differ from the uninterrupted run"
+    );
     let oa = safetensors(&a.join("last/optimizer.safetensors"));
     let ob = safetensors(&b.join("last/optimizer.safetensors"));
     assert!(oa == ob, "optimiser states differ");
-    assert_eq!(json(&b.join("last/state.json")), json(&a.join("last/state.json")));
+    assert_eq!(
+        json(&b.join("last/state.json")),
+        json(&a.join("last/state.json"))
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

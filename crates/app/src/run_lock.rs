@@ -171,8 +171,9 @@ impl RunLock {
                     return Err(AppError::Locked {
                         path,
                         pid: None,
-                        detail: "its lock file is being written (or unreadable); retry in a few seconds"
-                            .into(),
+                        detail:
+                            "its lock file is being written (or unreadable); retry in a few seconds"
+                                .into(),
                     });
                 }
                 None => how = Acquired::TookOver(None),
@@ -304,7 +305,10 @@ mod tests {
         let (first, how) = RunLock::acquire(&d).unwrap();
         assert_eq!(how, Acquired::Fresh);
         let text = std::fs::read_to_string(d.join(LOCK_FILE)).unwrap();
-        assert!(text.contains(&format!("pid={}", std::process::id())), "{text}");
+        assert!(
+            text.contains(&format!("pid={}", std::process::id())),
+            "{text}"
+        );
         let err = RunLock::acquire(&d).unwrap_err();
         assert!(
             matches!(&err, AppError::Locked { pid, .. } if *pid == Some(std::process::id())),
@@ -335,7 +339,10 @@ mod tests {
         let (lock, how) = RunLock::acquire(&d).unwrap();
         assert_eq!(how, Acquired::TookOver(Some(dead.clone())));
         let msg = how.report(lock.path()).unwrap();
-        assert!(msg.contains(&dead.pid.to_string()) && msg.contains("stale"), "{msg}");
+        assert!(
+            msg.contains(&dead.pid.to_string()) && msg.contains("stale"),
+            "{msg}"
+        );
         let text = std::fs::read_to_string(d.join(LOCK_FILE)).unwrap();
         assert_eq!(LockOwner::parse(&text).unwrap().pid, std::process::id());
         drop(lock);

@@ -348,7 +348,13 @@ fn resumed_config(opts: &TrainOptions, run: &RunDir) -> AppResult<RunConfig> {
         let mut a = c.clone();
         a.train.epochs = saved.train.epochs;
         if a != saved {
-            return Err(AppError::Config { key: "--config".into(), detail: format!("differs from the run's {} (resume with the same config, or without --config)", p.display()) });
+            return Err(AppError::Config {
+                key: "--config".into(),
+                detail: format!(
+                    "differs from the run's {} (resume with the same config, or without --config)",
+                    p.display()
+                ),
+            });
         }
         v["train"]["epochs"] = serde_json::json!(c.train.epochs);
     }
@@ -713,7 +719,10 @@ impl Trainer {
             self.save(BEST, false)?;
         }
         self.run.append_metrics(&rec)?;
-        let curve = self.run.root.join(crate::learning_curve::LEARNING_CURVE_FILE);
+        let curve = self
+            .run
+            .root
+            .join(crate::learning_curve::LEARNING_CURVE_FILE);
         if let Err(e) =
             crate::learning_curve::write(&curve, &self.run.read_metrics()?, &self.cfg.name)
         {

@@ -65,6 +65,9 @@ fn images_wider_than_the_limit_are_rejected_from_the_header() {
     image::GrayImage::new(MAX_IMAGE_SIDE, 1)
         .save(&ok)
         .expect("write png");
-    assert_eq!(load_gray8(&ok).expect("at the limit").width(), MAX_IMAGE_SIDE);
+    assert_eq!(
+        load_gray8(&ok).expect("at the limit").width(),
+        MAX_IMAGE_SIDE
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

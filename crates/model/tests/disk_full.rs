@@ -59,7 +59,10 @@ fn fill(dir: &Path, leave: usize) {
             return;
         }
         let n = chunk.len().min(free - leave);
-        if f.write_all(&chunk[..n]).and_then(|()| f.sync_all()).is_err() {
+        if f.write_all(&chunk[..n])
+            .and_then(|()| f.sync_all())
+            .is_err()
+        {
             return;
         }
     }
@@ -119,12 +122,18 @@ fn a_full_disk_keeps_the_previous_checkpoint_and_names_the_file() {
         ),
         "{err:?}"
     );
-    assert!(msg.contains("last.tmp"), "the error names the file being written: {msg}");
+    assert!(
+        msg.contains("last.tmp"),
+        "the error names the file being written: {msg}"
+    );
     assert!(!msg.contains('\n'), "{msg}");
     // The previous checkpoint is complete and loads; the half-written one is gone.
     let loaded = checkpoint::load(&last).unwrap();
     assert_eq!(loaded.state.as_ref(), Some(&state));
-    assert_eq!(std::fs::read(last.join(checkpoint::WEIGHTS_FILE)).unwrap(), before);
+    assert_eq!(
+        std::fs::read(last.join(checkpoint::WEIGHTS_FILE)).unwrap(),
+        before
+    );
     let names: Vec<String> = std::fs::read_dir(&fs.0)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

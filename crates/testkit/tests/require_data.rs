@@ -27,7 +27,11 @@ fn require_data_turns_a_skip_into_a_failure_naming_the_path() {
     let exe = std::env::current_exe().expect("the test binary's path");
     let run = |require: Option<&str>| {
         let mut c = Command::new(&exe);
-        c.args(["--exact", "child_asks_for_missing_shared_data", "--test-threads=1"]);
+        c.args([
+            "--exact",
+            "child_asks_for_missing_shared_data",
+            "--test-threads=1",
+        ]);
         c.env_remove("BIPOSE_REQUIRE_DATA").env(CHILD, "1");
         if let Some(v) = require {
             c.env("BIPOSE_REQUIRE_DATA", v);
@@ -46,6 +50,12 @@ fn require_data_turns_a_skip_into_a_failure_naming_the_path() {
         String::from_utf8_lossy(&failed.stdout),
         String::from_utf8_lossy(&failed.stderr)
     );
-    assert!(!failed.status.success(), "must fail under BIPOSE_REQUIRE_DATA=1:\n{out}");
-    assert!(out.contains("BIPOSE_REQUIRE_DATA=1") && out.contains(MISSING), "{out}");
+    assert!(
+        !failed.status.success(),
+        "must fail under BIPOSE_REQUIRE_DATA=1:\n{out}"
+    );
+    assert!(
+        out.contains("BIPOSE_REQUIRE_DATA=1") && out.contains(MISSING),
+        "{out}"
+    );
 }

@@ -223,8 +223,16 @@ impl BopScene {
             BTreeMap::new()
         };
         for (path, images, lists) in [
-            (&gt_path, gt.len(), gt.iter().map(|(i, l)| (*i, l.len())).collect::<Vec<_>>()),
-            (&info_path, gt_info.len(), gt_info.iter().map(|(i, l)| (*i, l.len())).collect()),
+            (
+                &gt_path,
+                gt.len(),
+                gt.iter().map(|(i, l)| (*i, l.len())).collect::<Vec<_>>(),
+            ),
+            (
+                &info_path,
+                gt_info.len(),
+                gt_info.iter().map(|(i, l)| (*i, l.len())).collect(),
+            ),
         ] {
             check_images(path, images)?;
             if let Some((im, n)) = lists
@@ -665,7 +673,10 @@ mod tests {
             matches!(&e, DataError::Field { field, .. } if field == "\"7\""),
             "{e:?}"
         );
-        assert!(msg.contains("scene_gt.json") && msg.contains("10001 entries"), "{msg}");
+        assert!(
+            msg.contains("scene_gt.json") && msg.contains("10001 entries"),
+            "{msg}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -45,9 +45,7 @@ fn check_counts(path: &Path, max_vertices: u64, max_faces: u64) -> Result<(), Da
             return Err(DataError::Text {
                 path: path.to_path_buf(),
                 line: line_no,
-                detail: format!(
-                    "OBJ: more than {limit} {what} lines (bipose_data::limits)"
-                ),
+                detail: format!("OBJ: more than {limit} {what} lines (bipose_data::limits)"),
             });
         }
     }
@@ -159,12 +157,19 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("bipose-obj-limits-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("m.obj");
-        std::fs::write(&p, "# t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1 2 3\nf 1 3 2\n").unwrap();
+        std::fs::write(
+            &p,
+            "# t\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1 2 3\nf 1 3 2\n",
+        )
+        .unwrap();
         assert!(check_counts(&p, 3, 2).is_ok());
         let e = check_counts(&p, 2, 2).unwrap_err();
         assert!(matches!(e, DataError::Text { line: 4, .. }), "{e:?}");
         let msg = e.to_string();
-        assert!(msg.contains("m.obj") && msg.contains("more than 2 vertex"), "{msg}");
+        assert!(
+            msg.contains("m.obj") && msg.contains("more than 2 vertex"),
+            "{msg}"
+        );
         let e = check_counts(&p, 3, 1).unwrap_err().to_string();
         assert!(e.contains("more than 1 face"), "{e}");
         // The real limits accept it, and the reader reads it.
