@@ -88,7 +88,7 @@ pub enum AppError {
         detail: String,
     },
     /// The run folder is locked by another live process ([`crate::run_lock`]).
-    #[error("{path}: the run folder is in use by {} ({detail})", lock_owner(*.pid))]
+    #[error("{path}: the run folder is in use by {} ({detail})", lock_owner(.pid))]
     Locked {
         /// The lock file.
         path: PathBuf,
@@ -107,7 +107,7 @@ pub enum AppError {
     },
 }
 
-fn lock_owner(pid: Option<u32>) -> String {
+fn lock_owner(pid: &Option<u32>) -> String {
     pid.map_or_else(|| "another process".to_string(), |p| format!("process {p}"))
 }
 
