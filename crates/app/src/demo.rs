@@ -172,6 +172,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
         root: Some(data.clone()),
         resume: false,
         stop_after: None,
+        stop: None,
     };
     let tr: TrainReport =
         crate::train::run(&topts, &mut |e| progress(&DemoEvent::Train(e.clone())))?;
@@ -284,11 +285,8 @@ mod tests {
     fn demo_config_validates_and_matches_the_file() {
         let c = demo_config();
         c.validate().unwrap();
+        // A file of the repository: required, never skipped.
         let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/demo.json");
-        if !file.is_file() {
-            eprintln!("skipping: {} not found", file.display());
-            return;
-        }
         let parsed = RunConfig::load(&file, &[]).unwrap();
         assert_eq!(parsed, c, "configs/demo.json differs from demo_config()");
     }

@@ -48,6 +48,30 @@ pub struct TrainState {
     pub best_epoch: Option<usize>,
     /// Seed of the run.
     pub seed: u64,
+    /// Progress inside epoch `epochs_done` when training was interrupted there (Ctrl-C); `None`
+    /// (and absent from `state.json`) for a checkpoint written at the end of an epoch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial_epoch: Option<PartialEpoch>,
+}
+
+/// Where an interrupted epoch stopped: resuming continues it at `next_sample` with these
+/// running sums, so the run goes on exactly as if it had not been interrupted (every sample is
+/// a function of `(seed, epoch, position)`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartialEpoch {
+    /// Position of the next sample in the epoch (the samples before it are done).
+    pub next_sample: usize,
+    /// Samples trained on so far in the epoch.
+    pub seen: usize,
+    /// Samples skipped so far (no valid depth, ...).
+    pub skipped: usize,
+    /// Optimiser steps skipped so far because their loss or gradient was not finite.
+    pub bad_steps: usize,
+    /// Bad steps in a row at the interruption (the divergence guard's streak).
+    pub bad_streak: usize,
+    /// Sum of the per-sample losses so far.
+    pub loss_sum: crate::losses::LossBreakdown,
 }
 
 /// The model points of one object as stored in `objects.json`.
@@ -182,6 +206,31 @@ pub fn save(
         std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+    if let Err(e) = write_folder(&tmp, net, store, adam, objects, state) {
+        // E.g. the disk is full: free what was written; `dir` is untouched.
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if dir.exists() {
+        std::fs::rename(dir, &old).map_err(io(dir))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(io(dir))?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(io(&old))?;
+    }
+    remove_stale_siblings(parent, &name);
+    Ok(())
+}
+
+/// The files of a checkpoint, written into the (new, empty) folder `tmp`.
+fn write_folder(
+    tmp: &Path,
+    net: &Network,
+    store: &ParamStore,
+    adam: Option<&Adam>,
+    objects: &[ObjectModel],
+    state: Option<&TrainState>,
+) -> Result<()> {
     let mut meta = BTreeMap::new();
     meta.insert("bipose.config".to_string(), net.cfg.name.clone());
     if let Some(s) = state {
@@ -200,14 +249,6 @@ pub fn save(
     if let Some(s) = state {
         write_json(&tmp.join(STATE_FILE), s)?;
     }
-    if dir.exists() {
-        std::fs::rename(dir, &old).map_err(io(dir))?;
-    }
-    std::fs::rename(&tmp, dir).map_err(io(dir))?;
-    if old.exists() {
-        std::fs::remove_dir_all(&old).map_err(io(&old))?;
-    }
-    remove_stale_siblings(parent, &name);
     Ok(())
 }
 

@@ -167,6 +167,22 @@ pub struct BopScene {
     pub gt_info: BTreeMap<u32, Vec<SceneGtInfoEntry>>,
 }
 
+/// [`crate::limits::MAX_IMAGES_PER_SCENE`] on the image ids of one scene file.
+fn check_images(path: &Path, images: usize) -> Result<(), DataError> {
+    if images > crate::limits::MAX_IMAGES_PER_SCENE {
+        return Err(DataError::Field {
+            path: path.to_path_buf(),
+            field: "image ids".into(),
+            expected: format!(
+                "at most {} images (bipose_data::limits::MAX_IMAGES_PER_SCENE)",
+                crate::limits::MAX_IMAGES_PER_SCENE
+            ),
+            got: images.to_string(),
+        });
+    }
+    Ok(())
+}
+
 impl BopScene {
     /// Reads the scene folder `dir` (`scene_gt.json` and `scene_gt_info.json`
     /// are optional; a present gt_info must be parallel to scene_gt).
@@ -174,6 +190,7 @@ impl BopScene {
         let cam_path = dir.join("scene_camera.json");
         let camera: BTreeMap<u32, SceneCameraEntry> =
             int_keys(&cam_path, read_json(&cam_path, "scene_camera.json")?)?;
+        check_images(&cam_path, camera.len())?;
         for (im, e) in &camera {
             if !(e.depth_scale.is_finite() && e.depth_scale > 0.0) {
                 return Err(DataError::Field {
@@ -205,6 +222,34 @@ impl BopScene {
         } else {
             BTreeMap::new()
         };
+        for (path, images, lists) in [
+            (
+                &gt_path,
+                gt.len(),
+                gt.iter().map(|(i, l)| (*i, l.len())).collect::<Vec<_>>(),
+            ),
+            (
+                &info_path,
+                gt_info.len(),
+                gt_info.iter().map(|(i, l)| (*i, l.len())).collect(),
+            ),
+        ] {
+            check_images(path, images)?;
+            if let Some((im, n)) = lists
+                .into_iter()
+                .find(|&(_, n)| n > crate::limits::MAX_INSTANCES_PER_IMAGE)
+            {
+                return Err(DataError::Field {
+                    path: path.clone(),
+                    field: format!("\"{im}\""),
+                    expected: format!(
+                        "at most {} instances (bipose_data::limits::MAX_INSTANCES_PER_IMAGE)",
+                        crate::limits::MAX_INSTANCES_PER_IMAGE
+                    ),
+                    got: format!("{n} entries"),
+                });
+            }
+        }
         if !gt_info.is_empty() {
             for (im, list) in &gt {
                 let got = gt_info.get(im).map_or(0, |l| l.len());
@@ -597,6 +642,43 @@ pub(crate) fn list_dir(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `bipose_data::limits::MAX_IMAGES_PER_SCENE` (a file over it would be tens of MB, so the
+    /// check is called directly) and `MAX_INSTANCES_PER_IMAGE` through `BopScene::read`.
+    #[test]
+    fn scene_lists_over_the_limits_are_field_errors_naming_the_file() {
+        use crate::limits::{MAX_IMAGES_PER_SCENE, MAX_INSTANCES_PER_IMAGE};
+        let p = Path::new("scene_camera.json");
+        assert!(check_images(p, MAX_IMAGES_PER_SCENE).is_ok());
+        let e = check_images(p, MAX_IMAGES_PER_SCENE + 1).unwrap_err();
+        assert!(
+            matches!(&e, DataError::Field { field, .. } if field == "image ids"),
+            "{e:?}"
+        );
+        let dir = std::env::temp_dir().join(format!("bipose-bop-limits-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        std::fs::write(
+            dir.join("scene_camera.json"),
+            r#"{"7": {"cam_K": [572.4, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1], "depth_scale": 1.0}}"#,
+        )
+        .expect("write scene_camera");
+        let entry = r#"{"cam_R_m2c": [1,0,0,0,1,0,0,0,1], "cam_t_m2c": [0,0,500], "obj_id": 1}"#;
+        let gt = |n: usize| format!(r#"{{"7": [{}]}}"#, vec![entry; n].join(","));
+        std::fs::write(dir.join("scene_gt.json"), gt(MAX_INSTANCES_PER_IMAGE)).expect("write");
+        assert!(BopScene::read(&dir, 0).is_ok());
+        std::fs::write(dir.join("scene_gt.json"), gt(MAX_INSTANCES_PER_IMAGE + 1)).expect("write");
+        let e = BopScene::read(&dir, 0).expect_err("over the limit");
+        let msg = e.to_string();
+        assert!(
+            matches!(&e, DataError::Field { field, .. } if field == "\"7\""),
+            "{e:?}"
+        );
+        assert!(
+            msg.contains("scene_gt.json") && msg.contains("10001 entries"),
+            "{msg}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     /// `BopScene::read` rejects a `cam_K` with fx = 0, fy < 0 or all zeros,
     /// naming the image and field, and accepts a valid one.
