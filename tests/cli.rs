@@ -1167,3 +1167,88 @@ fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one(
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// W9: the shipped weights load in a fresh checkout and estimate poses without training: the
+/// network alone (`--set pose.icp=false`, `infer --no-icp`) on 16 renders of the real LM-O meshes.
+/// The scene is fixed (seed 31), the network deterministic, so the score is a fixed number
+/// (81.25 % when this test was written); the floor catches a checkpoint that loads but is wrong.
+#[test]
+fn shipped_weights_estimate_lmo_renders_without_training() {
+    let Some(models) = bipose_testkit::shared_data("lmo/models") else {
+        return;
+    };
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/synth-lm");
+    assert!(
+        weights.join("best/weights.safetensors").is_file(),
+        "{weights:?}"
+    );
+    let d = tmp("shipped-weights");
+    let data = d.join("data");
+    ok(&[
+        "synth",
+        "--models",
+        s(&models),
+        "--out",
+        s(&data),
+        "--train",
+        "0",
+        "--test",
+        "2",
+        "--seed",
+        "31",
+    ]);
+    let eval_dir = d.join("eval");
+    ok(&[
+        "eval",
+        "--dataset",
+        &format!("bop:{}", s(&data)),
+        "--checkpoint",
+        s(&weights),
+        "--set",
+        "pose.icp=false",
+        "--no-bop-ar",
+        "--out",
+        s(&eval_dir),
+    ]);
+    let (ad, count, missing) = ad_pct(&eval_dir.join("table.json"));
+    assert_eq!((count, missing), (16, 0));
+    assert!(
+        ad >= 50.0,
+        "network alone ADD(-S) < 0.1d {ad} % on 16 renders"
+    );
+    let scene = data.join("test/000005");
+    let out = ok(&[
+        "infer",
+        "--checkpoint",
+        s(&weights),
+        "--rgb",
+        s(&scene.join("rgb/000000.png")),
+        "--depth",
+        s(&scene.join("depth/000000.png")),
+        "--mask",
+        s(&scene.join("mask_visib/000000_000000.png")),
+        "--camera",
+        s(&data.join("camera.json")),
+        "--object",
+        "5",
+        "--no-icp",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["icp_points"].as_u64(), Some(0), "--no-icp: {v}");
+    let gt = json(&scene.join("scene_gt.json"));
+    let t_gt: Vec<f64> = gt["0"][0]["cam_t_m2c"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let t: Vec<f64> = v["t_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let err = (0..3).map(|k| (t[k] - t_gt[k]).powi(2)).sum::<f64>().sqrt();
+    assert!(err < 20.0, "translation {t:?} vs GT {t_gt:?}: {err} mm");
+    let _ = std::fs::remove_dir_all(&d);
+}

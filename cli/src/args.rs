@@ -132,9 +132,14 @@ pub struct InferArgs {
     /// Seed of the scene-point sampling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Refine the pose with point-to-plane ICP on the scene points.
-    #[arg(long)]
+    /// Refine the pose with point-to-plane ICP on the scene points (default: the checkpoint's
+    /// `pose.icp`).
+    #[arg(long, conflicts_with = "no_icp")]
     pub icp: bool,
+    /// No ICP: the network and its pose step alone (the paper's method), even when the
+    /// checkpoint's `pose.icp` is on.
+    #[arg(long)]
+    pub no_icp: bool,
 }
 
 #[derive(Args, Debug)]
@@ -305,7 +310,11 @@ impl InferArgs {
             model: self.model,
             overlay: self.overlay,
             seed: self.seed,
-            icp: self.icp,
+            icp: match (self.icp, self.no_icp) {
+                (true, _) => Some(true),
+                (_, true) => Some(false),
+                _ => None,
+            },
         })
     }
 }

@@ -208,7 +208,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
         model: None,
         overlay: Some(out.join("overlay.png")),
         seed: 0,
-        icp: opts.icp,
+        icp: Some(opts.icp),
     };
     let inf = crate::infer::run(&iopts)?;
     let infer_s = t3.elapsed().as_secs_f64();

@@ -58,8 +58,9 @@ pub struct InferOptions {
     pub overlay: Option<PathBuf>,
     /// Seed of the scene-point sampling.
     pub seed: u64,
-    /// Refine the pose with point-to-plane ICP ([`crate::estimate::register`]).
-    pub icp: bool,
+    /// Refine the pose with point-to-plane ICP ([`crate::estimate::register`]): `Some(true)` /
+    /// `Some(false)` turn it on / off, `None` keeps the checkpoint's `pose.icp`.
+    pub icp: Option<bool>,
 }
 
 /// Milliseconds per stage.
@@ -261,7 +262,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
         &ModelInput::from_object(&net.cfg, &model)?,
     )?;
     let cache_ms = t2.elapsed().as_secs_f64() * 1e3;
-    let use_icp = opts.icp || net.cfg.pose.icp;
+    let use_icp = opts.icp.unwrap_or(net.cfg.pose.icp);
     let est = Estimator {
         net,
         store,

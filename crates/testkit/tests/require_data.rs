@@ -31,6 +31,8 @@ fn require_data_turns_a_skip_into_a_failure_naming_the_path() {
             "--exact",
             "child_asks_for_missing_shared_data",
             "--test-threads=1",
+            // The skip line is printed inside the test: without this the harness swallows it.
+            "--nocapture",
         ]);
         c.env_remove("BIPOSE_REQUIRE_DATA").env(CHILD, "1");
         if let Some(v) = require {
