@@ -58,16 +58,20 @@ pub enum DatasetArg {
 }
 
 impl DatasetArg {
-    /// Parses `linemod|occ-linemod|ycbv|bop:<dir>`.
+    /// Parses `linemod|occ-linemod|ycbv|bop:<dir>`; `lmo` is an alias of `occ-linemod`, as in the
+    /// README.
     pub fn parse(s: &str) -> AppResult<Self> {
         if let Some(d) = s.strip_prefix("bop:") {
             return Ok(Self::Bop(PathBuf::from(d)));
         }
         match s {
             "linemod" | "occ-linemod" | "ycbv" => Ok(Self::Named(s.to_string())),
+            "lmo" => Ok(Self::Named("occ-linemod".into())),
             other => Err(AppError::Input {
                 what: "--dataset".into(),
-                detail: format!("`{other}`: expected linemod, occ-linemod, ycbv or bop:<dir>"),
+                detail: format!(
+                    "`{other}`: expected linemod, occ-linemod (or lmo), ycbv or bop:<dir>"
+                ),
             }),
         }
     }
@@ -862,6 +866,11 @@ mod tests {
         assert_eq!(
             DatasetArg::parse("occ-linemod").unwrap().bop_name(),
             Some("lmo")
+        );
+        assert_eq!(
+            DatasetArg::parse("lmo").unwrap(),
+            DatasetArg::parse("occ-linemod").unwrap(),
+            "lmo is the README's alias of occ-linemod"
         );
         assert_eq!(
             DatasetArg::parse("bop:/x/y").unwrap(),
