@@ -3,7 +3,7 @@
 
 use bipose_app::demo::DemoOptions;
 use bipose_app::eval::{BopArOptions, DatasetArg, EvalOptions};
-use bipose_app::infer::{parse_bbox, InferOptions, Region};
+use bipose_app::infer::{parse_bbox, InferInput, InferOptions, Region};
 use bipose_app::run_config::RunConfig;
 use bipose_app::train::TrainOptions;
 use bipose_synth::SynthConfig;
@@ -59,7 +59,8 @@ pub struct TrainArgs {
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// linemod, occ-linemod, ycbv or bop:<dir>.
+    /// linemod, occ-linemod (or lmo), ycbv or bop:<dir>. The root may be a BOP folder, a
+    /// DenseFusion Linemod_preprocessed folder or a YCB-Video original folder (detected).
     #[arg(long)]
     pub dataset: String,
     /// Run folder or checkpoint folder whose network makes the estimates.
@@ -97,6 +98,14 @@ pub struct EvalArgs {
     /// Skip the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD, AR; on by default, needs test_targets_bop19.json).
     #[arg(long)]
     pub no_bop_ar: bool,
+    /// YCB-Video original root: score only the frames of this list (the toolbox's keyframe.txt,
+    /// lines like 0048/000001).
+    #[arg(long, value_name = "FILE")]
+    pub keyframes: Option<PathBuf>,
+    /// YCB-Video: the classes scored with ADD-S: posecnn (024_bowl, 036_wood_block,
+    /// 051_large_clamp, 052_extra_large_clamp, 061_foam_brick; the literature's tables) or bop.
+    #[arg(long, value_name = "SET", default_value = "posecnn")]
+    pub ycb_symmetric: String,
 }
 
 #[derive(Args, Debug)]
@@ -105,20 +114,31 @@ pub struct InferArgs {
     #[arg(long)]
     pub checkpoint: PathBuf,
     /// Colour image (PNG or JPEG).
-    #[arg(long)]
-    pub rgb: PathBuf,
+    #[arg(long, required_unless_present = "dataset")]
+    pub rgb: Option<PathBuf>,
     /// 16-bit depth PNG (scaled by camera.json's depth_scale to mm).
-    #[arg(long)]
-    pub depth: PathBuf,
+    #[arg(long, required_unless_present = "dataset")]
+    pub depth: Option<PathBuf>,
     /// Object mask (non-zero = object).
-    #[arg(long, conflicts_with = "bbox", required_unless_present = "bbox")]
+    #[arg(long, conflicts_with = "bbox")]
     pub mask: Option<PathBuf>,
     /// Object box x,y,w,h in pixels (every pixel with depth inside counts as object).
     #[arg(long)]
     pub bbox: Option<String>,
     /// BOP camera.json (fx, fy, cx, cy, width, height, depth_scale).
-    #[arg(long)]
-    pub camera: PathBuf,
+    #[arg(long, required_unless_present = "dataset")]
+    pub camera: Option<PathBuf>,
+    /// Instead of the files: a dataset (linemod, occ-linemod, ycbv or bop:<dir>) whose image
+    /// --instance is read with the layout's mask; prints the error against its GT.
+    #[arg(long, conflicts_with_all = ["rgb", "depth", "camera", "mask", "bbox"], requires = "instance")]
+    pub dataset: Option<String>,
+    /// With --dataset: the dataset root (BOP, Linemod_preprocessed or YCB-Video original).
+    #[arg(long, requires = "dataset")]
+    pub root: Option<PathBuf>,
+    /// With --dataset: SCENE/IMAGE as results files name them (BOP scene and image, LineMOD
+    /// folder and frame, YCB-Video video and frame; 0/N for a flat YCB-Video data/ folder).
+    #[arg(long, requires = "dataset", value_name = "SCENE/IMAGE")]
+    pub instance: Option<String>,
     /// Object id (required when the checkpoint has several objects).
     #[arg(long, required_unless_present = "model")]
     pub object: Option<u32>,
@@ -286,6 +306,11 @@ impl EvalArgs {
                 objects: self.objects,
                 icp: self.icp,
                 pose_sets: self.sets,
+                data: bipose_app::eval::EvalData {
+                    masks: None,
+                    keyframes: self.keyframes,
+                    ycb_symmetric: bipose_app::eval::YcbSymmetric::parse(&self.ycb_symmetric)?,
+                },
             },
             bop,
         ))
@@ -295,17 +320,47 @@ impl EvalArgs {
 impl InferArgs {
     /// The infer options (the region from `--mask` or `--bbox`).
     pub fn into_options(self) -> anyhow::Result<InferOptions> {
-        let region = match (self.mask, self.bbox) {
-            (Some(m), _) => Region::Mask(m),
-            (None, Some(b)) => Region::BBox(parse_bbox(&b)?),
-            (None, None) => anyhow::bail!("infer needs --mask or --bbox"),
+        let input = match (self.dataset, self.rgb, self.depth, self.camera) {
+            (Some(d), ..) => {
+                let (name, root) = match d.strip_prefix("bop:") {
+                    Some(dir) => (None, PathBuf::from(dir)),
+                    None => match self.root {
+                        Some(r) => (Some(d), r),
+                        None => anyhow::bail!("infer --dataset {d} needs --root DIR"),
+                    },
+                };
+                let inst = self.instance.unwrap_or_default();
+                let image = inst
+                    .split_once('/')
+                    .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)))
+                    .ok_or_else(|| {
+                        anyhow::anyhow!("--instance `{inst}`: expected SCENE/IMAGE, e.g. 2/3")
+                    })?;
+                InferInput::Dataset {
+                    root,
+                    name,
+                    image,
+                    masks: None,
+                }
+            }
+            (None, Some(rgb), Some(depth), Some(camera)) => {
+                let region = match (self.mask, self.bbox) {
+                    (Some(m), _) => Region::Mask(m),
+                    (None, Some(b)) => Region::BBox(parse_bbox(&b)?),
+                    (None, None) => anyhow::bail!("infer needs --mask or --bbox"),
+                };
+                InferInput::Files {
+                    rgb,
+                    depth,
+                    region,
+                    camera,
+                }
+            }
+            _ => anyhow::bail!("infer needs --rgb, --depth and --camera, or --dataset"),
         };
         Ok(InferOptions {
             checkpoint: self.checkpoint,
-            rgb: self.rgb,
-            depth: self.depth,
-            region,
-            camera: self.camera,
+            input,
             object: self.object,
             model: self.model,
             overlay: self.overlay,

@@ -3,9 +3,15 @@
 //! [`ObjectModel`]s.
 //!
 //! Two kinds of source:
-//! - **BOP** (`kind = bop`): training instances are the GT instances of `train_splits` (every
-//!   `val_every`-th one held out for validation), each read from disk (RGB, depth, visible mask) and
-//!   preprocessed (`bipose_data::make_sample`); the test split is read by `crate::eval`.
+//! - **Real** (`kind = real`; `bop` is the old name and still accepted): a dataset on disk, opened
+//!   through the one front door [`open_real`] → [`bipose_data::DatasetSource`], whose layout is
+//!   detected from the files: BOP (`lm`, `lmo`, `ycbv` or any BOP dataset, any split such as
+//!   `train_pbr` / `train_real` / `train_synt`), DenseFusion `Linemod_preprocessed` (LineMOD, and
+//!   LM-O through `data/02` when the name is `occ-linemod` / `lmo`), or the YCB-Video original
+//!   layout. Training instances are those of `train_splits` (every `val_every`-th one held out
+//!   for validation), each read from disk, augmented (`dataset.augment`, on by default:
+//!   [`AugmentConfig::real_data`]) and preprocessed (`bipose_data::make_sample`); `crate::eval`
+//!   and `crate::infer` read the test split through the same front door.
 //! - **Synthetic** (`kind = synth`): the stored test split is generated once under the root
 //!   (`bipose_synth::generate_dataset`, train split empty), training frames are rendered on the
 //!   fly from the generator's `Online` stream with a running index, and validation frames from the same
@@ -17,9 +23,10 @@
 //! with seed 0, so training and evaluation see the same fixed farthest-point sample.
 
 use crate::error::{AppError, AppResult};
+use bipose_data::augment::AugmentConfig;
 use bipose_data::{
-    BopDataset, Frame, InstanceRef, Mask, ObjectInfo, ObjectModel, PreprocessConfig, Sample,
-    SampleOrigin,
+    BopDataset, DatasetSource, Frame, InstanceId, Layout, Mask, ObjectInfo, ObjectModel,
+    PreprocessConfig, RawInstance, Sample, SampleOrigin, YcbSymmetric,
 };
 use bipose_synth::seed::mix64;
 use bipose_synth::{RenderedFrame, SynthConfig, SynthModel};
@@ -40,8 +47,10 @@ pub const MODEL_SEED: u64 = 0;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DatasetKind {
-    /// A BOP-format dataset on disk.
-    Bop,
+    /// A dataset on disk in any layout the front door detects (BOP, `Linemod_preprocessed`,
+    /// YCB-Video original); `"bop"` is accepted as the old name.
+    #[serde(alias = "bop")]
+    Real,
     /// The procedural / mesh-based generator: stored test split, training rendered on the fly.
     Synth,
 }
@@ -100,6 +109,13 @@ pub struct DatasetConfig {
     /// Synthetic: the generator's configuration (`out` is replaced by the root).
     #[serde(default)]
     pub synth: Option<SynthConfig>,
+    /// Real data: the training augmentation (`None` = [`AugmentConfig::real_data`]; give
+    /// `{"enabled": false}` to turn it off). Synthetic sets carry their own noise and ignore it.
+    #[serde(default)]
+    pub augment: Option<AugmentConfig>,
+    /// YCB-Video: which classes are symmetric (`posecnn`, the literature's five; or `bop`).
+    #[serde(default)]
+    pub ycb_symmetric: YcbSymmetric,
     /// Synthetic: samples drawn from each rendered training frame per epoch (each with its own
     /// point sample and augmentation). 1 renders a fresh frame for every sample; R > 1 renders
     /// `samples_per_epoch / R` frames per epoch and keeps them in memory (about 2 MB each at
@@ -136,12 +152,18 @@ impl DatasetConfig {
                 format!("must be in [0, 1], got {}", self.min_visib_fract),
             );
         }
+        if let Some(a) = &self.augment {
+            a.validate().map_err(|e| AppError::Config {
+                key: "dataset.augment".into(),
+                detail: e.to_string(),
+            })?;
+        }
         match self.kind {
-            DatasetKind::Bop => {
+            DatasetKind::Real => {
                 if self.train_splits.is_empty() {
                     return bad(
                         "train_splits",
-                        "a BOP dataset needs at least one training split".into(),
+                        "a dataset on disk needs at least one training split (`train` for Linemod_preprocessed and YCB-Video)".into(),
                     );
                 }
                 if self.synth.is_some() {
@@ -236,7 +258,7 @@ pub fn parse_synth_value(
 /// names all three places.
 pub fn resolve_root(cfg: &DatasetConfig, cli_root: Option<&Path>) -> AppResult<PathBuf> {
     let env = std::env::var_os("BIPOSE_DATA").map(|d| PathBuf::from(d).join(&cfg.name));
-    let must_exist = cfg.kind == DatasetKind::Bop;
+    let must_exist = cfg.kind == DatasetKind::Real;
     let ok = |p: &Path| !must_exist || p.is_dir();
     if let Some(r) = cli_root {
         if ok(r) {
@@ -298,9 +320,10 @@ pub fn rendered_to_frame(rf: &RenderedFrame) -> AppResult<(Frame, Mask)> {
 }
 
 /// Model-frame rotations of an object's symmetry set (identity first), for
-/// `SymmetricTargets::NearestSymmetry`.
-pub fn symmetry_rotations(ds: &BopDataset, obj_id: u32) -> Vec<Matrix3<f64>> {
-    match ds.models_info().get(&obj_id) {
+/// `SymmetricTargets::NearestSymmetry`; empty for an asymmetric object and for layouts without
+/// `models_info.json` symmetries (LineMOD's and YCB-Video's own layouts).
+pub fn symmetry_rotations(src: &DatasetSource, obj_id: u32) -> Vec<Matrix3<f64>> {
+    match src.bop().and_then(|ds| ds.models_info().get(&obj_id)) {
         Some(info) if info.symmetries.is_symmetric() => info
             .symmetries
             .transformations(0.05)
@@ -311,7 +334,60 @@ pub fn symmetry_rotations(ds: &BopDataset, obj_id: u32) -> Vec<Matrix3<f64>> {
     }
 }
 
-/// Opens a BOP root under the configured name.
+/// The canonical dataset name the front door uses for a config name (`linemod` → `lm`,
+/// `occ-linemod` / `lmo` → `lmo`, `ycbv` / `ycb` → `ycbv`); other names are kept.
+pub fn canonical_name(name: &str) -> String {
+    match name {
+        "linemod" | "lm" => "lm".into(),
+        "occ-linemod" | "lmo" => "lmo".into(),
+        "ycbv" | "ycb" => "ycbv".into(),
+        other => other.to_string(),
+    }
+}
+
+/// What the front door needs besides the root.
+#[derive(Debug, Clone, Default)]
+pub struct OpenOptions {
+    /// The dataset's name (`bop_name` of a config, or the `--dataset` name): selects BOP's
+    /// symmetric-object table, and LM-O's protocol in a `Linemod_preprocessed` root.
+    pub name: Option<String>,
+    /// BOP test split folder (`test`).
+    pub test_split: Option<String>,
+    /// BOP: `mask/` instead of `mask_visib/`.
+    pub full_masks: bool,
+    /// YCB-Video: a frame list replacing the test list (keyframes).
+    pub test_list: Option<PathBuf>,
+    /// YCB-Video: the symmetric set.
+    pub ycb_symmetric: YcbSymmetric,
+}
+
+/// The front door: opens the dataset at `root` in whichever layout its files show (BOP,
+/// `Linemod_preprocessed`, YCB-Video original). The error of a folder that is none of them says
+/// what was looked for and where.
+pub fn open_real(root: &Path, opts: &OpenOptions) -> AppResult<DatasetSource> {
+    let layout = bipose_data::source::detect_layout(root)?;
+    let name = opts.name.as_deref().map_or_else(
+        || {
+            root.file_name()
+                .map(|n| n.to_string_lossy().to_ascii_lowercase())
+                .unwrap_or_default()
+        },
+        canonical_name,
+    );
+    let cfg = bipose_data::DatasetConfig {
+        name,
+        root: root.to_path_buf(),
+        layout,
+        train_split: None,
+        test_split: opts.test_split.clone(),
+        full_masks: opts.full_masks,
+        test_list: opts.test_list.clone(),
+        ycb_symmetric: opts.ycb_symmetric,
+    };
+    Ok(DatasetSource::open(&cfg)?)
+}
+
+/// Opens a BOP root under the configured name (the generated test split of a synthetic set).
 pub fn open_bop(cfg: &DatasetConfig, root: &Path) -> AppResult<BopDataset> {
     Ok(match &cfg.bop_name {
         Some(n) => BopDataset::open_named(root, n)?,
@@ -319,56 +395,22 @@ pub fn open_bop(cfg: &DatasetConfig, root: &Path) -> AppResult<BopDataset> {
     })
 }
 
-/// Reads and preprocesses one instance of a BOP split.
-pub fn bop_sample(
-    ds: &BopDataset,
-    split: &str,
-    inst: &InstanceRef,
-    mask: MaskKind,
-    pre: &PreprocessConfig,
-    seed: u64,
-) -> AppResult<Sample> {
-    Ok(bop_samples(ds, split, inst, mask, pre, None, seed)?.0)
-}
-
-/// [`bop_sample`], and with `dense` a second sample of the same instance from the same frame
-/// load (another point count, for ICP: `pose.icp_points`).
-pub fn bop_samples(
-    ds: &BopDataset,
-    split: &str,
-    inst: &InstanceRef,
-    mask: MaskKind,
+/// Preprocesses one loaded instance (`DatasetSource::load_instance`), with `mask` replacing its
+/// own (predicted segmentation); with `dense`, a second sample of the same frame with another
+/// point count (for ICP: `pose.icp_points`).
+pub fn real_samples(
+    raw: &RawInstance,
+    mask: Option<Mask>,
     pre: &PreprocessConfig,
     dense: Option<&PreprocessConfig>,
     seed: u64,
 ) -> AppResult<(Sample, Option<Sample>)> {
-    let scene = ds.scene(split, inst.scene_id)?;
-    let frame = ds.load_frame(split, inst.scene_id, inst.im_id)?;
-    let m = match mask {
-        MaskKind::Visib => ds.load_mask_visib(split, inst.scene_id, inst.im_id, inst.gt_idx)?,
-        MaskKind::Full => ds.load_mask(split, inst.scene_id, inst.im_id, inst.gt_idx)?,
-    };
-    let gt = scene.pose(inst.im_id, inst.gt_idx as usize);
-    let diameter = ds
-        .models_info()
-        .get(&inst.obj_id)
-        .map_or(0.0, |i| i.diameter);
-    let info = ObjectInfo {
-        obj_id: inst.obj_id,
-        diameter,
-        symmetric: ds.is_symmetric(inst.obj_id),
-        bbox: None,
-        origin: SampleOrigin {
-            scene_id: inst.scene_id,
-            im_id: inst.im_id,
-            gt_idx: inst.gt_idx,
-        },
-    };
+    let m = mask.as_ref().unwrap_or(&raw.mask);
     let mut rng = seeded_rng(seed);
-    let net = bipose_data::make_sample(&frame, &m, gt, &info, pre, &mut rng)?;
+    let net = bipose_data::make_sample(&raw.frame, m, raw.gt, &raw.info, pre, &mut rng)?;
     let dense = match dense {
         Some(d) => Some(bipose_data::make_sample(
-            &frame, &m, gt, &info, d, &mut rng,
+            &raw.frame, m, raw.gt, &raw.info, d, &mut rng,
         )?),
         None => None,
     };
@@ -381,11 +423,10 @@ enum Kind {
         models: Vec<SynthModel>,
         targets: Vec<usize>,
     },
-    Bop {
-        split_of: Vec<String>,
-        train: Vec<(usize, InstanceRef)>,
-        val: Vec<(usize, InstanceRef)>,
-        mask: MaskKind,
+    Real {
+        train: Vec<InstanceId>,
+        val: Vec<InstanceId>,
+        augment: AugmentConfig,
     },
 }
 
@@ -393,8 +434,9 @@ enum Kind {
 pub struct Source {
     /// The dataset root.
     pub root: PathBuf,
-    /// The opened BOP dataset at the root (for a synthetic source: its generated test split).
-    pub ds: BopDataset,
+    /// The dataset at the root, through the front door (for a synthetic source: its generated
+    /// test split, a BOP folder).
+    pub src: DatasetSource,
     /// Object ids, ascending; the network's class order.
     pub obj_ids: Vec<u32>,
     /// The network-side model points by object id.
@@ -445,18 +487,30 @@ impl Source {
         progress: &(dyn Fn(usize, usize) + Sync),
     ) -> AppResult<Self> {
         cfg.validate()?;
-        let (kind_partial, ds) = match cfg.kind {
-            DatasetKind::Synth => {
-                let sc = cfg.synth.clone().ok_or_else(|| AppError::Config {
-                    key: "dataset.synth".into(),
-                    detail: "missing".into(),
-                })?;
-                ensure_synth_test_set(&sc, root, progress)?;
-                (None, open_bop(cfg, root)?)
-            }
-            DatasetKind::Bop => (Some(()), open_bop(cfg, root)?),
-        };
-        let available = ds.object_ids();
+        if cfg.kind == DatasetKind::Synth {
+            let sc = cfg.synth.clone().ok_or_else(|| AppError::Config {
+                key: "dataset.synth".into(),
+                detail: "missing".into(),
+            })?;
+            ensure_synth_test_set(&sc, root, progress)?;
+        }
+        let src = open_real(
+            root,
+            &OpenOptions {
+                name: Some(cfg.bop_name.clone().unwrap_or_else(|| cfg.name.clone())),
+                test_split: Some(cfg.test_split.clone()),
+                full_masks: cfg.mask == MaskKind::Full,
+                test_list: None,
+                ycb_symmetric: cfg.ycb_symmetric,
+            },
+        )?;
+        if cfg.kind == DatasetKind::Synth && src.layout() != Layout::Bop {
+            return Err(AppError::Input {
+                what: root.display().to_string(),
+                detail: "a synthetic set's folder must hold its generated BOP test split".into(),
+            });
+        }
+        let available = src.object_ids();
         let obj_ids: Vec<u32> = if cfg.objects.is_empty() {
             available.clone()
         } else {
@@ -476,11 +530,11 @@ impl Source {
         let mut models = BTreeMap::new();
         let mut symmetries = BTreeMap::new();
         for &o in &obj_ids {
-            models.insert(o, ds.load_object_model(o, n_points, MODEL_SEED)?);
-            symmetries.insert(o, symmetry_rotations(&ds, o));
+            models.insert(o, src.object_model(o, n_points, MODEL_SEED)?);
+            symmetries.insert(o, symmetry_rotations(&src, o));
         }
-        let kind = match kind_partial {
-            None => {
+        let kind = match cfg.kind {
+            DatasetKind::Synth => {
                 let mut sc = cfg.synth.clone().unwrap_or_default();
                 sc.out = root.to_path_buf();
                 let all = bipose_synth::load_models(&sc)?;
@@ -500,55 +554,47 @@ impl Source {
                     targets,
                 }
             }
-            Some(()) => {
+            DatasetKind::Real => {
                 let mut train = Vec::new();
                 let mut val = Vec::new();
                 let mut n = 0usize;
-                for (si, split) in cfg.train_splits.iter().enumerate() {
-                    for inst in ds.instances(split)? {
-                        if !obj_ids.contains(&inst.obj_id) {
-                            continue;
-                        }
-                        if cfg.min_visib_fract > 0.0 {
-                            let scene = ds.scene(split, inst.scene_id)?;
-                            let vf = scene
-                                .gt_info
-                                .get(&inst.im_id)
-                                .and_then(|l| l.get(inst.gt_idx as usize))
-                                .map_or(1.0, |i| i.visib_fract);
-                            if vf < cfg.min_visib_fract {
-                                continue;
-                            }
-                        }
-                        if cfg.val_every > 0 && n % cfg.val_every == cfg.val_every - 1 {
-                            val.push((si, inst));
-                        } else {
-                            train.push((si, inst));
-                        }
-                        n += 1;
+                for id in src.train_instances(&cfg.train_splits)? {
+                    if !obj_ids.contains(&id.obj_id()) {
+                        continue;
                     }
+                    if cfg.min_visib_fract > 0.0
+                        && src.visib_fract(&id)?.unwrap_or(1.0) < cfg.min_visib_fract
+                    {
+                        continue;
+                    }
+                    if cfg.val_every > 0 && n % cfg.val_every == cfg.val_every - 1 {
+                        val.push(id);
+                    } else {
+                        train.push(id);
+                    }
+                    n += 1;
                 }
                 if train.is_empty() {
                     return Err(AppError::Input {
                         what: "dataset".into(),
                         detail: format!(
-                            "no training instance of objects {obj_ids:?} in splits {:?} of {}",
+                            "no training instance of objects {obj_ids:?} in splits {:?} of {} ({:?} layout)",
                             cfg.train_splits,
-                            root.display()
+                            root.display(),
+                            src.layout()
                         ),
                     });
                 }
-                Kind::Bop {
-                    split_of: cfg.train_splits.clone(),
+                Kind::Real {
                     train,
                     val,
-                    mask: cfg.mask,
+                    augment: cfg.augment.clone().unwrap_or_else(AugmentConfig::real_data),
                 }
             }
         };
         Ok(Self {
             root: root.to_path_buf(),
-            ds,
+            src,
             obj_ids,
             models,
             symmetries,
@@ -563,7 +609,7 @@ impl Source {
     pub fn train_len(&self) -> Option<usize> {
         match &self.kind {
             Kind::Synth { .. } => None,
-            Kind::Bop { train, .. } => Some(train.len()),
+            Kind::Real { train, .. } => Some(train.len()),
         }
     }
 
@@ -571,7 +617,7 @@ impl Source {
     pub fn val_len(&self) -> Option<usize> {
         match &self.kind {
             Kind::Synth { .. } => None,
-            Kind::Bop { val, .. } => Some(val.len()),
+            Kind::Real { val, .. } => Some(val.len()),
         }
     }
 
@@ -631,7 +677,7 @@ impl Source {
                 .models
                 .get(&obj_id)
                 .map_or(models[target].diameter_m(), |m| m.diameter),
-            symmetric: self.ds.is_symmetric(obj_id),
+            symmetric: self.src.is_symmetric(obj_id),
             bbox: None,
             origin: SampleOrigin {
                 scene_id: obj_id,
@@ -673,14 +719,12 @@ impl Source {
                 let rf = self.training_frame(&c, models, t, epoch, index)?;
                 self.synth_sample(models, t, &rf, index, s)
             }
-            Kind::Bop {
-                split_of,
-                train,
-                mask,
-                ..
-            } => {
-                let (si, inst) = &train[order.get(k).copied().unwrap_or(k) % train.len()];
-                bop_sample(&self.ds, &split_of[*si], inst, *mask, &self.pre, s)
+            Kind::Real { train, augment, .. } => {
+                let id = &train[order.get(k).copied().unwrap_or(k) % train.len()];
+                let mut rng = seeded_rng(s);
+                Ok(self
+                    .src
+                    .training_sample(id, &self.pre, augment, &[], &mut rng)?)
             }
         }
     }
@@ -699,17 +743,13 @@ impl Source {
                 let rf = bipose_synth::render_training_sample(cfg, models, t, index)?;
                 self.synth_sample(models, t, &rf, index, s)
             }
-            Kind::Bop {
-                split_of,
-                val,
-                mask,
-                ..
-            } => {
-                let (si, inst) = val.get(k).ok_or_else(|| AppError::Input {
+            Kind::Real { val, .. } => {
+                let id = val.get(k).ok_or_else(|| AppError::Input {
                     what: "validation".into(),
                     detail: format!("sample {k} of {}", val.len()),
                 })?;
-                bop_sample(&self.ds, &split_of[*si], inst, *mask, &self.pre, s)
+                let raw = self.src.load_instance(id)?;
+                Ok(real_samples(&raw, None, &self.pre, None, s)?.0)
             }
         }
     }
@@ -724,13 +764,15 @@ mod tests {
             name: "bipose-test-nonexistent".into(),
             bop_name: None,
             root,
-            kind: DatasetKind::Bop,
+            kind: DatasetKind::Real,
             train_splits: vec!["train".into()],
             test_split: "test".into(),
             objects: vec![],
             mask: MaskKind::Visib,
             val_every: 0,
             min_visib_fract: 0.0,
+            augment: None,
+            ycb_symmetric: YcbSymmetric::default(),
             synth: None,
             frame_reuse: 1,
         }

@@ -20,7 +20,7 @@
 use crate::dataset::{DatasetConfig, DatasetKind, MaskKind};
 use crate::error::AppResult;
 use crate::eval::{DatasetArg, EvalEvent, EvalOptions, EvalReport};
-use crate::infer::{InferOptions, InferOutput, Region};
+use crate::infer::{InferInput, InferOptions, InferOutput, Region};
 use crate::run_config::{ModelSpec, RunConfig, TrainSettings};
 use crate::run_dir::write_json;
 use crate::train::{TrainEvent, TrainOptions, TrainReport};
@@ -73,6 +73,8 @@ pub fn demo_config() -> RunConfig {
             mask: MaskKind::Visib,
             val_every: 0,
             min_visib_fract: 0.0,
+            augment: None,
+            ycb_symmetric: Default::default(),
             synth: Some(demo_synth()),
             frame_reuse: 4,
         },
@@ -191,6 +193,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
         objects: Vec::new(),
         icp: opts.icp,
         pose_sets: Vec::new(),
+        data: Default::default(),
     };
     let er: EvalReport = crate::eval::run(&eopts, &mut |e| progress(&DemoEvent::Eval(e.clone())))?;
     let eval_s = t2.elapsed().as_secs_f64();
@@ -200,10 +203,12 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
     let scene = data.join("test").join(format!("{obj:06}"));
     let iopts = InferOptions {
         checkpoint: run_dir.clone(),
-        rgb: scene.join("rgb").join("000000.png"),
-        depth: scene.join("depth").join("000000.png"),
-        region: Region::Mask(scene.join("mask_visib").join("000000_000000.png")),
-        camera: data.join("camera.json"),
+        input: InferInput::Files {
+            rgb: scene.join("rgb").join("000000.png"),
+            depth: scene.join("depth").join("000000.png"),
+            region: Region::Mask(scene.join("mask_visib").join("000000_000000.png")),
+            camera: data.join("camera.json"),
+        },
         object: Some(obj),
         model: None,
         overlay: Some(out.join("overlay.png")),

@@ -1,11 +1,22 @@
 //! `bipose eval`: scores pose estimates on a dataset's test split.
 //!
-//! Estimates come either from a checkpoint (every scored GT instance is preprocessed with its
-//! **GT visible mask** and run through [`bipose_model::infer()`]; an instance whose crop has no valid depth
-//! gets no estimate) or from any method's BOP19 results CSV (`--results`). GT instances are the
-//! ones listed in `test_targets_bop19.json` when the dataset has it (the BOP convention: for each
-//! target `(scene, image, object, inst_count)` the first `inst_count` GT instances of that object
-//! in that image), or every GT instance with `--all-instances`. Estimates are matched to GT
+//! The dataset is opened through the front door ([`crate::dataset::open_real`]): a BOP root, a
+//! DenseFusion `Linemod_preprocessed` root or a YCB-Video original root, detected from its files.
+//! Results files and tables name an instance by `(scene_id, im_id, obj_id)`: BOP scene and image,
+//! LineMOD `data/NN` folder and frame, YCB-Video video and frame
+//! ([`bipose_data::DatasetSource::instance_key`]).
+//!
+//! Estimates come either from a checkpoint (every scored GT instance is preprocessed with the
+//! layout's mask — BOP `mask_visib`, LineMOD SegNet labels (DenseFusion's protocol) or LM-O
+//! `mask_all`, YCB-Video label images — or with a predicted mask (`--masks`, [`MaskProvider`]),
+//! and run through [`bipose_model::infer()`]; an instance whose mask is empty, has no detection or
+//! whose crop has no valid depth gets no estimate and counts as a failure) or from any method's
+//! BOP19 results CSV (`--results`). GT instances are, for a BOP root, the ones listed in
+//! `test_targets_bop19.json` when the dataset has it (bop_toolkit's convention: for each target
+//! `(scene, image, object, inst_count)` the `inst_count` most visible GT instances of that object
+//! in that image, by `visib_fract`), or every GT instance with `--all-instances`; for the other
+//! layouts every instance of the test list (YCB-Video: `--keyframes` selects the frames).
+//! Estimates are matched to GT
 //! instances per (scene, image, object) by `bipose_metrics::evaluate::evaluate` (lowest ADD(-S)
 //! first); a GT instance without an estimate counts as a failure (ADD = ADD-S = ∞).
 //!
@@ -25,14 +36,19 @@
 //! (no targets file, a result for an object the dataset lacks, unreadable models) is one
 //! status line; the ADD tables come out regardless.
 
-use crate::dataset::{bop_samples, preprocess_config, MaskKind, MODEL_SEED};
+use crate::dataset::{
+    open_real, preprocess_config, real_samples, MaskKind, OpenOptions, MODEL_SEED,
+};
 use crate::error::{AppError, AppResult};
 use crate::estimate::Estimator;
 use crate::plot::{draw_curves, save_png, Curve, PALETTE};
 use crate::run_config::RunConfig;
 use crate::run_dir::{load_checkpoint, write_json};
 use crate::{bop_ar, recall_plot};
-use bipose_data::{BopDataset, DataError, InstanceRef};
+pub use bipose_data::YcbSymmetric;
+use bipose_data::{
+    BopDataset, DataError, DatasetSource, InstanceId, InstanceRef, Layout, Mask, Split,
+};
 use bipose_metrics::bop19::dataset::TARGETS_BOP19;
 use bipose_metrics::bop19::{Outcome, Params};
 use bipose_metrics::csv::{read_bop_csv, write_bop_csv, BopEstimate};
@@ -114,6 +130,53 @@ pub struct EvalOptions {
     /// `KEY=VALUE` edits of the checkpoint's pose-step config (`pose.fusion=cluster`,
     /// `pose.icp=false`, ...); the network itself cannot be changed here.
     pub pose_sets: Vec<String>,
+    /// Masks, frame lists and the symmetric set.
+    pub data: EvalData,
+}
+
+/// The data-side choices of an evaluation (all default to the layout's protocol).
+#[derive(Debug, Clone, Default)]
+pub struct EvalData {
+    /// Predicted masks instead of the layout's (`--masks`); `None` = the layout's masks.
+    pub masks: Option<std::sync::Arc<dyn MaskProvider>>,
+    /// YCB-Video: the frame list to score (`--keyframes keyframe.txt`).
+    pub keyframes: Option<PathBuf>,
+    /// YCB-Video: the symmetric classes of the tables (`--ycb-symmetric`).
+    pub ycb_symmetric: YcbSymmetric,
+}
+
+/// A source of predicted instance masks (`--masks`): BOP detections, a folder of masks, YCB-Video
+/// label images.
+pub trait MaskProvider: std::fmt::Debug + Send + Sync {
+    /// The mask of object `key.obj_id` in image `(key.scene_id, key.im_id)` of size
+    /// `width`×`height`, or `None` when the source has no detection of it (a failure).
+    fn mask(&self, key: &InstanceRef, width: u32, height: u32) -> AppResult<Option<Mask>>;
+    /// One line for the tables: which masks these are.
+    fn describe(&self) -> String;
+}
+
+/// One scored GT instance: its key as results files name it and its id in the dataset.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EvalInstance {
+    /// `(scene_id, im_id, gt_idx, obj_id)`.
+    pub key: InstanceRef,
+    /// The instance in the dataset.
+    pub id: InstanceId,
+}
+
+impl EvalInstance {
+    fn of(id: InstanceId) -> Self {
+        let (scene_id, im_id, gt_idx, obj_id) = DatasetSource::instance_key(&id);
+        Self {
+            key: InstanceRef {
+                scene_id,
+                im_id,
+                gt_idx,
+                obj_id,
+            },
+            id,
+        }
+    }
 }
 
 /// Progress of an evaluation.
@@ -130,6 +193,10 @@ pub enum EvalEvent {
 pub struct EvalReport {
     /// The dataset root.
     pub root: PathBuf,
+    /// The detected layout.
+    pub layout: Layout,
+    /// Which masks the estimates used (also `masks` in `table.json`).
+    pub masks: String,
     /// Whether the BOP19 targets selected the instances.
     pub used_targets: bool,
     /// GT instances scored.
@@ -169,17 +236,24 @@ pub struct NoEstimate {
 
 impl NoEstimate {
     fn new(inst: &InstanceRef, e: &AppError) -> Self {
+        Self::reason(inst, e.to_string().replace('\n', " "))
+    }
+
+    fn reason(inst: &InstanceRef, reason: String) -> Self {
         Self {
             scene_id: inst.scene_id,
             im_id: inst.im_id,
             obj_id: inst.obj_id,
-            gt_idx: inst.gt_idx as u32,
-            reason: e.to_string().replace('\n', " "),
+            gt_idx: inst.gt_idx,
+            reason,
         }
     }
 }
 
-/// The scored GT instances: the BOP19 targets (unless `all`) or every instance of `split`.
+/// The scored GT instances of a BOP split: the BOP19 targets (unless `all`) or every instance.
+/// For a target with `inst_count` smaller than the number of GT instances of its object in its
+/// image, the `inst_count` most visible ones are taken (highest `visib_fract`, ties by GT index),
+/// as bop_toolkit does.
 pub fn gt_instances(
     ds: &BopDataset,
     split: &str,
@@ -201,40 +275,110 @@ pub fn gt_instances(
     }
     let mut out = Vec::new();
     for t in targets {
-        if let Some(list) = by_img.get(&(t.scene_id, t.im_id, t.obj_id)) {
-            out.extend(list.iter().take(t.inst_count as usize).copied());
+        let Some(list) = by_img.get(&(t.scene_id, t.im_id, t.obj_id)) else {
+            continue;
+        };
+        let mut ranked: Vec<(f64, InstanceRef)> = Vec::with_capacity(list.len());
+        if list.len() > t.inst_count as usize {
+            let scene = ds.scene(split, t.scene_id)?;
+            for i in list {
+                let vf = scene
+                    .gt_info
+                    .get(&i.im_id)
+                    .and_then(|l| l.get(i.gt_idx as usize))
+                    .map_or(0.0, |g| g.visib_fract);
+                ranked.push((vf, *i));
+            }
+            // Stable: equal visibility keeps the GT order.
+            ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
+        } else {
+            ranked.extend(list.iter().map(|i| (0.0, *i)));
         }
+        out.extend(ranked.into_iter().take(t.inst_count as usize).map(|r| r.1));
     }
     out.sort();
     out.dedup();
     Ok((out, true))
 }
 
-/// Evaluation models (points of `models_eval/` when present, else `models/`) of `obj_ids`.
-pub fn eval_models(ds: &BopDataset, obj_ids: &[u32]) -> AppResult<HashMap<u32, EvalModel>> {
+/// The scored instances of any layout: a BOP root's targets ([`gt_instances`]); every test
+/// instance of the other layouts.
+pub fn eval_instances(src: &DatasetSource, all: bool) -> AppResult<(Vec<EvalInstance>, bool)> {
+    match src.bop() {
+        Some(ds) => {
+            let split = src.test_split().to_string();
+            let (refs, used) = gt_instances(ds, &split, all)?;
+            Ok((
+                refs.into_iter()
+                    .map(|r| EvalInstance {
+                        key: r,
+                        id: InstanceId::Bop {
+                            split: split.clone(),
+                            scene_id: r.scene_id,
+                            im_id: r.im_id,
+                            gt_idx: r.gt_idx,
+                            obj_id: r.obj_id,
+                        },
+                    })
+                    .collect(),
+                used,
+            ))
+        }
+        None => Ok((
+            src.instances(Split::Test)?
+                .into_iter()
+                .map(EvalInstance::of)
+                .collect(),
+            false,
+        )),
+    }
+}
+
+/// Evaluation models of `obj_ids` ([`DatasetSource::eval_points`], the dataset's diameter and
+/// symmetric set).
+pub fn eval_models(src: &DatasetSource, obj_ids: &[u32]) -> AppResult<HashMap<u32, EvalModel>> {
     obj_ids
         .par_iter()
         .map(|&o| {
-            let p = if ds.model_eval_path(o).is_file() {
-                ds.model_eval_path(o)
-            } else {
-                ds.model_path(o)
-            };
-            let mesh = bipose_data::mesh::load_mesh(&p, 0.001)?;
-            let info = ds.models_info().get(&o).ok_or_else(|| AppError::Input {
-                what: "models_info.json".into(),
-                detail: format!("no entry for object {o}"),
+            let points = src.eval_points(o)?;
+            let m = EvalModel::new(points, src.diameter(o)?, src.is_symmetric(o)).map_err(|e| {
+                AppError::Input {
+                    what: format!("{} object {o}", src.root().display()),
+                    detail: e.to_string(),
+                }
             })?;
-            let m =
-                EvalModel::new(mesh.positions, info.diameter, ds.is_symmetric(o)).map_err(|e| {
-                    AppError::Input {
-                        what: p.display().to_string(),
-                        detail: e.to_string(),
-                    }
-                })?;
             Ok((o, m))
         })
         .collect()
+}
+
+/// The masks description of a layout's own masks.
+fn layout_masks(src: &DatasetSource, full: bool) -> String {
+    match src {
+        DatasetSource::Bop { .. } if full => "GT full masks (BOP mask/)".into(),
+        DatasetSource::Bop { .. } => "GT visible masks (BOP mask_visib/)".into(),
+        DatasetSource::Linemod { lmo: true, .. } => {
+            "GT masks of data/02/mask_all (BiCo-Net's LM-O protocol)".into()
+        }
+        DatasetSource::Linemod { .. } => {
+            "SegNet segmentation (segnet_results/, DenseFusion's LineMOD protocol)".into()
+        }
+        DatasetSource::Ycb { .. } => "GT label images (-label.png)".into(),
+    }
+}
+
+/// Opens the dataset of an evaluation through the front door.
+pub fn open_eval_source(opts: &EvalOptions, root: &Path) -> AppResult<DatasetSource> {
+    open_real(
+        root,
+        &OpenOptions {
+            name: opts.dataset.bop_name().map(str::to_string),
+            test_split: Some(opts.split.clone()),
+            full_masks: false,
+            test_list: opts.data.keyframes.clone(),
+            ycb_symmetric: opts.data.ycb_symmetric,
+        },
+    )
 }
 
 /// The dataset root of an evaluation: `bop:<dir>`, else `--root`, `$BIPOSE_DATA/<name>`, or the
@@ -268,13 +412,15 @@ pub fn eval_root(opts: &EvalOptions) -> AppResult<PathBuf> {
         name,
         bop_name: None,
         root: cfg_root,
-        kind: crate::dataset::DatasetKind::Bop,
+        kind: crate::dataset::DatasetKind::Real,
         train_splits: vec!["train".into()],
         test_split: opts.split.clone(),
         objects: vec![],
         mask: MaskKind::Visib,
         val_every: 0,
         min_visib_fract: 0.0,
+        augment: None,
+        ycb_symmetric: opts.data.ycb_symmetric,
         synth: None,
         frame_reuse: 1,
     };
@@ -326,11 +472,27 @@ pub fn run_with(
         });
     }
     let root = eval_root(opts)?;
-    let ds = match opts.dataset.bop_name() {
-        Some(n) => BopDataset::open_named(&root, n)?,
-        None => BopDataset::open(&root)?,
+    let src = open_eval_source(opts, &root)?;
+    if opts.data.keyframes.is_some() && src.layout() != Layout::YcbvOriginal {
+        return Err(AppError::Input {
+            what: "--keyframes".into(),
+            detail: format!(
+                "only for a YCB-Video original root; {} is {:?}",
+                root.display(),
+                src.layout()
+            ),
+        });
+    }
+    let masks = match &opts.data.masks {
+        Some(m) => m.describe(),
+        None => layout_masks(&src, false),
     };
-    let (mut insts, used_targets) = select_instances(opts, &ds, progress)?;
+    progress(&EvalEvent::Status(format!(
+        "{} ({:?} layout); masks: {masks}",
+        root.display(),
+        src.layout()
+    )));
+    let (mut insts, used_targets) = select_instances(opts, &src, progress)?;
     std::fs::create_dir_all(&opts.out).map_err(crate::run_dir::io_err(&opts.out))?;
     let mut files = Vec::new();
     let est = match &opts.results {
@@ -343,25 +505,46 @@ pub fn run_with(
                 ..Estimates::default()
             }
         }
-        None => checkpoint_estimates(opts, &ds, &mut insts, progress)?,
+        None => checkpoint_estimates(opts, &src, &mut insts, progress)?,
     };
     files.extend(est.files.iter().cloned());
-    let (records, results, obj_ids) = add_scores(opts, &ds, &insts, &est.list)?;
+    let (records, results, obj_ids) = add_scores(&src, &insts, &est.list)?;
     let table = build_table(&records, 0.1);
     let missing = results.iter().filter(|r| r.estimate.is_none()).count();
-    let bop19 = if bop.enabled {
-        bop19_step(opts, &root, &insts, &est.list, progress)
+    let keys: Vec<InstanceRef> = insts.iter().map(|i| i.key).collect();
+    let bop19 = if src.layout() != Layout::Bop {
+        Bop19Step {
+            skipped: Some(format!(
+                "BOP19 needs a BOP root; this is a {:?} root",
+                src.layout()
+            )),
+            ..Bop19Step::default()
+        }
+    } else if bop.enabled {
+        bop19_step(opts, &root, &keys, &est.list, progress)
     } else {
         Bop19Step {
             skipped: Some("turned off (--no-bop-ar)".into()),
             ..Bop19Step::default()
         }
     };
+    let about = Provenance {
+        layout: src.layout(),
+        masks: masks.clone(),
+        symmetric: obj_ids
+            .iter()
+            .copied()
+            .filter(|&o| src.is_symmetric(o))
+            .collect(),
+        used_targets,
+    };
     files.extend(write_outputs(
-        opts, &table, &bop19, &insts, &results, &records, &obj_ids, progress,
+        opts, &table, &bop19, &about, &keys, &results, &records, &obj_ids, progress,
     )?);
     Ok(EvalReport {
         root,
+        layout: src.layout(),
+        masks,
         used_targets,
         instances: insts.len(),
         missing,
@@ -378,12 +561,12 @@ pub fn run_with(
 /// Step 2: the scored GT instances (targets or all, `--object`), announced.
 fn select_instances(
     opts: &EvalOptions,
-    ds: &BopDataset,
+    src: &DatasetSource,
     progress: &mut dyn FnMut(&EvalEvent),
-) -> AppResult<(Vec<InstanceRef>, bool)> {
-    let (mut insts, used_targets) = gt_instances(ds, &opts.split, opts.all_instances)?;
+) -> AppResult<(Vec<EvalInstance>, bool)> {
+    let (mut insts, used_targets) = eval_instances(src, opts.all_instances)?;
     if !opts.objects.is_empty() {
-        insts.retain(|i| opts.objects.contains(&i.obj_id));
+        insts.retain(|i| opts.objects.contains(&i.key.obj_id));
         if insts.is_empty() {
             return Err(AppError::Input {
                 what: "--object".into(),
@@ -393,6 +576,12 @@ fn select_instances(
                 ),
             });
         }
+    }
+    if insts.is_empty() {
+        return Err(AppError::Input {
+            what: src.root().display().to_string(),
+            detail: format!("no GT instance to score in the test split `{}`", opts.split),
+        });
     }
     progress(&EvalEvent::Status(if used_targets {
         format!("scoring the {} GT instances listed in test_targets_bop19.json (BOP19 convention; --all-instances scores every GT instance)", insts.len())
@@ -419,8 +608,8 @@ struct Estimates {
 /// checkpoint's objects and `--limit`), written to `results.csv`.
 fn checkpoint_estimates(
     opts: &EvalOptions,
-    ds: &BopDataset,
-    insts: &mut Vec<InstanceRef>,
+    src: &DatasetSource,
+    insts: &mut Vec<EvalInstance>,
     progress: &mut dyn FnMut(&EvalEvent),
 ) -> AppResult<Estimates> {
     let mut no_estimates: Vec<NoEstimate> = Vec::new();
@@ -448,7 +637,7 @@ fn checkpoint_estimates(
     )?;
     let known: Vec<u32> = ck.objects.keys().copied().collect();
     let before = insts.len();
-    insts.retain(|i| known.contains(&i.obj_id));
+    insts.retain(|i| known.contains(&i.key.obj_id));
     if insts.len() < before {
         progress(&EvalEvent::Status(format!("{} of {before} instances are of objects the checkpoint lacks ({known:?}); scoring the other {}", before - insts.len(), insts.len())));
     }
@@ -473,8 +662,8 @@ fn checkpoint_estimates(
     let mut fine_models = HashMap::new();
     if fine_pre.is_some() {
         for &o in ck.objects.keys() {
-            if insts.iter().any(|i| i.obj_id == o) {
-                fine_models.insert(o, ds.load_object_model(o, icp_points, MODEL_SEED)?);
+            if insts.iter().any(|i| i.key.obj_id == o) {
+                fine_models.insert(o, src.object_model(o, icp_points, MODEL_SEED)?);
             }
         }
     }
@@ -486,25 +675,32 @@ fn checkpoint_estimates(
         store,
         register: use_icp,
     };
+    let masks = opts.data.masks.as_deref();
     for chunk in insts.chunks(16) {
         let part: Vec<AppResult<Result<(InstanceRef, BopEstimate, f64), NoEstimate>>> = chunk
             .par_iter()
-            .map(|inst| {
+            .map(|ei| {
+                let inst = &ei.key;
                 let t0 = Instant::now();
                 let seed = crate::dataset::sample_seed(
                     0,
                     inst.scene_id as u64,
                     ((inst.im_id as u64) << 16) | inst.gt_idx as u64,
                 );
-                let (s, fine_s) = match bop_samples(
-                    ds,
-                    &opts.split,
-                    inst,
-                    MaskKind::Visib,
-                    &pre,
-                    fine_pre.as_ref(),
-                    seed,
-                ) {
+                let raw = src.load_instance(&ei.id)?;
+                let mask = match masks {
+                    None => None,
+                    Some(p) => match p.mask(inst, raw.frame.width, raw.frame.height)? {
+                        Some(m) => Some(m),
+                        None => {
+                            return Ok(Err(NoEstimate::reason(
+                                inst,
+                                "no detection of this object in this image".into(),
+                            )))
+                        }
+                    },
+                };
+                let (s, fine_s) = match real_samples(&raw, mask, &pre, fine_pre.as_ref(), seed) {
                     Ok(s) => s,
                     Err(e @ AppError::Data(DataError::EmptyMask { .. })) => {
                         return Ok(Err(NoEstimate::new(inst, &e)))
@@ -574,36 +770,38 @@ fn checkpoint_estimates(
 /// Step 4: ADD / ADD-S of every scored instance (its best-matching estimate or none), the
 /// per-instance records, and the scored object ids.
 fn add_scores(
-    opts: &EvalOptions,
-    ds: &BopDataset,
-    insts: &[InstanceRef],
+    src: &DatasetSource,
+    insts: &[EvalInstance],
     estimates: &[BopEstimate],
 ) -> AppResult<(Vec<ObjectRecord>, Vec<InstanceResult>, Vec<u32>)> {
     let gts: Vec<GtInstance> = insts
-        .iter()
+        .par_iter()
         .map(|i| {
-            let scene = ds.scene(&opts.split, i.scene_id)?;
-            let pose = scene
-                .pose(i.im_id, i.gt_idx as usize)
-                .ok_or_else(|| AppError::Input {
-                    what: "scene_gt.json".into(),
-                    detail: format!("no pose for {i:?}"),
-                })?;
             Ok(GtInstance {
-                scene_id: i.scene_id,
-                im_id: i.im_id,
-                obj_id: i.obj_id,
-                pose,
+                scene_id: i.key.scene_id,
+                im_id: i.key.im_id,
+                obj_id: i.key.obj_id,
+                pose: src.gt_pose(&i.id)?,
             })
         })
         .collect::<AppResult<_>>()?;
-    let mut obj_ids: Vec<u32> = insts.iter().map(|i| i.obj_id).collect();
+    let mut obj_ids: Vec<u32> = insts.iter().map(|i| i.key.obj_id).collect();
     obj_ids.sort_unstable();
     obj_ids.dedup();
-    let models = eval_models(ds, &obj_ids)?;
+    let models = eval_models(src, &obj_ids)?;
     let results: Vec<InstanceResult> = evaluate(&gts, estimates, &models)?;
     let records: Vec<ObjectRecord> = results.iter().map(|r| r.record).collect();
     Ok((records, results, obj_ids))
+}
+
+/// What `table.json` says about how the numbers were made.
+#[derive(Debug, Clone, Serialize)]
+struct Provenance {
+    layout: Layout,
+    masks: String,
+    /// The objects scored with ADD-S.
+    symmetric: Vec<u32>,
+    used_targets: bool,
 }
 
 /// Step 5: the BOP19 score of `estimates` over the targets of the scored instances
@@ -698,6 +896,7 @@ fn write_outputs(
     opts: &EvalOptions,
     table: &Table,
     bop19: &Bop19Step,
+    about: &Provenance,
     insts: &[InstanceRef],
     results: &[InstanceResult],
     records: &[ObjectRecord],
@@ -719,11 +918,29 @@ fn write_outputs(
             })?,
         );
         obj.insert("bop19_skipped".into(), serde_json::json!(bop19.skipped));
+        obj.insert(
+            "data".into(),
+            serde_json::to_value(about).map_err(|e| AppError::Json {
+                path: tj.clone(),
+                detail: e.to_string(),
+            })?,
+        );
     }
     write_json(&tj, &tv)?;
     files.push(tj);
     let tm = opts.out.join("table.md");
-    let mut md = table.to_markdown();
+    let mut md = format!(
+        "{:?} layout; masks: {}; symmetric (ADD-S): {:?}; {}\n\n",
+        about.layout,
+        about.masks,
+        about.symmetric,
+        if about.used_targets {
+            "instances: test_targets_bop19.json"
+        } else {
+            "instances: every GT instance of the test split"
+        }
+    );
+    md.push_str(&table.to_markdown());
     match (&bop19.outcome, &bop19.skipped) {
         (Some(out), _) => md.push_str(&bop19_text(out)),
         (None, Some(why)) => md.push_str(&format!("\nBOP19 AR not computed: {why}\n")),

@@ -9,6 +9,11 @@
 //! [`crate::infer()`] gives the camera-frame pose. Output ([`InferOutput`]): `R` (row-major), `t` in
 //! mm, the quaternion (w, x, y, z), a confidence score and the milliseconds of each stage.
 //!
+//! Or, instead of the files, one instance of a dataset (`--dataset NAME --root DIR --instance
+//! SCENE/IMAGE` with `--object`), read through the front door ([`crate::dataset::open_real`]) in
+//! any layout, with the layout's mask (or `--masks`); then the GT is known, and the output also
+//! gives the rotation and translation errors against it.
+//!
 //! The score is `1 / (1 + s/10°)` with `s` the mean angle between the fused candidates and the
 //! result ([`crate::estimate::confidence`]): 1 when every candidate agrees, ½ at 10° of spread.
 
@@ -20,7 +25,7 @@ use crate::run_dir::{load_checkpoint, read_json};
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
 use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
-use bipose_geom::CameraIntrinsics;
+use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use bipose_model::network::{ModelCache, ModelInput};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
@@ -36,19 +41,40 @@ pub enum Region {
     BBox([i64; 4]),
 }
 
+/// Where the RGB-D frame and the object's region come from.
+#[derive(Debug, Clone)]
+pub enum InferInput {
+    /// Files.
+    Files {
+        /// Colour image.
+        rgb: PathBuf,
+        /// 16-bit depth PNG.
+        depth: PathBuf,
+        /// The object's region.
+        region: Region,
+        /// BOP `camera.json`.
+        camera: PathBuf,
+    },
+    /// One instance of a dataset (the object is `--object`).
+    Dataset {
+        /// The dataset root (any layout).
+        root: PathBuf,
+        /// The dataset's name (`linemod`, `occ-linemod`, `ycbv`, ...), `None` = the folder's.
+        name: Option<String>,
+        /// `(scene_id, im_id)` as results files name them.
+        image: (u32, u32),
+        /// Predicted masks instead of the layout's.
+        masks: Option<std::sync::Arc<dyn crate::eval::MaskProvider>>,
+    },
+}
+
 /// What `bipose infer` was asked to do.
 #[derive(Debug, Clone)]
 pub struct InferOptions {
     /// Run folder or checkpoint folder.
     pub checkpoint: PathBuf,
-    /// Colour image.
-    pub rgb: PathBuf,
-    /// 16-bit depth PNG.
-    pub depth: PathBuf,
-    /// The object's region.
-    pub region: Region,
-    /// BOP `camera.json`.
-    pub camera: PathBuf,
+    /// The frame and the object's region.
+    pub input: InferInput,
     /// Object id (class of the network).
     pub object: Option<u32>,
     /// A mesh in mm to use instead of the checkpoint's stored model points (and, sampled with
@@ -105,6 +131,17 @@ pub struct InferOutput {
     pub ms: StageMs,
     /// The overlay written, if any.
     pub overlay: Option<PathBuf>,
+    /// Against the GT, when the input is a dataset instance.
+    pub gt_error: Option<GtError>,
+}
+
+/// The errors of an estimate against the GT pose.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct GtError {
+    /// Rotation error, degrees.
+    pub re_deg: f64,
+    /// Translation error, mm.
+    pub te_mm: f64,
 }
 
 /// Parses `x,y,w,h`.
@@ -183,47 +220,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
         ),
     };
     let t0 = Instant::now();
-    let cam: CameraJson = read_json(&opts.camera)?;
-    let rgb = load_rgb(&opts.rgb)?;
-    let (depth, w, h) = load_depth_mm(&opts.depth, cam.depth_scale)?;
-    if (w, h) != rgb.dimensions() {
-        return Err(AppError::Input {
-            what: "--depth".into(),
-            detail: format!(
-                "{}: {w}×{h}, the colour image is {}×{}",
-                opts.depth.display(),
-                rgb.width(),
-                rgb.height()
-            ),
-        });
-    }
-    let camera = CameraIntrinsics {
-        fx: cam.fx,
-        fy: cam.fy,
-        cx: cam.cx,
-        cy: cam.cy,
-        width: w,
-        height: h,
-    };
-    let frame = Frame::new(rgb, depth, camera)?;
-    let (mask, bbox) = match &opts.region {
-        Region::Mask(p) => {
-            let m = load_mask(p, MaskRule::NonZero)?;
-            if (m.width, m.height) != (w, h) {
-                return Err(AppError::Input {
-                    what: "--mask".into(),
-                    detail: format!(
-                        "{}: {}×{}, the image is {w}×{h}",
-                        p.display(),
-                        m.width,
-                        m.height
-                    ),
-                });
-            }
-            (m, None)
-        }
-        Region::BBox(b) => (bbox_mask(*b, w, h), Some(*b)),
-    };
+    let (frame, mask, bbox, gt) = load_input(&opts.input, obj_id)?;
     let load_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = Instant::now();
     let info = ObjectInfo {
@@ -321,7 +318,108 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             total: t_all.elapsed().as_secs_f64() * 1e3,
         },
         overlay,
+        gt_error: gt.map(|g| GtError {
+            re_deg: bipose_geom::rotation::rotation_error_deg(&pose.cam_r_model, &g.cam_r_model),
+            te_mm: (pose.cam_t_model - g.cam_t_model).norm() * 1000.0,
+        }),
     })
+}
+
+/// The frame, the object's mask, the crop box (for `--bbox`) and the GT pose (a dataset
+/// instance) of an input.
+fn load_input(
+    input: &InferInput,
+    obj_id: u32,
+) -> AppResult<(Frame, Mask, Option<[i64; 4]>, Option<ModelToCamera>)> {
+    match input {
+        InferInput::Files {
+            rgb,
+            depth,
+            region,
+            camera,
+        } => {
+            let cam: CameraJson = read_json(camera)?;
+            let rgb_img = load_rgb(rgb)?;
+            let (depth_mm, w, h) = load_depth_mm(depth, cam.depth_scale)?;
+            if (w, h) != rgb_img.dimensions() {
+                return Err(AppError::Input {
+                    what: "--depth".into(),
+                    detail: format!(
+                        "{}: {w}×{h}, the colour image is {}×{}",
+                        depth.display(),
+                        rgb_img.width(),
+                        rgb_img.height()
+                    ),
+                });
+            }
+            let camera = CameraIntrinsics {
+                fx: cam.fx,
+                fy: cam.fy,
+                cx: cam.cx,
+                cy: cam.cy,
+                width: w,
+                height: h,
+            };
+            let frame = Frame::new(rgb_img, depth_mm, camera)?;
+            let (mask, bbox) = match region {
+                Region::Mask(p) => {
+                    let m = load_mask(p, MaskRule::NonZero)?;
+                    if (m.width, m.height) != (w, h) {
+                        return Err(AppError::Input {
+                            what: "--mask".into(),
+                            detail: format!(
+                                "{}: {}×{}, the image is {w}×{h}",
+                                p.display(),
+                                m.width,
+                                m.height
+                            ),
+                        });
+                    }
+                    (m, None)
+                }
+                Region::BBox(b) => (bbox_mask(*b, w, h), Some(*b)),
+            };
+            Ok((frame, mask, bbox, None))
+        }
+        InferInput::Dataset {
+            root,
+            name,
+            image,
+            masks,
+        } => {
+            let src = crate::dataset::open_real(
+                root,
+                &crate::dataset::OpenOptions {
+                    name: name.clone(),
+                    ..Default::default()
+                },
+            )?;
+            let id = src.find_instance(image.0, image.1, obj_id)?;
+            let raw = src.load_instance(&id)?;
+            let mask = match masks {
+                None => raw.mask,
+                Some(p) => {
+                    let key = bipose_data::InstanceRef {
+                        scene_id: image.0,
+                        im_id: image.1,
+                        gt_idx: 0,
+                        obj_id,
+                    };
+                    p.mask(&key, raw.frame.width, raw.frame.height)?
+                        .ok_or_else(|| AppError::Input {
+                            what: "--masks".into(),
+                            detail: format!(
+                                "{} has no detection of object {obj_id} in scene {} image {}",
+                                p.describe(),
+                                image.0,
+                                image.1
+                            ),
+                        })?
+                }
+            };
+            Ok((raw.frame, mask, raw.info.bbox, raw.gt))
+        }
+    }
 }
 
 #[cfg(test)]

@@ -17,18 +17,28 @@
 //!   or another image (resized to the frame).
 //! - **Occluders**: the masked RGB of other samples pasted at a random offset;
 //!   the covered pixels leave the target's mask.
+//! - **Cut-outs** ([`random_cutouts`]): rectangles inside the target's box,
+//!   each up to `cutout_max_frac` of the box's sides, filled with random
+//!   colour and no depth, and removed from the target's mask (an occluder
+//!   without a source image).
+//!
+//! [`AugmentConfig`] is a serde config (`dataset.augment` of a run config);
+//! every key has the default of [`AugmentConfig::default`], and the background
+//! images are not part of it (they are given in code).
 
 use bipose_geom::ModelToCamera;
 use image::RgbImage;
 use nalgebra::{Rotation3, Vector3};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
 
 use crate::frame::{Frame, Mask};
 use crate::sample::Sample;
 
 /// ColorJitter strengths.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ColorJitter {
     /// Brightness factor range ±.
     pub brightness: f32,
@@ -64,7 +74,8 @@ pub enum Background {
 }
 
 /// Augmentation switches and strengths.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct AugmentConfig {
     /// Master switch: `false` leaves everything unchanged.
     pub enabled: bool,
@@ -80,10 +91,15 @@ pub struct AugmentConfig {
     pub depth_noise_mm: f32,
     /// Fraction of valid depth pixels set missing (0 = off).
     pub depth_dropout: f32,
-    /// Background replacement.
+    /// Background replacement (set in code; not part of the serde config).
+    #[serde(skip)]
     pub background: Background,
     /// Number of occluders pasted from other samples (0 = off; LM-O 3).
     pub occluders: usize,
+    /// Random cut-outs per sample ([`random_cutouts`]; 0 = off).
+    pub cutouts: usize,
+    /// Largest cut-out side as a fraction of the target box's side (0..=1).
+    pub cutout_max_frac: f64,
 }
 
 impl Default for AugmentConfig {
@@ -100,6 +116,8 @@ impl Default for AugmentConfig {
             depth_dropout: 0.0,
             background: Background::Keep,
             occluders: 0,
+            cutouts: 0,
+            cutout_max_frac: 0.3,
         }
     }
 }
@@ -112,6 +130,123 @@ impl AugmentConfig {
             ..Self::default()
         }
     }
+
+    /// The real-data training recipe of the shipped configs: the LineMOD
+    /// recipe ([`AugmentConfig::default`]) plus depth noise (σ 1 mm, 2 %
+    /// dropout) and one cut-out of up to 30 % of the box's sides.
+    pub fn real_data() -> Self {
+        Self {
+            depth_noise_mm: 1.0,
+            depth_dropout: 0.02,
+            cutouts: 1,
+            ..Self::default()
+        }
+    }
+
+    /// Checks the ranges; the error names the key (`dataset.augment.<key>`).
+    pub fn validate(&self) -> Result<(), crate::error::DataError> {
+        let bad = |key: &str, detail: String| {
+            Err(crate::error::DataError::invalid(
+                format!("dataset.augment.{key}"),
+                detail,
+            ))
+        };
+        let finite_nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        if !finite_nonneg(self.pose_rot_deg) || self.pose_rot_deg > 180.0 {
+            return bad(
+                "pose_rot_deg",
+                format!("must be in [0, 180], got {}", self.pose_rot_deg),
+            );
+        }
+        if !finite_nonneg(self.pose_trans_m) || self.pose_trans_m > 1.0 {
+            return bad(
+                "pose_trans_m",
+                format!("must be in [0, 1] m, got {}", self.pose_trans_m),
+            );
+        }
+        if !finite_nonneg(self.depth_noise_mm as f64) || self.depth_noise_mm > 100.0 {
+            return bad(
+                "depth_noise_mm",
+                format!("must be in [0, 100], got {}", self.depth_noise_mm),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.depth_dropout) {
+            return bad(
+                "depth_dropout",
+                format!("must be in [0, 1], got {}", self.depth_dropout),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.cutout_max_frac) {
+            return bad(
+                "cutout_max_frac",
+                format!("must be in [0, 1], got {}", self.cutout_max_frac),
+            );
+        }
+        if self.bbox_jitter_px < 0 || self.bbox_jitter_px > 1000 {
+            return bad(
+                "bbox_jitter_px",
+                format!("must be in 0..=1000, got {}", self.bbox_jitter_px),
+            );
+        }
+        if self.cutouts > 64 || self.occluders > 64 {
+            return bad("cutouts", "at most 64 cut-outs and 64 occluders".into());
+        }
+        if let Some(cj) = &self.color_jitter {
+            let ok = |v: f32| v.is_finite() && (0.0..=1.0).contains(&v);
+            if !(ok(cj.brightness)
+                && ok(cj.contrast)
+                && ok(cj.saturation)
+                && ok(cj.hue)
+                && cj.hue <= 0.5)
+            {
+                return bad(
+                    "color_jitter",
+                    "each strength must be in [0, 1] (hue ≤ 0.5)".into(),
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Paints `n` random rectangles inside the mask's box with random colours,
+/// clears their depth and removes them from `mask` (module doc). Each side
+/// is uniform in `[1, max_frac · box side]` pixels. Returns the mask pixels
+/// removed. Nothing happens on an empty mask.
+pub fn random_cutouts(
+    frame: &mut Frame,
+    mask: &mut Mask,
+    n: usize,
+    max_frac: f64,
+    rng: &mut impl Rng,
+) -> usize {
+    let Some([bx, by, bw, bh]) = mask.bbox() else {
+        return 0;
+    };
+    let (w, h) = (frame.width as i64, frame.height as i64);
+    let mut removed = 0;
+    for _ in 0..n {
+        let cw = ((bw as f64 * max_frac).floor() as i64).max(1);
+        let ch = ((bh as f64 * max_frac).floor() as i64).max(1);
+        let (cw, ch) = (rng.random_range(1..=cw), rng.random_range(1..=ch));
+        let x0 = bx + rng.random_range(0..bw.max(1));
+        let y0 = by + rng.random_range(0..bh.max(1));
+        let colour = image::Rgb([rng.random(), rng.random(), rng.random()]);
+        for v in y0.max(0)..(y0 + ch).min(h) {
+            for u in x0.max(0)..(x0 + cw).min(w) {
+                frame.rgb.put_pixel(u as u32, v as u32, colour);
+                let i = (v * w + u) as usize;
+                if let Some(d) = frame.depth_mm.get_mut(i) {
+                    *d = 0.0;
+                }
+                if mask.pixels[i] {
+                    mask.pixels[i] = false;
+                    removed += 1;
+                }
+            }
+        }
+    }
+    removed
 }
 
 fn factor(rng: &mut impl Rng, x: f32) -> f32 {
@@ -370,8 +505,8 @@ pub fn augment_pose(sample: &mut Sample, rot_deg: f64, trans_m: f64, rng: &mut i
     sample.gt = Some(new_gt);
 }
 
-/// The image-level augmentations in order: background, occluders, colour
-/// jitter, depth noise; returns the jittered bbox (when given). The caller
+/// The image-level augmentations in order: background, occluders, cut-outs,
+/// colour jitter, depth noise; returns the jittered bbox (when given). The caller
 /// then runs [`crate::preprocess::make_sample`] and [`augment_pose`].
 pub fn augment_frame(
     frame: &mut Frame,
@@ -391,6 +526,9 @@ pub fn augment_frame(
         let chosen: Vec<(RgbImage, Mask)> =
             picks.into_iter().map(|i| occluders[i].clone()).collect();
         paste_occluders(frame, mask, &chosen, rng);
+    }
+    if cfg.cutouts > 0 {
+        random_cutouts(frame, mask, cfg.cutouts, cfg.cutout_max_frac, rng);
     }
     if let Some(cj) = &cfg.color_jitter {
         color_jitter(&mut frame.rgb, cj, rng);

@@ -45,4 +45,7 @@ pub use mesh::Mesh;
 pub use prefetch::{item_rng, Prefetcher};
 pub use preprocess::{make_sample, NormalSource, ObjectInfo, PreprocessConfig};
 pub use sample::{ObjectModel, Sample, SampleOrigin};
-pub use source::{DatasetConfig, DatasetSource, InstanceId, Layout, RawInstance, Split};
+pub use source::{
+    ycb_entry_ids, DatasetConfig, DatasetSource, InstanceId, Layout, RawInstance, Split,
+    YcbSymmetric,
+};

@@ -48,6 +48,44 @@ pub enum Layout {
     YcbvOriginal,
 }
 
+/// Which YCB-Video classes count as symmetric (scored with ADD-S).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum YcbSymmetric {
+    /// PoseCNN's five classes (024_bowl, 036_wood_block, 051_large_clamp,
+    /// 052_extra_large_clamp, 061_foam_brick = 13, 16, 19, 20, 21): the
+    /// literature's YCB-V tables (PoseCNN, DenseFusion, BiCo-Net).
+    #[default]
+    Posecnn,
+    /// BOP's list ([`crate::bop::known_symmetric_ids`] of `ycbv`:
+    /// 1, 13, 14, 16, 18, 19, 20, 21).
+    Bop,
+}
+
+impl YcbSymmetric {
+    /// The 1-based class ids of the set.
+    pub fn ids(self) -> Vec<u32> {
+        match self {
+            YcbSymmetric::Posecnn => DENSEFUSION_SYMMETRIC_CLASSES.to_vec(),
+            YcbSymmetric::Bop => crate::bop::known_symmetric_ids("ycbv")
+                .map(<[u32]>::to_vec)
+                .unwrap_or_default(),
+        }
+    }
+
+    /// Parses `posecnn` or `bop`.
+    pub fn parse(s: &str) -> Result<Self, DataError> {
+        match s {
+            "posecnn" => Ok(Self::Posecnn),
+            "bop" => Ok(Self::Bop),
+            other => Err(DataError::invalid(
+                "YCB-V symmetric set",
+                format!("`{other}` (expected posecnn or bop)"),
+            )),
+        }
+    }
+}
+
 /// A dataset to open.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DatasetConfig {
@@ -63,10 +101,40 @@ pub struct DatasetConfig {
     /// BOP split used for testing (default `test`).
     #[serde(default)]
     pub test_split: Option<String>,
+    /// BOP: the full silhouette `mask/` instead of `mask_visib/`.
+    #[serde(default)]
+    pub full_masks: bool,
+    /// YCB-Video: a frame list that replaces the default test list, e.g. the
+    /// toolbox's `keyframe.txt` (lines `0048/000001`).
+    #[serde(default)]
+    pub test_list: Option<PathBuf>,
+    /// YCB-Video (either layout; a BOP root named `ycbv`): which classes are
+    /// symmetric. The BOP19 score keeps `models_info.json`'s symmetries.
+    #[serde(default)]
+    pub ycb_symmetric: YcbSymmetric,
 }
 
-/// Detects the layout of `root` (see the module doc).
+/// Whether `dir` holds a `*-meta.mat` file.
+fn has_meta_mat(dir: &Path) -> bool {
+    crate::bop::list_dir(dir)
+        .map(|l| {
+            l.iter().any(|p| {
+                p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().ends_with("-meta.mat"))
+            })
+        })
+        .unwrap_or(false)
+}
+
+/// Detects the layout of `root` (see the module doc). The error says what
+/// was looked for, for each layout, and where.
 pub fn detect_layout(root: &Path) -> Result<Layout, DataError> {
+    if !root.is_dir() {
+        return Err(DataError::Missing {
+            path: root.to_path_buf(),
+            what: "dataset folder".into(),
+        });
+    }
     let has_bop_cam = root.join("camera.json").is_file()
         || crate::bop::list_dir(root)
             .map(|l| {
@@ -79,18 +147,24 @@ pub fn detect_layout(root: &Path) -> Result<Layout, DataError> {
     if has_bop_cam && root.join("models/models_info.json").is_file() {
         return Ok(Layout::Bop);
     }
-    if root.join("data").is_dir() && root.join("models/models_info.yml").is_file() {
+    let data = root.join("data");
+    if data.is_dir() && root.join("models/models_info.yml").is_file() {
         return Ok(Layout::Densefusion);
     }
-    if root.join("classes.txt").is_file()
-        || root.join("image_sets").is_dir()
-        || root.join("data").is_dir()
-    {
+    let ycb_frames = data.is_dir()
+        && (has_meta_mat(&data)
+            || crate::bop::list_dir(&data)
+                .map(|l| l.iter().any(|p| p.is_dir() && has_meta_mat(p)))
+                .unwrap_or(false));
+    if root.join("classes.txt").is_file() || root.join("image_sets").is_dir() || ycb_frames {
         return Ok(Layout::YcbvOriginal);
     }
     Err(DataError::Missing {
         path: root.to_path_buf(),
-        what: "a BOP, Linemod_preprocessed or YCB-Video layout".into(),
+        what: "a dataset layout: camera.json + models/models_info.json (BOP), \
+               data/ + models/models_info.yml (DenseFusion Linemod_preprocessed), \
+               or classes.txt / image_sets/ / data/[NNNN/]NNNNNN-meta.mat (YCB-Video)"
+            .into(),
     })
 }
 
@@ -131,6 +205,9 @@ impl DatasetConfig {
             layout,
             train_split: None,
             test_split: None,
+            full_masks: false,
+            test_list: None,
+            ycb_symmetric: YcbSymmetric::default(),
         })
     }
 }
@@ -218,6 +295,10 @@ pub enum DatasetSource {
         train_split: String,
         /// Test split folder.
         test_split: String,
+        /// `mask/` instead of `mask_visib/`.
+        full_masks: bool,
+        /// The symmetric ids when they replace BOP's (YCB-V: [`YcbSymmetric`]).
+        symmetric: Option<Vec<u32>>,
     },
     /// DenseFusion `Linemod_preprocessed` (LineMOD, or LM-O when `lmo`).
     Linemod {
@@ -230,10 +311,69 @@ pub enum DatasetSource {
     Ycb {
         /// The dataset.
         ds: YcbVideo,
+        /// The symmetric classes (1-based).
+        symmetric: Vec<u32>,
+        /// A test frame list replacing the default one (keyframes).
+        test_list: Option<PathBuf>,
     },
 }
 
-fn ycb_list(root: &Path, split: Split) -> Result<Vec<String>, DataError> {
+/// Normalises a list entry: `0048/000001` (the toolbox's `image_sets` form) →
+/// `data/0048/000001`; entries that already start with `data` are kept.
+fn ycb_entry(e: String) -> String {
+    if e.starts_with("data") {
+        e
+    } else {
+        format!("data/{e}")
+    }
+}
+
+/// Every `*-meta.mat` frame under `root/data` (one level of video folders, or
+/// flat), as list entries, sorted: the test list of a root without list files.
+fn ycb_scan(root: &Path) -> Result<Vec<String>, DataError> {
+    let data = root.join("data");
+    let mut out = Vec::new();
+    let mut push = |dir: &Path, prefix: &str| -> Result<(), DataError> {
+        for p in crate::bop::list_dir(dir)? {
+            let name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            if let Some(stem) = name.strip_suffix("-meta.mat") {
+                out.push(format!("{prefix}{stem}"));
+            }
+        }
+        Ok(())
+    };
+    if data.is_dir() {
+        push(&data, "data/")?;
+        for p in crate::bop::list_dir(&data)? {
+            if p.is_dir() {
+                let v = p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                push(&p, &format!("data/{v}/"))?;
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Parses the (video, frame) numbers of a list entry (`data/0048/000001` →
+/// (48, 1); a flat `data/000001` → (0, 1)).
+pub fn ycb_entry_ids(entry: &str) -> (u32, u32) {
+    let mut parts = entry.trim_matches('/').rsplit('/');
+    let im = parts.next().and_then(|s| s.parse().ok()).unwrap_or(0);
+    let scene = parts.next().and_then(|s| s.parse().ok()).unwrap_or(0);
+    (scene, im)
+}
+
+fn ycb_list(root: &Path, split: Split, test_list: Option<&Path>) -> Result<Vec<String>, DataError> {
+    if let (Split::Test, Some(p)) = (split, test_list) {
+        return Ok(read_list(p)?.into_iter().map(ycb_entry).collect());
+    }
     let names: &[&str] = match split {
         Split::Train => &["train_data_list.txt", "image_sets/train.txt"],
         Split::Test => &["test_data_list.txt", "image_sets/keyframe.txt"],
@@ -241,18 +381,14 @@ fn ycb_list(root: &Path, split: Split) -> Result<Vec<String>, DataError> {
     for n in names {
         let p = root.join(n);
         if p.is_file() {
-            let list = read_list(&p)?;
             // image_sets lists are `0048/000001`: prefix data/.
-            return Ok(list
-                .into_iter()
-                .map(|e| {
-                    if e.starts_with("data") {
-                        e
-                    } else {
-                        format!("data/{e}")
-                    }
-                })
-                .collect());
+            return Ok(read_list(&p)?.into_iter().map(ycb_entry).collect());
+        }
+    }
+    if split == Split::Test {
+        let found = ycb_scan(root)?;
+        if !found.is_empty() {
+            return Ok(found);
         }
     }
     Err(DataError::Missing {
@@ -269,6 +405,8 @@ impl DatasetSource {
                 ds: BopDataset::open_named(&cfg.root, &cfg.name)?,
                 train_split: cfg.train_split.clone().unwrap_or_else(|| "train".into()),
                 test_split: cfg.test_split.clone().unwrap_or_else(|| "test".into()),
+                full_masks: cfg.full_masks,
+                symmetric: (cfg.name == "ycbv").then(|| cfg.ycb_symmetric.ids()),
             },
             Layout::Densefusion => DatasetSource::Linemod {
                 ds: LinemodPreprocessed::open(&cfg.root)?,
@@ -276,6 +414,8 @@ impl DatasetSource {
             },
             Layout::YcbvOriginal => DatasetSource::Ycb {
                 ds: YcbVideo::open(&cfg.root)?,
+                symmetric: cfg.ycb_symmetric.ids(),
+                test_list: cfg.test_list.clone(),
             },
         })
     }
@@ -286,16 +426,20 @@ impl DatasetSource {
             DatasetSource::Bop { ds, .. } => ds.object_ids(),
             DatasetSource::Linemod { lmo: true, .. } => LMO_OBJECTS.to_vec(),
             DatasetSource::Linemod { .. } => LINEMOD_OBJECTS.to_vec(),
-            DatasetSource::Ycb { ds } => (1..=ds.classes().len() as u32).collect(),
+            DatasetSource::Ycb { ds, .. } => (1..=ds.classes().len() as u32).collect(),
         }
     }
 
     /// Whether `obj` is symmetric.
     pub fn is_symmetric(&self, obj: u32) -> bool {
         match self {
+            DatasetSource::Bop {
+                symmetric: Some(ids),
+                ..
+            } => ids.contains(&obj),
             DatasetSource::Bop { ds, .. } => ds.is_symmetric(obj),
             DatasetSource::Linemod { .. } => LinemodPreprocessed::is_symmetric(obj),
-            DatasetSource::Ycb { .. } => DENSEFUSION_SYMMETRIC_CLASSES.contains(&obj),
+            DatasetSource::Ycb { symmetric, .. } => symmetric.contains(&obj),
         }
     }
 
@@ -313,16 +457,20 @@ impl DatasetSource {
                     got: "none".into(),
                 }),
             DatasetSource::Linemod { ds, .. } => ds.diameter(obj),
-            DatasetSource::Ycb { ds } => Ok(ds.model_points(obj)?.diameter()),
+            DatasetSource::Ycb { ds, .. } => Ok(ds.model_points(obj)?.diameter()),
         }
     }
 
     /// The model points of `obj` (`n` points, fixed by `seed`).
     pub fn object_model(&self, obj: u32, n: usize, seed: u64) -> Result<ObjectModel, DataError> {
         match self {
-            DatasetSource::Bop { ds, .. } => ds.load_object_model(obj, n, seed),
+            DatasetSource::Bop { ds, .. } => {
+                let mut m = ds.load_object_model(obj, n, seed)?;
+                m.symmetric = self.is_symmetric(obj);
+                Ok(m)
+            }
             DatasetSource::Linemod { ds, .. } => ds.load_object_model(obj, n, seed),
-            DatasetSource::Ycb { ds } => {
+            DatasetSource::Ycb { ds, .. } => {
                 let mesh = ds.model_points(obj)?;
                 let d = mesh.diameter();
                 crate::object_model::build_object_model(
@@ -344,6 +492,7 @@ impl DatasetSource {
                 ds,
                 train_split,
                 test_split,
+                ..
             } => {
                 let name = if split == Split::Train {
                     train_split
@@ -411,9 +560,9 @@ impl DatasetSource {
                 }
                 Ok(out)
             }
-            DatasetSource::Ycb { ds } => {
+            DatasetSource::Ycb { ds, test_list, .. } => {
                 let mut out = Vec::new();
-                for entry in ycb_list(ds.root(), split)? {
+                for entry in ycb_list(ds.root(), split, test_list.as_deref())? {
                     let meta = ds.meta(&entry)?;
                     for (k, &cls) in meta.cls_indexes.iter().enumerate() {
                         out.push(InstanceId::Ycb {
@@ -435,7 +584,7 @@ impl DatasetSource {
         let symmetric = self.is_symmetric(obj);
         match (self, id) {
             (
-                DatasetSource::Bop { ds, .. },
+                DatasetSource::Bop { ds, full_masks, .. },
                 InstanceId::Bop {
                     split,
                     scene_id,
@@ -446,7 +595,11 @@ impl DatasetSource {
             ) => {
                 let scene = ds.scene(split, *scene_id)?;
                 let frame = ds.load_frame(split, *scene_id, *im_id)?;
-                let mask = ds.load_mask_visib(split, *scene_id, *im_id, *gt_idx)?;
+                let mask = if *full_masks {
+                    ds.load_mask(split, *scene_id, *im_id, *gt_idx)?
+                } else {
+                    ds.load_mask_visib(split, *scene_id, *im_id, *gt_idx)?
+                };
                 let info = ObjectInfo {
                     obj_id: obj,
                     diameter,
@@ -499,11 +652,13 @@ impl DatasetSource {
                 } else {
                     ds.load_mask(*folder, *im_id)?
                 };
+                // The GT box crops training frames (DenseFusion); test crops come from
+                // the mask, as with predicted segmentation.
                 let info = ObjectInfo {
                     obj_id: obj,
                     diameter,
                     symmetric,
-                    bbox: Some(entry.obj_bb),
+                    bbox: (!*test).then_some(entry.obj_bb),
                     origin: SampleOrigin {
                         scene_id: *folder,
                         im_id: *im_id,
@@ -518,7 +673,7 @@ impl DatasetSource {
                 })
             }
             (
-                DatasetSource::Ycb { ds },
+                DatasetSource::Ycb { ds, .. },
                 InstanceId::Ycb {
                     entry,
                     inst_idx,
@@ -528,17 +683,7 @@ impl DatasetSource {
                 let f = ds.load_frame(entry)?;
                 let gt = f.meta.poses.get(*inst_idx as usize).copied();
                 let mask = f.class_mask(*cls);
-                let im_id = entry
-                    .rsplit('/')
-                    .next()
-                    .and_then(|s| s.parse().ok())
-                    .unwrap_or(0);
-                let scene_id = entry
-                    .split('/')
-                    .rev()
-                    .nth(1)
-                    .and_then(|s| s.parse().ok())
-                    .unwrap_or(0);
+                let (scene_id, im_id) = ycb_entry_ids(entry);
                 let info = ObjectInfo {
                     obj_id: *cls,
                     diameter,
@@ -589,6 +734,288 @@ impl DatasetSource {
             crate::augment::augment_pose(&mut s, acfg.pose_rot_deg, acfg.pose_trans_m, rng);
         }
         Ok(s)
+    }
+
+    /// The layout.
+    pub fn layout(&self) -> Layout {
+        match self {
+            DatasetSource::Bop { .. } => Layout::Bop,
+            DatasetSource::Linemod { .. } => Layout::Densefusion,
+            DatasetSource::Ycb { .. } => Layout::YcbvOriginal,
+        }
+    }
+
+    /// The root folder.
+    pub fn root(&self) -> &Path {
+        match self {
+            DatasetSource::Bop { ds, .. } => ds.root(),
+            DatasetSource::Linemod { ds, .. } => ds.root(),
+            DatasetSource::Ycb { ds, .. } => ds.root(),
+        }
+    }
+
+    /// The BOP dataset, for a BOP layout.
+    pub fn bop(&self) -> Option<&BopDataset> {
+        match self {
+            DatasetSource::Bop { ds, .. } => Some(ds),
+            _ => None,
+        }
+    }
+
+    /// The test split's folder name (BOP), or `test`.
+    pub fn test_split(&self) -> &str {
+        match self {
+            DatasetSource::Bop { test_split, .. } => test_split,
+            _ => "test",
+        }
+    }
+
+    /// The instances of several training splits: for BOP each named split
+    /// folder in turn (`train`, `train_pbr`, ...); the other layouts have one
+    /// training list each and take no split names (an error names the
+    /// layout when some are given other than `train`).
+    pub fn train_instances(&self, splits: &[String]) -> Result<Vec<InstanceId>, DataError> {
+        match self {
+            DatasetSource::Bop { ds, .. } => {
+                let known = ds.object_ids();
+                let mut out = Vec::new();
+                for name in splits {
+                    out.extend(
+                        ds.instances(name)?
+                            .into_iter()
+                            .filter(|i| known.contains(&i.obj_id))
+                            .map(|i| InstanceId::Bop {
+                                split: name.clone(),
+                                scene_id: i.scene_id,
+                                im_id: i.im_id,
+                                gt_idx: i.gt_idx,
+                                obj_id: i.obj_id,
+                            }),
+                    );
+                }
+                Ok(out)
+            }
+            _ => {
+                if let Some(other) = splits.iter().find(|s| s.as_str() != "train") {
+                    return Err(DataError::invalid(
+                        "dataset.train_splits",
+                        format!(
+                            "`{other}`: a {:?} root has one training list, `train` (--set 'dataset.train_splits=[\"train\"]')",
+                            self.layout()
+                        ),
+                    ));
+                }
+                self.instances(Split::Train)
+            }
+        }
+    }
+
+    /// `(scene_id, im_id, gt_idx, obj_id)` of an instance as results files
+    /// name it: BOP scene and image; LineMOD `data/NN` folder and frame;
+    /// YCB-Video video and frame ([`ycb_entry_ids`]).
+    pub fn instance_key(id: &InstanceId) -> (u32, u32, u32, u32) {
+        match id {
+            InstanceId::Bop {
+                scene_id,
+                im_id,
+                gt_idx,
+                obj_id,
+                ..
+            } => (*scene_id, *im_id, *gt_idx, *obj_id),
+            InstanceId::Linemod {
+                folder,
+                im_id,
+                gt_idx,
+                obj_id,
+                ..
+            } => (*folder, *im_id, *gt_idx, *obj_id),
+            InstanceId::Ycb {
+                entry,
+                inst_idx,
+                cls,
+            } => {
+                let (s, i) = ycb_entry_ids(entry);
+                (s, i, *inst_idx, *cls)
+            }
+        }
+    }
+
+    /// The instance of object `obj` in image `(scene, im)` as results files name it
+    /// ([`Self::instance_key`]; the first one when the image has several), found from the
+    /// annotation without listing the dataset. BOP: the test split; LineMOD: the sequence's
+    /// test mask (SegNet, or LM-O's `mask_all` in `data/02`); YCB-Video: `data/<scene:04>/<im:06>`,
+    /// or the flat `data/<im:06>` for scene 0.
+    pub fn find_instance(&self, scene: u32, im: u32, obj: u32) -> Result<InstanceId, DataError> {
+        let none = |path: PathBuf| DataError::Field {
+            path,
+            field: format!("image {im}"),
+            expected: format!("an instance of object {obj}"),
+            got: "none".into(),
+        };
+        match self {
+            DatasetSource::Bop { ds, test_split, .. } => {
+                let sc = ds.scene(test_split, scene)?;
+                let k = sc
+                    .gt
+                    .get(&im)
+                    .and_then(|l| l.iter().position(|e| e.obj_id == obj))
+                    .ok_or_else(|| none(sc.dir.join("scene_gt.json")))?;
+                Ok(InstanceId::Bop {
+                    split: test_split.clone(),
+                    scene_id: scene,
+                    im_id: im,
+                    gt_idx: k as u32,
+                    obj_id: obj,
+                })
+            }
+            DatasetSource::Linemod { ds, lmo } => {
+                let gt = ds.gt(scene)?;
+                let k = gt
+                    .get(&im)
+                    .and_then(|l| l.iter().position(|e| e.obj_id == obj))
+                    .ok_or_else(|| none(ds.root().join(format!("data/{scene:02}/gt.yml"))))?;
+                Ok(InstanceId::Linemod {
+                    folder: scene,
+                    im_id: im,
+                    gt_idx: k as u32,
+                    obj_id: obj,
+                    test: !*lmo || scene == 2,
+                })
+            }
+            DatasetSource::Ycb { ds, .. } => {
+                let entry = if scene == 0 {
+                    format!("data/{im:06}")
+                } else {
+                    format!("data/{scene:04}/{im:06}")
+                };
+                let meta = ds.meta(&entry)?;
+                let k = meta
+                    .cls_indexes
+                    .iter()
+                    .position(|&c| c == obj)
+                    .ok_or_else(|| none(ds.root().join(format!("{entry}-meta.mat"))))?;
+                Ok(InstanceId::Ycb {
+                    entry,
+                    inst_idx: k as u32,
+                    cls: obj,
+                })
+            }
+        }
+    }
+
+    /// The GT pose of an instance, read from the annotation only (no image).
+    pub fn gt_pose(&self, id: &InstanceId) -> Result<ModelToCamera, DataError> {
+        let missing = |path: PathBuf, field: String| DataError::Field {
+            path,
+            field,
+            expected: "a GT pose".into(),
+            got: "none".into(),
+        };
+        match (self, id) {
+            (
+                DatasetSource::Bop { ds, .. },
+                InstanceId::Bop {
+                    split,
+                    scene_id,
+                    im_id,
+                    gt_idx,
+                    ..
+                },
+            ) => ds
+                .scene(split, *scene_id)?
+                .pose(*im_id, *gt_idx as usize)
+                .ok_or_else(|| {
+                    missing(
+                        ds.root()
+                            .join(format!("{split}/{scene_id:06}/scene_gt.json")),
+                        format!("{im_id}[{gt_idx}]"),
+                    )
+                }),
+            (
+                DatasetSource::Linemod { ds, .. },
+                InstanceId::Linemod {
+                    folder,
+                    im_id,
+                    gt_idx,
+                    ..
+                },
+            ) => ds
+                .gt(*folder)?
+                .get(im_id)
+                .and_then(|l| l.get(*gt_idx as usize))
+                .map(|e| e.pose())
+                .ok_or_else(|| {
+                    missing(
+                        ds.root().join(format!("data/{folder:02}/gt.yml")),
+                        format!("{im_id}[{gt_idx}]"),
+                    )
+                }),
+            (
+                DatasetSource::Ycb { ds, .. },
+                InstanceId::Ycb {
+                    entry, inst_idx, ..
+                },
+            ) => ds
+                .meta(entry)?
+                .poses
+                .get(*inst_idx as usize)
+                .copied()
+                .ok_or_else(|| {
+                    missing(
+                        ds.root().join(format!("{entry}-meta.mat")),
+                        format!("poses[{inst_idx}]"),
+                    )
+                }),
+            _ => Err(DataError::invalid(
+                "instance",
+                format!("{id:?} does not belong to this dataset's layout"),
+            )),
+        }
+    }
+
+    /// The points ADD / ADD-S are computed on, metres: BOP `models_eval/`
+    /// (else `models/`) vertices, LineMOD `models/obj_NN.ply` vertices,
+    /// YCB-Video `points.xyz` (the points PoseCNN's and DenseFusion's
+    /// evaluation use).
+    pub fn eval_points(&self, obj: u32) -> Result<Vec<nalgebra::Vector3<f64>>, DataError> {
+        let mesh = match self {
+            DatasetSource::Bop { ds, .. } => {
+                let p = if ds.model_eval_path(obj).is_file() {
+                    ds.model_eval_path(obj)
+                } else {
+                    ds.model_path(obj)
+                };
+                crate::mesh::load_mesh(&p, 0.001)?
+            }
+            DatasetSource::Linemod { ds, .. } => {
+                crate::mesh::load_mesh(&ds.model_path(obj), 0.001)?
+            }
+            DatasetSource::Ycb { ds, .. } => ds.model_points(obj)?,
+        };
+        Ok(mesh.positions)
+    }
+
+    /// The visible fraction of a BOP instance (`scene_gt_info.json`); `None`
+    /// for the other layouts or when the file lacks the entry.
+    pub fn visib_fract(&self, id: &InstanceId) -> Result<Option<f64>, DataError> {
+        match (self, id) {
+            (
+                DatasetSource::Bop { ds, .. },
+                InstanceId::Bop {
+                    split,
+                    scene_id,
+                    im_id,
+                    gt_idx,
+                    ..
+                },
+            ) => Ok(ds
+                .scene(split, *scene_id)?
+                .gt_info
+                .get(im_id)
+                .and_then(|l| l.get(*gt_idx as usize))
+                .map(|i| i.visib_fract)),
+            _ => Ok(None),
+        }
     }
 
     /// Loads and preprocesses one instance (no augmentation).

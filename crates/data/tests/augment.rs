@@ -3,8 +3,8 @@
 #![allow(clippy::unwrap_used)]
 
 use bipose_data::augment::{
-    augment_frame, augment_pose, color_jitter, depth_noise, paste_occluders, replace_background,
-    AugmentConfig, Background, ColorJitter,
+    augment_frame, augment_pose, color_jitter, depth_noise, paste_occluders, random_cutouts,
+    replace_background, AugmentConfig, Background, ColorJitter,
 };
 use bipose_data::{make_sample, Frame, Mask, ObjectInfo, PreprocessConfig, SampleOrigin};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
@@ -220,4 +220,54 @@ fn augment_frame_is_seeded_and_switchable() {
     let off = run(3, &AugmentConfig::off());
     assert_eq!(off.0, frame().rgb);
     assert_eq!(off.2, Some([20, 10, 20, 20]));
+}
+
+#[test]
+fn cutouts_stay_in_the_box_and_leave_the_mask() {
+    let mut f = frame();
+    let before = f.clone();
+    let mut mask = square_mask(20, 10, 20);
+    let n0 = mask.pixels.iter().filter(|&&b| b).count();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let removed = random_cutouts(&mut f, &mut mask, 3, 0.3, &mut rng);
+    let n1 = mask.pixels.iter().filter(|&&b| b).count();
+    assert!(removed > 0 && n1 == n0 - removed, "{n0} {n1} {removed}");
+    for v in 0..48u32 {
+        for u in 0..64u32 {
+            let i = (v * 64 + u) as usize;
+            let changed = f.depth_mm[i] != before.depth_mm[i];
+            if changed {
+                // Only inside (and just past) the target box, with no depth left.
+                assert!((20..20 + 20 + 6).contains(&u) && (10..10 + 20 + 6).contains(&v));
+                assert_eq!(f.depth_mm[i], 0.0);
+                assert!(!mask.pixels[i]);
+            }
+        }
+    }
+    // An empty mask: nothing happens.
+    let mut g = frame();
+    let mut empty = Mask::empty(64, 48);
+    assert_eq!(random_cutouts(&mut g, &mut empty, 3, 0.3, &mut rng), 0);
+    assert_eq!(g.depth_mm, before.depth_mm);
+}
+
+#[test]
+fn augment_config_is_a_serde_config_with_checked_ranges() {
+    let a: AugmentConfig =
+        serde_json::from_str(r#"{"depth_noise_mm": 2.0, "cutouts": 2}"#).unwrap();
+    assert!(a.enabled && a.cutouts == 2 && a.depth_noise_mm == 2.0);
+    assert_eq!(a.bbox_jitter_px, AugmentConfig::default().bbox_jitter_px);
+    let off: AugmentConfig = serde_json::from_str(r#"{"enabled": false}"#).unwrap();
+    assert!(!off.enabled);
+    assert!(serde_json::from_str::<AugmentConfig>(r#"{"depth_nois_mm": 2.0}"#).is_err());
+    let back: AugmentConfig =
+        serde_json::from_str(&serde_json::to_string(&AugmentConfig::real_data()).unwrap()).unwrap();
+    assert_eq!(back, AugmentConfig::real_data());
+    AugmentConfig::real_data().validate().unwrap();
+    let bad = AugmentConfig {
+        depth_dropout: 1.5,
+        ..AugmentConfig::default()
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("dataset.augment.depth_dropout"), "{e}");
 }

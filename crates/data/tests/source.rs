@@ -15,7 +15,18 @@ fn cli_names_and_layout_detection() {
     assert!(DatasetConfig::from_cli("mnist", Some(std::path::Path::new("."))).is_err());
     assert!(DatasetConfig::from_cli("linemod", None).is_err());
     let dir = common::temp_dir("nolayout");
-    assert!(DatasetConfig::from_cli("lmo", Some(&dir)).is_err());
+    let e = DatasetConfig::from_cli("lmo", Some(&dir))
+        .unwrap_err()
+        .to_string();
+    // One line that says what was looked for, per layout, and where.
+    assert!(
+        e.contains(&dir.display().to_string())
+            && e.contains("models_info.json (BOP)")
+            && e.contains("Linemod_preprocessed")
+            && e.contains("meta.mat (YCB-Video)")
+            && !e.contains('\n'),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).ok();
     let Some(lmo) = common::shared_data("lmo") else {
         return;
@@ -99,8 +110,51 @@ fn ycb_source_samples_through_the_prefetcher_deterministically() {
     let cfg = DatasetConfig::from_cli("ycbv", Some(&root)).unwrap();
     assert_eq!(cfg.layout, Layout::YcbvOriginal);
     let src = Arc::new(DatasetSource::open(&cfg).unwrap());
-    // The shared copy has no list files.
-    assert!(src.instances(Split::Test).is_err());
+    // The shared copy has no list files: the test split is every `*-meta.mat` frame under
+    // data/ (flat here), each annotated instance of each.
+    let scanned = src.instances(Split::Test).unwrap();
+    assert_eq!(scanned.len(), 7);
+    assert!(src.instances(Split::Train).is_err(), "no training list");
+    let e = src
+        .train_instances(&["train_pbr".to_string()])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("train_pbr") && e.contains("YcbvOriginal"), "{e}");
+    // Keys as results files name them: flat entries are video 0.
+    assert_eq!(
+        DatasetSource::instance_key(&scanned[0]),
+        (0, 1, 0, 8),
+        "{:?}",
+        scanned[0]
+    );
+    assert_eq!(bipose_data::ycb_entry_ids("data/0048/000123"), (48, 123));
+    // The annotation-only GT pose equals the one loaded with the images.
+    for id in &scanned {
+        let raw = src.load_instance(id).unwrap();
+        assert_eq!(Some(src.gt_pose(id).unwrap()), raw.gt);
+    }
+    // ADD points are points.xyz (2621 per class in this copy), in metres.
+    let pts = src.eval_points(21).unwrap();
+    assert_eq!(pts.len(), 2621);
+    assert!(pts.iter().all(|p| p.norm() < 0.2));
+    // PoseCNN's symmetric set by default, BOP's on request.
+    assert!(src.is_symmetric(21) && !src.is_symmetric(1));
+    let mut bop_cfg = cfg.clone();
+    bop_cfg.ycb_symmetric = bipose_data::YcbSymmetric::Bop;
+    let bop_src = DatasetSource::open(&bop_cfg).unwrap();
+    assert!(bop_src.is_symmetric(21) && bop_src.is_symmetric(1) && !bop_src.is_symmetric(9));
+    assert!(bipose_data::YcbSymmetric::parse("posecnn").is_ok());
+    assert!(bipose_data::YcbSymmetric::parse("dense").is_err());
+    // A keyframe list replaces the scanned frames.
+    let dir = common::temp_dir("keyframes");
+    std::fs::write(dir.join("keyframe.txt"), "000002\n").unwrap();
+    let mut kf = cfg.clone();
+    kf.test_list = Some(dir.join("keyframe.txt"));
+    let kf_src = DatasetSource::open(&kf).unwrap();
+    let ids = kf_src.instances(Split::Test).unwrap();
+    assert_eq!(ids.len(), 4);
+    assert!(ids.iter().all(|i| DatasetSource::instance_key(i).1 == 2));
+    std::fs::remove_dir_all(&dir).ok();
     let ids: Vec<InstanceId> = [
         ("data/000001", [8u32, 14, 21].to_vec()),
         ("data/000002", vec![1, 3, 9, 11]),

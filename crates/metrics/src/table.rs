@@ -80,6 +80,11 @@ pub struct TableRow {
     pub adi_auc_pct: f64,
     /// ADD AUC (0.1 m), percent.
     pub add_auc_pct: f64,
+    /// ADD(-S) AUC (0.1 m), percent: ADD-S for the symmetric objects, ADD for
+    /// the others (PoseCNN's and DenseFusion's "ADD(-S) AUC" on YCB-Video).
+    /// Absent in tables written before it existed.
+    #[serde(default)]
+    pub ad_auc_pct: f64,
     /// ADD-S < 2 cm, percent.
     pub adi_below_2cm_pct: f64,
 }
@@ -121,6 +126,7 @@ fn row_of(label: String, obj_id: Option<u32>, recs: &[&ObjectRecord], k_diameter
         ad_recall_pct: 100.0 * recall_with_thresholds(&ad, &thresholds),
         adi_auc_pct: ycb_auc(&adi, YCB_AUC_MAX_M),
         add_auc_pct: ycb_auc(&add, YCB_AUC_MAX_M),
+        ad_auc_pct: ycb_auc(&ad, YCB_AUC_MAX_M),
         adi_below_2cm_pct: 100.0 * recall(&adi, BELOW_2CM_M),
     }
 }
@@ -138,6 +144,7 @@ fn mean_row(rows: &[TableRow]) -> TableRow {
         ad_recall_pct: avg(|r| r.ad_recall_pct),
         adi_auc_pct: avg(|r| r.adi_auc_pct),
         add_auc_pct: avg(|r| r.add_auc_pct),
+        ad_auc_pct: avg(|r| r.ad_auc_pct),
         adi_below_2cm_pct: avg(|r| r.adi_below_2cm_pct),
     }
 }
@@ -173,14 +180,14 @@ impl Table {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "| object | count | missing | ADD mean (mm) | ADD-S mean (mm) | ADD(-S) < {}d (%) | ADD-S AUC (%) | ADD AUC (%) | ADD-S < 2 cm (%) |",
+            "| object | count | missing | ADD mean (mm) | ADD-S mean (mm) | ADD(-S) < {}d (%) | ADD-S AUC (%) | ADD AUC (%) | ADD(-S) AUC (%) | ADD-S < 2 cm (%) |",
             self.k_diameter
         );
-        s.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+        s.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
         for r in self.rows.iter().chain([&self.mean, &self.all]) {
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                "| {} | {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
                 r.label,
                 r.count,
                 r.n_missing,
@@ -189,6 +196,7 @@ impl Table {
                 r.ad_recall_pct,
                 r.adi_auc_pct,
                 r.add_auc_pct,
+                r.ad_auc_pct,
                 r.adi_below_2cm_pct
             );
         }
