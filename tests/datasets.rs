@@ -209,6 +209,43 @@ fn ycbv_original_layout_scores_gt_selects_keyframes_and_trains() {
     let run_dir = dir.join("run");
     let out = ok(&["train", "--config", s(&cfg), "--out", s(&run_dir)]);
     assert!(run_dir.join("last").is_dir(), "{out}");
+    // infer on one instance of the layout: the label mask, and the error against its GT.
+    let out = ok(&[
+        "infer",
+        "--checkpoint",
+        s(&run_dir),
+        "--dataset",
+        "ycbv",
+        "--root",
+        s(&root),
+        "--instance",
+        "0/1",
+        "--object",
+        "21",
+        "--no-icp",
+    ]);
+    let j: serde_json::Value = serde_json::from_str(out.trim_start_matches(|c| c != '{')).unwrap();
+    assert_eq!(j["obj_id"], 21);
+    assert!(j["gt_error"]["te_mm"].as_f64().unwrap().is_finite(), "{j}");
+    let o = run(&[
+        "infer",
+        "--checkpoint",
+        s(&run_dir),
+        "--dataset",
+        "ycbv",
+        "--root",
+        s(&root),
+        "--instance",
+        "0/1",
+        "--object",
+        "1",
+        "--no-icp",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("object 1") && err.contains("000001-meta.mat"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -240,6 +277,28 @@ fn lmo_bop_root_is_reachable_as_dataset_lmo() {
     assert!((t["all"]["ad_recall_pct"].as_f64().unwrap() - 100.0).abs() < 1e-9);
     assert_eq!(t["data"]["layout"], "bop");
     assert_eq!(t["data"]["symmetric"], serde_json::json!([10, 11]));
+    // A folder of no known layout: one line saying what was looked for and where; no outputs.
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = run(&[
+        "eval",
+        "--dataset",
+        "ycbv",
+        "--root",
+        s(&empty),
+        "--results",
+        s(&csv),
+        "--out",
+        s(&dir.join("none")),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains(s(&empty)) && err.contains("meta.mat (YCB-Video)"),
+        "{err}"
+    );
+    assert!(!dir.join("none").exists(), "no partial outputs");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -252,8 +311,13 @@ fn bop_to_linemod_preprocessed(bop: &Path, lp: &Path, objs: &[u32]) -> String {
     let info = json(&bop.join("models/models_info.json"));
     let mut models_info = String::new();
     for &o in objs {
-        let d = info[o.to_string()]["diameter"].as_f64().unwrap();
-        let _ = writeln!(models_info, "{o}: {{diameter: {d}}}");
+        let e = &info[o.to_string()];
+        let f = |k: &str| e[k].as_f64().unwrap();
+        let _ = writeln!(
+            models_info,
+            "{o}: {{diameter: {}, min_x: {}, min_y: {}, min_z: {}, size_x: {}, size_y: {}, size_z: {}}}",
+            f("diameter"), f("min_x"), f("min_y"), f("min_z"), f("size_x"), f("size_y"), f("size_z")
+        );
         std::fs::copy(
             bop.join(format!("models/obj_{o:06}.ply")),
             lp.join(format!("models/obj_{o:02}.ply")),

@@ -1099,6 +1099,65 @@ mod tests {
             .contains("--dataset"));
     }
 
+    /// bop_toolkit's target selection: of repeated instances, the `inst_count` most visible.
+    #[test]
+    fn targets_take_the_most_visible_repeated_instances() {
+        let root = std::env::temp_dir().join(format!("bipose-targets-{}", std::process::id()));
+        let scene = root.join("test/000001");
+        std::fs::create_dir_all(&scene).unwrap();
+        std::fs::create_dir_all(root.join("models")).unwrap();
+        let w = |p: PathBuf, v: serde_json::Value| std::fs::write(p, v.to_string()).unwrap();
+        w(
+            root.join("camera.json"),
+            serde_json::json!({"cx": 320.0, "cy": 240.0, "fx": 500.0, "fy": 500.0,
+                               "width": 640, "height": 480, "depth_scale": 1.0}),
+        );
+        w(
+            root.join("models/models_info.json"),
+            serde_json::json!({"1": {"diameter": 100.0, "min_x": -50.0, "min_y": -50.0,
+                "min_z": -50.0, "size_x": 100.0, "size_y": 100.0, "size_z": 100.0}}),
+        );
+        let gt = |z: f64| {
+            serde_json::json!({"cam_R_m2c": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                               "cam_t_m2c": [0.0, 0.0, z], "obj_id": 1})
+        };
+        w(
+            scene.join("scene_gt.json"),
+            serde_json::json!({"0": [gt(900.0), gt(1000.0), gt(1100.0), gt(1200.0)],
+                               "1": [gt(800.0)]}),
+        );
+        let info = |vf: f64| {
+            serde_json::json!({"bbox_obj": [0, 0, 10, 10], "bbox_visib": [0, 0, 10, 10],
+                "px_count_all": 100, "px_count_valid": 100, "px_count_visib": 100,
+                "visib_fract": vf})
+        };
+        w(
+            scene.join("scene_gt_info.json"),
+            serde_json::json!({"0": [info(0.2), info(0.9), info(0.5), info(0.9)],
+                               "1": [info(0.1)]}),
+        );
+        let cam = serde_json::json!({"cam_K": [500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0],
+                                     "depth_scale": 1.0});
+        w(
+            scene.join("scene_camera.json"),
+            serde_json::json!({"0": cam.clone(), "1": cam}),
+        );
+        w(
+            root.join(TARGETS_BOP19),
+            serde_json::json!([{"im_id": 0, "inst_count": 2, "obj_id": 1, "scene_id": 1},
+                               {"im_id": 1, "inst_count": 1, "obj_id": 1, "scene_id": 1}]),
+        );
+        let ds = BopDataset::open(&root).unwrap();
+        let (insts, used) = gt_instances(&ds, "test", false).unwrap();
+        assert!(used);
+        let picked: Vec<(u32, u32)> = insts.iter().map(|i| (i.im_id, i.gt_idx)).collect();
+        // Image 0: visib 0.9 (GT 1) and 0.9 (GT 3, the tie keeps GT order), not the first two.
+        assert_eq!(picked, vec![(0, 1), (0, 3), (1, 0)]);
+        let (all, used) = gt_instances(&ds, "test", true).unwrap();
+        assert!(!used && all.len() == 5);
+        std::fs::remove_dir_all(&root).ok();
+    }
+
     #[test]
     fn pose_sets_change_only_the_pose_step() {
         let base = bipose_model::config::ModelConfig::tiny().pose;
