@@ -6,8 +6,10 @@ use bipose_app::eval::{BopArOptions, DatasetArg, EvalOptions};
 use bipose_app::infer::{parse_bbox, InferOptions, Region};
 use bipose_app::run_config::RunConfig;
 use bipose_app::train::TrainOptions;
+use bipose_synth::masks::MaskParams;
+use bipose_synth::raster::PixelCentre;
 use bipose_synth::SynthConfig;
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
 /// bipose: 6D object pose estimation from an RGB-D crop and the object's CAD model
@@ -221,6 +223,40 @@ pub struct MasksArgs {
     /// Visibility tolerance, mm (15; 5 for ITODD and PBR images).
     #[arg(long, default_value_t = 15.0)]
     pub delta_mm: f64,
+    /// Where pixel centres lie: half (i + 0.5, bop_toolkit's OpenGL renderer) or integer (i).
+    #[arg(long, value_enum, default_value_t = PixelCentreArg::Half)]
+    pub pixel_centre: PixelCentreArg,
+    /// Write nothing: compare the rendered full silhouettes with the bbox_obj and px_count_all
+    /// of the split's scene_gt_info.json and print the agreement.
+    #[arg(long)]
+    pub check_gt_info: bool,
+}
+
+/// `--pixel-centre` of `bipose masks`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PixelCentreArg {
+    /// Pixel (i, j) is the point (i + 0.5, j + 0.5).
+    Half,
+    /// Pixel (i, j) is the point (i, j).
+    Integer,
+}
+
+impl MasksArgs {
+    /// The pixel convention of the mask tool.
+    pub fn pixel_centre(&self) -> PixelCentre {
+        match self.pixel_centre {
+            PixelCentreArg::Half => PixelCentre::HalfInteger,
+            PixelCentreArg::Integer => PixelCentre::Integer,
+        }
+    }
+
+    /// The parameters of `compute_masks_with`.
+    pub fn params(&self) -> MaskParams {
+        MaskParams {
+            delta_mm: self.delta_mm,
+            pixel_centre: self.pixel_centre(),
+        }
+    }
 }
 
 #[derive(Args, Debug)]

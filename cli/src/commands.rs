@@ -140,8 +140,11 @@ fn synth(a: SynthArgs) -> Result<()> {
 
 /// `bipose masks`.
 fn masks(a: MasksArgs) -> Result<()> {
+    if a.check_gt_info {
+        return check_gt_info(&a);
+    }
     let pb = bar(0, "masks [{bar:30}] {pos}/{len} (ETA {eta})");
-    let rep = bipose_synth::masks::compute_masks_with(&a.root, &a.split, a.delta_mm, &|d, t| {
+    let rep = bipose_synth::masks::compute_masks_with(&a.root, &a.split, &a.params(), &|d, t| {
         pb.set_length(t as u64);
         pb.set_position(d as u64);
     })?;
@@ -149,6 +152,32 @@ fn masks(a: MasksArgs) -> Result<()> {
     println!(
         "{} scenes, {} images, {} instances (mean visib_fract {:.3}) in {:.1} s",
         rep.scenes, rep.images, rep.instances, rep.mean_visib_fract, rep.seconds
+    );
+    Ok(())
+}
+
+/// `bipose masks --check-gt-info`: one summary line.
+fn check_gt_info(a: &MasksArgs) -> Result<()> {
+    let pb = bar(0, "gt info [{bar:30}] {pos}/{len} (ETA {eta})");
+    let rep = bipose_synth::masks::check_gt_info(&a.root, &a.split, a.pixel_centre(), &|d, t| {
+        pb.set_length(t as u64);
+        pb.set_position(d as u64);
+    })?;
+    pb.finish_and_clear();
+    let s = &rep.summary;
+    println!(
+        "{} GT instances of {} ({} scenes, pixel centres {:?}): bbox_obj equal {:.1} %, within ±1 px {:.1} %; \
+         px_count_all relative error median {:.3} %, max {:.3} %, within 1 % {:.1} %; {:.1} s",
+        s.instances,
+        a.split,
+        rep.scenes,
+        rep.pixel_centre,
+        100.0 * s.bbox_equal,
+        100.0 * s.bbox_within_1px,
+        100.0 * s.px_rel_err_median,
+        100.0 * s.px_rel_err_max,
+        100.0 * s.px_within_1pct,
+        rep.seconds
     );
     Ok(())
 }

@@ -39,7 +39,7 @@ use bipose_metrics::bop19::{
     RenderError, TestDepth, VsdInputs,
 };
 use bipose_metrics::csv::BopEstimate;
-use bipose_synth::raster::rasterize_depth_region;
+use bipose_synth::raster::{rasterize_depth_region, PixelCentre};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -100,6 +100,9 @@ impl DepthRenderer for MeshDepthRenderer<'_> {
                 region.height as usize,
             ),
             NEAR_MM,
+            // bop_toolkit's VSD renders with OpenGL's half-integer centres; this keeps the
+            // integer centres of the generator (unchanged by W11 item 6, see its notes).
+            PixelCentre::Integer,
         );
         Ok(DepthMap::new(region, depth)?)
     }

@@ -9,14 +9,22 @@
 //!
 //! # Maths
 //! Vertices are mapped to the camera frame, `x_c = R·x_m + t`, and projected
-//! with the pinhole model, `u = fx·x/z + cx`, `v = fy·y/z + cy` (pixel centres at
-//! integer coordinates, as in BOP). For a screen triangle `(p0, p1, p2)` the edge
+//! with the pinhole model, `u = fx·x/z + cx`, `v = fy·y/z + cy`. Pixel `(i, j)`
+//! samples the image point `(i + c, j + c)`, its centre, with `c` set by
+//! [`PixelCentre`]: `c = 0` ([`PixelCentre::Integer`], OpenCV's and bop_toolkit's
+//! back-projection `x = (u − cx)·z/fx`; the synthetic generator's) or `c = ½`
+//! ([`PixelCentre::HalfInteger`], OpenGL's, which bop_toolkit's renderer uses for
+//! `mask/`, `mask_visib/`, `scene_gt_info.json` and VSD; [`crate::masks`]'s). With
+//! `c = ½` a square with corners on integer coordinates covers exactly its area
+//! in pixels. For a screen triangle `(p0, p1, p2)` the edge
 //! function `E(a, b, p) = (b_x − a_x)(p_y − a_y) − (b_y − a_y)(p_x − a_x)` gives the
 //! screen-space barycentrics `λ0 = E(p1, p2, p)/A`, `λ1 = E(p2, p0, p)/A`,
 //! `λ2 = E(p0, p1, p)/A` with `A = E(p0, p1, p2)`; each `λi` is affine in `(u, v)`,
 //! so the per-triangle setup precomputes `λi = a_i·u + b_i·v + c_i` and the inner
 //! loop only adds `a_i` per pixel (no integer edge arithmetic). A pixel is
-//! covered when all `λi ≥ −ε`. For a pinhole camera `1/z` is affine in screen
+//! covered when all `λi ≥ −ε` at its centre: a centre exactly on an edge is
+//! covered (OpenGL's top-left rule would drop it on right and bottom edges;
+//! the two differ only there). For a pinhole camera `1/z` is affine in screen
 //! space, `1/z = Σ λi/zi`, which gives the exact depth of the planar triangle
 //! at the pixel, and the perspective-correct barycentrics `βi = (λi/zi)·z`
 //! interpolate any vertex attribute (normals, colours) correctly.
@@ -52,6 +60,35 @@ use bipose_data::mesh::Mesh;
 /// Instance id of pixels that no mesh covers.
 pub const NO_INSTANCE: u16 = 0;
 
+/// Where the centre of pixel `(i, j)` lies in image coordinates (see the module doc).
+///
+/// ```
+/// use bipose_synth::raster::PixelCentre;
+/// assert_eq!(PixelCentre::Integer.offset(), 0.0);
+/// assert_eq!(PixelCentre::HalfInteger.offset(), 0.5);
+/// ```
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum PixelCentre {
+    /// `(i, j)`: the centre of OpenCV's intrinsics and of back-projection
+    /// `x = (u − cx)·z/fx` (bop_toolkit's and this workspace's), so a rendered depth
+    /// map back-projects onto the mesh. The synthetic generator renders with it.
+    #[default]
+    Integer,
+    /// `(i + ½, j + ½)`: OpenGL's, used by bop_toolkit's renderer for the BOP
+    /// masks, `scene_gt_info.json` (`calc_gt_masks.py`, `calc_gt_info.py`) and VSD.
+    HalfInteger,
+}
+
+impl PixelCentre {
+    /// The offset `c` of the centre of pixel `i` from `i`, pixels.
+    pub fn offset(self) -> f64 {
+        match self {
+            Self::Integer => 0.0,
+            Self::HalfInteger => 0.5,
+        }
+    }
+}
+
 /// Tolerance on the barycentric coverage test, so that pixels exactly on a
 /// shared edge are never missed by both triangles.
 const COVER_EPS: f64 = 1e-9;
@@ -64,6 +101,7 @@ const COVER_EPS: f64 = 1e-9;
 pub struct FrameBuffer {
     width: usize,
     height: usize,
+    pixel_centre: PixelCentre,
     /// Camera-frame depth `z` in metres of the front surface; `f32::INFINITY` where empty.
     pub depth: Vec<f32>,
     /// Instance id of the front surface (`NO_INSTANCE` where empty).
@@ -75,12 +113,14 @@ pub struct FrameBuffer {
 }
 
 impl FrameBuffer {
-    /// Empty buffers of `width × height` pixels.
+    /// Empty buffers of `width × height` pixels with centres at integer
+    /// coordinates ([`PixelCentre::Integer`]).
     pub fn new(width: usize, height: usize) -> Self {
         let n = width * height;
         Self {
             width,
             height,
+            pixel_centre: PixelCentre::Integer,
             depth: vec![f32::INFINITY; n],
             instance: vec![NO_INSTANCE; n],
             triangle: vec![0; n],
@@ -91,6 +131,17 @@ impl FrameBuffer {
     /// Empty buffers of the camera's image size.
     pub fn for_camera(camera: &CameraIntrinsics) -> Self {
         Self::new(camera.width as usize, camera.height as usize)
+    }
+
+    /// The same buffers with pixel centres at `pixel_centre`.
+    pub fn with_pixel_centre(mut self, pixel_centre: PixelCentre) -> Self {
+        self.pixel_centre = pixel_centre;
+        self
+    }
+
+    /// Where the pixel centres lie.
+    pub fn pixel_centre(&self) -> PixelCentre {
+        self.pixel_centre
     }
 
     /// Image width, pixels.
@@ -154,6 +205,28 @@ fn edge_coeffs(pa: [f64; 2], pb: [f64; 2], inv_area: f64) -> [f64; 3] {
     ]
 }
 
+/// `[V]` projected vertices `(u − shift_u, v − shift_v, z)` of `mesh` at `pose`: with
+/// `shift = (x0 + c, y0 + c)` pixel `(i, j)` of a grid whose pixel `(0, 0)` is image pixel
+/// `(x0, y0)` samples the point `(i, j)` (its centre `(x0 + i + c, y0 + j + c)`).
+fn project_vertices(
+    camera: &CameraIntrinsics,
+    mesh: &Mesh,
+    pose: &ModelToCamera,
+    shift: [f64; 2],
+) -> Vec<[f64; 3]> {
+    mesh.positions
+        .iter()
+        .map(|x| {
+            let c = pose.apply(x);
+            [
+                camera.fx * c.x / c.z + camera.cx - shift[0],
+                camera.fy * c.y / c.z + camera.cy - shift[1],
+                c.z,
+            ]
+        })
+        .collect()
+}
+
 fn setup_triangle(p: [[f64; 3]; 3], width: usize, height: usize) -> Option<TriangleSetup> {
     let s = [[p[0][0], p[0][1]], [p[1][0], p[1][1]], [p[2][0], p[2][1]]];
     let area =
@@ -201,7 +274,8 @@ fn setup_triangle(p: [[f64; 3]; 3], width: usize, height: usize) -> Option<Trian
 }
 
 /// Rasterises `mesh` at `pose` into `fb` with instance id `instance`, keeping
-/// the nearest surface per pixel. Vertices closer than `near` metres cull
+/// the nearest surface per pixel; a pixel is sampled at its centre as
+/// [`FrameBuffer::pixel_centre`] says. Vertices closer than `near` metres cull
 /// their triangles. `fb` must have the camera's image size (its own size
 /// bounds the pixel loop).
 ///
@@ -216,19 +290,9 @@ pub fn rasterize_mesh(
     near: f64,
 ) -> RasterStats {
     let (w, h) = (fb.width, fb.height);
-    // [V] projected vertices (u, v, z).
-    let projected: Vec<[f64; 3]> = mesh
-        .positions
-        .iter()
-        .map(|x| {
-            let c = pose.apply(x);
-            [
-                camera.fx * c.x / c.z + camera.cx,
-                camera.fy * c.y / c.z + camera.cy,
-                c.z,
-            ]
-        })
-        .collect();
+    let c = fb.pixel_centre.offset();
+    // [V] projected vertices (u − c, v − c, z).
+    let projected = project_vertices(camera, mesh, pose, [c, c]);
     let mut stats = RasterStats::default();
     for (t, face) in mesh.faces.iter().enumerate() {
         let (Some(a), Some(b), Some(c)) = (
@@ -288,17 +352,18 @@ pub fn rasterize_mesh(
 /// and a pixel loop bounded by the region. Depth is in the unit of the mesh and
 /// the pose translation (millimetres for BOP `models_eval` meshes with a pose in mm).
 ///
-/// Pixel `(u, v)` of the region is image pixel `(x0 + u, y0 + v)`: vertices are
-/// projected in image coordinates and shifted by `(−x0, −y0)`, an integer shift of
-/// the pixel centres, so a pixel gets the depth the full-image [`rasterize_mesh`]
-/// gives it up to floating-point rounding (the edge coefficients are computed from
-/// shifted coordinates; a pixel centre exactly on a silhouette edge may differ).
+/// Pixel `(u, v)` of the region is image pixel `(x0 + u, y0 + v)`, sampled at its
+/// centre `(x0 + u + c, y0 + v + c)` with `c = pixel_centre.offset()`: vertices are
+/// projected in image coordinates and shifted by `(−x0 − c, −y0 − c)`, so a pixel gets
+/// the depth the full-image [`rasterize_mesh`] with the same [`PixelCentre`] gives it
+/// up to floating-point rounding (the edge coefficients are computed from shifted
+/// coordinates; a pixel centre exactly on a silhouette edge may differ).
 ///
 /// # Shapes
 /// `mesh.positions [V]`, `mesh.faces [F]`; returns `[height·width]`.
 ///
 /// ```
-/// use bipose_synth::raster::{rasterize_depth_region, rasterize_mesh, FrameBuffer};
+/// use bipose_synth::raster::{rasterize_depth_region, rasterize_mesh, FrameBuffer, PixelCentre};
 /// use bipose_data::Mesh;
 /// use bipose_geom::{CameraIntrinsics, ModelToCamera};
 /// use nalgebra::Vector3;
@@ -312,7 +377,7 @@ pub fn rasterize_mesh(
 /// let pose = ModelToCamera::new(nalgebra::Matrix3::identity(), Vector3::new(0.0, 0.0, 0.8));
 /// let mut fb = FrameBuffer::for_camera(&cam);
 /// rasterize_mesh(&mut fb, &cam, &mesh, &pose, 1, 0.05);
-/// let d = rasterize_depth_region(&cam, &mesh, &pose, (300, 220, 50, 40), 0.05);
+/// let d = rasterize_depth_region(&cam, &mesh, &pose, (300, 220, 50, 40), 0.05, PixelCentre::Integer);
 /// for v in 0..40 {
 ///     for u in 0..50 {
 ///         let full = fb.depth[fb.index(300 + u, 220 + v)];
@@ -327,25 +392,15 @@ pub fn rasterize_depth_region(
     pose: &ModelToCamera,
     (x0, y0, width, height): (usize, usize, usize, usize),
     near: f64,
+    pixel_centre: PixelCentre,
 ) -> Vec<f32> {
     let mut depth = vec![f32::INFINITY; width * height];
     if width == 0 || height == 0 {
         return Vec::new();
     }
-    let (ox, oy) = (x0 as f64, y0 as f64);
-    // [V] projected vertices (u − x0, v − y0, z).
-    let projected: Vec<[f64; 3]> = mesh
-        .positions
-        .iter()
-        .map(|x| {
-            let c = pose.apply(x);
-            [
-                camera.fx * c.x / c.z + camera.cx - ox,
-                camera.fy * c.y / c.z + camera.cy - oy,
-                c.z,
-            ]
-        })
-        .collect();
+    let c = pixel_centre.offset();
+    // [V] projected vertices (u − x0 − c, v − y0 − c, z).
+    let projected = project_vertices(camera, mesh, pose, [x0 as f64 + c, y0 as f64 + c]);
     for face in &mesh.faces {
         let (Some(a), Some(b), Some(c)) = (
             projected.get(face[0] as usize),

@@ -1,6 +1,7 @@
 //! Dataset tests: files written by the generator are read back by the BOP
 //! reader, the same seed gives the same bytes, and `compute_masks` on a
-//! rendered dataset reproduces the renderer's own masks.
+//! rendered dataset reproduces the renderer's own masks with the renderer's
+//! pixel centres (and, with bop_toolkit's, masks half a pixel up and left).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -8,7 +9,8 @@ use std::path::{Path, PathBuf};
 use bipose_data::bop::BopDataset;
 use bipose_data::mesh::load_mesh;
 use bipose_synth::config::{ColorNoise, DepthNoise, SynthConfig};
-use bipose_synth::masks::compute_masks;
+use bipose_synth::masks::{compute_masks, compute_masks_with, MaskParams};
+use bipose_synth::raster::PixelCentre;
 use bipose_synth::{generate_dataset, SynthReport};
 
 fn temp_dir(tag: &str) -> PathBuf {
@@ -177,7 +179,11 @@ fn iou(a: &[bool], b: &[bool]) -> f64 {
     }
 }
 
-fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64) {
+/// Recomputes the masks of the test split of `cfg.out` with the generator's pixel
+/// centres and compares them with the generator's own; with `bop_too`, recomputes them
+/// once more with bop_toolkit's centres (`compute_masks`' default) and checks that the
+/// full masks move by at most one pixel.
+fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64, bop_too: bool) {
     generate(cfg);
     let ds = BopDataset::open(&cfg.out).expect("opens");
     // Keep the renderer's masks, then remove them and recompute.
@@ -197,10 +203,16 @@ fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64) {
         std::fs::remove_dir_all(dir.join("mask")).expect("rm");
         std::fs::remove_file(dir.join("scene_gt_info.json")).expect("rm");
     }
-    let report = compute_masks(&cfg.out, "test", &|_, _| {}).expect("masks compute");
+    let generator_centres = MaskParams {
+        pixel_centre: PixelCentre::Integer,
+        ..MaskParams::default()
+    };
+    let report =
+        compute_masks_with(&cfg.out, "test", &generator_centres, &|_, _| {}).expect("masks");
     assert_eq!((report.scenes, report.images, report.instances), (2, 4, 4));
     let ds = BopDataset::open(&cfg.out).expect("opens");
-    for (scene_id, im, visib, all, info) in own {
+    for (scene_id, im, visib, all, info) in &own {
+        let (scene_id, im) = (*scene_id, *im);
         let v = ds
             .load_mask_visib("test", scene_id, im, 0)
             .expect("recomputed mask")
@@ -210,7 +222,7 @@ fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64) {
             .expect("recomputed mask")
             .pixels;
         let new_info = ds.read_scene("test", scene_id).expect("scene").gt_info[&im][0].clone();
-        let (iv, ia) = (iou(&visib, &v), iou(&all, &a));
+        let (iv, ia) = (iou(visib, &v), iou(all, &a));
         assert!(iv > min_iou, "scene {scene_id} im {im}: visible IoU {iv}");
         assert!(ia > 0.999, "scene {scene_id} im {im}: full IoU {ia}");
         assert!(
@@ -218,6 +230,33 @@ fn masks_match_renderer(cfg: &SynthConfig, min_iou: f64, max_visib_diff: f64) {
             "{new_info:?} vs {info:?}"
         );
         assert_eq!(new_info.px_count_valid, info.px_count_valid);
+    }
+    if bop_too {
+        // Pixel (i, j) now samples (i + ½, j + ½): the silhouette's pixels move by half a
+        // pixel towards the top left, so each box edge moves by 0 or 1 pixel.
+        compute_masks(&cfg.out, "test", &|_, _| {}).expect("masks");
+        let ds = BopDataset::open(&cfg.out).expect("opens");
+        for (scene_id, im, _, all, info) in &own {
+            let a = ds
+                .load_mask("test", *scene_id, *im, 0)
+                .expect("mask")
+                .pixels;
+            let new_info = ds.read_scene("test", *scene_id).expect("scene").gt_info[im][0].clone();
+            let ia = iou(all, &a);
+            assert!(
+                ia > 0.9 && ia < 1.0,
+                "scene {scene_id} im {im}: full IoU {ia}"
+            );
+            for k in 0..4 {
+                let d = new_info.bbox_obj[k] - info.bbox_obj[k];
+                assert!(
+                    (-1..=1).contains(&d),
+                    "{:?} vs {:?}",
+                    new_info.bbox_obj,
+                    info.bbox_obj
+                );
+            }
+        }
     }
     std::fs::remove_dir_all(&cfg.out).ok();
 }
@@ -233,6 +272,7 @@ fn compute_masks_matches_the_renderer_without_noise() {
         },
         0.99,
         0.01,
+        true,
     );
 }
 
@@ -243,5 +283,5 @@ fn compute_masks_matches_the_renderer_without_noise() {
 #[test]
 fn compute_masks_matches_the_renderer_with_noise() {
     let out = temp_dir("masks-noisy");
-    masks_match_renderer(&small_cfg(&out), 0.9, 0.06);
+    masks_match_renderer(&small_cfg(&out), 0.9, 0.06, false);
 }

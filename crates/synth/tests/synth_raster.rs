@@ -1,10 +1,13 @@
 //! Rasteriser tests: analytic depth of a tilted plane and a rotated box,
-//! perspective-correct attribute interpolation, near-plane culling.
+//! perspective-correct attribute interpolation, near-plane culling, and the
+//! pixel set of a square under both pixel-centre conventions.
 
 use bipose_data::Mesh;
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use bipose_synth::primitives::MeshBuilder;
-use bipose_synth::raster::{rasterize_mesh, FrameBuffer, NO_INSTANCE};
+use bipose_synth::raster::{
+    rasterize_depth_region, rasterize_mesh, FrameBuffer, PixelCentre, NO_INSTANCE,
+};
 use bipose_synth::shading::{shade, Light, Placed};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
@@ -203,4 +206,78 @@ fn nearest_surface_wins_and_near_plane_culls() {
     let stats = rasterize_mesh(&mut fb2, &cam, &mesh, &tilted, 1, 0.05);
     assert_eq!(stats.culled_near, 2);
     assert_eq!(fb2.count(NO_INSTANCE), 640 * 480);
+}
+
+/// The covered pixels `(u, v)` of a 0.25 m square at 1 m (f = 64 px: the edges project to
+/// `cx ± 8`, `cy ± 8` exactly) rendered with `centre`, as the inclusive column and row ranges
+/// of their box, checking that the covered set is exactly that box.
+fn square_pixels(cx: f64, cy: f64, centre: PixelCentre) -> ((usize, usize), (usize, usize)) {
+    let cam = CameraIntrinsics {
+        fx: 64.0,
+        fy: 64.0,
+        cx,
+        cy,
+        width: 64,
+        height: 48,
+    };
+    let h = 0.125;
+    let mesh = Mesh {
+        positions: vec![
+            Vector3::new(-h, -h, 0.0),
+            Vector3::new(h, -h, 0.0),
+            Vector3::new(h, h, 0.0),
+            Vector3::new(-h, h, 0.0),
+        ],
+        faces: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
+    };
+    let pose = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 1.0));
+    let mut fb = FrameBuffer::for_camera(&cam).with_pixel_centre(centre);
+    rasterize_mesh(&mut fb, &cam, &mesh, &pose, 1, 0.05);
+    let covered: Vec<(usize, usize)> = (0..fb.height())
+        .flat_map(|v| (0..fb.width()).map(move |u| (u, v)))
+        .filter(|&(u, v)| fb.instance[fb.index(u, v)] == 1)
+        .collect();
+    let us = covered.iter().map(|p| p.0);
+    let vs = covered.iter().map(|p| p.1);
+    let (u0, u1) = (us.clone().min().unwrap_or(0), us.max().unwrap_or(0));
+    let (v0, v1) = (vs.clone().min().unwrap_or(0), vs.max().unwrap_or(0));
+    assert_eq!(
+        covered.len(),
+        (u1 - u0 + 1) * (v1 - v0 + 1),
+        "{centre:?}: not a box"
+    );
+    // The region renderer samples the same points.
+    let d = rasterize_depth_region(&cam, &mesh, &pose, (10, 5, 40, 30), 0.05, centre);
+    for v in 0..30 {
+        for u in 0..40 {
+            let inside = (u0..=u1).contains(&(u + 10)) && (v0..=v1).contains(&(v + 5));
+            assert_eq!(
+                d[v * 40 + u] > 0.0,
+                inside,
+                "{centre:?}: region pixel ({u}, {v})"
+            );
+        }
+    }
+    ((u0, u1), (v0, v1))
+}
+
+/// Edges on pixel boundaries (integer coordinates: u ∈ [24, 40], v ∈ [16, 32]): with
+/// bop_toolkit's centres (i + ½) the square covers exactly its 16 × 16 px area, columns
+/// 24..=39 and rows 16..=31, no centre lies on an edge; with integer centres the centres on
+/// the edges count too (17 × 17). Edges through pixel centres (u ∈ [24.5, 40.5]): the half
+/// convention now has centres on all four edges, which this rasteriser covers (OpenGL's
+/// top-left rule would drop the right column and the bottom row), and the integer one
+/// covers 25..=40.
+#[test]
+fn square_pixel_sets_follow_the_pixel_centre() {
+    let half = PixelCentre::HalfInteger;
+    let int = PixelCentre::Integer;
+    assert_eq!(square_pixels(32.0, 24.0, half), ((24, 39), (16, 31)));
+    assert_eq!(square_pixels(32.0, 24.0, int), ((24, 40), (16, 32)));
+    assert_eq!(square_pixels(32.5, 24.5, half), ((24, 40), (16, 32)));
+    assert_eq!(square_pixels(32.5, 24.5, int), ((25, 40), (17, 32)));
+    // A quarter-pixel shift: no ties, both conventions 16 × 16, the half one a pixel left.
+    assert_eq!(square_pixels(32.25, 24.25, half), ((24, 39), (16, 31)));
+    assert_eq!(square_pixels(32.25, 24.25, int), ((25, 40), (17, 32)));
 }
