@@ -1252,3 +1252,44 @@ fn shipped_weights_estimate_lmo_renders_without_training() {
     assert!(err < 20.0, "translation {t:?} vs GT {t_gt:?}: {err} mm");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// W11 item 6: `bipose masks --check-gt-info` on the real LM-O test scene prints one summary
+/// line; with bop_toolkit's pixel centres (the default) 1512 of the 1517 `bbox_obj` are equal
+/// (see `crates/synth/tests/masks_lmo.rs`), with `--pixel-centre integer` 6.2 %. Nothing is
+/// written into the dataset.
+#[test]
+fn masks_check_gt_info_on_lmo_prints_the_agreement() {
+    let lmo = shared().join("lmo");
+    let scene = lmo.join("test/000002");
+    if require_data(&[
+        lmo.join("camera.json"),
+        scene.join("scene_gt_info.json"),
+        lmo.join("models/obj_000001.ply"),
+    ])
+    .is_none()
+    {
+        return;
+    }
+    let check = [
+        "masks",
+        "--check-gt-info",
+        "--root",
+        s(&lmo),
+        "--split",
+        "test",
+    ];
+    let out = ok(&check);
+    assert_eq!(out.lines().count(), 1, "{out}");
+    assert!(
+        out.starts_with("1517 GT instances of test (1 scenes, pixel centres HalfInteger): bbox_obj equal 99.7 %, within ±1 px 100.0 %;"),
+        "{out}"
+    );
+    assert!(out.contains("within 1 % 100.0 %"), "{out}");
+    let out = ok(&[&check[..], &["--pixel-centre", "integer"]].concat());
+    assert!(out.contains("bbox_obj equal 6.2 %"), "{out}");
+    assert!(!scene.join("mask").exists() && !scene.join("mask_visib").exists());
+    fails_with(
+        &["masks", "--check-gt-info", "--root", "/nonexistent/lmo"],
+        "/nonexistent/lmo",
+    );
+}

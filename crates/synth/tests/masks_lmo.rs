@@ -6,7 +6,7 @@
 //! `benchmarks/accuracy.md`, "Mask pixel convention (W11 item 6)"): half-integer centres give
 //! `bbox_obj` equal on 1512 / 1517 instances (99.7 %; the other five differ by one pixel in one
 //! number) and `px_count_all` within 0.09 % everywhere (median 0); integer centres, the mask
-//! tool's convention before, `bbox_obj` equal on 6.0 %. The bounds below leave a margin.
+//! tool's convention before, `bbox_obj` equal on 6.2 %. The bounds below leave a margin.
 //!
 //! Skips with a message when the data is absent, fails instead under `BIPOSE_REQUIRE_DATA=1`.
 
