@@ -107,6 +107,20 @@ pub enum DataError {
         /// What was wrong.
         detail: String,
     },
+    /// A COCO run-length encoded mask (the `segmentation` of a detections file) that does
+    /// not decode.
+    #[error("{path}: entry {entry}: `{field}`: {source}")]
+    Rle {
+        /// The detections file.
+        path: PathBuf,
+        /// 0-based index of the entry in the file's list.
+        entry: usize,
+        /// `segmentation.size` or `segmentation.counts`.
+        field: &'static str,
+        /// What was wrong.
+        #[source]
+        source: crate::predicted::rle::RleError,
+    },
     /// A mask with no usable pixel (none set, or none with valid depth).
     #[error("{what}: empty mask: {detail}")]
     EmptyMask {

@@ -6,7 +6,8 @@
 //! | [`mesh`] | PLY (ASCII / binary LE / BE, properties by name), OBJ, points.xyz; area-weighted surface sampling |
 //! | [`bop`] | BOP datasets: camera, scene_camera/gt/gt_info, models_info, masks, frames, test targets |
 //! | [`linemod`] | DenseFusion `Linemod_preprocessed` (gt.yml, lists, masks) and BiCo-Net's LM-O split |
-//! | [`ycb`] | YCB-Video original layout (`-meta.mat`, labels, points.xyz, cameras, lists) |
+//! | [`ycb`] | YCB-Video original layout (`-meta.mat`, labels, points.xyz, cameras, lists, keyframes) |
+//! | [`predicted`] | predicted instance masks: mask-PNG folders, BOP detections JSON (COCO RLE), YCB-Video label images |
 //! | [`frame`] | `Frame` (RGB + depth mm + K), `Mask`, image readers (16-bit depth checked) |
 //! | [`preprocess`] | `make_sample`: crop (40-multiple rule, resize, normalise), scene points, normals |
 //! | [`object_model`] | the fixed FPS model points per object |
@@ -31,6 +32,7 @@ pub mod limits;
 pub mod linemod;
 pub mod mesh;
 pub mod object_model;
+pub mod predicted;
 pub mod prefetch;
 pub mod preprocess;
 pub mod sample;
@@ -42,6 +44,7 @@ pub use bop::{BopDataset, BopScene, InstanceRef, ModelInfo};
 pub use error::DataError;
 pub use frame::{Frame, Mask, MaskRule};
 pub use mesh::Mesh;
+pub use predicted::{Detections, MaskSourceSpec, PredictedMasks};
 pub use prefetch::{item_rng, Prefetcher};
 pub use preprocess::{make_sample, NormalSource, ObjectInfo, PreprocessConfig};
 pub use sample::{ObjectModel, Sample, SampleOrigin};

@@ -11,6 +11,12 @@
 //! | [`MAX_IMAGE_SIDE`] | every image load of [`crate::frame`] (before decoding) | 640 × 480, 1 920 × 1 080 |
 //! | [`MAX_IMAGES_PER_SCENE`] | [`crate::bop::BopScene::read`] (`scene_camera.json`, `scene_gt.json`, `scene_gt_info.json` keys) | ≤ 50 000 (BOP PBR scenes: 1 000) |
 //! | [`MAX_INSTANCES_PER_IMAGE`] | the same (each image's list in `scene_gt.json`, `scene_gt_info.json`) | ≤ 30 |
+//! | [`MAX_DETECTIONS`] | [`crate::predicted::Detections::read`] (entries of a BOP detections JSON list) | BOP default detections: ≤ 100 000 a split |
+//! | [`MAX_LIST_LINES`] | [`crate::ycb::read_list`], [`crate::ycb::read_keyframes`] (lines of a list file) | `keyframe.txt` 2 949, `train_data_list.txt` 113 198 |
+//!
+//! COCO RLE masks (`segmentation` of a detections file) are bounded by [`MAX_IMAGE_SIDE`] on each
+//! side of `size`, at most `h·w + 1` runs and a run sum of exactly `h·w`
+//! ([`crate::predicted::rle`]).
 //!
 //! Symmetry counts of `models_info.json` are bounded in `bipose_geom::symmetry`
 //! (`MAX_DISCRETE`, `MAX_CONTINUOUS`, `MAX_SYMMETRY_COMBINATIONS`).
@@ -37,3 +43,9 @@ pub const MAX_IMAGES_PER_SCENE: usize = 1_000_000;
 
 /// Most object instances in one image of `scene_gt.json` / `scene_gt_info.json`: 10 000.
 pub const MAX_INSTANCES_PER_IMAGE: usize = 10_000;
+
+/// Most entries in one detections JSON list ([`crate::predicted::Detections`]): 10 million.
+pub const MAX_DETECTIONS: usize = 10_000_000;
+
+/// Most lines in one list file (YCB-Video `keyframe.txt`, `*_data_list.txt`): 10 million.
+pub const MAX_LIST_LINES: usize = 10_000_000;

@@ -12,16 +12,21 @@
 //! Cameras: videos < 60 and `data_syn` use the "uw" camera, videos ≥ 60 the
 //! "cmu" camera ([`camera_for_entry`]); [`YcbVideo::load_frame`] prefers the
 //! meta file's `intrinsic_matrix` and falls back to that rule.
+//!
+//! List files and the toolbox's `keyframe.txt` (`VVVV/FFFFFF` lines → `(video, frame)`):
+//! [`list`]. Label images as a predicted-mask source: [`crate::predicted`].
 
+pub mod list;
 pub mod meta;
 
 use std::path::{Path, PathBuf};
 
 use bipose_geom::CameraIntrinsics;
 
-use crate::error::{read_text, DataError};
+use crate::error::DataError;
 use crate::frame::{load_depth_mm, load_gray8, load_rgb, Frame, Mask};
 use crate::mesh::{load_mesh, Mesh};
+pub use list::{parse_keyframe, parse_keyframes, read_keyframes, read_list};
 pub use meta::{read_meta, YcbMeta};
 
 /// DenseFusion's symmetric YCB classes (0-based class indices
@@ -41,18 +46,6 @@ pub fn camera_for_entry(entry: &str) -> Option<CameraIntrinsics> {
     } else {
         CameraIntrinsics::ycbv_cmu()
     })
-}
-
-/// Reads a list file (`train_data_list.txt`, `test_data_list.txt`,
-/// `keyframe.txt`): one entry per non-empty line, whitespace-trimmed.
-pub fn read_list(path: &Path) -> Result<Vec<String>, DataError> {
-    let text = read_text(path, "frame list")?;
-    Ok(text
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .map(str::to_string)
-        .collect())
 }
 
 /// One YCB-Video frame with its annotations.
