@@ -6,7 +6,8 @@
 # `-a` keeps debug assertions on so integer overflow panics are caught.
 #
 # Usage: scripts/fuzz-run.sh TARGET [SECONDS]      (from anywhere)
-#   TARGET  ply | bop_json | meta_mat | results_csv | depth_png | gt_yml
+#   TARGET  ply | bop_json | meta_mat | results_csv | depth_png | gt_yml |
+#           detections_json | keyframes | checkpoint
 #   SECONDS run time, default 600
 # FUZZ_FORK=1: libFuzzer fork mode that keeps going after a crash (each crash
 # is still written to fuzz/artifacts/TARGET/), used once a first bug is known.
@@ -23,6 +24,10 @@ case "$target" in
   results_csv) max_len=16384 ;;
   depth_png) max_len=131072 ;;
   gt_yml) max_len=16384 ;;
+  detections_json) max_len=65536 ;;
+  keyframes) max_len=16384 ;;
+  # the shipped weights.safetensors seed is 1.2 MB
+  checkpoint) max_len=1300000 ;;
   *) echo "unknown target $target" >&2; exit 2 ;;
 esac
 [ -d "$root/fuzz/corpus/$target" ] || "$root/scripts/fuzz-seeds.sh"

@@ -7,13 +7,13 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 data="${BIPOSE_SHARED_DATA:-$root/../shared/data}"
 out="$root/fuzz/corpus"
-mkdir -p "$out"/{ply,bop_json,meta_mat,results_csv,depth_png,gt_yml}
+mkdir -p "$out"/{ply,bop_json,meta_mat,results_csv,depth_png,gt_yml,detections_json,keyframes,checkpoint}
 if [ ! -d "$data" ]; then
   echo "fuzz-seeds: $data not found; writing the synthetic seeds only" >&2
 fi
-python3 - "$data" "$out" <<'PY'
-import os, struct, sys, zlib
-data, out = sys.argv[1], sys.argv[2]
+python3 - "$data" "$out" "$root" <<'PY'
+import json, os, struct, sys, zlib
+data, out, repo = sys.argv[1], sys.argv[2], sys.argv[3]
 
 def put(target, name, blob):
     if isinstance(blob, str):
@@ -172,7 +172,89 @@ for name in ["000001-label.png", "000001-depth.png"]:
     p = os.path.join(data, "ycbv-original", "data", name)
     if os.path.isfile(p):
         put("depth_png", "ycbv_" + name, open(p, "rb").read())
+# ---------------- BOP detections JSON (COCO RLE) ----------------
+def rle_counts(w, h, on):
+    """Column-major runs, background first (pycocotools rleEncode) of the pixels on(u, v)."""
+    counts, cur, run = [], False, 0
+    for u in range(w):
+        for v in range(h):
+            p = on(u, v)
+            if p != cur:
+                counts.append(run)
+                run, cur = 0, p
+            run += 1
+    counts.append(run)
+    return counts
+def rle_string(counts):
+    """pycocotools rleToString: deltas from the 4th count, 5 bits a char, 0x20 = more, offset 48."""
+    s = []
+    for i, c in enumerate(counts):
+        x = c - counts[i - 2] if i > 2 else c
+        while True:
+            ch = x & 0x1f
+            x >>= 5
+            more = (x != -1) if (ch & 0x10) else (x != 0)
+            if more:
+                ch |= 0x20
+            s.append(chr(ch + 48))
+            if not more:
+                break
+    return "".join(s)
+def det(scene, im, obj, score, bbox, seg, time=0.25):
+    d = {"scene_id": scene, "image_id": im, "category_id": obj, "score": score, "bbox": bbox, "time": time}
+    if seg is not None:
+        d["segmentation"] = seg
+    return d
+box = lambda u, v: 300 <= u < 380 and 200 <= v < 264
+real = rle_counts(640, 480, box)
+small = rle_counts(5, 4, lambda u, v: (u + v) % 3 == 0)
+put("detections_json", "real_size.json", json.dumps([
+    det(48, 1, 8, 0.97, [300.0, 200.0, 80.0, 64.0], {"size": [480, 640], "counts": rle_string(real)}),
+    det(48, 1, 8, 0.5, [0.0, 0.0, 10.0, 10.0], {"size": [480, 640], "counts": real}),
+    det(48, 1, 14, 0.8, [10.5, 20.25, 33.0, 41.5], None)]))
+put("detections_json", "small.json", json.dumps([
+    det(1, 2, 3, 0.1, [0, 0, 5, 4], {"size": [4, 5], "counts": rle_string(small)}),
+    det(1, 2, 3, 0.9, [0, 0, 5, 4], {"size": [4, 5], "counts": small}),
+    {"scene_id": 2, "im_id": 7, "category_id": 1, "score": 1, "bbox": [1, 1, 2, 2], "segmentation": None}]))
+put("detections_json", "hand_4x3.json", '[{"scene_id":0,"image_id":0,"category_id":1,"score":0.5,'
+    '"bbox":[0,0,3,4],"segmentation":{"size":[4,3],"counts":"1240O"}}]')
+put("detections_json", "big_numbers.json", json.dumps([
+    det(4294967295, 0, 1, 1e300, [-1e300, 0, 1e300, 1], {"size": [100, 100], "counts": "0Pm3jn1RSLjm1"})]))
+put("detections_json", "empty.json", "[]")
+
+# ---------------- YCB-Video keyframe.txt ----------------
+frames = ["%04d/%06d" % (v, f) for v in range(48, 60) for f in (1, 17, 100, 1925)]
+put("keyframes", "keyframe_small.txt", "\n".join(frames) + "\n")
+put("keyframes", "with_prefix.txt", "data/0048/000001\n\n  0059/001925  \r\n")
+put("keyframes", "bad.txt", "0048/000001\n0048-000002\n99999999999/1\n")
+
+# ---------------- checkpoint (first byte: 0 config, 1 weights, 2 objects, 3 state) ----------------
+ck = os.path.join(repo, "weights", "synth-lm", "best")
+for kind, name in enumerate(["config.json", "weights.safetensors", "objects.json", "state.json"]):
+    p = os.path.join(ck, name)
+    if os.path.isfile(p):
+        put("checkpoint", "shipped_" + name, bytes([kind]) + open(p, "rb").read())
+w = os.path.join(ck, "weights.safetensors")
+if os.path.isfile(w):
+    raw = open(w, "rb").read()
+    n = struct.unpack("<Q", raw[:8])[0]
+    header = json.loads(raw[8:8 + n])
+    body = raw[8 + n:]
+    # A valid safetensors file with the first 3 tensors only (the loader then names the first
+    # missing tensor), so the header is a larger share of the input.
+    keep, blob, off = {"__metadata__": header.get("__metadata__", {})}, b"", 0
+    for k in [k for k in header if k != "__metadata__"][:3]:
+        a, b = header[k]["data_offsets"]
+        keep[k] = dict(header[k], data_offsets=[off, off + b - a])
+        blob += body[a:b]
+        off += b - a
+    h = json.dumps(keep).encode()
+    h += b" " * (-len(h) % 8)
+    put("checkpoint", "weights_3_tensors.safetensors", b"\x01" + struct.pack("<Q", len(h)) + h + blob)
+o = os.path.join(ck, "objects.json")
+if os.path.isfile(o):
+    put("checkpoint", "objects_1.json", b"\x02" + json.dumps(json.load(open(o))[:1]).encode())
 PY
-for t in ply bop_json meta_mat results_csv depth_png gt_yml; do
+for t in ply bop_json meta_mat results_csv depth_png gt_yml detections_json keyframes checkpoint; do
   echo "$t: $(ls "$out/$t" | wc -l) seeds, $(du -sk "$out/$t" | cut -f1) KiB"
 done
