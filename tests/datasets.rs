@@ -209,6 +209,35 @@ fn ycbv_original_layout_scores_gt_selects_keyframes_and_trains() {
     let run_dir = dir.join("run");
     let out = ok(&["train", "--config", s(&cfg), "--out", s(&run_dir)]);
     assert!(run_dir.join("last").is_dir(), "{out}");
+    // Predicted masks (W11 item 3): PoseCNN-style label images, and a BOP detections file that
+    // has one detection (bbox only, 061_foam_brick in frame 1): the other six instances have
+    // no detection and count as failures.
+    ok(&[
+        "eval", "--dataset", "ycbv", "--root", s(&root), "--checkpoint", s(&run_dir), "--out",
+        s(&dir.join("labels")), "--masks", &format!("ycb-labels:{}", s(&root.join("data"))),
+        "--set", "pose.icp=false",
+    ]);
+    let t = json(&dir.join("labels/table.json"));
+    assert_eq!(t["all"]["count"], 7);
+    assert!(t["data"]["masks"].as_str().unwrap().starts_with("ycb-labels"), "{t}");
+    let det = dir.join("detections.json");
+    std::fs::write(
+        &det,
+        serde_json::json!([{"scene_id": 0, "image_id": 1, "category_id": 21, "score": 0.9,
+                            "bbox": [378.89, 214.97, 160.65, 189.14], "time": 0.1}])
+        .to_string(),
+    )
+    .unwrap();
+    let out = ok(&[
+        "eval", "--dataset", "ycbv", "--root", s(&root), "--checkpoint", s(&run_dir), "--out",
+        s(&dir.join("det")), "--masks", &format!("detections:{}", s(&det)), "--set",
+        "pose.icp=false",
+    ]);
+    let t = json(&dir.join("det/table.json"));
+    assert_eq!(t["all"]["count"], 7);
+    assert_eq!(t["all"]["n_missing"], 6, "{out}");
+    assert_eq!(out.matches("no detection of this object").count(), 6, "{out}");
+    assert!(t["data"]["masks"].as_str().unwrap().starts_with("detections"), "{t}");
     // infer on one instance of the layout: the label mask, and the error against its GT.
     let out = ok(&[
         "infer",

@@ -100,6 +100,13 @@ pub struct EvalArgs {
     /// Skip the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD, AR; on by default, needs test_targets_bop19.json).
     #[arg(long)]
     pub no_bop_ar: bool,
+    /// Masks of the network's input: gt (the layout's own, default), folder:<dir>
+    /// (<dir>/<scene:06>/<im:06>_<obj:06>.png), detections:<file.json> (BOP default
+    /// detections / segmentations, COCO RLE; best score per object) or ycb-labels:<dir>
+    /// (PoseCNN label images, <dir>/<video:04>/<frame:06>-label.png). An object without a
+    /// detection counts as a failure.
+    #[arg(long, value_name = "SPEC", default_value = "gt")]
+    pub masks: String,
     /// YCB-Video original root: score only the frames of this list (the toolbox's keyframe.txt,
     /// lines like 0048/000001).
     #[arg(long, value_name = "FILE")]
@@ -137,6 +144,9 @@ pub struct InferArgs {
     /// With --dataset: the dataset root (BOP, Linemod_preprocessed or YCB-Video original).
     #[arg(long, requires = "dataset")]
     pub root: Option<PathBuf>,
+    /// With --dataset: the mask source (as eval's --masks: gt, folder:, detections:, ycb-labels:).
+    #[arg(long, requires = "dataset", value_name = "SPEC", default_value = "gt")]
+    pub masks: String,
     /// With --dataset: SCENE/IMAGE as results files name them (BOP scene and image, LineMOD
     /// folder and frame, YCB-Video video and frame; 0/N for a flat YCB-Video data/ folder).
     #[arg(long, requires = "dataset", value_name = "SCENE/IMAGE")]
@@ -343,7 +353,7 @@ impl EvalArgs {
                 icp: self.icp,
                 pose_sets: self.sets,
                 data: bipose_app::eval::EvalData {
-                    masks: None,
+                    masks: bipose_app::eval::open_masks(&self.masks)?,
                     keyframes: self.keyframes,
                     ycb_symmetric: bipose_app::eval::YcbSymmetric::parse(&self.ycb_symmetric)?,
                 },
@@ -376,7 +386,7 @@ impl InferArgs {
                     root,
                     name,
                     image,
-                    masks: None,
+                    masks: bipose_app::eval::open_masks(&self.masks)?,
                 }
             }
             (None, Some(rgb), Some(depth), Some(camera)) => {

@@ -155,6 +155,35 @@ pub trait MaskProvider: std::fmt::Debug + Send + Sync {
     fn describe(&self) -> String;
 }
 
+impl MaskProvider for bipose_data::PredictedMasks {
+    fn mask(&self, key: &InstanceRef, width: u32, height: u32) -> AppResult<Option<Mask>> {
+        Ok(bipose_data::PredictedMasks::mask(
+            self,
+            key.scene_id,
+            key.im_id,
+            key.obj_id,
+            width,
+            height,
+        )?)
+    }
+
+    fn describe(&self) -> String {
+        bipose_data::PredictedMasks::describe(self)
+    }
+}
+
+/// The mask source of `--masks SPEC` (`gt`, `folder:<dir>`, `detections:<file.json>`,
+/// `ycb-labels:<dir>`; see `bipose_data::predicted`): `None` for `gt` (the layout's own masks).
+pub fn open_masks(spec: &str) -> AppResult<Option<std::sync::Arc<dyn MaskProvider>>> {
+    let spec = bipose_data::MaskSourceSpec::parse(spec)?;
+    if spec.is_gt() {
+        return Ok(None);
+    }
+    Ok(Some(std::sync::Arc::new(
+        bipose_data::PredictedMasks::open(&spec)?,
+    )))
+}
+
 /// One scored GT instance: its key as results files name it and its id in the dataset.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct EvalInstance {
