@@ -213,13 +213,29 @@ fn ycbv_original_layout_scores_gt_selects_keyframes_and_trains() {
     // has one detection (bbox only, 061_foam_brick in frame 1): the other six instances have
     // no detection and count as failures.
     ok(&[
-        "eval", "--dataset", "ycbv", "--root", s(&root), "--checkpoint", s(&run_dir), "--out",
-        s(&dir.join("labels")), "--masks", &format!("ycb-labels:{}", s(&root.join("data"))),
-        "--set", "pose.icp=false",
+        "eval",
+        "--dataset",
+        "ycbv",
+        "--root",
+        s(&root),
+        "--checkpoint",
+        s(&run_dir),
+        "--out",
+        s(&dir.join("labels")),
+        "--masks",
+        &format!("ycb-labels:{}", s(&root.join("data"))),
+        "--set",
+        "pose.icp=false",
     ]);
     let t = json(&dir.join("labels/table.json"));
     assert_eq!(t["all"]["count"], 7);
-    assert!(t["data"]["masks"].as_str().unwrap().starts_with("ycb-labels"), "{t}");
+    assert!(
+        t["data"]["masks"]
+            .as_str()
+            .unwrap()
+            .starts_with("ycb-labels"),
+        "{t}"
+    );
     let det = dir.join("detections.json");
     std::fs::write(
         &det,
@@ -229,15 +245,35 @@ fn ycbv_original_layout_scores_gt_selects_keyframes_and_trains() {
     )
     .unwrap();
     let out = ok(&[
-        "eval", "--dataset", "ycbv", "--root", s(&root), "--checkpoint", s(&run_dir), "--out",
-        s(&dir.join("det")), "--masks", &format!("detections:{}", s(&det)), "--set",
+        "eval",
+        "--dataset",
+        "ycbv",
+        "--root",
+        s(&root),
+        "--checkpoint",
+        s(&run_dir),
+        "--out",
+        s(&dir.join("det")),
+        "--masks",
+        &format!("detections:{}", s(&det)),
+        "--set",
         "pose.icp=false",
     ]);
     let t = json(&dir.join("det/table.json"));
     assert_eq!(t["all"]["count"], 7);
     assert_eq!(t["all"]["n_missing"], 6, "{out}");
-    assert_eq!(out.matches("no detection of this object").count(), 6, "{out}");
-    assert!(t["data"]["masks"].as_str().unwrap().starts_with("detections"), "{t}");
+    assert_eq!(
+        out.matches("no detection of this object").count(),
+        6,
+        "{out}"
+    );
+    assert!(
+        t["data"]["masks"]
+            .as_str()
+            .unwrap()
+            .starts_with("detections"),
+        "{t}"
+    );
     // infer on one instance of the layout: the label mask, and the error against its GT.
     let out = ok(&[
         "infer",
@@ -328,6 +364,27 @@ fn lmo_bop_root_is_reachable_as_dataset_lmo() {
         "{err}"
     );
     assert!(!dir.join("none").exists(), "no partial outputs");
+    // The shared LM-O copy has no depth images: a checkpoint run stops at the first frame with
+    // one line naming the file, and leaves no output folder behind.
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/synth-lmo");
+    let o = run(&[
+        "eval",
+        "--dataset",
+        "lmo",
+        "--root",
+        s(&lmo),
+        "--checkpoint",
+        s(&weights),
+        "--out",
+        s(&dir.join("nodepth")),
+        "--limit",
+        "4",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let last = err.trim().lines().last().unwrap_or_default();
+    assert!(!o.status.success() && last.starts_with("error:"), "{err}");
+    assert!(last.contains("missing depth image") && last.contains("000002/depth"), "{err}");
+    assert!(!dir.join("nodepth").exists(), "no partial outputs: {err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

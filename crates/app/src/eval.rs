@@ -494,6 +494,20 @@ pub fn run_with(
     bop: BopArOptions,
     progress: &mut dyn FnMut(&EvalEvent),
 ) -> AppResult<EvalReport> {
+    // No partial outputs: an output folder this run created goes away when the run fails.
+    let created = !opts.out.exists();
+    let r = run_inner(opts, bop, progress);
+    if r.is_err() && created && opts.out.is_dir() {
+        let _ = std::fs::remove_dir_all(&opts.out);
+    }
+    r
+}
+
+fn run_inner(
+    opts: &EvalOptions,
+    bop: BopArOptions,
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> AppResult<EvalReport> {
     if opts.checkpoint.is_some() == opts.results.is_some() {
         return Err(AppError::Input {
             what: "eval".into(),
