@@ -383,7 +383,10 @@ fn lmo_bop_root_is_reachable_as_dataset_lmo() {
     let err = String::from_utf8_lossy(&o.stderr);
     let last = err.trim().lines().last().unwrap_or_default();
     assert!(!o.status.success() && last.starts_with("error:"), "{err}");
-    assert!(last.contains("missing depth image") && last.contains("000002/depth"), "{err}");
+    assert!(
+        last.contains("missing depth image") && last.contains("000002/depth"),
+        "{err}"
+    );
     assert!(!dir.join("nodepth").exists(), "no partial outputs: {err}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -507,7 +510,7 @@ fn bop_to_linemod_preprocessed(bop: &Path, lp: &Path, objs: &[u32]) -> String {
 #[test]
 fn linemod_preprocessed_fixture_from_renders_scores_trains_and_evaluates() {
     let models = shared().join("lmo/models");
-    if require_paths(&[models.clone()]).is_none() {
+    if require_paths(std::slice::from_ref(&models)).is_none() {
         return;
     }
     let dir = tmp("linemod");
@@ -591,7 +594,7 @@ fn linemod_preprocessed_fixture_from_renders_scores_trains_and_evaluates() {
 #[test]
 fn augmented_training_samples_differ_and_keep_their_gt_consistent() {
     let models = shared().join("lmo/models");
-    if require_paths(&[models.clone()]).is_none() {
+    if require_paths(std::slice::from_ref(&models)).is_none() {
         return;
     }
     let dir = tmp("augment");

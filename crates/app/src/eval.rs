@@ -638,6 +638,9 @@ fn select_instances(
     Ok((insts, used_targets))
 }
 
+/// One instance's estimate (with its seconds) or why there is none.
+type InstanceOutcome = Result<(InstanceRef, BopEstimate, f64), NoEstimate>;
+
 /// The estimates of an evaluation and what making them produced.
 #[derive(Default)]
 struct Estimates {
@@ -720,7 +723,7 @@ fn checkpoint_estimates(
     };
     let masks = opts.data.masks.as_deref();
     for chunk in insts.chunks(16) {
-        let part: Vec<AppResult<Result<(InstanceRef, BopEstimate, f64), NoEstimate>>> = chunk
+        let part: Vec<AppResult<InstanceOutcome>> = chunk
             .par_iter()
             .map(|ei| {
                 let inst = &ei.key;
@@ -1118,6 +1121,7 @@ pub fn is_bop_root(path: &Path) -> bool {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -327,10 +327,10 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
 
 /// The frame, the object's mask, the crop box (for `--bbox`) and the GT pose (a dataset
 /// instance) of an input.
-fn load_input(
-    input: &InferInput,
-    obj_id: u32,
-) -> AppResult<(Frame, Mask, Option<[i64; 4]>, Option<ModelToCamera>)> {
+/// The frame, the mask, the crop box and the GT pose of an input.
+type Loaded = (Frame, Mask, Option<[i64; 4]>, Option<ModelToCamera>);
+
+fn load_input(input: &InferInput, obj_id: u32) -> AppResult<Loaded> {
     match input {
         InferInput::Files {
             rgb,
