@@ -25,8 +25,8 @@
 use crate::error::{AppError, AppResult};
 use bipose_data::augment::AugmentConfig;
 use bipose_data::{
-    BopDataset, DatasetSource, Frame, InstanceId, Layout, Mask, ObjectInfo, ObjectModel,
-    PreprocessConfig, RawInstance, Sample, SampleOrigin, YcbSymmetric,
+    DatasetSource, Frame, InstanceId, Layout, Mask, ObjectInfo, ObjectModel, PreprocessConfig,
+    RawInstance, Sample, SampleOrigin, YcbSymmetric,
 };
 use bipose_synth::seed::mix64;
 use bipose_synth::{RenderedFrame, SynthConfig, SynthModel};
@@ -385,14 +385,6 @@ pub fn open_real(root: &Path, opts: &OpenOptions) -> AppResult<DatasetSource> {
         ycb_symmetric: opts.ycb_symmetric,
     };
     Ok(DatasetSource::open(&cfg)?)
-}
-
-/// Opens a BOP root under the configured name (the generated test split of a synthetic set).
-pub fn open_bop(cfg: &DatasetConfig, root: &Path) -> AppResult<BopDataset> {
-    Ok(match &cfg.bop_name {
-        Some(n) => BopDataset::open_named(root, n)?,
-        None => BopDataset::open(root)?,
-    })
 }
 
 /// Preprocesses one loaded instance (`DatasetSource::load_instance`), with `mask` replacing its

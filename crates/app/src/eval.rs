@@ -1115,11 +1115,6 @@ pub fn default_out(dataset: &DatasetArg) -> PathBuf {
     }
 }
 
-/// True when `path` looks like a BOP dataset root (has `models/models_info.json`).
-pub fn is_bop_root(path: &Path) -> bool {
-    path.join("models").join("models_info.json").is_file()
-}
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
