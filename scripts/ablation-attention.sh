@@ -4,7 +4,8 @@
 #   off – the same with model.attention.source=none (BiCo-Net: no attention features, no L_att).
 # Each run: SAMPLES samples (default 12 000 = 3 epochs × 4 000, lr ×0.1 for the last epoch),
 # 1 thread, two runs side by side; then the network alone (no ICP) on out/synth-lmo-val
-# (400 instances). Prints one markdown row per run and the on−off difference per seed.
+# (400 instances), scoring each run's last/ checkpoint (the same budget for every run; best/ is
+# picked on 32 renders and would add noise). Prints one markdown row per run.
 #
 # Usage: scripts/ablation-attention.sh [OUT]   (default runs/ablation-attention)
 # Needs jq, a release build and out/synth-lmo-val (scripts/synth-lmo.sh --val).
@@ -30,7 +31,7 @@ train() { # name seed extra-set...
 score() { # name
   local name="$1"
   [ -f "$out/$name.eval/table.json" ] || "$bin" eval --dataset bop:out/synth-lmo-val \
-    --checkpoint "$out/$name" --no-bop-ar --set pose.icp=false --out "$out/$name.eval" \
+    --checkpoint "$out/$name/last" --no-bop-ar --set pose.icp=false --out "$out/$name.eval" \
     > "$out/$name.eval.log" 2>&1
   jq -r --arg n "$name" '"| \($n) | \(.mean.ad_recall_pct | . * 100 | round / 100) | \(.rows | map(.ad_recall_pct | round) | join(" / ")) |"' "$out/$name.eval/table.json"
 }
