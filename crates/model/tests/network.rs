@@ -426,6 +426,42 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Found with the `checkpoint` fuzz target's binary (RELIABILITY.md §1, session 6): a
+/// `config.json` with `scene_encoder.w1 = 10¹²` or `heads.hidden = [100000, 100000, 128]`
+/// made `checkpoint::load` abort the process ("memory allocation of 24000000000000 bytes
+/// failed") while building the network. Now `VarBuilder::get` refuses parameters past
+/// `MAX_PARAM_ELEMENTS`, so the load is an error naming the parameter.
+#[test]
+fn configs_describing_huge_networks_are_errors_not_aborts() {
+    let cfg = ModelConfig::tiny();
+    let (net, store) = build(&cfg);
+    let dir = std::env::temp_dir().join(format!("bipose_ckpt_huge_{}", std::process::id()));
+    checkpoint::save(&dir, &net, &store, None, &[], None).unwrap();
+    let mut wide = cfg.clone();
+    wide.scene_encoder.w1 = 1_000_000_000_000;
+    let mut deep = cfg.clone();
+    deep.heads.hidden = [100_000, 100_000, 128];
+    for (what, bad) in [("w1", wide), ("hidden", deep)] {
+        let e = Network::new(&bad, &mut ParamStore::new(), &mut seeded_rng(0))
+            .err()
+            .unwrap_or_else(|| panic!("{what}: built"))
+            .to_string();
+        assert!(e.contains("MAX_PARAM_ELEMENTS"), "{what}: {e}");
+        std::fs::write(dir.join(checkpoint::CONFIG_FILE), bad.to_json()).unwrap();
+        let e = checkpoint::load(&dir).err().expect("refused").to_string();
+        assert!(e.contains("MAX_PARAM_ELEMENTS"), "{what}: {e}");
+    }
+    // The largest preset is far inside the budget.
+    let (_, paper) = build(&ModelConfig::paper());
+    let n: usize = paper.iter().map(|(_, _, v)| v.len()).sum();
+    assert!(
+        n * 8 < bipose_tensor::init::MAX_PARAM_ELEMENTS,
+        "paper: {n} parameters"
+    );
+    eprintln!("paper preset: {n} parameter values");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn symmetric_objects_switch_to_adds_and_pseudo_targets() {
     let cfg = ModelConfig::tiny();

@@ -58,7 +58,10 @@ pub enum Init {
 impl Init {
     /// Draws an array of `shape` from `rng`.
     pub fn sample(&self, shape: &[usize], rng: &mut ChaCha8Rng) -> Result<Array> {
-        let n: usize = shape.iter().product();
+        let n = elements(shape).ok_or_else(|| TensorError::Invalid {
+            op: "Init::sample",
+            detail: format!("shape {shape:?}: the element count overflows usize"),
+        })?;
         let data: Vec<f32> = match *self {
             Init::KaimingUniform { fan_in } => {
                 if fan_in == 0 {
@@ -97,6 +100,17 @@ impl Init {
     }
 }
 
+/// Most `f32` values that the parameters built by one [`VarBuilder`] store may hold
+/// together: 2²⁸ (1 GiB), about 14 times the `paper` network (19.5 M). A config that describes a larger
+/// network (for instance a corrupt or hostile checkpoint `config.json`) is then an error
+/// naming the parameter, not an allocation of what it claims.
+pub const MAX_PARAM_ELEMENTS: usize = 1 << 28;
+
+/// The number of elements of `shape`, `None` when it overflows `usize`.
+fn elements(shape: &[usize]) -> Option<usize> {
+    shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d))
+}
+
 /// Builds parameters under hierarchical dotted names (`vb.pp("a").pp("b").get("weight", ..)` →
 /// `"a.b.weight"`), drawing initial values from a shared seeded RNG.
 pub struct VarBuilder<'a> {
@@ -132,11 +146,24 @@ impl<'a> VarBuilder<'a> {
         }
     }
 
-    /// Creates parameter `prefix.name` of `shape` filled by `init`; `Err` if it already exists.
+    /// Creates parameter `prefix.name` of `shape` filled by `init`; `Err` if it already exists,
+    /// or if the store would then hold more than [`MAX_PARAM_ELEMENTS`] values (checked before
+    /// anything is allocated).
     pub fn get(&mut self, name: &str, shape: &[usize], init: Init) -> Result<ParamId> {
         let full = self.full(name);
         if self.store.id(&full).is_some() {
             return Err(TensorError::DuplicateParam { name: full });
+        }
+        let held: usize = self.store.iter().map(|(_, _, v)| v.len()).sum();
+        if elements(shape).is_none_or(|n| n > MAX_PARAM_ELEMENTS.saturating_sub(held)) {
+            return Err(TensorError::Invalid {
+                op: "VarBuilder::get",
+                detail: format!(
+                    "parameter {full} of shape {shape:?} would take the parameters past \
+                     {MAX_PARAM_ELEMENTS} values (bipose_tensor::init::MAX_PARAM_ELEMENTS; \
+                     {held} held already)"
+                ),
+            });
         }
         let value = init.sample(shape, self.rng)?;
         self.store.add(&full, value)
@@ -157,6 +184,28 @@ impl<'a> VarBuilder<'a> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parameters_beyond_the_budget_are_errors_before_allocating() {
+        let mut store = ParamStore::new();
+        let mut rng = seeded_rng(1);
+        let mut vb = VarBuilder::new(&mut store, &mut rng);
+        vb.get("small", &[4, 3], Init::Zeros).unwrap();
+        // 2⁴⁰ values (4 TiB), and a shape whose element count overflows usize: both refused
+        // without an allocation (the fuzz target `checkpoint` aborted on such configs).
+        for shape in [vec![1 << 20, 1 << 20], vec![usize::MAX, 2]] {
+            let e = vb.get("big", &shape, Init::Zeros).unwrap_err().to_string();
+            assert!(e.contains("big") && e.contains("MAX_PARAM_ELEMENTS"), "{e}");
+        }
+        // the budget counts what the store holds already
+        let e = vb
+            .get("fill", &[MAX_PARAM_ELEMENTS - 11], Init::Zeros)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("12 held already"), "{e}");
+        assert_eq!(store.len(), 1, "nothing was added");
+        assert!(Init::Zeros.sample(&[usize::MAX, 2], &mut rng).is_err());
+    }
 
     #[test]
     fn same_seed_same_numbers_and_bounds() {
