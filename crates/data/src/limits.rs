@@ -11,8 +11,8 @@
 //! | [`MAX_IMAGE_SIDE`] | every image load of [`crate::frame`] (before decoding) | 640 × 480, 1 920 × 1 080 |
 //! | [`MAX_IMAGES_PER_SCENE`] | [`crate::bop::BopScene::read`] (`scene_camera.json`, `scene_gt.json`, `scene_gt_info.json` keys) | ≤ 50 000 (BOP PBR scenes: 1 000) |
 //! | [`MAX_INSTANCES_PER_IMAGE`] | the same (each image's list in `scene_gt.json`, `scene_gt_info.json`) | ≤ 30 |
-//! | [`MAX_DETECTIONS`] | [`crate::predicted::Detections::read`] (entries of a BOP detections JSON list) | BOP default detections: ≤ 100 000 a split |
-//! | [`MAX_LIST_LINES`] | [`crate::ycb::read_list`], [`crate::ycb::read_keyframes`] (lines of a list file) | `keyframe.txt` 2 949, `train_data_list.txt` 113 198 |
+//! | [`MAX_DETECTIONS`] | [`crate::predicted::Detections::read`] (entries of a BOP detections JSON list) | a few entries per test image and object |
+//! | [`MAX_LIST_LINES`] | [`crate::ycb::read_list`], [`crate::ycb::read_keyframes`] (lines of a list file) | `keyframe.txt` 2 949; training lists: one line per frame |
 //!
 //! COCO RLE masks (`segmentation` of a detections file) are bounded by [`MAX_IMAGE_SIDE`] on each
 //! side of `size`, at most `h·w + 1` runs and a run sum of exactly `h·w`

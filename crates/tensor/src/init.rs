@@ -101,9 +101,9 @@ impl Init {
 }
 
 /// Most `f32` values that the parameters built by one [`VarBuilder`] store may hold
-/// together: 2²⁸ (1 GiB), about 14 times the `paper` network (19.5 M). A config that describes a larger
-/// network (for instance a corrupt or hostile checkpoint `config.json`) is then an error
-/// naming the parameter, not an allocation of what it claims.
+/// together: 2²⁸ (1 GiB), about 14 times the `paper` network (19.5 M values). A config that
+/// describes a larger network (for instance a corrupt or hostile checkpoint `config.json`) is
+/// then an error naming the parameter, not an allocation of what it claims.
 pub const MAX_PARAM_ELEMENTS: usize = 1 << 28;
 
 /// The number of elements of `shape`, `None` when it overflows `usize`.
