@@ -450,6 +450,20 @@ struct FrameCache {
     frames: HashMap<u64, Arc<RenderedFrame>>,
 }
 
+/// Whether `root` holds a generated synthetic test split.
+fn has_synth_test_set(root: &Path) -> bool {
+    root.join("test_targets_bop19.json").is_file()
+        && root.join("models").join("models_info.json").is_file()
+}
+
+/// Whether `root` is where the config's own test set belongs (`dataset.root` or
+/// `$BIPOSE_DATA/<name>`): only there may [`Source::open`] generate it, so that a `--root` naming
+/// another split (a validation folder, say) never receives the config's test frames.
+fn is_own_root(cfg: &DatasetConfig, root: &Path) -> bool {
+    let env = std::env::var_os("BIPOSE_DATA").map(|d| PathBuf::from(d).join(&cfg.name));
+    cfg.root.as_deref() == Some(root) || env.as_deref() == Some(root)
+}
+
 /// Generates the stored test split of a synthetic dataset at `root` unless it is already there
 /// (`test_targets_bop19.json` present). Returns whether it generated.
 pub fn ensure_synth_test_set(
@@ -457,9 +471,7 @@ pub fn ensure_synth_test_set(
     root: &Path,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> AppResult<bool> {
-    if root.join("test_targets_bop19.json").is_file()
-        && root.join("models").join("models_info.json").is_file()
-    {
+    if has_synth_test_set(root) {
         return Ok(false);
     }
     let mut c = cfg.clone();
@@ -484,6 +496,22 @@ impl Source {
                 key: "dataset.synth".into(),
                 detail: "missing".into(),
             })?;
+            if !has_synth_test_set(root) && !is_own_root(cfg, root) {
+                return Err(AppError::Input {
+                    what: root.display().to_string(),
+                    detail: format!(
+                        "holds no generated test split (test_targets_bop19.json, models/models_info.json); \
+                         the config generates its own test set (seed {}, {} frames per object) only into \
+                         dataset.root ({}) or $BIPOSE_DATA/{}; make this folder with the set's script \
+                         (e.g. scripts/{}.sh --val) or drop --root",
+                        sc.seed,
+                        sc.test_per_object,
+                        cfg.root.as_deref().map_or("unset".into(), |r| r.display().to_string()),
+                        cfg.name,
+                        cfg.name
+                    ),
+                });
+            }
             ensure_synth_test_set(&sc, root, progress)?;
         }
         let src = open_real(
@@ -769,6 +797,35 @@ mod tests {
             synth: None,
             frame_reuse: 1,
         }
+    }
+
+    #[test]
+    fn synth_test_set_is_generated_only_into_its_own_root() {
+        let base = std::env::temp_dir().join(format!("bipose-own-root-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        let mut cfg = synth_cfg(Some(base.join("synth")));
+        cfg.kind = DatasetKind::Synth;
+        cfg.train_splits = vec![];
+        cfg.synth = Some(SynthConfig {
+            test_per_object: 1,
+            ..SynthConfig::default()
+        });
+        // A --root naming another (missing) split: refused, and nothing is written there.
+        let other = base.join("synth-val");
+        let err = Source::open(&cfg, &other, 64, 32, &|_, _| {})
+            .err()
+            .expect("a foreign root without a test split must be refused")
+            .to_string();
+        assert!(
+            err.contains("synth-val") && err.contains("--root") && err.contains("seed 0"),
+            "{err}"
+        );
+        assert!(
+            !other.exists(),
+            "nothing may be generated into {}",
+            other.display()
+        );
+        let _ = std::fs::remove_dir_all(&base);
     }
 
     #[test]
