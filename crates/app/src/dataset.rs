@@ -122,6 +122,13 @@ pub struct DatasetConfig {
     /// 640×480), which cuts the rendering cost R-fold.
     #[serde(default = "default_frame_reuse")]
     pub frame_reuse: usize,
+    /// Synthetic: render each training frame only in the window around its target
+    /// (`bipose_synth::frame::render_frame_window`: the target's projected bbox plus the crop
+    /// rule's margin) instead of the full camera frame. The crop, the points and the scene are
+    /// the same; the per-pixel noise draws differ, so a run with it is not bit-identical to one
+    /// without. Validation frames are always rendered full.
+    #[serde(default)]
+    pub render_window: bool,
 }
 
 fn default_frame_reuse() -> usize {
@@ -439,6 +446,8 @@ pub struct Source {
     pub pre: PreprocessConfig,
     kind: Kind,
     frame_reuse: usize,
+    /// Training frames rendered in the target's window (`DatasetConfig::render_window`).
+    render_window: bool,
     /// Rendered training frames of the current epoch by frame index (`frame_reuse > 1`).
     frames: Mutex<FrameCache>,
 }
@@ -621,6 +630,7 @@ impl Source {
             pre: preprocess_config(n_points, crop_size),
             kind,
             frame_reuse: cfg.frame_reuse.max(1),
+            render_window: cfg.render_window,
             frames: Mutex::new(FrameCache::default()),
         })
     }
@@ -654,10 +664,15 @@ impl Source {
         epoch: usize,
         index: u64,
     ) -> AppResult<Arc<RenderedFrame>> {
+        let render = |index| {
+            if self.render_window {
+                bipose_synth::render_training_sample_window(cfg, models, target, index)
+            } else {
+                bipose_synth::render_training_sample(cfg, models, target, index)
+            }
+        };
         if self.frame_reuse <= 1 {
-            return Ok(Arc::new(bipose_synth::render_training_sample(
-                cfg, models, target, index,
-            )?));
+            return Ok(Arc::new(render(index)?));
         }
         {
             let mut c = self.lock_frames();
@@ -671,9 +686,7 @@ impl Source {
         }
         // Rendered outside the lock; the frame is a pure function of its index, so a race
         // between two threads renders it twice but stores the same frame.
-        let f = Arc::new(bipose_synth::render_training_sample(
-            cfg, models, target, index,
-        )?);
+        let f = Arc::new(render(index)?);
         let mut c = self.lock_frames();
         if c.epoch == epoch {
             c.frames.insert(index, Arc::clone(&f));
@@ -796,6 +809,7 @@ mod tests {
             ycb_symmetric: YcbSymmetric::default(),
             synth: None,
             frame_reuse: 1,
+            render_window: false,
         }
     }
 

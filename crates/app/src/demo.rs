@@ -77,6 +77,7 @@ pub fn demo_config() -> RunConfig {
             ycb_symmetric: Default::default(),
             synth: Some(demo_synth()),
             frame_reuse: 4,
+            render_window: false,
         },
         train: TrainSettings {
             epochs: 20,

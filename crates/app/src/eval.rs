@@ -452,6 +452,7 @@ pub fn eval_root(opts: &EvalOptions) -> AppResult<PathBuf> {
         ycb_symmetric: opts.data.ycb_symmetric,
         synth: None,
         frame_reuse: 1,
+        render_window: false,
     };
     crate::dataset::resolve_root(&dcfg, opts.root.as_deref())
 }

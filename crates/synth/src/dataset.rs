@@ -316,3 +316,26 @@ pub fn render_training_sample(
         frame_seed(cfg.seed, SeedDomain::Online, obj_id as u64, index),
     )
 }
+
+/// [`render_training_sample`] rendered only in the window around the target
+/// ([`crate::frame::render_frame_window`]): the same seed, scene and crop, several times cheaper.
+pub fn render_training_sample_window(
+    cfg: &SynthConfig,
+    models: &[SynthModel],
+    target_index: usize,
+    index: u64,
+) -> Result<RenderedFrame, SynthError> {
+    let obj_id = models.get(target_index).map(|m| m.obj_id).ok_or_else(|| {
+        SynthError::config(
+            "target_index",
+            format!("< {}", models.len()),
+            target_index.to_string(),
+        )
+    })?;
+    crate::frame::render_frame_window(
+        models,
+        target_index,
+        cfg,
+        frame_seed(cfg.seed, SeedDomain::Online, obj_id as u64, index),
+    )
+}

@@ -206,9 +206,9 @@ fn sample_occluders<'a>(
     target_px: &[usize],
     target_depth: &[f32],
     scale: f64,
+    cam: &CameraIntrinsics,
 ) -> Vec<Occluder<'a>> {
     let o = &cfg.occluders;
-    let cam = &cfg.camera;
     let w = cam.width as usize;
     let n = rng.random_range(o.count_range.0..=o.count_range.1);
     let diameter = models[target_index].diameter_m();
@@ -307,6 +307,94 @@ pub fn render_frame(
     cfg: &SynthConfig,
     seed: u64,
 ) -> Result<RenderedFrame, SynthError> {
+    render(models, target_index, cfg, seed, false)
+}
+
+/// [`render_frame`] restricted to a window around the target: each viewpoint is rendered with
+/// the camera of the sub-image that holds the target's projected vertices plus
+/// [`window_margin_px`] on every side (clipped to the full image), instead of the full
+/// `cfg.camera` frame.
+///
+/// The window is an exact sub-image of the full frame (its camera is `cfg.camera` with the
+/// principal point shifted by the window's integer origin), so every pixel it holds sees the
+/// same geometry, and the crop rule (`bipose_data::preprocess::crop`, the bbox rounded up to
+/// multiples of 40 px) and the mask's points fall inside it. The scene, the occluders and the
+/// visible fraction follow the same random draws; only the per-pixel noise (which is drawn pixel
+/// by pixel) differs. The returned frame's `camera` is the window's. Used for online training
+/// frames, where the pixels outside the crop are never read; a full-frame render costs
+/// several times more (the per-pixel background, shading and noise passes).
+pub fn render_frame_window(
+    models: &[SynthModel],
+    target_index: usize,
+    cfg: &SynthConfig,
+    seed: u64,
+) -> Result<RenderedFrame, SynthError> {
+    render(models, target_index, cfg, seed, true)
+}
+
+/// The margin of [`render_frame_window`] around the target's projected bbox: the crop rule
+/// adds at most 20 px on a side (a size rounded up to a multiple of 40, centred), plus slack
+/// for the rasteriser's coverage of edge pixels and the depth-edge test's neighbours.
+pub fn window_margin_px(bbox_w: f64, bbox_h: f64) -> f64 {
+    24.0 + 0.1 * bbox_w.max(bbox_h)
+}
+
+/// The window camera of [`render_frame_window`]: `full` cut to the target's projected vertices
+/// plus the margin; `full` itself when a vertex lies behind the near plane or the window would
+/// be empty.
+pub fn target_window(
+    full: &CameraIntrinsics,
+    mesh: &Mesh,
+    pose: &ModelToCamera,
+    near: f64,
+) -> CameraIntrinsics {
+    let (mut u_lo, mut u_hi, mut v_lo, mut v_hi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in &mesh.positions {
+        let x = pose.apply(p);
+        if !(x.z >= near) {
+            return *full;
+        }
+        let Some(uv) = full.project(&x) else {
+            return *full;
+        };
+        u_lo = u_lo.min(uv.x);
+        u_hi = u_hi.max(uv.x);
+        v_lo = v_lo.min(uv.y);
+        v_hi = v_hi.max(uv.y);
+    }
+    if !(u_lo.is_finite() && u_hi.is_finite() && v_lo.is_finite() && v_hi.is_finite()) {
+        return *full;
+    }
+    let m = window_margin_px(u_hi - u_lo, v_hi - v_lo);
+    let clip = |x: f64, hi: u32| x.clamp(0.0, hi as f64) as u32;
+    let (u0, u1) = (
+        clip((u_lo - m).floor(), full.width),
+        clip((u_hi + m).ceil() + 1.0, full.width),
+    );
+    let (v0, v1) = (
+        clip((v_lo - m).floor(), full.height),
+        clip((v_hi + m).ceil() + 1.0, full.height),
+    );
+    if u1 <= u0 || v1 <= v0 {
+        return *full;
+    }
+    CameraIntrinsics {
+        cx: full.cx - u0 as f64,
+        cy: full.cy - v0 as f64,
+        width: u1 - u0,
+        height: v1 - v0,
+        ..*full
+    }
+}
+
+/// The body of [`render_frame`] and [`render_frame_window`].
+fn render(
+    models: &[SynthModel],
+    target_index: usize,
+    cfg: &SynthConfig,
+    seed: u64,
+    window: bool,
+) -> Result<RenderedFrame, SynthError> {
     cfg.validate()?;
     let target = models.get(target_index).ok_or_else(|| {
         SynthError::config(
@@ -315,20 +403,29 @@ pub fn render_frame(
             target_index.to_string(),
         )
     })?;
-    let cam = cfg.camera;
-    let (w, h) = (cam.width as usize, cam.height as usize);
+    let full = cfg.camera;
     let mut rng = frame_rng(seed);
-    let mut alone = FrameBuffer::new(w, h);
-    let mut scratch = FrameBuffer::new(w, h);
+    let mut alone = FrameBuffer::for_camera(&full);
+    let mut scratch = FrameBuffer::for_camera(&full);
     let mut last_visib = 0.0;
     for attempt in 1..=cfg.max_view_attempts {
         let view = sample_view(
             &mut rng,
             &cfg.view,
             cfg.distance_range,
-            &cam,
+            &full,
             target.min_z_m(),
         );
+        let cam = if window {
+            target_window(&full, &target.mesh, &view.target, cfg.near)
+        } else {
+            full
+        };
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        if (alone.width(), alone.height()) != (w, h) {
+            alone = FrameBuffer::new(w, h);
+            scratch = FrameBuffer::new(w, h);
+        }
         alone.clear();
         rasterize_mesh(
             &mut alone,
@@ -357,6 +454,7 @@ pub fn render_frame(
                     &target_px,
                     &alone.depth,
                     scale,
+                    &cam,
                 );
                 scratch.clear();
                 for (k, o) in occ.iter().enumerate() {

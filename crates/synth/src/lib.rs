@@ -58,7 +58,9 @@ pub mod shading;
 pub mod viewpoint;
 
 pub use config::{ModelSource, SynthConfig};
-pub use dataset::{generate_dataset, render_training_sample, SynthReport};
+pub use dataset::{
+    generate_dataset, render_training_sample, render_training_sample_window, SynthReport,
+};
 pub use error::SynthError;
 pub use frame::{render_frame, RenderedFrame, RenderedTarget};
 pub use masks::{compute_masks, MaskReport};

@@ -260,3 +260,89 @@ fn depth_noise_grows_with_depth() {
         "rms {rms} mm vs σ {sigma} mm at z {z} m"
     );
 }
+
+/// A window render (online training frames) is the same scene as the full render of the same
+/// seed: same pose and attempts, the window camera is the full one with a shifted principal
+/// point, the target's masks are the full frame's cut to the window, the crop rule gives the
+/// same box, and without noise the depth inside the window is the full frame's.
+#[test]
+fn window_render_is_the_full_frame_cut_to_the_target() {
+    use bipose_data::preprocess::crop::CropBox;
+    use bipose_synth::frame::render_frame_window;
+    let models = procedural_models(1).expect("procedural models");
+    let cfg = SynthConfig {
+        visib_range: Some((0.4, 0.8)),
+        ..clean_cfg()
+    };
+    let (w_full, h_full) = (cfg.camera.width as usize, cfg.camera.height as usize);
+    let mut smaller = 0;
+    for (k, seed) in [(0usize, 3u64), (1, 11), (2, 9), (3, 21), (4, 5)] {
+        let full = render_frame(&models, k, &cfg, seed).expect("full renders");
+        let win = render_frame_window(&models, k, &cfg, seed).expect("window renders");
+        assert_eq!(full.targets[0].pose, win.targets[0].pose, "object {k}");
+        assert_eq!(full.attempts, win.attempts);
+        let (c, f) = (win.camera, cfg.camera);
+        assert_eq!((c.fx, c.fy), (f.fx, f.fy));
+        let (u0, v0) = (
+            (f.cx - c.cx).round() as usize,
+            (f.cy - c.cy).round() as usize,
+        );
+        assert_eq!(f.cx - u0 as f64, c.cx, "integer shift");
+        let (w, h) = (c.width as usize, c.height as usize);
+        assert!(u0 + w <= w_full && v0 + h <= h_full);
+        if w * h * 2 < w_full * h_full {
+            smaller += 1;
+        }
+        let (ft, wt) = (&full.targets[0], &win.targets[0]);
+        // Every target pixel of the full frame lies in the window, and the masks agree there
+        // (a pixel whose centre lies on a triangle edge may flip: < 0.5 %).
+        let mut differ = 0usize;
+        for v in 0..h_full {
+            for u in 0..w_full {
+                let i = v * w_full + u;
+                let inside = (u0..u0 + w).contains(&u) && (v0..v0 + h).contains(&v);
+                if !inside {
+                    assert!(
+                        !ft.mask_all[i],
+                        "object {k}: target pixel ({u}, {v}) outside the window"
+                    );
+                    continue;
+                }
+                let j = (v - v0) * w + (u - u0);
+                differ += usize::from(ft.mask_visib[i] != wt.mask_visib[j]);
+                if ft.mask_visib[i] && wt.mask_visib[j] {
+                    assert_eq!(
+                        full.depth_mm[i], win.depth_mm[j],
+                        "object {k} depth at ({u}, {v})"
+                    );
+                }
+            }
+        }
+        assert!(
+            differ as u64 * 200 <= ft.info.px_count_visib.max(1),
+            "object {k}: {differ} mask pixels differ"
+        );
+        // The crop rule's box, in full-frame pixels, is the same.
+        let cb_full = CropBox::from_bbox(ft.info.bbox_visib, f.width, f.height);
+        let cb_win = CropBox::from_bbox(wt.info.bbox_visib, c.width, c.height);
+        assert_eq!(
+            (
+                cb_win.rmin + v0 as i64,
+                cb_win.cmin + u0 as i64,
+                cb_win.height(),
+                cb_win.width()
+            ),
+            (
+                cb_full.rmin,
+                cb_full.cmin,
+                cb_full.height(),
+                cb_full.width()
+            ),
+            "object {k}: crop box"
+        );
+    }
+    assert!(
+        smaller >= 3,
+        "the window should be much smaller than the frame ({smaller} of 5)"
+    );
+}
