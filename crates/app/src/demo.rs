@@ -252,6 +252,8 @@ mod tests {
         let _ = std::fs::remove_dir_all(&root);
         let mut cfg = demo_config().dataset;
         cfg.frame_reuse = 1;
+        // The set's own root, where `Source::open` may generate its test split.
+        cfg.root = Some(root.clone());
         let sc = cfg.synth.as_mut().unwrap();
         sc.test_per_object = 1;
         let open = |cfg: &DatasetConfig| Source::open(cfg, &root, 64, 32, &|_, _| {}).unwrap();

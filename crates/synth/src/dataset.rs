@@ -302,19 +302,7 @@ pub fn render_training_sample(
     target_index: usize,
     index: u64,
 ) -> Result<RenderedFrame, SynthError> {
-    let obj_id = models.get(target_index).map(|m| m.obj_id).ok_or_else(|| {
-        SynthError::config(
-            "target_index",
-            format!("< {}", models.len()),
-            target_index.to_string(),
-        )
-    })?;
-    render_frame(
-        models,
-        target_index,
-        cfg,
-        frame_seed(cfg.seed, SeedDomain::Online, obj_id as u64, index),
-    )
+    render_online(cfg, models, target_index, index, false)
 }
 
 /// [`render_training_sample`] rendered only in the window around the target
@@ -325,6 +313,17 @@ pub fn render_training_sample_window(
     target_index: usize,
     index: u64,
 ) -> Result<RenderedFrame, SynthError> {
+    render_online(cfg, models, target_index, index, true)
+}
+
+/// The online frame `index` of `models[target_index]`, full or in the target's window.
+fn render_online(
+    cfg: &SynthConfig,
+    models: &[SynthModel],
+    target_index: usize,
+    index: u64,
+    window: bool,
+) -> Result<RenderedFrame, SynthError> {
     let obj_id = models.get(target_index).map(|m| m.obj_id).ok_or_else(|| {
         SynthError::config(
             "target_index",
@@ -332,10 +331,10 @@ pub fn render_training_sample_window(
             target_index.to_string(),
         )
     })?;
-    crate::frame::render_frame_window(
-        models,
-        target_index,
-        cfg,
-        frame_seed(cfg.seed, SeedDomain::Online, obj_id as u64, index),
-    )
+    let seed = frame_seed(cfg.seed, SeedDomain::Online, obj_id as u64, index);
+    if window {
+        crate::frame::render_frame_window(models, target_index, cfg, seed)
+    } else {
+        render_frame(models, target_index, cfg, seed)
+    }
 }
