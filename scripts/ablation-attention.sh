@@ -8,6 +8,8 @@
 # picked on 32 renders and would add noise). Prints one markdown row per run.
 #
 # Usage: scripts/ablation-attention.sh [OUT]   (default runs/ablation-attention)
+#   EPOCHS, PER_EPOCH: the budget (default 3 × 4000); EXTRA_SET: more KEY=VALUE overrides for
+#   every run, space-separated (e.g. EXTRA_SET=dataset.render_window=true).
 # Needs jq, a release build and out/synth-lmo-val (scripts/synth-lmo.sh --val).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -22,7 +24,7 @@ train() { # name seed extra-set...
   local sets=(--set "train.epochs=$epochs" --set "train.samples_per_epoch=$per_epoch"
     --set "train.lr_milestones=[[0,1.0],[$((epochs - 1)),0.1]]" --set "train.seed=$seed"
     --set "train.val_samples=32")
-  for s in "$@"; do sets+=(--set "$s"); done
+  for s in ${EXTRA_SET:-} "$@"; do sets+=(--set "$s"); done
   if [ ! -f "$out/$name/last/model.safetensors" ] && [ ! -f "$out/$name/done" ]; then
     RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo.json "${sets[@]}" \
       --out "$out/$name" > "$out/$name.log" 2>&1 && touch "$out/$name/done"
