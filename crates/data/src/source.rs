@@ -397,6 +397,23 @@ fn ycb_list(root: &Path, split: Split, test_list: Option<&Path>) -> Result<Vec<S
     })
 }
 
+/// The instances of BOP split `name` whose object has a model, in the dataset's order.
+fn bop_instances(ds: &BopDataset, name: &str) -> Result<Vec<InstanceId>, DataError> {
+    let known = ds.object_ids();
+    Ok(ds
+        .instances(name)?
+        .into_iter()
+        .filter(|i| known.contains(&i.obj_id))
+        .map(|i| InstanceId::Bop {
+            split: name.to_string(),
+            scene_id: i.scene_id,
+            im_id: i.im_id,
+            gt_idx: i.gt_idx,
+            obj_id: i.obj_id,
+        })
+        .collect())
+}
+
 impl DatasetSource {
     /// Opens the dataset of `cfg`.
     pub fn open(cfg: &DatasetConfig) -> Result<Self, DataError> {
@@ -499,19 +516,7 @@ impl DatasetSource {
                 } else {
                     test_split
                 };
-                let known = ds.object_ids();
-                Ok(ds
-                    .instances(name)?
-                    .into_iter()
-                    .filter(|i| known.contains(&i.obj_id))
-                    .map(|i| InstanceId::Bop {
-                        split: name.clone(),
-                        scene_id: i.scene_id,
-                        im_id: i.im_id,
-                        gt_idx: i.gt_idx,
-                        obj_id: i.obj_id,
-                    })
-                    .collect())
+                bop_instances(ds, name)
             }
             DatasetSource::Linemod { ds, lmo } => {
                 let mut out = Vec::new();
@@ -777,21 +782,9 @@ impl DatasetSource {
     pub fn train_instances(&self, splits: &[String]) -> Result<Vec<InstanceId>, DataError> {
         match self {
             DatasetSource::Bop { ds, .. } => {
-                let known = ds.object_ids();
                 let mut out = Vec::new();
                 for name in splits {
-                    out.extend(
-                        ds.instances(name)?
-                            .into_iter()
-                            .filter(|i| known.contains(&i.obj_id))
-                            .map(|i| InstanceId::Bop {
-                                split: name.clone(),
-                                scene_id: i.scene_id,
-                                im_id: i.im_id,
-                                gt_idx: i.gt_idx,
-                                obj_id: i.obj_id,
-                            }),
-                    );
+                    out.extend(bop_instances(ds, name)?);
                 }
                 Ok(out)
             }

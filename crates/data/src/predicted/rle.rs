@@ -187,13 +187,7 @@ impl Rle {
                 u32::try_from(x).map_err(|_| RleError::CountOutOfRange { index, value: x })?;
             counts.push(value);
         }
-        let rle = Self {
-            height,
-            width,
-            counts,
-        };
-        rle.check()?;
-        Ok(rle)
+        Self::from_counts(height, width, counts)
     }
 
     fn check(&self) -> Result<(), RleError> {
