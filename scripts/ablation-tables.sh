@@ -1,0 +1,109 @@
+#!/usr/bin/env bash
+# W9 ablations of the paper's Tables IV–VI on synth-lmo, 2 seeds per row, network alone.
+# Every run starts from configs/synth-lmo.json (PSN attention for matching and regression, KL
+# loss, target power 4, learnable τ from 0.1, all three PPF terms) and changes only its row's
+# keys. Budget: EPOCHS × PER_EPOCH samples (default 10 × 8000 = 80 000), lr ×0.1 in the last
+# epoch, 1 thread per run, JOBS runs side by side (default 2: one per core). Each run's last/
+# checkpoint is then scored, network alone (pose.icp=false), on the 400-instance validation split
+# out/synth-lmo-val; no test set is used. Finished runs and scores are reused, so a stopped
+# script picks up where it was.
+#
+# Usage: scripts/ablation-tables.sh [OUT] [ROW ...]   (default runs/ablation-80k, every row)
+#   ROWS below: on off att-matching att-regression ppf-d ppf-theta-d ppf-theta ppf-d-theta-d
+#   ppf-d-theta ppf-theta-d-theta psn-no-latt gccn gccn-no-latt
+#   EPOCHS, PER_EPOCH, SEEDS (default "1 2"), JOBS; EXTRA_SET: more KEY=VALUE overrides for every
+#   run, space-separated (default dataset.render_window=true).
+# Prints one markdown row per run, then the mean and spread per row, and writes OUT/table.md.
+# Needs jq, a release build and out/synth-lmo-val (scripts/synth-lmo.sh --val).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+out="${1:-runs/ablation-80k}"
+[ $# -gt 0 ] && shift
+bin="${BIN:-./target/release/bipose}"
+per_epoch="${PER_EPOCH:-8000}"
+epochs="${EPOCHS:-10}"
+seeds="${SEEDS:-1 2}"
+jobs="${JOBS:-2}"
+extra="${EXTRA_SET-dataset.render_window=true}"
+command -v jq >/dev/null || { echo "ablation-tables: needs jq" >&2; exit 1; }
+[ -d out/synth-lmo-val ] || { echo "ablation-tables: run scripts/synth-lmo.sh --val first" >&2; exit 1; }
+
+# NAME|TABLE|WHAT|--set assignments (space separated)
+rows=(
+  "on|IV, V, VI|attention for matching and regression, PSN, all PPF terms (shipped)|"
+  "off|IV|no attention (BiCo-Net)|model.attention.source=none"
+  "att-matching|IV|attention for matching only|model.attention.for_regression=false"
+  "att-regression|IV|attention for regression only|model.attention.for_matching=false"
+  "psn-no-latt|VI|PSN without L_att|model.loss.phi=[1,1,1,0]"
+  "gccn|VI|GCCN-style attention (from F_s, F_m) with L_att|model.attention.source=gccn"
+  "gccn-no-latt|VI|GCCN-style attention without L_att|model.attention.source=gccn model.loss.phi=[1,1,1,0]"
+  "ppf-d|V|PPF target: d only|model.ppf.use_theta_d=false model.ppf.use_theta=false"
+  "ppf-theta-d|V|PPF target: θd only|model.ppf.use_d=false model.ppf.use_theta=false"
+  "ppf-theta|V|PPF target: θ only|model.ppf.use_d=false model.ppf.use_theta_d=false"
+  "ppf-d-theta-d|V|PPF target: d + θd|model.ppf.use_theta=false"
+  "ppf-d-theta|V|PPF target: d + θ|model.ppf.use_theta_d=false"
+  "ppf-theta-d-theta|V|PPF target: θd + θ|model.ppf.use_d=false"
+)
+want=("$@")
+selected=()
+for r in "${rows[@]}"; do
+  name="${r%%|*}"
+  if [ ${#want[@]} -eq 0 ] || printf '%s\n' "${want[@]}" | grep -qx "$name"; then selected+=("$r"); fi
+done
+[ ${#selected[@]} -gt 0 ] || { echo "ablation-tables: no such row: ${want[*]}" >&2; exit 1; }
+mkdir -p "$out"
+
+train_one() { # run-name seed sets...
+  local run="$1" seed="$2"; shift 2
+  local sets=(--set "train.epochs=$epochs" --set "train.samples_per_epoch=$per_epoch"
+    --set "train.lr_milestones=[[0,1.0],[$((epochs - 1)),0.1]]" --set "train.seed=$seed"
+    --set "train.val_samples=32")
+  for s in $extra "$@"; do sets+=(--set "$s"); done
+  [ -f "$out/$run/done" ] && return 0
+  if [ -f "$out/$run/last/model.safetensors" ]; then
+    RAYON_NUM_THREADS=1 "$bin" train --resume "$out/$run" >> "$out/$run.log" 2>&1
+  else
+    RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo.json "${sets[@]}" \
+      --out "$out/$run" > "$out/$run.log" 2>&1
+  fi && touch "$out/$run/done" # `train` exits 0 only once its last epoch is written
+}
+export -f train_one
+export out bin per_epoch epochs extra
+
+# The job list: one line per (row, seed), rows in table order, seeds interleaved so that a
+# stopped script leaves whole rows.
+jobfile="$(mktemp)"
+for r in "${selected[@]}"; do
+  IFS='|' read -r name _ _ sets <<< "$r"
+  for seed in $seeds; do echo "$name-s$seed $seed $sets" >> "$jobfile"; done
+done
+# shellcheck disable=SC2016
+xargs -P "$jobs" -L 1 bash -c 'train_one "$@" || echo "ablation-tables: run $1 failed, see '"$out"'/$1.log" >&2' _ < "$jobfile"
+rm -f "$jobfile"
+
+score() { # run-name → prints the mean
+  local run="$1"
+  [ -f "$out/$run/done" ] || return 1
+  [ -f "$out/$run.eval/table.json" ] || "$bin" eval --dataset bop:out/synth-lmo-val \
+    --checkpoint "$out/$run/last" --no-bop-ar --set pose.icp=false --out "$out/$run.eval" \
+    > "$out/$run.eval.log" 2>&1
+  jq -r '.mean.ad_recall_pct' "$out/$run.eval/table.json"
+}
+{
+  echo "| table | row | seeds ($seeds) | mean | spread | per object (1 5 6 8 9 10 11 12), seed by seed |"
+  echo "|---|---|---:|---:|---:|---|"
+  for r in "${selected[@]}"; do
+    IFS='|' read -r name table what _ <<< "$r"
+    vals=(); objs=()
+    for seed in $seeds; do
+      if v="$(score "$name-s$seed")"; then
+        vals+=("$v")
+        objs+=("$(jq -r '.rows | map(.ad_recall_pct | round) | join(" / ")' "$out/$name-s$seed.eval/table.json")")
+      fi
+    done
+    [ ${#vals[@]} -gt 0 ] || { echo "| $table | $what | not run | | | |"; continue; }
+    stats="$(printf '%s\n' "${vals[@]}" | jq -s -r '"\(add / length * 100 | round / 100) | \((max - min) * 100 | round / 100)"')"
+    echo "| $table | $what | $(printf '%s / ' "${vals[@]}" | sed 's| / $||') | $stats | $(printf '%s; ' "${objs[@]}" | sed 's/; $//') |"
+  done
+} | tee "$out/table.md"
