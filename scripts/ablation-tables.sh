@@ -61,7 +61,7 @@ train_one() { # run-name seed sets...
     --set "train.val_samples=32")
   for s in $extra "$@"; do sets+=(--set "$s"); done
   [ -f "$out/$run/done" ] && return 0
-  if [ -f "$out/$run/last/model.safetensors" ]; then
+  if [ -f "$out/$run/last/state.json" ]; then
     RAYON_NUM_THREADS=1 "$bin" train --resume "$out/$run" >> "$out/$run.log" 2>&1
   else
     RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo.json "${sets[@]}" \

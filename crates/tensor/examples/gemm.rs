@@ -179,11 +179,12 @@ fn main() {
         med[1] / med[0]
     );
     // The machine's ceiling in the same run: FMA chains on every thread of the pool at once.
-    let peaks: Vec<Option<f64>> = pool.broadcast(|_| fma_peak_gflops(0.3));
+    let peaks: Vec<Option<(Kernel, f64)>> = pool.broadcast(|_| fma_peak_gflops(0.3));
     if peaks.iter().all(Option::is_some) {
-        let peak: f64 = peaks.iter().flatten().sum();
+        let peak: f64 = peaks.iter().flatten().map(|p| p.1).sum();
+        let width = peaks.iter().flatten().map(|p| p.0).next().unwrap();
         println!(
-            "FMA peak of the {threads} thread(s), same run: {peak:.1} GFLOP/s; ours = {:.0} % of it, matrixmultiply path = {:.0} %",
+            "FMA peak ({width:?} width) of the {threads} thread(s), same run: {peak:.1} GFLOP/s; ours = {:.0} % of it, matrixmultiply path = {:.0} %",
             100.0 * flops / med[0] / 1e9 / peak,
             100.0 * flops / med[1] / 1e9 / peak
         );

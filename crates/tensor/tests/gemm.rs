@@ -365,13 +365,19 @@ fn deterministic_across_runs_and_threads() {
 }
 
 #[test]
-fn fma_peak_probe_reports_a_finite_positive_rate_exactly_where_avx512_exists() {
+fn fma_peak_probe_reports_a_finite_positive_rate_at_the_widest_kernel_width() {
     use bipose_tensor::gemm::{fma_peak_gflops, Kernel};
     match fma_peak_gflops(0.01) {
-        Some(g) => {
-            assert!(Kernel::Avx512.is_available());
+        Some((width, g)) => {
+            let widest = if Kernel::Avx512.is_available() {
+                Kernel::Avx512
+            } else {
+                Kernel::Avx2
+            };
+            assert_eq!(width, widest);
+            assert!(width.is_available());
             assert!(g.is_finite() && g > 1.0, "{g} GFLOP/s");
         }
-        None => assert!(!Kernel::Avx512.is_available()),
+        None => assert!(!Kernel::Avx2.is_available() && !Kernel::Avx512.is_available()),
     }
 }

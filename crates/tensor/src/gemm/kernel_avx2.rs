@@ -98,3 +98,57 @@ unsafe fn kernel(kc: usize, a: *const f32, b: *const f32, t: &Tile) {
         }
     }
 }
+
+/// The machine's AVX2 FMA throughput probe: 12 independent `ymm` FMA chains (as many
+/// accumulators as the micro-kernel keeps, enough to cover two FMA pipes of latency 4–5) run
+/// `iters` times with no memory traffic, in assembly so the compiler can neither fold nor reorder
+/// it. Returns the number of floating-point operations done (2 per lane per FMA).
+///
+/// # Safety
+/// AVX2 and FMA must be available.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn fma_chains(iters: usize) -> f64 {
+    if iters == 0 {
+        return 0.0;
+    }
+    // SAFETY: register-only AVX/FMA instructions (checked by the caller); every register it
+    // writes is declared as clobbered; no memory is touched.
+    unsafe {
+        std::arch::asm!(
+            "vxorps ymm14, ymm14, ymm14",
+            "vxorps ymm15, ymm15, ymm15",
+            "2:",
+            "vfmadd231ps ymm0, ymm14, ymm15",
+            "vfmadd231ps ymm1, ymm14, ymm15",
+            "vfmadd231ps ymm2, ymm14, ymm15",
+            "vfmadd231ps ymm3, ymm14, ymm15",
+            "vfmadd231ps ymm4, ymm14, ymm15",
+            "vfmadd231ps ymm5, ymm14, ymm15",
+            "vfmadd231ps ymm6, ymm14, ymm15",
+            "vfmadd231ps ymm7, ymm14, ymm15",
+            "vfmadd231ps ymm8, ymm14, ymm15",
+            "vfmadd231ps ymm9, ymm14, ymm15",
+            "vfmadd231ps ymm10, ymm14, ymm15",
+            "vfmadd231ps ymm11, ymm14, ymm15",
+            "dec {n}",
+            "jnz 2b",
+            n = inout(reg) iters => _,
+            out("ymm0") _,
+            out("ymm1") _,
+            out("ymm2") _,
+            out("ymm3") _,
+            out("ymm4") _,
+            out("ymm5") _,
+            out("ymm6") _,
+            out("ymm7") _,
+            out("ymm8") _,
+            out("ymm9") _,
+            out("ymm10") _,
+            out("ymm11") _,
+            out("ymm14") _,
+            out("ymm15") _,
+            options(nomem, nostack),
+        );
+    }
+    iters as f64 * 12.0 * 8.0 * 2.0
+}

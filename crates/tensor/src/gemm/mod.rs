@@ -49,20 +49,30 @@ use rayon::prelude::*;
 
 use pack::MatPtr;
 
-/// The AVX-512 FMA throughput of the core this thread runs on, in GFLOP/s: independent `zmm`
+/// The FMA throughput of the core this thread runs on, in GFLOP/s, at the widest SIMD width a
+/// packed kernel uses here: independent `zmm` (AVX-512F) or, without AVX-512, `ymm` (AVX2+FMA)
 /// FMA chains with no memory traffic, repeated for about `seconds` and timed by wall clock. This
 /// is the ceiling a GEMM kernel is measured against on the same machine, in the same run (the
-/// host's speed varies from day to day). `None` where AVX-512F is unavailable.
-pub fn fma_peak_gflops(seconds: f64) -> Option<f64> {
+/// host's speed varies from day to day). Returns the width probed (`Avx512` or `Avx2`) with the
+/// rate; `None` where neither kernel is available.
+pub fn fma_peak_gflops(seconds: f64) -> Option<(Kernel, f64)> {
     #[cfg(target_arch = "x86_64")]
-    if Kernel::Avx512.is_available() {
+    for kern in [Kernel::Avx512, Kernel::Avx2] {
+        if !kern.is_available() {
+            continue;
+        }
         let start = std::time::Instant::now();
         let mut flops = 0.0f64;
         while start.elapsed().as_secs_f64() < seconds {
-            // SAFETY: AVX-512F availability was checked just above.
-            flops += unsafe { kernel_avx512::fma_chains(1 << 16) };
+            // SAFETY: the probe's CPU features were checked by `is_available` just above.
+            flops += unsafe {
+                match kern {
+                    Kernel::Avx512 => kernel_avx512::fma_chains(1 << 16),
+                    _ => kernel_avx2::fma_chains(1 << 16),
+                }
+            };
         }
-        return Some(flops / start.elapsed().as_secs_f64() / 1e9);
+        return Some((kern, flops / start.elapsed().as_secs_f64() / 1e9));
     }
     let _ = seconds;
     None
