@@ -18,7 +18,7 @@ impl Micro for Avx2 {
     const MR: usize = MR;
     const NR: usize = NR;
     const KC: usize = 256;
-    const NC: usize = 512;
+    const NC: usize = 256;
 
     #[inline(always)]
     unsafe fn run(kc: usize, a: *const f32, b: *const f32, t: &Tile) {

@@ -2,16 +2,22 @@
 //!
 //! # Algorithm (BLIS-style, row-major orientation)
 //! ```text
-//! for jc in 0..n step NC                    (column block of B and C)
-//!   for pc in 0..k step KC                  (depth block)
-//!     pack B[pc.., jc..] into NR-wide micro-panels   — one buffer shared by all threads
-//!     split the tiles of the block across the rayon threads (row panels, or column panels
-//!     for short outputs); per thread:
+//! split C into one block of whole row panels per rayon thread (or of whole column panels, for
+//! short outputs); per thread, independently:
+//!   for jc in 0..n step NC                  (column block of B and C)
+//!     for pc in 0..k step KC                (depth block)
+//!       pack B[pc.., jc..] into NR-wide micro-panels (this thread's buffer)
 //!       for each row panel ir (MR rows):  pack A[ir.., pc..] into an MR × KC micro-panel (L1)
 //!         for each column panel jr (NR columns): micro-kernel on the MR × NR tile of C
 //! ```
-//! The A micro-panel stays in L1 while the B micro-panels stream from the packed block, which is
-//! sized (KC × NC floats = 512 KiB) to stay in the 1 MiB L2 of each core.
+//! The A micro-panel stays in L1 while the B micro-panels stream from the packed block, sized to
+//! stay in the L2 of each core (KC × NC floats: AVX-512 256 × 512 = 512 KiB for the 1–2 MiB L2 of
+//! the Xeon hosts; AVX2 256 × 256 = 256 KiB, half the 512 KiB L2 of a Zen 3 core).
+//!
+//! One fork and one join per product: each thread packs the B panels it needs itself. The
+//! previous driver shared one packed B between the threads, at two fork-joins per (column block,
+//! depth block); [`with_shared_b`] still selects it, and on the 2-vCPU Zen 3 host the split is
+//! 1.06–1.15× faster at 2 threads for (1000×512)·(512×1024) (BENCHMARKS.md).
 //!
 //! The micro-kernels ([`Kernel::Avx512`]: 12 × 32 tile, [`Kernel::Avx2`]: 6 × 16) accumulate one
 //! depth block in registers and apply the epilogue when they store the tile: `α·acc + β·C + bias`
@@ -572,6 +578,95 @@ fn for_workers(workers: usize, f: impl Fn(usize) + Sync + Send) {
     }
 }
 
+/// The parallel product as `threads` independent serial products: C is cut into `threads`
+/// contiguous blocks of whole row panels (or, for short outputs, of whole column panels), and
+/// each worker runs the complete serial loop nest on its block, packing its own B (or A) panels.
+/// There is one fork and one join per product, instead of two per (column block, depth block)
+/// with a shared packed B; the cost is that each worker packs the B panels (row split) or the A
+/// panels (column split) it needs itself. Every element is still one kernel call per depth
+/// block with the same blocking, so the result is bit-identical to the serial product.
+///
+/// # Safety
+/// As [`drive`].
+#[allow(clippy::too_many_arguments)]
+unsafe fn drive_split<K: Micro>(
+    m: usize,
+    n: usize,
+    k: usize,
+    alpha: f32,
+    a: MatPtr,
+    b: MatPtr,
+    beta: f32,
+    c: MatMut,
+    epi: Epilogue<'_>,
+    threads: usize,
+) {
+    let (mp, np) = (m.div_ceil(K::MR), n.div_ceil(K::NR));
+    let by_rows = mp.div_ceil(threads) * np <= np.div_ceil(threads) * mp;
+    let workers = threads.min(if by_rows { mp } else { np });
+    for_workers(workers, |w| {
+        // SAFETY (both arms): the block C[i0..i1, ..] (or C[.., j0..j1]) lies inside C and is
+        // this worker's alone (the panel ranges of `split` are disjoint); the sub-views of A, B
+        // and the bias start at an element inside them and keep their strides; the serial call
+        // forwards the contract for that block.
+        unsafe {
+            if by_rows {
+                let (p0, p1) = split(mp, workers, w);
+                let (i0, i1) = (p0 * K::MR, (p1 * K::MR).min(m));
+                if i0 < i1 {
+                    let ab = MatPtr {
+                        ptr: a.at(i0, 0),
+                        ..a
+                    };
+                    let cb = MatMut {
+                        ptr: c.at(i0, 0),
+                        ..c
+                    };
+                    drive::<K>(i1 - i0, n, k, alpha, ab, b, beta, cb, epi, 1);
+                }
+            } else {
+                let (p0, p1) = split(np, workers, w);
+                let (j0, j1) = (p0 * K::NR, (p1 * K::NR).min(n));
+                if j0 < j1 {
+                    let bb = MatPtr {
+                        ptr: b.at(0, j0),
+                        ..b
+                    };
+                    let cb = MatMut {
+                        ptr: c.at(0, j0),
+                        ..c
+                    };
+                    let epi_w = Epilogue {
+                        bias: epi.bias.map(|v| &v[j0..j1]),
+                        relu: epi.relu,
+                    };
+                    drive::<K>(m, j1 - j0, k, alpha, a, bb, beta, cb, epi_w, 1);
+                }
+            }
+        }
+    });
+}
+
+thread_local! {
+    /// Whether a parallel product runs as independent per-thread products ([`drive_split`],
+    /// the default) or with one shared packed B per block (the previous driver; benchmarks).
+    static SPLIT_WHOLE: Cell<bool> = const { Cell::new(true) };
+}
+
+/// Runs `f` with parallel products started on this thread using the shared-packed-B driver
+/// (`shared = true`) or the independent per-thread split (`false`, the default); for the
+/// benchmark that compares them. Both give bit-identical results.
+pub fn with_shared_b<R>(shared: bool, f: impl FnOnce() -> R) -> R {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            SPLIT_WHOLE.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(SPLIT_WHOLE.with(|c| c.replace(!shared)));
+    f()
+}
+
 /// 64-byte aligned per-thread A micro-panel.
 #[repr(C, align(64))]
 struct APanel([f32; A_PANEL]);
@@ -603,6 +698,11 @@ unsafe fn drive<K: Micro>(
     }
     debug_assert!(K::MR * K::KC <= A_PANEL && K::NC % K::NR == 0);
     let (mr_max, nr_max) = (K::MR, K::NR);
+    if threads > 1 && SPLIT_WHOLE.with(Cell::get) {
+        // SAFETY: forwarded contract.
+        unsafe { drive_split::<K>(m, n, k, alpha, a, b, beta, c, epi, threads) };
+        return;
+    }
     let nc_max = K::NC.min(n.div_ceil(nr_max) * nr_max);
     let kc_max = K::KC.min(k);
     // The packed-B buffer, 64-byte aligned inside the Vec.
