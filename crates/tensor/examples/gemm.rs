@@ -15,7 +15,7 @@
 
 use std::time::Instant;
 
-use bipose_tensor::gemm::{fma_peak_gflops, gemm_with, with_shared_b, Epilogue, Kernel};
+use bipose_tensor::gemm::{fma_peak_gflops, gemm_with, Epilogue, Kernel};
 use ndarray::{Array2, ArrayView2};
 
 fn loadavg() -> String {
@@ -98,11 +98,9 @@ fn main() {
     let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
     let mut c = Array2::<f32>::zeros((m, n));
     let flops = 2.0 * (m as f64) * (k as f64) * (n as f64);
-    // (kernel, shared packed B across threads, name); the first row is the default path.
     let paths = [
-        (ours, false, format!("ours ({ours:?})")),
-        (Kernel::Fallback, false, "matrixmultiply path".into()),
-        (ours, true, format!("ours ({ours:?}), shared packed B (previous driver)")),
+        (ours, format!("ours ({ours:?})")),
+        (Kernel::Fallback, "matrixmultiply path".into()),
     ];
     println!(
         "gemm ({m}×{k})·({k}×{n}){}{}, {threads} thread(s), load average at start: {}",
@@ -111,8 +109,8 @@ fn main() {
         loadavg()
     );
     // (wall seconds, CPU seconds of all threads) per call.
-    let run = |kern: Kernel, shared: bool, reps: usize, c: &mut Array2<f32>| -> (f64, f64) {
-        pool.install(|| with_shared_b(shared, || {
+    let run = |kern: Kernel, reps: usize, c: &mut Array2<f32>| -> (f64, f64) {
+        pool.install(|| {
             let cpu0 = cpu_ns();
             let t = Instant::now();
             for _ in 0..reps {
@@ -120,22 +118,22 @@ fn main() {
             }
             let wall = t.elapsed().as_secs_f64() / reps as f64;
             (wall, (cpu_ns() - cpu0) as f64 * 1e-9 / reps as f64)
-        }))
+        })
     };
     // Warm-up and repetition count per path (≥ 50 ms per sample).
     let reps: Vec<usize> = paths
         .iter()
-        .map(|(kern, shared, _)| {
-            run(*kern, *shared, 1, &mut c);
-            let one = run(*kern, *shared, 1, &mut c).0.max(1e-7);
+        .map(|(kern, _)| {
+            run(*kern, 1, &mut c);
+            let one = run(*kern, 1, &mut c).0.max(1e-7);
             ((0.05 / one).ceil() as usize).max(1)
         })
         .collect();
     let mut times = vec![Vec::new(); paths.len()];
     let mut cpu = vec![Vec::new(); paths.len()];
     for _ in 0..samples {
-        for (i, (kern, shared, _)) in paths.iter().enumerate() {
-            let (w, t) = run(*kern, *shared, reps[i], &mut c);
+        for (i, (kern, _)) in paths.iter().enumerate() {
+            let (w, t) = run(*kern, reps[i], &mut c);
             times[i].push(w);
             cpu[i].push(t);
         }
@@ -165,7 +163,7 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|");
     let med: Vec<f64> = times.iter().map(|t| median(t.clone())).collect();
-    for (i, (_, _, name)) in paths.iter().enumerate() {
+    for (i, (_, name)) in paths.iter().enumerate() {
         let min = times[i].iter().copied().fold(f64::INFINITY, f64::min);
         println!(
             "| {name} | {:.3} | {:.3} | {:.1} | {:.3} | {samples} × {} |",
@@ -179,17 +177,6 @@ fn main() {
     println!(
         "ratio ours/matrixmultiply (throughput): {:.2}; max |ours − matrixmultiply| = {maxdiff:.2e}",
         med[1] / med[0]
-    );
-    let mut c2 = Array2::<f32>::zeros((m, n));
-    pool.install(|| {
-        with_shared_b(true, || {
-            gemm_with(ours, 1.0, a, b, 0.0, c2.view_mut(), Epilogue::default())
-        })
-    });
-    println!(
-        "ratio ours/shared packed B (throughput): {:.2}; bit-identical: {}",
-        med[2] / med[0],
-        c0.iter().zip(c2.iter()).all(|(x, y)| x.to_bits() == y.to_bits())
     );
     // The machine's ceiling in the same run: FMA chains on every thread of the pool at once.
     let peaks: Vec<Option<(Kernel, f64)>> = pool.broadcast(|_| fma_peak_gflops(0.3));

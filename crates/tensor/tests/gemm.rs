@@ -382,13 +382,17 @@ fn fma_peak_probe_reports_a_finite_positive_rate_at_the_widest_kernel_width() {
     }
 }
 
-/// The default parallel driver (independent per-thread blocks) and the shared-packed-B driver
-/// give bit-identical results, for row and column splits, uneven splits (3 threads), strided
-/// views and every epilogue; and both equal the serial product.
+/// The parallel driver (independent per-thread blocks of whole row or column panels) is
+/// bit-identical to the 1-thread product, for row and column splits, uneven splits (3 threads),
+/// several row blocks (m > 768), strided views and every epilogue.
 #[test]
-fn per_thread_split_equals_shared_packed_b_and_serial() {
-    use bipose_tensor::gemm::with_shared_b;
-    let shapes = [(1000, 300, 700), (7, 130, 9001), (257, 513, 129), (61, 64, 3000)];
+fn per_thread_split_equals_one_thread() {
+    let shapes = [
+        (1000, 300, 700),
+        (7, 130, 9001),
+        (2000, 513, 129),
+        (61, 64, 3000),
+    ];
     let pools = [pool(2), pool(3)];
     for kern in [Kernel::Avx512, Kernel::Avx2] {
         if kern.clamped() != kern {
@@ -403,27 +407,32 @@ fn per_thread_split_equals_shared_packed_b_and_serial() {
                 relu: i % 3 == 0,
             };
             let c0 = filled(m, n, 90 + i as u64);
-            let mut serial = c0.clone();
-            pool(1).install(|| {
-                gemm_with(kern, 0.75, a.view(), bt.t(), 0.5, serial.view_mut(), epi)
-            });
+            let run = |p: &rayon::ThreadPool| {
+                let mut c = c0.clone();
+                p.install(|| gemm_with(kern, 0.75, a.view(), bt.t(), 0.5, c.view_mut(), epi));
+                c
+            };
+            let serial = run(&pool(1));
+            check(
+                "split",
+                &serial.view(),
+                0.75,
+                &a.view(),
+                &bt.t(),
+                0.5,
+                &c0,
+                epi,
+            );
             for p in &pools {
-                let run = |shared: bool| {
-                    let mut c = c0.clone();
-                    p.install(|| {
-                        with_shared_b(shared, || {
-                            gemm_with(kern, 0.75, a.view(), bt.t(), 0.5, c.view_mut(), epi)
-                        })
-                    });
-                    c
-                };
-                let (split, shared) = (run(false), run(true));
+                let split = run(p);
                 assert!(
-                    split.iter().zip(shared.iter()).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    split
+                        .iter()
+                        .zip(serial.iter())
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
                     "{kern:?} {m}×{k}×{n}, {} threads",
                     p.current_num_threads()
                 );
-                assert_eq!(split, serial, "{kern:?} {m}×{k}×{n} vs 1 thread");
             }
         }
     }

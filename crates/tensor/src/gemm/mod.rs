@@ -4,20 +4,24 @@
 //! ```text
 //! split C into one block of whole row panels per rayon thread (or of whole column panels, for
 //! short outputs); per thread, independently:
-//!   for jc in 0..n step NC                  (column block of B and C)
+//!   for ic in 0..m step MC                  (row block of A and C, 768 rows)
 //!     for pc in 0..k step KC                (depth block)
-//!       pack B[pc.., jc..] into NR-wide micro-panels (this thread's buffer)
-//!       for each row panel ir (MR rows):  pack A[ir.., pc..] into an MR × KC micro-panel (L1)
-//!         for each column panel jr (NR columns): micro-kernel on the MR × NR tile of C
+//!       pack A[ic.., pc..] into MR-high micro-panels (once per row and depth block)
+//!       for jc in 0..n step NC              (column block of B and C)
+//!         pack B[pc.., jc..] into NR-wide micro-panels
+//!         for each row panel ir (MR rows):   the A micro-panel stays in L1
+//!           for each column panel jr (NR columns): micro-kernel on the MR × NR tile of C
 //! ```
-//! The A micro-panel stays in L1 while the B micro-panels stream from the packed block, sized to
-//! stay in the L2 of each core (KC × NC floats: AVX-512 256 × 512 = 512 KiB for the 1–2 MiB L2 of
-//! the Xeon hosts; AVX2 256 × 256 = 256 KiB, half the 512 KiB L2 of a Zen 3 core).
+//! The B micro-panels stream from the packed B block, sized to stay in the L2 of each core
+//! (KC × NC floats: AVX-512 256 × 512 = 512 KiB for the 1–2 MiB L2 of the Xeon hosts; AVX2
+//! 256 × 256 = 256 KiB, half the 512 KiB L2 of a Zen 3 core). Each A micro-panel is read from the
+//! packed A block once per column block and then reused for every column panel.
 //!
-//! One fork and one join per product: each thread packs the B panels it needs itself. The
-//! previous driver shared one packed B between the threads, at two fork-joins per (column block,
-//! depth block); [`with_shared_b`] still selects it, and on the 2-vCPU Zen 3 host the split is
-//! 1.06–1.15× faster at 2 threads for (1000×512)·(512×1024) (BENCHMARKS.md).
+//! One fork and one join per product: each thread packs the panels it needs itself (no shared
+//! buffer, no barrier inside the product). On the 2-vCPU Zen 3 host, (1000×512)·(512×1024) on 2
+//! threads runs at the same speed as the earlier driver (one packed B shared by the threads, two
+//! fork-joins per block) within the host's ±10 % noise; the `cpu` preset's 1-sample training
+//! step, whose GEMMs are split over both threads, is about 1.07× faster (BENCHMARKS.md).
 //!
 //! The micro-kernels ([`Kernel::Avx512`]: 12 × 32 tile, [`Kernel::Avx2`]: 6 × 16) accumulate one
 //! depth block in registers and apply the epilogue when they store the tile: `α·acc + β·C + bias`
@@ -163,9 +167,9 @@ impl Kernel {
 
 thread_local! {
     static FORCED: Cell<Option<Kernel>> = const { Cell::new(None) };
-    /// The packed-B buffer of GEMMs started on this thread (taken while in use, so a nested GEMM
-    /// run by work stealing on the same thread simply allocates its own).
-    static B_BUF: Cell<Vec<f32>> = const { Cell::new(Vec::new()) };
+    /// The packed A and B blocks of the serial products run on this thread (taken while in use,
+    /// so a nested GEMM run by work stealing on the same thread simply allocates its own).
+    static PACK_BUF: Cell<Vec<f32>> = const { Cell::new(Vec::new()) };
 }
 
 /// Runs `f` with every [`gemm`] / [`gemm_ex`] call *started on this thread* using `kernel`
@@ -417,23 +421,6 @@ impl MatPtr {
     }
 }
 
-/// A raw pointer to the shared packed-B buffer (threads write disjoint micro-panels of it while
-/// packing, then only read it).
-#[derive(Clone, Copy)]
-struct BufPtr(*mut f32);
-// SAFETY: see the type's doc: writes are to disjoint panels, separated from the reads by the
-// join of the packing loop.
-unsafe impl Send for BufPtr {}
-// SAFETY: as above.
-unsafe impl Sync for BufPtr {}
-
-impl BufPtr {
-    #[inline(always)]
-    fn get(self) -> *mut f32 {
-        self.0
-    }
-}
-
 /// One output tile handed to a micro-kernel, with its epilogue.
 pub(crate) struct Tile {
     /// Element (0, 0) of the tile in C.
@@ -468,9 +455,6 @@ pub(crate) trait Micro {
     /// `NR·kc`; `t` describes a writable `mr × nr` block of C (and `nr` bias floats if set).
     unsafe fn run(kc: usize, a: *const f32, b: *const f32, t: &Tile);
 }
-
-/// The largest `MR·KC` of the kernels (size of the per-thread A micro-panel buffer).
-const A_PANEL: usize = 12 * 256;
 
 /// Scalar store of a register tile `buf` (row stride `ld`) with the epilogue of `t`; the same
 /// operations and rounding as the kernels' vector stores (`α·acc`, then one FMA with the old C).
@@ -647,31 +631,12 @@ unsafe fn drive_split<K: Micro>(
     });
 }
 
-thread_local! {
-    /// Whether a parallel product runs as independent per-thread products ([`drive_split`],
-    /// the default) or with one shared packed B per block (the previous driver; benchmarks).
-    static SPLIT_WHOLE: Cell<bool> = const { Cell::new(true) };
-}
+/// Row panels of A packed together per depth block (the A block: `MC_PANELS·MR × KC` floats,
+/// 768 rows × 256 = 768 KiB for both kernels; it streams from L2/L3 once per column block).
+const MC_PANELS_ROWS: usize = 768;
 
-/// Runs `f` with parallel products started on this thread using the shared-packed-B driver
-/// (`shared = true`) or the independent per-thread split (`false`, the default); for the
-/// benchmark that compares them. Both give bit-identical results.
-pub fn with_shared_b<R>(shared: bool, f: impl FnOnce() -> R) -> R {
-    struct Restore(bool);
-    impl Drop for Restore {
-        fn drop(&mut self) {
-            SPLIT_WHOLE.with(|c| c.set(self.0));
-        }
-    }
-    let _restore = Restore(SPLIT_WHOLE.with(|c| c.replace(!shared)));
-    f()
-}
-
-/// 64-byte aligned per-thread A micro-panel.
-#[repr(C, align(64))]
-struct APanel([f32; A_PANEL]);
-
-/// The packed driver (see the module doc for the loop nest).
+/// The serial packed driver (see the module doc for the loop nest): A is packed once per
+/// (row block, depth block) and B once per (row block, depth block, column block).
 ///
 /// # Safety
 /// As [`packed`], with `K`'s CPU features available.
@@ -696,115 +661,104 @@ unsafe fn drive<K: Micro>(
         unsafe { scale_only_raw(beta, c, m, n, epi) };
         return;
     }
-    debug_assert!(K::MR * K::KC <= A_PANEL && K::NC % K::NR == 0);
-    let (mr_max, nr_max) = (K::MR, K::NR);
-    if threads > 1 && SPLIT_WHOLE.with(Cell::get) {
+    if threads > 1 {
         // SAFETY: forwarded contract.
         unsafe { drive_split::<K>(m, n, k, alpha, a, b, beta, c, epi, threads) };
         return;
     }
+    debug_assert!(K::NC % K::NR == 0 && MC_PANELS_ROWS % K::MR == 0);
+    let (mr_max, nr_max) = (K::MR, K::NR);
     let nc_max = K::NC.min(n.div_ceil(nr_max) * nr_max);
     let kc_max = K::KC.min(k);
-    // The packed-B buffer, 64-byte aligned inside the Vec.
-    let mut bvec = B_BUF.with(Cell::take);
-    let need = kc_max * nc_max + 16;
-    if bvec.len() < need {
-        bvec = vec![0.0; need];
+    let mc_max = MC_PANELS_ROWS.min(m.div_ceil(mr_max) * mr_max);
+    // One buffer for the packed B block (kc·nc) and, 64-byte aligned after it, the packed A
+    // block (mc·kc); reused across calls on this thread.
+    let b_len = (kc_max * nc_max).next_multiple_of(16);
+    let need = b_len + mc_max * kc_max + 16;
+    let mut buf = PACK_BUF.with(Cell::take);
+    if buf.len() < need {
+        buf = vec![0.0; need];
     }
-    let align = bvec.as_ptr().align_offset(64).min(15);
-    let bbuf = BufPtr(bvec[align..].as_mut_ptr());
+    let align = buf.as_ptr().align_offset(64).min(15);
+    let bbuf = buf[align..].as_mut_ptr();
+    // SAFETY: b_len + mc_max·kc_max ≤ need − 16 ≤ buf.len() − align.
+    let abuf = unsafe { bbuf.add(b_len) };
     let bias = epi.bias.map_or(std::ptr::null(), <[f32]>::as_ptr);
-    let bias = BufPtr(bias.cast_mut());
-    let mp = m.div_ceil(mr_max);
 
-    for jc in (0..n).step_by(nc_max) {
-        let nc = nc_max.min(n - jc);
-        let np = nc.div_ceil(nr_max);
+    for ic in (0..m).step_by(mc_max) {
+        let mc = mc_max.min(m - ic);
+        let mp = mc.div_ceil(mr_max);
         for pc in (0..k).step_by(kc_max) {
             let kc = kc_max.min(k - pc);
             let (first, last) = (pc == 0, pc + kc == k);
-            // Pack B[pc..pc+kc, jc..jc+nc], micro-panels split across the threads.
-            let pw = threads.min(np);
-            for_workers(pw, |w| {
-                let (p0, p1) = split(np, pw, w);
-                for jp in p0..p1 {
+            for ip in 0..mp {
+                let i = ip * mr_max;
+                // SAFETY: A[ic + i.., pc..] of mr × kc lies inside A; panel ip of the A block
+                // (MR·kc floats at ip·MR·kc) lies inside it (mp·MR·kc ≤ mc_max·kc_max).
+                unsafe {
+                    let src = MatPtr {
+                        ptr: a.at(ic + i, pc),
+                        ..a
+                    };
+                    pack::pack_a(
+                        src,
+                        mr_max.min(mc - i),
+                        kc,
+                        mr_max,
+                        abuf.add(ip * mr_max * kc),
+                    );
+                }
+            }
+            for jc in (0..n).step_by(nc_max) {
+                let nc = nc_max.min(n - jc);
+                let np = nc.div_ceil(nr_max);
+                for jp in 0..np {
                     let j = jp * nr_max;
-                    // SAFETY: the block B[pc.., jc + j..] of kc × nr lies inside B; panel jp of
-                    // the buffer (kc·NR floats at jp·kc·NR) lies inside it (need ≥ kc·nc_max)
-                    // and is written by this worker only.
+                    // SAFETY: B[pc.., jc + j..] of kc × nr lies inside B; panel jp of the B
+                    // block (kc·NR floats at jp·kc·NR) lies inside it (np·NR·kc ≤ b_len).
                     unsafe {
                         let src = MatPtr {
                             ptr: b.at(pc, jc + j),
                             ..b
                         };
-                        pack::pack_b(
-                            src,
-                            kc,
-                            nr_max.min(nc - j),
-                            nr_max,
-                            bbuf.get().add(jp * kc * nr_max),
-                        );
+                        pack::pack_b(src, kc, nr_max.min(nc - j), nr_max, bbuf.add(j * kc));
                     }
                 }
-            });
-            // Split the mp × np tiles by row panels, or by column panels when that balances
-            // better (short outputs); the split never changes any sum's order.
-            let by_rows = mp.div_ceil(threads) * np <= np.div_ceil(threads) * mp;
-            let cw = threads.min(if by_rows { mp } else { np });
-            for_workers(cw, |w| {
-                let ((r0, r1), (c0, c1)) = if by_rows {
-                    (split(mp, cw, w), (0, np))
-                } else {
-                    ((0, mp), split(np, cw, w))
-                };
-                let mut apanel = APanel([0.0; A_PANEL]);
-                let ap = apanel.0.as_mut_ptr();
-                let bb = bbuf.get().cast_const();
-                for ip in r0..r1 {
+                for ip in 0..mp {
                     let i = ip * mr_max;
-                    let mr = mr_max.min(m - i);
-                    // SAFETY: A[i.., pc..] of mr × kc lies inside A; the panel buffer holds
-                    // MR·KC ≥ MR·kc floats.
-                    unsafe {
-                        let src = MatPtr {
-                            ptr: a.at(i, pc),
-                            ..a
-                        };
-                        pack::pack_a(src, mr, kc, mr_max, ap);
-                    }
-                    for jp in c0..c1 {
+                    let mr = mr_max.min(mc - i);
+                    for jp in 0..np {
                         let j = jp * nr_max;
                         let nr = nr_max.min(nc - j);
-                        // SAFETY: the tile C[i..i+mr, jc+j..jc+j+nr] lies inside C and belongs
-                        // to this worker alone (disjoint row or column panel ranges); the bias
-                        // has n ≥ jc + j + nr floats; the packed panels were written above
-                        // (the packing loop has joined). K's features are available (contract).
+                        // SAFETY: the tile C[ic+i..+mr, jc+j..+nr] lies inside C; the bias has
+                        // n ≥ jc + j + nr floats; both packed panels were written above; K's
+                        // features are available (contract).
                         unsafe {
                             let t = Tile {
-                                c: c.at(i, jc + j),
+                                c: c.at(ic + i, jc + j),
                                 rs: c.rs,
                                 cs: c.cs,
                                 mr,
                                 nr,
                                 alpha,
                                 cscale: if first { beta } else { 1.0 },
-                                bias: if first && !bias.get().is_null() {
-                                    bias.get().add(jc + j).cast_const()
+                                bias: if first && !bias.is_null() {
+                                    bias.add(jc + j)
                                 } else {
                                     std::ptr::null()
                                 },
                                 relu: last && epi.relu,
                             };
-                            K::run(kc, ap, bb.add(jp * kc * nr_max), &t);
+                            K::run(kc, abuf.add(ip * mr_max * kc), bbuf.add(j * kc), &t);
                         }
                     }
                 }
-            });
+            }
         }
     }
-    B_BUF.with(|cell| {
+    PACK_BUF.with(|cell| {
         let old = cell.take();
-        cell.set(if old.len() > bvec.len() { old } else { bvec });
+        cell.set(if old.len() > buf.len() { old } else { buf });
     });
 }
 

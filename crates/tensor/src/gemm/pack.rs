@@ -36,6 +36,16 @@ impl MatPtr {
     }
 }
 
+/// Copies `L` floats from `src` to `dst` with a compile-time length.
+///
+/// # Safety
+/// `src` valid for `L` reads, `dst` for `L` writes, not overlapping.
+#[inline(always)]
+unsafe fn copy_fixed<const L: usize>(src: *const f32, dst: *mut f32) {
+    // SAFETY: forwarded contract.
+    unsafe { std::ptr::copy_nonoverlapping(src, dst, L) }
+}
+
 /// Packs the A micro-panel at `a` (already offset to its first element) of `mr` rows and `kc`
 /// columns into `dst` (`MR·kc` floats).
 ///
@@ -46,7 +56,18 @@ pub(super) unsafe fn pack_a(a: MatPtr, mr: usize, kc: usize, mr_max: usize, dst:
     // SAFETY (whole body): every read is A[i, p] with i < mr, p < kc, inside the block by the
     // contract; every write is dst[p·mr_max + i] with i < mr_max, p < kc, inside dst.
     unsafe {
-        if a.rs == 1 {
+        if a.rs == 1 && mr == mr_max && (mr_max == 6 || mr_max == 12) {
+            // Full column-major panel: a fixed-length copy per column, which compiles to a few
+            // vector moves instead of a `memcpy` call for 24 or 48 bytes.
+            for p in 0..kc {
+                let (src, d) = (a.at(0, p), dst.add(p * mr_max));
+                if mr_max == 6 {
+                    copy_fixed::<6>(src, d);
+                } else {
+                    copy_fixed::<12>(src, d);
+                }
+            }
+        } else if a.rs == 1 {
             // Column-major block (e.g. a transposed row-major operand): each column contiguous.
             for p in 0..kc {
                 let src = a.at(0, p);
@@ -90,7 +111,17 @@ pub(super) unsafe fn pack_b(b: MatPtr, kc: usize, nr: usize, nr_max: usize, dst:
     // SAFETY (whole body): reads B[p, j] with p < kc, j < nr (inside the block); writes
     // dst[p·nr_max + j] with j < nr_max, p < kc (inside dst).
     unsafe {
-        if b.cs == 1 {
+        if b.cs == 1 && nr == nr_max && (nr_max == 16 || nr_max == 32) {
+            // Full row-major panel: a fixed-length copy per row (see `pack_a`).
+            for p in 0..kc {
+                let (src, d) = (b.at(p, 0), dst.add(p * nr_max));
+                if nr_max == 16 {
+                    copy_fixed::<16>(src, d);
+                } else {
+                    copy_fixed::<32>(src, d);
+                }
+            }
+        } else if b.cs == 1 {
             // Row-major block: each row's nr values contiguous.
             for p in 0..kc {
                 let d = dst.add(p * nr_max);
