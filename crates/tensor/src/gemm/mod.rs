@@ -631,7 +631,7 @@ unsafe fn drive_split<K: Micro>(
     });
 }
 
-/// Row panels of A packed together per depth block (the A block: `MC_PANELS·MR × KC` floats,
+/// Rows of A packed together per depth block (the A block: `MC_PANELS_ROWS × KC` floats,
 /// 768 rows × 256 = 768 KiB for both kernels; it streams from L2/L3 once per column block).
 const MC_PANELS_ROWS: usize = 768;
 
@@ -666,7 +666,7 @@ unsafe fn drive<K: Micro>(
         unsafe { drive_split::<K>(m, n, k, alpha, a, b, beta, c, epi, threads) };
         return;
     }
-    debug_assert!(K::NC % K::NR == 0 && MC_PANELS_ROWS % K::MR == 0);
+    debug_assert!(K::NC.is_multiple_of(K::NR) && MC_PANELS_ROWS.is_multiple_of(K::MR));
     let (mr_max, nr_max) = (K::MR, K::NR);
     let nc_max = K::NC.min(n.div_ceil(nr_max) * nr_max);
     let kc_max = K::KC.min(k);
