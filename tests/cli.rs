@@ -9,30 +9,11 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_bipose"))
-}
+mod common;
+use common::{bin, json, ok, run, s, shared};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bipose-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    bin().args(args).output().expect("the binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let o = run(args);
-    assert!(
-        o.status.success(),
-        "bipose {args:?} failed:\n{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
+    common::tmp("cli", name)
 }
 
 /// Runs a command that must fail with a one-line error containing `needle`.
@@ -90,10 +71,6 @@ fn dataset(dir: &Path) -> PathBuf {
     ]);
     assert!(data.join("test_targets_bop19.json").is_file());
     data
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 #[test]
@@ -383,12 +360,6 @@ fn resumed_run_equals_uninterrupted_run() {
     ok(&["train", "--resume", s(&c), "--root", s(&data)]);
     assert!(safetensors(&c.join("last/weights.safetensors")) != wa);
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-/// `../shared/data` (the data-dependent tests skip without it, and fail instead under
-/// `BIPOSE_REQUIRE_DATA=1`, which `.ci/run` sets when the folder exists).
-fn shared() -> PathBuf {
-    bipose_testkit::shared_data_root()
 }
 
 fn ad_pct(table: &Path) -> (f64, u64, u64) {
@@ -744,10 +715,6 @@ fn run_with_set(args: &[&str], set: &str) -> Output {
 }
 
 use bipose_testkit::require_paths as require_data;
-
-fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
 
 /// W14: `bipose eval --results` on bop_toolkit's MegaPose LM-O CSV gives bop_toolkit's
 /// AR_MSSD and AR_MSPD in `table.json` (`bop19`); LM-O in shared data has no depth images, so
