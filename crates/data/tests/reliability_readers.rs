@@ -319,7 +319,7 @@ fn check_ply(bytes: &[u8]) {
 // ------------------------------------------------------- MAT v5 fixture
 
 fn pad8(v: &mut Vec<u8>) {
-    while v.len() % 8 != 0 {
+    while !v.len().is_multiple_of(8) {
         v.push(0);
     }
 }

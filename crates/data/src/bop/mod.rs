@@ -640,6 +640,7 @@ pub(crate) fn list_dir(dir: &Path) -> Result<Vec<PathBuf>, DataError> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
