@@ -9,9 +9,11 @@
 # script picks up where it was.
 #
 # Usage: scripts/ablation-tables.sh [OUT] [ROW ...]   (default runs/ablation-80k, every row)
-#   ROWS below: on off att-matching att-regression ppf-d ppf-theta-d ppf-theta ppf-d-theta-d
-#   ppf-d-theta ppf-theta-d-theta psn-no-latt gccn gccn-no-latt
-#   EPOCHS, PER_EPOCH, SEEDS (default "1 2"), JOBS; EXTRA_SET: more KEY=VALUE overrides for every
+#   ROWS below: on off att-matching att-regression psn-no-latt gccn gccn-no-latt ppf-d
+#   ppf-theta-d ppf-theta ppf-d-theta-d ppf-d-theta ppf-theta-d-theta ppf-g100-1-1; named rows
+#   run in the order given
+#   EPOCHS, PER_EPOCH, SEEDS (default "1 2"), JOBS; SCORE_ONLY=1 tabulates the finished runs
+#   without training; EXTRA_SET: more KEY=VALUE overrides for every
 #   run, space-separated (default dataset.render_window=true).
 # Prints one markdown row per run, then the mean and spread per row, and writes OUT/table.md.
 # Needs jq, a release build and out/synth-lmo-val (scripts/synth-lmo.sh --val).
@@ -44,14 +46,24 @@ rows=(
   "ppf-d-theta-d|V|PPF target: d + θd|model.ppf.use_theta=false"
   "ppf-d-theta|V|PPF target: d + θ|model.ppf.use_theta_d=false"
   "ppf-theta-d-theta|V|PPF target: θd + θ|model.ppf.use_d=false"
+  # Ours (W9): the paper's γ = (100, 50, 50) give a target whose row argmax lands near the GT
+  # correspondence in 2.9 % of rows (chance 1.8 %); γ = (100, 1, 1) give 87 %, and KL target
+  # power 8 sharpens it to an entropy of 1.65 nats (the `val_att_target_hit_pct` diagnostic).
+  "ppf-g100-1-1|ours|PPF target γ = (100, 1, 1), KL target power 8|model.ppf.gamma=[100,1,1] model.attention.kl_target_power=8"
 )
+# Rows named on the command line run (and print) in the order given; none: every row.
 want=("$@")
 selected=()
-for r in "${rows[@]}"; do
-  name="${r%%|*}"
-  if [ ${#want[@]} -eq 0 ] || printf '%s\n' "${want[@]}" | grep -qx "$name"; then selected+=("$r"); fi
-done
-[ ${#selected[@]} -gt 0 ] || { echo "ablation-tables: no such row: ${want[*]}" >&2; exit 1; }
+if [ ${#want[@]} -eq 0 ]; then
+  selected=("${rows[@]}")
+else
+  for w in "${want[@]}"; do
+    found=""
+    for r in "${rows[@]}"; do [ "${r%%|*}" = "$w" ] && found="$r"; done
+    [ -n "$found" ] || { echo "ablation-tables: no such row: $w" >&2; exit 1; }
+    selected+=("$found")
+  done
+fi
 mkdir -p "$out"
 
 train_one() { # run-name seed sets...
@@ -78,8 +90,10 @@ for r in "${selected[@]}"; do
   IFS='|' read -r name _ _ sets <<< "$r"
   for seed in $seeds; do echo "$name-s$seed $seed $sets" >> "$jobfile"; done
 done
+# SCORE_ONLY=1: no training, score (and tabulate) the finished runs only.
+[ "${SCORE_ONLY:-0}" = 1 ] && : > "$jobfile"
 # shellcheck disable=SC2016
-xargs -P "$jobs" -L 1 bash -c 'train_one "$@" || echo "ablation-tables: run $1 failed, see '"$out"'/$1.log" >&2' _ < "$jobfile"
+xargs -r -P "$jobs" -L 1 bash -c 'train_one "$@" || echo "ablation-tables: run $1 failed, see '"$out"'/$1.log" >&2' _ < "$jobfile"
 rm -f "$jobfile"
 
 score() { # run-name → prints the mean

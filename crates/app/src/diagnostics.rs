@@ -61,6 +61,9 @@ pub struct SampleDiagnostics {
     /// normalised per row (raised to `attention.kl_target_power` for `loss = kl`), nats. Where it
     /// is near log N the target itself is nearly uniform, and so will M be.
     pub att_target_entropy: Option<f64>,
+    /// The same hit rate as `att_hit` for the target's rows: the ceiling a map that matched its
+    /// target exactly would reach.
+    pub att_target_hit: Option<f64>,
 }
 
 /// The epoch's validation diagnostics (means over the scored samples), as stored in
@@ -108,6 +111,9 @@ pub struct ValDiagnostics {
     pub val_att_hit_pct: Option<f64>,
     /// Mean row entropy of the row-normalised attention target, nats.
     pub val_att_target_entropy: Option<f64>,
+    /// Argmax hit rate of the attention target's rows, percent (the ceiling of `val_att_hit_pct`
+    /// for a map equal to its target).
+    pub val_att_target_hit_pct: Option<f64>,
 }
 
 fn rows(a: ArrayView2<f32>) -> Vec<Vector3<f64>> {
@@ -285,6 +291,15 @@ pub fn sample_diagnostics(
                 })
                 .sum();
             out.att_target_entropy = Some(h / n);
+            if let Ok(p2) = p.into_dimensionality::<ndarray::Ix2>() {
+                out.att_target_hit = attention_stats(
+                    &p2,
+                    &rows(two(&tg.s2m_xyz).view()),
+                    &rows(model.points.view()),
+                    thr,
+                )
+                .map(|(_, hit)| hit);
+            }
         }
     }
     out
@@ -333,6 +348,8 @@ impl ValDiagnostics {
             val_att_log_n: mean(s.iter().filter_map(|d| d.att_log_n)),
             val_att_hit_pct: mean(s.iter().filter_map(|d| d.att_hit)).map(|v| 100.0 * v),
             val_att_target_entropy: mean(s.iter().filter_map(|d| d.att_target_entropy)),
+            val_att_target_hit_pct: mean(s.iter().filter_map(|d| d.att_target_hit))
+                .map(|v| 100.0 * v),
         }
     }
 
@@ -342,7 +359,7 @@ impl ValDiagnostics {
         format!(
             "val ADD(-S)<0.1d %: reg {} s2m {} m2s {} fused {} | oracle %: reg {} s2m {} m2s {} | \
              rot err °: reg {} s2m {} m2s {} fused {} | s2m {} mm {}° | m2s {} mm {}° | \
-             attention H {} / log N {} (target {}), argmax hit {} %",
+             attention H {} / log N {} (target {}), argmax hit {} % (target {} %)",
             f(self.val_ad_pct_reg),
             f(self.val_ad_pct_s2m),
             f(self.val_ad_pct_m2s),
@@ -364,6 +381,7 @@ impl ValDiagnostics {
             self.val_att_target_entropy
                 .map_or("-".into(), |v| format!("{v:.3}")),
             f(self.val_att_hit_pct),
+            f(self.val_att_target_hit_pct),
         )
     }
 }
