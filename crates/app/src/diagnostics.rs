@@ -502,6 +502,14 @@ mod tests {
         assert!(d.att_entropy.unwrap().abs() < 1e-9);
         assert_eq!(d.att_hit, Some(1.0));
         assert!((d.att_log_n.unwrap() - (n as f64).ln()).abs() < 1e-12);
+        let t = d.att_target_hit.unwrap();
+        assert!((0.0..=1.0).contains(&t), "{t}");
+        // A distance-only PPF target peaks at the GT-nearest model point in every row.
+        let mut cfg_d = cfg.clone();
+        cfg_d.ppf.use_theta_d = false;
+        cfg_d.ppf.use_theta = false;
+        let dd = sample_diagnostics(&cfg_d, &inf, &s, &obj, &gt);
+        assert_eq!(dd.att_target_hit, Some(1.0));
     }
 
     #[test]
@@ -513,6 +521,7 @@ mod tests {
             s2m_xyz_mm: 4.0,
             att_entropy: Some(1.0),
             att_hit: Some(0.5),
+            att_target_hit: Some(0.25),
             ..Default::default()
         };
         let b = SampleDiagnostics {
@@ -532,7 +541,9 @@ mod tests {
         assert_eq!(v.val_s2m_xyz_mm, Some(6.0));
         assert_eq!(v.val_att_entropy, Some(1.0));
         assert_eq!(v.val_att_hit_pct, Some(50.0));
+        assert_eq!(v.val_att_target_hit_pct, Some(25.0));
         assert!(v.line().contains("fused 100.0"));
+        assert!(v.line().contains("(target 25.0 %)"), "{}", v.line());
         // Old records (no such keys) deserialise to all-None.
         let old: ValDiagnostics = serde_json::from_str("{}").unwrap();
         assert_eq!(old, ValDiagnostics::default());
