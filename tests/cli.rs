@@ -128,8 +128,7 @@ fn train_eval_infer_end_to_end() {
         s(&ev),
     ]);
     assert!(out.contains("| ALL |"), "{out}");
-    let table: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ev.join("table.json")).unwrap()).unwrap();
+    let table = json(&ev.join("table.json"));
     assert_eq!(table["all"]["count"].as_u64(), Some(6));
     let csv = std::fs::read_to_string(ev.join("results.csv")).unwrap();
     assert!(
@@ -148,8 +147,7 @@ fn train_eval_infer_end_to_end() {
         .split('|')
         .map(str::trim)
         .collect();
-    let curves: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ev.join("curves.json")).unwrap()).unwrap();
+    let curves = json(&ev.join("curves.json"));
     let legend = |k: usize| curves["curves"][k]["legend"].as_str().unwrap().to_string();
     assert_eq!(legend(0), format!("ALL ADD-S  {}", all[7]), "{md}");
     assert_eq!(legend(1), format!("ALL ADD  {}", all[8]), "{md}");
@@ -165,8 +163,7 @@ fn train_eval_infer_end_to_end() {
         "--out",
         s(&ev2),
     ]);
-    let t2: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ev2.join("table.json")).unwrap()).unwrap();
+    let t2 = json(&ev2.join("table.json"));
     let (a, b) = (
         table["all"]["add_auc_pct"].as_f64().unwrap(),
         t2["all"]["add_auc_pct"].as_f64().unwrap(),
@@ -195,16 +192,13 @@ fn train_eval_infer_end_to_end() {
         "--set",
         "pose.icp_colour_weight=0.5",
     ]);
-    let t3: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ev3.join("table.json")).unwrap()).unwrap();
+    let t3 = json(&ev3.join("table.json"));
     let rows = t3["rows"].as_array().unwrap();
     assert!(
         rows.len() == 1 && rows[0]["obj_id"].as_u64() == Some(2),
         "{t3}"
     );
-    let ec: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(ev3.join("eval_config.json")).unwrap())
-            .unwrap();
+    let ec = json(&ev3.join("eval_config.json"));
     assert!(
         ec["icp"].as_bool() == Some(true)
             && ec["pose"]["icp_starts"].as_u64() == Some(4)
@@ -324,8 +318,7 @@ fn resumed_run_equals_uninterrupted_run() {
         "--stop-after",
         "1",
     ]);
-    let state: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(b.join("last/state.json")).unwrap()).unwrap();
+    let state = json(&b.join("last/state.json"));
     assert_eq!(state["epochs_done"].as_u64(), Some(1));
     ok(&["train", "--resume", s(&b), "--root", s(&data)]);
     let wa = safetensors(&a.join("last/weights.safetensors"));
@@ -363,8 +356,7 @@ fn resumed_run_equals_uninterrupted_run() {
 }
 
 fn ad_pct(table: &Path) -> (f64, u64, u64) {
-    let t: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(table).unwrap()).unwrap();
+    let t = json(table);
     (
         t["all"]["ad_recall_pct"].as_f64().unwrap(),
         t["all"]["count"].as_u64().unwrap(),

@@ -265,7 +265,8 @@ pub fn sample_diagnostics(
     out.m2s_nrm_deg = b;
     if let Some(m) = &pr.attention {
         let scene_model = rows(two(&tg.s2m_xyz).view());
-        if let Some((h, hit)) = attention_stats(m, &scene_model, &rows(model.points.view()), thr) {
+        let model_rows = rows(model.points.view());
+        if let Some((h, hit)) = attention_stats(m, &scene_model, &model_rows, thr) {
             out.att_entropy = Some(h);
             out.att_log_n = Some((m.ncols() as f64).ln());
             out.att_hit = Some(hit);
@@ -292,13 +293,8 @@ pub fn sample_diagnostics(
                 .sum();
             out.att_target_entropy = Some(h / n);
             if let Ok(p2) = p.into_dimensionality::<ndarray::Ix2>() {
-                out.att_target_hit = attention_stats(
-                    &p2,
-                    &rows(two(&tg.s2m_xyz).view()),
-                    &rows(model.points.view()),
-                    thr,
-                )
-                .map(|(_, hit)| hit);
+                out.att_target_hit =
+                    attention_stats(&p2, &scene_model, &model_rows, thr).map(|(_, hit)| hit);
             }
         }
     }
