@@ -2,17 +2,19 @@
 # W9 ablations of the paper's Tables IV–VI on synth-lmo, 2 seeds per row, network alone.
 # Every run starts from configs/synth-lmo.json (PSN attention for matching and regression, KL
 # loss, target power 4, learnable τ from 0.1, all three PPF terms) and changes only its row's
-# keys. Budget: EPOCHS × PER_EPOCH samples (default 10 × 8000 = 80 000), lr ×0.1 in the last
-# epoch, 1 thread per run, JOBS runs side by side (default 2: one per core). Each run's last/
+# keys. Budget: EPOCHS × PER_EPOCH samples (default 10 × 8000 = 80 000), lr ×0.1 from epoch
+# LR_DROP (default the last), 1 thread per run, JOBS runs side by side (default 2: one per core). Each run's last/
 # checkpoint is then scored, network alone (pose.icp=false), on the 400-instance validation split
 # out/synth-lmo-val; no test set is used. Finished runs and scores are reused, so a stopped
 # script picks up where it was.
 #
 # Usage: scripts/ablation-tables.sh [OUT] [ROW ...]   (default runs/ablation-80k, every row)
 #   ROWS below: on off att-matching att-regression psn-no-latt gccn gccn-no-latt ppf-d
-#   ppf-theta-d ppf-theta ppf-d-theta-d ppf-d-theta ppf-theta-d-theta ppf-g100-1-1; named rows
+#   ppf-theta-d ppf-theta ppf-d-theta-d ppf-d-theta ppf-theta-d-theta ppf-g100-1-1 psn-inv
+#   psn-inv-d; named rows
 #   run in the order given
-#   EPOCHS, PER_EPOCH, SEEDS (default "1 2"), JOBS; SCORE_ONLY=1 tabulates the finished runs
+#   EPOCHS, PER_EPOCH, SEEDS (default "1 2"), JOBS; LR_DROP: the epoch from which lr is ×0.1
+#   (default the last one); SCORE_ONLY=1 tabulates the finished runs
 #   without training; EXTRA_SET: more KEY=VALUE overrides for every
 #   run, space-separated (default dataset.render_window=true).
 # Prints one markdown row per run, then the mean and spread per row, and writes OUT/table.md.
@@ -25,6 +27,7 @@ out="${1:-runs/ablation-80k}"
 bin="${BIN:-./target/release/bipose}"
 per_epoch="${PER_EPOCH:-8000}"
 epochs="${EPOCHS:-10}"
+lr_drop="${LR_DROP:-$((epochs - 1))}"
 seeds="${SEEDS:-1 2}"
 jobs="${JOBS:-2}"
 extra="${EXTRA_SET-dataset.render_window=true}"
@@ -50,6 +53,11 @@ rows=(
   # correspondence in 2.9 % of rows (chance 1.8 %); γ = (100, 1, 1) give 87 %, and KL target
   # power 8 sharpens it to an entropy of 1.65 nats (the `val_att_target_hit_pct` diagnostic).
   "ppf-g100-1-1|ours|PPF target γ = (100, 1, 1), KL target power 8|model.ppf.gamma=[100,1,1] model.attention.kl_target_power=8"
+  # Ours (W9): the PSN fed rotation-invariant point descriptors (bipose_attention::invariant)
+  # instead of [xyz, normal], so that its map can match scene and model points without knowing
+  # the pose; with the paper's target and with the distance-only one.
+  "psn-inv|ours|PSN on rotation-invariant descriptors, all PPF terms|model.attention.psn_input=invariant model.attention.psn.in_dim=14"
+  "psn-inv-d|ours|PSN on rotation-invariant descriptors, PPF target d only|model.attention.psn_input=invariant model.attention.psn.in_dim=14 model.ppf.use_theta_d=false model.ppf.use_theta=false"
 )
 # Rows named on the command line run (and print) in the order given; none: every row.
 want=("$@")
@@ -69,7 +77,7 @@ mkdir -p "$out"
 train_one() { # run-name seed sets...
   local run="$1" seed="$2"; shift 2
   local sets=(--set "train.epochs=$epochs" --set "train.samples_per_epoch=$per_epoch"
-    --set "train.lr_milestones=[[0,1.0],[$((epochs - 1)),0.1]]" --set "train.seed=$seed"
+    --set "train.lr_milestones=[[0,1.0],[$lr_drop,0.1]]" --set "train.seed=$seed"
     --set "train.val_samples=32")
   for s in $extra "$@"; do sets+=(--set "$s"); done
   [ -f "$out/$run/done" ] && return 0
@@ -81,14 +89,15 @@ train_one() { # run-name seed sets...
   fi && touch "$out/$run/done" # `train` exits 0 only once its last epoch is written
 }
 export -f train_one
-export out bin per_epoch epochs extra
+export out bin per_epoch epochs lr_drop extra
 
 # The job list: one line per (row, seed), rows in table order, seeds interleaved so that a
 # stopped script leaves whole rows.
 jobfile="$(mktemp)"
 for r in "${selected[@]}"; do
   IFS='|' read -r name _ _ sets <<< "$r"
-  for seed in $seeds; do echo "$name-s$seed $seed $sets" >> "$jobfile"; done
+  # No trailing blank for a row without keys: xargs -L would join the next line onto it.
+  for seed in $seeds; do echo "$name-s$seed $seed${sets:+ $sets}" >> "$jobfile"; done
 done
 # SCORE_ONLY=1: no training, score (and tabulate) the finished runs only.
 [ "${SCORE_ONLY:-0}" = 1 ] && : > "$jobfile"

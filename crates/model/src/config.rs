@@ -5,7 +5,7 @@
 //! error naming the key; [`ModelConfig::validate`] checks the values and names the offending key.
 
 use crate::error::{ModelError, Result};
-use bipose_attention::{AttentionLoss, AttentionMapConfig, PsnConfig, Temperature};
+use bipose_attention::{AttentionLoss, AttentionMapConfig, PsnConfig, PsnInput, Temperature};
 use bipose_nn::{ColourCnnConfig, PointNetFusionConfig};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -57,6 +57,11 @@ pub struct AttentionConfig {
     /// target). Only used by `loss = kl`.
     #[serde(default = "default_one")]
     pub kl_target_power: f32,
+    /// What the PSN branches see per point: `geometry` (`[xyz, normal]`, the paper's, default)
+    /// or `invariant` (rotation-invariant descriptors, ours; needs `psn.in_dim = 14`). See
+    /// `bipose_attention::invariant`.
+    #[serde(default)]
+    pub psn_input: PsnInput,
 }
 
 fn default_one() -> f32 {
@@ -338,6 +343,7 @@ impl ModelConfig {
                 for_regression: true,
                 loss: AttentionLoss::Mse,
                 kl_target_power: 1.0,
+                psn_input: PsnInput::Geometry,
             },
             global: GlobalConfig {
                 g1: [512, 1024],
@@ -601,13 +607,20 @@ impl ModelConfig {
                 format!("must be 3 (vertex RGB), got {}", self.model_encoder.col_in),
             );
         }
-        if self.scene_encoder.geo_in != 6
-            || self.model_encoder.geo_in != 6
-            || self.attention.psn.in_dim != 6
-        {
+        if self.scene_encoder.geo_in != 6 || self.model_encoder.geo_in != 6 {
             return bad(
                 "scene_encoder.geo_in",
                 "geometry inputs are [xyz, normal] = 6 channels".into(),
+            );
+        }
+        let psn_in = self.attention.psn_input.dim();
+        if self.attention.psn.in_dim != psn_in {
+            return bad(
+                "attention.psn.in_dim",
+                format!(
+                    "attention.psn_input = {:?} gives {psn_in} channels, got in_dim = {}",
+                    self.attention.psn_input, self.attention.psn.in_dim
+                ),
             );
         }
         if self.attention.source == AttentionSource::Gccn

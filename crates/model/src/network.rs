@@ -15,7 +15,9 @@
 use crate::config::{AttentionMode, AttentionSource, ModelConfig, RotationRepr};
 use crate::error::{ModelError, Result};
 use crate::heads::{Head, HeadConfig};
-use bipose_attention::{gccn_features, AttentionMap, Psn, PsnLocal};
+use bipose_attention::{
+    cloud_diameter, gccn_features, invariant_features, AttentionMap, Psn, PsnInput, PsnLocal,
+};
 use bipose_nn::{ColourCnn, Fwd, Input, Mlp, MlpConfig, PointNetFusion};
 use bipose_tensor::{concat, Array, ParamStore, Var, VarBuilder};
 use ndarray::{Array2, Array4, Axis};
@@ -130,6 +132,12 @@ pub struct ModelSide<'g> {
     pub g2: Var<'g>,
     /// The model PSN branch before the exterior term (PSN attention only).
     pub psn: Option<PsnLocal<'g>>,
+    /// What the model PSN branch sees: `geo`, or its invariant descriptors `[N, 14]`
+    /// (`attention.psn_input`).
+    pub psn_in: Var<'g>,
+    /// The length scale of the invariant descriptors, the model cloud's diameter (metres; the
+    /// scene's descriptors use the same one).
+    pub psn_scale: f32,
     /// The `F_m` columns of the model→scene head's first layer plus its bias: `[N, h₁]`
     /// (fast path only).
     pub m2s_pre: Option<Var<'g>>,
@@ -144,6 +152,8 @@ pub struct ModelCache {
     f_m: Array,
     g2: Array,
     psn: Option<(Array, Array)>,
+    psn_in: Array,
+    psn_scale: f32,
     m2s_pre: Option<Array>,
 }
 
@@ -165,6 +175,8 @@ impl ModelCache {
             f_m: own(side.f_m),
             g2: own(side.g2),
             psn: side.psn.map(|p| (own(p.pre), own(p.global))),
+            psn_in: own(side.psn_in),
+            psn_scale: side.psn_scale,
             m2s_pre: side.m2s_pre.map(own),
         })
     }
@@ -179,6 +191,8 @@ impl ModelCache {
                 pre: f.constant(p.clone()),
                 global: f.constant(g.clone()),
             }),
+            psn_in: f.constant(self.psn_in.clone()),
+            psn_scale: self.psn_scale,
             m2s_pre: self.m2s_pre.as_ref().map(|p| f.constant(p.clone())),
         }
     }
@@ -314,8 +328,15 @@ impl Network {
             self.model_encoder.forward_literal(f, geo, col)?
         }; // [N, D]
         let g2 = Self::pool(&self.glob_m, f, f_m)?; // [1, G2]
+        let (psn_in, psn_scale) = match self.cfg.attention.psn_input {
+            PsnInput::Geometry => (geo, 0.0),
+            PsnInput::Invariant => {
+                let s = cloud_diameter(&model.geo)?;
+                (f.constant(invariant_features(&model.geo, s)?), s) // [N, 14]
+            }
+        };
         let psn = match &self.psn {
-            Some(p) => Some(p.model.local(f, geo)?),
+            Some(p) => Some(p.model.local(f, psn_in)?),
             None => None,
         };
         let m2s_pre = if fast {
@@ -332,6 +353,8 @@ impl Network {
             f_m,
             g2,
             psn,
+            psn_in,
+            psn_scale,
             m2s_pre,
         })
     }
@@ -377,7 +400,14 @@ impl Network {
                     key: "attention.source".into(),
                     detail: "model side lacks the PSN branch".into(),
                 })?;
-                let s_loc = psn.scene.local(f, xs)?;
+                let xs_psn = match cfg.attention.psn_input {
+                    PsnInput::Geometry => xs,
+                    PsnInput::Invariant => {
+                        f.constant(invariant_features(&scene.geo, ms.psn_scale)?)
+                        // [N, 14]
+                    }
+                };
+                let s_loc = psn.scene.local(f, xs_psn)?;
                 let (f_sa, f_ma) = if fast {
                     (
                         psn.scene.finish(f, s_loc.pre, m_loc.global)?,
@@ -385,8 +415,8 @@ impl Network {
                     )
                 } else {
                     (
-                        psn.scene.forward_literal(f, xs, m_loc.global)?,
-                        psn.model.forward_literal(f, ms.geo, s_loc.global)?,
+                        psn.scene.forward_literal(f, xs_psn, m_loc.global)?,
+                        psn.model.forward_literal(f, ms.psn_in, s_loc.global)?,
                     )
                 }; // [N, P], [N, P]
                 Some(map.logits(f, f_sa, f_ma)?) // [N, N]

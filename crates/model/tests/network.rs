@@ -509,3 +509,72 @@ fn symmetric_objects_switch_to_adds_and_pseudo_targets() {
     assert!((losses[1].s2m - losses[0].s2m).abs() > 1e-6);
     assert!(losses[2].total.is_finite());
 }
+
+/// `attention.psn_input = invariant`: the attention map does not change when the scene cloud is
+/// rotated and moved (the geometry input's does), the cached model side and the paper-literal
+/// path agree with the full fast forward, and `psn.in_dim` must match.
+#[test]
+fn invariant_psn_input_gives_a_pose_independent_map() {
+    use bipose_attention::{PsnInput, INVARIANT_DIM};
+    let attention = |cfg: &ModelConfig, net: &Network, store: &ParamStore, rotate: bool| {
+        let obj = common::object(cfg.object_ids[0], cfg.n_points, 1);
+        let s = common::sample(
+            cfg,
+            &obj,
+            &common::pose([0.3, -0.2, 0.5], [0.0, 0.0, 0.7]),
+            2,
+        );
+        let mut scene = SceneInput::from_sample(cfg, &s).unwrap();
+        if rotate {
+            // 90° about z, then a shift: points and normals.
+            for mut row in scene.geo.rows_mut() {
+                let (x, y, nx, ny) = (row[0], row[1], row[3], row[4]);
+                row[0] = -y + 0.05;
+                row[1] = x - 0.02;
+                row[2] += 0.03;
+                row[3] = -ny;
+                row[4] = nx;
+            }
+        }
+        let model = ModelInput::from_object(cfg, &obj).unwrap();
+        let g = Graph::no_grad();
+        let f = Fwd::new(&g, store);
+        let full = net.forward_full(&f, &scene, &model, 0).unwrap();
+        let cache = ModelCache::build(net, store, obj.obj_id, &model).unwrap();
+        let cached = net.forward(&f, &scene, &cache.side(&f), 0).unwrap();
+        let a = (*full.attention.unwrap().value()).clone();
+        assert!(max_abs_diff(&a, &cached.attention.unwrap().value()) < 1e-6);
+        a
+    };
+    let mut geo_cfg = ModelConfig::tiny();
+    geo_cfg.attention.source = AttentionSource::Psn;
+    let mut inv_cfg = geo_cfg.clone();
+    inv_cfg.attention.psn_input = PsnInput::Invariant;
+    // The default in_dim (6) is refused, naming the key.
+    let msg = inv_cfg.validate().unwrap_err().to_string();
+    assert!(msg.contains("attention.psn.in_dim"), "{msg}");
+    inv_cfg.attention.psn.in_dim = INVARIANT_DIM;
+    inv_cfg.validate().unwrap();
+
+    let (net, store) = build(&inv_cfg);
+    let a = attention(&inv_cfg, &net, &store, false);
+    let b = attention(&inv_cfg, &net, &store, true);
+    assert!(max_abs_diff(&a, &b) < 1e-4, "{}", max_abs_diff(&a, &b));
+    let (gnet, gstore) = build(&geo_cfg);
+    let a = attention(&geo_cfg, &gnet, &gstore, false);
+    let b = attention(&geo_cfg, &gnet, &gstore, true);
+    assert!(
+        max_abs_diff(&a, &b) > 1e-4,
+        "the geometry map should depend on the pose"
+    );
+
+    let fast = outputs(&net, &store, &inv_cfg);
+    let mut lit_cfg = inv_cfg.clone();
+    lit_cfg.broadcast_as_bias = false;
+    let mut lit_net = net.clone();
+    lit_net.cfg = lit_cfg.clone();
+    let lit = outputs(&lit_net, &store, &lit_cfg);
+    for (x, y) in fast.iter().zip(lit.iter()) {
+        assert!(max_abs_diff(x, y) < 1e-4, "{}", max_abs_diff(x, y));
+    }
+}
