@@ -64,6 +64,10 @@ pub struct SampleDiagnostics {
     /// The same hit rate as `att_hit` for the target's rows: the ceiling a map that matched its
     /// target exactly would reach.
     pub att_target_hit: Option<f64>,
+    /// With `attention.psn_input = invariant`: the same hit rate for matching each scene point
+    /// to the model point with the nearest invariant descriptor (L2, no learning), the
+    /// correspondence the PSN's input carries by itself.
+    pub att_descriptor_hit: Option<f64>,
 }
 
 /// The epoch's validation diagnostics (means over the scored samples), as stored in
@@ -114,6 +118,8 @@ pub struct ValDiagnostics {
     /// Argmax hit rate of the attention target's rows, percent (the ceiling of `val_att_hit_pct`
     /// for a map equal to its target).
     pub val_att_target_hit_pct: Option<f64>,
+    /// Nearest-invariant-descriptor hit rate, percent (`attention.psn_input = invariant` only).
+    pub val_att_descriptor_hit_pct: Option<f64>,
 }
 
 fn rows(a: ArrayView2<f32>) -> Vec<Vector3<f64>> {
@@ -297,8 +303,42 @@ pub fn sample_diagnostics(
                     attention_stats(&p2, &scene_model, &model_rows, thr).map(|(_, hit)| hit);
             }
         }
+        if cfg.attention.psn_input == bipose_attention::PsnInput::Invariant {
+            out.att_descriptor_hit = descriptor_map(sample, model)
+                .and_then(|m| attention_stats(&m, &scene_model, &model_rows, thr))
+                .map(|(_, hit)| hit);
+        }
     }
     out
+}
+
+/// `[N, M]` one-hot rows: scene point i → the model point whose invariant descriptor
+/// (`bipose_attention::invariant`, at the model cloud's diameter) is nearest to its own.
+fn descriptor_map(sample: &Sample, model: &ObjectModel) -> Option<Array2<f32>> {
+    let geo = |p: ndarray::ArrayView2<f32>, n: ndarray::ArrayView2<f32>| {
+        ndarray::concatenate(ndarray::Axis(1), &[p, n])
+            .ok()
+            .map(|a| a.into_dyn())
+    };
+    let s_geo = geo(sample.scene_points.view(), sample.scene_normals.view())?;
+    let m_geo = geo(model.points.view(), model.normals.view())?;
+    let scale = bipose_attention::cloud_diameter(&m_geo).ok()?;
+    let fs = bipose_attention::invariant_features(&s_geo, scale).ok()?;
+    let fm = bipose_attention::invariant_features(&m_geo, scale).ok()?;
+    let fs = fs.into_dimensionality::<ndarray::Ix2>().ok()?;
+    let fm = fm.into_dimensionality::<ndarray::Ix2>().ok()?;
+    let mut out = Array2::zeros((fs.nrows(), fm.nrows()));
+    for (i, a) in fs.outer_iter().enumerate() {
+        let mut best = (f32::INFINITY, 0usize);
+        for (j, b) in fm.outer_iter().enumerate() {
+            let d: f32 = a.iter().zip(b.iter()).map(|(x, y)| (x - y) * (x - y)).sum();
+            if d < best.0 {
+                best = (d, j);
+            }
+        }
+        out[[i, best.1]] = 1.0;
+    }
+    Some(out)
 }
 
 fn pr_has_attention(inf: &Inference) -> bool {
@@ -346,6 +386,8 @@ impl ValDiagnostics {
             val_att_target_entropy: mean(s.iter().filter_map(|d| d.att_target_entropy)),
             val_att_target_hit_pct: mean(s.iter().filter_map(|d| d.att_target_hit))
                 .map(|v| 100.0 * v),
+            val_att_descriptor_hit_pct: mean(s.iter().filter_map(|d| d.att_descriptor_hit))
+                .map(|v| 100.0 * v),
         }
     }
 
@@ -355,7 +397,7 @@ impl ValDiagnostics {
         format!(
             "val ADD(-S)<0.1d %: reg {} s2m {} m2s {} fused {} | oracle %: reg {} s2m {} m2s {} | \
              rot err °: reg {} s2m {} m2s {} fused {} | s2m {} mm {}° | m2s {} mm {}° | \
-             attention H {} / log N {} (target {}), argmax hit {} % (target {} %)",
+             attention H {} / log N {} (target {}), argmax hit {} % (target {} %{})",
             f(self.val_ad_pct_reg),
             f(self.val_ad_pct_s2m),
             f(self.val_ad_pct_m2s),
@@ -378,6 +420,8 @@ impl ValDiagnostics {
                 .map_or("-".into(), |v| format!("{v:.3}")),
             f(self.val_att_hit_pct),
             f(self.val_att_target_hit_pct),
+            self.val_att_descriptor_hit_pct
+                .map_or(String::new(), |v| format!(", nearest descriptor {v:.1} %")),
         )
     }
 }
@@ -506,6 +550,51 @@ mod tests {
         cfg_d.ppf.use_theta = false;
         let dd = sample_diagnostics(&cfg_d, &inf, &s, &obj, &gt);
         assert_eq!(dd.att_target_hit, Some(1.0));
+        // The nearest-descriptor rate exists only for the invariant PSN input.
+        assert_eq!(d.att_descriptor_hit, None);
+        let mut cfg_i = cfg.clone();
+        cfg_i.attention.psn_input = bipose_attention::PsnInput::Invariant;
+        let di = sample_diagnostics(&cfg_i, &inf, &s, &obj, &gt);
+        let h = di.att_descriptor_hit.unwrap();
+        assert!((0.0..=1.0).contains(&h), "{h}");
+    }
+
+    /// A scene that is the whole model cloud, rotated: every point's nearest descriptor is its
+    /// own, so every row hits.
+    #[test]
+    fn descriptors_of_a_rotated_copy_match_every_point() {
+        use bipose_model::synthetic;
+        let cfg = ModelConfig::tiny();
+        let obj = synthetic::object(cfg.object_ids[0], cfg.n_points, 3);
+        let gt = synthetic::pose([0.4, -0.3, 1.2], [0.02, -0.01, 0.6]);
+        let mut s = synthetic::sample(&cfg, &obj, &gt, 5);
+        let r = gt.cam_r_model;
+        for (i, (p, n)) in rows(obj.points.view())
+            .iter()
+            .zip(rows(obj.normals.view()))
+            .enumerate()
+        {
+            let (p, n) = (r * p, r * n);
+            for c in 0..3 {
+                s.scene_points[[i, c]] = p[c] as f32;
+                s.scene_normals[[i, c]] = n[c] as f32;
+            }
+        }
+        let m = descriptor_map(&s, &obj).unwrap();
+        let model = rows(obj.points.view());
+        let (_, hit) = attention_stats(&m, &model, &model, 1e-6).unwrap();
+        assert_eq!(hit, 1.0);
+        // Reversing the scene's order moves every one-hot column with it.
+        let mut rev = s.clone();
+        for i in 0..cfg.n_points {
+            for c in 0..3 {
+                rev.scene_points[[i, c]] = s.scene_points[[cfg.n_points - 1 - i, c]];
+                rev.scene_normals[[i, c]] = s.scene_normals[[cfg.n_points - 1 - i, c]];
+            }
+        }
+        let m = descriptor_map(&rev, &obj).unwrap();
+        let (_, hit) = attention_stats(&m, &model, &model, 1e-6).unwrap();
+        assert!(hit < 0.1, "{hit}");
     }
 
     #[test]
