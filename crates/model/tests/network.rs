@@ -247,25 +247,29 @@ fn switches_change_parameter_count_exactly() {
     assert_eq!(count(&c), n0);
 }
 
+/// The largest difference over every output between the fast path (broadcast vectors as
+/// per-sample biases) and the paper-literal concatenation, with the same weights.
+fn fast_minus_literal(net: &Network, store: &ParamStore, cfg: &ModelConfig) -> f32 {
+    let fast = outputs(net, store, cfg);
+    let mut lit_cfg = cfg.clone();
+    lit_cfg.broadcast_as_bias = false;
+    let mut lit_net = net.clone();
+    lit_net.cfg = lit_cfg.clone();
+    let lit = outputs(&lit_net, store, &lit_cfg);
+    fast.iter()
+        .zip(lit.iter())
+        .map(|(a, b)| max_abs_diff(a, b))
+        .fold(0.0, f32::max)
+}
+
 #[test]
 fn fast_path_equals_paper_literal_concatenation() {
     for mode in [AttentionMode::Rows, AttentionMode::Weighted] {
         let mut cfg = ModelConfig::tiny();
         cfg.attention.mode = mode;
         let (net, store) = build(&cfg);
-        let fast = outputs(&net, &store, &cfg);
-        let mut lit_cfg = cfg.clone();
-        lit_cfg.broadcast_as_bias = false;
-        let mut lit_net = net.clone();
-        lit_net.cfg = lit_cfg.clone();
-        let lit = outputs(&lit_net, &store, &lit_cfg);
-        for (a, b) in fast.iter().zip(lit.iter()) {
-            assert!(
-                max_abs_diff(a, b) < 1e-4,
-                "{mode:?}: {}",
-                max_abs_diff(a, b)
-            );
-        }
+        let d = fast_minus_literal(&net, &store, &cfg);
+        assert!(d < 1e-4, "{mode:?}: {d}");
     }
 }
 
@@ -568,13 +572,6 @@ fn invariant_psn_input_gives_a_pose_independent_map() {
         "the geometry map should depend on the pose"
     );
 
-    let fast = outputs(&net, &store, &inv_cfg);
-    let mut lit_cfg = inv_cfg.clone();
-    lit_cfg.broadcast_as_bias = false;
-    let mut lit_net = net.clone();
-    lit_net.cfg = lit_cfg.clone();
-    let lit = outputs(&lit_net, &store, &lit_cfg);
-    for (x, y) in fast.iter().zip(lit.iter()) {
-        assert!(max_abs_diff(x, y) < 1e-4, "{}", max_abs_diff(x, y));
-    }
+    let d = fast_minus_literal(&net, &store, &inv_cfg);
+    assert!(d < 1e-4, "{d}");
 }
