@@ -21,7 +21,7 @@ use bipose_geom::kdtree::KdTree3;
 use bipose_geom::rotation::rotation_error_deg;
 use bipose_geom::ModelToCamera;
 use bipose_model::targets::correspondence_targets;
-use bipose_model::{Inference, ModelConfig};
+use bipose_model::{Inference, ModelConfig, ModelInput, SceneInput};
 use nalgebra::Vector3;
 use ndarray::{Array2, ArrayView2};
 use serde::{Deserialize, Serialize};
@@ -304,7 +304,7 @@ pub fn sample_diagnostics(
             }
         }
         if cfg.attention.psn_input == bipose_attention::PsnInput::Invariant {
-            out.att_descriptor_hit = descriptor_map(sample, model)
+            out.att_descriptor_hit = descriptor_map(cfg, sample, model)
                 .and_then(|m| attention_stats(&m, &scene_model, &model_rows, thr))
                 .map(|(_, hit)| hit);
         }
@@ -313,15 +313,11 @@ pub fn sample_diagnostics(
 }
 
 /// `[N, M]` one-hot rows: scene point i → the model point whose invariant descriptor
-/// (`bipose_attention::invariant`, at the model cloud's diameter) is nearest to its own.
-fn descriptor_map(sample: &Sample, model: &ObjectModel) -> Option<Array2<f32>> {
-    let geo = |p: ndarray::ArrayView2<f32>, n: ndarray::ArrayView2<f32>| {
-        ndarray::concatenate(ndarray::Axis(1), &[p, n])
-            .ok()
-            .map(|a| a.into_dyn())
-    };
-    let s_geo = geo(sample.scene_points.view(), sample.scene_normals.view())?;
-    let m_geo = geo(model.points.view(), model.normals.view())?;
+/// (`bipose_attention::invariant`, at the model cloud's diameter) is nearest to its own, from the
+/// same `[xyz, normal]` inputs the network builds.
+fn descriptor_map(cfg: &ModelConfig, sample: &Sample, model: &ObjectModel) -> Option<Array2<f32>> {
+    let s_geo = SceneInput::from_sample(cfg, sample).ok()?.geo;
+    let m_geo = ModelInput::from_object(cfg, model).ok()?.geo;
     let scale = bipose_attention::cloud_diameter(&m_geo).ok()?;
     let fs = bipose_attention::invariant_features(&s_geo, scale).ok()?;
     let fm = bipose_attention::invariant_features(&m_geo, scale).ok()?;
@@ -580,7 +576,7 @@ mod tests {
                 s.scene_normals[[i, c]] = n[c] as f32;
             }
         }
-        let m = descriptor_map(&s, &obj).unwrap();
+        let m = descriptor_map(&cfg, &s, &obj).unwrap();
         let model = rows(obj.points.view());
         let (_, hit) = attention_stats(&m, &model, &model, 1e-6).unwrap();
         assert_eq!(hit, 1.0);
@@ -592,7 +588,7 @@ mod tests {
                 rev.scene_normals[[i, c]] = s.scene_normals[[cfg.n_points - 1 - i, c]];
             }
         }
-        let m = descriptor_map(&rev, &obj).unwrap();
+        let m = descriptor_map(&cfg, &rev, &obj).unwrap();
         let (_, hit) = attention_stats(&m, &model, &model, 1e-6).unwrap();
         assert!(hit < 0.1, "{hit}");
     }

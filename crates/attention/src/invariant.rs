@@ -56,22 +56,18 @@ impl PsnInput {
 }
 
 fn rows(geo: &Array) -> Result<Vec<([f32; 3], [f32; 3])>> {
-    let s = geo.shape();
-    if s.len() != 2 || s[1] != 6 || s[0] == 0 {
-        return Err(AttentionError::Shape {
-            what: "invariant descriptor input ([xyz, normal])",
-            expected: vec![0, 6],
-            got: s.to_vec(),
-        });
-    }
+    let bad = || AttentionError::Shape {
+        what: "invariant descriptor input ([xyz, normal])",
+        expected: vec![0, 6],
+        got: geo.shape().to_vec(),
+    };
     let g = geo
         .view()
         .into_dimensionality::<ndarray::Ix2>()
-        .map_err(|_| AttentionError::Shape {
-            what: "invariant descriptor input ([xyz, normal])",
-            expected: vec![0, 6],
-            got: s.to_vec(),
-        })?;
+        .map_err(|_| bad())?;
+    if g.ncols() != 6 || g.nrows() == 0 {
+        return Err(bad());
+    }
     Ok(g.rows()
         .into_iter()
         .map(|r| ([r[0], r[1], r[2]], [r[3], r[4], r[5]]))
