@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # W9 ablations of the paper's Tables IV–VI on synth-lmo, 2 seeds per row, network alone.
-# Every run starts from configs/synth-lmo.json (PSN attention for matching and regression, KL
+# Every run starts from configs/synth-lmo-paper.json (PSN attention for matching and regression, KL
 # loss, target power 4, learnable τ from 0.1, all three PPF terms) and changes only its row's
 # keys. Budget: EPOCHS × PER_EPOCH samples (default 10 × 8000 = 80 000), lr ×0.1 from epoch
 # LR_DROP (default the last), 1 thread per run, JOBS runs side by side (default 2: one per core). Each run's last/
@@ -36,7 +36,7 @@ command -v jq >/dev/null || { echo "ablation-tables: needs jq" >&2; exit 1; }
 
 # NAME|TABLE|WHAT|--set assignments (space separated)
 rows=(
-  "on|IV, V, VI|attention for matching and regression, PSN, all PPF terms (shipped)|"
+  "on|IV, V, VI|attention for matching and regression, PSN, all PPF terms (the paper's)|"
   "off|IV|no attention (BiCo-Net)|model.attention.source=none"
   "att-matching|IV|attention for matching only|model.attention.for_regression=false"
   "att-regression|IV|attention for regression only|model.attention.for_matching=false"
@@ -84,7 +84,7 @@ train_one() { # run-name seed sets...
   if [ -f "$out/$run/last/state.json" ]; then
     RAYON_NUM_THREADS=1 "$bin" train --resume "$out/$run" >> "$out/$run.log" 2>&1
   else
-    RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo.json "${sets[@]}" \
+    RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo-paper.json "${sets[@]}" \
       --out "$out/$run" > "$out/$run.log" 2>&1
   fi && touch "$out/$run/done" # `train` exits 0 only once its last epoch is written
 }

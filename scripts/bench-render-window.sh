@@ -17,7 +17,7 @@ for p in "${presets[@]}"; do
   for r in $(seq 1 "$rounds"); do
     for win in false true; do
       out="$tmp/$p-$r-$win"
-      RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo.json --root out/synth-lmo-val \
+      RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo-paper.json --root out/synth-lmo-val \
         --out "$out" --set model.preset="$p" --set train.epochs=1 \
         --set train.samples_per_epoch="$samples" --set train.val_samples=8 \
         --set dataset.render_window="$win" > "$out.log" 2>&1

@@ -4,12 +4,21 @@
 # thread count; --resume continues bit-exactly). Each stage resumes the previous one's last/.
 #
 # Usage: scripts/train-weights.sh SET        SET: synth-lm | synth-lmo
-#   stage 1  epochs 0–9   configs/SET.json as committed (80 000 samples, full-frame renders)
-#   stage 2  epochs 10–19 lr 1e-3 for 10–16, 1e-4 for 17–19 (synth-lmo: full-frame renders,
-#                         synth-lm: window renders, dataset.render_window)
+#
+# synth-lmo (session 10; PSN on rotation-invariant descriptors, distance-only PPF target):
+#   stage 1  epochs 0–29  configs/synth-lmo.json with train.epochs=30: lr 1e-3, 1e-4 for 26–29,
+#                         window renders (this is run psn-inv-d-s1 of scripts/ablation-tables.sh
+#                         at 240 000 samples, committed as weights/in-progress/psn-inv-d-240k-s1)
+#   stage 2  epochs 30–39 the config as committed: lr 1e-3 for 30–36, 1e-4 for 37–39
+#   One `bipose train --config configs/synth-lmo.json` runs the same 40 epochs with the same
+#   learning rates (the milestones after epoch 29 do not change epochs 0–29).
+#
+# synth-lm (session 7; the paper's attention):
+#   stage 1  epochs 0–9   configs/synth-lm.json as committed (80 000 samples, full-frame renders)
+#   stage 2  epochs 10–19 lr 1e-3 for 10–16, 1e-4 for 17–19, window renders (dataset.render_window)
 #   stage 3  epochs 20–29 lr 1e-3 for 20–26, 1e-4 for 27–29, window renders
-#   stage 4  epochs 30–39 synth-lmo only: lr 1e-3 for 30–36, 1e-4 for 37–39, window renders
-# Each stage is 80 000 samples (10 epochs of 8000). The shipped best/ is the last epoch's
+#
+# Each stage of 10 epochs is 80 000 samples (8000 per epoch). The shipped best/ is the last epoch's
 # weights (last/ without Adam's state): no checkpoint was picked among others. Scored with
 # scripts/eval-weights.sh on the 400-frame validation splits. Run folder: runs/w9-SET.
 # Needs out/SET-val (scripts/SET.sh --val).
@@ -23,19 +32,19 @@ run="runs/w9-$set_name"
 val="out/$set_name-val"
 [ -d "$val" ] || scripts/"$set_name".sh --val
 export RAYON_NUM_THREADS=1
+if [ "$set_name" = synth-lmo ]; then
+  if [ ! -f "$run/last/state.json" ]; then
+    "$bin" train --config configs/synth-lmo.json --set train.epochs=30 --out "$run"
+  fi
+  "$bin" train --resume "$run" --set train.epochs=40
+  exit 0
+fi
 stage2_ms='[[0,1.0],[6,0.1],[7,1.0],[9,0.1],[10,1.0],[17,0.1]]'
 stage3_ms='[[0,1.0],[6,0.1],[7,1.0],[9,0.1],[10,1.0],[17,0.1],[20,1.0],[27,0.1]]'
-stage4_ms='[[0,1.0],[6,0.1],[7,1.0],[9,0.1],[10,1.0],[17,0.1],[20,1.0],[27,0.1],[30,1.0],[37,0.1]]'
 if [ ! -f "$run/last/state.json" ]; then
-  "$bin" train --config "configs/$set_name.json" --root "$val" --out "$run"
+  "$bin" train --config configs/synth-lm.json --root "$val" --out "$run"
 fi
-window=false
-[ "$set_name" = synth-lm ] && window=true
 "$bin" train --resume "$run" --root "$val" --set train.epochs=20 \
-  --set "train.lr_milestones=$stage2_ms" --set "dataset.render_window=$window"
+  --set "train.lr_milestones=$stage2_ms" --set dataset.render_window=true
 "$bin" train --resume "$run" --root "$val" --set train.epochs=30 \
   --set "train.lr_milestones=$stage3_ms" --set dataset.render_window=true
-if [ "$set_name" = synth-lmo ]; then
-  "$bin" train --resume "$run" --root "$val" --set train.epochs=40 \
-    --set "train.lr_milestones=$stage4_ms" --set dataset.render_window=true
-fi

@@ -254,6 +254,7 @@ mod tests {
             "demo",
             "synth-lm",
             "synth-lmo",
+            "synth-lmo-paper",
             "linemod",
             "occ-linemod",
             "ycbv",
