@@ -13,15 +13,14 @@
 #   One `bipose train --config configs/synth-lmo.json` runs the same 40 epochs with the same
 #   learning rates (the milestones after epoch 29 do not change epochs 0–29).
 #
-# synth-lm (session 7; the paper's attention):
-#   stage 1  epochs 0–9   configs/synth-lm.json as committed (80 000 samples, full-frame renders)
-#   stage 2  epochs 10–19 lr 1e-3 for 10–16, 1e-4 for 17–19, window renders (dataset.render_window)
-#   stage 3  epochs 20–29 lr 1e-3 for 20–26, 1e-4 for 27–29, window renders
+# synth-lm (session 10; the same attention as synth-lmo):
+#   one stage, configs/synth-lm.json as committed: 30 epochs of 8000 samples, lr 1e-3, 1e-4 for
+#   26–29, window renders (the recipe of scripts/ablation-tables.sh at 240 000 samples)
 #
-# Each stage of 10 epochs is 80 000 samples (8000 per epoch). The shipped best/ is the last epoch's
+# An epoch is 8000 samples. The shipped best/ is the last epoch's
 # weights (last/ without Adam's state): no checkpoint was picked among others. Scored with
 # scripts/eval-weights.sh on the 400-frame validation splits. Run folder: runs/w9-SET.
-# Needs out/SET-val (scripts/SET.sh --val).
+# Renders out/SET-val (scripts/SET.sh --val) if it is missing, for scripts/eval-weights.sh.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
@@ -39,12 +38,8 @@ if [ "$set_name" = synth-lmo ]; then
   "$bin" train --resume "$run" --set train.epochs=40
   exit 0
 fi
-stage2_ms='[[0,1.0],[6,0.1],[7,1.0],[9,0.1],[10,1.0],[17,0.1]]'
-stage3_ms='[[0,1.0],[6,0.1],[7,1.0],[9,0.1],[10,1.0],[17,0.1],[20,1.0],[27,0.1]]'
 if [ ! -f "$run/last/state.json" ]; then
-  "$bin" train --config configs/synth-lm.json --root "$val" --out "$run"
+  "$bin" train --config configs/synth-lm.json --out "$run"
+else
+  "$bin" train --resume "$run"
 fi
-"$bin" train --resume "$run" --root "$val" --set train.epochs=20 \
-  --set "train.lr_milestones=$stage2_ms" --set dataset.render_window=true
-"$bin" train --resume "$run" --root "$val" --set train.epochs=30 \
-  --set "train.lr_milestones=$stage3_ms" --set dataset.render_window=true

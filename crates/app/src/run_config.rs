@@ -253,6 +253,7 @@ mod tests {
         for name in [
             "demo",
             "synth-lm",
+            "synth-lm-paper",
             "synth-lmo",
             "synth-lmo-paper",
             "linemod",
