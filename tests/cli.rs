@@ -1090,6 +1090,9 @@ fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one(
     assert_eq!(state["epochs_done"].as_u64(), Some(0), "{state}");
     let next = state["partial_epoch"]["next_sample"].as_u64().unwrap();
     assert!((2..48).contains(&next), "{state}");
+    // The time spent before the interruption is kept, so the resumed epoch reports its whole time.
+    let before = state["partial_epoch"]["elapsed_s"].as_f64().unwrap();
+    assert!(before > 0.0, "{state}");
     // `last/` loads (`--stop-after 0` reads it and trains nothing).
     let mut check = resume.clone();
     check.extend(["--stop-after", "0"]);
@@ -1123,6 +1126,12 @@ fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one(
     assert_eq!(
         json(&b.join("last/state.json")),
         json(&a.join("last/state.json"))
+    );
+    let lb = std::fs::read_to_string(b.join("metrics.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(lb.lines().next().unwrap()).unwrap();
+    assert!(
+        first["seconds"].as_f64().unwrap() >= before,
+        "the resumed epoch's seconds include the part before the interruption: {first}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -546,6 +546,7 @@ impl Trainer {
             self.train_batch(epoch, t0, &order, &mut p, progress)?;
             if stop.is_some_and(|s| s.load(Ordering::SeqCst)) && p.next_sample < self.per_epoch {
                 p.bad_streak = self.guard.streak;
+                p.elapsed_s += t0.elapsed().as_secs_f64();
                 return Ok(EpochEnd::Interrupted(p));
             }
         }
@@ -640,7 +641,8 @@ impl Trainer {
         progress(&TrainEvent::Step {
             done: p.next_sample,
             total: per_epoch,
-            samples_per_s: p.next_sample as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+            samples_per_s: p.next_sample as f64
+                / (p.elapsed_s + t0.elapsed().as_secs_f64()).max(1e-9),
             mean,
         });
         Ok(())
@@ -656,7 +658,7 @@ impl Trainer {
         p: &PartialEpoch,
         progress: &mut dyn FnMut(&TrainEvent),
     ) -> AppResult<EpochRecord> {
-        let train_s = t0.elapsed().as_secs_f64();
+        let train_s = p.elapsed_s + t0.elapsed().as_secs_f64();
         let (seed, cfg) = (self.cfg.train.seed, &self.cfg);
         let val = validate_network(
             &self.net,
@@ -690,7 +692,7 @@ impl Trainer {
             samples_per_s: (seen + p.skipped) as f64 / train_s.max(1e-9),
             val_ad_pct: val.as_ref().map(|v| v.ad_pct),
             val_ad_mean_mm: val.as_ref().map(|v| v.ad_mean_mm),
-            seconds: t0.elapsed().as_secs_f64(),
+            seconds: p.elapsed_s + t0.elapsed().as_secs_f64(),
             samples_total: self.samples_total,
             loss_rot: sum.rot as f64 / n,
             tau,

@@ -72,6 +72,10 @@ pub struct PartialEpoch {
     pub bad_streak: usize,
     /// Sum of the per-sample losses so far.
     pub loss_sum: crate::losses::LossBreakdown,
+    /// Wall seconds the epoch ran before the interruption(s), so that a resumed epoch reports its
+    /// whole time and rate (absent in older checkpoints: 0). Timing only; no sample depends on it.
+    #[serde(default)]
+    pub elapsed_s: f64,
 }
 
 /// The model points of one object as stored in `objects.json`.
