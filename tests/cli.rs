@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 mod common;
-use common::{bin, json, ok, run, s, shared};
+use common::{bin, json, ok, ok_with_stderr, run, s, shared};
 
 fn tmp(name: &str) -> PathBuf {
     common::tmp("cli", name)
@@ -1096,7 +1096,12 @@ fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one(
     // `last/` loads (`--stop-after 0` reads it and trains nothing).
     let mut check = resume.clone();
     check.extend(["--stop-after", "0"]);
-    ok(&check);
+    let (_, err) = ok_with_stderr(&check);
+    // The same epoch as the interruption message, counted the same way.
+    assert!(
+        err.contains(&format!("resuming epoch 1/2 at sample {next} ")),
+        "{err}"
+    );
 
     // Two SIGINTs at once: exit at once, nothing corrupted; the lock is left behind.
     let child = piped(&resume);

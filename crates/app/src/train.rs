@@ -449,14 +449,19 @@ fn resume_from_last(
         .collect();
     run.write_metrics(&kept)?;
     write_json(&run.run_config_path(), cfg)?;
+    // Counted from 1, as the progress bar and the interruption message count epochs (the
+    // per-epoch lines and metrics.jsonl give the 0-based index).
     progress(&TrainEvent::Status(match &state.partial_epoch {
         None => format!(
-            "resuming after epoch {} (step {})",
-            state.epochs_done, state.global_step
+            "resuming after {} of {} epochs (step {})",
+            state.epochs_done, cfg.train.epochs, state.global_step
         ),
         Some(p) => format!(
-            "resuming epoch {} at sample {} (step {}; interrupted there)",
-            state.epochs_done, p.next_sample, state.global_step
+            "resuming epoch {}/{} at sample {} (step {}; interrupted there)",
+            state.epochs_done + 1,
+            cfg.train.epochs,
+            p.next_sample,
+            state.global_step
         ),
     }));
     Ok((ck.net, ck.store, state))
