@@ -39,7 +39,8 @@ pub enum Command {
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Run config (JSON); optional with --resume (the run's own config is used).
+    /// Run config (JSON); optional with --resume (the run's own config is used). A config may
+    /// name a base with `"extends": "base.json"` (relative to its folder) and set only what differs.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Override a config value: key.path=value (JSON or text); `model.X` edits the network config.

@@ -213,13 +213,15 @@ pub fn unknown_keys(
     out
 }
 
-/// Parses a generator config from JSON (`SynthConfig`, or a run config whose `dataset.synth` is
-/// taken), with `--set` assignments applied to the generator config; unknown keys are errors.
+/// Parses a generator config from JSON read from `path` (`SynthConfig`, or a run config whose
+/// `dataset.synth` is taken, after its `extends` is resolved), with `--set` assignments applied to
+/// the generator config; unknown keys are errors.
 pub fn synth_config_from_json(text: &str, path: &Path, sets: &[String]) -> AppResult<SynthConfig> {
-    let mut v: serde_json::Value = serde_json::from_str(text).map_err(|e| AppError::Json {
+    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| AppError::Json {
         path: path.to_path_buf(),
         detail: e.to_string(),
     })?;
+    let mut v = crate::overrides::resolve_extends(v, path)?;
     if let Some(inner) = v.get("dataset").and_then(|d| d.get("synth")) {
         v = inner.clone();
     }

@@ -1,7 +1,12 @@
-//! `--set key.path=value` overrides of JSON configs: deep merge and key-path assignment.
+//! `--set key.path=value` overrides of JSON configs: deep merge, key-path assignment, and a
+//! config file's `"extends": "base.json"` (the base's values with the file's own merged over them).
 
 use crate::error::{AppError, AppResult};
 use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+/// The longest chain of `extends` a config file may have.
+pub const MAX_EXTENDS: usize = 8;
 
 /// Deep-merges `patch` into `base` (objects merged key by key, everything else replaced). An
 /// object whose `kind` tag differs from the base's (a tagged enum such as the temperature
@@ -65,4 +70,60 @@ pub fn apply_set(root: &mut Value, assignment: &str) -> AppResult<()> {
             .or_insert_with(|| Value::Object(Default::default()));
     }
     Ok(())
+}
+
+/// Resolves the `extends` key of a config read from `path`: the named file (relative to
+/// `path`'s folder, itself resolved the same way) is the base, and `v`, without the key, is
+/// deep-merged over it ([`merge_json`]: objects key by key, arrays and other values replaced).
+/// A value without `extends` comes back unchanged. Errors name the file: a base that cannot be
+/// read or parsed, an `extends` that is not a string, a cycle, a chain longer than
+/// [`MAX_EXTENDS`].
+pub fn resolve_extends(v: Value, path: &Path) -> AppResult<Value> {
+    resolve_chain(v, path, &mut Vec::new())
+}
+
+fn resolve_chain(mut v: Value, path: &Path, chain: &mut Vec<PathBuf>) -> AppResult<Value> {
+    let bad = |detail: String| AppError::Json {
+        path: path.to_path_buf(),
+        detail,
+    };
+    let Some(ext) = v.as_object_mut().and_then(|o| o.remove("extends")) else {
+        return Ok(v);
+    };
+    let rel = ext.as_str().ok_or_else(|| {
+        bad(format!(
+            "`extends` must be a file name (a string), got {ext}"
+        ))
+    })?;
+    let base_path = path.parent().unwrap_or(Path::new("")).join(rel);
+    let me = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+    if chain.is_empty() {
+        chain.push(me);
+    }
+    let key = base_path
+        .canonicalize()
+        .map_err(crate::run_dir::io_err(&base_path))?;
+    if chain.contains(&key) {
+        let names: Vec<String> = chain
+            .iter()
+            .chain([&key])
+            .map(|p| p.display().to_string())
+            .collect();
+        return Err(bad(format!(
+            "`extends` forms a cycle: {}",
+            names.join(" → ")
+        )));
+    }
+    if chain.len() > MAX_EXTENDS {
+        return Err(bad(format!("more than {MAX_EXTENDS} `extends` in a row")));
+    }
+    chain.push(key);
+    let text = std::fs::read_to_string(&base_path).map_err(crate::run_dir::io_err(&base_path))?;
+    let base: Value = serde_json::from_str(&text).map_err(|e| AppError::Json {
+        path: base_path.clone(),
+        detail: e.to_string(),
+    })?;
+    let mut base = resolve_chain(base, &base_path, chain)?;
+    merge_json(&mut base, &v);
+    Ok(base)
 }

@@ -4,7 +4,7 @@
 
 use crate::dataset::{DatasetConfig, DatasetKind};
 use crate::error::{AppError, AppResult};
-use crate::overrides::{apply_set, merge_json};
+use crate::overrides::{apply_set, merge_json, resolve_extends};
 use bipose_model::config::ModelConfig;
 use bipose_tensor::StepSchedule;
 use serde::{Deserialize, Serialize};
@@ -73,12 +73,14 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
-    /// Parses a run config from JSON text with `--set` assignments applied, and validates it.
+    /// Parses a run config from JSON text read from `path` (its `extends`, if any, resolved
+    /// relative to `path`: [`resolve_extends`]) with `--set` assignments applied, and validates it.
     pub fn from_json(text: &str, path: &Path, sets: &[String]) -> AppResult<Self> {
-        let mut v: Value = serde_json::from_str(text).map_err(|e| AppError::Json {
+        let v: Value = serde_json::from_str(text).map_err(|e| AppError::Json {
             path: path.to_path_buf(),
             detail: e.to_string(),
         })?;
+        let mut v = resolve_extends(v, path)?;
         for s in sets {
             apply_set(&mut v, s)?;
         }
@@ -271,6 +273,130 @@ mod tests {
             "the real-data configs use the paper's schedule"
         );
         assert_eq!(paper.model_config(&[1]).unwrap().n_points, 1000);
+    }
+
+    #[test]
+    fn shipped_configs_are_the_shipped_weights_recipes() {
+        // configs/synth-lm(o).json extend the paper recipes; resolved, they must still be the
+        // configs the weights in weights/ were trained with (a changed base would break
+        // "reproduce the weights with this config").
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        for name in ["synth-lm", "synth-lmo"] {
+            let cfg = RunConfig::load(&root.join(format!("configs/{name}.json")), &[]).unwrap();
+            let shipped =
+                RunConfig::load(&root.join(format!("weights/{name}/run_config.json")), &[])
+                    .unwrap();
+            assert_eq!(
+                cfg, shipped,
+                "configs/{name}.json vs weights/{name}/run_config.json"
+            );
+        }
+    }
+
+    /// A fresh folder of config files `(name, JSON)`.
+    fn config_dir(tag: &str, files: &[(&str, serde_json::Value)]) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("bipose-extends-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("sub")).unwrap();
+        for (name, v) in files {
+            std::fs::write(dir.join(name), v.to_string()).unwrap();
+        }
+        dir
+    }
+
+    #[test]
+    fn extends_merges_the_file_over_its_base_then_the_sets() {
+        let base: serde_json::Value = serde_json::from_str(&demo_json()).unwrap();
+        let dir = config_dir(
+            "merge",
+            &[
+                ("base.json", base.clone()),
+                // Two levels, the middle one in a sub-folder: paths are relative to each file.
+                (
+                    "sub/mid.json",
+                    serde_json::json!({"extends": "../base.json", "name": "mid",
+                        "model": {"overrides": {"n_points": 64}},
+                        "train": {"lr_milestones": [[0, 1.0]], "seed": 7}}),
+                ),
+                (
+                    "top.json",
+                    serde_json::json!({"extends": "sub/mid.json", "name": "top",
+                        "model": {"overrides": {"loss": {"loss_points": 32}}}}),
+                ),
+            ],
+        );
+        let top = RunConfig::load(&dir.join("top.json"), &["train.epochs=5".into()]).unwrap();
+        let mut want = RunConfig::from_json(&demo_json(), Path::new("t.json"), &[]).unwrap();
+        want.name = "top".into();
+        want.train.epochs = 5;
+        want.train.seed = 7;
+        // Arrays are replaced, not merged.
+        want.train.lr_milestones = vec![(0, 1.0)];
+        want.model.overrides = serde_json::from_value(
+            serde_json::json!({"n_points": 64, "loss": {"loss_points": 32}}),
+        )
+        .unwrap();
+        assert_eq!(top, want);
+        // The generator config of a run config is taken after its `extends` is resolved.
+        let text = std::fs::read_to_string(dir.join("top.json")).unwrap();
+        let synth =
+            crate::dataset::synth_config_from_json(&text, &dir.join("top.json"), &[]).unwrap();
+        assert_eq!(Some(synth), want.dataset.synth);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn bad_extends_name_the_file() {
+        let dir = config_dir(
+            "bad",
+            &[
+                (
+                    "a.json",
+                    serde_json::json!({"extends": "b.json", "name": "a"}),
+                ),
+                (
+                    "b.json",
+                    serde_json::json!({"extends": "a.json", "name": "b"}),
+                ),
+                ("num.json", serde_json::json!({"extends": 3})),
+                ("gone.json", serde_json::json!({"extends": "missing.json"})),
+                ("self.json", serde_json::json!({"extends": "./self.json"})),
+            ],
+        );
+        let err = |f: &str| RunConfig::load(&dir.join(f), &[]).unwrap_err().to_string();
+        let e = err("a.json");
+        assert!(
+            e.contains("cycle") && e.contains("a.json") && e.contains("b.json"),
+            "{e}"
+        );
+        let e = err("self.json");
+        assert!(e.contains("cycle") && e.contains("self.json"), "{e}");
+        let e = err("num.json");
+        assert!(e.contains("num.json") && e.contains("a string"), "{e}");
+        let e = err("gone.json");
+        assert!(e.contains("missing.json"), "{e}");
+        // A chain one longer than allowed.
+        let mut files = vec![(
+            "c0.json".to_string(),
+            serde_json::from_str(&demo_json()).unwrap(),
+        )];
+        for i in 1..=crate::overrides::MAX_EXTENDS + 1 {
+            files.push((
+                format!("c{i}.json"),
+                serde_json::json!({"extends": format!("c{}.json", i - 1)}),
+            ));
+        }
+        let refs: Vec<(&str, serde_json::Value)> =
+            files.iter().map(|(n, v)| (n.as_str(), v.clone())).collect();
+        let dir2 = config_dir("long", &refs);
+        let max = crate::overrides::MAX_EXTENDS;
+        assert!(RunConfig::load(&dir2.join(format!("c{max}.json")), &[]).is_ok());
+        let e = RunConfig::load(&dir2.join(format!("c{}.json", max + 1)), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("in a row"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(&dir2);
     }
 
     #[test]
