@@ -217,11 +217,7 @@ pub fn unknown_keys(
 /// `dataset.synth` is taken, after its `extends` is resolved), with `--set` assignments applied to
 /// the generator config; unknown keys are errors.
 pub fn synth_config_from_json(text: &str, path: &Path, sets: &[String]) -> AppResult<SynthConfig> {
-    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| AppError::Json {
-        path: path.to_path_buf(),
-        detail: e.to_string(),
-    })?;
-    let mut v = crate::overrides::resolve_extends(v, path)?;
+    let mut v = crate::overrides::parse_config(text, path)?;
     if let Some(inner) = v.get("dataset").and_then(|d| d.get("synth")) {
         v = inner.clone();
     }

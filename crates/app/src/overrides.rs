@@ -82,6 +82,16 @@ pub fn resolve_extends(v: Value, path: &Path) -> AppResult<Value> {
     resolve_chain(v, path, &mut Vec::new())
 }
 
+/// Parses config `text` read from `path` and resolves its `extends` ([`resolve_extends`]); a
+/// parse error names `path`.
+pub fn parse_config(text: &str, path: &Path) -> AppResult<Value> {
+    let v: Value = serde_json::from_str(text).map_err(|e| AppError::Json {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    resolve_extends(v, path)
+}
+
 fn resolve_chain(mut v: Value, path: &Path, chain: &mut Vec<PathBuf>) -> AppResult<Value> {
     let bad = |detail: String| AppError::Json {
         path: path.to_path_buf(),
@@ -96,9 +106,8 @@ fn resolve_chain(mut v: Value, path: &Path, chain: &mut Vec<PathBuf>) -> AppResu
         ))
     })?;
     let base_path = path.parent().unwrap_or(Path::new("")).join(rel);
-    let me = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
     if chain.is_empty() {
-        chain.push(me);
+        chain.push(path.canonicalize().unwrap_or_else(|_| path.to_path_buf()));
     }
     let key = base_path
         .canonicalize()
@@ -118,11 +127,7 @@ fn resolve_chain(mut v: Value, path: &Path, chain: &mut Vec<PathBuf>) -> AppResu
         return Err(bad(format!("more than {MAX_EXTENDS} `extends` in a row")));
     }
     chain.push(key);
-    let text = std::fs::read_to_string(&base_path).map_err(crate::run_dir::io_err(&base_path))?;
-    let base: Value = serde_json::from_str(&text).map_err(|e| AppError::Json {
-        path: base_path.clone(),
-        detail: e.to_string(),
-    })?;
+    let base: Value = crate::run_dir::read_json(&base_path)?;
     let mut base = resolve_chain(base, &base_path, chain)?;
     merge_json(&mut base, &v);
     Ok(base)

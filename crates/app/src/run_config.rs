@@ -4,7 +4,7 @@
 
 use crate::dataset::{DatasetConfig, DatasetKind};
 use crate::error::{AppError, AppResult};
-use crate::overrides::{apply_set, merge_json, resolve_extends};
+use crate::overrides::{apply_set, merge_json, parse_config};
 use bipose_model::config::ModelConfig;
 use bipose_tensor::StepSchedule;
 use serde::{Deserialize, Serialize};
@@ -74,13 +74,9 @@ pub struct RunConfig {
 
 impl RunConfig {
     /// Parses a run config from JSON text read from `path` (its `extends`, if any, resolved
-    /// relative to `path`: [`resolve_extends`]) with `--set` assignments applied, and validates it.
+    /// relative to `path`: [`parse_config`]) with `--set` assignments applied, and validates it.
     pub fn from_json(text: &str, path: &Path, sets: &[String]) -> AppResult<Self> {
-        let v: Value = serde_json::from_str(text).map_err(|e| AppError::Json {
-            path: path.to_path_buf(),
-            detail: e.to_string(),
-        })?;
-        let mut v = resolve_extends(v, path)?;
+        let mut v = parse_config(text, path)?;
         for s in sets {
             apply_set(&mut v, s)?;
         }
