@@ -4,7 +4,7 @@
 # loss, target power 4, learnable τ from 0.1, all three PPF terms) and changes only its row's
 # keys. Budget: EPOCHS × PER_EPOCH samples (default 10 × 8000 = 80 000), lr ×0.1 from epoch
 # LR_DROP (default the last), 1 thread per run, JOBS runs side by side (default 2: one per core). Each run's last/
-# checkpoint is then scored, network alone (pose.icp=false), on the 400-instance validation split
+# checkpoint is scored as soon as it ends, network alone (pose.icp=false), on the 400-instance validation split
 # out/synth-lmo-val; no test set is used. Finished runs and scores are reused, so a stopped
 # script picks up where it was.
 #
@@ -74,6 +74,15 @@ else
 fi
 mkdir -p "$out"
 
+score() { # run-name → prints the mean
+  local run="$1"
+  [ -f "$out/$run/done" ] || return 1
+  [ -f "$out/$run.eval/table.json" ] || "$bin" eval --dataset bop:out/synth-lmo-val \
+    --checkpoint "$out/$run/last" --no-bop-ar --set pose.icp=false --out "$out/$run.eval" \
+    > "$out/$run.eval.log" 2>&1
+  jq -r '.mean.ad_recall_pct' "$out/$run.eval/table.json"
+}
+
 train_one() { # run-name seed sets...
   local run="$1" seed="$2"; shift 2
   local sets=(--set "train.epochs=$epochs" --set "train.samples_per_epoch=$per_epoch"
@@ -88,7 +97,15 @@ train_one() { # run-name seed sets...
       --out "$out/$run" > "$out/$run.log" 2>&1
   fi && touch "$out/$run/done" # `train` exits 0 only once its last epoch is written
 }
-export -f train_one
+# A job scores its run as soon as the training ends, in the same slot, so a long queue shows
+# each row's score when it is ready instead of after its last run.
+train_and_score() { # run-name seed sets...
+  local run="$1" v
+  train_one "$@" || return 1
+  v="$(score "$run")" || { echo "ablation-tables: scoring $run failed, see $out/$run.eval.log" >&2; return 1; }
+  echo "ablation-tables: $run: network alone $v % ADD(-S) < 0.1d on out/synth-lmo-val" >&2
+}
+export -f score train_one train_and_score
 export out bin per_epoch epochs lr_drop extra
 
 # The job list: one line per (row, seed), rows in table order, seeds interleaved so that a
@@ -102,17 +119,9 @@ done
 # SCORE_ONLY=1: no training, score (and tabulate) the finished runs only.
 [ "${SCORE_ONLY:-0}" = 1 ] && : > "$jobfile"
 # shellcheck disable=SC2016
-xargs -r -P "$jobs" -L 1 bash -c 'train_one "$@" || echo "ablation-tables: run $1 failed, see '"$out"'/$1.log" >&2' _ < "$jobfile"
+xargs -r -P "$jobs" -L 1 bash -c 'train_and_score "$@" || echo "ablation-tables: run $1 failed, see '"$out"'/$1.log" >&2' _ < "$jobfile"
 rm -f "$jobfile"
 
-score() { # run-name → prints the mean
-  local run="$1"
-  [ -f "$out/$run/done" ] || return 1
-  [ -f "$out/$run.eval/table.json" ] || "$bin" eval --dataset bop:out/synth-lmo-val \
-    --checkpoint "$out/$run/last" --no-bop-ar --set pose.icp=false --out "$out/$run.eval" \
-    > "$out/$run.eval.log" 2>&1
-  jq -r '.mean.ad_recall_pct' "$out/$run.eval/table.json"
-}
 {
   echo "| table | row | seeds ($seeds) | mean | spread | per object (1 5 6 8 9 10 11 12), seed by seed |"
   echo "|---|---|---:|---:|---:|---|"
