@@ -101,7 +101,7 @@ train_one() { # run-name seed sets...
 # each row's score when it is ready instead of after its last run.
 train_and_score() { # run-name seed sets...
   local run="$1" v
-  train_one "$@" || return 1
+  train_one "$@" || { echo "ablation-tables: run $run failed, see $out/$run.log" >&2; return 1; }
   v="$(score "$run")" || { echo "ablation-tables: scoring $run failed, see $out/$run.eval.log" >&2; return 1; }
   echo "ablation-tables: $run: network alone $v % ADD(-S) < 0.1d on out/synth-lmo-val" >&2
 }
@@ -119,7 +119,7 @@ done
 # SCORE_ONLY=1: no training, score (and tabulate) the finished runs only.
 [ "${SCORE_ONLY:-0}" = 1 ] && : > "$jobfile"
 # shellcheck disable=SC2016
-xargs -r -P "$jobs" -L 1 bash -c 'train_and_score "$@" || echo "ablation-tables: run $1 failed, see '"$out"'/$1.log" >&2' _ < "$jobfile"
+xargs -r -P "$jobs" -L 1 bash -c 'train_and_score "$@" || true' _ < "$jobfile"
 rm -f "$jobfile"
 
 {
