@@ -11,7 +11,7 @@
 # Usage: scripts/ablation-tables.sh [OUT] [ROW ...]   (default runs/ablation-80k, every row)
 #   ROWS below: on off att-matching att-regression psn-no-latt gccn gccn-no-latt ppf-d
 #   ppf-theta-d ppf-theta ppf-d-theta-d ppf-d-theta ppf-theta-d-theta ppf-g100-1-1 psn-inv
-#   psn-inv-d; named rows
+#   psn-inv-d small heads4; named rows
 #   run in the order given
 #   EPOCHS, PER_EPOCH, SEEDS (default "1 2"), JOBS; LR_DROP: the epoch from which lr is ×0.1
 #   (default the last one); SCORE_ONLY=1 tabulates the finished runs
@@ -58,6 +58,10 @@ rows=(
   # the pose; with the paper's target and with the distance-only one.
   "psn-inv|ours|PSN on rotation-invariant descriptors, all PPF terms|model.attention.psn_input=invariant model.attention.psn.in_dim=14"
   "psn-inv-d|ours|PSN on rotation-invariant descriptors, PPF target d only|model.attention.psn_input=invariant model.attention.psn.in_dim=14 model.ppf.use_theta_d=false model.ppf.use_theta=false"
+  # Ours (W9): capacity against speed; scripts/capacity.sh gives each its own sample budget so
+  # that it trains as long as `on` (tiny) does at EPOCHS × PER_EPOCH. The same accumulation (4) as tiny.
+  "small|ours|preset small (N = 256, widths / 4, crop 64), equal wall time|model.preset=small model.accumulate=4"
+  "heads4|ours|tiny with the head widths ×4 (512, 256, 64), equal wall time|model.heads.hidden=[512,256,64]"
 )
 # Rows named on the command line run (and print) in the order given; none: every row.
 want=("$@")
