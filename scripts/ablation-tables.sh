@@ -15,7 +15,8 @@
 #   run in the order given
 #   EPOCHS, PER_EPOCH, SEEDS (default "1 2"), JOBS; LR_DROP: the epoch from which lr is ×0.1
 #   (default the last one); SCORE_ONLY=1 tabulates the finished runs
-#   without training; EXTRA_SET: more KEY=VALUE overrides for every
+#   without training; PRINT_SETS=1 prints NAME|KEY=VALUE ... (EXTRA_SET and the row's keys) per
+#   named row and exits (scripts/capacity.sh reads its rows so); EXTRA_SET: more KEY=VALUE overrides for every
 #   run, space-separated (default dataset.render_window=true).
 # Prints one markdown row per run, then the mean and spread per row, and writes OUT/table.md.
 # Needs jq, a release build and out/synth-lmo-val (scripts/synth-lmo.sh --val).
@@ -75,6 +76,13 @@ else
     [ -n "$found" ] || { echo "ablation-tables: no such row: $w" >&2; exit 1; }
     selected+=("$found")
   done
+fi
+if [ "${PRINT_SETS:-0}" = 1 ]; then
+  for r in "${selected[@]}"; do
+    IFS='|' read -r name _ _ sets <<< "$r"
+    echo "$name|$extra${sets:+ $sets}"
+  done
+  exit 0
 fi
 mkdir -p "$out"
 

@@ -31,8 +31,8 @@ export BIN="$bin" SEEDS="${SEEDS:-1 2}"
 command -v jq >/dev/null || { echo "capacity: needs jq" >&2; exit 1; }
 mkdir -p "$out"
 
-# NAME|--set assignments of the row (the same as the row in scripts/ablation-tables.sh)
-rows=("on|" "heads4|model.heads.hidden=[512,256,64]" "small|model.preset=small model.accumulate=4")
+# NAME|--set assignments of each row, as scripts/ablation-tables.sh trains it (with its EXTRA_SET)
+mapfile -t rows < <(PRINT_SETS=1 scripts/ablation-tables.sh "$out" on heads4 small)
 
 if [ ! -s "$out/probe.tsv" ]; then
   : > "$out/probe.tmp"
@@ -43,7 +43,7 @@ if [ ! -s "$out/probe.tsv" ]; then
       dir="$out/probe-$name-$round"
       rm -rf "$dir"
       RAYON_NUM_THREADS=1 "$bin" train --config configs/synth-lmo-paper.json \
-        --set dataset.render_window=true --set train.epochs=1 --set "train.samples_per_epoch=$probe" \
+        --set train.epochs=1 --set "train.samples_per_epoch=$probe" \
         --set train.val_samples=8 "${sets[@]}" --out "$dir" > "$dir.log" 2>&1 \
         || { echo "capacity: probe $name failed, see $dir.log" >&2; exit 1; }
       rate="$(tail -n 1 "$dir/metrics.jsonl" | jq -r '.samples_per_s')"
