@@ -59,6 +59,7 @@ median() { # name → the median samples/s of its probe rounds
 }
 tiny_rate="$(median on)"
 if [ ! -s "$out/budgets.tsv" ]; then
+  : > "$out/budgets.tmp"
   for r in "${rows[@]}"; do
     name="${r%%|*}"; rate="$(median "$name")"
     awk -v n="$name" -v r="$rate" -v t="$tiny_rate" -v s="$tiny_samples" -v p="$per_epoch" 'BEGIN {
