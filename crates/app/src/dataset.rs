@@ -129,6 +129,38 @@ pub struct DatasetConfig {
     /// without. Validation frames are always rendered full.
     #[serde(default)]
     pub render_window: bool,
+    /// Synthetic: real training frames mixed into the rendered stream (`None`: renders only).
+    #[serde(default)]
+    pub real_mix: Option<RealMix>,
+}
+
+/// Real training frames mixed into a synthetic training stream: each training sample is,
+/// with probability `share`, a real training instance (augmented) of the same objects
+/// instead of a render. The real dataset must use the synthetic set's object ids and model
+/// frame (as YCB-Video's class ids and meshes do for a set rendered from its `models/`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealMix {
+    /// The real dataset's name (`ycbv`, `lmo`, ...; selects its layout's protocol).
+    pub name: String,
+    /// Its root.
+    pub root: PathBuf,
+    /// The splits its training instances come from (a YCB-Video original root: `train`).
+    #[serde(default)]
+    pub splits: Vec<String>,
+    /// Share of the training samples taken from it, 0..1.
+    pub share: f64,
+    /// The augmentation of its frames (`None` = [`AugmentConfig::real_data`]).
+    #[serde(default)]
+    pub augment: Option<AugmentConfig>,
+}
+
+/// The opened real part of a mixed synthetic stream.
+struct MixSource {
+    src: DatasetSource,
+    train: Vec<InstanceId>,
+    share: f64,
+    augment: AugmentConfig,
 }
 
 fn default_frame_reuse() -> usize {
@@ -164,6 +196,20 @@ impl DatasetConfig {
                 key: "dataset.augment".into(),
                 detail: e.to_string(),
             })?;
+        }
+        if let Some(m) = &self.real_mix {
+            if self.kind != DatasetKind::Synth {
+                return bad("real_mix", "only a synthetic set mixes in real frames".into());
+            }
+            if !(0.0..=1.0).contains(&m.share) {
+                return bad("real_mix.share", format!("must be in [0, 1], got {}", m.share));
+            }
+            if let Some(a) = &m.augment {
+                a.validate().map_err(|e| AppError::Config {
+                    key: "dataset.real_mix.augment".into(),
+                    detail: e.to_string(),
+                })?;
+            }
         }
         match self.kind {
             DatasetKind::Real => {
@@ -392,6 +438,42 @@ pub fn open_real(root: &Path, opts: &OpenOptions) -> AppResult<DatasetSource> {
     Ok(DatasetSource::open(&cfg)?)
 }
 
+/// Salt of the draw that picks a real sample in a mixed stream.
+const MIX_SALT: u64 = 0x7265_616c_6d69_7821;
+
+/// Opens the real part of a mixed stream: its training instances of `obj_ids`.
+fn open_mix(m: &RealMix, obj_ids: &[u32]) -> AppResult<MixSource> {
+    let src = open_real(
+        &m.root,
+        &OpenOptions {
+            name: Some(m.name.clone()),
+            ..OpenOptions::default()
+        },
+    )?;
+    let train: Vec<InstanceId> = src
+        .train_instances(&m.splits)?
+        .into_iter()
+        .filter(|id| obj_ids.contains(&id.obj_id()))
+        .collect();
+    if train.is_empty() {
+        return Err(AppError::Config {
+            key: "dataset.real_mix".into(),
+            detail: format!(
+                "{} ({:?} layout) has no training instance of objects {obj_ids:?} in splits {:?}",
+                m.root.display(),
+                src.layout(),
+                m.splits
+            ),
+        });
+    }
+    Ok(MixSource {
+        src,
+        train,
+        share: m.share,
+        augment: m.augment.clone().unwrap_or_else(AugmentConfig::real_data),
+    })
+}
+
 /// Preprocesses one loaded instance (`DatasetSource::load_instance`), with `mask` replacing its
 /// own (predicted segmentation); with `dense`, a second sample of the same frame with another
 /// point count (for ICP: `pose.icp_points`).
@@ -419,6 +501,7 @@ enum Kind {
         cfg: Box<SynthConfig>,
         models: Vec<SynthModel>,
         targets: Vec<usize>,
+        mix: Option<Box<MixSource>>,
     },
     Real {
         train: Vec<InstanceId>,
@@ -575,10 +658,15 @@ impl Source {
                         detail: format!("the generator's models lack some of {obj_ids:?}"),
                     });
                 }
+                let mix = match &cfg.real_mix {
+                    Some(m) => Some(Box::new(open_mix(m, &obj_ids)?)),
+                    None => None,
+                };
                 Kind::Synth {
                     cfg: Box::new(sc),
                     models: all,
                     targets,
+                    mix,
                 }
             }
             DatasetKind::Real => {
@@ -638,6 +726,14 @@ impl Source {
         match &self.kind {
             Kind::Synth { .. } => None,
             Kind::Real { train, .. } => Some(train.len()),
+        }
+    }
+
+    /// The real part of a mixed synthetic stream: `(instances, share of the samples)`.
+    pub fn real_mix(&self) -> Option<(usize, f64)> {
+        match &self.kind {
+            Kind::Synth { mix: Some(m), .. } => Some((m.train.len(), m.share)),
+            _ => None,
         }
     }
 
@@ -739,7 +835,18 @@ impl Source {
                 cfg,
                 models,
                 targets,
+                mix,
             } => {
+                if let Some(m) = mix {
+                    let draw = mix64(seed ^ mix64(s ^ MIX_SALT));
+                    if (draw >> 11) as f64 / (1u64 << 53) as f64 <= m.share && m.share > 0.0 {
+                        let id = &m.train[(mix64(draw) % m.train.len() as u64) as usize];
+                        let mut rng = seeded_rng(s);
+                        return Ok(m
+                            .src
+                            .training_sample(id, &self.pre, &m.augment, &[], &mut rng)?);
+                    }
+                }
                 // With frame reuse R, sample k uses frame k mod ⌈per_epoch / R⌉: the R samples
                 // of a frame are spread over the epoch, not packed into one step.
                 let frames = per_epoch.div_ceil(self.frame_reuse).max(1);
@@ -768,6 +875,7 @@ impl Source {
                 cfg,
                 models,
                 targets,
+                ..
             } => {
                 let t = targets[k % targets.len()];
                 let index = VAL_INDEX_BASE + k as u64;
@@ -808,6 +916,7 @@ mod tests {
             synth: None,
             frame_reuse: 1,
             render_window: false,
+            real_mix: None,
         }
     }
 

@@ -78,6 +78,7 @@ pub fn demo_config() -> RunConfig {
             synth: Some(demo_synth()),
             frame_reuse: 4,
             render_window: false,
+            real_mix: None,
         },
         train: TrainSettings {
             epochs: 20,

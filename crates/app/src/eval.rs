@@ -453,6 +453,7 @@ pub fn eval_root(opts: &EvalOptions) -> AppResult<PathBuf> {
         synth: None,
         frame_reuse: 1,
         render_window: false,
+        real_mix: None,
     };
     crate::dataset::resolve_root(&dcfg, opts.root.as_deref())
 }

@@ -400,7 +400,7 @@ fn open_source(
         cfg.dataset.name,
         root.display()
     )));
-    Source::open(
+    let src = Source::open(
         &cfg.dataset,
         &root,
         pre_cfg.n_points,
@@ -408,7 +408,15 @@ fn open_source(
         &|d, t| {
             let _ = (d, t);
         },
-    )
+    )?;
+    if let (Some((n, share)), Some(m)) = (src.real_mix(), &cfg.dataset.real_mix) {
+        progress(&TrainEvent::Status(format!(
+            "mixing in {n} real training instances of {} ({:.0} % of the samples)",
+            m.root.display(),
+            100.0 * share
+        )));
+    }
+    Ok(src)
 }
 
 /// Replaces the fresh network, optimiser and counters with those of `RUN/last/`, checks that

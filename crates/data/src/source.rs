@@ -488,16 +488,22 @@ impl DatasetSource {
             }
             DatasetSource::Linemod { ds, .. } => ds.load_object_model(obj, n, seed),
             DatasetSource::Ycb { ds, .. } => {
-                let mesh = ds.model_points(obj)?;
-                let d = mesh.diameter();
-                crate::object_model::build_object_model(
-                    obj,
-                    &mesh,
-                    n,
-                    seed,
-                    d,
-                    self.is_symmetric(obj),
-                )
+                // `points.xyz` is the protocol's point set (ADD/ADD-S and the diameter); the
+                // network's and ICP's points are sampled on the textured mesh, so they carry
+                // the object's colours. Without `textured.obj` they come from `points.xyz`
+                // (uncoloured).
+                let xyz = ds.model_points(obj)?;
+                let d = xyz.diameter();
+                let sym = self.is_symmetric(obj);
+                let mesh = match ds.model_mesh(obj) {
+                    Ok(mesh) => mesh,
+                    Err(DataError::Missing { .. }) => xyz.clone(),
+                    Err(e) => return Err(e),
+                };
+                let mut m =
+                    crate::object_model::build_object_model(obj, &mesh, n, seed, d, sym)?;
+                m.eval_points = xyz.positions;
+                Ok(m)
             }
         }
     }

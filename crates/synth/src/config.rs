@@ -14,6 +14,7 @@
 
 use std::path::PathBuf;
 
+use bipose_data::source::YcbSymmetric;
 use bipose_geom::CameraIntrinsics;
 use serde::{Deserialize, Serialize};
 
@@ -263,6 +264,11 @@ pub struct SynthConfig {
 impl Default for SynthConfig {
     fn default() -> Self {
         Self {
+    /// Probability that the object stands as its model frame has it (model z up, as BOP's
+    /// LineMOD meshes); otherwise it rests on one of its five other axis-aligned faces
+    /// (model −z, ±x or ±y up, equally likely), as objects lie in YCB-Video. 1 (the default)
+    /// draws no rest face, so older configurations render the same frames.
+    pub upright_prob: f64,
             models: ModelSource::Procedural,
             out: PathBuf::from("synth_out"),
             train_per_object: 0,
@@ -272,6 +278,7 @@ impl Default for SynthConfig {
             camera: CameraIntrinsics::linemod(),
             distance_range: (0.6, 1.1),
             view: ViewConfig::default(),
+            upright_prob: 1.0,
             depth_noise: DepthNoise::default(),
             color_noise: ColorNoise::default(),
             light: LightConfig::default(),
@@ -394,6 +401,9 @@ impl SynthConfig {
         check_range(
             "background.texture_scale_range",
             b.texture_scale_range,
+    /// For a YCB-Video `models/` folder: which classes are symmetric (their symmetry is
+    /// fitted to the mesh, [`crate::symmetry_fit`]); `posecnn` (default) or `bop`.
+    pub ycb_symmetric: YcbSymmetric,
             1e-4,
             10.0,
         )?;
@@ -418,6 +428,7 @@ impl SynthConfig {
                 "max_view_attempts / occluders.tries_per_view",
                 ">= 1",
                 "0",
+            ycb_symmetric: YcbSymmetric::default(),
             ));
         }
         if self.procedural_detail == 0 || self.procedural_detail > 16 {
@@ -430,3 +441,4 @@ impl SynthConfig {
         Ok(())
     }
 }
+        check_prob("view.upright_prob", self.view.upright_prob)?;

@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use bipose_data::bop::json::{
     CameraJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TestTargetJson,
 };
-use bipose_data::mesh::write_ply;
+use bipose_data::mesh::{write_ply, Mesh};
 
 use crate::config::SynthConfig;
 use crate::error::SynthError;
@@ -203,9 +203,24 @@ fn write_models(cfg: &SynthConfig, models: &[SynthModel]) -> Result<(), SynthErr
     let dir = cfg.out.join("models");
     create_dir(&dir)?;
     for m in models {
+        // A textured mesh is written with the texture read at each vertex as its colour
+        // (the model points of the written set carry the object's colours).
+        let baked;
+        let mesh = match m.mesh.texture_vertex_colors() {
+            Some(colors) => {
+                baked = Mesh {
+                    colors,
+                    uvs: Vec::new(),
+                    texture: None,
+                    ..m.mesh.clone()
+                };
+                &baked
+            }
+            None => &m.mesh,
+        };
         write_ply(
             &dir.join(format!("obj_{:06}.ply", m.obj_id)),
-            &m.mesh,
+            mesh,
             1000.0,
             false,
         )?;

@@ -295,6 +295,27 @@ fn sample_light(rng: &mut impl Rng, cfg: &SynthConfig) -> Light {
     }
 }
 
+/// The rotation that makes the object rest on another face than its model `z` one: `None`
+/// (upright, and no random draw) when `upright_prob ≥ 1`; else upright with probability
+/// `upright_prob`, or one of the five other axis-aligned faces up.
+fn rest_rotation(rng: &mut impl Rng, upright_prob: f64) -> Option<Matrix3<f64>> {
+    if upright_prob >= 1.0 {
+        return None;
+    }
+    if rng.random::<f64>() < upright_prob {
+        return Some(Matrix3::identity());
+    }
+    let half_pi = std::f64::consts::FRAC_PI_2;
+    let (axis, angle) = match rng.random_range(0..5u8) {
+        0 => (Vector3::x_axis(), std::f64::consts::PI),
+        1 => (Vector3::x_axis(), half_pi),
+        2 => (Vector3::x_axis(), -half_pi),
+        3 => (Vector3::y_axis(), half_pi),
+        _ => (Vector3::y_axis(), -half_pi),
+    };
+    Some(*nalgebra::Rotation3::from_axis_angle(&axis, angle).matrix())
+}
+
 /// Renders frame `seed` of target `models[target_index]`; the other models
 /// may serve as occluders. `cfg` is checked with [`SynthConfig::validate`].
 ///
@@ -409,13 +430,20 @@ fn render(
     let mut scratch = FrameBuffer::for_camera(&full);
     let mut last_visib = 0.0;
     for attempt in 1..=cfg.max_view_attempts {
-        let view = sample_view(
-            &mut rng,
-            &cfg.view,
-            cfg.distance_range,
-            &full,
-            target.min_z_m(),
-        );
+        let rest = rest_rotation(&mut rng, cfg.view.upright_prob);
+        let min_z = match &rest {
+            None => target.min_z_m(),
+            Some(r) => target
+                .mesh
+                .positions
+                .iter()
+                .map(|p| (r * p).z)
+                .fold(f64::INFINITY, f64::min),
+        };
+        let mut view = sample_view(&mut rng, &cfg.view, cfg.distance_range, &full, min_z);
+        if let Some(r) = rest {
+            view.target = ModelToCamera::new(view.target.cam_r_model * r, view.target.cam_t_model);
+        }
         let cam = if window {
             target_window(&full, &target.mesh, &view.target, cfg.near)
         } else {

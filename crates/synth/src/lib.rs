@@ -56,6 +56,7 @@ pub mod raster;
 pub mod seed;
 pub mod shading;
 pub mod viewpoint;
+pub mod symmetry_fit;
 
 pub use config::{ModelSource, SynthConfig};
 pub use dataset::{

@@ -1,7 +1,10 @@
 //! The object set of a synthetic dataset: procedural objects or a BOP
 //! `models/` folder, each with its `models_info.json` entry.
 //!
-//! For a folder, meshes are read in millimetres and converted to metres; the
+//! A YCB-Video `models/` folder (`<class>/textured.obj` + `texture_map.png`, metres, ids from
+//! `classes.txt` beside it) loads with its textures ([`load_ycb_models_dir`]).
+//!
+//! For a BOP folder, meshes are read in millimetres and converted to metres; the
 //! symmetries of an existing `models_info.json` are kept, while the diameter
 //! and the bounding box are recomputed from the vertices (BOP definitions, see
 //! [`crate::model_info`]). Meshes are used as they are (BOP models are already
@@ -20,7 +23,9 @@ use std::path::Path;
 
 use bipose_data::bop::json::ModelInfoJson;
 use bipose_data::error::{read_text, DataError};
+use bipose_data::mesh::obj::{read_obj_report, Untextured};
 use bipose_data::mesh::{load_mesh, Mesh};
+use rayon::prelude::*;
 
 use crate::config::{ModelSource, SynthConfig};
 use crate::error::SynthError;
@@ -38,6 +43,9 @@ pub struct SynthModel {
     pub mesh: Mesh,
     /// Its `models_info.json` entry (mm).
     pub info: ModelInfoJson,
+    /// Why a mesh that could carry a texture renders without one (`None`: textured, or a
+    /// format without textures).
+    pub untextured: Option<String>,
 }
 
 impl SynthModel {
@@ -86,6 +94,7 @@ fn build(
         name,
         mesh,
         info,
+        untextured: None,
     })
 }
 
@@ -104,6 +113,117 @@ fn obj_id_of(name: &str) -> Option<u32> {
         return None;
     }
     stem.parse().ok()
+}
+
+/// The classes of a YCB-Video `models/` folder: `(1-based id, class name, textured.obj)`.
+///
+/// The ids follow `classes.txt` beside the folder (`<root>/classes.txt`, line k = class k),
+/// or the sorted class folder names when there is none. A class listed in `classes.txt`
+/// without its folder or its `textured.obj` is an error naming the class.
+pub fn ycb_classes(dir: &Path) -> Result<Vec<(u32, String, std::path::PathBuf)>, SynthError> {
+    let classes_txt = dir.parent().map(|p| p.join("classes.txt"));
+    let names: Vec<String> = match classes_txt.filter(|p| p.is_file()) {
+        Some(p) => read_text(&p, "classes.txt")?
+            .lines()
+            .map(|l| l.trim().to_string())
+            .filter(|l| !l.is_empty())
+            .collect(),
+        None => {
+            let mut v = Vec::new();
+            for e in std::fs::read_dir(dir).map_err(|e| SynthError::io(dir, "list", e))? {
+                let e = e.map_err(|err| SynthError::io(dir, "list", err))?;
+                if e.path().join("textured.obj").is_file() {
+                    v.push(e.file_name().to_string_lossy().into_owned());
+                }
+            }
+            v.sort();
+            v
+        }
+    };
+    let mut out = Vec::with_capacity(names.len());
+    for (k, name) in names.into_iter().enumerate() {
+        let obj = dir.join(&name).join("textured.obj");
+        if !obj.is_file() {
+            return Err(SynthError::Model {
+                what: format!("{} ({name})", k + 1),
+                detail: format!(
+                    "class `{name}` is listed in classes.txt but {} does not exist",
+                    obj.display()
+                ),
+            });
+        }
+        out.push((k as u32 + 1, name, obj));
+    }
+    Ok(out)
+}
+
+/// Whether `dir` is a YCB-Video `models/` folder (class folders with `textured.obj`, no BOP
+/// `obj_NNNNNN.ply`).
+pub fn is_ycb_models_dir(dir: &Path) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    let mut ycb = false;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if obj_id_of(&name).is_some() {
+            return false;
+        }
+        ycb |= e.path().join("textured.obj").is_file();
+    }
+    ycb
+}
+
+/// Loads the YCB-Video textured meshes of `dir` (metres, the YCB-V model frame), sorted by
+/// class id: all when `only` is empty, else the listed ids. The symmetric classes
+/// (`symmetric`, e.g. PoseCNN's five) get the symmetry fitted to their mesh
+/// ([`crate::symmetry_fit::fit_symmetry`]). A mesh without texture renders with its vertex
+/// colours or a flat grey: [`SynthModel::untextured`] says why.
+pub fn load_ycb_models_dir(
+    dir: &Path,
+    only: &[u32],
+    symmetric: &[u32],
+) -> Result<Vec<SynthModel>, SynthError> {
+    let classes = ycb_classes(dir)?;
+    if classes.is_empty() {
+        return Err(SynthError::Model {
+            what: dir.display().to_string(),
+            detail: "no class folder with a textured.obj".into(),
+        });
+    }
+    let picked: Vec<_> = classes
+        .into_iter()
+        .filter(|(id, _, _)| only.is_empty() || only.contains(id))
+        .collect();
+    picked
+        .into_par_iter()
+        .map(|(id, name, path)| {
+            let (mesh, why) = read_obj_report(&path)?;
+            let mut mesh = mesh;
+            bipose_data::mesh::normalise_normals(&mut mesh);
+            let d = mesh.diameter();
+            if !(d > 0.005 && d < 3.0) {
+                return Err(SynthError::Model {
+                    what: format!("{id} ({name})"),
+                    detail: format!(
+                        "{}: diameter {d:.4} (file units); YCB-Video meshes are in metres",
+                        path.display()
+                    ),
+                });
+            }
+            let sym = if symmetric.contains(&id) {
+                crate::symmetry_fit::fit_symmetry(&mesh).symmetry
+            } else {
+                Symmetry::None
+            };
+            let mut model = build(id, name, mesh, &sym)?;
+            model.untextured = why.map(|w| match w {
+                Untextured::NoTexture => "no diffuse texture (map_Kd) in its material".to_string(),
+                Untextured::NoTexcoords => "no texture coordinate (vt) on some vertices".to_string(),
+            });
+            Ok(model)
+        })
+        .collect()
 }
 
 /// Loads the `obj_NNNNNN.ply` files of a BOP `models/` folder (mm), sorted by
@@ -156,6 +276,9 @@ pub fn load_models_dir(dir: &Path, only: &[u32]) -> Result<Vec<SynthModel>, Synt
 pub fn load_models(cfg: &SynthConfig) -> Result<Vec<SynthModel>, SynthError> {
     let all = match &cfg.models {
         ModelSource::Procedural => procedural_models(cfg.procedural_detail)?,
+        ModelSource::Dir(dir) if is_ycb_models_dir(dir) => {
+            load_ycb_models_dir(dir, &cfg.obj_ids, &cfg.ycb_symmetric.ids())?
+        }
         ModelSource::Dir(dir) => load_models_dir(dir, &cfg.obj_ids)?,
     };
     if cfg.obj_ids.is_empty() {

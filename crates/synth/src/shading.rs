@@ -114,12 +114,10 @@ pub fn shade(
         if normal.dot(&x) > 0.0 {
             normal = -normal;
         }
-        let cv = &p.mesh.colors;
-        let albedo = if cv.len() == p.mesh.positions.len() {
-            cv[i0] * b0 + cv[i1] * b1 + cv[i2] * b2
-        } else {
-            p.fallback_color
-        };
+        let albedo = p
+            .mesh
+            .albedo_at(fb.triangle[idx] as usize, [b0, b1, b2])
+            .unwrap_or(p.fallback_color);
         let c = albedo * light.intensity(&normal);
         out.color[idx] = [c.x as f32, c.y as f32, c.z as f32];
         out.normal[idx] = [normal.x as f32, normal.y as f32, normal.z as f32];

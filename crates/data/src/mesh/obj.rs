@@ -1,7 +1,13 @@
 //! Wavefront OBJ through `tobj` (triangulated, single index per vertex), e.g.
 //! YCB-Video `textured.obj`. All models of the file are merged into one mesh;
 //! per-vertex colours are read when the file carries `v x y z r g b`.
-//! Texture images are not sampled.
+//!
+//! Textures: when every model has texture coordinates (`vt`) and the first material
+//! that names a diffuse texture (`map_Kd` in the `.mtl` of `mtllib`) resolves to an image,
+//! the mesh gets `uvs` and `texture` ([`crate::mesh::texture`]); the texture path is
+//! relative to the OBJ's folder. A material file or texture that is named but does not
+//! load is an error naming the file; a mesh without texture coordinates or without a
+//! texture loads untextured ([`read_obj_report`] says why).
 
 use std::path::Path;
 
@@ -51,8 +57,22 @@ fn check_counts(path: &Path, max_vertices: u64, max_faces: u64) -> Result<(), Da
     }
 }
 
+/// Why an OBJ mesh was loaded without a texture (see [`read_obj_report`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Untextured {
+    /// The file names no material with a diffuse texture (`map_Kd`).
+    NoTexture,
+    /// A texture is named but some vertices have no texture coordinate (`vt`).
+    NoTexcoords,
+}
+
 /// Reads an OBJ file into a [`Mesh`] (positions in file units).
 pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
+    read_obj_report(path).map(|(m, _)| m)
+}
+
+/// [`read_obj`], also saying why the mesh is untextured when it is (`None`: textured).
+pub fn read_obj_report(path: &Path) -> Result<(Mesh, Option<Untextured>), DataError> {
     if !path.exists() {
         return Err(DataError::Missing {
             path: path.to_path_buf(),
@@ -70,7 +90,7 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, _materials) = tobj::load_obj(path, &opts).map_err(|e| DataError::Text {
+    let (models, materials) = tobj::load_obj(path, &opts).map_err(|e| DataError::Text {
         path: path.to_path_buf(),
         line: 0,
         detail: format!("OBJ: {e}"),
@@ -78,6 +98,7 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
     let mut mesh = Mesh::default();
     let mut all_normals = true;
     let mut all_colors = true;
+    let mut all_uvs = true;
     for m in &models {
         let mm = &m.mesh;
         let nv = mm.positions.len() / 3;
@@ -95,6 +116,15 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
             );
         } else {
             all_normals = false;
+        }
+        if mm.texcoords.len() == 2 * nv {
+            mesh.uvs.extend(
+                mm.texcoords
+                    .chunks_exact(2)
+                    .map(|c| [c[0] as f64, c[1] as f64]),
+            );
+        } else {
+            all_uvs = false;
         }
         if mm.vertex_color.len() == 3 * nv {
             mesh.colors.extend(
@@ -140,10 +170,67 @@ pub fn read_obj(path: &Path) -> Result<Mesh, DataError> {
     if !all_normals {
         mesh.normals.clear();
     }
+    // A scanner's mesh may carry undefined normals (`vn nan nan nan` on a degenerate
+    // vertex): they read as zero, which every consumer treats as "use the face normal".
+    for n in &mut mesh.normals {
+        if !n.iter().all(|v| v.is_finite()) {
+            *n = Vector3::zeros();
+        }
+    }
     if !all_colors {
         mesh.colors.clear();
     }
-    Ok(mesh)
+    let texture_name = material_texture(path, materials)?;
+    let why = match texture_name {
+        None => Some(Untextured::NoTexture),
+        Some(_) if !all_uvs => Some(Untextured::NoTexcoords),
+        Some(name) => {
+            let dir = path.parent().unwrap_or(Path::new("."));
+            let tex = crate::mesh::texture::Texture::load(&dir.join(name.trim()))?;
+            mesh.texture = Some(std::sync::Arc::new(tex));
+            None
+        }
+    };
+    if why.is_some() || !all_uvs {
+        mesh.uvs.clear();
+    }
+    Ok((mesh, why))
+}
+
+/// The diffuse texture named by the first material that has one; an `.mtl` file that is
+/// named but does not load is an error naming it.
+fn material_texture(
+    path: &Path,
+    materials: Result<Vec<tobj::Material>, tobj::LoadError>,
+) -> Result<Option<String>, DataError> {
+    match materials {
+        Ok(ms) => Ok(ms
+            .into_iter()
+            .find_map(|m| m.diffuse_texture.filter(|t| !t.trim().is_empty()))),
+        // No `mtllib` line at all: tobj reports an empty material list, not an error; a
+        // named library that fails to open or parse lands here.
+        Err(e) => {
+            if mtllib_named(path) {
+                Err(DataError::Text {
+                    path: path.to_path_buf(),
+                    line: 0,
+                    detail: format!("OBJ material library (mtllib): {e}"),
+                })
+            } else {
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// Whether the OBJ has a `mtllib` line.
+fn mtllib_named(path: &Path) -> bool {
+    std::fs::read(path)
+        .map(|b| {
+            b.split(|&c| c == b'\n')
+                .any(|l| l.trim_ascii_start().starts_with(b"mtllib"))
+        })
+        .unwrap_or(false)
 }
 
 #[cfg(test)]

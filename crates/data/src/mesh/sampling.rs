@@ -6,7 +6,8 @@
 //! The normal is the barycentric interpolation of the vertex normals
 //! (renormalised) when the mesh has them, else the face normal
 //! `(b − a) × (c − a)` normalised (winding order gives the side); colours are
-//! interpolated the same way.
+//! interpolated the same way, or read from the texture at the interpolated texture
+//! coordinate when the mesh is textured ([`Mesh::albedo_at`]).
 //!
 //! ```
 //! # use bipose_data::mesh::{Mesh, sample_surface};
@@ -70,7 +71,7 @@ pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> Result<SurfacePoints,
         ));
     }
     let has_n = mesh.normals.len() == nv;
-    let has_c = mesh.colors.len() == nv;
+    let has_c = mesh.colors.len() == nv || mesh.is_textured();
     let p = &mesh.positions;
     let mut cum = Vec::with_capacity(mesh.faces.len());
     let mut total = 0.0f64;
@@ -113,8 +114,10 @@ pub fn sample_surface(mesh: &Mesh, n: usize, seed: u64) -> Result<SurfacePoints,
         out.normals
             .push(nrm.try_normalize(0.0).unwrap_or_else(Vector3::z));
         if has_c {
-            out.colors
-                .push(mesh.colors[ia] * wa + mesh.colors[ib] * wb + mesh.colors[ic] * wc);
+            out.colors.push(
+                mesh.albedo_at(fi, [wa, wb, wc])
+                    .unwrap_or_else(|| Vector3::repeat(0.5)),
+            );
         }
         out.face_index.push(fi as u32);
     }

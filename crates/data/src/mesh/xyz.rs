@@ -61,5 +61,6 @@ pub fn read_xyz(path: &Path) -> Result<Mesh, DataError> {
         normals,
         colors: Vec::new(),
         faces: Vec::new(),
+        ..Mesh::default()
     })
 }
