@@ -199,10 +199,16 @@ impl DatasetConfig {
         }
         if let Some(m) = &self.real_mix {
             if self.kind != DatasetKind::Synth {
-                return bad("real_mix", "only a synthetic set mixes in real frames".into());
+                return bad(
+                    "real_mix",
+                    "only a synthetic set mixes in real frames".into(),
+                );
             }
             if !(0.0..=1.0).contains(&m.share) {
-                return bad("real_mix.share", format!("must be in [0, 1], got {}", m.share));
+                return bad(
+                    "real_mix.share",
+                    format!("must be in [0, 1], got {}", m.share),
+                );
             }
             if let Some(a) = &m.augment {
                 a.validate().map_err(|e| AppError::Config {
@@ -842,9 +848,13 @@ impl Source {
                     if (draw >> 11) as f64 / (1u64 << 53) as f64 <= m.share && m.share > 0.0 {
                         let id = &m.train[(mix64(draw) % m.train.len() as u64) as usize];
                         let mut rng = seeded_rng(s);
-                        return Ok(m
-                            .src
-                            .training_sample(id, &self.pre, &m.augment, &[], &mut rng)?);
+                        return Ok(m.src.training_sample(
+                            id,
+                            &self.pre,
+                            &m.augment,
+                            &[],
+                            &mut rng,
+                        )?);
                     }
                 }
                 // With frame reuse R, sample k uses frame k mod ⌈per_epoch / R⌉: the R samples

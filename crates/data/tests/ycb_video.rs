@@ -12,7 +12,10 @@ fn open() -> Option<DatasetSource> {
 
 /// Median |z − depth| (mm) over the mask pixels hit by the GT-posed points (front-most per
 /// pixel) with a valid depth, and how many such pixels there are.
-fn gt_depth_agreement(raw: &bipose_data::RawInstance, points: &[nalgebra::Vector3<f64>]) -> (f64, usize) {
+fn gt_depth_agreement(
+    raw: &bipose_data::RawInstance,
+    points: &[nalgebra::Vector3<f64>],
+) -> (f64, usize) {
     let gt = raw.gt.expect("GT pose");
     let cam = raw.frame.camera;
     let w = raw.frame.width as usize;
@@ -47,8 +50,9 @@ fn every_validation_and_training_frame_reads_and_its_gt_agrees_with_the_depth() 
             ids.len()
         );
         let mut worst = 0.0f64;
-        let video = bipose_data::ycb::YcbVideo::open(&bipose_testkit::shared_data("ycbv").expect("root"))
-            .expect("video");
+        let video =
+            bipose_data::ycb::YcbVideo::open(&bipose_testkit::shared_data("ycbv").expect("root"))
+                .expect("video");
         let mut models = std::collections::BTreeMap::new();
         for id in &ids {
             let raw = src.load_instance(id).expect("instance loads");
@@ -66,8 +70,14 @@ fn every_validation_and_training_frame_reads_and_its_gt_agrees_with_the_depth() 
             worst = worst.max(median);
         }
         // The data's own check (SOURCE.md) finds 0.8–3.7 mm medians over dense renders.
-        eprintln!("{split:?}: {} instances, worst median |z − depth| {worst:.2} mm", ids.len());
-        assert!(worst < 6.0, "{split:?}: worst median |z − depth| {worst:.2} mm");
+        eprintln!(
+            "{split:?}: {} instances, worst median |z − depth| {worst:.2} mm",
+            ids.len()
+        );
+        assert!(
+            worst < 6.0,
+            "{split:?}: worst median |z − depth| {worst:.2} mm"
+        );
     }
 }
 
@@ -76,7 +86,9 @@ fn model_points_carry_the_textured_mesh_colours_and_points_xyz_stays_the_eval_se
     let Some(src) = open() else { return };
     // 004_sugar_box: yellow and white print, not grey.
     let m = src.object_model(3, 256, 0).expect("sugar box");
-    let mean: Vec<f32> = (0..3).map(|k| m.colors.column(k).mean().unwrap_or(0.0)).collect();
+    let mean: Vec<f32> = (0..3)
+        .map(|k| m.colors.column(k).mean().unwrap_or(0.0))
+        .collect();
     let spread = (0..3)
         .map(|k| {
             let c = m.colors.column(k);
@@ -84,7 +96,10 @@ fn model_points_carry_the_textured_mesh_colours_and_points_xyz_stays_the_eval_se
             (c.mapv(|v| (v - mu) * (v - mu)).mean().unwrap_or(0.0)).sqrt()
         })
         .fold(0.0f32, f32::max);
-    assert!(spread > 0.1, "colour spread {spread} (grey points?) mean {mean:?}");
+    assert!(
+        spread > 0.1,
+        "colour spread {spread} (grey points?) mean {mean:?}"
+    );
     // Yellow dominates: red and green above blue.
     assert!(mean[0] > mean[2] && mean[1] > mean[2], "{mean:?}");
     // ADD's points are the 2621 points of points.xyz (the protocol's set).

@@ -219,7 +219,9 @@ pub fn load_ycb_models_dir(
             let mut model = build(id, name, mesh, &sym)?;
             model.untextured = why.map(|w| match w {
                 Untextured::NoTexture => "no diffuse texture (map_Kd) in its material".to_string(),
-                Untextured::NoTexcoords => "no texture coordinate (vt) on some vertices".to_string(),
+                Untextured::NoTexcoords => {
+                    "no texture coordinate (vt) on some vertices".to_string()
+                }
             });
             Ok(model)
         })

@@ -57,7 +57,11 @@ pub struct SymmetryFit {
     pub within_tolerance: bool,
 }
 
-fn residual(query: &[Vector3<f64>], reference: &[Vector3<f64>], t: &(dyn Fn(&Vector3<f64>) -> Vector3<f64> + Sync)) -> f64 {
+fn residual(
+    query: &[Vector3<f64>],
+    reference: &[Vector3<f64>],
+    t: &(dyn Fn(&Vector3<f64>) -> Vector3<f64> + Sync),
+) -> f64 {
     let sum: f64 = query
         .par_iter()
         .map(|p| {
@@ -107,30 +111,33 @@ pub fn fit_symmetry(mesh: &Mesh) -> SymmetryFit {
     };
     // The principal axes, and the model axes (scanned meshes are usually aligned with
     // them, and a principal axis of a near-degenerate spectrum is not).
-    let mut candidates: Vec<Vector3<f64>> =
-        (0..3).map(|k| eig.eigenvectors.column(k).into_owned()).collect();
+    let mut candidates: Vec<Vector3<f64>> = (0..3)
+        .map(|k| eig.eigenvectors.column(k).into_owned())
+        .collect();
     candidates.extend([Vector3::x(), Vector3::y(), Vector3::z()]);
     let mut axes = Vec::with_capacity(candidates.len());
     for a in candidates {
-        let cont = [std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_3, std::f64::consts::FRAC_PI_2]
-            .iter()
-            .map(|&t| residual(&query, &reference, &rotate(&a, t)))
-            .fold(0.0f64, f64::max);
+        let cont = [
+            std::f64::consts::FRAC_PI_4,
+            std::f64::consts::FRAC_PI_3,
+            std::f64::consts::FRAC_PI_2,
+        ]
+        .iter()
+        .map(|&t| residual(&query, &reference, &rotate(&a, t)))
+        .fold(0.0f64, f64::max);
         let half = residual(&query, &reference, &rotate(&a, std::f64::consts::PI));
         axes.push((a, cont, half));
     }
     let flip = |a: &Vector3<f64>| {
-        let r = *Rotation3::from_axis_angle(&Unit::new_normalize(*a), std::f64::consts::PI).matrix();
+        let r =
+            *Rotation3::from_axis_angle(&Unit::new_normalize(*a), std::f64::consts::PI).matrix();
         let t = c - r * c;
         let mut m = Matrix4::identity();
         m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
         m
     };
-    let best_cont = axes
-        .iter()
-        .min_by(|x, y| x.1.total_cmp(&y.1))
-        .copied();
+    let best_cont = axes.iter().min_by(|x, y| x.1.total_cmp(&y.1)).copied();
     if let Some((a, cont, _)) = best_cont.filter(|b| b.1 <= tol) {
         let _ = cont;
         return SymmetryFit {
@@ -169,7 +176,10 @@ pub fn fit_symmetry(mesh: &Mesh) -> SymmetryFit {
             within_tolerance: true,
         };
     }
-    let best = axes.iter().min_by(|x, y| x.2.total_cmp(&y.2)).map(|x| flip(&x.0));
+    let best = axes
+        .iter()
+        .min_by(|x, y| x.2.total_cmp(&y.2))
+        .map(|x| flip(&x.0));
     SymmetryFit {
         symmetry: best.map_or(Symmetry::None, |m| Symmetry::Discrete(vec![m])),
         floor,

@@ -54,7 +54,10 @@ fn expected(x: f64, y: f64, half: f64, margin: f64) -> Option<[f32; 3]> {
     let (u, v) = ((x + half) / (2.0 * half), (y + half) / (2.0 * half));
     // Bilinear sampling blends across texel centres 0.125, 0.375 | 0.625, 0.875; the core
     // of each block is [0.125, 0.375] or [0.625, 0.875] per axis.
-    let core = |t: f64| (0.125 + margin..=0.375 - margin).contains(&t) || (0.625 + margin..=0.875 - margin).contains(&t);
+    let core = |t: f64| {
+        (0.125 + margin..=0.375 - margin).contains(&t)
+            || (0.625 + margin..=0.875 - margin).contains(&t)
+    };
     if !(core(u) && core(v)) {
         return None;
     }
@@ -103,7 +106,10 @@ fn render_and_check(pose: ModelToCamera) {
         }
     }
     assert!(checked > 2000, "only {checked} pixels checked");
-    assert_eq!(wrong, 0, "{wrong} of {checked} pixels have the wrong colour");
+    assert_eq!(
+        wrong, 0,
+        "{wrong} of {checked} pixels have the wrong colour"
+    );
 }
 
 #[test]

@@ -47,12 +47,22 @@ impl Texture {
         if rgb.len() != 3 * w * h {
             return Err(DataError::invalid(
                 "texture bytes",
-                format!("{} for {width}×{height} RGB (expected {})", rgb.len(), 3 * w * h),
+                format!(
+                    "{} for {width}×{height} RGB (expected {})",
+                    rgb.len(),
+                    3 * w * h
+                ),
             ));
         }
         let texels = rgb
             .chunks_exact(3)
-            .map(|c| [c[0] as f32 / 255.0, c[1] as f32 / 255.0, c[2] as f32 / 255.0])
+            .map(|c| {
+                [
+                    c[0] as f32 / 255.0,
+                    c[1] as f32 / 255.0,
+                    c[2] as f32 / 255.0,
+                ]
+            })
             .collect();
         Ok(Self {
             width: w,
@@ -168,12 +178,8 @@ mod tests {
     #[test]
     fn texel_centres_read_exactly_and_v_points_up() {
         // 2×2: top row red, green; bottom row blue, white.
-        let t = Texture::from_rgb8(
-            2,
-            2,
-            &[255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255],
-        )
-        .unwrap();
+        let t =
+            Texture::from_rgb8(2, 2, &[255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255]).unwrap();
         assert_eq!(t.sample(0.25, 0.75), Vector3::new(1.0, 0.0, 0.0));
         assert_eq!(t.sample(0.75, 0.75), Vector3::new(0.0, 1.0, 0.0));
         assert_eq!(t.sample(0.25, 0.25), Vector3::new(0.0, 0.0, 1.0));
