@@ -21,6 +21,7 @@
 //! 4. Each point's `choose` index is its pixel's index in the resized crop.
 
 pub mod crop;
+pub mod depth_filter;
 pub mod depth_normals;
 
 use bipose_geom::ModelToCamera;
@@ -61,6 +62,9 @@ pub struct PreprocessConfig {
     /// Minimum number of distinct valid pixels below which the instance is
     /// rejected with [`DataError::EmptyMask`] (default 1).
     pub min_pixels: usize,
+    /// The in-mask depth outlier filter applied to the valid pixels before the points are
+    /// drawn (default off: [`depth_filter`]).
+    pub depth_filter: depth_filter::DepthFilter,
 }
 
 impl Default for PreprocessConfig {
@@ -71,6 +75,7 @@ impl Default for PreprocessConfig {
             normal_params: NormalParams::default(),
             normal_source: NormalSource::DepthMap { window_radius: 2 },
             min_pixels: 1,
+            depth_filter: depth_filter::DepthFilter::default(),
         }
     }
 }
@@ -185,6 +190,13 @@ pub fn make_sample(
             ),
         });
     }
+    let valid = depth_filter::filter_pixels(
+        &frame.depth_mm,
+        w as usize,
+        &valid,
+        obj.diameter,
+        &cfg.depth_filter,
+    );
     let n = cfg.n_points;
     let chosen: Vec<u32> = if valid.len() > n {
         let mut idx = rand::seq::index::sample(rng, valid.len(), n).into_vec();
