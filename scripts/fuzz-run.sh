@@ -6,7 +6,7 @@
 # `-a` keeps debug assertions on so integer overflow panics are caught.
 #
 # Usage: scripts/fuzz-run.sh TARGET [SECONDS]      (from anywhere)
-#   TARGET  ply | bop_json | meta_mat | results_csv | depth_png | gt_yml |
+#   TARGET  ply | obj | bop_json | meta_mat | results_csv | depth_png | gt_yml |
 #           detections_json | keyframes | checkpoint
 #   SECONDS run time, default 600
 # FUZZ_FORK=1: libFuzzer fork mode that keeps going after a crash (each crash
@@ -19,6 +19,7 @@ target="${1:?usage: fuzz-run.sh TARGET [SECONDS]}"
 secs="${2:-600}"
 case "$target" in
   ply) max_len=65536 ;;
+  obj) max_len=65536 ;;
   bop_json) max_len=16384 ;;
   meta_mat) max_len=8192 ;;
   results_csv) max_len=16384 ;;

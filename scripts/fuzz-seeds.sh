@@ -7,7 +7,7 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 data="${BIPOSE_SHARED_DATA:-$root/../shared/data}"
 out="$root/fuzz/corpus"
-mkdir -p "$out"/{ply,bop_json,meta_mat,results_csv,depth_png,gt_yml,detections_json,keyframes,checkpoint}
+mkdir -p "$out"/{ply,obj,bop_json,meta_mat,results_csv,depth_png,gt_yml,detections_json,keyframes,checkpoint}
 if [ ! -d "$data" ]; then
   echo "fuzz-seeds: $data not found; writing the synthetic seeds only" >&2
 fi
@@ -74,6 +74,42 @@ if os.path.isfile(real):
             keep.append(fb[k:k + 13])
     h = set_count(set_count(header, "vertex", nv), "face", len(keep))
     put("ply", "lmo_obj1_eval_cut_binary.ply", h.encode() + vb[: nv * 12] + b"".join(keep))
+
+# ---------------- OBJ + MTL + texture ----------------
+# Input layout of the obj target: OBJ text, NUL, MTL text, NUL, texture bytes.
+def png_rgb(w, h, rgb):
+    raw = b"".join(b"\x00" + bytes(rgb[y * w * 3:(y + 1) * w * 3]) for y in range(h))
+    def chunk(t, d):
+        return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xffffffff)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
+quad_obj = ("mtllib m.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
+            "vn 0 0 1\nusemtl mat\nf 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n")
+mtl = "newmtl mat\nmap_Kd t.png\n"
+tex = png_rgb(2, 2, [255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255])
+put("obj", "quad_textured", quad_obj.encode() + b"\0" + mtl.encode() + b"\0" + tex)
+put("obj", "quad_no_uv", b"mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl mat\nf 1 2 3\n\0" + mtl.encode() + b"\0" + tex)
+put("obj", "bad_texture", quad_obj.encode() + b"\0" + mtl.encode() + b"\0not a png")
+put("obj", "no_mtl", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 nan\nf 1 2 3\n\0\0")
+real = os.path.join(data, "ycbv", "models", "007_tuna_fish_can", "textured.obj")
+if os.path.isfile(real):
+    # The first 60 vertices / texture coordinates / normals and the faces that use only them.
+    lines = open(real).read().split("\n")
+    keep, counts = [], {"v": 0, "vt": 0, "vn": 0}
+    for l in lines:
+        w = l.split()
+        if not w:
+            continue
+        if w[0] in counts:
+            if counts[w[0]] < 60:
+                counts[w[0]] += 1
+                keep.append(l)
+        elif w[0] == "f":
+            if all(int(x) <= 60 for c in w[1:] for x in c.split("/") if x):
+                keep.append(l)
+        elif w[0] in ("mtllib", "usemtl"):
+            keep.append(l.replace("textured.mtl", "m.mtl"))
+    put("obj", "ycbv_tuna_cut", "\n".join(keep).encode() + b"\0" + mtl.encode() + b"\0" + png_rgb(4, 4, [128] * 48))
 
 # ---------------- results CSV ----------------
 hdr = "scene_id,im_id,obj_id,score,R,t,time\n"

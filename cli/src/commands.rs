@@ -129,6 +129,9 @@ fn synth(a: SynthArgs) -> Result<()> {
     println!(
         "wrote {} train and {} test frames of objects {:?} to {} in {:.1} s (mean visib_fract {:.2})",
         rep.train_frames,
+    for (id, name, why) in &rep.untextured {
+        eprintln!("note: object {id} ({name}) renders with vertex or flat colour: {why}");
+    }
         rep.test_frames,
         rep.obj_ids,
         rep.out.display(),

@@ -50,6 +50,7 @@ fuzz_target!(|data: &[u8]| {
         normals: ply.normals,
         colors: ply.colors,
         faces: ply.faces,
+        ..Mesh::default()
     };
     let _ = sample_surface(&mesh, 32, 1);
     let _ = build_object_model(1, &mesh, 8, 1, 0.1, false);

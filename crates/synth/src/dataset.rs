@@ -57,6 +57,8 @@ pub struct SynthReport {
     pub mean_attempts: f64,
     /// Wall time, seconds.
     pub seconds: f64,
+    /// Objects whose mesh could carry a texture but renders without one: `(id, name, why)`.
+    pub untextured: Vec<(u32, String, String)>,
 }
 
 /// The `scene_camera.json` entry of the configured camera.
@@ -290,6 +292,14 @@ pub fn generate_dataset(
         write_json(&cfg.out.join("test_targets_bop19.json"), &targets)?;
     }
     Ok(SynthReport {
+        untextured: models
+            .iter()
+            .filter_map(|m| {
+                m.untextured
+                    .as_ref()
+                    .map(|w| (m.obj_id, m.name.clone(), w.clone()))
+            })
+            .collect(),
         out: cfg.out.clone(),
         obj_ids: models.iter().map(|m| m.obj_id).collect(),
         train_frames: models.len() * cfg.train_per_object,
