@@ -32,8 +32,10 @@ pub enum ModelSource {
     Dir(PathBuf),
 }
 
-/// Depth noise: `z' = z + N(0, σ(z))` with `σ = sigma_base_mm + sigma_quad_mm·z²`
-/// (z in m), plus missing pixels at grazing angles and at depth edges.
+/// Depth noise: `z' = z + σ(z)·ε` with `σ = sigma_base_mm + sigma_quad_mm·z²` (z in m) and
+/// `ε` a unit normal that may be spatially smooth, missing pixels (anywhere, at grazing angles,
+/// near depth edges), edge bleed and flying pixels, outliers behind the surface and disparity
+/// quantisation ([`crate::noise`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct DepthNoise {
@@ -53,10 +55,127 @@ pub struct DepthNoise {
     pub edge_dropout: f64,
     /// Depths beyond this read as missing, metres.
     pub max_range_m: f64,
+    /// Spatially smooth noise: radius of the double box blur of white noise that makes the
+    /// correlated part of `ε`, pixels (0: white noise, the model before the real-depth fit).
+    pub correlated_radius_px: usize,
+    /// Share of the noise variance in the correlated part (the rest is white).
+    pub correlated_share: f64,
+    /// Disparity quantisation: depth levels `q·z²` mm apart (z in m; uniform in `1/z`), mm per
+    /// m²; 0: none (the depth is always stored in whole mm).
+    pub disparity_step_mm: f64,
+    /// The dropout and outlier decisions read a smooth uniform field of this blur radius, so
+    /// that holes come in blobs, pixels (0: independent per pixel).
+    pub dropout_radius_px: usize,
+    /// Probability that any pixel is missing.
+    pub base_dropout: f64,
+    /// Grazing dropout rises linearly from 0 at `grazing_angle_deg` to `grazing_dropout` at
+    /// 90° (false: `grazing_dropout` for every angle beyond `grazing_angle_deg`).
+    pub grazing_ramp: bool,
+    /// Depth-edge dropout within this many pixels of a depth edge, with probability
+    /// `edge_dropout·exp(−(d − 1)/edge_decay_px)` at distance d (0: only the pixels beside
+    /// the edge, with probability `edge_dropout`).
+    pub edge_band_px: usize,
+    /// Decay length of the edge dropout, pixels.
+    pub edge_decay_px: f64,
+    /// Edge bleed: a pixel on the near side of a depth edge (a pixel farther by more than
+    /// `edge_threshold_mm` within `bleed_band_px`) shows the farthest depth there with
+    /// probability `bleed_prob·exp(−(d − 1)/bleed_decay_px)` at distance d from the edge.
+    pub bleed_prob: f64,
+    /// Largest bleed distance, pixels (0: no bleed).
+    pub bleed_band_px: usize,
+    /// Decay length of the bleed, pixels.
+    pub bleed_decay_px: f64,
+    /// Share of the bled pixels that take a depth uniformly between theirs and the far one
+    /// (flying pixels) instead of the far one.
+    pub flying_share: f64,
+    /// Probability that a pixel lies behind its surface by `outlier_median_mm·exp(s·n)`,
+    /// `n ~ N(0, 1)`, `s = outlier_log_sigma` (a log-normal depth).
+    pub outlier_prob: f64,
+    /// Median depth of the outliers behind the surface, mm.
+    pub outlier_median_mm: f64,
+    /// Log-normal spread of the outlier depth.
+    pub outlier_log_sigma: f64,
 }
 
 impl Default for DepthNoise {
+    /// Fitted to the real depth of the YCB-Video training videos 0000–0002 (`bipose
+    /// sensor-fit`, `benchmarks/sensor-fit.md`); [`DepthNoise::legacy`] is the model before.
     fn default() -> Self {
+        Self {
+            enabled: true,
+            sigma_base_mm: FIT_SIGMA_BASE_MM,
+            sigma_quad_mm: FIT_SIGMA_QUAD_MM,
+            grazing_angle_deg: FIT_GRAZING_ANGLE_DEG,
+            grazing_dropout: FIT_GRAZING_DROPOUT,
+            edge_threshold_mm: 20.0,
+            edge_dropout: FIT_EDGE_DROPOUT,
+            max_range_m: 4.0,
+            correlated_radius_px: FIT_CORRELATED_RADIUS_PX,
+            correlated_share: FIT_CORRELATED_SHARE,
+            disparity_step_mm: 0.0,
+            dropout_radius_px: FIT_CORRELATED_RADIUS_PX,
+            base_dropout: FIT_BASE_DROPOUT,
+            grazing_ramp: true,
+            edge_band_px: 10,
+            edge_decay_px: FIT_EDGE_DECAY_PX,
+            bleed_prob: FIT_BLEED_PROB,
+            bleed_band_px: 6,
+            bleed_decay_px: FIT_BLEED_DECAY_PX,
+            flying_share: FIT_FLYING_SHARE,
+            outlier_prob: FIT_OUTLIER_PROB,
+            outlier_median_mm: FIT_OUTLIER_MEDIAN_MM,
+            outlier_log_sigma: FIT_OUTLIER_LOG_SIGMA,
+        }
+    }
+}
+
+// The fitted defaults (see `DepthNoise::default`): `bipose sensor-fit --dataset ycbv --root
+// ../shared/data/ycbv` on the 60 training frames (videos 0000–0002), the measured fit
+// calibrated by simulation (3 rounds), rounded; `crates/synth/tests/sensor_fit.rs` refits
+// them on six training frames and checks them.
+/// σ0 of the fit, mm.
+pub const FIT_SIGMA_BASE_MM: f64 = 0.53;
+/// σ2 of the fit, mm per m².
+pub const FIT_SIGMA_QUAD_MM: f64 = 2.09;
+/// Start of the grazing ramp, degrees.
+pub const FIT_GRAZING_ANGLE_DEG: f64 = 61.4;
+/// Grazing dropout at 90°.
+pub const FIT_GRAZING_DROPOUT: f64 = 0.40;
+/// Edge dropout beside the edge.
+pub const FIT_EDGE_DROPOUT: f64 = 0.27;
+/// Edge dropout decay, pixels.
+pub const FIT_EDGE_DECAY_PX: f64 = 4.4;
+/// Correlated-noise blur radius, pixels.
+pub const FIT_CORRELATED_RADIUS_PX: usize = 4;
+/// Correlated share of the noise variance.
+pub const FIT_CORRELATED_SHARE: f64 = 1.0;
+/// Dropout anywhere.
+pub const FIT_BASE_DROPOUT: f64 = 0.0175;
+/// Bleed probability beside the edge.
+pub const FIT_BLEED_PROB: f64 = 0.68;
+/// Bleed decay, pixels.
+pub const FIT_BLEED_DECAY_PX: f64 = 2.14;
+/// Flying share of the bled pixels.
+pub const FIT_FLYING_SHARE: f64 = 0.042;
+/// In-mask outliers behind the surface.
+pub const FIT_OUTLIER_PROB: f64 = 0.0014;
+/// Their median depth behind the surface, mm.
+pub const FIT_OUTLIER_MEDIAN_MM: f64 = 110.0;
+/// Their log-normal spread.
+pub const FIT_OUTLIER_LOG_SIGMA: f64 = 0.54;
+
+impl DepthNoise {
+    /// No noise at all.
+    pub fn none() -> Self {
+        Self {
+            enabled: false,
+            ..Self::default()
+        }
+    }
+
+    /// The model before the real-depth fit: white noise `σ = 1 + 1.5·z²` mm, dropout beyond
+    /// 78° (0.7) and beside depth edges (0.5), nothing else (the same bytes as that model).
+    pub fn legacy() -> Self {
         Self {
             enabled: true,
             sigma_base_mm: 1.0,
@@ -66,17 +185,34 @@ impl Default for DepthNoise {
             edge_threshold_mm: 20.0,
             edge_dropout: 0.5,
             max_range_m: 4.0,
+            correlated_radius_px: 0,
+            correlated_share: 0.0,
+            disparity_step_mm: 0.0,
+            dropout_radius_px: 0,
+            base_dropout: 0.0,
+            grazing_ramp: false,
+            edge_band_px: 0,
+            edge_decay_px: 1.0,
+            bleed_prob: 0.0,
+            bleed_band_px: 0,
+            bleed_decay_px: 1.0,
+            flying_share: 0.0,
+            outlier_prob: 0.0,
+            outlier_median_mm: 100.0,
+            outlier_log_sigma: 0.5,
         }
     }
-}
 
-impl DepthNoise {
-    /// No noise at all.
-    pub fn none() -> Self {
-        Self {
-            enabled: false,
-            ..Self::default()
-        }
+    /// Whether any part beyond the legacy model is on.
+    pub fn has_real_sensor_parts(&self) -> bool {
+        (self.correlated_radius_px > 0 && self.correlated_share > 0.0)
+            || self.disparity_step_mm > 0.0
+            || self.dropout_radius_px > 0
+            || self.base_dropout > 0.0
+            || self.grazing_ramp
+            || self.edge_band_px > 0
+            || (self.bleed_prob > 0.0 && self.bleed_band_px > 0)
+            || self.outlier_prob > 0.0
     }
 }
 
@@ -128,6 +264,11 @@ pub struct ViewConfig {
     pub centre_jitter: f64,
     /// Minimum number of object pixels (rendered alone) for a usable frame.
     pub min_pixels: usize,
+    /// Probability that the object stands as its model frame has it (model z up, as BOP's
+    /// LineMOD meshes); otherwise it rests on one of its five other axis-aligned faces
+    /// (model −z, ±x or ±y up, equally likely), as objects lie in YCB-Video. 1 (the default)
+    /// draws no rest face, so older configurations render the same frames.
+    pub upright_prob: f64,
 }
 
 impl Default for ViewConfig {
@@ -137,6 +278,7 @@ impl Default for ViewConfig {
             inplane_range_deg: (-45.0, 45.0),
             centre_jitter: 0.5,
             min_pixels: 200,
+            upright_prob: 1.0,
         }
     }
 }
@@ -259,16 +401,14 @@ pub struct SynthConfig {
     pub write_full_masks: bool,
     /// Near plane, metres.
     pub near: f64,
+    /// For a YCB-Video `models/` folder: which classes are symmetric (their symmetry is
+    /// fitted to the mesh, [`crate::symmetry_fit`]); `posecnn` (default) or `bop`.
+    pub ycb_symmetric: YcbSymmetric,
 }
 
 impl Default for SynthConfig {
     fn default() -> Self {
         Self {
-    /// Probability that the object stands as its model frame has it (model z up, as BOP's
-    /// LineMOD meshes); otherwise it rests on one of its five other axis-aligned faces
-    /// (model −z, ±x or ±y up, equally likely), as objects lie in YCB-Video. 1 (the default)
-    /// draws no rest face, so older configurations render the same frames.
-    pub upright_prob: f64,
             models: ModelSource::Procedural,
             out: PathBuf::from("synth_out"),
             train_per_object: 0,
@@ -278,7 +418,6 @@ impl Default for SynthConfig {
             camera: CameraIntrinsics::linemod(),
             distance_range: (0.6, 1.1),
             view: ViewConfig::default(),
-            upright_prob: 1.0,
             depth_noise: DepthNoise::default(),
             color_noise: ColorNoise::default(),
             light: LightConfig::default(),
@@ -289,6 +428,7 @@ impl Default for SynthConfig {
             obj_ids: Vec::new(),
             write_full_masks: true,
             near: 0.05,
+            ycb_symmetric: YcbSymmetric::default(),
         }
     }
 }
@@ -342,6 +482,7 @@ impl SynthConfig {
             -360.0,
             360.0,
         )?;
+        check_prob("view.upright_prob", self.view.upright_prob)?;
         check_range(
             "view.centre_jitter",
             (self.view.centre_jitter, self.view.centre_jitter),
@@ -365,6 +506,28 @@ impl SynthConfig {
         }
         check_prob("depth_noise.grazing_dropout", n.grazing_dropout)?;
         check_prob("depth_noise.edge_dropout", n.edge_dropout)?;
+        check_prob("depth_noise.correlated_share", n.correlated_share)?;
+        check_prob("depth_noise.base_dropout", n.base_dropout)?;
+        check_prob("depth_noise.bleed_prob", n.bleed_prob)?;
+        check_prob("depth_noise.flying_share", n.flying_share)?;
+        check_prob("depth_noise.outlier_prob", n.outlier_prob)?;
+        if !(n.correlated_radius_px <= 64
+            && n.dropout_radius_px <= 64
+            && n.edge_band_px <= 64
+            && n.bleed_band_px <= 64
+            && n.edge_decay_px > 0.0
+            && n.bleed_decay_px > 0.0
+            && n.disparity_step_mm >= 0.0
+            && n.disparity_step_mm.is_finite()
+            && n.outlier_median_mm >= 0.0
+            && n.outlier_log_sigma >= 0.0)
+        {
+            return Err(SynthError::config(
+                "depth_noise",
+                "radii and bands ≤ 64 px, positive decays, non-negative steps and outlier depths",
+                format!("{n:?}"),
+            ));
+        }
         check_range(
             "depth_noise.grazing_angle_deg",
             (n.grazing_angle_deg, n.grazing_angle_deg),
@@ -401,9 +564,6 @@ impl SynthConfig {
         check_range(
             "background.texture_scale_range",
             b.texture_scale_range,
-    /// For a YCB-Video `models/` folder: which classes are symmetric (their symmetry is
-    /// fitted to the mesh, [`crate::symmetry_fit`]); `posecnn` (default) or `bop`.
-    pub ycb_symmetric: YcbSymmetric,
             1e-4,
             10.0,
         )?;
@@ -428,7 +588,6 @@ impl SynthConfig {
                 "max_view_attempts / occluders.tries_per_view",
                 ">= 1",
                 "0",
-            ycb_symmetric: YcbSymmetric::default(),
             ));
         }
         if self.procedural_detail == 0 || self.procedural_detail > 16 {
@@ -441,4 +600,3 @@ impl SynthConfig {
         Ok(())
     }
 }
-        check_prob("view.upright_prob", self.view.upright_prob)?;

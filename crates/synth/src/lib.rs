@@ -54,6 +54,7 @@ pub mod primitives;
 pub mod procedural;
 pub mod raster;
 pub mod seed;
+pub mod sensor_fit;
 pub mod shading;
 pub mod viewpoint;
 pub mod symmetry_fit;

@@ -10,13 +10,31 @@
 //!   pixel with `|n·r̂| < cos θ_g` loses its depth with probability `p_g`.
 //! - Depth edges: a pixel whose 4-neighbour depth differs by more than `δ_e`
 //!   (or is missing) loses its depth with probability `p_e`.
+//! - The real-sensor parts (each a switch of [`DepthNoise`]; defaults fitted to YCB-Video's
+//!   real depth by [`crate::sensor_fit`]):
+//!   - smooth noise: `ε = √c·F + √(1−c)·w` with white `w` and `F` white noise blurred twice
+//!     by a box of radius `r` (per axis) and scaled to unit variance; the correlation of `F`
+//!     at lag `l` along an axis is `Σ_i k_i k_{i+l} / Σ_i k_i²` for the 1-D kernel `k`;
+//!   - missing pixels: a pixel is dropped when `U < 1 − (1 − p_base)(1 − p_graze(θ))(1 −
+//!     p_edge(d))` where `U = Φ(G)` is uniform, `G` a smooth unit normal field (so holes come
+//!     in blobs), `θ` the grazing angle (`p_graze` a ramp from `θ_g` to 90°) and `d` the
+//!     chamfer distance in pixels to a depth-edge pixel (`p_edge = p_e·exp(−(d − 1)/λ_e)` for
+//!     `d ≤` the band);
+//!   - edge bleed: a pixel within the bleed band of a farther surface (the max depth of the
+//!     `(2d+1)²` window exceeds it by `δ_e`) shows that far depth (missing, when nothing is
+//!     there) with probability `p_b·exp(−(d − 1)/λ_b)`; a share of them (flying pixels) show
+//!     a uniform mix of the two depths;
+//!   - outliers: with probability `p_o` (read from a second smooth uniform field) a pixel
+//!     lies `m·exp(s·n)` mm behind its surface;
+//!   - disparity quantisation: `1/z` rounded to multiples of `q·10⁻³ m⁻¹` (levels `q·z²` mm
+//!     apart) before the noise-free rounding to whole mm.
 //! - Colour: `c' = clamp(g_ch·c + b + N(0, σ_c²), 0, 1)` with a per-image,
 //!   per-channel gain `g_ch` and bias `b`, quantised to 8 bits.
 //!
 //! ```
 //! use bipose_synth::noise::depth_sigma_mm;
 //! use bipose_synth::config::DepthNoise;
-//! let n = DepthNoise::default();
+//! let n = DepthNoise::legacy();
 //! assert!((depth_sigma_mm(&n, 1.0) - 2.5).abs() < 1e-12);
 //! ```
 
@@ -32,7 +50,8 @@ pub fn depth_sigma_mm(params: &DepthNoise, z_m: f64) -> f64 {
 }
 
 /// Converts clean depth (metres, non-finite = empty) into a uint16 mm depth
-/// map with the noise model of `params` (when enabled).
+/// map with the noise model of `params` (when enabled). With none of the parts of
+/// [`DepthNoise::has_real_sensor_parts`] on, this is the legacy model, byte for byte.
 ///
 /// # Shapes
 /// `depth_m [H·W]`, `normals [H·W]` → `[H·W]`.
@@ -43,6 +62,9 @@ pub fn depth_to_mm(
     params: &DepthNoise,
     rng: &mut impl Rng,
 ) -> Vec<u16> {
+    if params.enabled && params.has_real_sensor_parts() {
+        return depth_to_mm_sensor(depth_m, normals, camera, params, rng);
+    }
     let w = camera.width as usize;
     let h = camera.height as usize;
     let valid = |z: f32| z.is_finite() && z > 0.0 && (z as f64) <= params.max_range_m;
@@ -100,6 +122,314 @@ pub fn depth_to_mm(
         }
         let mm = z as f64 * 1000.0 + depth_sigma_mm(params, z as f64) * eps;
         out[idx] = (mm + 0.5).max(0.0) as u16;
+    }
+    out
+}
+
+/// The 1-D kernel of a box of radius `r` applied twice (sums to 1; `[1]` for `r = 0`).
+pub fn double_box_kernel(r: usize) -> Vec<f64> {
+    let b = 2 * r + 1;
+    let mut k = vec![0.0; 2 * b - 1];
+    for i in 0..b {
+        for j in 0..b {
+            k[i + j] += 1.0 / (b * b) as f64;
+        }
+    }
+    k
+}
+
+/// Correlation at lag `l` (along one axis) of white noise blurred by the separable kernel
+/// `k ⊗ k`: `Σ_i k_i k_{i+l} / Σ_i k_i²`.
+///
+/// ```
+/// use bipose_synth::noise::{double_box_kernel, kernel_correlation};
+/// let k = double_box_kernel(2);
+/// assert!((kernel_correlation(&k, 0) - 1.0).abs() < 1e-12);
+/// assert_eq!(kernel_correlation(&k, k.len()), 0.0);
+/// ```
+pub fn kernel_correlation(k: &[f64], lag: usize) -> f64 {
+    let n2: f64 = k.iter().map(|x| x * x).sum();
+    let c: f64 = (0..k.len().saturating_sub(lag))
+        .map(|i| k[i] * k[i + lag])
+        .sum();
+    c / n2
+}
+
+/// Box sums of radius `r` along rows (`stride` 1) or columns of a `w × h` grid, in place.
+fn box_pass(x: &mut [f32], w: usize, h: usize, r: usize, along_rows: bool) {
+    let (n_lines, len, step, line_step) = if along_rows {
+        (h, w, 1, w)
+    } else {
+        (w, h, w, 1)
+    };
+    let mut buf = vec![0f32; len];
+    for l in 0..n_lines {
+        let base = l * line_step;
+        let mut acc = 0f64;
+        let at = |i: usize| base + i * step;
+        // Running sum over [i − r, i + r] ∩ [0, len).
+        for i in 0..r.min(len) {
+            acc += x[at(i)] as f64;
+        }
+        for (i, b) in buf.iter_mut().enumerate() {
+            if i + r < len {
+                acc += x[at(i + r)] as f64;
+            }
+            if i > r {
+                acc -= x[at(i - r - 1)] as f64;
+            }
+            *b = acc as f32;
+        }
+        for (i, b) in buf.iter().enumerate() {
+            x[at(i)] = *b;
+        }
+    }
+}
+
+/// A unit-variance Gaussian field on `w × h` pixels: white noise on a grid padded by `2r`,
+/// box-blurred twice per axis (radius `r`), cut to the image (every pixel has the full kernel)
+/// and divided by `Σk²` of the 1-D kernel. White noise for `r = 0`.
+pub fn smooth_normal_field(w: usize, h: usize, r: usize, rng: &mut PixelRng) -> Vec<f32> {
+    if r == 0 {
+        return (0..w * h).map(|_| rng.normal() as f32).collect();
+    }
+    let p = 2 * r;
+    let (pw, ph) = (w + 2 * p, h + 2 * p);
+    let mut g: Vec<f32> = (0..pw * ph).map(|_| rng.normal() as f32).collect();
+    for _ in 0..2 {
+        box_pass(&mut g, pw, ph, r, true);
+    }
+    for _ in 0..2 {
+        box_pass(&mut g, pw, ph, r, false);
+    }
+    let k = double_box_kernel(r);
+    let b2 = ((2 * r + 1) * (2 * r + 1)) as f64;
+    // The box sums are unnormalised: the 1-D kernel is b²·k, the 2-D one b⁴·k⊗k.
+    let n2: f64 = k.iter().map(|x| x * x).sum();
+    let scale = (1.0 / (b2 * b2 * n2)) as f32;
+    let mut out = Vec::with_capacity(w * h);
+    for v in 0..h {
+        let row = (v + p) * pw + p;
+        out.extend(g[row..row + w].iter().map(|x| x * scale));
+    }
+    out
+}
+
+/// The standard normal CDF (Abramowitz & Stegun 7.1.26, |error| < 1.5·10⁻⁷).
+pub fn normal_cdf(x: f64) -> f64 {
+    let z = x.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erf = 1.0 - poly * (-z * z).exp();
+    if x >= 0.0 {
+        0.5 * (1.0 + erf)
+    } else {
+        0.5 * (1.0 - erf)
+    }
+}
+
+/// Chamfer distance (1, √2) of each pixel to the nearest pixel of `set` (∞ without one).
+fn chamfer(set: &[bool], w: usize, h: usize) -> Vec<f32> {
+    crate::sensor_fit::distance_to(set, w, h)
+}
+
+/// The real-sensor model of [`depth_to_mm`].
+fn depth_to_mm_sensor(
+    depth_m: &[f32],
+    normals: &[[f32; 3]],
+    camera: &CameraIntrinsics,
+    params: &DepthNoise,
+    rng: &mut impl Rng,
+) -> Vec<u16> {
+    let w = camera.width as usize;
+    let h = camera.height as usize;
+    let n = depth_m.len().min(w * h);
+    let valid = |z: f32| z.is_finite() && z > 0.0 && (z as f64) <= params.max_range_m;
+    // Clean depth with empty = +∞ (far), so that a bleed into nothing is a hole.
+    let z: Vec<f32> = (0..n)
+        .map(|i| {
+            if valid(depth_m[i]) {
+                depth_m[i]
+            } else {
+                f32::INFINITY
+            }
+        })
+        .collect();
+    let edge_m = (params.edge_threshold_mm / 1000.0) as f32;
+    // Depth-edge pixels: a 4-neighbour missing or farther/nearer by more than δ_e.
+    let mut edge = vec![false; n];
+    for i in 0..n {
+        if !z[i].is_finite() {
+            continue;
+        }
+        let (u, v) = (i % w, i / w);
+        for j in [
+            (u > 0).then(|| i - 1),
+            (u + 1 < w).then(|| i + 1),
+            (v > 0).then(|| i - w),
+            (v + 1 < h).then(|| i + w),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            if !z[j].is_finite() || (z[j] - z[i]).abs() > edge_m {
+                edge[i] = true;
+                break;
+            }
+        }
+    }
+    let edge_dist: Vec<f32> = if params.edge_band_px > 0 {
+        chamfer(&edge, w, h).into_iter().map(|d| d + 1.0).collect()
+    } else {
+        edge.iter()
+            .map(|&e| if e { 1.0 } else { f32::INFINITY })
+            .collect()
+    };
+    // far[d − 1][i]: the largest depth within the (2d+1)² window (∞ = nothing there).
+    let band = if params.bleed_prob > 0.0 {
+        params.bleed_band_px
+    } else {
+        0
+    };
+    let mut far: Vec<Vec<f32>> = Vec::with_capacity(band);
+    let mut cur = z.clone();
+    for _ in 0..band {
+        let mut tmp = cur.clone();
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                let mut m = cur[i];
+                if u > 0 {
+                    m = m.max(cur[i - 1]);
+                }
+                if u + 1 < w {
+                    m = m.max(cur[i + 1]);
+                }
+                tmp[i] = m;
+            }
+        }
+        let mut next = tmp.clone();
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                let mut m = tmp[i];
+                if v > 0 {
+                    m = m.max(tmp[i - w]);
+                }
+                if v + 1 < h {
+                    m = m.max(tmp[i + w]);
+                }
+                next[i] = m;
+            }
+        }
+        far.push(next.clone());
+        cur = next;
+    }
+    // Random fields, drawn in a fixed order from one seed.
+    let mut px = PixelRng::new(rng.random());
+    let c = if params.correlated_radius_px > 0 {
+        params.correlated_share
+    } else {
+        0.0
+    };
+    let field = if c > 0.0 {
+        smooth_normal_field(w, h, params.correlated_radius_px, &mut px)
+    } else {
+        Vec::new()
+    };
+    let hole = smooth_normal_field(w, h, params.dropout_radius_px, &mut px);
+    let outl = smooth_normal_field(w, h, params.dropout_radius_px, &mut px);
+    let (sc, sw) = (c.sqrt(), (1.0 - c).sqrt());
+    let cos_g = params.grazing_angle_deg.to_radians().cos();
+    let span = (90.0 - params.grazing_angle_deg).max(1e-9);
+    let dq = params.disparity_step_mm * 1e-3;
+    let mut out = vec![0u16; depth_m.len()];
+    for i in 0..n {
+        // Every valid pixel draws the same variates, so one pixel's branch never shifts another's.
+        let white = px.normal();
+        let (p_bleed, p_fly) = px.two_uniforms();
+        let n_out = px.normal();
+        let zi = z[i];
+        if !zi.is_finite() {
+            continue;
+        }
+        let (u, v) = (i % w, i / w);
+        // Dropout.
+        let mut keep = 1.0 - params.base_dropout;
+        if let Some(nrm) = normals.get(i) {
+            let (rx, ry) = (
+                (u as f64 - camera.cx) / camera.fx,
+                (v as f64 - camera.cy) / camera.fy,
+            );
+            let (nx, ny, nz) = (nrm[0] as f64, nrm[1] as f64, nrm[2] as f64);
+            let n2 = nx * nx + ny * ny + nz * nz;
+            if n2 > 0.5 {
+                let r2 = rx * rx + ry * ry + 1.0;
+                let cosang = ((nx * rx + ny * ry + nz).abs() / (r2 * n2).sqrt()).min(1.0);
+                if cosang < cos_g {
+                    let p = if params.grazing_ramp {
+                        let ang = cosang.acos().to_degrees();
+                        params.grazing_dropout * ((ang - params.grazing_angle_deg) / span).min(1.0)
+                    } else {
+                        params.grazing_dropout
+                    };
+                    keep *= 1.0 - p.max(0.0);
+                }
+            }
+        }
+        let d = edge_dist[i];
+        if d.is_finite() {
+            let p = if params.edge_band_px > 0 {
+                if d <= params.edge_band_px as f32 {
+                    params.edge_dropout * (-((d - 1.0) as f64) / params.edge_decay_px).exp()
+                } else {
+                    0.0
+                }
+            } else {
+                params.edge_dropout
+            };
+            keep *= 1.0 - p;
+        }
+        if normal_cdf(hole[i] as f64) < 1.0 - keep {
+            continue;
+        }
+        // Bleed toward a farther surface within the band.
+        let mut zz = zi as f64;
+        for (k, f) in far.iter().enumerate() {
+            let zf = f[i];
+            if zf > zi + edge_m {
+                let p = params.bleed_prob * (-(k as f64) / params.bleed_decay_px).exp();
+                if p_bleed < p {
+                    if p_fly < params.flying_share && zf.is_finite() {
+                        let t = p_fly / params.flying_share.max(1e-12);
+                        zz = zi as f64 + t * (zf - zi) as f64;
+                    } else {
+                        zz = zf as f64;
+                    }
+                }
+                break;
+            }
+        }
+        if !zz.is_finite() || zz > params.max_range_m {
+            continue;
+        }
+        if params.outlier_prob > 0.0 && normal_cdf(outl[i] as f64) < params.outlier_prob {
+            zz += params.outlier_median_mm * 1e-3 * (params.outlier_log_sigma * n_out).exp();
+        }
+        let eps = if c > 0.0 {
+            sc * field[i] as f64 + sw * white
+        } else {
+            white
+        };
+        let mut mm = zz * 1000.0 + depth_sigma_mm(params, zz) * eps;
+        if dq > 0.0 && mm > 0.0 {
+            let s = 1000.0 / mm;
+            mm = 1000.0 / ((s / dq).round().max(1.0) * dq);
+        }
+        out[i] = (mm + 0.5).clamp(0.0, u16::MAX as f64) as u16;
     }
     out
 }
