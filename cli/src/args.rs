@@ -35,6 +35,60 @@ pub enum Command {
     Masks(MasksArgs),
     /// Generate a small dataset, train the tiny preset, evaluate and infer, in one folder.
     Demo(DemoArgs),
+    /// Measure real depth against GT renders (missing pixels, outliers, bleed, noise, quantisation),
+    /// fit the generator's depth noise to the training videos and measure the generator too.
+    SensorFit(SensorFitArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SensorFitArgs {
+    /// The dataset: ycbv (a YCB-Video root in the original layout).
+    #[arg(long, default_value = "ycbv")]
+    pub dataset: String,
+    /// Dataset root (else $BIPOSE_DATA/ycbv).
+    #[arg(long)]
+    pub root: Option<PathBuf>,
+    /// Real frames measured: train (image_sets/train.txt, the fit), val (image_sets/val.txt) or both.
+    #[arg(long, default_value = "both")]
+    pub split: String,
+    /// Write the whole report (every bin, per object, the fitted noise) as JSON.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Rounds of the fit's calibration by simulation (0: the measured fit alone).
+    #[arg(long, default_value_t = 3)]
+    pub calibrate: usize,
+    /// Only the real frames: no generator measurements (and no calibration).
+    #[arg(long)]
+    pub no_generator: bool,
+    /// Seed of the generator's noise.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+}
+
+impl SensorFitArgs {
+    /// The options (the root from --root, else $BIPOSE_DATA/ycbv).
+    pub fn into_options(self) -> anyhow::Result<bipose_app::sensor_fit_cmd::SensorFitOptions> {
+        if self.dataset != "ycbv" {
+            anyhow::bail!(
+                "sensor-fit reads YCB-Video only (--dataset ycbv), got {:?}",
+                self.dataset
+            );
+        }
+        let root = match self.root {
+            Some(r) => r,
+            None => match std::env::var_os("BIPOSE_DATA") {
+                Some(d) => PathBuf::from(d).join("ycbv"),
+                None => anyhow::bail!("sensor-fit needs --root (or $BIPOSE_DATA/ycbv)"),
+            },
+        };
+        Ok(bipose_app::sensor_fit_cmd::SensorFitOptions {
+            root,
+            split: bipose_app::sensor_fit_cmd::FitSplit::parse(&self.split)?,
+            calibrate: self.calibrate,
+            no_generator: self.no_generator,
+            seed: self.seed,
+        })
+    }
 }
 
 #[derive(Args, Debug)]

@@ -1,7 +1,9 @@
 //! What each command does with its parsed arguments: build the options ([`crate::args`]), run the
 //! application with a progress display ([`crate::progress`]), print the report.
 
-use crate::args::{Cli, Command, DemoArgs, EvalArgs, InferArgs, MasksArgs, SynthArgs, TrainArgs};
+use crate::args::{
+    Cli, Command, DemoArgs, EvalArgs, InferArgs, MasksArgs, SensorFitArgs, SynthArgs, TrainArgs,
+};
 use crate::progress::{bar, eval_display, TrainDisplay};
 use anyhow::Result;
 use bipose_app::demo::DemoEvent;
@@ -23,6 +25,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Synth(a) => done(synth(a)),
         Command::Masks(a) => done(masks(a)),
         Command::Demo(a) => done(demo(a)),
+        Command::SensorFit(a) => done(sensor_fit(a)),
     };
     match result {
         Ok(code) => code,
@@ -126,12 +129,12 @@ fn synth(a: SynthArgs) -> Result<()> {
         pb.set_position(d as u64);
     })?;
     pb.finish_and_clear();
-    println!(
-        "wrote {} train and {} test frames of objects {:?} to {} in {:.1} s (mean visib_fract {:.2})",
-        rep.train_frames,
     for (id, name, why) in &rep.untextured {
         eprintln!("note: object {id} ({name}) renders with vertex or flat colour: {why}");
     }
+    println!(
+        "wrote {} train and {} test frames of objects {:?} to {} in {:.1} s (mean visib_fract {:.2})",
+        rep.train_frames,
         rep.test_frames,
         rep.obj_ids,
         rep.out.display(),
@@ -211,5 +214,28 @@ fn demo(a: DemoArgs) -> Result<()> {
         "wrote {}/{{eval/table.json, eval/curves.png, eval/results.csv, overlay.png, demo.json}}",
         rep.out.display()
     );
+    Ok(())
+}
+
+/// `bipose sensor-fit`.
+fn sensor_fit(a: SensorFitArgs) -> Result<()> {
+    let out = a.out.clone();
+    let opts = a.into_options()?;
+    let rep = bipose_app::sensor_fit_cmd::run(&opts, &mut |s| eprintln!("{s}"))?;
+    print!("{}", rep.to_markdown());
+    println!();
+    print!("{}", rep.per_object_markdown());
+    if let Some(n) = &rep.fitted_noise {
+        println!(
+            "\nfitted depth noise (train): {}",
+            serde_json::to_string(n)?
+        );
+    }
+    println!("{:.1} s", rep.seconds);
+    if let Some(p) = out {
+        std::fs::write(&p, serde_json::to_string_pretty(&rep)?)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        println!("wrote {}", p.display());
+    }
     Ok(())
 }

@@ -15,6 +15,7 @@
 //! | [`bop_ar`] | the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD) with the rasteriser and dataset-depth adapters |
 //! | [`recall_plot`] | `bop_recall.png`: BOP19 recall vs threshold (plotters) |
 //! | [`learning_curve`] | `learning_curve.png` of a run: per-branch validation accuracy vs samples seen |
+//! | [`sensor_fit_cmd`] | `bipose sensor-fit`: real depth against GT renders, the generator's depth noise fitted to it |
 //! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands |
 //!
 //! Modules import downwards in this table only (no module imports one that imports it back).
@@ -34,6 +35,7 @@ pub mod recall_plot;
 pub mod run_config;
 pub mod run_dir;
 pub mod run_lock;
+pub mod sensor_fit_cmd;
 pub mod train;
 
 pub use error::{AppError, AppResult};
