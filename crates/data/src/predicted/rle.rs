@@ -30,70 +30,8 @@
 //! assert_eq!(m.count(), 4);
 //! ```
 
+pub use crate::error::RleError;
 use crate::frame::Mask;
-
-/// Why an RLE is rejected. The caller adds the file and entry.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum RleError {
-    /// A character outside `'0'..='o'` (48..=111) in a compressed string.
-    #[error("byte {pos} of the counts string: {byte:#04x} is not an RLE character (48..=111)")]
-    BadChar {
-        /// Byte offset in the string.
-        pos: usize,
-        /// The byte.
-        byte: u8,
-    },
-    /// A number whose continuation bits run past 64 bits, or the string ends inside
-    /// a number (its last character still has the continuation bit 0x20).
-    #[error("count {index} of the counts string: {detail}")]
-    BadNumber {
-        /// 0-based index of the count.
-        index: usize,
-        /// What was wrong.
-        detail: &'static str,
-    },
-    /// A count (after undoing the delta) that is negative or above `u32::MAX`.
-    #[error("count {index} is {value}, outside 0..=4294967295")]
-    CountOutOfRange {
-        /// 0-based index of the count.
-        index: usize,
-        /// The decoded value.
-        value: i64,
-    },
-    /// More runs than `h·w + 1`, the most a mask without empty runs (except a leading
-    /// empty background run) can have.
-    #[error("{runs} runs for {height}×{width} pixels (at most h·w + 1)")]
-    TooManyRuns {
-        /// Runs found (or, for a string, at least this many).
-        runs: usize,
-        /// Mask height.
-        height: u32,
-        /// Mask width.
-        width: u32,
-    },
-    /// The runs do not add up to `h·w`.
-    #[error("runs add up to {got} pixels, expected h·w = {height}·{width} = {expected}")]
-    RunSum {
-        /// `h·w`.
-        expected: u64,
-        /// The sum of the counts.
-        got: u64,
-        /// Mask height.
-        height: u32,
-        /// Mask width.
-        width: u32,
-    },
-    /// A side of zero or above [`crate::limits::MAX_IMAGE_SIDE`].
-    #[error("size [h, w] = [{height}, {width}]: each side must be in 1..={max}")]
-    BadSize {
-        /// Height.
-        height: u64,
-        /// Width.
-        width: u64,
-        /// The limit.
-        max: u32,
-    },
-}
 
 /// A run-length encoded `height × width` mask (module doc: column-major runs,
 /// background first).
