@@ -56,6 +56,12 @@ pub enum PoseError {
         /// Its value.
         value: f64,
     },
+    /// A fusion rule that scores candidates by their fit to the scene was given no fit set.
+    #[error("{what}: needs the scene/model fit set")]
+    NoFitSet {
+        /// The operation.
+        what: &'static str,
+    },
     /// An error from `bipose-ppf` (FPS).
     #[error(transparent)]
     Ppf(#[from] PpfError),

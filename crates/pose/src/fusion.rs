@@ -14,7 +14,11 @@
 //!   within `angle_deg` of it (angle of `R_a R_bᵀ`, tested on quaternions as
 //!   `|q_a·q_b| ≥ cos(angle/2)`); the candidate with the most
 //!   neighbours (lowest index on ties) seeds the cluster, its neighbours form
-//!   it, and the cluster is fused with `MeanSo3`.
+//!   it, and the cluster is fused with `MeanSo3`;
+//! - `BestResidual { top_k, angle_deg }`: every candidate scored by one common residual
+//!   ([`FitSet`], the scene's fit to the model, which depends on no prediction); the `top_k` of
+//!   lowest residual (ties by index) are kept, those within `angle_deg` of the best one fused with
+//!   `MeanSo3`. It needs the fit set: [`fuse_with_fit`].
 //!
 //! ```
 //! use bipose_geom::ModelToCamera;
@@ -35,6 +39,7 @@ use nalgebra::{Matrix3, Matrix4, SymmetricEigen, Vector3, Vector4};
 use rayon::prelude::*;
 
 use crate::error::PoseError;
+use crate::scoring::{ranking, FitSet};
 
 /// How to fuse rotation candidates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +53,14 @@ pub enum Fusion {
     /// Keep the densest cluster (neighbours within `angle_deg`), then `MeanSo3`.
     Cluster {
         /// Neighbourhood angle, degrees (> 0).
+        angle_deg: f64,
+    },
+    /// Keep the `top_k` candidates of lowest [`FitSet::residual`], then those within `angle_deg`
+    /// of the best one, then `MeanSo3` ([`fuse_with_fit`]).
+    BestResidual {
+        /// Candidates kept by the residual (0 counts as 1).
+        top_k: usize,
+        /// Angle to the best candidate, degrees.
         angle_deg: f64,
     },
 }
@@ -119,6 +132,60 @@ fn cluster_members(c: &[ModelToCamera], angle_deg: f64) -> Vec<usize> {
     (0..c.len()).filter(|&k| near(&qs[seed], &qs[k])).collect()
 }
 
+/// Fuses pose candidates into one pose, with the fit set that `Fusion::BestResidual` scores
+/// them by (the other rules ignore it).
+///
+/// # Shapes
+/// `cands`: M ≥ 1 poses; result: one pose plus diagnostics.
+///
+/// # Errors
+/// Those of [`fuse`]; [`PoseError::NoFitSet`] for `BestResidual` without `fit`.
+pub fn fuse_with_fit(
+    cands: &[ModelToCamera],
+    f: &Fusion,
+    fit: Option<&FitSet>,
+) -> Result<FusionOutcome, PoseError> {
+    match *f {
+        Fusion::BestResidual { top_k, angle_deg } => {
+            let fit = fit.ok_or(PoseError::NoFitSet {
+                what: "fusion best_residual",
+            })?;
+            fuse_best_residual(cands, fit, top_k, angle_deg)
+        }
+        _ => fuse(cands, f),
+    }
+}
+
+/// `Fusion::BestResidual`: the `top_k` candidates of lowest [`FitSet::residual`] (ties by index),
+/// those within `angle_deg` of the best one fused with `MeanSo3`. Non-finite candidates score
+/// the truncation; one that is kept fails the fusion.
+///
+/// # Errors
+/// [`PoseError::TooFew`] (no candidates) and those of [`fuse`] on the kept ones.
+pub fn fuse_best_residual(
+    cands: &[ModelToCamera],
+    fit: &FitSet,
+    top_k: usize,
+    angle_deg: f64,
+) -> Result<FusionOutcome, PoseError> {
+    if cands.is_empty() {
+        return Err(PoseError::TooFew {
+            what: "fusion candidates",
+            needed: 1,
+            got: 0,
+        });
+    }
+    let order = ranking(&fit.residuals(cands));
+    let best = cands[order[0]];
+    let kept: Vec<ModelToCamera> = order
+        .iter()
+        .take(top_k.max(1))
+        .map(|&k| cands[k])
+        .filter(|p| rotation_error_deg(&p.cam_r_model, &best.cam_r_model) <= angle_deg)
+        .collect();
+    fuse(&kept, &Fusion::MeanSo3)
+}
+
 /// Fuses pose candidates into one pose.
 ///
 /// # Shapes
@@ -126,9 +193,15 @@ fn cluster_members(c: &[ModelToCamera], angle_deg: f64) -> Vec<usize> {
 ///
 /// # Errors
 /// [`PoseError::TooFew`] (empty), [`PoseError::NonFinite`],
-/// [`PoseError::InvalidParam`] (cluster angle not in (0, 180]) and
-/// [`PoseError::Degenerate`] when an SVD/eigen decomposition fails.
+/// [`PoseError::InvalidParam`] (cluster angle not in (0, 180]),
+/// [`PoseError::Degenerate`] when an SVD/eigen decomposition fails, and
+/// [`PoseError::NoFitSet`] for `BestResidual` (use [`fuse_with_fit`]).
 pub fn fuse(cands: &[ModelToCamera], f: &Fusion) -> Result<FusionOutcome, PoseError> {
+    if matches!(f, Fusion::BestResidual { .. }) {
+        return Err(PoseError::NoFitSet {
+            what: "fusion best_residual",
+        });
+    }
     if cands.is_empty() {
         return Err(PoseError::TooFew {
             what: "fusion candidates",
@@ -169,6 +242,11 @@ pub fn fuse(cands: &[ModelToCamera], f: &Fusion) -> Result<FusionOutcome, PoseEr
                 .collect();
             let r = so3_mean(&members)?;
             (members, r)
+        }
+        Fusion::BestResidual { .. } => {
+            return Err(PoseError::NoFitSet {
+                what: "fusion best_residual",
+            })
         }
     };
     let t = mean_translation(&used);
@@ -218,6 +296,64 @@ mod tests {
         Fusion::QuaternionMarkley,
         Fusion::Cluster { angle_deg: 10.0 },
     ];
+
+    #[test]
+    fn best_residual_keeps_the_candidates_that_fit_the_scene() {
+        let model: Vec<Vector3<f64>> = (0..80)
+            .map(|k| {
+                let a = k as f64 * 0.37;
+                Vector3::new(
+                    0.05 * a.cos(),
+                    0.03 * (1.3 * a).sin(),
+                    0.02 * (0.7 * a).cos() + 0.001 * k as f64,
+                )
+            })
+            .collect();
+        let p = ModelToCamera::new(
+            *nalgebra::Rotation3::from_euler_angles(0.3, -0.8, 1.9).matrix(),
+            Vector3::new(0.01, -0.02, 0.03),
+        );
+        let scene: Vec<_> = model.iter().map(|m| p.apply(m)).collect();
+        let fit = FitSet::new(&scene, &model, 0.01).unwrap();
+        assert!(fit.residual(&p) < 1e-9);
+        let far = ModelToCamera::new(
+            *nalgebra::Rotation3::from_euler_angles(2.0, 0.0, 0.0).matrix(),
+            p.cam_t_model,
+        );
+        assert!(fit.residual(&far) > 1e-3);
+        // Many bad candidates, a few good: the mean would be off, best_residual is not.
+        let mut c = vec![far; 30];
+        let near = ModelToCamera::new(
+            p.cam_r_model * nalgebra::Rotation3::from_euler_angles(0.0, 0.0, 0.01).matrix(),
+            p.cam_t_model,
+        );
+        c.extend([p, near, p]);
+        let f = Fusion::BestResidual {
+            top_k: 10,
+            angle_deg: 10.0,
+        };
+        let out = fuse_with_fit(&c, &f, Some(&fit)).unwrap();
+        assert_eq!(out, fuse_best_residual(&c, &fit, 10, 10.0).unwrap());
+        assert_eq!(out.num_used, 3);
+        assert!(rotation_error_deg(&out.pose.cam_r_model, &p.cam_r_model) < 0.5);
+        let mean = fuse(&c, &Fusion::MeanSo3).unwrap();
+        assert!(rotation_error_deg(&mean.pose.cam_r_model, &p.cam_r_model) > 30.0);
+        // Without the fit set, or without candidates, it is an error.
+        assert!(matches!(fuse(&c, &f), Err(PoseError::NoFitSet { .. })));
+        assert!(matches!(
+            fuse_with_fit(&c, &f, None),
+            Err(PoseError::NoFitSet { .. })
+        ));
+        assert!(matches!(
+            fuse_with_fit(&[], &f, Some(&fit)),
+            Err(PoseError::TooFew { .. })
+        ));
+        // The other rules ignore the fit set.
+        assert_eq!(
+            fuse_with_fit(&c, &Fusion::MeanSo3, Some(&fit)).unwrap(),
+            mean
+        );
+    }
 
     #[test]
     fn identical_candidates_return_that_candidate() {

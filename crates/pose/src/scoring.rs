@@ -1,4 +1,14 @@
-//! Scoring pose candidates by their mean correspondence residual.
+//! Scoring pose candidates: the residuals that rank them, lower is better ([`Scorer`]).
+//!
+//! - [`ScoringSet`]: the mean correspondence residual of the candidate and filter steps;
+//! - [`FitSet`]: the mean truncated distance of the scene points to the nearest model point, which
+//!   depends on no prediction, so candidates of every branch are comparable (the fusion
+//!   `Fusion::BestResidual` and nothing else uses it).
+//!
+//! [`ranking`] orders candidates by a residual (ties by index), as both fusion and the triplet
+//! RANSAC do.
+//!
+//! # Correspondence residual
 //!
 //! For a candidate `(R, t)` (model → scene) and parallel arrays of "scene"
 //! points `x_k` and "canonical" (model-frame) points `c_k`, k = 1…N:
@@ -25,6 +35,7 @@
 //! assert!(r[0] < 1e-6 && (r[1] - 1.0).abs() < 1e-5);
 //! ```
 
+use bipose_geom::kdtree::KdTree3;
 use bipose_geom::ModelToCamera;
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -150,6 +161,100 @@ impl ScoringSet {
     }
 }
 
+/// A residual of pose candidates (lower is better), shared by the candidate filter, the triplet
+/// RANSAC and the best-residual fusion.
+pub trait Scorer: Sync {
+    /// The residual of one candidate.
+    fn residual(&self, pose: &ModelToCamera) -> f64;
+
+    /// The residuals of many candidates, in parallel, same order.
+    fn residuals(&self, poses: &[ModelToCamera]) -> Vec<f64>;
+}
+
+impl Scorer for ScoringSet {
+    fn residual(&self, pose: &ModelToCamera) -> f64 {
+        ScoringSet::residual(self, pose)
+    }
+
+    fn residuals(&self, poses: &[ModelToCamera]) -> Vec<f64> {
+        ScoringSet::residuals(self, poses)
+    }
+}
+
+/// Candidate indices in ascending order of `residuals` (total order, so NaN sorts last), ties by
+/// index.
+pub fn ranking(residuals: &[f64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..residuals.len()).collect();
+    order.sort_by(|&a, &b| residuals[a].total_cmp(&residuals[b]).then(a.cmp(&b)));
+    order
+}
+
+/// The common residual of the best-residual fusion: the scene points mapped into the model frame
+/// by a candidate, `Rᵀ(x − t)`, and their mean distance to the nearest model point, each distance
+/// truncated at `trunc` (so occluders and outliers count at most `trunc`). It depends on no
+/// prediction, so candidates of every branch are comparable.
+#[derive(Debug)]
+pub struct FitSet {
+    scene: Vec<Vector3<f64>>,
+    tree: KdTree3,
+    trunc: f64,
+}
+
+impl FitSet {
+    /// Scene points (camera frame), model points (model frame), truncation (metres).
+    ///
+    /// # Errors
+    /// The KD-tree's ([`PoseError::Geom`]: no or non-finite model points).
+    pub fn new(
+        scene: &[Vector3<f64>],
+        model: &[Vector3<f64>],
+        trunc: f64,
+    ) -> Result<Self, PoseError> {
+        let tree = KdTree3::new(model)?;
+        Ok(Self {
+            scene: scene.to_vec(),
+            tree,
+            trunc,
+        })
+    }
+
+    /// The truncation distance (metres).
+    pub fn trunc(&self) -> f64 {
+        self.trunc
+    }
+
+    /// The mean truncated distance for one candidate (`trunc` for a non-finite pose or no scene
+    /// points).
+    pub fn residual(&self, pose: &ModelToCamera) -> f64 {
+        if !pose.is_finite() || self.scene.is_empty() {
+            return self.trunc;
+        }
+        let rt = pose.cam_r_model.transpose();
+        let t = pose.cam_t_model;
+        let sum: f64 = self
+            .scene
+            .iter()
+            .map(|x| self.tree.nearest(&(rt * (x - t))).1.min(self.trunc))
+            .sum();
+        sum / self.scene.len() as f64
+    }
+
+    /// [`FitSet::residual`] of many candidates, in parallel.
+    pub fn residuals(&self, poses: &[ModelToCamera]) -> Vec<f64> {
+        poses.par_iter().map(|p| self.residual(p)).collect()
+    }
+}
+
+impl Scorer for FitSet {
+    fn residual(&self, pose: &ModelToCamera) -> f64 {
+        FitSet::residual(self, pose)
+    }
+
+    fn residuals(&self, poses: &[ModelToCamera]) -> Vec<f64> {
+        FitSet::residuals(self, poses)
+    }
+}
+
 /// `Σ_k ‖Rᵀ·x_k − Rᵀt − c_k‖` over the first `len` entries of the padded columns
 /// `[x, y, z, cx, cy, cz]`, with `m` = the rows of `Rᵀ` followed by `Rᵀt`. Compiled for AVX-512 and
 /// AVX2+FMA besides the baseline and picked at run time (multiversion): the loop over a chunk is
@@ -226,6 +331,40 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn fit_set_is_zero_at_the_true_pose_and_truncated_elsewhere() {
+        let model: Vec<_> = (0..50)
+            .map(|k| {
+                let a = k as f64 * 0.37;
+                Vector3::new(0.05 * a.cos(), 0.03 * (1.3 * a).sin(), 0.001 * k as f64)
+            })
+            .collect();
+        let p = ModelToCamera::new(
+            *nalgebra::Rotation3::from_euler_angles(0.3, -0.8, 1.9).matrix(),
+            Vector3::new(0.01, -0.02, 0.5),
+        );
+        let scene: Vec<_> = model.iter().map(|m| p.apply(m)).collect();
+        let fit = FitSet::new(&scene, &model, 0.01).unwrap();
+        assert!(fit.residual(&p) < 1e-9);
+        assert!((fit.residual(&ModelToCamera::identity()) - 0.01).abs() < 1e-12);
+        let mut bad = p;
+        bad.cam_t_model.x = f64::NAN;
+        assert_eq!(fit.residuals(&[bad]), vec![0.01]);
+        assert!(matches!(
+            FitSet::new(&scene, &[], 0.01),
+            Err(PoseError::Geom(_))
+        ));
+    }
+
+    #[test]
+    fn ranking_is_ascending_with_ties_by_index() {
+        assert_eq!(
+            ranking(&[0.3, 0.1, 0.3, f64::NAN, 0.0]),
+            vec![4, 1, 0, 2, 3]
+        );
+        assert!(ranking(&[]).is_empty());
     }
 
     #[test]
