@@ -16,9 +16,6 @@ pub enum AppError {
     /// The synthetic generator.
     #[error(transparent)]
     Synth(#[from] bipose_synth::SynthError),
-    /// The registration solver.
-    #[error("registration: {0}")]
-    Pose(String),
     /// Metrics or a results CSV.
     #[error(transparent)]
     Metrics(#[from] bipose_metrics::MetricsError),

@@ -9,8 +9,8 @@
 //! Estimates come either from a checkpoint (every scored GT instance is preprocessed with the
 //! layout's mask — BOP `mask_visib`, LineMOD SegNet labels (DenseFusion's protocol) or LM-O
 //! `mask_all`, YCB-Video label images — or with a predicted mask (`--masks`, [`MaskProvider`]),
-//! and run through [`bipose_model::infer()`]; an instance whose mask is empty, has no detection or
-//! whose crop has no valid depth gets no estimate and counts as a failure) or from any method's
+//! and run through [`bipose_model::Estimator`]; an instance whose mask is empty, has no detection
+//! or whose crop has no valid depth gets no estimate and counts as a failure) or from any method's
 //! BOP19 results CSV (`--results`). GT instances are, for a BOP root, the ones listed in
 //! `test_targets_bop19.json` when the dataset has it (bop_toolkit's convention: for each target
 //! `(scene, image, object, inst_count)` the `inst_count` most visible GT instances of that object
@@ -40,7 +40,6 @@ use crate::dataset::{
     open_real, preprocess_config, real_samples, MaskKind, OpenOptions, MODEL_SEED,
 };
 use crate::error::{AppError, AppResult};
-use crate::estimate::Estimator;
 use crate::plot::{draw_curves, save_png, Curve, PALETTE};
 use crate::run_config::RunConfig;
 use crate::run_dir::{load_checkpoint, write_json};
@@ -56,6 +55,7 @@ use bipose_metrics::evaluate::{evaluate, EvalModel, InstanceResult};
 use bipose_metrics::matching::GtInstance;
 use bipose_metrics::table::{build_table, ObjectRecord, Table};
 use bipose_model::config::PoseConfig;
+use bipose_model::estimate::Estimator;
 use bipose_model::network::{ModelCache, ModelInput};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -124,7 +124,7 @@ pub struct EvalOptions {
     pub limit: Option<usize>,
     /// Score only these object ids (empty = all).
     pub objects: Vec<u32>,
-    /// Refine every network estimate with ICP ([`crate::estimate::register`]), whatever the
+    /// Refine every network estimate with ICP ([`bipose_model::estimate::register`]), whatever the
     /// checkpoint's `pose.icp` says.
     pub icp: bool,
     /// `KEY=VALUE` edits of the checkpoint's pose-step config (`pose.fusion=cluster`,
@@ -759,7 +759,7 @@ fn checkpoint_estimates(
                 let fine = fine_s.as_ref().zip(fine_models.get(&inst.obj_id));
                 let est = match estimator.estimate(&s, m, &caches[&inst.obj_id], fine) {
                     Ok(e) => e,
-                    Err(e) => return Ok(Err(NoEstimate::new(inst, &e))),
+                    Err(e) => return Ok(Err(NoEstimate::new(inst, &AppError::from(e)))),
                 };
                 let secs = t0.elapsed().as_secs_f64();
                 Ok(Ok((
@@ -1207,7 +1207,7 @@ mod tests {
         let base = bipose_model::config::ModelConfig::tiny().pose;
         let sets = ["pose.fusion=cluster".to_string(), "icp=true".to_string()];
         let p = edit_pose_config(&base, &sets).unwrap();
-        assert_eq!(p.fusion, bipose_model::config::FusionMode::Cluster);
+        assert_eq!(p.fusion, bipose_pose::Fusion::Cluster { angle_deg: 10.0 });
         assert!(p.icp && !base.icp);
         assert_eq!(p.num_fps, base.num_fps);
         let e = edit_pose_config(&base, &["pose.widths=3".to_string()])

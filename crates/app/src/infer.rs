@@ -15,17 +15,18 @@
 //! gives the rotation and translation errors against it.
 //!
 //! The score is `1 / (1 + s/10°)` with `s` the mean angle between the fused candidates and the
-//! result ([`crate::estimate::confidence`]): 1 when every candidate agrees, ½ at 10° of spread.
+//! result ([`bipose_model::estimate::confidence`]): 1 when every candidate agrees, ½ at 10° of
+//! spread.
 
 use crate::dataset::{preprocess_config, MODEL_SEED};
 use crate::error::{AppError, AppResult};
-use crate::estimate::Estimator;
 use crate::plot::{draw_overlay_annotated, save_png, OverlayOptions};
 use crate::run_dir::{load_checkpoint, read_json};
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
 use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
+use bipose_model::estimate::Estimator;
 use bipose_model::network::{ModelCache, ModelInput};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
@@ -84,8 +85,8 @@ pub struct InferOptions {
     pub overlay: Option<PathBuf>,
     /// Seed of the scene-point sampling.
     pub seed: u64,
-    /// Refine the pose with point-to-plane ICP ([`crate::estimate::register`]): `Some(true)` /
-    /// `Some(false)` turn it on / off, `None` keeps the checkpoint's `pose.icp`.
+    /// Refine the pose with point-to-plane ICP ([`bipose_model::estimate::register`]):
+    /// `Some(true)` / `Some(false)` turn it on / off, `None` keeps the checkpoint's `pose.icp`.
     pub icp: Option<bool>,
 }
 
@@ -120,7 +121,7 @@ pub struct InferOutput {
     pub t_mm: [f64; 3],
     /// The rotation as a unit quaternion (w, x, y, z).
     pub quaternion_wxyz: [f64; 4],
-    /// Confidence in (0, 1] ([`crate::estimate::confidence`]).
+    /// Confidence in (0, 1] ([`bipose_model::estimate::confidence`]).
     pub score: f64,
     /// Candidates per branch (regression, scene→model, model→scene).
     pub candidates: [usize; 3],
@@ -426,9 +427,9 @@ fn load_input(input: &InferInput, obj_id: u32) -> AppResult<Loaded> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::estimate::confidence;
     use bipose_data::Sample;
     use bipose_geom::ModelToCamera;
+    use bipose_model::estimate::confidence;
     use bipose_pose::refine::start_rotations as icp_start_rotations;
     use nalgebra::Matrix3;
 
@@ -440,7 +441,7 @@ mod tests {
         fine: Option<(&Sample, &ObjectModel)>,
         pc: &bipose_model::config::PoseConfig,
     ) -> ModelToCamera {
-        crate::estimate::register(pc, start, s, obj, fine)
+        bipose_model::estimate::register(pc, start, s, obj, fine)
             .unwrap()
             .pose
     }

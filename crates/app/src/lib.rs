@@ -10,13 +10,12 @@
 //! | [`diagnostics`] | per-branch validation diagnostics of training (accuracy, correspondence errors, attention) |
 //! | [`run_dir`] | the run folder: `run_config.json`, `metrics.jsonl`, `last/`, `best/` checkpoints |
 //! | [`run_lock`] | one writer per run folder: the `RUN/.lock` file of `bipose train` |
-//! | [`estimate`] | the one estimation path: network → pose step → optional registration |
 //! | [`plot`] | pictures: accuracy curves, pose overlays |
 //! | [`bop_ar`] | the BOP19 score (AR_VSD, AR_MSSD, AR_MSPD) with the rasteriser and dataset-depth adapters |
 //! | [`recall_plot`] | `bop_recall.png`: BOP19 recall vs threshold (plotters) |
 //! | [`learning_curve`] | `learning_curve.png` of a run: per-branch validation accuracy vs samples seen |
 //! | [`sensor_fit_cmd`] | `bipose sensor-fit`: real depth against GT renders, the generator's depth noise fitted to it |
-//! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands |
+//! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands; each estimates through `bipose_model::estimate` (network → pose step → optional registration) |
 //!
 //! Modules import downwards in this table only (no module imports one that imports it back).
 
@@ -25,7 +24,6 @@ pub mod dataset;
 pub mod demo;
 pub mod diagnostics;
 pub mod error;
-pub mod estimate;
 pub mod eval;
 pub mod infer;
 pub mod learning_curve;

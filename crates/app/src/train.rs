@@ -4,11 +4,12 @@
 //! effective batch); each batch is one [`bipose_model::train_step()`] (losses and gradients summed over the
 //! samples, BiCo-Net) and one Adam step with the step schedule
 //! `lr(e) = lr · f_k`, `(e_k, f_k)` the last milestone with `e_k ≤ e` (`bipose_tensor::StepSchedule`).
-//! After each epoch the validation samples are run through [`bipose_model::infer()`] and scored with
-//! ADD(-S) < 0.1·diameter, with the per-branch diagnostics of [`crate::diagnostics`] (in
-//! `metrics.jsonl` and printed) and `learning_curve.png` redrawn ([`crate::learning_curve`]); the
-//! checkpoint goes to `last/`, and to `best/` when the validation score is the best so far (ties:
-//! the later epoch). `train.warmup_steps` ramps the learning rate linearly over the first steps.
+//! After each epoch the validation samples are run through [`bipose_model::Estimator`] (without
+//! registration) and scored with ADD(-S) < 0.1·diameter, with the per-branch diagnostics of
+//! [`crate::diagnostics`] (in `metrics.jsonl` and printed) and `learning_curve.png` redrawn
+//! ([`crate::learning_curve`]); the checkpoint goes to `last/`, and to `best/` when the validation
+//! score is the best so far (ties: the later epoch). `train.warmup_steps` ramps the learning rate
+//! linearly over the first steps.
 //!
 //! **Resume.** Every random choice is a function of `(seed, epoch, position)`
 //! ([`crate::dataset::sample_seed`]), the network is initialised from `seed`, and the checkpoint
@@ -33,7 +34,7 @@ use bipose_data::{DataError, ObjectModel, Sample};
 use bipose_model::checkpoint::{self, PartialEpoch};
 use bipose_model::config::ModelConfig;
 use bipose_model::error::ModelError;
-use bipose_model::inference::infer;
+use bipose_model::estimate::Estimator;
 use bipose_model::losses::LossBreakdown;
 use bipose_model::network::{ModelCache, ModelInput, Network};
 use bipose_model::train_step::{train_step, TrainItem};
@@ -213,6 +214,12 @@ pub fn validate_network(
             ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?,
         );
     }
+    // Validation scores the network's pose: no registration, whatever `pose.icp` says.
+    let estimator = Estimator {
+        net,
+        store,
+        register: false,
+    };
     let mut hits = 0usize;
     let mut sum = 0.0;
     let mut scored = 0usize;
@@ -235,8 +242,8 @@ pub fn validate_network(
                     what: "validation".into(),
                     detail: "sample without GT".into(),
                 })?;
-                let inf = match infer(net, store, &s, m, &caches[&s.obj_id]) {
-                    Ok(i) => i,
+                let inf = match estimator.estimate(&s, m, &caches[&s.obj_id], None) {
+                    Ok(e) => e.network,
                     Err(_) => return Ok(Some((f64::INFINITY, s.diameter, None))),
                 };
                 let d = bipose_metrics::ad(&inf.pose, &gt, &m.eval_points, m.symmetric);

@@ -7,6 +7,7 @@
 use crate::error::{ModelError, Result};
 use bipose_attention::{AttentionLoss, AttentionMapConfig, PsnConfig, PsnInput, Temperature};
 use bipose_nn::{ColourCnnConfig, PointNetFusionConfig};
+use bipose_pose::Fusion;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -163,38 +164,24 @@ pub struct LossConfig {
     pub rotation_weight: f32,
 }
 
-/// Fusion of the pose candidates (architecture §6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FusionMode {
-    /// Element-wise mean of all rotations and translations (BiCo-Net, paper-literal; the rotation
-    /// part is not exactly a rotation).
-    Mean,
-    /// **\[choice\]** the mean projected onto SO(3).
-    MeanSo3,
-    /// Markley's quaternion average.
-    Markley,
-    /// Densest rotation cluster (within `cluster_angle_deg`), then its SO(3)-projected mean.
-    Cluster,
-    /// **\[choice\]** Every candidate of every branch scored by one common residual, the mean
-    /// truncated distance of the scene points mapped into the model frame by the candidate to their
-    /// nearest model point (`crate::pose_step::fit_residual`); the best `fusion_top_k` are kept,
-    /// those within `cluster_angle_deg` of the best one averaged (SO(3)-projected mean).
-    BestResidual,
-}
-
-/// The pose step (architecture §6).
+/// The pose step (architecture §6). In JSON the fusion rule is a name, its parameters separate
+/// keys (see `fusion`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(from = "PoseConfigFile", into = "PoseConfigFile")]
 pub struct PoseConfig {
     /// Points of each of the two farthest-point samples per matching branch (100).
     pub num_fps: usize,
     /// Share of the pair candidates kept after scoring (0.1).
     pub keep_fraction: f32,
-    /// How the candidates are fused.
-    pub fusion: FusionMode,
-    /// Neighbourhood angle of `fusion = cluster`, degrees.
-    pub cluster_angle_deg: f32,
+    /// How the candidates are fused, with the rule's parameters. In JSON `fusion` names the rule
+    /// (`mean`: element-wise mean, BiCo-Net, paper-literal; **\[choice\]** `mean_so3`: the mean
+    /// projected onto SO(3); `markley`: Markley's quaternion average; `cluster`: the densest
+    /// rotation cluster, then its SO(3)-projected mean; **\[choice\]** `best_residual`: every
+    /// candidate of every branch scored by one common residual, `bipose_pose::FitSet`, the best
+    /// `fusion_top_k` kept, those within `cluster_angle_deg` of the best one averaged), and
+    /// `cluster_angle_deg` (degrees, of `cluster` and `best_residual`) and `fusion_top_k` (≥ 1, of
+    /// `best_residual`, default 10) are its parameters; rules without them write the defaults.
+    pub fusion: Fusion,
     /// Use the regression branch's N per-point candidates.
     pub use_regression: bool,
     /// Use the scene→model matching branch's candidates.
@@ -203,41 +190,31 @@ pub struct PoseConfig {
     pub use_m2s: bool,
     /// Seed of the farthest-point samples' first indices (and of the RANSAC triplets).
     pub seed: u64,
-    /// Candidates kept by `fusion = best_residual` before the average (≥ 1).
-    #[serde(default = "default_top_k")]
-    pub fusion_top_k: usize,
     /// **\[choice\]** Add per matching branch the Kabsch/Umeyama pose over all N predicted
     /// correspondences (no normals needed) to the Drost pair candidates (off = paper).
-    #[serde(default)]
     pub kabsch_all: bool,
     /// **\[choice\]** Per matching branch, this many seeded random triplets of correspondences, each
     /// a Kabsch pose scored by the branch's correspondence residual; the best `keep_fraction` are
     /// candidates, plus a Kabsch refit on the inliers of the best one (residual <
     /// `ransac_inlier_frac`·diameter). 0 = off (paper).
-    #[serde(default)]
     pub ransac_triplets: usize,
     /// Inlier threshold of the RANSAC refit, as a fraction of the object diameter.
-    #[serde(default = "default_inlier_frac")]
     pub ransac_inlier_frac: f32,
     /// Refine the fused pose with point-to-plane ICP on the scene points (not part of the paper's
     /// method; off in the presets, on in the shipped run configs, see benchmarks/accuracy.md).
-    #[serde(default)]
     pub icp: bool,
     /// ICP starts (≥ 1): the fused pose, then the fused pose turned by `icp_starts − 1` fixed
     /// rotations spread over SO(3); the refined pose with the best truncated point-to-plane fit
     /// wins (`bipose_pose::refine::refine_multi_start`). 1 = the fused pose only.
-    #[serde(default = "default_icp_starts")]
     pub icp_starts: usize,
     /// Where ICP starts: the network's pose, or (a baseline without the network's pose) the
     /// identity rotation at the scene points' centroid.
-    #[serde(default)]
     pub icp_init: IcpInit,
     /// Weight of the colour term in the score that picks the best ICP start (0 = geometry only):
     /// the mean truncated chromaticity difference between each scene point's pixel and its nearest
     /// model point's vertex colour (`bipose_pose::refine::refine_multi_start`). Chromaticity is
     /// `rgb / (r + g + b)`, so shading by a white light does not change it; it tells apart the
     /// near-symmetric poses that geometry alone cannot.
-    #[serde(default)]
     pub icp_colour_weight: f64,
     /// Scene and model points of the final ICP stage (0 = only the network's N points). With
     /// more, the multi-start search still runs on the network's N points, then its
@@ -245,12 +222,126 @@ pub struct PoseConfig {
     /// `icp_points` scene points (sampled from the same mask) against `icp_points` model points
     /// (from the mesh): finer registration than N points allow. Needs the object's mesh (the
     /// dataset's `models/`, or `infer --model`).
-    #[serde(default)]
     pub icp_points: usize,
     /// ICP poses whose score is within this much of the best count as a tie, which goes to the
     /// pose nearest the network's rotation (scores are in units of the truncation distance).
-    #[serde(default = "default_icp_tie")]
     pub icp_tie: f64,
+}
+
+/// The name of a fusion rule in a config file (`pose.fusion`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum FusionName {
+    Mean,
+    MeanSo3,
+    Markley,
+    Cluster,
+    BestResidual,
+}
+
+/// The JSON form of [`PoseConfig`]: the same keys, with `fusion` a name and the rule's parameters
+/// beside it (`cluster_angle_deg`, `fusion_top_k`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PoseConfigFile {
+    num_fps: usize,
+    keep_fraction: f32,
+    fusion: FusionName,
+    cluster_angle_deg: f32,
+    use_regression: bool,
+    use_s2m: bool,
+    use_m2s: bool,
+    seed: u64,
+    #[serde(default = "default_top_k")]
+    fusion_top_k: usize,
+    #[serde(default)]
+    kabsch_all: bool,
+    #[serde(default)]
+    ransac_triplets: usize,
+    #[serde(default = "default_inlier_frac")]
+    ransac_inlier_frac: f32,
+    #[serde(default)]
+    icp: bool,
+    #[serde(default = "default_icp_starts")]
+    icp_starts: usize,
+    #[serde(default)]
+    icp_init: IcpInit,
+    #[serde(default)]
+    icp_colour_weight: f64,
+    #[serde(default)]
+    icp_points: usize,
+    #[serde(default = "default_icp_tie")]
+    icp_tie: f64,
+}
+
+/// Written for rules without an angle.
+const DEFAULT_FUSION_ANGLE_DEG: f32 = 10.0;
+
+impl From<PoseConfigFile> for PoseConfig {
+    fn from(f: PoseConfigFile) -> Self {
+        let angle_deg = f64::from(f.cluster_angle_deg);
+        Self {
+            num_fps: f.num_fps,
+            keep_fraction: f.keep_fraction,
+            fusion: match f.fusion {
+                FusionName::Mean => Fusion::Mean,
+                FusionName::MeanSo3 => Fusion::MeanSo3,
+                FusionName::Markley => Fusion::QuaternionMarkley,
+                FusionName::Cluster => Fusion::Cluster { angle_deg },
+                FusionName::BestResidual => Fusion::BestResidual {
+                    top_k: f.fusion_top_k,
+                    angle_deg,
+                },
+            },
+            use_regression: f.use_regression,
+            use_s2m: f.use_s2m,
+            use_m2s: f.use_m2s,
+            seed: f.seed,
+            kabsch_all: f.kabsch_all,
+            ransac_triplets: f.ransac_triplets,
+            ransac_inlier_frac: f.ransac_inlier_frac,
+            icp: f.icp,
+            icp_starts: f.icp_starts,
+            icp_init: f.icp_init,
+            icp_colour_weight: f.icp_colour_weight,
+            icp_points: f.icp_points,
+            icp_tie: f.icp_tie,
+        }
+    }
+}
+
+impl From<PoseConfig> for PoseConfigFile {
+    fn from(p: PoseConfig) -> Self {
+        let (fusion, angle, top_k) = match p.fusion {
+            Fusion::Mean => (FusionName::Mean, None, None),
+            Fusion::MeanSo3 => (FusionName::MeanSo3, None, None),
+            Fusion::QuaternionMarkley => (FusionName::Markley, None, None),
+            Fusion::Cluster { angle_deg } => (FusionName::Cluster, Some(angle_deg), None),
+            Fusion::BestResidual { top_k, angle_deg } => {
+                (FusionName::BestResidual, Some(angle_deg), Some(top_k))
+            }
+        };
+        Self {
+            num_fps: p.num_fps,
+            keep_fraction: p.keep_fraction,
+            fusion,
+            cluster_angle_deg: angle.map_or(DEFAULT_FUSION_ANGLE_DEG, |a| a as f32),
+            use_regression: p.use_regression,
+            use_s2m: p.use_s2m,
+            use_m2s: p.use_m2s,
+            seed: p.seed,
+            fusion_top_k: top_k.unwrap_or_else(default_top_k),
+            kabsch_all: p.kabsch_all,
+            ransac_triplets: p.ransac_triplets,
+            ransac_inlier_frac: p.ransac_inlier_frac,
+            icp: p.icp,
+            icp_starts: p.icp_starts,
+            icp_init: p.icp_init,
+            icp_colour_weight: p.icp_colour_weight,
+            icp_points: p.icp_points,
+            icp_tie: p.icp_tie,
+        }
+    }
 }
 
 fn default_top_k() -> usize {
@@ -372,13 +463,11 @@ impl ModelConfig {
             pose: PoseConfig {
                 num_fps: 100,
                 keep_fraction: 0.1,
-                fusion: FusionMode::MeanSo3,
-                cluster_angle_deg: 10.0,
+                fusion: Fusion::MeanSo3,
                 use_regression: true,
                 use_s2m: true,
                 use_m2s: true,
                 seed: 0,
-                fusion_top_k: 10,
                 kabsch_all: false,
                 ransac_triplets: 0,
                 ransac_inlier_frac: 0.1,
@@ -733,11 +822,15 @@ impl ModelConfig {
                 ),
             );
         }
-        if !(self.pose.cluster_angle_deg > 0.0 && self.pose.cluster_angle_deg.is_finite()) {
-            return bad(
-                "pose.cluster_angle_deg",
-                format!("must be positive, got {}", self.pose.cluster_angle_deg),
-            );
+        if let Fusion::Cluster { angle_deg } | Fusion::BestResidual { angle_deg, .. } =
+            self.pose.fusion
+        {
+            if !(angle_deg > 0.0 && angle_deg.is_finite()) {
+                return bad(
+                    "pose.cluster_angle_deg",
+                    format!("must be positive, got {angle_deg}"),
+                );
+            }
         }
         if !(self.pose.use_regression || self.pose.use_s2m || self.pose.use_m2s) {
             return bad(
@@ -757,7 +850,7 @@ impl ModelConfig {
                 format!("must be ≥ 0, got {}", self.loss.rotation_weight),
             );
         }
-        if self.pose.fusion_top_k == 0 {
+        if let Fusion::BestResidual { top_k: 0, .. } = self.pose.fusion {
             return bad("pose.fusion_top_k", "must be ≥ 1".into());
         }
         if self.pose.ransac_triplets > 100_000 {
@@ -882,7 +975,13 @@ mod tests {
         let c = ModelConfig::from_json(&v.to_string(), Path::new("new")).unwrap();
         assert_eq!(c.attention.loss, AttentionLoss::Kl);
         assert_eq!(c.heads.rotation, RotationRepr::SixD);
-        assert_eq!(c.pose.fusion, FusionMode::BestResidual);
+        assert_eq!(
+            c.pose.fusion,
+            Fusion::BestResidual {
+                top_k: 10,
+                angle_deg: 10.0
+            }
+        );
         v["heads"]["rotation"] = serde_json::json!("euler");
         assert!(ModelConfig::from_json(&v.to_string(), Path::new("bad")).is_err());
     }

@@ -2,6 +2,7 @@
 
 use bipose_attention::AttentionError;
 use bipose_nn::NnError;
+use bipose_pose::PoseError;
 use bipose_tensor::TensorError;
 use std::path::PathBuf;
 
@@ -59,9 +60,12 @@ pub enum ModelError {
         /// What happened.
         detail: String,
     },
-    /// The pose step failed.
+    /// The pose step (candidates, fusion) failed.
     #[error("pose step: {0}")]
-    Pose(String),
+    Pose(#[from] PoseError),
+    /// The registration after the network failed.
+    #[error("registration: {0}")]
+    Registration(#[source] PoseError),
 }
 
 /// Result alias of this crate.

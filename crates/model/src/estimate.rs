@@ -1,32 +1,108 @@
 //! The one estimation path of `eval`, `infer`, the demo and validation during training:
-//! network ([`bipose_model::infer()`]: forward pass + pose step, the paper's method) → optional
-//! registration ([`bipose_pose::refine::refine_multi_start`], bipose's addition, configured by
-//! `pose.icp*`).
+//! network ([`infer()`]: forward pass under `Graph::no_grad` with the per-object [`ModelCache`],
+//! then the pose step [`crate::pose_step()`], the paper's method) → optional registration
+//! ([`bipose_pose::refine::refine_multi_start`], bipose's addition, configured by `pose.icp*`):
+//! [`Estimator::estimate`].
 //!
-//! An estimate that fails is an [`AppError`] with the reason; callers count and log it, they
-//! never turn it into a silent miss.
+//! The network's pose is in the camera frame (centroid added back to the translation). An
+//! estimate that fails is a [`ModelError`] with the reason; callers count and log it, they never
+//! turn it into a silent miss.
 
-use crate::error::{AppError, AppResult};
+use crate::config::{IcpInit, PoseConfig};
+use crate::error::{ModelError, Result};
+use crate::network::{ModelCache, Network, SceneInput};
+use crate::pose_step::{pose_step, vecs, PoseStepOutcome};
+use crate::predictions::Predictions;
 use bipose_data::preprocess::crop::{IMAGENET_MEAN, IMAGENET_STD};
 use bipose_data::{ObjectModel, Sample};
 use bipose_geom::ModelToCamera;
-use bipose_model::config::{IcpInit, PoseConfig};
-use bipose_model::{Inference, ModelCache, Network};
+use bipose_nn::Fwd;
 use bipose_pose::refine::{
     chromaticity, refine_multi_start, RefineOutcome, RefineParams, RegistrationSet,
 };
-use bipose_tensor::ParamStore;
+use bipose_tensor::{Graph, ParamStore};
 use nalgebra::{Matrix3, Vector3};
-use ndarray::Array2;
+use std::time::Instant;
 
-/// The rows of an `[n, 3]` array as f64 vectors.
+/// Timings of one inference, milliseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct InferTimings {
+    /// The network forward pass (cached model side).
+    pub network_ms: f64,
+    /// Candidates and fusion.
+    pub pose_ms: f64,
+    /// Both.
+    pub total_ms: f64,
+}
+
+/// The result of [`infer`].
+#[derive(Debug, Clone)]
+pub struct Inference {
+    /// The estimated pose, camera frame (centroid added back).
+    pub pose: ModelToCamera,
+    /// The same pose in the centred frame the network works in.
+    pub pose_centred: ModelToCamera,
+    /// Diagnostics of the pose step (its poses in the centred frame).
+    pub pose_step: PoseStepOutcome,
+    /// Each branch's candidates fused alone (regression, scene→model, model→scene), camera frame
+    /// (centroid added back); `None` where the branch is off or its fusion failed.
+    pub branch_poses: [Option<ModelToCamera>; 3],
+    /// The per-point predictions.
+    pub predictions: Predictions,
+    /// Timings.
+    pub timings: InferTimings,
+}
+
+/// Runs the network and the pose step on one sample.
 ///
-/// # Shapes
-/// `a: [n, 3]` → n vectors.
-pub fn vecs(a: &Array2<f32>) -> Vec<Vector3<f64>> {
-    a.outer_iter()
-        .map(|r| Vector3::new(f64::from(r[0]), f64::from(r[1]), f64::from(r[2])))
-        .collect()
+/// # Errors
+/// [`ModelError::Input`] when the cache or the model is of another object than the sample, the
+/// network's errors, and the pose step's ([`ModelError::Pose`]).
+pub fn infer(
+    net: &Network,
+    store: &ParamStore,
+    sample: &Sample,
+    model: &ObjectModel,
+    cache: &ModelCache,
+) -> Result<Inference> {
+    if cache.obj_id != sample.obj_id || model.obj_id != sample.obj_id {
+        return Err(ModelError::Input {
+            field: "obj_id",
+            expected: format!("cache and model of object {}", sample.obj_id),
+            got: format!("cache {}, model {}", cache.obj_id, model.obj_id),
+        });
+    }
+    let t0 = Instant::now();
+    let cls = net.cfg.class_of(sample.obj_id)?;
+    let scene = SceneInput::from_sample(&net.cfg, sample)?;
+    let predictions = {
+        let g = Graph::no_grad();
+        let f = Fwd::new(&g, store);
+        let side = cache.side(&f);
+        let out = net.forward(&f, &scene, &side, cls)?;
+        Predictions::from_outputs(&out)?
+    };
+    let t1 = Instant::now();
+    let outcome = pose_step(&net.cfg, &predictions, sample, model)?;
+    let t2 = Instant::now();
+    let pose_centred = outcome.pose;
+    let uncentre =
+        |p: &ModelToCamera| ModelToCamera::new(p.cam_r_model, p.cam_t_model + sample.centroid);
+    let pose = uncentre(&pose_centred);
+    let branch_poses = outcome.branch_poses.map(|b| b.as_ref().map(uncentre));
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    Ok(Inference {
+        pose,
+        pose_centred,
+        branch_poses,
+        pose_step: outcome,
+        predictions,
+        timings: InferTimings {
+            network_ms: ms(t0, t1),
+            pose_ms: ms(t1, t2),
+            total_ms: ms(t0, t2),
+        },
+    })
 }
 
 /// The point sets of one registration problem, converted once per sample (owned; borrow them
@@ -126,24 +202,20 @@ pub fn registration_base(
 /// Registration of a network estimate on the sample (and on the fine point sets when given).
 ///
 /// # Errors
-/// The solver's errors ([`bipose_pose::PoseError`]) as [`AppError::Pose`].
+/// The solver's errors ([`bipose_pose::PoseError`]) as [`ModelError::Registration`].
 pub fn register(
     cfg: &PoseConfig,
     network_pose: &ModelToCamera,
     sample: &Sample,
     model: &ObjectModel,
     fine: Option<(&Sample, &ObjectModel)>,
-) -> AppResult<RefineOutcome> {
+) -> Result<RefineOutcome> {
     let base = registration_base(cfg, network_pose, sample);
     let coarse = RegistrationData::new(sample, model);
     let fine = fine.map(|(s, m)| RegistrationData::new(s, m));
     let fine_set = fine.as_ref().map(RegistrationData::set);
-    Ok(refine_multi_start(
-        &base,
-        &coarse.set(),
-        fine_set.as_ref(),
-        &refine_params(cfg),
-    )?)
+    refine_multi_start(&base, &coarse.set(), fine_set.as_ref(), &refine_params(cfg))
+        .map_err(ModelError::Registration)
 }
 
 /// The confidence score from the fused candidates' spread (degrees): `1 / (1 + spread/10)`, 1 when
@@ -190,16 +262,16 @@ impl Estimator<'_> {
     /// Network → pose step → optional registration for one sample.
     ///
     /// # Errors
-    /// The network's or the pose step's error ([`AppError::Model`]) or the solver's
-    /// ([`AppError::Pose`]).
+    /// The network's or the pose step's error ([`infer`]) or the registration's
+    /// ([`ModelError::Registration`]).
     pub fn estimate(
         &self,
         sample: &Sample,
         model: &ObjectModel,
         cache: &ModelCache,
         fine: Option<(&Sample, &ObjectModel)>,
-    ) -> AppResult<Estimate> {
-        let network = bipose_model::infer(self.net, self.store, sample, model, cache)?;
+    ) -> Result<Estimate> {
+        let network = infer(self.net, self.store, sample, model, cache)?;
         let t = std::time::Instant::now();
         let refined = if self.register {
             Some(register(
@@ -226,8 +298,60 @@ impl Estimator<'_> {
     }
 }
 
-impl From<bipose_pose::PoseError> for AppError {
-    fn from(e: bipose_pose::PoseError) -> Self {
-        AppError::Pose(e.to_string())
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::network::ModelInput;
+    use crate::synthetic::{object, pose, sample};
+    use crate::ModelConfig;
+    use bipose_tensor::seeded_rng;
+
+    #[test]
+    fn the_estimator_is_the_network_pose_then_the_registration() {
+        let cfg = ModelConfig::tiny();
+        let mut store = ParamStore::new();
+        let net = Network::new(&cfg, &mut store, &mut seeded_rng(3)).unwrap();
+        let obj = object(cfg.object_ids[0], cfg.n_points, 10);
+        let s = sample(
+            &cfg,
+            &obj,
+            &pose([0.3, -0.4, 0.2], [0.02, -0.01, 0.55]),
+            100,
+        );
+        let input = ModelInput::from_object(&cfg, &obj).unwrap();
+        let cache = ModelCache::build(&net, &store, obj.obj_id, &input).unwrap();
+        let inf = infer(&net, &store, &s, &obj, &cache).unwrap();
+        let plain = Estimator {
+            net: &net,
+            store: &store,
+            register: false,
+        };
+        let e = plain.estimate(&s, &obj, &cache, None).unwrap();
+        assert!(e.refined.is_none() && e.refine_ms == 0.0);
+        assert_eq!(e.pose(), inf.pose);
+        assert_eq!(e.score, confidence(inf.pose_step.spread_deg));
+        let refined = Estimator {
+            register: true,
+            ..plain
+        }
+        .estimate(&s, &obj, &cache, None)
+        .unwrap();
+        assert_eq!(refined.network.pose, inf.pose);
+        let r = register(&cfg.pose, &inf.pose, &s, &obj, None).unwrap();
+        assert_eq!(refined.pose(), r.pose);
+        // A model of another object than the sample is an input error, not a pose.
+        let other = object(cfg.object_ids[1], cfg.n_points, 11);
+        assert!(matches!(
+            plain.estimate(&s, &other, &cache, None),
+            Err(ModelError::Input { .. })
+        ));
+    }
+
+    #[test]
+    fn confidence_falls_with_the_spread() {
+        assert!((confidence(0.0) - 1.0).abs() < 1e-12);
+        assert!((confidence(10.0) - 0.5).abs() < 1e-12);
+        assert_eq!(confidence(f64::NAN), 0.0);
     }
 }
