@@ -46,6 +46,10 @@ CASES = {
         "attention.psn.in_dim": 14,
     }},
 }
+#: Cases only some tests use (not parametrised over).
+EXTRA = {
+    "tiny-train": ["--preset", "tiny", "--seed", "11", "--samples", "8"],
+}
 if os.environ.get("BIPOSE_PARITY_BIG"):
     CASES["cpu"] = ["--preset", "cpu", "--seed", "9"]
     CASES["paper"] = ["--preset", "paper", "--seed", "10"]
@@ -88,7 +92,7 @@ def make_fixture(binary: str, root, name: str) -> str:
     if name in _made:
         return _made[name]
     out = os.path.join(str(root), name)
-    spec = CASES[name]
+    spec = CASES.get(name) or EXTRA[name]
     if isinstance(spec, dict):
         with open(os.path.join(ROOT, "configs", f"model-{spec['preset']}.json")) as f:
             cfg = json.load(f)

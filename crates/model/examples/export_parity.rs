@@ -13,7 +13,8 @@
 //! initialised from `--seed`, saved in the checkpoint format) and `OUT_DIR/fixture.safetensors`:
 //! - `s<k>.rgb [1, 3, S, S]`, `s<k>.points`, `s<k>.normals [N, 3]`, `s<k>.choose [N]`,
 //!   `s<k>.model_points`, `s<k>.model_normals`, `s<k>.model_colors [N, 3]`, `s<k>.cls [1]`
-//!   (indices as f32), and the forward outputs `s<k>.out.<name>` (`s2m_xyz`, `s2m_nrm`, `quat`,
+//!   (indices as f32), `s<k>.gt_r [3, 3]`, `s<k>.gt_t [3]` (the centred GT pose), and the forward
+//!   outputs `s<k>.out.<name>` (`s2m_xyz`, `s2m_nrm`, `quat`,
 //!   `rot [N, 3, 3]`, `trans`, `m2s_xyz`, `m2s_nrm`, `attention`, `attention_logits`,
 //!   `psn_in_scene`, `psn_in_model`);
 //! - for the first two samples the training step's inputs `t<k>.gt_r [3, 3]`, `t<k>.gt_t [3]`
@@ -167,6 +168,19 @@ fn fixture(a: &Args) -> Result<(), BoxErr> {
         put(&mut t, format!("{p}model_normals"), rows3(&obj.normals));
         put(&mut t, format!("{p}model_colors"), rows3(&obj.colors));
         put(&mut t, format!("{p}cls"), arr(&[1], vec![cls as f32])?);
+        let cg = bipose_model::targets::centred_gt(&s)?;
+        let r = cg.cam_r_model;
+        put(
+            &mut t,
+            format!("{p}gt_r"),
+            arr(&[3, 3], (0..9).map(|i| r[(i / 3, i % 3)] as f32).collect())?,
+        );
+        let ct = cg.cam_t_model;
+        put(
+            &mut t,
+            format!("{p}gt_t"),
+            arr(&[3], vec![ct.x as f32, ct.y as f32, ct.z as f32])?,
+        );
         // The inference path: the per-object cache, then the scene forward.
         let cache = ModelCache::build(&net, &store, obj.obj_id, &model)?;
         let g = Graph::no_grad();
