@@ -100,9 +100,9 @@ impl DepthRenderer for MeshDepthRenderer<'_> {
                 region.height as usize,
             ),
             NEAR_MM,
-            // bop_toolkit's VSD renders with OpenGL's half-integer centres; this keeps the
-            // integer centres of the generator (unchanged by W11 item 6, see its notes).
-            PixelCentre::Integer,
+            // bop_toolkit's VSD renders with OpenGL's half-integer pixel centres; so does this,
+            // so that AR_VSD equals the toolkit's.
+            PixelCentre::HalfInteger,
         );
         Ok(DepthMap::new(region, depth)?)
     }
@@ -113,6 +113,7 @@ pub struct DatasetDepth<'a> {
     root: PathBuf,
     split: String,
     data: &'a Bop19Data,
+    first_missing: std::sync::Mutex<Option<PathBuf>>,
 }
 
 impl<'a> DatasetDepth<'a> {
@@ -122,7 +123,16 @@ impl<'a> DatasetDepth<'a> {
             root: root.to_path_buf(),
             split: split.to_string(),
             data,
+            first_missing: std::sync::Mutex::new(None),
         }
+    }
+
+    /// The first depth image that was asked for and not found.
+    pub fn first_missing(&self) -> Option<PathBuf> {
+        self.first_missing
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
     }
 
     /// `ROOT/SPLIT/SSSSSS/depth/IIIIII.png`.
@@ -139,6 +149,10 @@ impl TestDepth for DatasetDepth<'_> {
     fn test_depth(&self, scene_id: u32, im_id: u32) -> Result<Option<DepthMap>, RenderError> {
         let path = self.path(scene_id, im_id);
         if !path.is_file() {
+            self.first_missing
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .get_or_insert(path);
             return Ok(None);
         }
         let scale = self
@@ -200,11 +214,8 @@ pub fn score(
             "the evaluation meshes of objects {flat:?} have no triangles (VSD renders them)"
         ));
     } else if let Some(reason) = &out.vsd_skipped {
-        if reason.starts_with("no test depth") {
-            out.vsd_skipped = Some(format!(
-                "{reason} (expected {}/SSSSSS/depth/IIIIII.png)",
-                root.join(split).display()
-            ));
+        if let (true, Some(p)) = (reason.starts_with("no test depth"), depth.first_missing()) {
+            out.vsd_skipped = Some(format!("{reason} (expected {})", p.display()));
         }
     }
     Ok(out)
@@ -344,11 +355,15 @@ mod tests {
             .render_depth(1, &pose, &camera(), region)
             .expect("renders");
         assert_eq!(d.region, region);
-        // The front face z = 500 − 20 mm covers |x − 80.3| ≤ 500·20/480 ≈ 20.8 px: columns
-        // 60..=101, rows 40..=81; the side faces are seen from inside their planes (hidden).
+        // The front face z = 500 − 20 mm covers |x − 80.3| ≤ 500·20/480 ≈ 20.8 px. Pixel i is
+        // sampled at its centre i + ½ (bop_toolkit's OpenGL convention): columns 59..=100
+        // (i + ½ ∈ [59.47, 101.13]), rows likewise; integer centres would give 60..=101. The
+        // side faces are seen from inside their planes (hidden).
         assert!((d.at(80, 60) - 480.0).abs() < 1e-3, "{}", d.at(80, 60));
-        assert_eq!(d.at(59, 60), 0.0);
-        assert!(d.at(60, 60) > 0.0);
+        assert_eq!(d.at(58, 60), 0.0);
+        assert!(d.at(59, 60) > 0.0);
+        assert!(d.at(100, 60) > 0.0);
+        assert_eq!(d.at(101, 60), 0.0);
         assert_eq!(d.at(10, 10), 0.0, "outside the region");
         let covered = d.depth_mm.iter().filter(|&&z| z > 0.0).count();
         assert_eq!(covered, 42 * 42);
@@ -437,7 +452,7 @@ mod tests {
         let out = score(&data, &meshes, &dir, "test", &[est(gt)], &p, true).expect("ok");
         let why = out.vsd_skipped.as_deref().expect("skipped");
         assert!(
-            why.contains("no test depth") && why.contains("depth/IIIIII.png"),
+            why.contains("no test depth") && why.contains("test/000001/depth/000000.png"),
             "{why}"
         );
         assert_eq!((out.mssd.ar, out.mspd.ar, out.ar), (1.0, 1.0, None));
