@@ -246,7 +246,7 @@ struct Acc {
 }
 
 impl Acc {
-    fn new() -> Self {
+    fn sized() -> Self {
         Self {
             behind20_by_dist: vec![0; MAX_DIST_BIN + 1],
             valid_by_dist: vec![0; MAX_DIST_BIN + 1],
@@ -305,7 +305,7 @@ impl SensorFitAcc {
             label: label.into(),
             frames: 0,
             per_object: BTreeMap::new(),
-            total: Acc::new(),
+            total: Acc::sized(),
         }
     }
 
@@ -356,7 +356,7 @@ impl SensorFitAcc {
         }
         for (k, o) in frame.objects.iter().enumerate() {
             let inst = k as u16 + 1;
-            let acc = self.per_object.entry(o.obj_id).or_insert_with(Acc::new);
+            let acc = self.per_object.entry(o.obj_id).or_insert_with(Acc::sized);
             let r_set: Vec<bool> = gt.instance.iter().map(|&i| i == inst).collect();
             if !r_set.iter().any(|&b| b) && !o.mask.iter().any(|&b| b) {
                 continue;
@@ -364,7 +364,7 @@ impl SensorFitAcc {
             let not_r: Vec<bool> = r_set.iter().map(|&b| !b).collect();
             let d_out = distance_to(&r_set, w, h);
             let d_in = distance_to(&not_r, w, h);
-            let mut inst_acc = Acc::new();
+            let mut inst_acc = Acc::sized();
             measure_instance(
                 &mut inst_acc,
                 frame,
@@ -1078,9 +1078,8 @@ impl YcbMeshes {
     /// Loads the `textured.obj` of every class in `classes` that is not loaded yet.
     pub fn load(&mut self, ds: &YcbVideo, classes: &[u32]) -> Result<(), SynthError> {
         for &c in classes {
-            if !self.meshes.contains_key(&c) {
-                let m = ds.model_mesh(c).map_err(SynthError::from)?;
-                self.meshes.insert(c, m);
+            if let std::collections::btree_map::Entry::Vacant(e) = self.meshes.entry(c) {
+                e.insert(ds.model_mesh(c).map_err(SynthError::from)?);
             }
         }
         Ok(())

@@ -35,7 +35,7 @@ fn root() -> Option<PathBuf> {
 /// Every 10th line of train.txt: frames 1 and 11 of videos 0000, 0001 and 0002.
 fn train_entries(root: &Path) -> Vec<String> {
     read_list(&root.join("image_sets/train.txt"))
-        .unwrap()
+        .expect("train.txt")
         .iter()
         .step_by(10)
         .map(|l| ycb_entry(l))
@@ -45,7 +45,9 @@ fn train_entries(root: &Path) -> Vec<String> {
 fn load(ds: &YcbVideo, entries: &[String]) -> YcbMeshes {
     let mut meshes = YcbMeshes::default();
     for e in entries {
-        meshes.load(ds, &ds.meta(e).unwrap().cls_indexes).unwrap();
+        meshes
+            .load(ds, &ds.meta(e).expect("meta").cls_indexes)
+            .expect("meshes");
     }
     meshes
 }
@@ -68,13 +70,13 @@ fn near(what: &str, got: f64, want: f64, tol: f64) {
 #[test]
 fn real_depth_fit_is_pinned_and_generator_matches_it() {
     let Some(root) = root() else { return };
-    let ds = YcbVideo::open(&root).unwrap();
+    let ds = YcbVideo::open(&root).expect("opens");
     let entries = train_entries(&root);
     assert_eq!(entries.len(), 6);
     let meshes = load(&ds, &entries);
     let frames: Vec<FitFrame<'_>> = entries
         .iter()
-        .map(|e| ycb_fit_frame(&ds, e, &meshes).unwrap())
+        .map(|e| ycb_fit_frame(&ds, e, &meshes).expect("frame"))
         .collect();
     let real = measure(&frames);
     let t = &real.total;
