@@ -38,6 +38,62 @@ pub enum Command {
     /// Measure real depth against GT renders (missing pixels, outliers, bleed, noise, quantisation),
     /// fit the generator's depth noise to the training videos and measure the generator too.
     SensorFit(SensorFitArgs),
+    /// Write a run config's training-sample stream as safetensors shards for
+    /// `python -m bipose_torch.train` (GPU / multi-machine training; docs/gpu-training.md).
+    ExportSamples(ExportSamplesArgs),
+}
+
+/// Draws the samples `bipose train` would draw from a run config (renders or real frames, with
+/// augmentation and the real-frame mix) and writes them as fixed-shape safetensors shards
+/// `OUT/shard-NNNNNN.safetensors` with `index.json`, `objects.json` and `model_config.json`
+/// beside them: the input of `python -m bipose_torch.train --shards OUT --config
+/// OUT/model_config.json`. Sample k of the stream depends only on the config, the seed and k, so
+/// the output is the same whatever the thread count, and disjoint `--shard-range` parts exported
+/// on several machines and copied into one folder equal one full export. Existing complete
+/// shards are checked and kept (re-run the same command to resume); files are written
+/// atomically.
+#[derive(Args, Debug)]
+pub struct ExportSamplesArgs {
+    /// Run config (JSON), as for `bipose train`.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Override a config value: key.path=value (JSON or text); `model.X` edits the network config.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Output folder of the shards (created; shared by all parts of one export).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Samples in the whole stream (all shards, all parts); e.g. epochs × samples_per_epoch.
+    #[arg(long, value_name = "N")]
+    pub samples: usize,
+    /// Samples per shard (every shard but the last holds exactly this many).
+    #[arg(long, value_name = "S", default_value_t = 256)]
+    pub shard_size: usize,
+    /// Write only shards A..B (B exclusive) of the ⌈N / S⌉ shards, e.g. 0..8 on one machine and
+    /// 8..16 on another.
+    #[arg(long, value_name = "A..B", value_parser = bipose_app::export_samples::parse_shard_range)]
+    pub shard_range: Option<std::ops::Range<usize>>,
+    /// Seed of the stream (default: the config's train.seed).
+    #[arg(long, value_name = "K")]
+    pub seed: Option<u64>,
+    /// Dataset root (else $BIPOSE_DATA/<dataset name>, else the config's dataset.root).
+    #[arg(long)]
+    pub root: Option<PathBuf>,
+}
+
+impl ExportSamplesArgs {
+    /// The export options (the run config loaded with `--set`).
+    pub fn into_options(self) -> anyhow::Result<bipose_app::export_samples::ExportOptions> {
+        Ok(bipose_app::export_samples::ExportOptions {
+            config: RunConfig::load(&self.config, &self.sets)?,
+            root: self.root,
+            out: self.out,
+            samples: self.samples,
+            shard_size: self.shard_size,
+            shard_range: self.shard_range,
+            seed: self.seed,
+        })
+    }
 }
 
 #[derive(Args, Debug)]

@@ -2,7 +2,8 @@
 //! application with a progress display ([`crate::progress`]), print the report.
 
 use crate::args::{
-    Cli, Command, DemoArgs, EvalArgs, InferArgs, MasksArgs, SensorFitArgs, SynthArgs, TrainArgs,
+    Cli, Command, DemoArgs, EvalArgs, ExportSamplesArgs, InferArgs, MasksArgs, SensorFitArgs,
+    SynthArgs, TrainArgs,
 };
 use crate::progress::{bar, eval_display, TrainDisplay};
 use anyhow::Result;
@@ -26,6 +27,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Command::Masks(a) => done(masks(a)),
         Command::Demo(a) => done(demo(a)),
         Command::SensorFit(a) => done(sensor_fit(a)),
+        Command::ExportSamples(a) => done(export_samples(a)),
     };
     match result {
         Ok(code) => code,
@@ -237,5 +239,52 @@ fn sensor_fit(a: SensorFitArgs) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
         println!("wrote {}", p.display());
     }
+    Ok(())
+}
+
+/// `bipose export-samples`.
+fn export_samples(a: ExportSamplesArgs) -> Result<()> {
+    use bipose_app::export_samples::ExportEvent;
+    let opts = a.into_options()?;
+    let pb = bar(0, "export [{bar:30}] {pos}/{len} samples {msg} (ETA {eta})");
+    let rep = bipose_app::export_samples::run(&opts, &mut |e| match e {
+        ExportEvent::Status(s) => pb.suspend(|| eprintln!("{s}")),
+        ExportEvent::Start {
+            shards,
+            kept,
+            samples,
+        } => {
+            pb.set_length(*samples as u64);
+            if *kept > 0 {
+                pb.suspend(|| eprintln!("{kept} of {shards} shards already complete: kept"));
+            }
+        }
+        ExportEvent::Progress {
+            done,
+            samples_per_s,
+            ..
+        } => {
+            pb.set_position(*done as u64);
+            pb.set_message(format!("{samples_per_s:.1}/s"));
+        }
+    })?;
+    pb.finish_and_clear();
+    println!(
+        "wrote {} shards ({} samples, {} redrawn; {} shards kept) of shards {}..{} (of {}) to {} in {:.1} s ({:.1} samples/s)",
+        rep.shards_written,
+        rep.samples_written,
+        rep.redrawn,
+        rep.shards_kept,
+        rep.range.start,
+        rep.range.end,
+        rep.shards_total,
+        rep.out.display(),
+        rep.seconds,
+        rep.samples_per_s
+    );
+    println!(
+        "train with: python -m bipose_torch.train --shards {0} --config {0}/model_config.json --out RUN",
+        rep.out.display()
+    );
     Ok(())
 }

@@ -15,6 +15,7 @@
 //! | [`recall_plot`] | `bop_recall.png`: BOP19 recall vs threshold (plotters) |
 //! | [`learning_curve`] | `learning_curve.png` of a run: per-branch validation accuracy vs samples seen |
 //! | [`sensor_fit_cmd`] | `bipose sensor-fit`: real depth against GT renders, the generator's depth noise fitted to it |
+//! | [`export_samples`] | `bipose export-samples`: the training-sample stream as safetensors shards for `python -m bipose_torch.train` |
 //! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands; each estimates through `bipose_model::estimate` (network → pose step → optional registration) |
 //!
 //! Modules import downwards in this table only (no module imports one that imports it back).
@@ -25,6 +26,7 @@ pub mod demo;
 pub mod diagnostics;
 pub mod error;
 pub mod eval;
+pub mod export_samples;
 pub mod infer;
 pub mod learning_curve;
 pub mod overrides;
