@@ -371,10 +371,14 @@ fn write_same(path: &Path, bytes: &[u8]) -> AppResult<()> {
                 serde_json::from_slice(bytes).unwrap_or(Value::Null),
             );
             let key = match (&a, &b) {
-                (Value::Object(x), Value::Object(y)) => y
-                    .iter()
-                    .find(|(k, v)| x.get(*k) != Some(*v))
-                    .map(|(k, _)| format!("`{k}` differs")),
+                (Value::Object(x), Value::Object(y)) => {
+                    let keys: Vec<String> = y
+                        .iter()
+                        .filter(|(k, v)| x.get(*k) != Some(*v))
+                        .map(|(k, _)| format!("`{k}`"))
+                        .collect();
+                    (!keys.is_empty()).then(|| format!("{} differ", keys.join(", ")))
+                }
                 _ => None,
             };
             Err(bad_file(
