@@ -36,6 +36,8 @@ pub fn demo_synth() -> SynthConfig {
         seed: 2026,
         obj_ids: vec![1, 2],
         write_full_masks: false,
+        // The depth noise the demo's set was defined with (before the real-depth fit).
+        depth_noise: bipose_synth::config::DepthNoise::legacy(),
         ..SynthConfig::default()
     };
     s.camera.width = 320;

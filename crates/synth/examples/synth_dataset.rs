@@ -3,7 +3,7 @@
 //! ```text
 //! cargo run --release -p bipose-data --example synth_dataset -- \
 //!     --models procedural|<models dir> --out <dir> [--train N] [--test M] \
-//!     [--visib a..b] [--seed S] [--objects 1,5,6] [--no-noise]
+//!     [--visib a..b] [--seed S] [--objects 1,5,6] [--no-noise | --fitted-noise]
 //! ```
 
 use std::path::PathBuf;
@@ -13,7 +13,12 @@ use bipose_synth::config::{ColorNoise, DepthNoise, ModelSource, SynthConfig};
 use bipose_synth::dataset::generate_dataset;
 
 fn parse(args: &[String]) -> Result<SynthConfig, String> {
-    let mut cfg = SynthConfig::default();
+    // The named benchmark sets (scripts/synth-lm.sh, synth-lmo.sh) keep the depth noise they
+    // were defined with; --fitted-noise renders with the model fitted to real depth.
+    let mut cfg = SynthConfig {
+        depth_noise: DepthNoise::legacy(),
+        ..SynthConfig::default()
+    };
     let mut it = args.iter();
     while let Some(flag) = it.next() {
         let mut value = || {
@@ -57,6 +62,7 @@ fn parse(args: &[String]) -> Result<SynthConfig, String> {
                     })
                     .collect::<Result<_, _>>()?;
             }
+            "--fitted-noise" => cfg.depth_noise = DepthNoise::default(),
             "--no-noise" => {
                 cfg.depth_noise = DepthNoise::none();
                 cfg.color_noise = ColorNoise::none();

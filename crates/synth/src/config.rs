@@ -36,6 +36,12 @@ pub enum ModelSource {
 /// `ε` a unit normal that may be spatially smooth, missing pixels (anywhere, at grazing angles,
 /// near depth edges), edge bleed and flying pixels, outliers behind the surface and disparity
 /// quantisation ([`crate::noise`]).
+///
+/// In a config file: a generator config without `depth_noise` gets [`DepthNoise::default`], the
+/// model fitted to real depth. A `depth_noise` object that names only the fields of the model
+/// before the fit (as every config and run folder written before it does) reads the parts it
+/// does not name as off ([`DepthNoise::legacy`]'s values), so such files render the same bytes
+/// as before.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct DepthNoise {
@@ -57,44 +63,109 @@ pub struct DepthNoise {
     pub max_range_m: f64,
     /// Spatially smooth noise: radius of the double box blur of white noise that makes the
     /// correlated part of `ε`, pixels (0: white noise, the model before the real-depth fit).
+    #[serde(default = "legacy::correlated_radius_px")]
     pub correlated_radius_px: usize,
     /// Share of the noise variance in the correlated part (the rest is white).
+    #[serde(default = "legacy::correlated_share")]
     pub correlated_share: f64,
     /// Disparity quantisation: depth levels `q·z²` mm apart (z in m; uniform in `1/z`), mm per
     /// m²; 0: none (the depth is always stored in whole mm).
+    #[serde(default = "legacy::disparity_step_mm")]
     pub disparity_step_mm: f64,
     /// The dropout and outlier decisions read a smooth uniform field of this blur radius, so
     /// that holes come in blobs, pixels (0: independent per pixel).
+    #[serde(default = "legacy::dropout_radius_px")]
     pub dropout_radius_px: usize,
     /// Probability that any pixel is missing.
+    #[serde(default = "legacy::base_dropout")]
     pub base_dropout: f64,
     /// Grazing dropout rises linearly from 0 at `grazing_angle_deg` to `grazing_dropout` at
     /// 90° (false: `grazing_dropout` for every angle beyond `grazing_angle_deg`).
+    #[serde(default = "legacy::grazing_ramp")]
     pub grazing_ramp: bool,
     /// Depth-edge dropout within this many pixels of a depth edge, with probability
     /// `edge_dropout·exp(−(d − 1)/edge_decay_px)` at distance d (0: only the pixels beside
     /// the edge, with probability `edge_dropout`).
+    #[serde(default = "legacy::edge_band_px")]
     pub edge_band_px: usize,
     /// Decay length of the edge dropout, pixels.
+    #[serde(default = "legacy::edge_decay_px")]
     pub edge_decay_px: f64,
     /// Edge bleed: a pixel on the near side of a depth edge (a pixel farther by more than
     /// `edge_threshold_mm` within `bleed_band_px`) shows the farthest depth there with
     /// probability `bleed_prob·exp(−(d − 1)/bleed_decay_px)` at distance d from the edge.
+    #[serde(default = "legacy::bleed_prob")]
     pub bleed_prob: f64,
     /// Largest bleed distance, pixels (0: no bleed).
+    #[serde(default = "legacy::bleed_band_px")]
     pub bleed_band_px: usize,
     /// Decay length of the bleed, pixels.
+    #[serde(default = "legacy::bleed_decay_px")]
     pub bleed_decay_px: f64,
     /// Share of the bled pixels that take a depth uniformly between theirs and the far one
     /// (flying pixels) instead of the far one.
+    #[serde(default = "legacy::flying_share")]
     pub flying_share: f64,
     /// Probability that a pixel lies behind its surface by `outlier_median_mm·exp(s·n)`,
     /// `n ~ N(0, 1)`, `s = outlier_log_sigma` (a log-normal depth).
+    #[serde(default = "legacy::outlier_prob")]
     pub outlier_prob: f64,
     /// Median depth of the outliers behind the surface, mm.
+    #[serde(default = "legacy::outlier_median_mm")]
     pub outlier_median_mm: f64,
     /// Log-normal spread of the outlier depth.
+    #[serde(default = "legacy::outlier_log_sigma")]
     pub outlier_log_sigma: f64,
+}
+
+/// The values of the parts added by the real-depth fit in [`DepthNoise::legacy`] (off): what a
+/// `depth_noise` object that does not name them reads.
+mod legacy {
+    pub fn correlated_radius_px() -> usize {
+        0
+    }
+    pub fn correlated_share() -> f64 {
+        0.0
+    }
+    pub fn disparity_step_mm() -> f64 {
+        0.0
+    }
+    pub fn dropout_radius_px() -> usize {
+        0
+    }
+    pub fn base_dropout() -> f64 {
+        0.0
+    }
+    pub fn grazing_ramp() -> bool {
+        false
+    }
+    pub fn edge_band_px() -> usize {
+        0
+    }
+    pub fn edge_decay_px() -> f64 {
+        1.0
+    }
+    pub fn bleed_prob() -> f64 {
+        0.0
+    }
+    pub fn bleed_band_px() -> usize {
+        0
+    }
+    pub fn bleed_decay_px() -> f64 {
+        1.0
+    }
+    pub fn flying_share() -> f64 {
+        0.0
+    }
+    pub fn outlier_prob() -> f64 {
+        0.0
+    }
+    pub fn outlier_median_mm() -> f64 {
+        100.0
+    }
+    pub fn outlier_log_sigma() -> f64 {
+        0.5
+    }
 }
 
 impl Default for DepthNoise {
@@ -185,21 +256,21 @@ impl DepthNoise {
             edge_threshold_mm: 20.0,
             edge_dropout: 0.5,
             max_range_m: 4.0,
-            correlated_radius_px: 0,
-            correlated_share: 0.0,
-            disparity_step_mm: 0.0,
-            dropout_radius_px: 0,
-            base_dropout: 0.0,
-            grazing_ramp: false,
-            edge_band_px: 0,
-            edge_decay_px: 1.0,
-            bleed_prob: 0.0,
-            bleed_band_px: 0,
-            bleed_decay_px: 1.0,
-            flying_share: 0.0,
-            outlier_prob: 0.0,
-            outlier_median_mm: 100.0,
-            outlier_log_sigma: 0.5,
+            correlated_radius_px: legacy::correlated_radius_px(),
+            correlated_share: legacy::correlated_share(),
+            disparity_step_mm: legacy::disparity_step_mm(),
+            dropout_radius_px: legacy::dropout_radius_px(),
+            base_dropout: legacy::base_dropout(),
+            grazing_ramp: legacy::grazing_ramp(),
+            edge_band_px: legacy::edge_band_px(),
+            edge_decay_px: legacy::edge_decay_px(),
+            bleed_prob: legacy::bleed_prob(),
+            bleed_band_px: legacy::bleed_band_px(),
+            bleed_decay_px: legacy::bleed_decay_px(),
+            flying_share: legacy::flying_share(),
+            outlier_prob: legacy::outlier_prob(),
+            outlier_median_mm: legacy::outlier_median_mm(),
+            outlier_log_sigma: legacy::outlier_log_sigma(),
         }
     }
 

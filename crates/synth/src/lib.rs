@@ -56,8 +56,8 @@ pub mod raster;
 pub mod seed;
 pub mod sensor_fit;
 pub mod shading;
-pub mod viewpoint;
 pub mod symmetry_fit;
+pub mod viewpoint;
 
 pub use config::{ModelSource, SynthConfig};
 pub use dataset::{

@@ -283,5 +283,11 @@ fn compute_masks_matches_the_renderer_without_noise() {
 #[test]
 fn compute_masks_matches_the_renderer_with_noise() {
     let out = temp_dir("masks-noisy");
-    masks_match_renderer(&small_cfg(&out), 0.9, 0.06, false);
+    // The BOP mask rule counts pixels without depth as visible; the model fitted to real depth
+    // drops depth in a band along every edge, so the bound holds for the white-noise model.
+    let cfg = SynthConfig {
+        depth_noise: DepthNoise::legacy(),
+        ..small_cfg(&out)
+    };
+    masks_match_renderer(&cfg, 0.9, 0.06, false);
 }

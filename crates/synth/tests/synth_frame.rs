@@ -234,7 +234,8 @@ fn depth_noise_grows_with_depth() {
         depth_noise: DepthNoise {
             grazing_dropout: 0.0,
             edge_dropout: 0.0,
-            ..DepthNoise::default()
+            // The white-noise model whose σ this test checks.
+            ..DepthNoise::legacy()
         },
         ..clean_cfg()
     };
@@ -345,4 +346,25 @@ fn window_render_is_the_full_frame_cut_to_the_target() {
         smaller >= 3,
         "the window should be much smaller than the frame ({smaller} of 5)"
     );
+}
+
+/// A `depth_noise` object written before the real-depth fit (only the white-noise model's
+/// fields) reads the new parts as off, so old configs and run folders render the same bytes;
+/// a generator config without `depth_noise` gets the fitted model.
+#[test]
+fn old_depth_noise_objects_read_as_the_legacy_model_and_a_missing_one_as_the_fit() {
+    let old = r#"{"enabled": true, "sigma_base_mm": 1.0, "sigma_quad_mm": 1.5,
+        "grazing_angle_deg": 78.0, "grazing_dropout": 0.7, "edge_threshold_mm": 20.0,
+        "edge_dropout": 0.5, "max_range_m": 4.0}"#;
+    let n: DepthNoise = serde_json::from_str(old).expect("old depth_noise");
+    assert_eq!(n, DepthNoise::legacy());
+    assert!(!n.has_real_sensor_parts());
+    let cfg: SynthConfig = serde_json::from_str("{}").expect("empty config");
+    assert_eq!(cfg.depth_noise, DepthNoise::default());
+    assert!(cfg.depth_noise.has_real_sensor_parts());
+    // Written out and read back: the same model.
+    let back: DepthNoise =
+        serde_json::from_str(&serde_json::to_string(&DepthNoise::default()).expect("json"))
+            .expect("round trip");
+    assert_eq!(back, DepthNoise::default());
 }
