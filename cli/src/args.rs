@@ -40,18 +40,20 @@ pub enum Command {
     SensorFit(SensorFitArgs),
     /// Write a run config's training-sample stream as safetensors shards for
     /// `python -m bipose_torch.train` (GPU / multi-machine training; docs/gpu-training.md).
+    ///
+    /// Draws the samples `bipose train` would draw from a run config (renders or real frames, with
+    /// augmentation and the real-frame mix) and writes them as fixed-shape safetensors shards
+    /// `OUT/shard-NNNNNN.safetensors` with `index.json`, `objects.json` and `model_config.json`
+    /// beside them: the input of `python -m bipose_torch.train --shards OUT --config
+    /// OUT/model_config.json`. Sample k of the stream depends only on the config, the seed and k, so
+    /// the output is the same whatever the thread count, and disjoint `--shard-range` parts exported
+    /// on several machines and copied into one folder equal one full export. Existing complete
+    /// shards are checked and kept (re-run the same command to resume); files are written
+    /// atomically.
     ExportSamples(ExportSamplesArgs),
 }
 
-/// Draws the samples `bipose train` would draw from a run config (renders or real frames, with
-/// augmentation and the real-frame mix) and writes them as fixed-shape safetensors shards
-/// `OUT/shard-NNNNNN.safetensors` with `index.json`, `objects.json` and `model_config.json`
-/// beside them: the input of `python -m bipose_torch.train --shards OUT --config
-/// OUT/model_config.json`. Sample k of the stream depends only on the config, the seed and k, so
-/// the output is the same whatever the thread count, and disjoint `--shard-range` parts exported
-/// on several machines and copied into one folder equal one full export. Existing complete
-/// shards are checked and kept (re-run the same command to resume); files are written
-/// atomically.
+/// `bipose export-samples` (the help text is the variant's).
 #[derive(Args, Debug)]
 pub struct ExportSamplesArgs {
     /// Run config (JSON), as for `bipose train`.

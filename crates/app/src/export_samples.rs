@@ -36,7 +36,8 @@
 //! count, tensor shapes, length) and kept; files are written atomically (temporary file, sync,
 //! rename), so a killed export leaves only complete shards. `--shard-range A..B` exports shards
 //! `A..B` of the same plan, so disjoint ranges on several machines give together what one run
-//! gives; `index.json`, `objects.json` and `model_config.json` are the same on every machine.
+//! gives; `index.json`, `objects.json` and `model_config.json` are the same on every machine
+//! (the plan leaves out `dataset.root`, the one path that may differ between machines).
 
 use crate::dataset::{resolve_root, sample_seed, Source};
 use crate::error::{AppError, AppResult};
@@ -200,11 +201,23 @@ fn fnv64(bytes: &[u8]) -> String {
     format!("{h:016x}")
 }
 
+/// The run config as the plan records it: without `dataset.root` (and the generator's `out`),
+/// which name where the data lies on one machine (parts exported on machines with other paths belong to the same plan).
+fn portable(cfg: &RunConfig) -> RunConfig {
+    let mut c = cfg.clone();
+    c.dataset.root = None;
+    if let Some(sc) = c.dataset.synth.as_mut() {
+        // Replaced by the root when the source opens.
+        sc.out = PathBuf::new();
+    }
+    c
+}
+
 /// What the samples depend on: the dataset config, the preprocessing, the epoch length, the seed.
 fn fingerprint(cfg: &RunConfig, n: usize, crop: usize, per_epoch: usize) -> AppResult<String> {
     let v = json!({
         "format": FORMAT,
-        "dataset": serde_json::to_value(&cfg.dataset).map_err(json_err("dataset"))?,
+        "dataset": serde_json::to_value(&portable(cfg).dataset).map_err(json_err("dataset"))?,
         "n_points": n,
         "crop_size": crop,
         "samples_per_epoch": per_epoch,
@@ -237,7 +250,7 @@ fn serialize(
         off += bytes.len();
     }
     let mut h = Value::Object(header).to_string().into_bytes();
-    while h.len() % 8 != 0 {
+    while !h.len().is_multiple_of(8) {
         h.push(b' ');
     }
     let mut out = Vec::with_capacity(8 + h.len() + off);
@@ -446,7 +459,7 @@ fn side_files(opts: &ExportOptions, cfg: &RunConfig, src: &Source, plan: &Plan) 
         "model_config": MODEL_CONFIG_FILE,
         "fields": flds,
         "shards": shards,
-        "run_config": serde_json::to_value(cfg).map_err(json_err(INDEX_FILE))?,
+        "run_config": serde_json::to_value(portable(cfg)).map_err(json_err(INDEX_FILE))?,
     });
     let text = serde_json::to_string_pretty(&index).map_err(json_err(INDEX_FILE))?;
     write_same(&opts.out.join(INDEX_FILE), text.as_bytes())
