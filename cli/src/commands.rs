@@ -109,6 +109,18 @@ fn eval(a: EvalArgs) -> Result<()> {
     if let Some(ms) = rep.ms_per_instance {
         println!("{ms:.1} ms per instance (preprocessing, network, pose step, and ICP when on; one of the parallel workers)");
     }
+    if let Some(ms) = rep.registration_ms {
+        println!("{ms:.1} ms of it registration (ICP, bipose's addition)");
+    }
+    if let Some(s) = &rep.seeds {
+        let wins: Vec<String> = s.wins.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        println!(
+            "seeded registration: {} ({} of {} fell back to the wide search; per instance in seeds.json)",
+            wins.join(", "),
+            s.fell_back,
+            s.total
+        );
+    }
     for f in &rep.files {
         println!("wrote {}", f.display());
     }

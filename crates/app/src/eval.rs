@@ -238,6 +238,10 @@ pub struct EvalReport {
     pub files: Vec<PathBuf>,
     /// Mean network + pose time per estimate, milliseconds (checkpoint mode).
     pub ms_per_instance: Option<f64>,
+    /// Of it, the mean registration time, milliseconds (when registration ran).
+    pub registration_ms: Option<f64>,
+    /// With seeded registration: which start won, counted (per instance in `seeds.json`).
+    pub seeds: Option<SeedSummary>,
     /// The instances the network gave no estimate for, with the reason (counted as misses).
     pub no_estimates: Vec<NoEstimate>,
     /// The BOP19 score ([`crate::bop_ar`]), also in `table.json` as `bop19`.
@@ -596,6 +600,8 @@ fn run_inner(
         table,
         files,
         ms_per_instance: est.ms_per_instance,
+        registration_ms: est.registration_ms,
+        seeds: (!est.seeds.is_empty()).then(|| summarise_seeds(&est.seeds)),
         no_estimates: est.no_estimates,
         bop19_text: bop19.outcome.as_ref().map(bop19_text),
         bop19: bop19.outcome,
@@ -640,14 +646,66 @@ fn select_instances(
     Ok((insts, used_targets))
 }
 
-/// One instance's estimate (with its seconds) or why there is none.
-type InstanceOutcome = Result<(InstanceRef, BopEstimate, f64), NoEstimate>;
+/// One instance's estimate (with its seconds and what registration did) or why there is none.
+type InstanceOutcome = Result<(InstanceRef, BopEstimate, f64, Registered), NoEstimate>;
+
+/// What registration did for one estimate.
+#[derive(Debug, Clone, Copy, Default)]
+struct Registered {
+    ms: f64,
+    seeded: Option<bipose_pose::SeededOutcome>,
+}
+
+/// Which start won the seeded registration of one instance (`pose.icp_init = seeded`), in
+/// `seeds.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedRecord {
+    /// Scene id.
+    pub scene_id: u32,
+    /// Image id.
+    pub im_id: u32,
+    /// Object id.
+    pub obj_id: u32,
+    /// `network`, `branch_<k>`, `candidate`, `flip_<axis>` or `fallback`.
+    pub winner: String,
+    /// The best seeded fit's score, compared with `pose.icp_accept`.
+    pub seeded_score: f64,
+    /// The winner's score.
+    pub score: f64,
+    /// Whether the wide search ran.
+    pub fell_back: bool,
+}
+
+/// The label of a seeded registration's winner.
+pub fn seed_label(s: &bipose_pose::SeededOutcome) -> String {
+    use bipose_pose::SeedKind;
+    match s.winner_kind {
+        None => "fallback".into(),
+        Some(SeedKind::Network) => "network".into(),
+        Some(SeedKind::Branch(k)) => format!("branch_{}", ["regression", "s2m", "m2s"][k.min(2)]),
+        Some(SeedKind::Candidate) => "candidate".into(),
+        Some(SeedKind::Flip(k)) => format!("flip_{}", ["x", "y", "z"][k.min(2)]),
+    }
+}
+
+/// Seed winners counted by label, and how many instances fell back.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SeedSummary {
+    /// Instances per winner label.
+    pub wins: BTreeMap<String, usize>,
+    /// Instances where the wide search ran.
+    pub fell_back: usize,
+    /// Instances registered with seeds.
+    pub total: usize,
+}
 
 /// The estimates of an evaluation and what making them produced.
 #[derive(Default)]
 struct Estimates {
     list: Vec<BopEstimate>,
     ms_per_instance: Option<f64>,
+    registration_ms: Option<f64>,
+    seeds: Vec<SeedRecord>,
     no_estimates: Vec<NoEstimate>,
     files: Vec<PathBuf>,
 }
@@ -717,7 +775,7 @@ fn checkpoint_estimates(
     }
     let total = insts.len();
     let mut done = 0usize;
-    let mut out: Vec<(InstanceRef, BopEstimate, f64)> = Vec::new();
+    let mut out: Vec<(InstanceRef, BopEstimate, f64, Registered)> = Vec::new();
     let estimator = Estimator {
         net,
         store,
@@ -773,6 +831,10 @@ fn checkpoint_estimates(
                         time: secs,
                     },
                     secs,
+                    Registered {
+                        ms: est.refine_ms,
+                        seeded: est.seeded,
+                    },
                 )))
             })
             .collect();
@@ -793,26 +855,63 @@ fn checkpoint_estimates(
     }
     // BOP: every estimate of an image carries the image's total time.
     let mut per_image: BTreeMap<(u32, u32), f64> = BTreeMap::new();
-    for (i, _, s) in &out {
+    for (i, _, s, _) in &out {
         *per_image.entry((i.scene_id, i.im_id)).or_default() += s;
     }
     let ms_per_instance =
         (!out.is_empty()).then(|| 1000.0 * out.iter().map(|x| x.2).sum::<f64>() / out.len() as f64);
+    let registration_ms = (use_icp && !out.is_empty())
+        .then(|| out.iter().map(|x| x.3.ms).sum::<f64>() / out.len() as f64);
+    let seeds: Vec<SeedRecord> = out
+        .iter()
+        .filter_map(|(i, _, _, r)| {
+            r.seeded.as_ref().map(|s| SeedRecord {
+                scene_id: i.scene_id,
+                im_id: i.im_id,
+                obj_id: i.obj_id,
+                winner: seed_label(s),
+                seeded_score: s.seeded_score,
+                score: s.score,
+                fell_back: s.fell_back,
+            })
+        })
+        .collect();
     let list: Vec<BopEstimate> = out
         .into_iter()
-        .map(|(i, mut e, _)| {
+        .map(|(i, mut e, _, _)| {
             e.time = per_image[&(i.scene_id, i.im_id)];
             e
         })
         .collect();
     let csv = opts.out.join("results.csv");
     write_bop_csv(&csv, &list)?;
+    let mut files = vec![csv];
+    if !seeds.is_empty() {
+        let p = opts.out.join("seeds.json");
+        write_json(&p, &seeds)?;
+        files.push(p);
+    }
     Ok(Estimates {
         list,
         ms_per_instance,
+        registration_ms,
+        seeds,
         no_estimates,
-        files: vec![csv],
+        files,
     })
+}
+
+/// Counts the seed winners of an evaluation.
+pub fn summarise_seeds(seeds: &[SeedRecord]) -> SeedSummary {
+    let mut out = SeedSummary {
+        total: seeds.len(),
+        ..SeedSummary::default()
+    };
+    for s in seeds {
+        *out.wins.entry(s.winner.clone()).or_default() += 1;
+        out.fell_back += usize::from(s.fell_back);
+    }
+    out
 }
 
 /// Step 4: ADD / ADD-S of every scored instance (its best-matching estimate or none), the

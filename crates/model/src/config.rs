@@ -226,6 +226,9 @@ pub struct PoseConfig {
     /// ICP poses whose score is within this much of the best count as a tie, which goes to the
     /// pose nearest the network's rotation (scores are in units of the truncation distance).
     pub icp_tie: f64,
+    /// `icp_init = seeded`: the best seeded fit is accepted when its score is at most this;
+    /// above it the wide search runs as a fallback (same score units as `icp_tie`).
+    pub icp_accept: f64,
 }
 
 /// The name of a fusion rule in a config file (`pose.fusion`).
@@ -272,6 +275,8 @@ struct PoseConfigFile {
     icp_points: usize,
     #[serde(default = "default_icp_tie")]
     icp_tie: f64,
+    #[serde(default = "default_icp_accept")]
+    icp_accept: f64,
 }
 
 /// Written for rules without an angle.
@@ -306,6 +311,7 @@ impl From<PoseConfigFile> for PoseConfig {
             icp_colour_weight: f.icp_colour_weight,
             icp_points: f.icp_points,
             icp_tie: f.icp_tie,
+            icp_accept: f.icp_accept,
         }
     }
 }
@@ -340,6 +346,7 @@ impl From<PoseConfig> for PoseConfigFile {
             icp_colour_weight: p.icp_colour_weight,
             icp_points: p.icp_points,
             icp_tie: p.icp_tie,
+            icp_accept: p.icp_accept,
         }
     }
 }
@@ -356,6 +363,13 @@ fn default_icp_tie() -> f64 {
     bipose_pose::refine::FIT_TIE
 }
 
+/// Default of `pose.icp_accept` (see `benchmarks/` for how it was chosen).
+pub const DEFAULT_ICP_ACCEPT: f64 = 0.3;
+
+fn default_icp_accept() -> f64 {
+    DEFAULT_ICP_ACCEPT
+}
+
 fn default_icp_starts() -> usize {
     1
 }
@@ -369,6 +383,11 @@ pub enum IcpInit {
     Network,
     /// Identity rotation at the centroid of the scene points (no network pose).
     Centroid,
+    /// The network's fused pose and its own alternatives (branch poses, distinct candidates,
+    /// 180° flips), each refined; the wide `icp_starts` search from the network's pose runs only
+    /// when the best seeded fit scores above `icp_accept`
+    /// ([`bipose_pose::seeded::refine_seeded`]).
+    Seeded,
 }
 
 /// The whole network configuration.
@@ -477,6 +496,7 @@ impl ModelConfig {
                 icp_colour_weight: 0.0,
                 icp_points: 0,
                 icp_tie: bipose_pose::refine::FIT_TIE,
+                icp_accept: DEFAULT_ICP_ACCEPT,
             },
             broadcast_as_bias: true,
             accumulate: 8,
@@ -671,6 +691,27 @@ impl ModelConfig {
         }
         if self.object_ids.is_empty() {
             return bad("object_ids", "must list at least one object".into());
+        }
+        let pc = &self.pose;
+        if !pc.icp && pc.icp_init != IcpInit::Network {
+            return bad(
+                "pose.icp_init",
+                format!(
+                    "`{}` chooses how registration starts, but registration is off (pose.icp = \
+                     false): set pose.icp=true as well",
+                    match pc.icp_init {
+                        IcpInit::Centroid => "centroid",
+                        IcpInit::Seeded => "seeded",
+                        IcpInit::Network => "network",
+                    }
+                ),
+            );
+        }
+        if !(pc.icp_accept.is_finite() && pc.icp_accept >= 0.0) {
+            return bad(
+                "pose.icp_accept",
+                format!("must be a finite score ≥ 0, got {}", pc.icp_accept),
+            );
         }
         let mut ids = self.object_ids.clone();
         ids.sort_unstable();

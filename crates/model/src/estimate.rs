@@ -20,6 +20,7 @@ use bipose_nn::Fwd;
 use bipose_pose::refine::{
     chromaticity, refine_multi_start, RefineOutcome, RefineParams, RegistrationSet,
 };
+use bipose_pose::seeded::{network_seeds, refine_seeded, Seed, SeededOutcome, SeededParams};
 use bipose_tensor::{Graph, ParamStore};
 use nalgebra::{Matrix3, Vector3};
 use std::time::Instant;
@@ -196,6 +197,7 @@ pub fn registration_base(
     match cfg.icp_init {
         IcpInit::Network => *network_pose,
         IcpInit::Centroid => ModelToCamera::new(Matrix3::identity(), sample.centroid),
+        IcpInit::Seeded => *network_pose,
     }
 }
 
@@ -218,6 +220,67 @@ pub fn register(
         .map_err(ModelError::Registration)
 }
 
+/// Candidates of the pose step offered as seeds (besides the fused and branch poses and the flips).
+pub const SEED_CANDIDATES: usize = 6;
+/// A candidate seed is taken only this far (degrees) from every seed before it.
+pub const SEED_MIN_ANGLE_DEG: f64 = 30.0;
+
+/// The seeds of a network inference (camera frame): see [`bipose_pose::seeded::network_seeds`].
+pub fn seeds_of(inf: &Inference, sample: &Sample, model: &ObjectModel) -> Vec<Seed> {
+    let uncentre =
+        |p: &ModelToCamera| ModelToCamera::new(p.cam_r_model, p.cam_t_model + sample.centroid);
+    let cands: Vec<ModelToCamera> = inf
+        .pose_step
+        .candidates
+        .iter()
+        .flatten()
+        .map(uncentre)
+        .collect();
+    let pts = vecs(&model.points);
+    let centroid = if pts.is_empty() {
+        Vector3::zeros()
+    } else {
+        pts.iter().sum::<Vector3<f64>>() / pts.len() as f64
+    };
+    network_seeds(
+        &inf.pose,
+        &inf.branch_poses,
+        &cands,
+        &centroid,
+        SEED_CANDIDATES,
+        SEED_MIN_ANGLE_DEG,
+    )
+}
+
+/// Seeded registration of a network inference (`pose.icp_init = seeded`): its seeds refined,
+/// the wide search from the network's pose as the fallback.
+///
+/// # Errors
+/// The solver's errors as [`ModelError::Registration`].
+pub fn register_seeded(
+    cfg: &PoseConfig,
+    inf: &Inference,
+    sample: &Sample,
+    model: &ObjectModel,
+    fine: Option<(&Sample, &ObjectModel)>,
+) -> Result<SeededOutcome> {
+    let coarse = RegistrationData::new(sample, model);
+    let fine = fine.map(|(s, m)| RegistrationData::new(s, m));
+    let fine_set = fine.as_ref().map(RegistrationData::set);
+    let params = SeededParams {
+        refine: refine_params(cfg),
+        accept: cfg.icp_accept,
+    };
+    refine_seeded(
+        &seeds_of(inf, sample, model),
+        &inf.pose,
+        &coarse.set(),
+        fine_set.as_ref(),
+        &params,
+    )
+    .map_err(ModelError::Registration)
+}
+
 /// The confidence score from the fused candidates' spread (degrees): `1 / (1 + spread/10)`, 1 when
 /// every candidate agrees, ½ at 10° of spread, 0 when undefined.
 pub fn confidence(spread_deg: f64) -> f64 {
@@ -235,6 +298,8 @@ pub struct Estimate {
     pub network: Inference,
     /// The registration outcome, when it ran.
     pub refined: Option<RefineOutcome>,
+    /// With `pose.icp_init = seeded`: which seed won, or whether the fallback did.
+    pub seeded: Option<SeededOutcome>,
     /// The confidence ([`confidence`] of the network's candidate spread).
     pub score: f64,
     /// Milliseconds of the registration (0 when it did not run).
@@ -273,16 +338,27 @@ impl Estimator<'_> {
     ) -> Result<Estimate> {
         let network = infer(self.net, self.store, sample, model, cache)?;
         let t = std::time::Instant::now();
-        let refined = if self.register {
-            Some(register(
-                &self.net.cfg.pose,
-                &network.pose,
-                sample,
-                model,
-                fine,
-            )?)
-        } else {
-            None
+        let pc = &self.net.cfg.pose;
+        let (refined, seeded) = match (self.register, pc.icp_init) {
+            (false, _) => (None, None),
+            (true, IcpInit::Seeded) => {
+                let s = register_seeded(pc, &network, sample, model, fine)?;
+                let r = RefineOutcome {
+                    pose: s.pose,
+                    start: match s.winner {
+                        bipose_pose::Winner::Seed(i) => i,
+                        bipose_pose::Winner::Fallback => usize::MAX,
+                    },
+                    score: s.score,
+                    iterations: s.iterations,
+                    fine: fine.is_some(),
+                };
+                (Some(r), Some(s))
+            }
+            (true, _) => (
+                Some(register(pc, &network.pose, sample, model, fine)?),
+                None,
+            ),
         };
         let refine_ms = if self.register {
             t.elapsed().as_secs_f64() * 1e3
@@ -293,6 +369,7 @@ impl Estimator<'_> {
             score: confidence(network.pose_step.spread_deg),
             network,
             refined,
+            seeded,
             refine_ms,
         })
     }

@@ -22,6 +22,7 @@ pub mod ransac;
 pub mod refine;
 pub mod regression;
 pub mod scoring;
+pub mod seeded;
 
 pub use bipose_ppf::OrientedPoint;
 pub use candidates::{
@@ -36,3 +37,4 @@ pub use ransac::{kabsch_candidates, TripletParams};
 pub use refine::{refine_multi_start, RefineOutcome, RefineParams, RegistrationSet};
 pub use regression::regression_candidates;
 pub use scoring::{ranking, FitSet, Scorer, ScoringSet};
+pub use seeded::{refine_seeded, Seed, SeedKind, SeededOutcome, SeededParams, Winner};

@@ -124,11 +124,11 @@ impl<'a> RegistrationSet<'a> {
         }
     }
 
-    fn d(&self) -> f64 {
+    pub(crate) fn d(&self) -> f64 {
         self.diameter.max(1e-3)
     }
 
-    fn check(&self) -> Result<(), PoseError> {
+    pub(crate) fn check(&self) -> Result<(), PoseError> {
         let pairs = [
             (
                 "refine: model normals vs points",
@@ -286,15 +286,15 @@ pub fn fit_score(
 
 /// A refined start: score, pose, start index, iterations.
 #[derive(Debug, Clone, Copy)]
-struct Scored {
-    score: f64,
-    pose: ModelToCamera,
-    start: usize,
-    iterations: usize,
+pub(crate) struct Scored {
+    pub(crate) score: f64,
+    pub(crate) pose: ModelToCamera,
+    pub(crate) start: usize,
+    pub(crate) iterations: usize,
 }
 
 /// Refines each `(start, pose, iterations so far)` on `set` and scores it.
-fn refine_scored(
+pub(crate) fn refine_scored(
     set: &RegistrationSet<'_>,
     poses: impl Iterator<Item = (usize, ModelToCamera, usize)>,
     p: &RefineParams,
@@ -416,7 +416,7 @@ pub fn refine_multi_start(
 
 /// Of the scored poses within `tie` of the best score, the one nearest to `base`'s rotation;
 /// `None` when no score is finite.
-fn pick_with_tie(scored: &[Scored], base: &ModelToCamera, tie: f64) -> Option<Scored> {
+pub(crate) fn pick_with_tie(scored: &[Scored], base: &ModelToCamera, tie: f64) -> Option<Scored> {
     let best = scored.iter().map(|x| x.score).fold(f64::INFINITY, f64::min);
     if !best.is_finite() {
         return None;
