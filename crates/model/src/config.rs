@@ -363,8 +363,9 @@ fn default_icp_tie() -> f64 {
     bipose_pose::refine::FIT_TIE
 }
 
-/// Default of `pose.icp_accept` (see `benchmarks/` for how it was chosen).
-pub const DEFAULT_ICP_ACCEPT: f64 = 0.3;
+/// Default of `pose.icp_accept`: chosen on synth-lmo-val with weights/synth-lmo, the lowest
+/// fallback rate at the wide search's accuracy (benchmarks/registration.md).
+pub const DEFAULT_ICP_ACCEPT: f64 = 0.45;
 
 fn default_icp_accept() -> f64 {
     DEFAULT_ICP_ACCEPT

@@ -10,7 +10,7 @@
 //!    180° about each model axis through the model points' centroid (the flips that boxes, cans and
 //!    other near-symmetric objects are confused by).
 //! 2. Each seed is refined with the two-pass ICP ([`crate::refine::refine_two_pass`]) and scored
-//!    with [`crate::refine::fit_score`]; with a fine point set, the `fine_candidates` best are
+//!    with [`crate::refine::fit_score`]; with a fine point set, the `fine_seeds` best are
 //!    refined and scored again on it. The best wins; scores within `tie` of the best go to the
 //!    earliest seed (the network's fused pose before its alternatives).
 //! 3. **Fallback**: when the best seeded score is above `accept` (the fit is bad by the same
@@ -37,7 +37,7 @@
 //! let scene: Vec<_> = mp.iter().map(|p| gt.apply(p)).collect();
 //! let set = RegistrationSet::geometric(&mp, &mn, &scene, 0.08);
 //! let net = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 0.5));
-//! let p = SeededParams { refine: RefineParams { starts: 16, ..RefineParams::default() }, accept: 0.2 };
+//! let p = SeededParams { refine: RefineParams { starts: 16, ..RefineParams::default() }, accept: 0.2, fine_seeds: 3 };
 //! let out = refine_seeded(&[Seed::network(net)], &net, &set, None, &p).unwrap();
 //! assert!((out.pose.cam_t_model - gt.cam_t_model).norm() < 1e-6);
 //! assert_eq!(out.winner, Winner::Seed(0));
@@ -99,7 +99,13 @@ pub struct SeededParams {
     pub refine: RefineParams,
     /// The seeded fit is accepted when its score is at most this.
     pub accept: f64,
+    /// Seeds refined again on the fine set (the best by their coarse score; the fallback
+    /// search uses `refine.fine_candidates`).
+    pub fine_seeds: usize,
 }
+
+/// Default of [`SeededParams::fine_seeds`].
+pub const FINE_SEEDS: usize = 3;
 
 /// What [`refine_seeded`] found.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -224,7 +230,7 @@ pub fn refine_seeded(
         found.sort_by(|a, b| a.score.total_cmp(&b.score).then(a.start.cmp(&b.start)));
         let best = found
             .iter()
-            .take(r.fine_candidates.max(1))
+            .take(p.fine_seeds.max(1))
             .map(|s| (s.start, s.pose, s.iterations));
         found = refine_scored(f, best, r)?;
     }
@@ -309,6 +315,7 @@ mod tests {
                 ..RefineParams::default()
             },
             accept: 0.1,
+            fine_seeds: FINE_SEEDS,
         };
         let out = refine_seeded(&seeds, &net, &set, None, &p).unwrap();
         assert_eq!(out.winner, Winner::Seed(0));
@@ -333,6 +340,7 @@ mod tests {
                 ..RefineParams::default()
             },
             accept: 0.05,
+            fine_seeds: FINE_SEEDS,
         };
         let out = refine_seeded(&seeds, &net, &set, None, &p).unwrap();
         assert_eq!(out.winner_kind, Some(SeedKind::Flip(2)), "{out:?}");
