@@ -16,7 +16,9 @@ if ! "$PY" -c 'import onnxruntime' 2>/dev/null; then
         || echo "onnxruntime could not be installed: the ONNX parity test will skip"
 fi
 # The Rust side of the fixtures.
-cargo build -p bipose-model --example export_parity
-BIPOSE_EXPORT_PARITY="$(cd "${CARGO_TARGET_DIR:-target}" && pwd)/debug/examples/export_parity"
+cargo build --release -p bipose-model --example export_parity
+# The A5 test (export-samples → PyTorch → bipose eval) runs the CLI.
+cargo build --release -p bipose
+BIPOSE_EXPORT_PARITY="$(cd "${CARGO_TARGET_DIR:-target}" && pwd)/release/examples/export_parity"
 export BIPOSE_EXPORT_PARITY
 "$PY" -m pytest python/tests -q
