@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# W9 ablation "attention on vs off", 2 seeds each, on synth-lmo: the `on` and `off` rows of
+# Ablation "attention on vs off", 2 seeds each, on synth-lmo: the `on` and `off` rows of
 # scripts/ablation-tables.sh (on = configs/synth-lmo-paper.json, the paper's attention; off =
 # model.attention.source=none, BiCo-Net), with this script's older defaults: EPOCHS=3,
 # PER_EPOCH=4000, full-frame renders (EXTRA_SET empty). The published 80 000-sample rows used

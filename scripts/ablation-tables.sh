@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# W9 ablations of the paper's Tables IV–VI on synth-lmo, 2 seeds per row, network alone.
+# Ablations of the paper's Tables IV–VI on synth-lmo, 2 seeds per row, network alone.
 # Every run starts from configs/synth-lmo-paper.json (PSN attention for matching and regression, KL
 # loss, target power 4, learnable τ from 0.1, all three PPF terms) and changes only its row's
 # keys. Budget: EPOCHS × PER_EPOCH samples (default 10 × 8000 = 80 000), lr ×0.1 from epoch
@@ -50,16 +50,16 @@ rows=(
   "ppf-d-theta-d|V|PPF target: d + θd|model.ppf.use_theta=false"
   "ppf-d-theta|V|PPF target: d + θ|model.ppf.use_theta_d=false"
   "ppf-theta-d-theta|V|PPF target: θd + θ|model.ppf.use_d=false"
-  # Ours (W9): the paper's γ = (100, 50, 50) give a target whose row argmax lands near the GT
+  # Ours: the paper's γ = (100, 50, 50) give a target whose row argmax lands near the GT
   # correspondence in 2.9 % of rows (chance 1.8 %); γ = (100, 1, 1) give 87 %, and KL target
   # power 8 sharpens it to an entropy of 1.65 nats (the `val_att_target_hit_pct` diagnostic).
   "ppf-g100-1-1|ours|PPF target γ = (100, 1, 1), KL target power 8|model.ppf.gamma=[100,1,1] model.attention.kl_target_power=8"
-  # Ours (W9): the PSN fed rotation-invariant point descriptors (bipose_attention::invariant)
+  # Ours: the PSN fed rotation-invariant point descriptors (bipose_attention::invariant)
   # instead of [xyz, normal], so that its map can match scene and model points without knowing
   # the pose; with the paper's target and with the distance-only one.
   "psn-inv|ours|PSN on rotation-invariant descriptors, all PPF terms|model.attention.psn_input=invariant model.attention.psn.in_dim=14"
   "psn-inv-d|ours|PSN on rotation-invariant descriptors, PPF target d only|model.attention.psn_input=invariant model.attention.psn.in_dim=14 model.ppf.use_theta_d=false model.ppf.use_theta=false"
-  # Ours (W9): capacity against speed; scripts/capacity.sh gives each its own sample budget so
+  # Ours: capacity against speed; scripts/capacity.sh gives each its own sample budget so
   # that it trains as long as `on` (tiny) does at EPOCHS × PER_EPOCH. The same accumulation (4) as tiny.
   "small|ours|preset small (N = 256, widths / 4, crop 64), equal wall time|model.preset=small model.accumulate=4"
   "heads4|ours|tiny with the head widths ×4 (512, 256, 64), equal wall time|model.heads.hidden=[512,256,64]"

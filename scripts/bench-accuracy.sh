@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The accuracy benchmark (issue W7): regenerates the synth-lm and synth-lmo test sets, trains every
+# The accuracy benchmark: regenerates the synth-lm and synth-lmo test sets, trains every
 # row with one seed and one training budget, evaluates it, and writes one JSON object per row to
 # benchmarks/accuracy.json (name, dataset, preset, train_minutes, per-object ADD(-S), mean ADD(-S),
 # ADD-S AUC, ...). Checkpoints and eval folders go to runs/accuracy/ (ignored by git).

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# W9 capacity against speed, at equal wall time: the paper's recipe (row `on` of
+# Capacity against speed, at equal wall time: the paper's recipe (row `on` of
 # scripts/ablation-tables.sh: configs/synth-lmo-paper.json, preset tiny) against the same recipe
 # with tiny's head widths ×4 (row `heads4`) and with preset `small` (row `small`). Each of the two
 # trains as long as tiny takes for TINY_SAMPLES samples (default 240 000, the budget of the

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Scores one checkpoint three ways on one synthetic split, as W9 asks, from the same checkpoint:
+# Scores one checkpoint three ways on one synthetic split, from the same checkpoint:
 #   network   – the network alone (the paper's method: network + pose step, no ICP);
 #   register  – registration without the network (multi-start ICP from the scene centroid with the
 #               checkpoint's ICP settings, `pose.icp_init=centroid`);

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Crash-safety and determinism check of `bipose train` (issue W8, part 4).
+# Crash-safety and determinism check of `bipose train` (RELIABILITY.md §4).
 #
 # 1. Reference: one uninterrupted training run of the `tiny` demo config.
 # 2. Determinism: a second uninterrupted run with the same seed and thread

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# W9: how well does the PPF attention target W point at the GT correspondence? For each setting
+# How well does the PPF attention target W point at the GT correspondence? For each setting
 # of the PPF terms, the weights γ and the KL target power, a 1-epoch run of 8 samples (untrained
 # network; only the targets matter) prints the epoch diagnostics on VAL in-training validation
 # renders of configs/synth-lmo.json (tiny preset, N = 128): the target's mean row entropy and how

@@ -5,15 +5,16 @@
 #
 # Usage: scripts/train-weights.sh SET        SET: synth-lm | synth-lmo
 #
-# synth-lmo (session 10; PSN on rotation-invariant descriptors, distance-only PPF target):
+# synth-lmo (since 2026-12-22; PSN on rotation-invariant descriptors, distance-only PPF target):
 #   stage 1  epochs 0–29  configs/synth-lmo.json with train.epochs=30: lr 1e-3, 1e-4 for 26–29,
 #                         window renders (this is run psn-inv-d-s1 of scripts/ablation-tables.sh
-#                         at 240 000 samples, committed as weights/in-progress/psn-inv-d-240k-s1)
+#                         at 240 000 samples, committed as weights/in-progress/psn-inv-d-240k-s1,
+#                         in history at e718982)
 #   stage 2  epochs 30–39 the config as committed: lr 1e-3 for 30–36, 1e-4 for 37–39
 #   One `bipose train --config configs/synth-lmo.json` runs the same 40 epochs with the same
 #   learning rates (the milestones after epoch 29 do not change epochs 0–29).
 #
-# synth-lm (session 10; the same attention as synth-lmo):
+# synth-lm (since 2026-12-22; the same attention as synth-lmo):
 #   one stage, configs/synth-lm.json as committed: 30 epochs of 8000 samples, lr 1e-3, 1e-4 for
 #   26–29, window renders (the recipe of scripts/ablation-tables.sh at 240 000 samples)
 #

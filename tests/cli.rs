@@ -635,8 +635,9 @@ fn synth_flags_write_the_requested_dataset() {
     );
 }
 
-/// W8: a run whose every step is non-finite skips the steps, stops after `train.max_bad_steps`
-/// in a row with a clear message, and leaves the last good checkpoint as it was.
+/// Non-finite steps: a run whose every step is non-finite skips the steps, stops after
+/// `train.max_bad_steps` in a row with a clear message, and leaves the last good checkpoint as
+/// it was.
 #[test]
 fn diverging_run_stops_and_keeps_the_last_good_checkpoint() {
     let dir = tmp("diverge");
@@ -708,7 +709,7 @@ fn run_with_set(args: &[&str], set: &str) -> Output {
 
 use bipose_testkit::require_paths as require_data;
 
-/// W14: `bipose eval --results` on bop_toolkit's MegaPose LM-O CSV gives bop_toolkit's
+/// BOP19 AR: `bipose eval --results` on bop_toolkit's MegaPose LM-O CSV gives bop_toolkit's
 /// AR_MSSD and AR_MSPD in `table.json` (`bop19`); LM-O in shared data has no depth images, so
 /// VSD is skipped with the reason, and the ADD tables are still there. `--dataset lmo` is not
 /// a name `DatasetArg::parse` accepts; `occ-linemod` is LM-O's.
@@ -829,7 +830,7 @@ fn gt_csv(data: &Path, path: &Path, dz: f64) {
     std::fs::write(path, lines.join("\n")).unwrap();
 }
 
-/// W14: VSD end to end on a `bipose synth` dataset with depth: its GT as results scores
+/// BOP19 AR: VSD end to end on a `bipose synth` dataset with depth: its GT as results scores
 /// AR_VSD = AR_MSSD = AR_MSPD = AR = 1; the GT 20 mm further along the optical axis scores
 /// AR < 1. Bad inputs: a result for an object the dataset lacks, and `--no-bop-ar`, leave the
 /// ADD tables and say why in one line.
@@ -938,7 +939,7 @@ fn bop19_vsd_on_synthetic_depth_scores_gt_one_and_a_shift_less() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// W14 bad input: LM-O whose `models_eval/models_info.json` lost the symmetries of objects 10
+/// BOP19 AR, bad input: LM-O whose `models_eval/models_info.json` lost the symmetries of objects 10
 /// and 11 (a copy with links to the shared files). The BOP19 score is still computed (the GT
 /// as results scores 1 either way) and the doubt is named in one line per warning, in stderr
 /// and in `table.json` (`bop19.warnings`); the ADD tables come out as before.
@@ -1023,12 +1024,13 @@ fn sigint(child: &std::process::Child) {
     assert!(st.success());
 }
 
-/// W13 items 3 and 4 end to end. A run gets SIGINT right after it started (its lock and
-/// `metrics.jsonl` exist), finishes the running optimiser step, writes `last/` mid-epoch, exits
-/// with 130 and says how to resume. While it runs, a second `bipose train` on the same folder
-/// stops with one line naming the first one's pid. Then a resumed run gets two SIGINTs at once
-/// and exits at once; its lock, left behind, is taken over as stale by the next `--resume`,
-/// which trains to the end: the weights equal those of an uninterrupted run.
+/// One writer per run folder and Ctrl-C (RELIABILITY.md §6, §7) end to end. A run gets SIGINT
+/// right after it started (its lock and `metrics.jsonl` exist), finishes the running optimiser
+/// step, writes `last/` mid-epoch, exits with 130 and says how to resume. While it runs, a
+/// second `bipose train` on the same folder stops with one line naming the first one's pid. Then
+/// a resumed run gets two SIGINTs at once and exits at once; its lock, left behind, is taken over
+/// as stale by the next `--resume`, which trains to the end: the weights equal those of an
+/// uninterrupted run.
 #[test]
 fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one() {
     let dir = tmp("sigint");
@@ -1141,7 +1143,7 @@ fn ctrl_c_saves_last_mid_epoch_and_the_resumed_run_equals_the_uninterrupted_one(
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// W9: the shipped weights load in a fresh checkout and estimate poses without training: the
+/// The shipped weights load in a fresh checkout and estimate poses without training: the
 /// network alone (`--set pose.icp=false`, `infer --no-icp`) on 16 renders of the real LM-O meshes.
 /// The scene is fixed (seed 31), the network deterministic, so the score is a fixed number
 /// (81.25 % when this test was written); the floor catches a checkpoint that loads but is wrong.
@@ -1226,9 +1228,9 @@ fn shipped_weights_estimate_lmo_renders_without_training() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// W11 item 6: `bipose masks --check-gt-info` on the real LM-O test scene prints one summary
-/// line; with bop_toolkit's pixel centres (the default) 1512 of the 1517 `bbox_obj` are equal
-/// (see `crates/synth/tests/masks_lmo.rs`), with `--pixel-centre integer` 6.2 %. Nothing is
+/// Mask pixel centres: `bipose masks --check-gt-info` on the real LM-O test scene prints one
+/// summary line; with bop_toolkit's pixel centres (the default) 1512 of the 1517 `bbox_obj` are
+/// equal (see `crates/synth/tests/masks_lmo.rs`), with `--pixel-centre integer` 6.2 %. Nothing is
 /// written into the dataset.
 #[test]
 fn masks_check_gt_info_on_lmo_prints_the_agreement() {

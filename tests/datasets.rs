@@ -1,4 +1,4 @@
-//! W11: every dataset layout through the one front door, from the CLI, on real files and on
+//! Every dataset layout through the one front door, from the CLI, on real files and on
 //! fixtures made from renders of the real LM-O meshes.
 //!
 //! - YCB-Video original layout: the two real frames of `../shared/data/ycbv-original`; their GT
@@ -177,7 +177,7 @@ fn ycbv_original_layout_scores_gt_selects_keyframes_and_trains() {
     let run_dir = dir.join("run");
     let out = ok(&["train", "--config", s(&cfg), "--out", s(&run_dir)]);
     assert!(run_dir.join("last").is_dir(), "{out}");
-    // Predicted masks (W11 item 3): PoseCNN-style label images, and a BOP detections file that
+    // Predicted masks: PoseCNN-style label images, and a BOP detections file that
     // has one detection (bbox only, 061_foam_brick in frame 1): the other six instances have
     // no detection and count as failures.
     ok(&[

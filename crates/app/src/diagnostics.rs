@@ -1,4 +1,4 @@
-//! Validation diagnostics of training (W9), computed on every validation sample and averaged per
+//! Validation diagnostics of training, computed on every validation sample and averaged per
 //! epoch into `metrics.jsonl` ([`ValDiagnostics`], flattened into `EpochRecord`):
 //!
 //! - **per-branch accuracy**: ADD(-S) < 0.1·d of each branch's candidates fused alone

@@ -47,7 +47,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// Tracks optimiser steps whose loss or gradient is not finite: each one is skipped; after
-/// `max_in_a_row` of them in a row the run stops (W8: a diverging run must not write NaN weights).
+/// `max_in_a_row` of them in a row the run stops (a diverging run must not write NaN weights).
 #[derive(Debug, Clone, Default)]
 pub struct BadStepGuard {
     max_in_a_row: usize,

@@ -3,10 +3,11 @@
 //!
 //! Why: the PSN's attention row of a scene point should peak at its corresponding model point.
 //! With `[xyz, normal]` inputs the scene branch sees the camera frame and the model branch the
-//! model frame, so matching the two clouds needs the pose the network is trying to find. W9
-//! measured that such a map fits even a target that points at correspondences only at a ~10 %
-//! argmax hit rate. These descriptors are unchanged by any rotation and translation of the cloud,
-//! so two points on the same part of the object get similar inputs in both clouds.
+//! model frame, so matching the two clouds needs the pose the network is trying to find. The
+//! 2026-12-18 ablations measured that such a map fits even a target that points at
+//! correspondences only at a ~10 % argmax hit rate. These descriptors are unchanged by any
+//! rotation and translation of the cloud, so two points on the same part of the object get
+//! similar inputs in both clouds.
 //!
 //! For a point `p` with unit normal `n`, the cloud's centroid `c`, a length scale `s` (the object's
 //! diameter, estimated from the model cloud by [`cloud_diameter`]) and the neighbours `q` (normal

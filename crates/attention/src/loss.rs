@@ -3,7 +3,7 @@
 //!
 //! - [`AttentionLoss::Mse`] (paper eq. 5, paper-literal): `L_att = mean_{i,j} (M_ij − W_ij)²`. A
 //!   softmax row sums to 1 while a row of `W` sums to roughly the number of model points near
-//!   scene point i, so this target cannot be matched and its gradient is tiny (W9: `L_att ≈ 1e-4`).
+//!   scene point i, so this target cannot be matched and its gradient is tiny (`L_att ≈ 1e-4`).
 //! - [`AttentionLoss::Kl`]: every row of `W` normalised to a distribution,
 //!   `P_ij = W_ij^p / Σ_j W_ij^p` (`p` = `target_power`, 1 = plain normalisation, larger = sharper),
 //!   and `L_att = mean_i KL(P_i ‖ M_i) = mean_i Σ_j P_ij (log P_ij − log M_ij)` with

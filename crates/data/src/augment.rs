@@ -1,4 +1,4 @@
-//! Training augmentation (reference-bico-net.md §3.3), each part switchable
+//! Training augmentation (BiCo-Net's `add_noise=True` training path), each part switchable
 //! and driven by the caller's seeded generator.
 //!
 //! - **Colour jitter** (torchvision `ColorJitter(0.2, 0.2, 0.2, 0.05)` applied

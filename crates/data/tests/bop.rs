@@ -129,7 +129,7 @@ fn lmo_scene_files_for_all_images() {
             let ortho = (r.transpose() * r - Matrix3::identity()).abs().max();
             assert!(ortho < 2e-2, "im {im} gt {k}: {ortho}");
             assert!((r.determinant() - 1.0).abs() < 2e-2);
-            // formats.md: lmo camera distances 346–1500 mm
+            // lmo test camera distances are 346.31–1499.84 mm
             assert!(
                 (0.3..1.6).contains(&pose.cam_t_model.norm()),
                 "im {im} gt {k}: {}",

@@ -1,4 +1,4 @@
-//! W13 item 6: one test per size bound of `bipose_data::limits` that a file can reach through
+//! RELIABILITY.md §9: a test per size bound of `bipose_data::limits` that a file can reach through
 //! a public reader (the OBJ line counts and the images-per-scene check are unit tests in
 //! `mesh/obj.rs` and `bop/mod.rs`, where the limits can be lowered or the check called).
 

@@ -1,4 +1,4 @@
-//! Allocation bounds of the readers on hostile headers (issue W8, part 1).
+//! Allocation bounds of the readers on hostile headers (RELIABILITY.md §1).
 //!
 //! A file that *claims* a huge element count must be rejected from the bytes
 //! it actually has: the reader may allocate O(file size), never O(claimed

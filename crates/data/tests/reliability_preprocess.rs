@@ -1,4 +1,4 @@
-//! Degenerate instances in preprocessing (issue W8, part 3).
+//! Degenerate instances in preprocessing (RELIABILITY.md §3).
 //!
 //! Property: `make_sample` on an empty mask, a one-pixel mask, an object seen
 //! edge-on (fewer than 10 valid depth pixels, all on one line), a mask whose
@@ -9,7 +9,7 @@
 //!
 //! A test pinning a bug found here names the input, the cause and the fix in its
 //! doc comment; such tests were `#[ignore]`d until the owning crate fixed the bug
-//! (all were fixed during the W8 session, see RELIABILITY.md).
+//! (all have been fixed; RELIABILITY.md lists them).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 

@@ -1,4 +1,4 @@
-//! Reliability of the dataset readers under corrupted input (issue W8, part 1):
+//! Reliability of the dataset readers under corrupted input (RELIABILITY.md §1):
 //! PLY, BOP JSON, LineMOD `gt.yml`, YCB `-meta.mat` and depth / mask PNGs.
 //!
 //! Bounded, seeded mutation checks that CI runs: each valid fixture (built here,
@@ -17,8 +17,8 @@
 //! header claiming 10¹² vertices (see also `reliability_alloc.rs`, which checks
 //! the allocation size itself). A test pinning a bug found here names the
 //! input, the cause and the fix in its doc comment; such tests were `#[ignore]`d
-//! until the owning crate fixed the bug (all were fixed during the W8 session,
-//! see RELIABILITY.md).
+//! until the owning crate fixed the bug (all have been fixed; RELIABILITY.md
+//! lists them).
 
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};

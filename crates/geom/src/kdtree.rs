@@ -5,7 +5,7 @@
 //! distances in ascending order; [`KdTree3::within`] up to `max` points with
 //! `‖q − pᵢ‖ ≤ radius`, nearest first. Distances returned are Euclidean (not squared).
 //!
-//! **Why kiddo's `ImmutableKdTree`** (kiddo 6.3, see `docs/crates.md`): the model point
+//! **Why kiddo's `ImmutableKdTree`** (kiddo 6.3): the model point
 //! sets are fixed once loaded, and the immutable tree is the fastest to query. More
 //! importantly, kiddo's *mutable* tree has panicked when more than a bucket's worth
 //! (32) of points share a coordinate on the split axis (issues sdd-org/kiddo#78, #475;

@@ -1,4 +1,4 @@
-//! Reliability of the metrics crate (issue W8, parts 1 and 3).
+//! Reliability of the metrics crate (RELIABILITY.md §1 and §3).
 //!
 //! - Results CSV reader under corrupted input: seeded mutations of valid
 //!   files (the real BOP19 results from `../shared/data/bop-results` when
@@ -13,7 +13,7 @@
 //!
 //! A test pinning a bug found here names the input, the cause and the fix in its
 //! doc comment; such tests were `#[ignore]`d until the owning crate fixed the bug
-//! (all were fixed during the W8 session, see RELIABILITY.md).
+//! (all have been fixed; RELIABILITY.md lists them).
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;

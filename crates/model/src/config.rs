@@ -1045,7 +1045,7 @@ mod tests {
         assert_eq!(ModelConfig::paper().head_inputs(), (2536, 3048, 2536));
         let mut c = ModelConfig::paper();
         c.attention.source = AttentionSource::None;
-        // BiCo-Net's 1536 / 2048 / 1536 (reference-bico-net.md §1.5).
+        // BiCo-Net's 1536 / 2048 / 1536 per-point head inputs.
         assert_eq!(c.head_inputs(), (1536, 2048, 1536));
     }
 }

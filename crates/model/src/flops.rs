@@ -134,7 +134,7 @@ mod tests {
             enc
         );
         let gf = c.forward_flops() / 1e9;
-        // Below the 40 GFLOP of the naive concatenation (performance-facts.md) but well above 10.
+        // Below the ≈ 40 GFLOP per sample of the naive concatenation, but well above 10.
         assert!(gf > 10.0 && gf < 40.0, "{gf} GFLOP");
         assert!(c.inference() < c.forward_total());
     }

@@ -11,7 +11,7 @@
 //!   (`pose.kabsch_all`, `pose.ransac_triplets`): the Kabsch/Umeyama pose over all N predicted
 //!   correspondences, and Kabsch poses of seeded random triplets scored by the branch's residual
 //!   (the best `keep_fraction`, plus a refit on the inliers of the best one). The predicted normals
-//!   are the least accurate output early in training (W9: 47–71° off), and the Drost pose depends
+//!   are the least accurate output early in training (47–71° off), and the Drost pose depends
 //!   on them; Kabsch needs only the points ([`bipose_pose::ransac`]).
 //! - Fusion of all candidates (`pose.fusion`, a [`bipose_pose::Fusion`]); `best_residual` scores
 //!   every candidate of every branch by one common residual ([`bipose_pose::FitSet`]) and averages

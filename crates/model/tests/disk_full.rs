@@ -1,7 +1,7 @@
 #![allow(clippy::unwrap_used)]
-//! W13 item 5, disk full: a checkpoint save and an atomic file write that run out of space on a
-//! small tmpfs. The previous checkpoint must stay loadable, the error must be typed and name the
-//! file, nothing half-written may be left behind, and a file written with `write_atomic` (every
+//! Disk full (RELIABILITY.md §8): a checkpoint save and an atomic file write that run out of space
+//! on a small tmpfs. The previous checkpoint must stay loadable, the error must be typed and name
+//! the file, nothing half-written may be left behind, and a file written with `write_atomic` (every
 //! eval output: `table.json`, `results.csv`, ...) is either complete or absent.
 //!
 //! Needs `mount -t tmpfs` (root, as in the project's VMs and CI). Where mounting is not possible

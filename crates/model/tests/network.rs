@@ -430,7 +430,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// Found with the `checkpoint` fuzz target's binary (RELIABILITY.md §1, session 6): a
+/// Found with the `checkpoint` fuzz target's binary (RELIABILITY.md §1, 2026-12-18): a
 /// `config.json` with `scene_encoder.w1 = 10¹²` or `heads.hidden = [100000, 100000, 128]`
 /// made `checkpoint::load` abort the process ("memory allocation of 24000000000000 bytes
 /// failed") while building the network. Now `VarBuilder::get` refuses parameters past

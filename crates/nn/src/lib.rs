@@ -2,7 +2,7 @@
 //! encoder with dense colour fusion ([`pointnet`]), ConvNeXt blocks ([`convnext`]) and the colour CNN
 //! with its decoder ([`colour_cnn`]), plus the per-point gather of the colour embedding ([`gather`]).
 //!
-//! Every layer follows one pattern (style.md rules 1–2): an `XConfig` with the sizes, whose
+//! Every layer follows one pattern: an `XConfig` with the sizes, whose
 //! `init(&self, vb.pp("name"))` registers the parameters under hierarchical names
 //! (`scene_encoder.geo1.weight`) in a [`bipose_tensor::ParamStore`] and returns the layer, whose
 //! `forward(&self, &Fwd, ..)` records the computation on a [`bipose_tensor::Graph`].

@@ -1,4 +1,4 @@
-//! Degenerate geometry in the pose back end (issue W8, part 3).
+//! Degenerate geometry in the pose back end (RELIABILITY.md §3).
 //!
 //! Property: for identical points, collinear points, zero normals, a handful
 //! of points (an object seen edge-on) and far-away scene points, every solver
@@ -9,7 +9,7 @@
 //!
 //! A test pinning a bug found here names the input, the cause and the fix in its
 //! doc comment; such tests were `#[ignore]`d until the owning crate fixed the bug
-//! (all were fixed during the W8 session, see RELIABILITY.md).
+//! (all have been fixed; RELIABILITY.md lists them).
 
 use bipose_geom::rotation::{axis_angle, random_rotation};
 use bipose_geom::ModelToCamera;

@@ -1,4 +1,4 @@
-//! Degenerate geometry in the point-pair-feature crate (issue W8, part 3).
+//! Degenerate geometry in the point-pair-feature crate (RELIABILITY.md §3).
 //!
 //! Property: identical points, collinear points, zero normals, a handful of
 //! depth pixels (an object seen edge-on) and empty inputs give an `Err` or

@@ -1,4 +1,4 @@
-//! The synthetic BOP-format generator and the mask tool (issue W4).
+//! The synthetic BOP-format generator and the mask tool.
 //!
 //! A CPU z-buffer rasteriser ([`raster`], own code: see its module doc for
 //! why) renders objects at LineMOD-like viewpoints ([`viewpoint`]) on

@@ -3,7 +3,7 @@
 //! rendered with bop_toolkit's pixel centres reproduce `bbox_obj` and `px_count_all`.
 //!
 //! Measured on 2026-12-18 (`bipose masks --check-gt-info --root ../shared/data/lmo`, see
-//! `benchmarks/accuracy.md`, "Mask pixel convention (W11 item 6)"): half-integer centres give
+//! `benchmarks/accuracy.md`, "Mask pixel convention"): half-integer centres give
 //! `bbox_obj` equal on 1512 / 1517 instances (99.7 %; the other five differ by one pixel in one
 //! number) and `px_count_all` within 0.09 % everywhere (median 0); integer centres, the mask
 //! tool's convention before, `bbox_obj` equal on 6.2 %. The bounds below leave a margin.

@@ -1,5 +1,5 @@
 //! The crop of one instance: the BiCo-Net / DenseFusion box rule
-//! (`get_bbox`, reference-bico-net.md §4.2), bilinear resizing to S×S and
+//! (`get_bbox`, the same rule in every BiCo-Net loader), bilinear resizing to S×S and
 //! per-channel ImageNet normalisation.
 //!
 //! Box rule, for a box `[x, y, w, h]` in a W×H image:

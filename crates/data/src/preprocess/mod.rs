@@ -1,5 +1,5 @@
 //! Preprocessing of one instance into a network [`Sample`]
-//! (architecture.md §2, reference-bico-net.md §4).
+//! (docs/architecture.md §2, after BiCo-Net's input preprocessing).
 //!
 //! 1. **Crop**: the box (the dataset's `[x, y, w, h]` when given, else the
 //!    mask's tight box) goes through the 40-multiple rule of [`crop`], and the
