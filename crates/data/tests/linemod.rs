@@ -103,6 +103,7 @@ fn write_fixture() -> std::path::PathBuf {
             Vector3::repeat(1.0),
         ],
         faces: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        ..Default::default()
     };
     write_ply(&root.join("models/obj_01.ply"), &mesh, 1000.0, false).unwrap();
     root

@@ -129,6 +129,7 @@ fn fixture_mesh() -> Mesh {
             Vector3::new(128.0 / 255.0, 64.0 / 255.0, 32.0 / 255.0),
         ],
         faces: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
     }
 }
 

@@ -287,6 +287,7 @@ fn real_ply_cut(path: &Path, nv: usize) -> Option<Vec<u8>> {
             mesh.colors[..nv].to_vec()
         },
         faces,
+        ..Default::default()
     };
     let dir = TempDir::new("plycut");
     let out = dir.0.join("cut.ply");
