@@ -1159,8 +1159,20 @@ fn shipped_weights_estimate_lmo_renders_without_training() {
     );
     let d = tmp("shipped-weights");
     let data = d.join("data");
+    // The renders of the depth-noise model the weights were trained with (the model before the
+    // real-depth fit; a generator config that names only its fields reads the rest as off).
+    let cfg = d.join("legacy-noise.json");
+    std::fs::write(
+        &cfg,
+        r#"{"depth_noise": {"enabled": true, "sigma_base_mm": 1.0, "sigma_quad_mm": 1.5,
+            "grazing_angle_deg": 78.0, "grazing_dropout": 0.7, "edge_threshold_mm": 20.0,
+            "edge_dropout": 0.5, "max_range_m": 4.0}}"#,
+    )
+    .unwrap();
     ok(&[
         "synth",
+        "--config",
+        s(&cfg),
         "--models",
         s(&models),
         "--out",

@@ -759,12 +759,15 @@ fn checkpoint_estimates(
             ModelCache::build(net, store, o, &ModelInput::from_object(&net.cfg, m)?)?,
         );
     }
-    let pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
+    let mut pre = preprocess_config(net.cfg.n_points, net.cfg.crop_size);
+    pre.depth_filter = net.cfg.depth_filter;
     // The fine ICP stage's point sets (`pose.icp_points`): the dataset's meshes, sampled
     // like the checkpoint's objects but denser.
     let icp_points = net.cfg.pose.icp_points;
-    let fine_pre =
-        (use_icp && icp_points > 0).then(|| preprocess_config(icp_points, net.cfg.crop_size));
+    let fine_pre = (use_icp && icp_points > 0).then(|| bipose_data::PreprocessConfig {
+        depth_filter: net.cfg.depth_filter,
+        ..preprocess_config(icp_points, net.cfg.crop_size)
+    });
     let mut fine_models = HashMap::new();
     if fine_pre.is_some() {
         for &o in ck.objects.keys() {
@@ -1182,10 +1185,26 @@ pub fn edit_pose_config(pose: &PoseConfig, sets: &[String]) -> AppResult<PoseCon
         }
         crate::overrides::apply_set(&mut v, &full)?;
     }
-    serde_json::from_value(v["pose"].take()).map_err(|e| AppError::Config {
-        key: "--set".into(),
-        detail: e.to_string(),
-    })
+    let out: PoseConfig =
+        serde_json::from_value(v["pose"].take()).map_err(|e| AppError::Config {
+            key: "--set".into(),
+            detail: e.to_string(),
+        })?;
+    // Choosing how registration starts while it is off would silently run the network alone.
+    let sets_init = sets.iter().any(|s| {
+        s.trim()
+            .trim_start_matches("pose.")
+            .starts_with("icp_init=")
+    });
+    if sets_init && !out.icp {
+        return Err(AppError::Config {
+            key: "--set pose.icp_init".into(),
+            detail: "chooses how registration starts, but registration is off (pose.icp = false): \
+                     add --set pose.icp=true"
+                .into(),
+        });
+    }
+    Ok(out)
 }
 
 fn pose_keys(pose: &PoseConfig) -> Vec<String> {
@@ -1299,6 +1318,28 @@ mod tests {
         let (all, used) = gt_instances(&ds, "test", true).unwrap();
         assert!(!used && all.len() == 5);
         std::fs::remove_dir_all(&root).ok();
+    }
+
+    #[test]
+    fn setting_icp_init_with_registration_off_is_refused() {
+        let mut pose = bipose_model::ModelConfig::tiny().pose;
+        pose.icp = false;
+        let e = edit_pose_config(&pose, &["pose.icp_init=centroid".into()]).unwrap_err();
+        assert!(e.to_string().contains("pose.icp=true"), "{e}");
+        let ok = edit_pose_config(
+            &pose,
+            &["pose.icp=true".into(), "pose.icp_init=seeded".into()],
+        )
+        .unwrap();
+        assert!(ok.icp && ok.icp_init == bipose_model::config::IcpInit::Seeded);
+        // Turning registration off on a checkpoint that registers from seeds is fine.
+        pose.icp = true;
+        pose.icp_init = bipose_model::config::IcpInit::Seeded;
+        assert!(
+            !edit_pose_config(&pose, &["pose.icp=false".into()])
+                .unwrap()
+                .icp
+        );
     }
 
     #[test]

@@ -215,10 +215,27 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             };
             (build(net.cfg.n_points)?, fine)
         }
-        None => (
-            crate::run_dir::checkpoint_object(&ck, obj_id)?.clone(),
-            None,
-        ),
+        None => {
+            // With a dataset instance, the fine ICP stage samples the dataset's mesh as `eval`
+            // does, so both commands run the same pipeline; with files, the stored points.
+            let fine = match (&opts.input, icp_points) {
+                (InferInput::Dataset { root, name, .. }, n) if n > 0 => {
+                    let src = crate::dataset::open_real(
+                        root,
+                        &crate::dataset::OpenOptions {
+                            name: name.clone(),
+                            ..Default::default()
+                        },
+                    )?;
+                    Some(src.object_model(obj_id, n, MODEL_SEED)?)
+                }
+                _ => None,
+            };
+            (
+                crate::run_dir::checkpoint_object(&ck, obj_id)?.clone(),
+                fine,
+            )
+        }
     };
     let t0 = Instant::now();
     let (frame, mask, bbox, gt) = load_input(&opts.input, obj_id)?;
@@ -237,7 +254,8 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
     };
     let mut rng = bipose_tensor::seeded_rng(opts.seed);
     let mut sample_with = |n: usize| {
-        let pre = preprocess_config(n, net.cfg.crop_size);
+        let mut pre = preprocess_config(n, net.cfg.crop_size);
+        pre.depth_filter = net.cfg.depth_filter;
         bipose_data::make_sample(&frame, &mask, None, &info, &pre, &mut rng).map_err(|e| match e {
             bipose_data::DataError::EmptyMask { what: _, detail } => AppError::Input {
                 what: "crop".into(),

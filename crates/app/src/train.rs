@@ -407,7 +407,7 @@ fn open_source(
         cfg.dataset.name,
         root.display()
     )));
-    let src = Source::open(
+    let mut src = Source::open(
         &cfg.dataset,
         &root,
         pre_cfg.n_points,
@@ -416,6 +416,7 @@ fn open_source(
             let _ = (d, t);
         },
     )?;
+    src.pre.depth_filter = pre_cfg.depth_filter;
     if let (Some((n, share)), Some(m)) = (src.real_mix(), &cfg.dataset.real_mix) {
         progress(&TrainEvent::Status(format!(
             "mixing in {n} real training instances of {} ({:.0} % of the samples)",

@@ -363,6 +363,10 @@ fn default_icp_tie() -> f64 {
     bipose_pose::refine::FIT_TIE
 }
 
+fn depth_filter_off(f: &bipose_data::preprocess::depth_filter::DepthFilter) -> bool {
+    *f == bipose_data::preprocess::depth_filter::DepthFilter::default()
+}
+
 /// Default of `pose.icp_accept`: chosen on synth-lmo-val with weights/synth-lmo, the lowest
 /// fallback rate at the wide search's accuracy (benchmarks/registration.md).
 pub const DEFAULT_ICP_ACCEPT: f64 = 0.45;
@@ -426,6 +430,11 @@ pub struct ModelConfig {
     pub broadcast_as_bias: bool,
     /// Samples per optimiser step (gradient accumulation; 8).
     pub accumulate: usize,
+    /// **\[choice\]** The in-mask depth outlier filter of preprocessing
+    /// ([`bipose_data::preprocess::depth_filter`]), in training and at inference; off (and not
+    /// written) by default.
+    #[serde(default, skip_serializing_if = "depth_filter_off")]
+    pub depth_filter: bipose_data::preprocess::depth_filter::DepthFilter,
 }
 
 fn scale(v: usize, d: usize) -> usize {
@@ -501,6 +510,7 @@ impl ModelConfig {
             },
             broadcast_as_bias: true,
             accumulate: 8,
+            depth_filter: Default::default(),
         }
     }
 
@@ -694,20 +704,6 @@ impl ModelConfig {
             return bad("object_ids", "must list at least one object".into());
         }
         let pc = &self.pose;
-        if !pc.icp && pc.icp_init != IcpInit::Network {
-            return bad(
-                "pose.icp_init",
-                format!(
-                    "`{}` chooses how registration starts, but registration is off (pose.icp = \
-                     false): set pose.icp=true as well",
-                    match pc.icp_init {
-                        IcpInit::Centroid => "centroid",
-                        IcpInit::Seeded => "seeded",
-                        IcpInit::Network => "network",
-                    }
-                ),
-            );
-        }
         if !(pc.icp_accept.is_finite() && pc.icp_accept >= 0.0) {
             return bad(
                 "pose.icp_accept",
