@@ -30,7 +30,7 @@ use bipose_model::estimate::Estimator;
 use bipose_model::network::{ModelCache, ModelInput};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The object region.
@@ -220,14 +220,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             // does, so both commands run the same pipeline; with files, the stored points.
             let fine = match (&opts.input, icp_points) {
                 (InferInput::Dataset { root, name, .. }, n) if n > 0 => {
-                    let src = crate::dataset::open_real(
-                        root,
-                        &crate::dataset::OpenOptions {
-                            name: name.clone(),
-                            ..Default::default()
-                        },
-                    )?;
-                    Some(src.object_model(obj_id, n, MODEL_SEED)?)
+                    Some(open_dataset(root, name)?.object_model(obj_id, n, MODEL_SEED)?)
                 }
                 _ => None,
             };
@@ -349,6 +342,17 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
 /// The frame, the mask, the crop box and the GT pose of an input.
 type Loaded = (Frame, Mask, Option<[i64; 4]>, Option<ModelToCamera>);
 
+/// The dataset of an `--dataset … --root …` input, through the front door.
+fn open_dataset(root: &Path, name: &Option<String>) -> AppResult<bipose_data::DatasetSource> {
+    crate::dataset::open_real(
+        root,
+        &crate::dataset::OpenOptions {
+            name: name.clone(),
+            ..Default::default()
+        },
+    )
+}
+
 fn load_input(input: &InferInput, obj_id: u32) -> AppResult<Loaded> {
     match input {
         InferInput::Files {
@@ -406,13 +410,7 @@ fn load_input(input: &InferInput, obj_id: u32) -> AppResult<Loaded> {
             image,
             masks,
         } => {
-            let src = crate::dataset::open_real(
-                root,
-                &crate::dataset::OpenOptions {
-                    name: name.clone(),
-                    ..Default::default()
-                },
-            )?;
+            let src = open_dataset(root, name)?;
             let id = src.find_instance(image.0, image.1, obj_id)?;
             let raw = src.load_instance(&id)?;
             let mask = match masks {

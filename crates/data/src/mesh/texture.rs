@@ -79,46 +79,26 @@ impl Texture {
                 what: "texture image".into(),
             });
         }
-        let img = image::ImageReader::open(path)
-            .and_then(|r| r.with_guessed_format())
-            .map_err(|e| DataError::Text {
-                path: path.to_path_buf(),
-                line: 0,
-                detail: format!("texture: {e}"),
-            })?;
-        let (w, h) = img.into_dimensions().map_err(|e| DataError::Text {
+        let bad = |detail: String| DataError::Text {
             path: path.to_path_buf(),
             line: 0,
-            detail: format!("texture: {e}"),
-        })?;
+            detail: format!("texture: {detail}"),
+        };
+        let open = || {
+            image::ImageReader::open(path)
+                .and_then(|r| r.with_guessed_format())
+                .map_err(|e| bad(e.to_string()))
+        };
+        // The size from the header first, so a huge declared image is refused before decoding.
+        let (w, h) = open()?.into_dimensions().map_err(|e| bad(e.to_string()))?;
         if w == 0 || h == 0 || w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
-            return Err(DataError::Text {
-                path: path.to_path_buf(),
-                line: 0,
-                detail: format!("texture is {w}×{h}; expected 1..={MAX_TEXTURE_SIDE} per side"),
-            });
+            return Err(bad(format!(
+                "{w}×{h}; expected 1..={MAX_TEXTURE_SIDE} per side"
+            )));
         }
-        let decoded = image::ImageReader::open(path)
-            .and_then(|r| r.with_guessed_format())
-            .map_err(|e| DataError::Text {
-                path: path.to_path_buf(),
-                line: 0,
-                detail: format!("texture: {e}"),
-            })?
-            .decode()
-            .map_err(|e| DataError::Text {
-                path: path.to_path_buf(),
-                line: 0,
-                detail: format!("texture: {e}"),
-            })?
-            .to_rgb8();
-        Self::from_rgb8(decoded.width(), decoded.height(), decoded.as_raw()).map_err(|e| {
-            DataError::Text {
-                path: path.to_path_buf(),
-                line: 0,
-                detail: format!("texture: {e}"),
-            }
-        })
+        let decoded = open()?.decode().map_err(|e| bad(e.to_string()))?.to_rgb8();
+        Self::from_rgb8(decoded.width(), decoded.height(), decoded.as_raw())
+            .map_err(|e| bad(e.to_string()))
     }
 
     /// Width, texels.
