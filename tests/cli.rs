@@ -1280,3 +1280,45 @@ fn masks_check_gt_info_on_lmo_prints_the_agreement() {
         "/nonexistent/lmo",
     );
 }
+
+/// The shipped YCB-V weights on real frames: the network alone (`pose.icp=false`) on the first
+/// 20 GT instances of video 49 (frames 1–5, GT label masks). The network is deterministic, so the
+/// score is a fixed number (ADD(-S) AUC 65.6 %, ADD-S AUC 90.2 % when this test was written); the
+/// floors are above what the same run scored after 24 000 samples (ADD(-S) AUC 52.6 % on all
+/// of video 49), so a checkpoint that loads but predicts badly fails.
+#[test]
+fn shipped_ycbv_weights_estimate_real_frames() {
+    let Some(root) = bipose_testkit::shared_data("ycbv") else {
+        return;
+    };
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/ycbv");
+    let d = tmp("shipped-ycbv");
+    let eval_dir = d.join("eval");
+    ok(&[
+        "eval",
+        "--dataset",
+        "ycbv",
+        "--root",
+        s(&root),
+        "--checkpoint",
+        s(&weights),
+        "--set",
+        "pose.icp=false",
+        "--limit",
+        "20",
+        "--out",
+        s(&eval_dir),
+    ]);
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(eval_dir.join("table.json")).unwrap())
+            .unwrap();
+    let all = &t["all"];
+    assert_eq!(all["count"].as_u64(), Some(20), "{all}");
+    let ad_auc = all["ad_auc_pct"].as_f64().unwrap();
+    let adi_auc = all["adi_auc_pct"].as_f64().unwrap();
+    assert!(
+        ad_auc >= 60.0 && adi_auc >= 85.0,
+        "ADD(-S) AUC {ad_auc} %, ADD-S AUC {adi_auc} %"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
