@@ -41,6 +41,7 @@
 //! ```
 
 pub mod background;
+pub mod colour_check;
 pub mod config;
 pub mod dataset;
 pub mod error;
