@@ -90,7 +90,17 @@ pub fn read_obj_report(path: &Path) -> Result<(Mesh, Option<Untextured>), DataEr
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, materials) = tobj::load_obj(path, &opts).map_err(|e| DataError::Text {
+    check_materials(path)?;
+    // tobj is a dependency: should it panic on an input the checks above let through, the
+    // panic becomes an error naming the file instead of ending the program.
+    let loaded =
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| tobj::load_obj(path, &opts)))
+            .map_err(|_| DataError::Text {
+                path: path.to_path_buf(),
+                line: 0,
+                detail: "OBJ: the OBJ/MTL parser failed on this file".into(),
+            })?;
+    let (models, materials) = loaded.map_err(|e| DataError::Text {
         path: path.to_path_buf(),
         line: 0,
         detail: format!("OBJ: {e}"),
@@ -223,6 +233,44 @@ fn material_texture(
     }
 }
 
+/// Checks the material libraries an OBJ names (`mtllib`, relative to its folder) for what the
+/// MTL parser cannot take: a colour line (`Ka`, `Kd`, `Ks`, `Ke`) with fewer than three values
+/// (tobj 4.0 panics on it). A library that does not exist is left to the parser's error.
+fn check_materials(obj: &Path) -> Result<(), DataError> {
+    let Ok(bytes) = std::fs::read(obj) else {
+        return Ok(());
+    };
+    let dir = obj.parent().unwrap_or(Path::new("."));
+    for l in bytes.split(|&c| c == b'\n') {
+        let l = String::from_utf8_lossy(l);
+        let mut w = l.split_whitespace();
+        if w.next() != Some("mtllib") {
+            continue;
+        }
+        for name in w {
+            let mtl = dir.join(name);
+            let Ok(text) = std::fs::read(&mtl) else {
+                continue;
+            };
+            for (i, line) in text.split(|&c| c == b'\n').enumerate() {
+                let line = String::from_utf8_lossy(line);
+                let mut words = line.split_whitespace();
+                if let Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next() {
+                    let n = words.count();
+                    if n < 3 {
+                        return Err(DataError::Text {
+                            path: mtl,
+                            line: i + 1,
+                            detail: format!("MTL: `{key}` needs three values (r g b), got {n}"),
+                        });
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Whether the OBJ has a `mtllib` line.
 fn mtllib_named(path: &Path) -> bool {
     std::fs::read(path)
@@ -237,6 +285,26 @@ fn mtllib_named(path: &Path) -> bool {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    /// A colour line with one value (the parser would panic on it) is an error naming the MTL
+    /// file and its line (found by the fuzz target).
+    #[test]
+    fn a_short_mtl_colour_line_is_an_error_naming_the_file_and_line() {
+        let dir = std::env::temp_dir().join(format!("bipose-obj-mtl-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.obj");
+        std::fs::write(&p, "mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        std::fs::write(dir.join("m.mtl"), "newmtl a\nKd 0.12345\n").unwrap();
+        let e = read_obj(&p).unwrap_err();
+        assert!(matches!(e, DataError::Text { line: 2, .. }), "{e:?}");
+        assert!(
+            e.to_string().contains("m.mtl") && e.to_string().contains("Kd"),
+            "{e}"
+        );
+        std::fs::write(dir.join("m.mtl"), "newmtl a\nKd 0.1 0.2 0.3\n").unwrap();
+        assert_eq!(read_obj(&p).unwrap().positions.len(), 3);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     /// The count check on lowered limits (a file over the real ones would be gigabytes).
     #[test]
