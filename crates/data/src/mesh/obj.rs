@@ -28,6 +28,7 @@ fn check_counts(path: &Path, max_vertices: u64, max_faces: u64) -> Result<(), Da
     };
     let mut r = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
     let (mut v, mut f) = (0u64, 0u64);
+    let (mut vt, mut vn) = (0u64, 0u64);
     let mut line = Vec::new();
     let mut line_no = 0usize;
     loop {
@@ -36,6 +37,18 @@ fn check_counts(path: &Path, max_vertices: u64, max_faces: u64) -> Result<(), Da
             return Ok(());
         }
         line_no += 1;
+        let text = String::from_utf8_lossy(&line);
+        let mut words = text.split_whitespace();
+        match words.next() {
+            Some("vt") => vt += 1,
+            Some("vn") => vn += 1,
+            Some("f") => check_face(words, [v, vt, vn]).map_err(|detail| DataError::Text {
+                path: path.to_path_buf(),
+                line: line_no,
+                detail: format!("OBJ: {detail}"),
+            })?,
+            _ => {}
+        }
         let (what, count, limit) = match line.get(..2) {
             Some(b"v " | b"v\t") => {
                 v += 1;
@@ -55,6 +68,30 @@ fn check_counts(path: &Path, max_vertices: u64, max_faces: u64) -> Result<(), Da
             });
         }
     }
+}
+
+/// Checks the `v/vt/vn` indices of one face line against what came before it: 0 is no OBJ
+/// index, and a relative (negative) index must not reach before the first element (the parser
+/// would compute a wrapped index from it).
+fn check_face<'a>(words: impl Iterator<Item = &'a str>, counts: [u64; 3]) -> Result<(), String> {
+    const KIND: [&str; 3] = ["vertex", "texture coordinate", "normal"];
+    for w in words {
+        for (k, part) in w.split('/').enumerate().take(3) {
+            if part.is_empty() {
+                continue;
+            }
+            let Ok(i) = part.parse::<i64>() else {
+                continue;
+            };
+            if i == 0 || (i < 0 && i.unsigned_abs() > counts[k]) {
+                return Err(format!(
+                    "face index `{w}`: {} index {i} with {} defined before it",
+                    KIND[k], counts[k]
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Why an OBJ mesh was loaded without a texture (see [`read_obj_report`]).
@@ -303,6 +340,25 @@ mod tests {
         );
         std::fs::write(dir.join("m.mtl"), "newmtl a\nKd 0.1 0.2 0.3\n").unwrap();
         assert_eq!(read_obj(&p).unwrap().positions.len(), 3);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A relative face index before the first texture coordinate (found by the fuzz target; the
+    /// parser wrapped it) and a zero index are errors naming the line.
+    #[test]
+    fn face_indices_before_the_first_element_are_errors() {
+        let dir = std::env::temp_dir().join(format!("bipose-obj-rel-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.obj");
+        std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1 3/-11 2\n").unwrap();
+        let e = read_obj(&p).unwrap_err();
+        assert!(matches!(e, DataError::Text { line: 5, .. }), "{e:?}");
+        assert!(e.to_string().contains("texture coordinate"), "{e}");
+        std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n").unwrap();
+        assert!(read_obj(&p).is_err());
+        // Relative indices that stay inside are fine.
+        std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n").unwrap();
+        assert_eq!(read_obj(&p).unwrap().faces.len(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
