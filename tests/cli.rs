@@ -1294,7 +1294,7 @@ fn shipped_ycbv_weights_estimate_real_frames() {
     let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/ycbv");
     let d = tmp("shipped-ycbv");
     let eval_dir = d.join("eval");
-    ok(&[
+    let (out, err) = common::ok_with_stderr(&[
         "eval",
         "--dataset",
         "ycbv",
@@ -1309,6 +1309,11 @@ fn shipped_ycbv_weights_estimate_real_frames() {
         "--out",
         s(&eval_dir),
     ]);
+    // The status line says that --limit cut the list.
+    assert!(
+        format!("{out}{err}").contains("--limit: the first 20 of them"),
+        "{out}\n{err}"
+    );
     let t: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(eval_dir.join("table.json")).unwrap())
             .unwrap();

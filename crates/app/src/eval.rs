@@ -634,11 +634,15 @@ fn select_instances(
             detail: format!("no GT instance to score in the test split `{}`", opts.split),
         });
     }
+    let limit = match opts.limit {
+        Some(l) if l < insts.len() => format!("; --limit: the first {l} of them"),
+        _ => String::new(),
+    };
     progress(&EvalEvent::Status(if used_targets {
-        format!("scoring the {} GT instances listed in test_targets_bop19.json (BOP19 convention; --all-instances scores every GT instance)", insts.len())
+        format!("scoring the {} GT instances listed in test_targets_bop19.json (BOP19 convention; --all-instances scores every GT instance){limit}", insts.len())
     } else {
         format!(
-            "scoring all {} GT instances of split `{}`",
+            "scoring all {} GT instances of split `{}`{limit}",
             insts.len(),
             opts.split
         )
