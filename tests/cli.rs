@@ -1281,7 +1281,7 @@ fn masks_check_gt_info_on_lmo_prints_the_agreement() {
     );
 }
 
-/// The shipped YCB-V weights on real frames: the network alone (`pose.icp=false`) on the first
+/// The shipped YCB-V weights on real frames: the network alone (`eval --no-icp`) on the first
 /// 20 GT instances of video 49 (frames 1–5, GT label masks). The network is deterministic, so the
 /// score is a fixed number (ADD(-S) AUC 65.6 %, ADD-S AUC 90.2 % when this test was written); the
 /// floors are above what the same run scored after 24 000 samples (ADD(-S) AUC 52.6 % on all
@@ -1302,8 +1302,7 @@ fn shipped_ycbv_weights_estimate_real_frames() {
         s(&root),
         "--checkpoint",
         s(&weights),
-        "--set",
-        "pose.icp=false",
+        "--no-icp",
         "--limit",
         "20",
         "--out",

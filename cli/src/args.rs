@@ -204,8 +204,12 @@ pub struct EvalArgs {
     pub objects: Vec<u32>,
     /// Refine each network estimate with point-to-plane ICP on the scene points
     /// (same as --set pose.icp=true).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "no_icp")]
     pub icp: bool,
+    /// The network alone, the paper's method: no registration whatever the checkpoint says
+    /// (same as --set pose.icp=false).
+    #[arg(long)]
+    pub no_icp: bool,
     /// Change the checkpoint's pose step: pose.fusion=mean|mean_so3|markley|cluster,
     /// pose.icp=true|false, pose.use_regression=false, pose.num_fps=N, ... (the network is fixed).
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -464,7 +468,13 @@ impl EvalArgs {
                 limit: self.limit,
                 objects: self.objects,
                 icp: self.icp,
-                pose_sets: self.sets,
+                pose_sets: if self.no_icp {
+                    let mut v = self.sets;
+                    v.push("pose.icp=false".into());
+                    v
+                } else {
+                    self.sets
+                },
                 data: bipose_app::eval::EvalData {
                     masks: bipose_app::eval::open_masks(&self.masks)?,
                     keyframes: self.keyframes,
