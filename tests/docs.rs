@@ -22,7 +22,10 @@ fn manifest_deps(manifest: &Path) -> BTreeSet<String> {
         }
         if in_deps {
             if let Some(rest) = l.strip_prefix("bipose-") {
-                let name: String = rest.chars().take_while(|c| c.is_ascii_alphanumeric()).collect();
+                let name: String = rest
+                    .chars()
+                    .take_while(|c| c.is_ascii_alphanumeric())
+                    .collect();
                 out.insert(name);
             }
         }
@@ -35,8 +38,12 @@ fn the_readme_crate_table_matches_the_manifests() {
     let readme = std::fs::read_to_string(repo().join("README.md")).expect("README");
     let mut rows = 0;
     for line in readme.lines() {
-        let Some(rest) = line.strip_prefix("| `") else { continue };
-        let Some((path, _)) = rest.split_once('`') else { continue };
+        let Some(rest) = line.strip_prefix("| `") else {
+            continue;
+        };
+        let Some((path, _)) = rest.split_once('`') else {
+            continue;
+        };
         let manifest = repo().join(path.trim_end_matches('/')).join("Cargo.toml");
         if !manifest.is_file() {
             continue;
@@ -59,17 +66,24 @@ fn the_readme_crate_table_matches_the_manifests() {
         .map(|l| l.trim_matches(|c| c == '"' || c == ','))
         .collect();
     for m in &members {
-        assert!(readme.contains(&format!("| `{m}")), "README lacks a row for {m}");
+        assert!(
+            readme.contains(&format!("| `{m}")),
+            "README lacks a row for {m}"
+        );
     }
     assert!(rows > members.len(), "{rows} rows checked");
 }
 
 fn markdown_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in entries.flatten() {
         let p = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
-        if name.starts_with('.') || ["target", "runs", "out", "corpus", "artifacts"].contains(&name.as_str()) {
+        if name.starts_with('.')
+            || ["target", "runs", "out", "corpus", "artifacts"].contains(&name.as_str())
+        {
             continue;
         }
         if p.is_dir() {
@@ -92,14 +106,25 @@ fn every_relative_link_in_the_docs_resolves() {
             let rest = &text[i + 2..];
             let Some(end) = rest.find(')') else { continue };
             let target = rest[..end].split('#').next().unwrap_or_default().trim();
-            if target.is_empty() || target.contains("://") || target.starts_with("mailto:") || target.contains(' ') {
+            if target.is_empty()
+                || target.contains("://")
+                || target.starts_with("mailto:")
+                || target.contains(' ')
+            {
                 continue;
             }
             let p = f.parent().expect("parent").join(target);
             if !p.exists() {
-                bad.push(format!("{}: {target}", f.strip_prefix(repo()).unwrap_or(f).display()));
+                bad.push(format!(
+                    "{}: {target}",
+                    f.strip_prefix(repo()).unwrap_or(f).display()
+                ));
             }
         }
     }
-    assert!(bad.is_empty(), "links that do not resolve:\n{}", bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "links that do not resolve:\n{}",
+        bad.join("\n")
+    );
 }

@@ -500,8 +500,7 @@ impl DatasetSource {
                     Err(DataError::Missing { .. }) => xyz.clone(),
                     Err(e) => return Err(e),
                 };
-                let mut m =
-                    crate::object_model::build_object_model(obj, &mesh, n, seed, d, sym)?;
+                let mut m = crate::object_model::build_object_model(obj, &mesh, n, seed, d, sym)?;
                 m.eval_points = xyz.positions;
                 Ok(m)
             }
