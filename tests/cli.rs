@@ -1294,7 +1294,7 @@ fn shipped_ycbv_weights_estimate_real_frames() {
     let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/ycbv");
     let d = tmp("shipped-ycbv");
     let eval_dir = d.join("eval");
-    let (out, err) = common::ok_with_stderr(&[
+    let (out, err) = ok_with_stderr(&[
         "eval",
         "--dataset",
         "ycbv",
@@ -1313,9 +1313,7 @@ fn shipped_ycbv_weights_estimate_real_frames() {
         format!("{out}{err}").contains("--limit: the first 20 of them"),
         "{out}\n{err}"
     );
-    let t: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(eval_dir.join("table.json")).unwrap())
-            .unwrap();
+    let t = json(&eval_dir.join("table.json"));
     let all = &t["all"];
     assert_eq!(all["count"].as_u64(), Some(20), "{all}");
     let ad_auc = all["ad_auc_pct"].as_f64().unwrap();
