@@ -183,6 +183,16 @@ pub fn run(opts: &SensorFitOptions, progress: &mut dyn FnMut(&str)) -> AppResult
     Ok(report)
 }
 
+/// "share (median, p90 mm)" of the pixels behind the surface.
+fn behind(o: &bipose_synth::sensor_fit::Outliers) -> String {
+    format!(
+        "{} ({}, {})",
+        pct(o.behind_share),
+        num(o.behind_median_mm, 0),
+        num(o.behind_p90_mm, 0)
+    )
+}
+
 fn pct(x: f64) -> String {
     if x.is_finite() {
         format!("{:.1}", 100.0 * x)
@@ -227,27 +237,11 @@ fn rows() -> Vec<(&'static str, Box<dyn Fn(&ObjectFit) -> String>)> {
         ),
         (
             "> 10 mm behind % (median, p90 mm)",
-            Box::new(|t| {
-                let o = &t.outliers[0];
-                format!(
-                    "{} ({}, {})",
-                    pct(o.behind_share),
-                    num(o.behind_median_mm, 0),
-                    num(o.behind_p90_mm, 0)
-                )
-            }),
+            Box::new(|t| behind(&t.outliers[0])),
         ),
         (
             "> 20 mm behind % (median, p90 mm)",
-            Box::new(|t| {
-                let o = &t.outliers[1];
-                format!(
-                    "{} ({}, {})",
-                    pct(o.behind_share),
-                    num(o.behind_median_mm, 0),
-                    num(o.behind_p90_mm, 0)
-                )
-            }),
+            Box::new(|t| behind(&t.outliers[1])),
         ),
         (
             "> 10 / > 20 mm in front %",
