@@ -1324,3 +1324,52 @@ fn shipped_ycbv_weights_estimate_real_frames() {
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `infer --camera` given the wrong file: a BOP `scene_camera.json` or a YCB-Video `-meta.mat`.
+/// The one-line error names the file, the layout expected and what the file is.
+#[test]
+fn infer_camera_of_the_wrong_kind_says_what_it_is() {
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/synth-lmo");
+    let d = tmp("camera-kind");
+    let scene_camera = d.join("scene_camera.json");
+    std::fs::write(
+        &scene_camera,
+        r#"{"3": {"cam_K": [572.4114, 0.0, 325.2611, 0.0, 573.57043, 242.04899, 0.0, 0.0, 1.0], "depth_scale": 1.0}}"#,
+    )
+    .unwrap();
+    let meta = d.join("000001-meta.mat");
+    std::fs::write(
+        &meta,
+        b"MATLAB 5.0 MAT-file, Platform: GLNXA64\xff\x00\x01\x9c",
+    )
+    .unwrap();
+    let infer = |camera: &Path| {
+        vec![
+            "infer".to_string(),
+            "--checkpoint".into(),
+            s(&weights).into(),
+            "--rgb".into(),
+            s(&d.join("rgb.png")).into(),
+            "--depth".into(),
+            s(&d.join("depth.png")).into(),
+            "--bbox".into(),
+            "10,10,40,40".into(),
+            "--object".into(),
+            "1".into(),
+            "--camera".into(),
+            s(camera).into(),
+        ]
+    };
+    let a = infer(&scene_camera);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    fails_with(&a, "scene_camera.json: this is a BOP scene_camera.json");
+    fails_with(&a, "\"fx\", \"fy\", \"cx\", \"cy\", \"width\", \"height\"");
+    let b = infer(&meta);
+    let b: Vec<&str> = b.iter().map(String::as_str).collect();
+    fails_with(
+        &b,
+        "000001-meta.mat: a MATLAB .mat file, not a JSON camera file",
+    );
+    fails_with(&b, "--dataset ycbv --root DIR --instance VIDEO/FRAME");
+    std::fs::remove_dir_all(&d).unwrap();
+}

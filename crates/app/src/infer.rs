@@ -21,7 +21,7 @@
 use crate::dataset::{preprocess_config, MODEL_SEED};
 use crate::error::{AppError, AppResult};
 use crate::plot::{draw_overlay_annotated, save_png, OverlayOptions};
-use crate::run_dir::{load_checkpoint, read_json};
+use crate::run_dir::load_checkpoint;
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
 use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
@@ -353,6 +353,56 @@ fn open_dataset(root: &Path, name: &Option<String>) -> AppResult<bipose_data::Da
     )
 }
 
+/// What `--camera` takes, for the error messages.
+const CAMERA_LAYOUT: &str = "a camera.json: one JSON object {\"fx\", \"fy\", \"cx\", \"cy\", \"width\", \"height\", \"depth_scale\"} (a BOP dataset's root camera.json)";
+
+/// Reads `--camera`: a BOP root `camera.json`. The errors name the file and the layout expected,
+/// and tell apart the two files often given instead: a BOP `scene_camera.json` (per-image
+/// `cam_K`) and a binary file such as a YCB-Video `-meta.mat`.
+pub fn read_camera_json(path: &Path) -> AppResult<CameraJson> {
+    let bad = |detail: String| AppError::Input {
+        what: "--camera".into(),
+        detail: format!("{}: {detail}", path.display()),
+    };
+    let bytes = std::fs::read(path).map_err(|e| AppError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })?;
+    let Ok(text) = std::str::from_utf8(&bytes) else {
+        let kind = if bytes.starts_with(b"MATLAB") {
+            "a MATLAB .mat file"
+        } else {
+            "a binary file"
+        };
+        return Err(bad(format!(
+            "{kind}, not a JSON camera file; --camera takes {CAMERA_LAYOUT}. \
+             A YCB-Video -meta.mat frame is read with `--dataset ycbv --root DIR --instance VIDEO/FRAME`"
+        )));
+    };
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| bad(format!("not JSON ({e}); --camera takes {CAMERA_LAYOUT}")))?;
+    if looks_like_scene_camera(&value) {
+        return Err(bad(format!(
+            "this is a BOP scene_camera.json (per-image cam_K keyed by image id), a different file; \
+             --camera takes {CAMERA_LAYOUT}. To read an image of a BOP scene with its own cam_K, use \
+             `--dataset bop:DIR --instance SCENE/IMAGE`"
+        )));
+    }
+    serde_json::from_value(value).map_err(|e| bad(format!("{e}; --camera takes {CAMERA_LAYOUT}")))
+}
+
+/// A JSON object whose keys are image ids and whose entries hold `cam_K`: BOP's
+/// `scene_camera.json`.
+fn looks_like_scene_camera(v: &serde_json::Value) -> bool {
+    let Some(map) = v.as_object() else {
+        return false;
+    };
+    !map.is_empty()
+        && map.iter().all(|(k, e)| {
+            k.parse::<u64>().is_ok() && e.as_object().is_some_and(|o| o.contains_key("cam_K"))
+        })
+}
+
 fn load_input(input: &InferInput, obj_id: u32) -> AppResult<Loaded> {
     match input {
         InferInput::Files {
@@ -361,7 +411,7 @@ fn load_input(input: &InferInput, obj_id: u32) -> AppResult<Loaded> {
             region,
             camera,
         } => {
-            let cam: CameraJson = read_json(camera)?;
+            let cam = read_camera_json(camera)?;
             let rgb_img = load_rgb(rgb)?;
             let (depth_mm, w, h) = load_depth_mm(depth, cam.depth_scale)?;
             if (w, h) != rgb_img.dimensions() {
@@ -685,6 +735,50 @@ mod tests {
         let m = bbox_mask([2, 1, 3, 2], 8, 4);
         assert_eq!(m.count(), 6);
         assert!(m.get(2, 1) && m.get(4, 2) && !m.get(5, 2));
+    }
+
+    #[test]
+    fn camera_errors_name_the_file_the_layout_and_the_file_given_instead() {
+        let d = std::env::temp_dir().join(format!("bipose-infer-camera-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let err = |name: &str, bytes: &[u8]| {
+            let p = d.join(name);
+            std::fs::write(&p, bytes).unwrap();
+            read_camera_json(&p).unwrap_err().to_string()
+        };
+        let scene = err(
+            "scene_camera.json",
+            br#"{"0": {"cam_K": [572.4, 0, 325.3, 0, 573.6, 242.0, 0, 0, 1], "depth_scale": 1.0}}"#,
+        );
+        assert!(
+            scene.starts_with("--camera: ")
+                && scene.contains("scene_camera.json")
+                && scene.contains("BOP scene_camera.json")
+                && scene.contains("\"cx\""),
+            "{scene}"
+        );
+        let mat = err("x-meta.mat", b"MATLAB 5.0 MAT-file\xff\xfe\x00\x01");
+        assert!(
+            mat.contains("x-meta.mat")
+                && mat.contains("not a JSON camera file")
+                && mat.contains("--dataset ycbv"),
+            "{mat}"
+        );
+        let partial = err("cam.json", br#"{"fx": 1.0, "fy": 1.0}"#);
+        assert!(
+            partial.contains("cam.json")
+                && partial.contains("missing field")
+                && partial.contains("width"),
+            "{partial}"
+        );
+        let good = d.join("camera.json");
+        std::fs::write(
+            &good,
+            r#"{"fx": 1, "fy": 2, "cx": 3, "cy": 4, "width": 5, "height": 6, "depth_scale": 1}"#,
+        )
+        .unwrap();
+        assert_eq!(read_camera_json(&good).unwrap().width, 5);
+        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
