@@ -1373,3 +1373,82 @@ fn infer_camera_of_the_wrong_kind_says_what_it_is() {
     fails_with(&b, "--dataset ycbv --root DIR --instance VIDEO/FRAME");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// A `--set` the config does not accept is an error of that `--set`: the message names the
+/// assignment and the accepted keys or values, not the config file.
+#[test]
+fn set_errors_name_the_assignment_and_the_accepted_values() {
+    let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/synth-lmo.json");
+    let d = tmp("set-errors");
+    let train = |set: &str| {
+        vec![
+            "train".to_string(),
+            "--config".into(),
+            s(&cfg).into(),
+            "--out".into(),
+            s(&d.join("run")).into(),
+            "--set".into(),
+            set.into(),
+        ]
+    };
+    let check = |args: Vec<String>, needle: &str| {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails_with(&a, needle);
+        let err = String::from_utf8_lossy(&run(&a).stderr).into_owned();
+        assert!(
+            !err.contains("synth-lmo.json"),
+            "blames the config file: {err}"
+        );
+    };
+    check(
+        train("train.epochz=3"),
+        "--set train.epochz=3: unknown key `train.epochz`, expected one of `epochs`",
+    );
+    check(
+        train("model.pose.icp_init=centriod"),
+        "--set model.pose.icp_init=centriod: unknown variant `centriod`, expected one of `network`, `centroid`, `seeded`",
+    );
+    check(
+        train("dataset.kind=sinth"),
+        "--set dataset.kind=sinth: unknown variant `sinth`",
+    );
+    check(
+        train("train.epochs=abc"),
+        "--set train.epochs=abc: invalid type: string \"abc\", expected usize",
+    );
+    let synth = |set: &str| {
+        ["synth", "--out", s(&d.join("data")), "--set", set]
+            .map(String::from)
+            .to_vec()
+    };
+    check(synth("fooo=1"), "--set fooo=1: unknown key `fooo`");
+    if let Some(lmo) = bipose_testkit::shared_data("lmo") {
+        let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/synth-lmo");
+        let eval = |set: &str| {
+            [
+                "eval",
+                "--dataset",
+                "lmo",
+                "--root",
+                s(&lmo),
+                "--checkpoint",
+                s(&weights),
+                "--out",
+                s(&d.join("eval")),
+                "--set",
+                set,
+            ]
+            .map(String::from)
+            .to_vec()
+        };
+        check(
+            eval("pose.icp_init=centriod"),
+            "--set pose.icp_init=centriod: unknown variant `centriod`, expected one of `network`, `centroid`, `seeded`",
+        );
+        check(
+            eval("pose.icpp=3"),
+            "--set pose.icpp=3: unknown key `pose.icpp`",
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

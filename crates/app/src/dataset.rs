@@ -273,10 +273,7 @@ pub fn synth_config_from_json(text: &str, path: &Path, sets: &[String]) -> AppRe
     if let Some(inner) = v.get("dataset").and_then(|d| d.get("synth")) {
         v = inner.clone();
     }
-    for s in sets {
-        crate::overrides::apply_set(&mut v, s)?;
-    }
-    parse_synth_value(&v, path, "")
+    crate::overrides::parse_with_sets(v, sets, |v| parse_synth_value(&v, path, ""))
 }
 
 /// Parses and validates a generator config value, rejecting unknown keys (named with `prefix`).

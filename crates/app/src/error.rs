@@ -46,6 +46,15 @@ pub enum AppError {
         /// What is wrong.
         detail: String,
     },
+    /// A command-line `--set key=value` that the config does not accept (an unknown key, a value
+    /// of the wrong type or variant); the config file itself is fine.
+    #[error("--set {assignment}: {detail}")]
+    Set {
+        /// The assignment as given (`key=value`).
+        assignment: String,
+        /// What is wrong (the accepted keys or values when known).
+        detail: String,
+    },
     /// No dataset root was found.
     #[error("dataset `{name}` not found: tried --root ({root}), $BIPOSE_DATA/{name} ({env}), the config's dataset.root ({config})")]
     NoDataset {

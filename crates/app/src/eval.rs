@@ -1179,15 +1179,25 @@ pub fn edit_pose_config(pose: &PoseConfig, sets: &[String]) -> AppResult<PoseCon
         let key = full.split('=').next().unwrap_or_default().to_string();
         let field = key.trim_start_matches("pose.");
         if v["pose"].get(field).is_none() {
-            return Err(AppError::Config {
-                key: format!("--set {key}"),
+            return Err(AppError::Set {
+                assignment: s.to_string(),
                 detail: format!(
-                    "eval can only change the pose step; known keys: {}",
+                    "unknown key `{key}`: eval can only change the pose step; known keys: {}",
                     pose_keys(pose).join(", ")
                 ),
             });
         }
         crate::overrides::apply_set(&mut v, &full)?;
+        // Each value is checked as it is applied, so the error names its assignment.
+        serde_json::from_value::<PoseConfig>(v["pose"].clone()).map_err(|e| {
+            crate::overrides::blame_set(
+                &full,
+                AppError::Json {
+                    path: "--set".into(),
+                    detail: e.to_string(),
+                },
+            )
+        })?;
     }
     let out: PoseConfig =
         serde_json::from_value(v["pose"].take()).map_err(|e| AppError::Config {

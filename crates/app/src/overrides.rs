@@ -72,6 +72,86 @@ pub fn apply_set(root: &mut Value, assignment: &str) -> AppResult<()> {
     Ok(())
 }
 
+/// Applies the `--set` assignments `sets` to the config value `v` and parses the result with
+/// `parse`. When that fails but `v` alone parses, the error blames the first assignment after
+/// which parsing fails: [`AppError::Set`] names the assignment and says what is wrong with it
+/// (an unknown key, with the keys accepted there, or the parser's message, which lists the
+/// accepted values of an enum), instead of reporting an error in the config file. Range errors
+/// that already name their key ([`AppError::Config`]) come back unchanged.
+pub fn parse_with_sets<T>(
+    v: Value,
+    sets: &[String],
+    parse: impl Fn(Value) -> AppResult<T>,
+) -> AppResult<T> {
+    let mut all = v.clone();
+    for s in sets {
+        apply_set(&mut all, s)?;
+    }
+    let err = match parse(all) {
+        Ok(t) => return Ok(t),
+        Err(e) => e,
+    };
+    if sets.is_empty() || parse(v.clone()).is_err() {
+        return Err(err);
+    }
+    let mut cur = v;
+    for s in sets {
+        apply_set(&mut cur, s)?;
+        if let Err(e) = parse(cur.clone()) {
+            return Err(blame_set(s, e));
+        }
+    }
+    Err(err)
+}
+
+/// The error of a config that fails to parse once `assignment` is applied, as an error of that
+/// `--set`.
+pub fn blame_set(assignment: &str, e: AppError) -> AppError {
+    let key = assignment.split('=').next().unwrap_or_default().trim();
+    let detail = match e {
+        AppError::Json { detail, .. } => detail,
+        AppError::Config { key: k, detail } if k == "model.overrides" => detail
+            .trim_start_matches("config model.overrides: ")
+            .to_string(),
+        AppError::Config { key: k, detail }
+            if detail == "unknown key" && key.starts_with(k.as_str()) =>
+        {
+            format!("unknown key `{k}`")
+        }
+        other => return other,
+    };
+    AppError::Set {
+        assignment: assignment.trim().to_string(),
+        detail: set_detail(key, &detail),
+    }
+}
+
+/// A parser's message about `--set key=…`, without the position in the internal JSON and with
+/// serde's "unknown field `f`" said as the unknown key of the command line.
+fn set_detail(key: &str, detail: &str) -> String {
+    let mut d = detail.trim().to_string();
+    if let Some(i) = d.rfind(" at line ") {
+        let tail = &d[i + " at line ".len()..];
+        if tail
+            .split(" column ")
+            .all(|n| !n.is_empty() && n.chars().all(|c| c.is_ascii_digit()))
+        {
+            d.truncate(i);
+        }
+    }
+    if let Some(rest) = d.strip_prefix("unknown field `") {
+        if let Some((field, rest)) = rest.split_once('`') {
+            let segs: Vec<&str> = key.split('.').collect();
+            let upto = segs
+                .iter()
+                .position(|s| *s == field)
+                .map_or(key.to_string(), |i| segs[..=i].join("."));
+            return format!("unknown key `{upto}`{rest}");
+        }
+    }
+    d
+}
+
 /// Resolves the `extends` key of a config read from `path`: the named file (relative to
 /// `path`'s folder, itself resolved the same way) is the base, and `v`, without the key, is
 /// deep-merged over it ([`merge_json`]: objects key by key, arrays and other values replaced).
@@ -131,4 +211,87 @@ fn resolve_chain(mut v: Value, path: &Path, chain: &mut Vec<PathBuf>) -> AppResu
     let mut base = resolve_chain(base, &base_path, chain)?;
     merge_json(&mut base, &v);
     Ok(base)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Inner {
+        mode: Mode,
+        n: usize,
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(rename_all = "snake_case")]
+    enum Mode {
+        Centroid,
+        Seeded,
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Outer {
+        inner: Inner,
+    }
+
+    fn parse(v: Value) -> AppResult<Outer> {
+        serde_json::from_value(v).map_err(|e| AppError::Json {
+            path: "cfg.json".into(),
+            detail: e.to_string(),
+        })
+    }
+
+    fn err(sets: &[&str]) -> String {
+        let v = serde_json::json!({"inner": {"mode": "seeded", "n": 3}});
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        parse_with_sets(v, &sets, parse).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_bad_set_is_blamed_with_its_key_and_the_accepted_values() {
+        assert_eq!(
+            err(&["inner.n=4", "inner.mode=centriod"]),
+            "--set inner.mode=centriod: unknown variant `centriod`, expected `centroid` or `seeded`"
+        );
+        assert_eq!(
+            err(&["inner.nn=4"]),
+            "--set inner.nn=4: unknown key `inner.nn`, expected `mode` or `n`"
+        );
+        assert_eq!(
+            err(&["inner.n=abc"]),
+            "--set inner.n=abc: invalid type: string \"abc\", expected usize"
+        );
+        // An error of the file itself stays the file's.
+        let bad = serde_json::json!({"inner": {"mode": "seeded", "n": 3, "x": 1}});
+        let e = parse_with_sets(bad, &["inner.n=4".to_string()], parse).unwrap_err();
+        assert!(
+            e.to_string().starts_with("cfg.json: unknown field `x`"),
+            "{e}"
+        );
+        let ok = serde_json::json!({"inner": {"mode": "seeded", "n": 3}});
+        let o = parse_with_sets(ok, &["inner.mode=centroid".to_string()], parse).unwrap();
+        assert!(matches!(o.inner.mode, Mode::Centroid));
+    }
+
+    #[test]
+    fn set_detail_drops_the_position_in_the_internal_json() {
+        assert_eq!(
+            set_detail(
+                "model.foo",
+                "unknown field `foo`, expected `a` at line 1 column 455"
+            ),
+            "unknown key `model.foo`, expected `a`"
+        );
+        assert_eq!(
+            set_detail("a.b.c", "unknown field `b`, expected `x`"),
+            "unknown key `a.b`, expected `x`"
+        );
+        assert_eq!(set_detail("k", "at line 3 is fine"), "at line 3 is fine");
+    }
 }

@@ -4,7 +4,7 @@
 
 use crate::dataset::{DatasetConfig, DatasetKind};
 use crate::error::{AppError, AppResult};
-use crate::overrides::{apply_set, merge_json, parse_config};
+use crate::overrides::{merge_json, parse_config, parse_with_sets};
 use bipose_model::config::ModelConfig;
 use bipose_tensor::StepSchedule;
 use serde::{Deserialize, Serialize};
@@ -76,10 +76,12 @@ impl RunConfig {
     /// Parses a run config from JSON text read from `path` (its `extends`, if any, resolved
     /// relative to `path`: [`parse_config`]) with `--set` assignments applied, and validates it.
     pub fn from_json(text: &str, path: &Path, sets: &[String]) -> AppResult<Self> {
-        let mut v = parse_config(text, path)?;
-        for s in sets {
-            apply_set(&mut v, s)?;
-        }
+        let v = parse_config(text, path)?;
+        parse_with_sets(v, sets, |v| Self::from_value(v, path))
+    }
+
+    /// Parses and validates a run config value (`--set`s applied) read from `path`.
+    pub fn from_value(v: Value, path: &Path) -> AppResult<Self> {
         if let Some(sv) = v
             .get("dataset")
             .and_then(|d| d.get("synth"))

@@ -24,7 +24,6 @@
 use crate::dataset::{resolve_root, sample_seed, Source};
 use crate::diagnostics::{sample_diagnostics, SampleDiagnostics, ValDiagnostics};
 use crate::error::{AppError, AppResult};
-use crate::overrides::apply_set;
 use crate::run_config::RunConfig;
 use crate::run_dir::{
     load_checkpoint, read_json, write_json, EpochRecord, RunDir, TrainState, BEST, LAST,
@@ -365,15 +364,7 @@ fn resumed_config(opts: &TrainOptions, run: &RunDir) -> AppResult<RunConfig> {
         }
         v["train"]["epochs"] = serde_json::json!(c.train.epochs);
     }
-    for s in &opts.resume_sets {
-        apply_set(&mut v, s)?;
-    }
-    let c: RunConfig = serde_json::from_value(v).map_err(|e| AppError::Json {
-        path: p.clone(),
-        detail: e.to_string(),
-    })?;
-    c.validate()?;
-    Ok(c)
+    crate::overrides::parse_with_sets(v, &opts.resume_sets, |v| RunConfig::from_value(v, &p))
 }
 
 /// The config of a new run (`--config`); the run folder must not hold a run yet.
