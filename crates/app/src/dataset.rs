@@ -861,7 +861,11 @@ impl Source {
                 let t = targets[(mix64(seed ^ index) % targets.len() as u64) as usize];
                 let mut c = cfg.clone();
                 c.seed = cfg.seed ^ mix64(seed);
-                let rf = self.training_frame(&c, models, t, epoch, index)?;
+                let rf = {
+                    let _timed = bipose_tensor::profile::scope("sample: render");
+                    self.training_frame(&c, models, t, epoch, index)?
+                };
+                let _timed = bipose_tensor::profile::scope("sample: crop and points");
                 self.synth_sample(models, t, &rf, index, s)
             }
             Kind::Real { train, augment, .. } => {

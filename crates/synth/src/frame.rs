@@ -47,7 +47,7 @@ use crate::error::SynthError;
 use crate::models::SynthModel;
 use crate::noise::{color_to_rgb8, depth_to_mm};
 use crate::primitives::MeshBuilder;
-use crate::raster::{rasterize_mesh, FrameBuffer};
+use crate::raster::{rasterize_depth_in_rect, rasterize_mesh, FrameBuffer};
 use crate::seed::frame_rng;
 use crate::shading::{shade, Light, Placed};
 use crate::viewpoint::{sample_view, View};
@@ -427,7 +427,8 @@ fn render(
     let full = cfg.camera;
     let mut rng = frame_rng(seed);
     let mut alone = FrameBuffer::for_camera(&full);
-    let mut scratch = FrameBuffer::for_camera(&full);
+    // The occluders' depth during the visibility trials (read at the target's pixels only).
+    let mut trial_depth: Vec<f32> = Vec::new();
     let mut last_visib = 0.0;
     for attempt in 1..=cfg.max_view_attempts {
         let rest = rest_rotation(&mut rng, cfg.view.upright_prob);
@@ -452,7 +453,6 @@ fn render(
         let (w, h) = (cam.width as usize, cam.height as usize);
         if (alone.width(), alone.height()) != (w, h) {
             alone = FrameBuffer::new(w, h);
-            scratch = FrameBuffer::new(w, h);
         }
         alone.clear();
         rasterize_mesh(
@@ -471,6 +471,15 @@ fn render(
         }
         let mut occluders = Vec::new();
         if let Some((lo, hi)) = cfg.visib_range {
+            // The target's pixel rectangle: the trials rasterise the occluders' depth there only.
+            let rect =
+                target_px
+                    .iter()
+                    .fold((usize::MAX, 0, usize::MAX, 0), |(u0, u1, v0, v1), &i| {
+                        let (u, v) = (i % w, i / w);
+                        (u0.min(u), u1.max(u), v0.min(v), v1.max(v))
+                    });
+            trial_depth.resize(w * h, f32::INFINITY);
             let mut scale = 1.0f64;
             let mut found = false;
             for _ in 0..cfg.occluders.tries_per_view {
@@ -484,13 +493,24 @@ fn render(
                     scale,
                     &cam,
                 );
-                scratch.clear();
-                for (k, o) in occ.iter().enumerate() {
-                    rasterize_mesh(&mut scratch, &cam, &o.mesh, &o.pose, k as u16 + 2, cfg.near);
+                for v in rect.2..=rect.3 {
+                    trial_depth[v * w + rect.0..=v * w + rect.1].fill(f32::INFINITY);
+                }
+                for o in &occ {
+                    rasterize_depth_in_rect(
+                        &mut trial_depth,
+                        (w, h),
+                        alone.pixel_centre(),
+                        &cam,
+                        &o.mesh,
+                        &o.pose,
+                        cfg.near,
+                        rect,
+                    );
                 }
                 let hidden = target_px
                     .iter()
-                    .filter(|&&i| scratch.depth[i] < alone.depth[i])
+                    .filter(|&&i| trial_depth[i] < alone.depth[i])
                     .count();
                 let visib = 1.0 - hidden as f64 / target_px.len() as f64;
                 last_visib = visib;

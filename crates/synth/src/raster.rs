@@ -345,6 +345,87 @@ pub fn rasterize_mesh(
     stats
 }
 
+/// The depth that [`rasterize_mesh`] would leave in `fb.depth`, computed only inside the
+/// pixel rectangle `rect = (u_lo, u_hi, v_lo, v_hi)` (inclusive) and written into `depth` (the
+/// frame buffer's `width·height` layout; pixels outside the rectangle are not touched).
+/// Triangles whose bounding box misses the rectangle are skipped before their setup, rows
+/// outside it are skipped, and each row's barycentrics are stepped from the triangle's own first
+/// column exactly as [`rasterize_mesh`] steps them, so every pixel inside gets the same bits.
+/// For tests that read the depth of a known set of pixels only (e.g. which target pixels the
+/// occluders hide).
+///
+/// # Shapes
+/// `depth [height·width]` of `fb`'s size; `rect` inside the image.
+#[allow(clippy::too_many_arguments)]
+pub fn rasterize_depth_in_rect(
+    depth: &mut [f32],
+    (w, h): (usize, usize),
+    pixel_centre: PixelCentre,
+    camera: &CameraIntrinsics,
+    mesh: &Mesh,
+    pose: &ModelToCamera,
+    near: f64,
+    (ru0, ru1, rv0, rv1): (usize, usize, usize, usize),
+) {
+    if depth.len() < w * h || ru0 > ru1 || rv0 > rv1 {
+        return;
+    }
+    let c = pixel_centre.offset();
+    let projected = project_vertices(camera, mesh, pose, [c, c]);
+    let (fu0, fu1, fv0, fv1) = (ru0 as f64, ru1 as f64, rv0 as f64, rv1 as f64);
+    for face in &mesh.faces {
+        let (Some(a), Some(b), Some(c)) = (
+            projected.get(face[0] as usize),
+            projected.get(face[1] as usize),
+            projected.get(face[2] as usize),
+        ) else {
+            continue;
+        };
+        if !(a[2] >= near && b[2] >= near && c[2] >= near) {
+            continue;
+        }
+        // Outside the rectangle (NaN coordinates fall through to the setup, which rejects them).
+        if a[0].max(b[0]).max(c[0]) < fu0
+            || a[0].min(b[0]).min(c[0]) > fu1
+            || a[1].max(b[1]).max(c[1]) < fv0
+            || a[1].min(b[1]).min(c[1]) > fv1
+        {
+            continue;
+        }
+        let Some(s) = setup_triangle([*a, *b, *c], w, h) else {
+            continue;
+        };
+        let (u0, u1, v0, v1) = s.bbox;
+        if u1 < ru0 || u0 > ru1 || v1 < rv0 || v0 > rv1 {
+            continue;
+        }
+        let uf = u0 as f64;
+        let u_end = u1.min(ru1);
+        for v in v0.max(rv0)..=v1.min(rv1) {
+            let vf = v as f64;
+            let mut l0 = s.l[0][0] * uf + s.l[0][1] * vf + s.l[0][2];
+            let mut l1 = s.l[1][0] * uf + s.l[1][1] * vf + s.l[1][2];
+            let mut l2 = s.l[2][0] * uf + s.l[2][1] * vf + s.l[2][2];
+            let mut iz = s.inv_z[0] * uf + s.inv_z[1] * vf + s.inv_z[2];
+            let row = v * w;
+            for u in u0..=u_end {
+                if u >= ru0 && l0 >= -COVER_EPS && l1 >= -COVER_EPS && l2 >= -COVER_EPS && iz > 0.0
+                {
+                    let zf = (1.0 / iz) as f32;
+                    let d = &mut depth[row + u];
+                    if zf < *d {
+                        *d = zf;
+                    }
+                }
+                l0 += s.l[0][0];
+                l1 += s.l[1][0];
+                l2 += s.l[2][0];
+                iz += s.inv_z[0];
+            }
+        }
+    }
+}
+
 /// The camera-frame depth `z` of `mesh` alone at `pose`, for the pixels
 /// `[x0, x0 + width) × [y0, y0 + height)` only (row-major over that region,
 /// `0.0` where the mesh is absent), z-buffered as [`rasterize_mesh`] does: the

@@ -281,3 +281,66 @@ fn square_pixel_sets_follow_the_pixel_centre() {
     assert_eq!(square_pixels(32.25, 24.25, half), ((24, 39), (16, 31)));
     assert_eq!(square_pixels(32.25, 24.25, int), ((25, 40), (17, 32)));
 }
+
+/// The depth-only rectangle rasteriser gives, inside its rectangle, exactly the bits of the
+/// full rasteriser's depth (the occlusion trials of the generator rely on it), and leaves the
+/// pixels outside alone.
+#[test]
+fn depth_in_rect_matches_the_full_rasteriser_bit_for_bit() {
+    use bipose_synth::procedural::procedural_objects;
+    use bipose_synth::raster::rasterize_depth_in_rect;
+    let cam = CameraIntrinsics::linemod();
+    let objs = procedural_objects(3);
+    let rects = [
+        (0, 639, 0, 479),
+        (250, 390, 180, 300),
+        (317, 317, 0, 479),
+        (0, 100, 400, 479),
+    ];
+    let mut checked = 0usize;
+    for (k, o) in objs.iter().enumerate() {
+        let r = Rotation3::from_euler_angles(0.3 * k as f64, -0.7 + 0.2 * k as f64, 1.1);
+        let pose = ModelToCamera::new(
+            *r.matrix(),
+            Vector3::new(0.01 * k as f64 - 0.03, 0.02, 0.45 + 0.05 * k as f64),
+        );
+        for centre in [PixelCentre::Integer, PixelCentre::HalfInteger] {
+            let mut fb = FrameBuffer::for_camera(&cam).with_pixel_centre(centre);
+            rasterize_mesh(&mut fb, &cam, &o.mesh, &pose, 1, 0.05);
+            for rect in rects {
+                let mut d = vec![-1.0f32; fb.depth.len()];
+                for v in rect.2..=rect.3 {
+                    d[v * 640 + rect.0..=v * 640 + rect.1].fill(f32::INFINITY);
+                }
+                rasterize_depth_in_rect(
+                    &mut d,
+                    (640, 480),
+                    centre,
+                    &cam,
+                    &o.mesh,
+                    &pose,
+                    0.05,
+                    rect,
+                );
+                for v in 0..480 {
+                    for u in 0..640 {
+                        let i = v * 640 + u;
+                        let inside =
+                            (rect.0..=rect.1).contains(&u) && (rect.2..=rect.3).contains(&v);
+                        if inside {
+                            assert_eq!(
+                                d[i].to_bits(),
+                                fb.depth[i].to_bits(),
+                                "object {k}, pixel ({u}, {v})"
+                            );
+                            checked += fb.depth[i].is_finite() as usize;
+                        } else {
+                            assert_eq!(d[i], -1.0, "outside the rectangle: ({u}, {v})");
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 10_000, "the objects cover {checked} pixels");
+}

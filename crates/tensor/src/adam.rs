@@ -98,6 +98,7 @@ impl Adam {
     /// One update of every parameter that has a gradient in `grads`, with learning rate `lr`.
     /// `Err` (and no change at all) if a gradient's shape differs from its parameter's.
     pub fn step(&mut self, store: &mut ParamStore, grads: &ParamGrads, lr: f32) -> Result<()> {
+        let _timed = crate::profile::scope("adam step");
         for (id, g) in grads.iter() {
             if id.0 >= store.len() {
                 return Err(TensorError::UnknownParam {

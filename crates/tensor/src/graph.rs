@@ -20,12 +20,13 @@
 
 use std::cell::{Cell, RefCell};
 use std::sync::Arc;
+use std::time::Instant;
 
 use ndarray::{ArrayViewD, Zip};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::{Array, ParamGrads, ParamId, ParamStore, Result, TensorError};
+use crate::{profile, Array, ParamGrads, ParamId, ParamStore, Result, TensorError};
 
 /// Backward rule of one node: receives `∂L/∂output` and the gradient sink.
 pub(crate) type BackFn = Box<dyn Fn(&Array, &mut Sink)>;
@@ -33,6 +34,8 @@ pub(crate) type BackFn = Box<dyn Fn(&Array, &mut Sink)>;
 struct Node {
     value: Arc<Array>,
     back: Option<BackFn>,
+    /// Short op name, for the opt-in timers ([`crate::profile`]).
+    name: &'static str,
     requires_grad: bool,
     param: Option<ParamId>,
 }
@@ -43,6 +46,8 @@ pub struct Graph {
     record: bool,
     training: Cell<bool>,
     rng: RefCell<ChaCha8Rng>,
+    /// When the last node was pushed (only while [`crate::profile`] is on).
+    last_push: Cell<Option<Instant>>,
 }
 
 impl Default for Graph {
@@ -71,6 +76,7 @@ impl Graph {
             record,
             training: Cell::new(false),
             rng: RefCell::new(ChaCha8Rng::seed_from_u64(0)),
+            last_push: Cell::new(profile::is_enabled().then(Instant::now)),
         }
     }
 
@@ -125,10 +131,12 @@ impl Graph {
         } else {
             Arc::new(value.as_standard_layout().into_owned())
         };
+        self.time_push("leaf");
         let mut nodes = self.nodes.borrow_mut();
         nodes.push(Node {
             value,
             back: None,
+            name: "leaf",
             requires_grad: requires_grad && self.record,
             param,
         });
@@ -176,55 +184,90 @@ impl Graph {
     }
 
     /// Pushes an op result. `back` is kept only if some parent requires grad.
-    pub(crate) fn push_op(
+    pub(crate) fn push_op<F: Fn(&Array, &mut Sink) + 'static>(
         &self,
         value: Array,
         parents: &[usize],
-        back: impl Fn(&Array, &mut Sink) + 'static,
+        back: F,
     ) -> Var<'_> {
         let requires = self.needs_grad(parents);
-        self.push_op_boxed(
-            value,
+        self.push_arc(
+            Arc::new(value),
             requires,
             if requires { Some(Box::new(back)) } else { None },
+            profile::op_name_of::<F>(),
         )
     }
 
-    /// Pushes an op result with an already decided backward rule.
+    /// Pushes an op result with an already decided backward rule; `name` labels it for the
+    /// timers.
     pub(crate) fn push_op_boxed(
         &self,
         value: Array,
         requires_grad: bool,
         back: Option<BackFn>,
+        name: &'static str,
     ) -> Var<'_> {
-        self.push_arc(Arc::new(value), requires_grad, back)
+        self.push_arc(Arc::new(value), requires_grad, back, name)
     }
 
     /// Pushes an op result whose value the backward closure shares (e.g. `exp`, `softmax`).
-    pub(crate) fn push_op_arc(
+    pub(crate) fn push_op_arc<F: Fn(&Array, &mut Sink) + 'static>(
+        &self,
+        value: Arc<Array>,
+        parents: &[usize],
+        back: F,
+    ) -> Var<'_> {
+        self.push_op_arc_named(value, parents, back, profile::op_name_of::<F>())
+    }
+
+    /// [`Graph::push_op_arc`] with the timers' label given (for shared helpers, which name the
+    /// op that called them).
+    pub(crate) fn push_op_arc_named(
         &self,
         value: Arc<Array>,
         parents: &[usize],
         back: impl Fn(&Array, &mut Sink) + 'static,
+        name: &'static str,
     ) -> Var<'_> {
         let requires = self.needs_grad(parents);
         self.push_arc(
             value,
             requires,
             if requires { Some(Box::new(back)) } else { None },
+            name,
         )
     }
 
-    fn push_arc(&self, value: Arc<Array>, requires_grad: bool, back: Option<BackFn>) -> Var<'_> {
+    /// Attributes the time since the previous push on this tape to `name` (timers on only).
+    #[inline]
+    fn time_push(&self, name: &'static str) {
+        if profile::is_enabled() {
+            let now = Instant::now();
+            if let Some(t) = self.last_push.replace(Some(now)) {
+                profile::add_op(profile::Phase::Forward, name, (now - t).as_secs_f64());
+            }
+        }
+    }
+
+    fn push_arc(
+        &self,
+        value: Arc<Array>,
+        requires_grad: bool,
+        back: Option<BackFn>,
+        name: &'static str,
+    ) -> Var<'_> {
         let value = if value.is_standard_layout() {
             value
         } else {
             Arc::new(value.as_standard_layout().into_owned())
         };
+        self.time_push(name);
         let mut nodes = self.nodes.borrow_mut();
         nodes.push(Node {
             value,
             back,
+            name,
             requires_grad: requires_grad && self.record,
             param: None,
         });
@@ -266,10 +309,21 @@ impl Graph {
         if nodes[loss.id].requires_grad {
             sink.slots[loss.id] = Some(Array::ones(lv.raw_dim()));
         }
+        let timed = profile::is_enabled();
         for i in (0..n).rev() {
             if let Some(back) = &nodes[i].back {
                 if let Some(grad) = sink.slots[i].take() {
-                    back(&grad, &mut sink);
+                    if timed {
+                        let t = Instant::now();
+                        back(&grad, &mut sink);
+                        profile::add_op(
+                            profile::Phase::Backward,
+                            nodes[i].name,
+                            t.elapsed().as_secs_f64(),
+                        );
+                    } else {
+                        back(&grad, &mut sink);
+                    }
                 }
             }
         }

@@ -26,6 +26,7 @@ pub mod malloc;
 pub mod ops;
 pub mod par;
 pub mod param_grads;
+pub mod profile;
 pub mod safetensors_io;
 pub mod schedule;
 pub mod store;

@@ -239,6 +239,18 @@ pub fn gemm_serial(
     );
 }
 
+/// The timers' key of a product: its shape and which operands are transposed views.
+fn shape_of(a: &ArrayView2<f32>, b: &ArrayView2<f32>) -> crate::profile::GemmShape {
+    let transposed = |v: &ArrayView2<f32>| v.strides()[0] == 1 && v.strides()[1] != 1;
+    crate::profile::GemmShape {
+        m: a.dim().0,
+        k: a.dim().1,
+        n: b.dim().1,
+        ta: transposed(a),
+        tb: transposed(b),
+    }
+}
+
 /// One product on `kernel` (already clamped to the CPU): on this thread only when `serial`,
 /// else split across the rayon threads as [`threads_for`] decides.
 #[allow(clippy::too_many_arguments)]
@@ -253,6 +265,7 @@ fn run_kernel(
     serial: bool,
 ) {
     let (m, n, k) = check(&a, &b, c.dim(), epi);
+    let timer = crate::profile::is_enabled().then(|| (shape_of(&a, &b), std::time::Instant::now()));
     match kernel {
         Kernel::Fallback if serial => fallback::serial(alpha, a, b, beta, c, epi),
         Kernel::Fallback => fallback::gemm(alpha, a, b, beta, c, epi),
@@ -276,6 +289,9 @@ fn run_kernel(
                 )
             }
         }
+    }
+    if let Some((shape, t)) = timer {
+        crate::profile::add_gemm(shape, t.elapsed().as_secs_f64());
     }
 }
 
@@ -314,7 +330,8 @@ pub fn gemm_new(
 ) -> Array2<f32> {
     let (m, n) = (a.dim().0, b.dim().1);
     let (_, _, k) = check(&a, &b, (m, n), epi);
-    match Kernel::current() {
+    let timer = crate::profile::is_enabled().then(|| (shape_of(&a, &b), std::time::Instant::now()));
+    let c = match Kernel::current() {
         Kernel::Fallback => {
             let mut c = Array2::zeros((m, n));
             fallback::gemm(alpha, a, b, 0.0, c.view_mut(), epi);
@@ -348,7 +365,11 @@ pub fn gemm_new(
                 c.assume_init()
             }
         }
+    };
+    if let Some((shape, t)) = timer {
+        crate::profile::add_gemm(shape, t.elapsed().as_secs_f64());
     }
+    c
 }
 
 /// Shape check shared by the entry points; returns `(m, n, k)`.

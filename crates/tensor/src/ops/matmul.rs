@@ -436,22 +436,28 @@ fn bias_vec(bv: &Array) -> Vec<f32> {
 /// backward rule `back` receives `∂L/∂(pre-activation)`: the upstream gradient itself, or masked
 /// by `y > 0` when `relu` (equivalent to the pre-activation being positive). No rule is stored
 /// when no parent needs a gradient.
-fn push_linear<'g>(
+fn push_linear<'g, F: Fn(&Array, &mut Sink) + 'static>(
     graph: &'g crate::Graph,
     y: Array,
     parents: &[usize],
     relu: bool,
-    back: impl Fn(&Array, &mut Sink) + 'static,
+    back: F,
 ) -> Var<'g> {
+    let name = crate::profile::op_name_of::<F>();
     if !graph.needs_grad(parents) {
-        return graph.push_op_boxed(y, false, None);
+        return graph.push_op_boxed(y, false, None, name);
     }
     let y = Arc::new(y);
     let yv = relu.then(|| Arc::clone(&y));
-    graph.push_op_arc(y, parents, move |g, s| match &yv {
-        Some(yv) => back(&relu_mask(g, yv), s),
-        None => back(g, s),
-    })
+    graph.push_op_arc_named(
+        y,
+        parents,
+        move |g, s| match &yv {
+            Some(yv) => back(&relu_mask(g, yv), s),
+            None => back(g, s),
+        },
+        name,
+    )
 }
 
 /// `g · [y > 0]` elementwise (a new array, every element written once).

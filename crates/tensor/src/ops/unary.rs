@@ -73,22 +73,28 @@ fn gelu_df(x: f32) -> f32 {
 
 impl<'g> Var<'g> {
     /// Elementwise `y = f(x)` with backward `g · df(x, y)`.
-    pub(crate) fn map_unary(
+    pub(crate) fn map_unary<D: Fn(f32, f32) -> f32 + Sync + Send + 'static>(
         &self,
         f: impl Fn(f32) -> f32 + Sync + Send,
-        df: impl Fn(f32, f32) -> f32 + Sync + Send + 'static,
+        df: D,
     ) -> Var<'g> {
+        let name = crate::profile::op_name_of::<D>();
         let x = self.value();
         let y = crate::par::map1(&x, f);
         let id = self.id;
         if !self.g.needs_grad(&[id]) {
-            return self.g.push_op_boxed(y, false, None);
+            return self.g.push_op_boxed(y, false, None, name);
         }
         let out = std::sync::Arc::new(y);
         let yv = std::sync::Arc::clone(&out);
-        self.g.push_op_arc(out, &[id], move |g, s| {
-            s.acc_map3(id, g, &x, &yv, |g, x, y| g * df(x, y));
-        })
+        self.g.push_op_arc_named(
+            out,
+            &[id],
+            move |g, s| {
+                s.acc_map3(id, g, &x, &yv, |g, x, y| g * df(x, y));
+            },
+            name,
+        )
     }
 
     /// `−x`.
