@@ -1452,3 +1452,101 @@ fn set_errors_name_the_assignment_and_the_accepted_values() {
     }
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `infer --object` may be left out with a one-object checkpoint (and `--help` says so); with
+/// several objects the error asks for it. With `--model` the mesh loading is a reported stage,
+/// so the stages add up to about the total.
+#[test]
+fn infer_object_defaults_to_a_single_object_checkpoint_and_reports_every_stage() {
+    let help = ok(&["infer", "--help"]);
+    let object_help: String = help
+        .split("--object <OBJECT>")
+        .nth(1)
+        .unwrap()
+        .split("--model")
+        .next()
+        .unwrap()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    assert!(
+        object_help.contains("may be left out when the checkpoint has only one object"),
+        "{object_help}"
+    );
+    let dir = tmp("infer-one-object");
+    let data = dataset(&dir);
+    let cfg = run_config(&dir, 1);
+    let run_dir = dir.join("run");
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run_dir),
+        "--root",
+        s(&data),
+        "--set",
+        "dataset.objects=[1]",
+        "--set",
+        "train.val_samples=0",
+    ]);
+    let scene = data.join("test/000001");
+    let (rgb, depth, mask, cam) = (
+        scene.join("rgb/000000.png"),
+        scene.join("depth/000000.png"),
+        scene.join("mask_visib/000000_000000.png"),
+        data.join("camera.json"),
+    );
+    let files = [
+        "--rgb",
+        s(&rgb),
+        "--depth",
+        s(&depth),
+        "--mask",
+        s(&mask),
+        "--camera",
+        s(&cam),
+    ];
+    let out = ok(&[&["infer", "--checkpoint", s(&run_dir)], &files[..]].concat());
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["obj_id"].as_u64(), Some(1), "{v}");
+    // With --model: the mesh stage is reported and the stages account for the total.
+    let mesh = data.join("models/obj_000001.ply");
+    let out = ok(&[
+        &["infer", "--checkpoint", s(&run_dir), "--model", s(&mesh)],
+        &files[..],
+    ]
+    .concat());
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let ms = &v["ms"];
+    let stages: f64 = [
+        "checkpoint",
+        "mesh",
+        "load",
+        "preprocess",
+        "model_cache",
+        "network",
+        "pose",
+        "icp",
+    ]
+    .iter()
+    .map(|k| {
+        ms[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("ms.{k} missing: {ms}"))
+    })
+    .sum();
+    let total = ms["total"].as_f64().unwrap();
+    assert!(ms["mesh"].as_f64().unwrap() > 0.0, "{ms}");
+    assert!(
+        stages <= total + 1e-6 && stages >= 0.9 * total,
+        "stages sum to {stages} ms of {total} ms: {ms}"
+    );
+    // A checkpoint of several objects needs --object.
+    let multi = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/synth-lmo");
+    fails_with(
+        &[&["infer", "--checkpoint", s(&multi)], &files[..]].concat(),
+        "has several objects [1, 5, 6, 8, 9, 10, 11, 12]: say which one with --object ID",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -268,8 +268,9 @@ pub struct InferArgs {
     /// folder and frame, YCB-Video video and frame; 0/N for a flat YCB-Video data/ folder).
     #[arg(long, requires = "dataset", value_name = "SCENE/IMAGE")]
     pub instance: Option<String>,
-    /// Object id (required when the checkpoint has several objects).
-    #[arg(long, required_unless_present = "model")]
+    /// Object id, one of the checkpoint's objects; may be left out when the checkpoint has only
+    /// one object (that one is used). With --dataset it also picks the GT instance of the image.
+    #[arg(long)]
     pub object: Option<u32>,
     /// Object mesh in mm (PLY/OBJ) instead of the checkpoint's stored model points; also enables
     /// the fine ICP stage (`pose.icp_points`), which samples the mesh densely.

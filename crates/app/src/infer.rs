@@ -7,7 +7,9 @@
 //! checkpoint, whose stored model points are used, or a mesh in millimetres).
 //! The sample is preprocessed like the training data (`bipose_data::make_sample`), then
 //! [`crate::infer()`] gives the camera-frame pose. Output ([`InferOutput`]): `R` (row-major), `t` in
-//! mm, the quaternion (w, x, y, z), a confidence score and the milliseconds of each stage.
+//! mm, the quaternion (w, x, y, z), a confidence score and the milliseconds of each stage
+//! (reading the checkpoint, loading the mesh, reading the images, preprocessing, the model cache,
+//! the network, the pose step, ICP; `total` is their sum plus the overlay).
 //!
 //! Or, instead of the files, one instance of a dataset (`--dataset NAME --root DIR --instance
 //! SCENE/IMAGE` with `--object`), read through the front door ([`crate::dataset::open_real`]) in
@@ -93,6 +95,11 @@ pub struct InferOptions {
 /// Milliseconds per stage.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
 pub struct StageMs {
+    /// Reading the checkpoint (weights, config, stored model points).
+    pub checkpoint: f64,
+    /// Loading the object's mesh (`--model`, or the dataset's mesh for the fine ICP stage) and
+    /// sampling its model points (0 when the checkpoint's stored points are used alone).
+    pub mesh: f64,
     /// Reading the images.
     pub load: f64,
     /// Crop, points, normals.
@@ -178,6 +185,7 @@ fn bbox_mask(b: [i64; 4], w: u32, h: u32) -> Mask {
 pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
     let t_all = Instant::now();
     let ck = load_checkpoint(&opts.checkpoint)?;
+    let checkpoint_ms = t_all.elapsed().as_secs_f64() * 1e3;
     let net = &ck.net;
     let store = &ck.store;
     let obj_id = match opts.object {
@@ -187,7 +195,8 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             return Err(AppError::Input {
                 what: "--object".into(),
                 detail: format!(
-                    "the checkpoint has several objects {:?}: say which one",
+                    "the checkpoint {} has several objects {:?}: say which one with --object ID",
+                    opts.checkpoint.display(),
                     net.cfg.object_ids
                 ),
             });
@@ -200,6 +209,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
         });
     }
     let icp_points = net.cfg.pose.icp_points;
+    let t_mesh = Instant::now();
     let (model, fine_model): (ObjectModel, Option<ObjectModel>) = match &opts.model {
         Some(p) => {
             let mesh = bipose_data::mesh::load_mesh(p, 0.001)?;
@@ -230,6 +240,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             )
         }
     };
+    let mesh_ms = t_mesh.elapsed().as_secs_f64() * 1e3;
     let t0 = Instant::now();
     let (frame, mask, bbox, gt) = load_input(&opts.input, obj_id)?;
     let load_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -321,6 +332,8 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
         candidates: inf.pose_step.num_candidates,
         icp_points,
         ms: StageMs {
+            checkpoint: checkpoint_ms,
+            mesh: mesh_ms,
             load: load_ms,
             preprocess: pre_ms,
             model_cache: cache_ms,
