@@ -1550,3 +1550,70 @@ fn infer_object_defaults_to_a_single_object_checkpoint_and_reports_every_stage()
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `eval --results` with a results file of another dataset: a loud warning with the counts (on
+/// stderr, also after the table), the reason the BOP19 score is skipped on the console, no
+/// masks line; `--split train` on a YCB-Video root is refused; `--out`'s help says that
+/// `--results` writes no results.csv.
+#[test]
+fn eval_results_of_another_dataset_warn_with_the_match_counts() {
+    let help = ok(&["eval", "--help"])
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
+    assert!(help.contains("--results writes no CSV"), "{help}");
+    let (Some(lmo), Some(ycbv), Some(csv)) = (
+        bipose_testkit::shared_data("lmo"),
+        bipose_testkit::shared_data("ycbv"),
+        bipose_testkit::shared_data(
+            "bop-results/cnos-fastsammegapose_ycbv-test_8fe0af14-16e3-431a-83e7-df00e93828a6.csv",
+        ),
+    ) else {
+        return;
+    };
+    let d = tmp("results-mismatch");
+    let (out, err) = ok_with_stderr(&[
+        "eval",
+        "--dataset",
+        "lmo",
+        "--root",
+        s(&lmo),
+        "--results",
+        s(&csv),
+        "--out",
+        s(&d.join("eval")),
+    ]);
+    let warning = "WARNING: 0 of the 4914 estimates in";
+    assert!(err.contains(warning), "{err}");
+    assert!(
+        err.contains("0 of the 1445 scored GT instances have an estimate"),
+        "{err}"
+    );
+    assert!(
+        err.lines().last().unwrap_or("").starts_with(warning),
+        "the warning is repeated after the table: {err}"
+    );
+    assert!(!err.contains("masks:"), "{err}");
+    assert!(
+        out.contains("BOP19 score not computed: ") && out.contains("obj_id 18 is not an object"),
+        "{out}"
+    );
+    assert!(!d.join("eval/results.csv").exists());
+    fails_with(
+        &[
+            "eval",
+            "--dataset",
+            "ycbv",
+            "--root",
+            s(&ycbv),
+            "--split",
+            "train",
+            "--results",
+            s(&csv),
+            "--out",
+            s(&d.join("eval2")),
+        ],
+        "--split: `train`",
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}

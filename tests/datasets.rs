@@ -106,8 +106,12 @@ fn ycbv_original_layout_scores_gt_selects_keyframes_and_trains() {
         );
     }
     assert_eq!(t["data"]["layout"], "ycbv-original");
+    // Results mode uses no masks: the provenance says where the estimates came from.
     assert!(
-        t["data"]["masks"].as_str().unwrap().contains("label"),
+        t["data"]["masks"]
+            .as_str()
+            .unwrap()
+            .contains("the estimates are read from"),
         "{t}"
     );
     // PoseCNN's symmetric set: of the scored classes only 061_foam_brick (21).
@@ -118,7 +122,7 @@ fn ycbv_original_layout_scores_gt_selects_keyframes_and_trains() {
     );
     let md = std::fs::read_to_string(dir.join("all/table.md")).unwrap();
     assert!(
-        md.contains("ADD(-S) AUC") && md.contains("masks: GT label images"),
+        md.contains("ADD(-S) AUC") && md.contains("masks: none (the estimates are read from"),
         "{md}"
     );
     ok(&[
@@ -516,8 +520,11 @@ fn linemod_preprocessed_fixture_from_renders_scores_trains_and_evaluates() {
     );
     assert_eq!(t["data"]["layout"], "densefusion");
     assert!(
-        t["data"]["masks"].as_str().unwrap().contains("SegNet"),
-        "{t}"
+        t["data"]["masks"]
+            .as_str()
+            .unwrap()
+            .contains("the estimates are read from"),
+        "results mode uses no masks: {t}"
     );
     // One epoch of training on the layout, then the checkpoint through eval.
     let cfg = tiny_run_config(
@@ -540,6 +547,10 @@ fn linemod_preprocessed_fixture_from_renders_scores_trains_and_evaluates() {
     ]);
     let t = json(&dir.join("net/table.json"));
     assert_eq!(t["all"]["count"], 4, "{out}");
+    assert!(
+        t["data"]["masks"].as_str().unwrap().contains("SegNet"),
+        "{t}"
+    );
     assert!(dir.join("net/results.csv").is_file());
     // The same render as a BOP root trains through the same door (kind real, split train).
     let cfg = tiny_run_config(

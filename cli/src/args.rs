@@ -190,10 +190,12 @@ pub struct EvalArgs {
     /// Score every GT instance, not only those of test_targets_bop19.json.
     #[arg(long)]
     pub all_instances: bool,
-    /// The split to score.
+    /// The split to score: a split folder of a BOP root (test, val, ...). LineMOD and YCB-Video
+    /// roots in their own layouts score their test list only.
     #[arg(long, default_value = "test")]
     pub split: String,
-    /// Output folder (table.json, table.md, results.csv, curves.png); default eval-<dataset>.
+    /// Output folder (table.json, table.md, instances.json, curves.png, and with --checkpoint
+    /// results.csv, the estimates; --results writes no CSV); default eval-<dataset>.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Score only the first N GT instances.

@@ -106,6 +106,9 @@ fn eval(a: EvalArgs) -> Result<()> {
         rep.table.mean.ad_recall_pct
     );
     print!("{}", rep.bop19_text.as_deref().unwrap_or_default());
+    if let Some(why) = &rep.bop19_skipped {
+        println!("BOP19 score not computed: {why}");
+    }
     if let Some(ms) = rep.ms_per_instance {
         println!("{ms:.1} ms per instance (preprocessing, network, pose step, and ICP when on; one of the parallel workers)");
     }
@@ -123,6 +126,9 @@ fn eval(a: EvalArgs) -> Result<()> {
     }
     for f in &rep.files {
         println!("wrote {}", f.display());
+    }
+    if let Some(w) = &rep.results_warning {
+        eprintln!("{w}");
     }
     Ok(())
 }

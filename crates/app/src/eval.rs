@@ -250,6 +250,9 @@ pub struct EvalReport {
     pub bop19_skipped: Option<String>,
     /// The BOP19 summary line and per-object table as printed ([`bop19_text`]).
     pub bop19_text: Option<String>,
+    /// With `--results`: the warning that few or none of the scored GT instances have an
+    /// estimate in the file (also printed as a status line).
+    pub results_warning: Option<String>,
 }
 
 /// An instance without an estimate and why (checkpoint mode).
@@ -532,15 +535,36 @@ fn run_inner(
             ),
         });
     }
-    let masks = match &opts.data.masks {
-        Some(m) => m.describe(),
-        None => layout_masks(&src, false),
+    if src.layout() != Layout::Bop && opts.split != "test" {
+        return Err(AppError::Input {
+            what: "--split".into(),
+            detail: format!(
+                "`{}`: {} is a {:?} root, whose scored instances are its test list; \
+                 --split picks a split folder of a BOP root only (leave it out here)",
+                opts.split,
+                root.display(),
+                src.layout()
+            ),
+        });
+    }
+    let masks = match (&opts.results, &opts.data.masks) {
+        (Some(csv), _) => format!("none (the estimates are read from {})", csv.display()),
+        (None, Some(m)) => m.describe(),
+        (None, None) => layout_masks(&src, false),
     };
-    progress(&EvalEvent::Status(format!(
-        "{} ({:?} layout); masks: {masks}",
-        root.display(),
-        src.layout()
-    )));
+    progress(&EvalEvent::Status(match &opts.results {
+        Some(csv) => format!(
+            "{} ({:?} layout); estimates from {}",
+            root.display(),
+            src.layout(),
+            csv.display()
+        ),
+        None => format!(
+            "{} ({:?} layout); masks: {masks}",
+            root.display(),
+            src.layout()
+        ),
+    }));
     let (mut insts, used_targets) = select_instances(opts, &src, progress)?;
     std::fs::create_dir_all(&opts.out).map_err(crate::run_dir::io_err(&opts.out))?;
     let mut files = Vec::new();
@@ -560,6 +584,14 @@ fn run_inner(
     let (records, results, obj_ids) = add_scores(&src, &insts, &est.list)?;
     let table = build_table(&records, 0.1);
     let missing = results.iter().filter(|r| r.estimate.is_none()).count();
+    let mut results_warning = None;
+    if let Some(csv) = &opts.results {
+        let line = results_match_line(csv, &root, &insts, &est.list, missing);
+        progress(&EvalEvent::Status(line.clone()));
+        if line.starts_with("WARNING") {
+            results_warning = Some(line);
+        }
+    }
     let keys: Vec<InstanceRef> = insts.iter().map(|i| i.key).collect();
     let bop19 = if src.layout() != Layout::Bop {
         Bop19Step {
@@ -606,7 +638,46 @@ fn run_inner(
         bop19_text: bop19.outcome.as_ref().map(bop19_text),
         bop19: bop19.outcome,
         bop19_skipped: bop19.skipped,
+        results_warning,
     })
+}
+
+/// How many estimates of a results CSV name a scored GT instance (scene, image, object), and how
+/// many scored instances got one: a plain line, or a loud warning when none or fewer than half
+/// of the instances have an estimate (a results file of another dataset, split or layout).
+fn results_match_line(
+    csv: &Path,
+    root: &Path,
+    insts: &[EvalInstance],
+    estimates: &[BopEstimate],
+    missing: usize,
+) -> String {
+    let keys: BTreeSet<(u32, u32, u32)> = insts
+        .iter()
+        .map(|i| (i.key.scene_id, i.key.im_id, i.key.obj_id))
+        .collect();
+    let matched = estimates
+        .iter()
+        .filter(|e| keys.contains(&(e.scene_id, e.im_id, e.obj_id)))
+        .count();
+    let with = insts.len() - missing;
+    let counts = format!(
+        "{matched} of the {} estimates in {} name a scored GT instance (scene, image, object); \
+         {with} of the {} scored GT instances have an estimate",
+        estimates.len(),
+        csv.display(),
+        insts.len()
+    );
+    if with == 0 || 2 * with < insts.len() {
+        format!(
+            "WARNING: {counts}. The results file may be of another dataset, split or layout than \
+             {} (scene ids of BOP roots and of the original LineMOD / YCB-Video layouts differ); \
+             every GT instance without an estimate counts as a failure",
+            root.display()
+        )
+    } else {
+        format!("results: {counts}")
+    }
 }
 
 /// Step 2: the scored GT instances (targets or all, `--object`), announced.
