@@ -78,6 +78,8 @@ pub struct ContinuousSymmetryJson {
 }
 
 /// One entry of `models_info.json` (keyed by object id as a string). Lengths in mm.
+/// DenseFusion's `Linemod_preprocessed/models/models_info.yml` has the same keys without the
+/// symmetries and is read into it as well ([`crate::linemod::LinemodPreprocessed::models_info`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelInfoJson {
     /// Largest distance between two vertices, mm.

@@ -23,6 +23,7 @@ use std::sync::{Arc, Mutex};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use serde::{Deserialize, Serialize};
 
+use crate::bop::json::ModelInfoJson;
 use crate::error::{read_text, DataError};
 use crate::frame::{load_depth_mm, load_mask, load_rgb, Frame, Mask, MaskRule};
 use crate::mesh::load_mesh;
@@ -65,25 +66,6 @@ pub struct LmInfoEntry {
     pub cam_K: [f64; 9],
     /// Depth scale.
     pub depth_scale: f64,
-}
-
-/// One `models_info.yml` entry, mm.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LmModelInfo {
-    /// Diameter, mm.
-    pub diameter: f64,
-    /// Box minimum x, mm.
-    pub min_x: f64,
-    /// Box minimum y, mm.
-    pub min_y: f64,
-    /// Box minimum z, mm.
-    pub min_z: f64,
-    /// Box size x, mm.
-    pub size_x: f64,
-    /// Box size y, mm.
-    pub size_y: f64,
-    /// Box size z, mm.
-    pub size_z: f64,
 }
 
 /// Reads a YAML file into `T` ([`DataError::Yaml`] names the file).
@@ -166,7 +148,7 @@ pub struct LmoInstance {
 #[derive(Debug)]
 pub struct LinemodPreprocessed {
     root: PathBuf,
-    models_info: BTreeMap<u32, LmModelInfo>,
+    models_info: BTreeMap<u32, ModelInfoJson>,
     gt_cache: Mutex<HashMap<u32, Arc<GtYml>>>,
 }
 
@@ -195,8 +177,9 @@ impl LinemodPreprocessed {
         &self.root
     }
 
-    /// `models_info.yml` by object id (mm).
-    pub fn models_info(&self) -> &BTreeMap<u32, LmModelInfo> {
+    /// `models_info.yml` by object id (mm; the BOP `models_info.json` entry, whose symmetry
+    /// keys DenseFusion's file does not have).
+    pub fn models_info(&self) -> &BTreeMap<u32, ModelInfoJson> {
         &self.models_info
     }
 
