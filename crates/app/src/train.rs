@@ -320,6 +320,9 @@ struct Trainer {
     /// Training samples from the start of the run to the end of the last finished epoch.
     samples_total: u64,
     guard: BadStepGuard,
+    /// The next batch's samples, made while the previous step ran: `(epoch, first sample
+    /// index, samples)`.
+    prefetched: Option<(usize, usize, Vec<AppResult<Sample>>)>,
 }
 
 /// How [`Trainer::train_epoch`] ended.
@@ -538,7 +541,17 @@ impl Trainer {
             per_epoch,
             samples_total,
             guard,
+            prefetched: None,
         })
+    }
+
+    /// The samples of the batch that starts at sample `k0` of `epoch` (made on the rayon pool).
+    fn make_batch(&self, epoch: usize, k0: usize, order: &[usize]) -> Vec<AppResult<Sample>> {
+        let (seed, per_epoch) = (self.cfg.train.seed, self.per_epoch);
+        let ks: Vec<usize> = (k0..(k0 + self.batch).min(per_epoch)).collect();
+        ks.par_iter()
+            .map(|&k| self.source.train_sample(seed, epoch, k, per_epoch, order))
+            .collect()
     }
 
     /// Trains epoch `epoch` from `progress_in` (all zero, or where an interrupted invocation
@@ -575,13 +588,13 @@ impl Trainer {
         p: &mut PartialEpoch,
         progress: &mut dyn FnMut(&TrainEvent),
     ) -> AppResult<()> {
-        let (seed, per_epoch) = (self.cfg.train.seed, self.per_epoch);
+        let per_epoch = self.per_epoch;
         let k0 = p.next_sample;
-        let ks: Vec<usize> = (k0..(k0 + self.batch).min(per_epoch)).collect();
-        let made: Vec<AppResult<Sample>> = ks
-            .par_iter()
-            .map(|&k| self.source.train_sample(seed, epoch, k, per_epoch, order))
-            .collect();
+        let n_batch = (k0 + self.batch).min(per_epoch) - k0;
+        let made = match self.prefetched.take() {
+            Some((e, k, made)) if e == epoch && k == k0 => made,
+            _ => self.make_batch(epoch, k0, order),
+        };
         let mut samples = Vec::with_capacity(made.len());
         for m in made {
             match m {
@@ -590,7 +603,7 @@ impl Trainer {
                 Err(e) => return Err(e),
             }
         }
-        p.next_sample += ks.len();
+        p.next_sample += n_batch;
         if samples.is_empty() {
             return Ok(());
         }
@@ -606,7 +619,15 @@ impl Trainer {
                     .map_or(&[], |v| v.as_slice()),
             })
             .collect();
-        let (out, problem) = match train_step(&self.net, &self.store, &items, epoch) {
+        // The next batch is made while this one trains (on another rayon thread when there is
+        // one); a sample depends only on its indices, so the result is the same either way.
+        let k_next = p.next_sample;
+        let (step, next) = rayon::join(
+            || train_step(&self.net, &self.store, &items, epoch),
+            || (k_next < per_epoch).then(|| self.make_batch(epoch, k_next, order)),
+        );
+        self.prefetched = next.map(|made| (epoch, k_next, made));
+        let (out, problem) = match step {
             Ok(out) if out.grads.is_finite() => (Some(out), None),
             Ok(_) => (None, Some("non-finite gradient".to_string())),
             Err(ModelError::Numeric { what, detail }) => {
