@@ -1,16 +1,9 @@
 //! The BOP Challenge 2019 score of `bipose eval`: AR = mean(AR_VSD, AR_MSSD, AR_MSPD), computed
-//! by [`bipose_metrics::bop19`] with the two adapters VSD needs.
-//!
-//! - [`MeshDepthRenderer`]: the synthetic generator's CPU z-buffer
-//!   ([`bipose_synth::raster::rasterize_depth_region`]) as a [`DepthRenderer`]. It renders the
-//!   `models_eval/` meshes (bop_toolkit's `model_type = "eval"`; `models/` for a dataset without
-//!   `models_eval/`, see [`bipose_metrics::bop19::dataset::eval_models_dir`]) in millimetres,
-//!   and only the requested pixel region (the projected bounding box + margin), so a VSD
-//!   render costs the object's pixels, not the image's. Each mesh is read once, when
-//!   the dataset is read, and shared read-only by the rayon workers.
-//! - [`DatasetDepth`]: the test depth images `SPLIT/SCENE/depth/IMAGE.png` × the image's
-//!   `depth_scale` (`scene_camera.json`) in mm, as a [`TestDepth`]; a missing file is
-//!   `Ok(None)`, which makes the evaluation skip VSD and say why.
+//! by [`bipose_metrics::bop19`] on what `bipose-data` reads ([`Bop19Data::read`]), with VSD's
+//! depth renders by [`MeshDepthRenderer`] (the synthetic generator's rasteriser over the
+//! `models_eval/` meshes, bop_toolkit's half-integer pixel centres) and the split's depth
+//! images ([`bipose_metrics::bop19::BopTestDepth`]); a split without depth images gets MSSD
+//! and MSPD, and the outcome says why VSD is missing.
 //!
 //! [`bop_ar`] reads the dataset and scores a list of estimates; `eval` uses the steps
 //! ([`read_bop19`], [`score`]) to restrict the targets to the instances it scores.
@@ -30,159 +23,21 @@
 //! ```
 
 use crate::error::AppResult;
-use bipose_data::frame::load_depth_mm;
-use bipose_data::mesh::ply::read_ply;
-use bipose_data::Mesh;
-use bipose_geom::{CameraIntrinsics, ModelToCamera};
-use bipose_metrics::bop19::{
-    evaluate, Bop19Data, DepthMap, DepthRenderer, MetricOutcome, Outcome, Params, PixelRegion,
-    RenderError, TestDepth, VsdInputs,
-};
+use bipose_metrics::bop19::{evaluate_dataset, Bop19Data, MetricOutcome, Outcome, Params};
 use bipose_metrics::csv::BopEstimate;
-use bipose_synth::raster::{rasterize_depth_region, PixelCentre};
-use std::collections::BTreeMap;
+use bipose_synth::vsd::MeshDepthRenderer;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
-
-/// Near plane of the VSD renders, mm: triangles with a vertex closer are culled (BOP test
-/// poses are hundreds of mm away).
-pub const NEAR_MM: f64 = 1.0;
+use std::path::Path;
 
 /// An AR or recall value as `bipose eval` prints it (4 decimals; `-` for none).
 pub fn fmt_ar(v: Option<f64>) -> String {
     v.map_or_else(|| "-".to_string(), |x| format!("{x:.4}"))
 }
 
-/// The evaluation meshes by object id, in mm (positions and triangles of the PLY files).
-pub type EvalMeshes = BTreeMap<u32, Mesh>;
-
-/// Renders depth (mm) of the evaluation meshes with the CPU rasteriser (see the module doc).
-pub struct MeshDepthRenderer<'a> {
-    meshes: &'a EvalMeshes,
-}
-
-impl<'a> MeshDepthRenderer<'a> {
-    /// A renderer over `meshes` (mm).
-    pub fn new(meshes: &'a EvalMeshes) -> Self {
-        Self { meshes }
-    }
-}
-
-impl DepthRenderer for MeshDepthRenderer<'_> {
-    fn render_depth(
-        &self,
-        obj_id: u32,
-        pose: &ModelToCamera,
-        camera: &CameraIntrinsics,
-        region: PixelRegion,
-    ) -> Result<DepthMap, RenderError> {
-        let mesh = self
-            .meshes
-            .get(&obj_id)
-            .ok_or_else(|| format!("object {obj_id}: no evaluation mesh was loaded"))?;
-        if !region.fits(camera.width, camera.height) {
-            return Err(format!(
-                "region {region:?} is not inside the {}×{} image",
-                camera.width, camera.height
-            )
-            .into());
-        }
-        // The mesh is in mm: the pose's translation (m) goes to mm as well.
-        let pose_mm = ModelToCamera::new(pose.cam_r_model, pose.cam_t_model * 1000.0);
-        let depth = rasterize_depth_region(
-            camera,
-            mesh,
-            &pose_mm,
-            (
-                region.x0 as usize,
-                region.y0 as usize,
-                region.width as usize,
-                region.height as usize,
-            ),
-            NEAR_MM,
-            // bop_toolkit's VSD renders with OpenGL's half-integer pixel centres; so does this,
-            // so that AR_VSD equals the toolkit's.
-            PixelCentre::HalfInteger,
-        );
-        Ok(DepthMap::new(region, depth)?)
-    }
-}
-
-/// The test depth images of a BOP split (see the module doc).
-pub struct DatasetDepth<'a> {
-    root: PathBuf,
-    split: String,
-    data: &'a Bop19Data,
-    first_missing: std::sync::Mutex<Option<PathBuf>>,
-}
-
-impl<'a> DatasetDepth<'a> {
-    /// Depth of `root/split`, scaled by the `depth_scale` of `data`'s images.
-    pub fn new(root: &Path, split: &str, data: &'a Bop19Data) -> Self {
-        Self {
-            root: root.to_path_buf(),
-            split: split.to_string(),
-            data,
-            first_missing: std::sync::Mutex::new(None),
-        }
-    }
-
-    /// The first depth image that was asked for and not found.
-    pub fn first_missing(&self) -> Option<PathBuf> {
-        self.first_missing
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .clone()
-    }
-
-    /// `ROOT/SPLIT/SSSSSS/depth/IIIIII.png`.
-    pub fn path(&self, scene_id: u32, im_id: u32) -> PathBuf {
-        self.root
-            .join(&self.split)
-            .join(format!("{scene_id:06}"))
-            .join("depth")
-            .join(format!("{im_id:06}.png"))
-    }
-}
-
-impl TestDepth for DatasetDepth<'_> {
-    fn test_depth(&self, scene_id: u32, im_id: u32) -> Result<Option<DepthMap>, RenderError> {
-        let path = self.path(scene_id, im_id);
-        if !path.is_file() {
-            self.first_missing
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .get_or_insert(path);
-            return Ok(None);
-        }
-        let scale = self
-            .data
-            .images
-            .get(&(scene_id, im_id))
-            .map_or(1.0, |im| im.depth_scale);
-        let (depth, w, h) = load_depth_mm(&path, scale)?;
-        Ok(Some(DepthMap::full(w, h, depth)?))
-    }
-}
-
-/// Reads what the BOP19 evaluation needs from `root` (targets, GT, cameras, models) and the
-/// evaluation meshes, each PLY once.
-pub fn read_bop19(root: &Path, split: &str) -> AppResult<(Bop19Data, EvalMeshes)> {
-    let mut meshes = EvalMeshes::new();
-    let data = Bop19Data::read(root, split, |obj_id, path| {
-        let ply = read_ply(path).map_err(|e| e.to_string())?;
-        let points = ply.positions.clone();
-        meshes.insert(
-            obj_id,
-            Mesh {
-                positions: ply.positions,
-                faces: ply.faces,
-                ..Mesh::default()
-            },
-        );
-        Ok(points)
-    })?;
-    Ok((data, meshes))
+/// Reads what the BOP19 evaluation needs from `root` (targets, GT, cameras, the evaluation
+/// meshes, each PLY once).
+pub fn read_bop19(root: &Path, split: &str) -> AppResult<Bop19Data> {
+    Ok(Bop19Data::read(root, split)?)
 }
 
 /// Scores `estimates` on `data` (BOP19 with `params`). VSD is computed when `with_vsd`, every
@@ -190,35 +45,15 @@ pub fn read_bop19(root: &Path, split: &str) -> AppResult<(Bop19Data, EvalMeshes)
 /// says why and MSSD / MSPD are still there.
 pub fn score(
     data: &Bop19Data,
-    meshes: &EvalMeshes,
-    root: &Path,
-    split: &str,
     estimates: &[BopEstimate],
     params: &Params,
     with_vsd: bool,
 ) -> AppResult<Outcome> {
-    let renderer = MeshDepthRenderer::new(meshes);
-    let depth = DatasetDepth::new(root, split, data);
-    let flat: Vec<u32> = meshes
-        .iter()
-        .filter(|(_, m)| m.faces.is_empty())
-        .map(|(&o, _)| o)
-        .collect();
-    let vsd = (with_vsd && flat.is_empty()).then_some(VsdInputs {
-        renderer: &renderer,
-        depth: &depth,
-    });
-    let mut out = evaluate(data, estimates, params, vsd)?;
-    if !flat.is_empty() && with_vsd {
-        out.vsd_skipped = Some(format!(
-            "the evaluation meshes of objects {flat:?} have no triangles (VSD renders them)"
-        ));
-    } else if let Some(reason) = &out.vsd_skipped {
-        if let (true, Some(p)) = (reason.starts_with("no test depth"), depth.first_missing()) {
-            out.vsd_skipped = Some(format!("{reason} (expected {})", p.display()));
-        }
-    }
-    Ok(out)
+    let renderer = with_vsd.then(|| MeshDepthRenderer::new(data));
+    let renderer = renderer
+        .as_ref()
+        .map(|r| r as &dyn bipose_metrics::bop19::DepthRenderer);
+    Ok(evaluate_dataset(data, estimates, params, renderer)?)
 }
 
 /// Reads the dataset at `root` and scores `estimates` with BOP19 `params` (VSD when the split
@@ -229,8 +64,8 @@ pub fn bop_ar(
     estimates: &[BopEstimate],
     params: &Params,
 ) -> AppResult<Outcome> {
-    let (data, meshes) = read_bop19(root, split)?;
-    score(&data, &meshes, root, split, estimates, params, true)
+    let data = read_bop19(root, split)?;
+    score(&data, estimates, params, true)
 }
 
 /// The one-line summary: `AR 0.xxxx (VSD 0.xxxx, MSSD 0.xxxx, MSPD 0.xxxx)`.
@@ -297,9 +132,14 @@ pub fn markdown(out: &Outcome) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bipose_data::Mesh;
     use bipose_geom::symmetry::Symmetries;
-    use bipose_metrics::bop19::{EvalObject, GtInstanceMm, ImageGt, PoseMm, Target};
-    use nalgebra::{Matrix3, Vector3};
+    use bipose_geom::{CameraIntrinsics, ModelToCamera};
+    use bipose_metrics::bop19::{
+        DepthRenderer, EvalObject, ImageGt, ImageGtInstance, PixelRegion, Target,
+    };
+    use nalgebra::Vector3;
+    use std::collections::BTreeMap;
 
     /// A 40 mm cube (12 triangles) centred at the origin.
     fn cube() -> Mesh {
@@ -340,70 +180,23 @@ mod tests {
         }
     }
 
-    #[test]
-    fn renders_the_front_face_in_mm_inside_the_region() {
-        let meshes = EvalMeshes::from([(1, cube())]);
-        let r = MeshDepthRenderer::new(&meshes);
-        let pose = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 0.5));
-        let region = PixelRegion {
-            x0: 50,
-            y0: 30,
-            width: 60,
-            height: 60,
-        };
-        let d = r
-            .render_depth(1, &pose, &camera(), region)
-            .expect("renders");
-        assert_eq!(d.region, region);
-        // The front face z = 500 − 20 mm covers |x − 80.3| ≤ 500·20/480 ≈ 20.8 px. Pixel i is
-        // sampled at its centre i + ½ (bop_toolkit's OpenGL convention): columns 59..=100
-        // (i + ½ ∈ [59.47, 101.13]), rows likewise; integer centres would give 60..=101. The
-        // side faces are seen from inside their planes (hidden).
-        assert!((d.at(80, 60) - 480.0).abs() < 1e-3, "{}", d.at(80, 60));
-        assert_eq!(d.at(58, 60), 0.0);
-        assert!(d.at(59, 60) > 0.0);
-        assert!(d.at(100, 60) > 0.0);
-        assert_eq!(d.at(101, 60), 0.0);
-        assert_eq!(d.at(10, 10), 0.0, "outside the region");
-        let covered = d.depth_mm.iter().filter(|&&z| z > 0.0).count();
-        assert_eq!(covered, 42 * 42);
-        assert!(r.render_depth(2, &pose, &camera(), region).is_err());
-        let outside = PixelRegion {
-            x0: 150,
-            y0: 0,
-            width: 20,
-            height: 1,
-        };
-        assert!(r.render_depth(1, &pose, &camera(), outside).is_err());
-    }
-
-    /// The adapters through the evaluation: the GT scores 1 on all three errors, a pose 30 mm
-    /// behind it fails the tight thresholds.
+    /// The renderer and the depth images through the evaluation: the GT scores 1 on all three
+    /// errors, a pose 30 mm behind it fails the tight thresholds.
     #[test]
     fn gt_scores_one_and_a_shift_along_the_axis_less() {
         let dir = std::env::temp_dir().join(format!("bipose-bop-ar-{}", std::process::id()));
         let depth_dir = dir.join("test/000001/depth");
         std::fs::create_dir_all(&depth_dir).expect("dir");
         let cam = camera();
-        let gt = PoseMm::new(Matrix3::identity(), Vector3::new(5.0, -3.0, 500.0));
-        let meshes = EvalMeshes::from([(1, cube())]);
-        let r = MeshDepthRenderer::new(&meshes);
-        let full = r
-            .render_depth(1, &gt.to_pose(), &cam, PixelRegion::full(160, 120))
-            .expect("renders");
-        // The measured depth: the cube in front of a wall at 900 mm, PNG in 0.1 mm units.
-        let png: Vec<u16> = full
-            .depth_mm
-            .iter()
-            .map(|&z| ((if z > 0.0 { z } else { 900.0 }) * 10.0).round() as u16)
-            .collect();
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(160, 120, png)
-            .expect("buffer")
-            .save(depth_dir.join("000000.png"))
-            .expect("png");
-        let k = Matrix3::new(cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0);
-        let obj = EvalObject::new(1, cube().positions, 69.3, Symmetries::default()).expect("ok");
-        let data = Bop19Data {
+        let gt = ModelToCamera::from_bop_mm(
+            &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            &[5.0, -3.0, 500.0],
+        );
+        let mesh = cube();
+        let obj = EvalObject::new(1, mesh.positions.clone(), 69.3, Symmetries::default())
+            .and_then(|o| o.with_faces(mesh.faces.clone()))
+            .expect("ok");
+        let mut data = Bop19Data {
             name: "cube".into(),
             width: 160,
             height: 120,
@@ -413,9 +206,10 @@ mod tests {
                 ImageGt {
                     scene_id: 1,
                     im_id: 0,
-                    k,
+                    k: cam.k(),
                     depth_scale: 0.1,
-                    gts: vec![GtInstanceMm {
+                    depth_path: depth_dir.join("000000.png"),
+                    gts: vec![ImageGtInstance {
                         obj_id: 1,
                         pose: gt,
                         visib_fract: 1.0,
@@ -430,26 +224,45 @@ mod tests {
             }],
             warnings: Vec::new(),
         };
-        let est = |p: PoseMm| BopEstimate {
+        let full = MeshDepthRenderer::new(&data)
+            .render_depth(1, &gt, &cam, PixelRegion::full(160, 120))
+            .expect("renders");
+        // The measured depth: the cube in front of a wall at 900 mm, PNG in 0.1 mm units.
+        let png: Vec<u16> = full
+            .depth_mm
+            .iter()
+            .map(|&z| ((if z > 0.0 { z } else { 900.0 }) * 10.0).round() as u16)
+            .collect();
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(160, 120, png)
+            .expect("buffer")
+            .save(depth_dir.join("000000.png"))
+            .expect("png");
+        let est = |pose: ModelToCamera| BopEstimate {
             scene_id: 1,
             im_id: 0,
             obj_id: 1,
             score: 1.0,
-            pose: p.to_pose(),
+            pose,
             time: -1.0,
         };
         let p = Params::default();
-        let out = score(&data, &meshes, &dir, "test", &[est(gt)], &p, true).expect("ok");
+        let out = score(&data, &[est(gt)], &p, true).expect("ok");
         assert_eq!(out.vsd_skipped, None);
         assert_eq!(out.ar, Some(1.0));
-        let behind = PoseMm::new(gt.r, gt.t_mm + Vector3::new(0.0, 0.0, 30.0));
-        let out = score(&data, &meshes, &dir, "test", &[est(behind)], &p, true).expect("ok");
+        let behind = ModelToCamera::new(
+            gt.cam_r_model,
+            gt.cam_t_model + Vector3::new(0.0, 0.0, 0.03),
+        );
+        let out = score(&data, &[est(behind)], &p, true).expect("ok");
         let v = out.vsd.as_ref().expect("vsd").ar;
         assert!(v < 1.0 && out.mssd.ar < 1.0, "{v} {}", out.mssd.ar);
         assert!(out.ar.expect("ar") < 1.0);
+        // Without VSD: skipped, MSSD / MSPD still there.
+        let out = score(&data, &[est(gt)], &p, false).expect("ok");
+        assert_eq!((out.mssd.ar, out.mspd.ar, out.ar), (1.0, 1.0, None));
         // Without the depth file: VSD skipped with the path, MSSD / MSPD still there.
         std::fs::remove_file(depth_dir.join("000000.png")).expect("rm");
-        let out = score(&data, &meshes, &dir, "test", &[est(gt)], &p, true).expect("ok");
+        let out = score(&data, &[est(gt)], &p, true).expect("ok");
         let why = out.vsd_skipped.as_deref().expect("skipped");
         assert!(
             why.contains("no test depth") && why.contains("test/000001/depth/000000.png"),
@@ -458,6 +271,13 @@ mod tests {
         assert_eq!((out.mssd.ar, out.mspd.ar, out.ar), (1.0, 1.0, None));
         let md = markdown(&out);
         assert!(md.contains("| ALL | 1 | - | 1.0000 | 1.0000 | - |"), "{md}");
+        // A mesh without triangles cannot be rendered: VSD skipped, naming the object.
+        if let Some(o) = data.objects.get_mut(&1) {
+            o.faces.clear();
+        }
+        let out = score(&data, &[est(gt)], &p, true).expect("ok");
+        let why = out.vsd_skipped.as_deref().expect("skipped");
+        assert!(why.contains("objects [1] have no triangles"), "{why}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1048,7 +1048,7 @@ pub fn bop19_step(
                 root.display()
             )));
         }
-        let (mut data, meshes) = bop_ar::read_bop19(root, &opts.split)?;
+        let mut data = bop_ar::read_bop19(root, &opts.split)?;
         let keys: BTreeSet<(u32, u32, u32)> = insts
             .iter()
             .map(|i| (i.scene_id, i.im_id, i.obj_id))
@@ -1067,7 +1067,7 @@ pub fn bop19_step(
             .bop_name()
             .map_or_else(|| data.name.clone(), str::to_string);
         let params = Params::for_dataset(&name);
-        let out = bop_ar::score(&data, &meshes, root, &opts.split, estimates, &params, true)?;
+        let out = bop_ar::score(&data, estimates, &params, true)?;
         Ok(Ok(out))
     })();
     let seconds = t0.elapsed().as_secs_f64();

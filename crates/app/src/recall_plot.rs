@@ -277,8 +277,9 @@ pub fn save_recall_png(path: &Path, out: &Outcome) -> AppResult<()> {
 mod tests {
     use super::*;
     use bipose_geom::symmetry::Symmetries;
+    use bipose_geom::ModelToCamera;
     use bipose_metrics::bop19::{
-        evaluate, Bop19Data, EvalObject, GtInstanceMm, ImageGt, Params, PoseMm, Target,
+        evaluate, Bop19Data, EvalObject, ImageGt, ImageGtInstance, Params, Target,
     };
     use bipose_metrics::csv::BopEstimate;
     use nalgebra::{Matrix3, Vector3};
@@ -291,7 +292,9 @@ mod tests {
                 Vector3::new(s(0), s(1), s(2))
             })
             .collect();
-        let gt = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 600.0));
+        let at_mm =
+            |z: f64| ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, z / 1000.0));
+        let gt = at_mm(600.0);
         let data = Bop19Data {
             name: "cube".into(),
             width: 640,
@@ -307,7 +310,8 @@ mod tests {
                     im_id: 0,
                     k: Matrix3::new(500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0),
                     depth_scale: 1.0,
-                    gts: vec![GtInstanceMm {
+                    depth_path: Default::default(),
+                    gts: vec![ImageGtInstance {
                         obj_id: 1,
                         pose: gt,
                         visib_fract: 1.0,
@@ -327,7 +331,7 @@ mod tests {
             im_id: 0,
             obj_id: 1,
             score: 1.0,
-            pose: PoseMm::new(gt.r, gt.t_mm + Vector3::new(0.0, 0.0, 14.0)).to_pose(),
+            pose: at_mm(614.0),
             time: -1.0,
         };
         evaluate(&data, &[est], &Params::default(), None).expect("ok")

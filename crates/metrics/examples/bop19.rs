@@ -10,7 +10,6 @@
 //!
 //! Prints AR_MSSD, AR_MSPD, the recall at each threshold, per-object ARs and the times.
 
-use bipose_data::mesh::ply::read_ply;
 use bipose_metrics::bop19::{evaluate, Bop19Data, Params};
 use bipose_metrics::csv::read_bop_csv;
 use std::path::PathBuf;
@@ -43,11 +42,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let results = results.ok_or("--results CSV is required")?;
 
     let t0 = Instant::now();
-    let data = Bop19Data::read(&dataset, &split, |_, path| {
-        read_ply(path)
-            .map(|p| p.positions)
-            .map_err(|e| e.to_string())
-    })?;
+    let data = Bop19Data::read(&dataset, &split)?;
     let estimates = read_bop_csv(&results)?;
     let load_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();

@@ -45,13 +45,17 @@ pub enum MetricsError {
         /// Index of the GT instance in the input slice.
         gt_index: usize,
     },
-    /// A BOP dataset file (`models_info.json`, `scene_gt.json`, `test_targets_bop19.json`,
-    /// …) is missing, unreadable or has an invalid field.
+    /// Reading a BOP dataset file failed (`bipose-data`'s reader; the error names the file
+    /// and the field).
+    #[error(transparent)]
+    Data(#[from] bipose_data::DataError),
+    /// The BOP dataset files disagree with each other for the BOP19 evaluation: a target
+    /// whose image or object the GT files lack, a duplicate target, bad evaluation vertices.
     #[error("{path}: field `{field}`: {detail}")]
     Dataset {
         /// The file.
         path: PathBuf,
-        /// The JSON field, e.g. `"10".symmetries_discrete[0]` or `"3"[1].cam_t_m2c`.
+        /// The JSON field, e.g. `[3].obj_id` or `"7"`.
         field: String,
         /// Expected versus got.
         detail: String,

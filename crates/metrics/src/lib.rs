@@ -9,7 +9,8 @@
 //! - [`bop19`]: the BOP Challenge 2019 evaluation (MSSD, MSPD, VSD, AR) as bop_toolkit.
 //!
 //! Units: poses and points in metres; `te` and the CSV translations in millimetres.
-//! Tensor-free: depends on `bipose-geom` only.
+//! Tensor-free: depends on `bipose-geom` and, for the BOP files that [`bop19`] scores on,
+//! `bipose-data`.
 //!
 //! ```
 //! use bipose_metrics::{recall, ycb_auc};

@@ -5,13 +5,22 @@
 //!   AR_MSPD = 0.6067128027681661 (to 1e-9);
 //! - `gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv` (the GT written as results): 1.0 for both.
 //!
-//! Reads `../shared/data/{lmo, bop-results}` next to the repository (the models_eval PLYs
-//! through `bipose_data::mesh::ply`). Skips with a message when they are absent, unless
+//! Reads `../shared/data/{lmo, bop-results}` next to the repository (through `bipose-data`'s
+//! BOP reader, [`Bop19Data::read`]). Skips with a message when they are absent, unless
 //! `BIPOSE_REQUIRE_DATA=1`, which turns the skip into a failure. The LM-O test split has no
-//! depth images, so VSD is not computed here (see `bop19_vsd.rs`).
+//! depth images, so VSD is not computed here (see `bop19_vsd.rs`). It runs in about a second
+//! in release.
+//!
+//! There is no YCB-V counterpart. bop_toolkit's YCB-V values for the MegaPose CSV (AR_MSSD
+//! 0.57756488, AR_MSPD 0.70538443) are over BOP ycbv's 900 test target images, and they need
+//! BOP ycbv's `models_eval/` meshes, its `models_info.json` symmetries and its `scene_gt*.json`
+//! files. `../shared/data/ycbv` has none of these. It is YCB-Video in the original PoseCNN
+//! layout: meta.mat poses in the YCB-V model frame, in metres, for frames 1–20 of video 0049
+//! (BOP ycbv test scene 49). Only frame 1 of those is a BOP target image. The meshes there are
+//! google_16k scans, not BOP's models. So the toolkit's scores cannot be reproduced from that
+//! folder, not even on a subset.
 
-use bipose_data::mesh::ply::read_ply;
-use bipose_metrics::bop19::{evaluate, Bop19Data, Outcome, Params, TestDepth};
+use bipose_metrics::bop19::{evaluate, evaluate_dataset, Bop19Data, Outcome, Params};
 use bipose_metrics::csv::{read_bop_csv, BopEstimate};
 use bipose_metrics::MetricsError;
 use bipose_testkit::{require_paths as require, shared_data_root as shared_data};
@@ -22,12 +31,7 @@ const AR_MSSD_MEGAPOSE: f64 = 0.49411764705882344;
 const AR_MSPD_MEGAPOSE: f64 = 0.6067128027681661;
 
 fn load_dataset(root: &Path) -> Bop19Data {
-    Bop19Data::read(root, "test", |_, path| {
-        read_ply(path)
-            .map(|ply| ply.positions)
-            .map_err(|e| e.to_string())
-    })
-    .unwrap_or_else(|e| panic!("{e}"))
+    Bop19Data::read(root, "test").unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn find_csv(dir: &Path, prefix: &str) -> Option<PathBuf> {
@@ -147,18 +151,8 @@ fn lmo_megapose_matches_bop_toolkit_and_gt_scores_one() {
         other => panic!("expected UnknownResultObject, got {other:?}"),
     }
 
-    // A depth source without depth: MSSD/MSPD only, and the outcome says which image.
-    struct NoDepth;
-    impl TestDepth for NoDepth {
-        fn test_depth(
-            &self,
-            _: u32,
-            _: u32,
-        ) -> Result<Option<bipose_metrics::bop19::DepthMap>, bipose_metrics::bop19::RenderError>
-        {
-            Ok(None)
-        }
-    }
+    // With a renderer, through the dataset's depth images, which LM-O lacks: MSSD/MSPD
+    // only, and the outcome names the first target image and its missing file.
     struct NeverCalled;
     impl bipose_metrics::bop19::DepthRenderer for NeverCalled {
         fn render_depth(
@@ -171,43 +165,14 @@ fn lmo_megapose_matches_bop_toolkit_and_gt_scores_one() {
             Err("not expected".into())
         }
     }
-    let inputs = bipose_metrics::bop19::VsdInputs {
-        renderer: &NeverCalled,
-        depth: &NoDepth,
-    };
-    let out = evaluate(&data, &gt_rows, &Params::default(), Some(inputs)).expect("ok");
+    let out =
+        evaluate_dataset(&data, &gt_rows, &Params::default(), Some(&NeverCalled)).expect("ok");
     assert!(out.vsd.is_none() && out.ar.is_none());
     let reason = out.vsd_skipped.expect("a reason");
     assert!(
-        reason.contains("no test depth for scene 2 image"),
+        reason.starts_with("no test depth for scene 2 image 3 (expected ")
+            && reason.ends_with("lmo/test/000002/depth/000003.png)"),
         "{reason}"
     );
     assert!((out.mssd.ar - 1.0).abs() < 1e-9);
-}
-
-/// The YCB-V MegaPose CSV needs the BOP YCB-V test GT (models_eval, scene_gt, targets),
-/// which `../shared/data` does not hold (`ycbv-original/` has two raw frames only), so this
-/// test is ignored rather than skipped: run it with `--ignored` where `../shared/data/ycbv`
-/// exists (it fails, naming the missing files, where it does not). bop_toolkit's published
-/// values are AR_MSSD 0.57756488, AR_MSPD 0.70538443.
-#[test]
-#[ignore = "needs ../shared/data/ycbv (the BOP YCB-V test GT), which shared/data does not hold"]
-fn ycbv_megapose_when_ycbv_gt_is_available() {
-    let data_dir = shared_data();
-    let ycbv = data_dir.join("ycbv");
-    let results = data_dir.join("bop-results");
-    let csv = find_csv(&results, "cnos-fastsammegapose_ycbv-test_")
-        .unwrap_or_else(|| results.join("cnos-fastsammegapose_ycbv-test_<uuid>.csv"));
-    let needed = [ycbv.join("test_targets_bop19.json"), csv.clone()];
-    let missing: Vec<_> = needed.iter().filter(|p| !p.exists()).collect();
-    assert!(missing.is_empty(), "not found: {missing:?}");
-    let data = load_dataset(&ycbv);
-    let ests = read_bop_csv(&csv).unwrap_or_else(|e| panic!("{e}"));
-    let out = run(&data, &ests);
-    eprintln!(
-        "YCB-V MegaPose: AR_MSSD = {}, AR_MSPD = {}",
-        out.mssd.ar, out.mspd.ar
-    );
-    assert!((out.mssd.ar - 0.57756488).abs() < 1e-8);
-    assert!((out.mspd.ar - 0.70538443).abs() < 1e-8);
 }

@@ -10,12 +10,13 @@ use bipose_geom::symmetry::Symmetries;
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use bipose_metrics::bop19::vsd::vsd_errors;
 use bipose_metrics::bop19::{
-    evaluate, Bop19Data, DepthMap, DepthRenderer, EvalObject, GtInstanceMm, ImageGt, Params,
-    PixelRegion, PoseMm, RenderError, Target, TestDepth, VsdInputs,
+    evaluate, rt_mm, Bop19Data, DepthMap, DepthRenderer, EvalObject, ImageGt, ImageGtInstance,
+    Params, PixelRegion, RenderError, Target, TestDepth, VsdInputs,
 };
 use bipose_metrics::csv::BopEstimate;
 use nalgebra::{Matrix3, Vector3};
 use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
 
 const W: u32 = 640;
 const H: u32 = 480;
@@ -35,22 +36,30 @@ fn camera() -> CameraIntrinsics {
 struct Plates(BTreeMap<u32, f64>);
 
 impl Plates {
-    fn depth_at(&self, a: f64, pose_mm: &PoseMm, cam: &CameraIntrinsics, x: u32, y: u32) -> f32 {
+    fn depth_at(
+        &self,
+        a: f64,
+        pose: &ModelToCamera,
+        cam: &CameraIntrinsics,
+        x: u32,
+        y: u32,
+    ) -> f32 {
+        let (r, t_mm) = rt_mm(pose);
         let d = Vector3::new(
             (x as f64 - cam.cx) / cam.fx,
             (y as f64 - cam.cy) / cam.fy,
             1.0,
         );
-        let n = pose_mm.r.column(2).into_owned();
+        let n = r.column(2).into_owned();
         let denom = n.dot(&d);
         if denom.abs() < 1e-12 {
             return 0.0;
         }
-        let s = n.dot(&pose_mm.t_mm) / denom;
+        let s = n.dot(&t_mm) / denom;
         if s <= 0.0 {
             return 0.0;
         }
-        let m = pose_mm.r.transpose() * (d * s - pose_mm.t_mm);
+        let m = r.transpose() * (d * s - t_mm);
         if m.x.abs() <= a && m.y.abs() <= a {
             s as f32
         } else {
@@ -59,7 +68,7 @@ impl Plates {
     }
 
     /// The whole image, several plates z-buffered, `background` mm elsewhere.
-    fn scene(&self, items: &[(u32, PoseMm)], background: f32) -> Vec<f32> {
+    fn scene(&self, items: &[(u32, ModelToCamera)], background: f32) -> Vec<f32> {
         let cam = camera();
         let mut out = vec![background; (W * H) as usize];
         for (obj, pose) in items {
@@ -101,11 +110,10 @@ impl DepthRenderer for Plates {
         region: PixelRegion,
     ) -> Result<DepthMap, RenderError> {
         let a = *self.0.get(&obj_id).ok_or("unknown object")?;
-        let p = PoseMm::from_pose(pose);
         let mut d = Vec::with_capacity(region.len());
         for y in region.y0..region.y0 + region.height {
             for x in region.x0..region.x0 + region.width {
-                d.push(self.depth_at(a, &p, cam, x, y));
+                d.push(self.depth_at(a, pose, cam, x, y));
             }
         }
         Ok(DepthMap::new(region, d)?)
@@ -124,8 +132,9 @@ impl TestDepth for Depths {
     }
 }
 
-fn facing(x: f64, y: f64, z: f64) -> PoseMm {
-    PoseMm::new(Matrix3::identity(), Vector3::new(x, y, z))
+/// Facing the camera at `(x, y, z)` mm.
+fn facing(x: f64, y: f64, z: f64) -> ModelToCamera {
+    ModelToCamera::new(Matrix3::identity(), Vector3::new(x, y, z) / 1000.0)
 }
 
 fn full(d: Vec<f32>) -> DepthMap {
@@ -180,15 +189,16 @@ fn dataset(images: Vec<ImageGt>) -> Bop19Data {
     }
 }
 
-fn image(im_id: u32, gts: &[(u32, PoseMm)]) -> ImageGt {
+fn image(im_id: u32, gts: &[(u32, ModelToCamera)]) -> ImageGt {
     ImageGt {
         scene_id: 1,
         im_id,
         k: camera().k(),
         depth_scale: 1.0,
+        depth_path: PathBuf::new(),
         gts: gts
             .iter()
-            .map(|&(obj_id, pose)| GtInstanceMm {
+            .map(|&(obj_id, pose)| ImageGtInstance {
                 obj_id,
                 pose,
                 visib_fract: 1.0,
@@ -197,13 +207,13 @@ fn image(im_id: u32, gts: &[(u32, PoseMm)]) -> ImageGt {
     }
 }
 
-fn estimate(im_id: u32, obj_id: u32, pose: &PoseMm) -> BopEstimate {
+fn estimate(im_id: u32, obj_id: u32, pose: &ModelToCamera) -> BopEstimate {
     BopEstimate {
         scene_id: 1,
         im_id,
         obj_id,
         score: 1.0,
-        pose: pose.to_pose(),
+        pose: *pose,
         time: 0.5,
     }
 }
@@ -215,7 +225,7 @@ fn taus() -> Vec<f64> {
 #[test]
 fn gt_poses_give_zero_error_and_recall_one() {
     let r = bipose_geom::rotation::axis_angle(&Vector3::new(1.0, 0.5, 0.0), 0.4);
-    let tilted = PoseMm::new(r, Vector3::new(-60.0, 20.0, 900.0));
+    let tilted = ModelToCamera::new(r, Vector3::new(-0.06, 0.02, 0.9));
     let images = vec![
         image(
             0,
@@ -229,7 +239,7 @@ fn gt_poses_give_zero_error_and_recall_one() {
     let p = plates();
     let mut depths = HashMap::new();
     for im in &images {
-        let items: Vec<(u32, PoseMm)> = im.gts.iter().map(|g| (g.obj_id, g.pose)).collect();
+        let items: Vec<(u32, ModelToCamera)> = im.gts.iter().map(|g| (g.obj_id, g.pose)).collect();
         depths.insert((1, im.im_id), p.scene(&items, 1500.0));
     }
     // Pure function: each GT against itself.

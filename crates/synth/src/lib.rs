@@ -10,6 +10,8 @@
 //! `test_targets_bop19.json`); [`masks::compute_masks`] adds masks and
 //! `scene_gt_info.json` to an existing BOP dataset by the BOP depth rule.
 //! The objects are either BOP meshes or eight procedural ones ([`procedural`]).
+//! [`vsd::MeshDepthRenderer`] is the rasteriser as the BOP19 VSD depth renderer of
+//! `bipose-metrics`.
 //!
 //! # Reproducibility and the training stream
 //! Every frame draws its randomness from its own seed
@@ -59,6 +61,7 @@ pub mod sensor_fit;
 pub mod shading;
 pub mod symmetry_fit;
 pub mod viewpoint;
+pub mod vsd;
 
 pub use config::{ModelSource, SynthConfig};
 pub use dataset::{

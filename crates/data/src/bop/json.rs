@@ -104,8 +104,8 @@ pub struct ModelInfoJson {
     pub symmetries_continuous: Option<Vec<ContinuousSymmetryJson>>,
 }
 
-/// One entry of `test_targets_bop19.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One entry of `test_targets_bop19.json` ([`super::TARGETS_BOP19`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TestTargetJson {
     /// Image id.
     pub im_id: u32,

@@ -32,6 +32,9 @@ use json::{
     CameraJson, ModelInfoJson, SceneCameraEntry, SceneGtEntry, SceneGtInfoEntry, TestTargetJson,
 };
 
+/// The BOP19 targets file at the dataset root.
+pub const TARGETS_BOP19: &str = "test_targets_bop19.json";
+
 /// Reads and deserialises a JSON file ([`DataError::Missing`] when absent,
 /// [`DataError::Json`] when malformed).
 pub fn read_json<T: DeserializeOwned>(path: &Path, what: &str) -> Result<T, DataError> {
@@ -467,13 +470,13 @@ impl BopDataset {
         Ok(out)
     }
 
-    /// `test_targets_bop19.json`, when present.
+    /// [`TARGETS_BOP19`], when present.
     pub fn test_targets(&self) -> Result<Option<Vec<TestTargetJson>>, DataError> {
-        let p = self.root.join("test_targets_bop19.json");
+        let p = self.root.join(TARGETS_BOP19);
         if !p.exists() {
             return Ok(None);
         }
-        read_json(&p, "test_targets_bop19.json").map(Some)
+        read_json(&p, TARGETS_BOP19).map(Some)
     }
 
     /// Path of the colour (or grey) image of `im_id`: `rgb/` or `gray/`, png or jpg.
@@ -515,7 +518,7 @@ impl BopDataset {
             got: "none".into(),
         })?;
         let rgb = self.load_rgb(split, scene_id, im_id)?;
-        let dpath = scene.dir.join("depth").join(format!("{im_id:06}.png"));
+        let dpath = self.depth_path(split, scene_id, im_id);
         let (depth_mm, w, h) = load_depth_mm(&dpath, cam.depth_scale)?;
         if (w, h) != rgb.dimensions() {
             return Err(DataError::ImageFormat {
@@ -529,6 +532,14 @@ impl BopDataset {
             depth_mm,
             CameraIntrinsics::from_k_row_major(&cam.cam_K, w, h),
         )
+    }
+
+    /// `SPLIT/SCENE/depth/IMID.png`, the depth image of `im_id` (uint16, × the image's
+    /// `depth_scale` = mm).
+    pub fn depth_path(&self, split: &str, scene_id: u32, im_id: u32) -> PathBuf {
+        self.scene_dir(split, scene_id)
+            .join("depth")
+            .join(format!("{im_id:06}.png"))
     }
 
     /// The visible-part mask `mask_visib/IMID_GTIDX.png` (non-zero = object).

@@ -1,44 +1,52 @@
-//! The BOP dataset files a BOP19 pose evaluation reads (bop_toolkit `eval_calc_errors.py`
-//! and `eval_calc_scores.py` with `model_type = "eval"`).
+//! What a BOP19 pose evaluation takes from a BOP dataset (bop_toolkit `eval_calc_errors.py`
+//! and `eval_calc_scores.py` with `model_type = "eval"`), built from what `bipose-data` reads.
+//! This module reads no file format itself:
 //!
-//! Under the dataset root (e.g. `…/lmo`):
+//! | file | read by | used for |
+//! |---|---|---|
+//! | `camera.json`, `models/models_info.json` | [`BopDataset::open`] | image `width`, `height`; the symmetry cross-check |
+//! | `models_eval/models_info.json` | [`bipose_data::bop::read_models_info`] | `diameter` (mm), symmetries |
+//! | `models_eval/obj_OBJID.ply` | [`bipose_data::mesh::ply::read_ply`] | the evaluation vertices and triangles (mm) |
+//! | `models/…` | instead of `models_eval/` when that has no `models_info.json` ([`eval_models_dir`]) | |
+//! | `test_targets_bop19.json` | [`BopDataset::test_targets`] | `scene_id`, `im_id`, `obj_id`, `inst_count` |
+//! | `SPLIT/SCENE/scene_{gt,gt_info,camera}.json` | [`BopDataset::scene`] | GT poses ([`ModelToCamera`]), `visib_fract`, `cam_K`, `depth_scale` |
+//! | `SPLIT/SCENE/depth/IMID.png` | [`BopTestDepth`] ([`load_depth_mm`]) | VSD's test depth |
 //!
-//! | file | used for |
-//! |---|---|
-//! | `camera.json` | image `width`, `height` (MSPD's `640 / width` factor, VSD sizes) |
-//! | `models_eval/models_info.json` | `diameter` (mm), `symmetries_discrete`, `symmetries_continuous` |
-//! | `models_eval/obj_OBJID.ply` | the evaluation vertices (mm), read by the caller's loader |
-//! | `models/…` | instead of `models_eval/` when that has no `models_info.json` ([`eval_models_dir`]) |
-//! | `test_targets_bop19.json` | `scene_id`, `im_id`, `obj_id`, `inst_count` |
-//! | `SPLIT/SCENE/scene_gt.json` | GT `cam_R_m2c`, `cam_t_m2c` (mm), `obj_id` per image |
-//! | `SPLIT/SCENE/scene_gt_info.json` | `visib_fract` per GT instance |
-//! | `SPLIT/SCENE/scene_camera.json` | `cam_K` per image, `depth_scale` |
+//! Only the scenes of the target images are read. What this module checks is what the
+//! files must agree on for BOP19 (a target's image and object exist, no duplicate target,
+//! finite evaluation vertices): a [`MetricsError::Dataset`] naming the file and field; a
+//! file that does not read is `bipose-data`'s error ([`MetricsError::Data`]).
 //!
-//! Only the scenes and images named by the targets are read. A models_info entry with
-//! neither symmetry key is an object without symmetries, as in bop_toolkit. Every
-//! problem is a [`MetricsError::Dataset`] naming the file and the field. The PLY reader
-//! lives outside this crate: [`Bop19Data::read`] takes a loader closure (bipose's is
-//! `bipose_data::mesh::ply::read_ply`).
+//! [`evaluate_dataset`] scores estimates on a [`Bop19Data`] with its [`BopTestDepth`] and the
+//! caller's [`DepthRenderer`] (bipose's: `bipose_synth::vsd::MeshDepthRenderer`).
 
-use super::PoseMm;
+use super::evaluate::{evaluate, Outcome, Params, VsdInputs};
+use super::vsd::{DepthMap, DepthRenderer, RenderError, TestDepth};
+use crate::csv::BopEstimate;
 use crate::error::{MetricsError, Result};
+use bipose_data::bop::{known_symmetric_ids, read_models_info, BopDataset};
+use bipose_data::frame::load_depth_mm;
+use bipose_data::mesh::ply::read_ply;
 use bipose_geom::symmetry::Symmetries;
+use bipose_geom::ModelToCamera;
 use nalgebra::{Matrix3, Vector3};
-use serde::de::DeserializeOwned;
-use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
-/// The BOP19 targets file name.
-pub const TARGETS_BOP19: &str = "test_targets_bop19.json";
+pub use bipose_data::bop::json::TestTargetJson as Target;
+pub use bipose_data::bop::TARGETS_BOP19;
 
-/// One object: evaluation vertices, diameter and symmetries, in mm.
+/// One object: evaluation vertices and triangles, diameter and symmetries, in mm.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EvalObject {
     /// BOP object id.
     pub obj_id: u32,
     /// `models_eval` vertices, mm, model frame.
     pub points_mm: Vec<Vector3<f64>>,
+    /// `models_eval` triangles (indices into `points_mm`); empty for a point set, which
+    /// VSD cannot render.
+    pub faces: Vec<[u32; 3]>,
     /// `diameter` of `models_info.json`, mm.
     pub diameter_mm: f64,
     /// Discrete and continuous symmetries (empty for none).
@@ -46,7 +54,8 @@ pub struct EvalObject {
 }
 
 impl EvalObject {
-    /// Checks a non-empty, finite point set and a positive finite diameter.
+    /// Checks a non-empty, finite point set and a positive finite diameter; no triangles
+    /// (see [`EvalObject::with_faces`]).
     pub fn new(
         obj_id: u32,
         points_mm: Vec<Vector3<f64>>,
@@ -79,19 +88,37 @@ impl EvalObject {
         Ok(Self {
             obj_id,
             points_mm,
+            faces: Vec::new(),
             diameter_mm,
             symmetries,
         })
     }
+
+    /// With the mesh's triangles; every index must address a point.
+    pub fn with_faces(mut self, faces: Vec<[u32; 3]>) -> Result<Self> {
+        let n = self.points_mm.len();
+        if let Some((i, f)) = faces
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.iter().any(|&v| v as usize >= n))
+        {
+            return Err(MetricsError::Input {
+                what: format!("object {}", self.obj_id),
+                detail: format!("triangle {i} {f:?} indexes past the {n} points"),
+            });
+        }
+        self.faces = faces;
+        Ok(self)
+    }
 }
 
-/// One GT instance of an image, in file order.
+/// One GT instance of a target image, in `scene_gt.json` order.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GtInstanceMm {
+pub struct ImageGtInstance {
     /// BOP object id.
     pub obj_id: u32,
-    /// The GT pose, t in mm.
-    pub pose: PoseMm,
+    /// The GT pose ([`bipose_data::BopScene::pose`]: `cam_t_m2c / 1000`, metres).
+    pub pose: ModelToCamera,
     /// `visib_fract` of `scene_gt_info.json`.
     pub visib_fract: f64,
 }
@@ -105,35 +132,25 @@ pub struct ImageGt {
     pub im_id: u32,
     /// `cam_K` (3×3).
     pub k: Matrix3<f64>,
-    /// `depth_scale` (depth PNG value × scale = mm); 1 when absent.
+    /// `depth_scale` (depth PNG value × scale = mm).
     pub depth_scale: f64,
+    /// Where its depth image is ([`BopDataset::depth_path`]); it need not exist (the LM-O
+    /// sample has none), [`BopTestDepth`] then says so.
+    pub depth_path: PathBuf,
     /// All GT instances of the image, in file order (indices are bop_toolkit's `gt_id`).
-    pub gts: Vec<GtInstanceMm>,
-}
-
-/// One entry of `test_targets_bop19.json`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, serde::Serialize)]
-pub struct Target {
-    /// BOP scene id.
-    pub scene_id: u32,
-    /// BOP image id.
-    pub im_id: u32,
-    /// BOP object id.
-    pub obj_id: u32,
-    /// Number of instances of the object to find in the image.
-    pub inst_count: u32,
+    pub gts: Vec<ImageGtInstance>,
 }
 
 /// Everything the evaluation needs from a dataset.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bop19Data {
-    /// Dataset name (the root folder's name, e.g. `lmo`).
+    /// Dataset name ([`BopDataset::name`]: the root folder's name, e.g. `lmo`).
     pub name: String,
     /// Image width, px (`camera.json`).
     pub width: u32,
     /// Image height, px.
     pub height: u32,
-    /// Objects by id (all of `models_info.json`).
+    /// Objects by id (all of the evaluation `models_info.json`).
     pub objects: BTreeMap<u32, EvalObject>,
     /// The target images by `(scene_id, im_id)`.
     pub images: BTreeMap<(u32, u32), ImageGt>,
@@ -144,136 +161,12 @@ pub struct Bop19Data {
     pub warnings: Vec<String>,
 }
 
-/// Symmetric object ids of known BOP datasets (bop_toolkit `dataset_params`
-/// `symmetric_obj_ids`), used only to warn when `models_info.json` disagrees.
-pub fn known_symmetric_ids(dataset: &str) -> Option<&'static [u32]> {
-    match dataset {
-        "lm" => Some(&[3, 7, 10, 11]),
-        "lmo" => Some(&[10, 11]),
-        "ycbv" => Some(&[1, 13, 14, 16, 18, 19, 20, 21]),
-        _ => None,
-    }
-}
-
-/// Warnings about the symmetry information of `objects` (see [`Bop19Data::warnings`]).
-fn symmetry_warnings(root: &Path, name: &str, objects: &BTreeMap<u32, EvalObject>) -> Vec<String> {
-    let mut out = Vec::new();
-    let models_info = root.join("models").join("models_info.json");
-    if models_info.exists() {
-        match read_models_info(&models_info) {
-            Ok(info) => {
-                for (id, (_, sym)) in info {
-                    if let Some(o) = objects.get(&id) {
-                        if sym.is_symmetric() != o.symmetries.is_symmetric() {
-                            out.push(format!(
-                                "object {id}: {} {} symmetries but models_eval/models_info.json {}; \
-                                 evaluated with the models_eval entry (as bop_toolkit)",
-                                models_info.display(),
-                                if sym.is_symmetric() { "lists" } else { "has no" },
-                                if o.symmetries.is_symmetric() { "lists some" } else { "has none" },
-                            ));
-                        }
-                    }
-                }
-            }
-            Err(e) => out.push(format!("could not cross-check symmetries: {e}")),
-        }
-    }
-    if let Some(known) = known_symmetric_ids(name) {
-        let have: Vec<u32> = objects
-            .values()
-            .filter(|o| o.symmetries.is_symmetric())
-            .map(|o| o.obj_id)
-            .collect();
-        if have != known {
-            out.push(format!(
-                "dataset {name}: bop_toolkit's symmetric objects are {known:?}, \
-                 models_eval/models_info.json gives symmetries to {have:?}"
-            ));
-        }
-    }
-    out
-}
-
 fn dataset_err(path: &Path, field: impl Into<String>, detail: impl Into<String>) -> MetricsError {
     MetricsError::Dataset {
         path: path.to_path_buf(),
         field: field.into(),
         detail: detail.into(),
     }
-}
-
-fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|source| MetricsError::Io {
-        path: PathBuf::from(path),
-        source,
-    })?;
-    serde_json::from_str(&text).map_err(|e| dataset_err(path, "<json>", e.to_string()))
-}
-
-fn int_key(path: &Path, key: &str) -> Result<u32> {
-    key.parse::<u32>().map_err(|_| {
-        dataset_err(
-            path,
-            format!("key \"{key}\""),
-            "expected a non-negative integer id",
-        )
-    })
-}
-
-fn fixed<const N: usize>(path: &Path, field: String, v: &[f64]) -> Result<[f64; N]> {
-    if v.len() != N || !v.iter().all(|x| x.is_finite()) {
-        return Err(dataset_err(
-            path,
-            field,
-            format!("expected {N} finite numbers, got {v:?}"),
-        ));
-    }
-    let mut out = [0.0; N];
-    out.copy_from_slice(v);
-    Ok(out)
-}
-
-#[derive(Deserialize)]
-struct CameraRaw {
-    width: u32,
-    height: u32,
-}
-
-#[derive(Deserialize)]
-struct ContinuousRaw {
-    axis: Vec<f64>,
-    offset: Vec<f64>,
-}
-
-#[derive(Deserialize)]
-struct ModelInfoRaw {
-    diameter: Option<f64>,
-    #[serde(default)]
-    symmetries_discrete: Option<Vec<Vec<f64>>>,
-    #[serde(default)]
-    symmetries_continuous: Option<Vec<ContinuousRaw>>,
-}
-
-#[derive(Deserialize)]
-#[allow(non_snake_case)]
-struct GtRaw {
-    cam_R_m2c: Vec<f64>,
-    cam_t_m2c: Vec<f64>,
-    obj_id: u32,
-}
-
-#[derive(Deserialize)]
-struct GtInfoRaw {
-    visib_fract: f64,
-}
-
-#[derive(Deserialize)]
-#[allow(non_snake_case)]
-struct SceneCameraRaw {
-    cam_K: Vec<f64>,
-    #[serde(default)]
-    depth_scale: Option<f64>,
 }
 
 /// The folder of the evaluation meshes and their `models_info.json`: `ROOT/models_eval`
@@ -290,48 +183,8 @@ pub fn eval_models_dir(root: &Path) -> PathBuf {
     eval
 }
 
-/// Reads `models_eval/models_info.json` into diameters (mm) and symmetries.
-pub fn read_models_info(path: &Path) -> Result<BTreeMap<u32, (f64, Symmetries)>> {
-    let raw: BTreeMap<String, ModelInfoRaw> = read_json(path)?;
-    let mut out = BTreeMap::new();
-    for (key, m) in raw {
-        let obj_id = int_key(path, &key)?;
-        let diameter = m.diameter.ok_or_else(|| {
-            dataset_err(path, format!("\"{key}\".diameter"), "missing (mm expected)")
-        })?;
-        if !(diameter.is_finite() && diameter > 0.0) {
-            return Err(dataset_err(
-                path,
-                format!("\"{key}\".diameter"),
-                format!("expected a positive number of mm, got {diameter}"),
-            ));
-        }
-        let mut discrete = Vec::new();
-        for (i, d) in m.symmetries_discrete.iter().flatten().enumerate() {
-            discrete.push(fixed::<16>(
-                path,
-                format!("\"{key}\".symmetries_discrete[{i}]"),
-                d,
-            )?);
-        }
-        let mut continuous = Vec::new();
-        for (i, c) in m.symmetries_continuous.iter().flatten().enumerate() {
-            let field = |f: &str| format!("\"{key}\".symmetries_continuous[{i}].{f}");
-            continuous.push((
-                fixed::<3>(path, field("axis"), &c.axis)?,
-                fixed::<3>(path, field("offset"), &c.offset)?,
-            ));
-        }
-        let symmetries = Symmetries::from_bop(&discrete, &continuous)
-            .map_err(|e| dataset_err(path, format!("\"{key}\".symmetries"), e.to_string()))?;
-        out.insert(obj_id, (diameter, symmetries));
-    }
-    Ok(out)
-}
-
-/// Reads a targets file (`test_targets_bop19.json`); duplicates are errors.
-pub fn read_targets(path: &Path) -> Result<Vec<Target>> {
-    let targets: Vec<Target> = read_json(path)?;
+/// Duplicate `(scene_id, im_id, obj_id)` targets are errors.
+fn check_targets(path: &Path, targets: &[Target]) -> Result<()> {
     let mut seen = BTreeMap::new();
     for (i, t) in targets.iter().enumerate() {
         if let Some(j) = seen.insert((t.scene_id, t.im_id, t.obj_id), i) {
@@ -345,43 +198,83 @@ pub fn read_targets(path: &Path) -> Result<Vec<Target>> {
             ));
         }
     }
-    Ok(targets)
+    Ok(())
+}
+
+/// Warnings about the symmetry information of `objects` (see [`Bop19Data::warnings`]):
+/// `models/models_info.json` against the evaluation one, and bop_toolkit's list of the
+/// known datasets ([`known_symmetric_ids`]) against both.
+fn symmetry_warnings(ds: &BopDataset, objects: &BTreeMap<u32, EvalObject>) -> Vec<String> {
+    let mut out = Vec::new();
+    let models_info = ds.root().join("models").join("models_info.json");
+    for (id, info) in ds.models_info() {
+        if let Some(o) = objects.get(id) {
+            let (listed, eval) = (info.symmetries.is_symmetric(), o.symmetries.is_symmetric());
+            if listed != eval {
+                out.push(format!(
+                    "object {id}: {} {} symmetries but models_eval/models_info.json {}; \
+                     evaluated with the models_eval entry (as bop_toolkit)",
+                    models_info.display(),
+                    if listed { "lists" } else { "has no" },
+                    if eval { "lists some" } else { "has none" },
+                ));
+            }
+        }
+    }
+    let name = ds.name();
+    if let Some(known) = known_symmetric_ids(name) {
+        let have: Vec<u32> = objects
+            .values()
+            .filter(|o| o.symmetries.is_symmetric())
+            .map(|o| o.obj_id)
+            .collect();
+        if have != known {
+            out.push(format!(
+                "dataset {name}: bop_toolkit's symmetric objects are {known:?}, \
+                 models_eval/models_info.json gives symmetries to {have:?}"
+            ));
+        }
+    }
+    out
+}
+
+/// The evaluation objects of [`eval_models_dir`]: its `models_info.json` and one PLY each.
+fn read_objects(models_dir: &Path) -> Result<BTreeMap<u32, EvalObject>> {
+    let info_path = models_dir.join("models_info.json");
+    let mut objects = BTreeMap::new();
+    for (obj_id, info) in read_models_info(&info_path)? {
+        let ply_path = models_dir.join(format!("obj_{obj_id:06}.ply"));
+        let ply = read_ply(&ply_path)?;
+        let object = EvalObject::new(obj_id, ply.positions, info.raw.diameter, info.symmetries)
+            .and_then(|o| o.with_faces(ply.faces))
+            .map_err(|e| dataset_err(&ply_path, "vertex", e.to_string()))?;
+        objects.insert(obj_id, object);
+    }
+    Ok(objects)
 }
 
 impl Bop19Data {
-    /// Reads the dataset at `root` (split `test` for BOP19) with the BOP19 targets;
-    /// `load_points(obj_id, ply_path)` returns an object's `models_eval` vertices in mm.
-    pub fn read<F>(root: &Path, split: &str, load_points: F) -> Result<Self>
-    where
-        F: FnMut(u32, &Path) -> std::result::Result<Vec<Vector3<f64>>, String>,
-    {
-        Self::read_with_targets(root, split, TARGETS_BOP19, load_points)
+    /// Opens the BOP dataset at `root` ([`BopDataset::open`]) and reads split `split`
+    /// (`test` for BOP19) with its BOP19 targets: see [`Bop19Data::from_dataset`].
+    pub fn read(root: &Path, split: &str) -> Result<Self> {
+        Self::from_dataset(&BopDataset::open(root)?, split)
     }
 
-    /// [`Bop19Data::read`] with another targets file (relative to `root`).
-    pub fn read_with_targets<F>(
-        root: &Path,
-        split: &str,
-        targets_file: &str,
-        mut load_points: F,
-    ) -> Result<Self>
-    where
-        F: FnMut(u32, &Path) -> std::result::Result<Vec<Vector3<f64>>, String>,
-    {
-        let camera: CameraRaw = read_json(&root.join("camera.json"))?;
+    /// The evaluation's view of `ds`: the evaluation objects, the targets, and the GT and
+    /// camera of every target image of `split` (see the module docs).
+    pub fn from_dataset(ds: &BopDataset, split: &str) -> Result<Self> {
+        let root = ds.root();
         let models_dir = eval_models_dir(root);
+        let objects = read_objects(&models_dir)?;
         let info_path = models_dir.join("models_info.json");
-        let infos = read_models_info(&info_path)?;
-        let mut objects = BTreeMap::new();
-        for (obj_id, (diameter_mm, symmetries)) in infos {
-            let ply = models_dir.join(format!("obj_{obj_id:06}.ply"));
-            let points = load_points(obj_id, &ply).map_err(|e| dataset_err(&ply, "vertex", e))?;
-            let object = EvalObject::new(obj_id, points, diameter_mm, symmetries)
-                .map_err(|e| dataset_err(&ply, "vertex", e.to_string()))?;
-            objects.insert(obj_id, object);
-        }
-        let targets_path = root.join(targets_file);
-        let targets = read_targets(&targets_path)?;
+        let targets_path = root.join(TARGETS_BOP19);
+        let targets = ds.test_targets()?.ok_or_else(|| {
+            MetricsError::Data(bipose_data::DataError::Missing {
+                path: targets_path.clone(),
+                what: "BOP19 targets".into(),
+            })
+        })?;
+        check_targets(&targets_path, &targets)?;
         for (i, t) in targets.iter().enumerate() {
             if !objects.contains_key(&t.obj_id) {
                 return Err(dataset_err(
@@ -400,63 +293,50 @@ impl Bop19Data {
         }
         let mut images = BTreeMap::new();
         for (&scene_id, ims) in &wanted {
-            let dir = root.join(split).join(format!("{scene_id:06}"));
-            let gt_path = dir.join("scene_gt.json");
-            let info_path = dir.join("scene_gt_info.json");
-            let cam_path = dir.join("scene_camera.json");
-            let gt: BTreeMap<String, Vec<GtRaw>> = read_json(&gt_path)?;
-            let info: BTreeMap<String, Vec<GtInfoRaw>> = read_json(&info_path)?;
-            let cams: BTreeMap<String, SceneCameraRaw> = read_json(&cam_path)?;
-            let by_id = |path: &Path, keys: Vec<&String>| -> Result<BTreeMap<u32, String>> {
-                keys.into_iter()
-                    .map(|k| int_key(path, k).map(|id| (id, k.clone())))
-                    .collect()
+            let scene = ds.scene(split, scene_id)?;
+            let missing = |file: &str, im_id: u32| {
+                dataset_err(
+                    &scene.dir.join(file),
+                    format!("\"{im_id}\""),
+                    "no entry for this target image",
+                )
             };
-            let gt_keys = by_id(&gt_path, gt.keys().collect())?;
-            let info_keys = by_id(&info_path, info.keys().collect())?;
-            let cam_keys = by_id(&cam_path, cams.keys().collect())?;
             for &im_id in ims {
-                let missing = |p: &Path| {
-                    dataset_err(p, format!("\"{im_id}\""), "no entry for this target image")
-                };
-                let gk = gt_keys.get(&im_id).ok_or_else(|| missing(&gt_path))?;
-                let ik = info_keys.get(&im_id).ok_or_else(|| missing(&info_path))?;
-                let ck = cam_keys.get(&im_id).ok_or_else(|| missing(&cam_path))?;
-                let (g, inf, c) = (&gt[gk], &info[ik], &cams[ck]);
-                if g.len() != inf.len() {
-                    return Err(dataset_err(
-                        &info_path,
-                        format!("\"{ik}\""),
-                        format!("{} entries, but scene_gt.json has {}", inf.len(), g.len()),
-                    ));
-                }
-                let k = fixed::<9>(&cam_path, format!("\"{ck}\".cam_K"), &c.cam_K)?;
-                let mut gts = Vec::with_capacity(g.len());
-                for (j, (e, vi)) in g.iter().zip(inf).enumerate() {
-                    let r = fixed::<9>(&gt_path, format!("\"{gk}\"[{j}].cam_R_m2c"), &e.cam_R_m2c)?;
-                    let t = fixed::<3>(&gt_path, format!("\"{gk}\"[{j}].cam_t_m2c"), &e.cam_t_m2c)?;
-                    gts.push(GtInstanceMm {
+                let gt = scene
+                    .gt
+                    .get(&im_id)
+                    .ok_or_else(|| missing("scene_gt.json", im_id))?;
+                // `BopScene::read` checked that it is parallel to `scene_gt.json`.
+                let info = scene
+                    .gt_info
+                    .get(&im_id)
+                    .ok_or_else(|| missing("scene_gt_info.json", im_id))?;
+                let cam = scene
+                    .camera
+                    .get(&im_id)
+                    .ok_or_else(|| missing("scene_camera.json", im_id))?;
+                let gts = gt
+                    .iter()
+                    .zip(info)
+                    .map(|(e, vi)| ImageGtInstance {
                         obj_id: e.obj_id,
-                        pose: PoseMm::from_bop(&r, &t),
+                        pose: ModelToCamera::from_bop_mm(&e.cam_R_m2c, &e.cam_t_m2c),
                         visib_fract: vi.visib_fract,
-                    });
-                }
+                    })
+                    .collect();
                 images.insert(
                     (scene_id, im_id),
                     ImageGt {
                         scene_id,
                         im_id,
-                        k: Matrix3::from_row_slice(&k),
-                        depth_scale: c.depth_scale.unwrap_or(1.0),
+                        k: Matrix3::from_row_slice(&cam.cam_K),
+                        depth_scale: cam.depth_scale,
+                        depth_path: ds.depth_path(split, scene_id, im_id),
                         gts,
                     },
                 );
             }
         }
-        let name = root
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
         let mut warnings = Vec::new();
         if !models_dir.ends_with("models_eval") {
             warnings.push(format!(
@@ -466,11 +346,11 @@ impl Bop19Data {
                 models_dir.display()
             ));
         }
-        warnings.extend(symmetry_warnings(root, &name, &objects));
+        warnings.extend(symmetry_warnings(ds, &objects));
         Ok(Self {
-            name,
-            width: camera.width,
-            height: camera.height,
+            name: ds.name().to_string(),
+            width: ds.camera().width,
+            height: ds.camera().height,
             objects,
             images,
             targets,
@@ -488,6 +368,94 @@ impl Bop19Data {
     }
 }
 
+/// The test depth images of a [`Bop19Data`] as VSD's [`TestDepth`]: [`ImageGt::depth_path`]
+/// × the image's `depth_scale`, in mm. A missing file is `Ok(None)`, which makes the
+/// evaluation skip VSD and say why.
+pub struct BopTestDepth<'a> {
+    data: &'a Bop19Data,
+    /// The smallest `(scene_id, im_id)` asked for whose file is missing, and its path.
+    first_missing: Mutex<Option<((u32, u32), PathBuf)>>,
+}
+
+impl<'a> BopTestDepth<'a> {
+    /// The depth images of `data`'s target images.
+    pub fn new(data: &'a Bop19Data) -> Self {
+        Self {
+            data,
+            first_missing: Mutex::new(None),
+        }
+    }
+
+    /// The depth file of the first (by scene, then image) image that was asked for and not
+    /// found: the image the evaluation's `vsd_skipped` names.
+    pub fn first_missing(&self) -> Option<PathBuf> {
+        self.first_missing
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+            .map(|(_, p)| p.clone())
+    }
+}
+
+impl TestDepth for BopTestDepth<'_> {
+    fn test_depth(
+        &self,
+        scene_id: u32,
+        im_id: u32,
+    ) -> std::result::Result<Option<DepthMap>, RenderError> {
+        let im = self
+            .data
+            .images
+            .get(&(scene_id, im_id))
+            .ok_or_else(|| format!("scene {scene_id} image {im_id} is not a target image"))?;
+        if !im.depth_path.is_file() {
+            let mut first = self.first_missing.lock().unwrap_or_else(|p| p.into_inner());
+            if first.as_ref().is_none_or(|(k, _)| (scene_id, im_id) < *k) {
+                *first = Some(((scene_id, im_id), im.depth_path.clone()));
+            }
+            return Ok(None);
+        }
+        let (depth, w, h) = load_depth_mm(&im.depth_path, im.depth_scale)?;
+        Ok(Some(DepthMap::full(w, h, depth)?))
+    }
+}
+
+/// Scores `estimates` on `data` with BOP19 `params` ([`evaluate()`]), VSD with `renderer` and
+/// the dataset's depth images ([`BopTestDepth`]). Without a renderer, when an evaluation mesh
+/// has no triangles, or when a target image has no depth file, the outcome has MSSD and MSPD
+/// only and `vsd_skipped` says why (with the missing file's path).
+pub fn evaluate_dataset(
+    data: &Bop19Data,
+    estimates: &[BopEstimate],
+    params: &Params,
+    renderer: Option<&dyn DepthRenderer>,
+) -> Result<Outcome> {
+    let depth = BopTestDepth::new(data);
+    let flat: Vec<u32> = data
+        .objects
+        .values()
+        .filter(|o| o.faces.is_empty())
+        .map(|o| o.obj_id)
+        .collect();
+    let vsd = renderer
+        .filter(|_| flat.is_empty())
+        .map(|renderer| VsdInputs {
+            renderer,
+            depth: &depth,
+        });
+    let mut out = evaluate(data, estimates, params, vsd)?;
+    if renderer.is_some() && !flat.is_empty() {
+        out.vsd_skipped = Some(format!(
+            "the evaluation meshes of objects {flat:?} have no triangles (VSD renders them)"
+        ));
+    } else if let Some(reason) = &out.vsd_skipped {
+        if let (true, Some(p)) = (reason.starts_with("no test depth"), depth.first_missing()) {
+            out.vsd_skipped = Some(format!("{reason} (expected {})", p.display()));
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -496,6 +464,7 @@ mod tests {
         let d = std::env::temp_dir().join(format!("bipose-bop19-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(d.join("models_eval")).expect("dir");
+        std::fs::create_dir_all(d.join("models")).expect("dir");
         std::fs::create_dir_all(d.join("test/000001")).expect("dir");
         d
     }
@@ -504,13 +473,31 @@ mod tests {
         std::fs::write(d.join(rel), text).expect("write");
     }
 
-    fn tiny(d: &Path, info: &str) {
+    /// A `models_info.json` entry for object 3 with `extra` keys (e.g. symmetries).
+    fn info(extra: &str) -> String {
+        format!(
+            r#"{{"3": {{"diameter": 50.0, "min_x": -1, "min_y": -1, "min_z": -1,
+                "size_x": 2, "size_y": 2, "size_z": 2{extra}}}}}"#
+        )
+    }
+
+    const PLY: &str = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n\
+                       property float y\nproperty float z\nelement face 1\n\
+                       property list uchar int vertex_indices\nend_header\n\
+                       1 2 3\n-1 0 0\n0 -1 0\n3 0 1 2\n";
+
+    /// One object (3), one target image (scene 1, image 0), models_info in both folders.
+    fn tiny(d: &Path, eval_info: &str) {
         write(
             d,
             "camera.json",
-            r#"{"width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240}"#,
+            r#"{"width": 640, "height": 480, "fx": 500, "fy": 500, "cx": 320, "cy": 240,
+                "depth_scale": 1.0}"#,
         );
-        write(d, "models_eval/models_info.json", info);
+        write(d, "models/models_info.json", &info(""));
+        write(d, "models_eval/models_info.json", eval_info);
+        write(d, "models/obj_000003.ply", PLY);
+        write(d, "models_eval/obj_000003.ply", PLY);
         write(
             d,
             TARGETS_BOP19,
@@ -524,7 +511,8 @@ mod tests {
         write(
             d,
             "test/000001/scene_gt_info.json",
-            r#"{"0": [{"visib_fract": 0.5}]}"#,
+            r#"{"0": [{"bbox_obj": [0,0,1,1], "bbox_visib": [0,0,1,1], "px_count_all": 1,
+                "px_count_valid": 1, "px_count_visib": 1, "visib_fract": 0.5}]}"#,
         );
         write(
             d,
@@ -533,41 +521,25 @@ mod tests {
         );
     }
 
-    fn pts(_: u32, _: &Path) -> std::result::Result<Vec<Vector3<f64>>, String> {
-        Ok(vec![Vector3::new(1.0, 2.0, 3.0)])
-    }
-
     /// A dataset with `models/` only (bipose synth output) is read from `models/`, with a
     /// warning; `models_eval/` wins when both exist.
     #[test]
     fn models_dir_falls_back_to_models_with_a_warning() {
         let d = temp_dir("models-only");
-        tiny(&d, r#"{"3": {"diameter": 50.0}}"#);
-        std::fs::create_dir_all(d.join("models")).expect("dir");
-        std::fs::rename(
-            d.join("models_eval/models_info.json"),
-            d.join("models/models_info.json"),
-        )
-        .expect("move");
+        tiny(&d, &info(""));
+        std::fs::remove_dir_all(d.join("models_eval")).expect("rm");
         assert_eq!(eval_models_dir(&d), d.join("models"));
-        let mut seen = Vec::new();
-        let data = Bop19Data::read(&d, "test", |id, p| {
-            seen.push((id, p.to_path_buf()));
-            pts(id, p)
-        })
-        .expect("valid");
-        assert_eq!(seen, vec![(3, d.join("models").join("obj_000003.ply"))]);
+        let data = Bop19Data::read(&d, "test").expect("valid");
+        assert_eq!(data.objects[&3].points_mm[0], Vector3::new(1.0, 2.0, 3.0));
+        assert_eq!(data.objects[&3].faces, vec![[0, 1, 2]]);
         assert_eq!(data.warnings.len(), 1, "{:?}", data.warnings);
         assert!(
             data.warnings[0].contains("no models_eval"),
             "{:?}",
             data.warnings
         );
-        write(
-            &d,
-            "models_eval/models_info.json",
-            r#"{"3": {"diameter": 50.0}}"#,
-        );
+        std::fs::create_dir_all(d.join("models_eval")).expect("dir");
+        write(&d, "models_eval/models_info.json", &info(""));
         assert_eq!(eval_models_dir(&d), d.join("models_eval"));
         let _ = std::fs::remove_dir_all(&d);
     }
@@ -575,77 +547,96 @@ mod tests {
     #[test]
     fn reads_a_tiny_dataset_and_names_bad_fields() {
         let d = temp_dir("ok");
-        tiny(
-            &d,
-            r#"{"3": {"diameter": 50.0, "symmetries_continuous": [{"axis": [0,0,1], "offset": [0,0,0]}]}}"#,
-        );
-        let data = Bop19Data::read(&d, "test", pts).expect("valid");
+        let cont = r#", "symmetries_continuous": [{"axis": [0,0,1], "offset": [0,0,0]}]"#;
+        tiny(&d, &info(cont));
+        write(&d, "models/models_info.json", &info(cont));
+        let data = Bop19Data::read(&d, "test").expect("valid");
         assert_eq!((data.width, data.height), (640, 480));
         assert_eq!(data.symmetric_objects(), vec![3]);
         let im = &data.images[&(1, 0)];
         assert_eq!(im.gts.len(), 1);
-        assert_eq!(im.gts[0].pose.t_mm.z, 800.0);
+        assert_eq!(im.gts[0].pose.cam_t_model.z, 0.8);
+        assert_eq!(im.gts[0].visib_fract, 0.5);
         assert_eq!(im.depth_scale, 0.1);
+        assert_eq!(im.depth_path, d.join("test/000001/depth/000000.png"));
+        assert_eq!(data.objects[&3].diameter_mm, 50.0);
         assert!(data.warnings.is_empty(), "{:?}", data.warnings);
         // models/models_info.json without the symmetry: flagged, models_eval's is used.
-        std::fs::create_dir_all(d.join("models")).expect("dir");
-        write(
-            &d,
-            "models/models_info.json",
-            r#"{"3": {"diameter": 50.0}}"#,
-        );
-        let data = Bop19Data::read(&d, "test", pts).expect("valid");
+        write(&d, "models/models_info.json", &info(""));
+        let data = Bop19Data::read(&d, "test").expect("valid");
         assert_eq!(data.symmetric_objects(), vec![3]);
         assert_eq!(data.warnings.len(), 1);
         assert!(data.warnings[0].contains("object 3"), "{:?}", data.warnings);
-        std::fs::remove_file(d.join("models/models_info.json")).expect("rm");
 
-        // A discrete symmetry with 15 values.
-        tiny(
-            &d,
-            r#"{"3": {"diameter": 50.0, "symmetries_discrete": [[1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0]]}}"#,
-        );
-        let e = Bop19Data::read(&d, "test", pts).expect_err("bad symmetry");
-        assert!(
-            matches!(&e, MetricsError::Dataset { field, .. } if field == "\"3\".symmetries_discrete[0]"),
-            "{e}"
-        );
-        // No diameter.
-        tiny(&d, r#"{"3": {"min_x": 0}}"#);
-        let e = Bop19Data::read(&d, "test", pts)
-            .expect_err("no diameter")
-            .to_string();
-        assert!(
-            e.contains("\"3\".diameter") && e.contains("models_info.json"),
-            "{e}"
-        );
         // A target object missing from models_info.
-        tiny(&d, r#"{"4": {"diameter": 50.0}}"#);
-        let e = Bop19Data::read(&d, "test", pts)
+        tiny(&d, &info("").replace("\"3\"", "\"4\""));
+        write(&d, "models_eval/obj_000004.ply", PLY);
+        let e = Bop19Data::read(&d, "test")
             .expect_err("unknown target object")
             .to_string();
         assert!(
             e.contains("[0].obj_id") && e.contains("test_targets_bop19.json"),
             "{e}"
         );
-        // The loader's failure names the PLY.
-        tiny(&d, r#"{"3": {"diameter": 50.0}}"#);
-        let e = Bop19Data::read(&d, "test", |_, _| Err("truncated".to_string()))
-            .expect_err("loader failed")
+        // A broken PLY: the data crate's error names it.
+        tiny(&d, &info(""));
+        write(&d, "models_eval/obj_000003.ply", "ply\nformat ascii 1.0\n");
+        let e = Bop19Data::read(&d, "test")
+            .expect_err("bad PLY")
             .to_string();
+        assert!(e.contains("models_eval/obj_000003.ply"), "{e}");
+        // A duplicate target.
+        tiny(&d, &info(""));
+        write(
+            &d,
+            TARGETS_BOP19,
+            r#"[{"scene_id": 1, "im_id": 0, "obj_id": 3, "inst_count": 1},
+                {"scene_id": 1, "im_id": 0, "obj_id": 3, "inst_count": 2}]"#,
+        );
+        let e = Bop19Data::read(&d, "test").expect_err("duplicate");
         assert!(
-            e.contains("obj_000003.ply") && e.contains("truncated"),
+            matches!(&e, MetricsError::Dataset { field, .. } if field == "[1]"),
             "{e}"
         );
-        // scene_gt_info shorter than scene_gt.
-        write(&d, "test/000001/scene_gt_info.json", r#"{"0": []}"#);
-        let e = Bop19Data::read(&d, "test", pts)
-            .expect_err("short info")
-            .to_string();
-        assert!(
-            e.contains("scene_gt_info.json") && e.contains("\"0\""),
-            "{e}"
+        // A target image that scene_gt.json lacks.
+        tiny(&d, &info(""));
+        write(
+            &d,
+            TARGETS_BOP19,
+            r#"[{"scene_id": 1, "im_id": 5, "obj_id": 3, "inst_count": 1}]"#,
         );
+        let e = Bop19Data::read(&d, "test")
+            .expect_err("no GT image")
+            .to_string();
+        assert!(e.contains("scene_gt.json") && e.contains("\"5\""), "{e}");
+        // No targets file.
+        tiny(&d, &info(""));
+        std::fs::remove_file(d.join(TARGETS_BOP19)).expect("rm");
+        assert!(matches!(
+            Bop19Data::read(&d, "test"),
+            Err(MetricsError::Data(_))
+        ));
         std::fs::remove_dir_all(&d).expect("cleanup");
+    }
+
+    /// Depth that is not there: `Ok(None)`, the smallest missing image remembered.
+    #[test]
+    fn test_depth_remembers_the_first_missing_image() {
+        let d = temp_dir("depth");
+        tiny(&d, &info(""));
+        let mut data = Bop19Data::read(&d, "test").expect("valid");
+        let mut other = data.images[&(1, 0)].clone();
+        other.im_id = 7;
+        other.depth_path = d.join("test/000001/depth/000007.png");
+        data.images.insert((1, 7), other);
+        let depth = BopTestDepth::new(&data);
+        assert!(depth.test_depth(1, 7).expect("ok").is_none());
+        assert!(depth.test_depth(1, 0).expect("ok").is_none());
+        assert_eq!(
+            depth.first_missing(),
+            Some(d.join("test/000001/depth/000000.png"))
+        );
+        assert!(depth.test_depth(9, 9).is_err());
+        let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -32,10 +32,10 @@ use super::vsd::{
     projected_region, sphere_projections_overlap, vsd_errors, DepthMap, DepthRenderer, PixelRegion,
     TestDepth,
 };
-use super::{np_arange, np_mean, symmetries_mm, PoseMm, SymmetryMm};
+use super::{np_arange, np_mean, rt_mm, symmetries_mm, SymmetryMm};
 use crate::csv::BopEstimate;
 use crate::error::{MetricsError, Result};
-use bipose_geom::CameraIntrinsics;
+use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
@@ -370,7 +370,7 @@ pub fn evaluate(
     let mut errors: Vec<EstErrors> = selected
         .par_iter()
         .map(|&(i, (scene_id, im_id, obj_id))| {
-            let est = PoseMm::from_pose(&estimates[i].pose);
+            let est = &estimates[i].pose;
             let im = &data.images[&(scene_id, im_id)];
             let obj = &data.objects[&obj_id];
             let sym = &syms[&obj_id];
@@ -385,13 +385,13 @@ pub fn evaluate(
                     continue;
                 }
                 out.gt_ids.push(g);
-                let e = if spheres_overlap(&est, &gt.pose, obj.diameter_mm) {
-                    mssd_mm(&est, &gt.pose, &obj.points_mm, sym)
+                let e = if spheres_overlap(est, &gt.pose, obj.diameter_mm) {
+                    mssd_mm(est, &gt.pose, &obj.points_mm, sym)
                 } else {
                     f64::INFINITY
                 };
                 out.mssd.push(e / obj.diameter_mm);
-                let p = mspd_px(&est, &gt.pose, &im.k, &obj.points_mm, sym);
+                let p = mspd_px(est, &gt.pose, &im.k, &obj.points_mm, sym);
                 out.mspd.push(width_factor * p);
             }
             out
@@ -598,37 +598,39 @@ fn compute_vsd(
                 width: w,
                 height: h,
             };
-            let region_of = |obj_id: u32, pose: &PoseMm| match params.vsd_region_margin_px {
+            let region_of = |obj_id: u32, pose: &ModelToCamera| match params.vsd_region_margin_px {
                 Some(m) => projected_region(&data.objects[&obj_id].points_mm, pose, k, w, h, m),
                 None => PixelRegion::full(w, h),
             };
-            let render = |obj_id: u32, pose: &PoseMm| -> Result<DepthMap> {
+            let render = |obj_id: u32, pose: &ModelToCamera| -> Result<DepthMap> {
                 let region = region_of(obj_id, pose);
                 if region.is_empty() {
                     return Ok(DepthMap::empty());
                 }
                 inputs
                     .renderer
-                    .render_depth(obj_id, &pose.to_pose(), &camera, region)
+                    .render_depth(obj_id, pose, &camera, region)
                     .map_err(|e| render_err(obj_id, e))
             };
             let mut gt_cache: HashMap<usize, DepthMap> = HashMap::new();
             let mut out = Vec::with_capacity(ks.len());
             for &kk in ks {
                 let (ei, (_, _, obj_id)) = selected[kk];
-                let est = PoseMm::from_pose(&estimates[ei].pose);
+                let est = &estimates[ei].pose;
+                let t_est_mm = rt_mm(est).1;
                 let diameter = data.objects[&obj_id].diameter_mm;
                 let norm = params.vsd_normalized_by_diameter.then_some(diameter);
                 let mut est_depth: Option<DepthMap> = None;
                 let mut per_gt = Vec::new();
                 for &g in &errors[kk].gt_ids {
                     let gt = &im.gts[g];
-                    if !sphere_projections_overlap(0.5 * diameter, &est.t_mm, &gt.pose.t_mm) {
+                    let t_gt_mm = rt_mm(&gt.pose).1;
+                    if !sphere_projections_overlap(0.5 * diameter, &t_est_mm, &t_gt_mm) {
                         per_gt.push(vec![1.0; n_tau]);
                         continue;
                     }
                     if est_depth.is_none() {
-                        est_depth = Some(render(obj_id, &est)?);
+                        est_depth = Some(render(obj_id, est)?);
                     }
                     if let std::collections::hash_map::Entry::Vacant(slot) = gt_cache.entry(g) {
                         slot.insert(render(obj_id, &gt.pose)?);
@@ -679,21 +681,23 @@ fn compute_vsd(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bop19::{EvalObject, GtInstanceMm, ImageGt, Target};
+    use crate::bop19::{EvalObject, ImageGt, ImageGtInstance, Target};
     use bipose_geom::symmetry::Symmetries;
     use nalgebra::{Matrix3, Vector3};
+    use std::path::PathBuf;
 
-    fn at(x: f64, z: f64) -> PoseMm {
-        PoseMm::new(Matrix3::identity(), Vector3::new(x, 0.0, z))
+    /// At `x`, `z` mm (as BOP files give it).
+    fn at(x: f64, z: f64) -> ModelToCamera {
+        ModelToCamera::from_bop_mm(&[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], &[x, 0.0, z])
     }
 
-    fn est(im_id: u32, obj_id: u32, score: f64, pose: PoseMm) -> BopEstimate {
+    fn est(im_id: u32, obj_id: u32, score: f64, pose: ModelToCamera) -> BopEstimate {
         BopEstimate {
             scene_id: 1,
             im_id,
             obj_id,
             score,
-            pose: pose.to_pose(),
+            pose,
             time: -1.0,
         }
     }
@@ -710,7 +714,7 @@ mod tests {
         let obj =
             |id| EvalObject::new(id, corners.clone(), 100.0, Symmetries::default()).expect("valid");
         let k = Matrix3::new(500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0);
-        let gt = |obj_id, pose, visib_fract| GtInstanceMm {
+        let gt = |obj_id, pose, visib_fract| ImageGtInstance {
             obj_id,
             pose,
             visib_fract,
@@ -720,6 +724,7 @@ mod tests {
             im_id: 0,
             k,
             depth_scale: 1.0,
+            depth_path: PathBuf::new(),
             gts: vec![
                 gt(1, at(0.0, 1000.0), 0.9),
                 gt(2, at(0.0, 600.0), 1.0),

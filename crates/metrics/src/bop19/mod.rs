@@ -11,13 +11,15 @@
 //!   [`TestDepth`] traits the application implements to feed it;
 //! - [`matching`]: valid GT instances, greedy matching under a correctness threshold,
 //!   recall counting (bop_toolkit `pose_matching.match_poses`, `score.calc_recall`);
-//! - [`dataset`]: reading the BOP files the evaluation needs ([`Bop19Data`]);
+//! - [`dataset`]: what the evaluation takes from a BOP dataset ([`Bop19Data`], built from
+//!   what `bipose-data` reads) and its test depth images ([`BopTestDepth`]);
 //! - [`evaluate`](mod@evaluate): [`Params`] in, [`Outcome`] out.
 //!
 //! # Units
-//! As in bop_toolkit: translations, points, depths and distances in **millimetres**
-//! ([`PoseMm`]), projections in pixels. Estimates come in as [`crate::csv::BopEstimate`]
-//! (t in metres inside bipose) and are converted with `t·1000`.
+//! Poses are bipose's [`ModelToCamera`] (t in metres), the GT as `bipose-data` reads it and the
+//! estimates as [`crate::csv::BopEstimate`] hold them. The errors compute as bop_toolkit does,
+//! in **millimetres**: the translations are converted with `t·1000` ([`rt_mm`]); points,
+//! diameters, depths and distances are in mm as in the BOP files, projections in pixels.
 //!
 //! # Symmetries
 //! [`bipose_geom::symmetry::Symmetries::transformations`] is bop_toolkit's
@@ -27,11 +29,12 @@
 //! output to millimetres.
 //!
 //! ```
-//! use bipose_metrics::bop19::{mssd::mssd_mm, PoseMm, SymmetryMm};
+//! use bipose_geom::ModelToCamera;
+//! use bipose_metrics::bop19::{mssd::mssd_mm, SymmetryMm};
 //! use nalgebra::{Matrix3, Vector3};
-//! let pts = [Vector3::new(10.0, 0.0, 0.0), Vector3::new(-10.0, 0.0, 0.0)];
-//! let gt = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 500.0));
-//! let est = PoseMm::new(Matrix3::identity(), Vector3::new(3.0, 4.0, 500.0));
+//! let pts = [Vector3::new(10.0, 0.0, 0.0), Vector3::new(-10.0, 0.0, 0.0)]; // mm
+//! let gt = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 0.5)); // m
+//! let est = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.003, 0.004, 0.5));
 //! // Every vertex moves by the translation error, 5 mm.
 //! assert!((mssd_mm(&est, &gt, &pts, &[SymmetryMm::identity()]) - 5.0).abs() < 1e-12);
 //! ```
@@ -44,7 +47,9 @@ pub mod mssd;
 pub mod visibility;
 pub mod vsd;
 
-pub use dataset::{Bop19Data, EvalObject, GtInstanceMm, ImageGt, Target};
+pub use dataset::{
+    evaluate_dataset, Bop19Data, BopTestDepth, EvalObject, ImageGt, ImageGtInstance, Target,
+};
 pub use evaluate::{
     evaluate, Counts, MetricOutcome, ObjectRecall, Outcome, Params, ThresholdRecall, VsdInputs,
 };
@@ -55,46 +60,10 @@ use bipose_geom::ModelToCamera;
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// A model → camera pose with the translation in millimetres (BOP's unit).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PoseMm {
-    /// Rotation, model → camera.
-    pub r: Matrix3<f64>,
-    /// Translation, mm.
-    pub t_mm: Vector3<f64>,
-}
-
-impl PoseMm {
-    /// From a rotation and a translation in mm.
-    pub fn new(r: Matrix3<f64>, t_mm: Vector3<f64>) -> Self {
-        Self { r, t_mm }
-    }
-
-    /// From BOP's row-major `cam_R_m2c` and `cam_t_m2c` (mm), values kept as written.
-    pub fn from_bop(r_row_major: &[f64; 9], t_mm: &[f64; 3]) -> Self {
-        Self {
-            r: Matrix3::from_row_slice(r_row_major),
-            t_mm: Vector3::new(t_mm[0], t_mm[1], t_mm[2]),
-        }
-    }
-
-    /// From a bipose pose (t in metres): `t·1000`.
-    pub fn from_pose(pose: &ModelToCamera) -> Self {
-        Self {
-            r: pose.cam_r_model,
-            t_mm: pose.cam_t_model * 1000.0,
-        }
-    }
-
-    /// To a bipose pose (t in metres): `t / 1000`.
-    pub fn to_pose(&self) -> ModelToCamera {
-        ModelToCamera::new(self.r, self.t_mm / 1000.0)
-    }
-
-    /// True when every entry is finite.
-    pub fn is_finite(&self) -> bool {
-        self.r.iter().chain(self.t_mm.iter()).all(|v| v.is_finite())
-    }
+/// The rotation and the translation in **millimetres** (`t·1000`) of a bipose pose: the form
+/// the BOP19 errors compute with (BOP's unit; the evaluation vertices are in mm).
+pub fn rt_mm(pose: &ModelToCamera) -> (Matrix3<f64>, Vector3<f64>) {
+    (pose.cam_r_model, pose.cam_t_model * 1000.0)
 }
 
 /// A model → model symmetry `x ↦ r·x + t`, t in millimetres.
@@ -115,13 +84,14 @@ impl SymmetryMm {
         }
     }
 
-    /// The GT pose composed with this symmetry: `R = R_g·r`, `t = R_g·t + t_g`
-    /// (bop_toolkit `R_gt_sym`, `t_gt_sym`).
-    pub fn apply_to(&self, gt: &PoseMm) -> PoseMm {
-        PoseMm {
-            r: gt.r * self.r,
-            t_mm: gt.r * self.t_mm + gt.t_mm,
-        }
+    /// The GT pose `(r_g, t_g_mm)` (t in mm, see [`rt_mm`]) composed with this symmetry:
+    /// `R = R_g·r`, `t = R_g·t + t_g` in mm (bop_toolkit `R_gt_sym`, `t_gt_sym`).
+    pub fn apply_to(
+        &self,
+        r_g: &Matrix3<f64>,
+        t_g_mm: &Vector3<f64>,
+    ) -> (Matrix3<f64>, Vector3<f64>) {
+        (r_g * self.r, r_g * self.t_mm + t_g_mm)
     }
 }
 

@@ -16,7 +16,8 @@
 //! over `S` cannot change). A projection with `p₃ = 0` gives ∞ or NaN, and such a
 //! symmetry never wins; if none gives a finite value the result is ∞.
 
-use super::{PoseMm, SymmetryMm};
+use super::{rt_mm, SymmetryMm};
+use bipose_geom::ModelToCamera;
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 /// `K (R x + t)` divided by its third coordinate.
@@ -25,17 +26,18 @@ fn project(m: &Matrix3<f64>, c: &Vector3<f64>, x: &Vector3<f64>) -> Vector2<f64>
     Vector2::new(p.x / p.z, p.y / p.z)
 }
 
-/// The pixel projections of `points_mm` under `pose` and `k` (bop_toolkit `project_pts`).
+/// The pixel projections of `points_mm` under `pose` (its translation taken in mm,
+/// [`rt_mm`]) and `k` (bop_toolkit `project_pts`).
 ///
 /// # Shapes
 /// `points_mm [n]` → `[n]`.
 pub fn project_points(
     k: &Matrix3<f64>,
-    pose: &PoseMm,
+    pose: &ModelToCamera,
     points_mm: &[Vector3<f64>],
 ) -> Vec<Vector2<f64>> {
-    let m = k * pose.r;
-    let c = k * pose.t_mm;
+    let (r, t) = rt_mm(pose);
+    let (m, c) = (k * r, k * t);
     points_mm.iter().map(|x| project(&m, &c, x)).collect()
 }
 
@@ -47,8 +49,8 @@ pub fn project_points(
 ///
 /// Returns ∞ for empty input or when no symmetry gives a finite maximum.
 pub fn mspd_px(
-    est: &PoseMm,
-    gt: &PoseMm,
+    est: &ModelToCamera,
+    gt: &ModelToCamera,
     k: &Matrix3<f64>,
     points_mm: &[Vector3<f64>],
     symmetries: &[SymmetryMm],
@@ -57,9 +59,10 @@ pub fn mspd_px(
         return f64::INFINITY;
     }
     let proj_est = project_points(k, est, points_mm);
+    let (r_g, t_g) = rt_mm(gt);
     let best2 = super::min_over_symmetries_of_max_sq(symmetries, |s| {
-        let g = s.apply_to(gt);
-        let (m, c) = (k * g.r, k * g.t_mm);
+        let (r, t) = s.apply_to(&r_g, &t_g);
+        let (m, c) = (k * r, k * t);
         points_mm
             .iter()
             .zip(&proj_est)
@@ -77,6 +80,11 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    /// A pose with the translation given in mm.
+    fn pose(r: Matrix3<f64>, t_mm: Vector3<f64>) -> ModelToCamera {
+        ModelToCamera::new(r, t_mm / 1000.0)
+    }
+
     fn k_lmo() -> Matrix3<f64> {
         Matrix3::new(
             572.4114, 0.0, 325.2611, 0.0, 573.57043, 242.04899, 0.0, 0.0, 1.0,
@@ -87,13 +95,13 @@ mod tests {
     fn hand_case_shift_parallel_to_the_image() {
         // Shifting by 2 mm in x at depth 1000 mm moves every projection by fx·2/1000 px.
         let pts = [Vector3::new(0.0, 0.0, 0.0), Vector3::new(10.0, 20.0, 0.0)];
-        let gt = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 1000.0));
-        let est = PoseMm::new(Matrix3::identity(), Vector3::new(2.0, 0.0, 1000.0));
+        let gt = pose(Matrix3::identity(), Vector3::new(0.0, 0.0, 1000.0));
+        let est = pose(Matrix3::identity(), Vector3::new(2.0, 0.0, 1000.0));
         let e = mspd_px(&est, &gt, &k_lmo(), &pts, &[SymmetryMm::identity()]);
         assert!((e - 572.4114 * 2.0 / 1000.0).abs() < 1e-9, "{e}");
         assert!(mspd_px(&est, &gt, &k_lmo(), &[], &[SymmetryMm::identity()]).is_infinite());
         // A point at the camera centre projects to 0/0: no finite maximum, ∞.
-        let centre = PoseMm::new(Matrix3::identity(), Vector3::zeros());
+        let centre = pose(Matrix3::identity(), Vector3::zeros());
         let e = mspd_px(
             &centre,
             &gt,
@@ -120,14 +128,15 @@ mod tests {
         let syms = symmetries_mm(&s, 0.25);
         let k = k_lmo();
         for _ in 0..30 {
-            let gt = PoseMm::new(random_rotation(&mut rng), Vector3::new(30.0, 10.0, 900.0));
-            let est = PoseMm::new(random_rotation(&mut rng), Vector3::new(25.0, 12.0, 905.0));
+            let gt = pose(random_rotation(&mut rng), Vector3::new(30.0, 10.0, 900.0));
+            let est = pose(random_rotation(&mut rng), Vector3::new(25.0, 12.0, 905.0));
             let plain = syms
                 .iter()
                 .map(|s| {
-                    let g = s.apply_to(&gt);
+                    let (r_g, t_g) = rt_mm(&gt);
+                    let (r, t) = s.apply_to(&r_g, &t_g);
                     let pe = project_points(&k, &est, &pts);
-                    let pg = project_points(&k, &g, &pts);
+                    let pg = project_points(&k, &ModelToCamera::new(r, t / 1000.0), &pts);
                     pe.iter()
                         .zip(&pg)
                         .map(|(a, b)| (a - b).norm())

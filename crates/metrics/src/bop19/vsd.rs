@@ -40,8 +40,8 @@
 //! # let _ = PixelRegion::full(4, 4);
 //! ```
 
+use super::rt_mm;
 use super::visibility::{depth_to_distance, visib_est, visib_gt};
-use super::PoseMm;
 use crate::error::{MetricsError, Result};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use nalgebra::{Matrix3, Vector3};
@@ -189,8 +189,11 @@ impl DepthMap {
 ///
 /// bop_toolkit renders the `models_eval` meshes (`eval_calc_errors.py` adds
 /// `dp_model["model_tpath"]` with `model_type = "eval"`): render the mesh whose vertices
-/// are the object's [`super::EvalObject::points_mm`], so that [`projected_region`] bounds
-/// its silhouette.
+/// are the object's [`super::EvalObject::points_mm`] (and triangles
+/// [`super::EvalObject::faces`]), so that [`projected_region`] bounds its silhouette. Pixel
+/// `(x, y)` is sampled at `(x + ½, y + ½)`, OpenGL's pixel centre, as bop_toolkit's renderer
+/// does. This is the one entry point VSD renders through; [`super::evaluate()`] is its only
+/// caller. bipose's implementation is `bipose_synth::vsd::MeshDepthRenderer`.
 pub trait DepthRenderer: Sync {
     /// The depth (mm, 0 where the object is absent) of object `obj_id` alone at `pose`
     /// (bipose pose, t in **metres**), seen by `camera` (its K, width and height: the
@@ -231,12 +234,12 @@ pub fn sphere_projections_overlap(radius_mm: f64, t1: &Vector3<f64>, t2: &Vector
 }
 
 /// The pixels that can hold the projection of the mesh with vertices `points_mm` at
-/// `pose`: the bounding box of the projected vertices grown by `margin_px` and clipped to
+/// `pose` (its translation taken in mm, [`rt_mm`]): the bounding box of the projected vertices grown by `margin_px` and clipped to
 /// the image (empty when it falls outside). When a vertex is not in front of the camera
 /// (`z ≤ 0`) the whole image is returned.
 pub fn projected_region(
     points_mm: &[Vector3<f64>],
-    pose: &PoseMm,
+    pose: &ModelToCamera,
     k: &Matrix3<f64>,
     width: u32,
     height: u32,
@@ -252,10 +255,11 @@ pub fn projected_region(
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    let m = k * pose.r;
-    let c = k * pose.t_mm;
+    let (r, t) = rt_mm(pose);
+    let m = k * r;
+    let c = k * t;
     for x in points_mm {
-        let z_cam = (pose.r * x + pose.t_mm).z;
+        let z_cam = (r * x + t).z;
         if z_cam.is_nan() || z_cam <= 0.0 {
             return full;
         }
@@ -464,7 +468,7 @@ mod tests {
             Vector3::new(-10.0, -10.0, 0.0),
             Vector3::new(10.0, 20.0, 0.0),
         ];
-        let pose = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 1000.0));
+        let pose = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, 1.0));
         // u ∈ [315, 325], v ∈ [235, 250]; margin 1: columns 314..=326, rows 234..=251.
         let r = projected_region(&pts, &pose, &k, 640, 480, 1);
         assert_eq!(
@@ -476,12 +480,12 @@ mod tests {
                 height: 18
             }
         );
-        let behind = PoseMm::new(Matrix3::identity(), Vector3::new(0.0, 0.0, -1000.0));
+        let behind = ModelToCamera::new(Matrix3::identity(), Vector3::new(0.0, 0.0, -1.0));
         assert_eq!(
             projected_region(&pts, &behind, &k, 640, 480, 1),
             PixelRegion::full(640, 480)
         );
-        let aside = PoseMm::new(Matrix3::identity(), Vector3::new(5000.0, 0.0, 1000.0));
+        let aside = ModelToCamera::new(Matrix3::identity(), Vector3::new(5.0, 0.0, 1.0));
         assert!(projected_region(&pts, &aside, &k, 640, 480, 1).is_empty());
     }
 
