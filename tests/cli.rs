@@ -1617,3 +1617,52 @@ fn eval_results_of_another_dataset_warn_with_the_match_counts() {
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// The `--dataset` name picks the symmetric-object list, so it must fit the folder: YCB-V on the
+/// LM-O BOP root, LM-O on a YCB-Video original root and LineMOD on LM-O are refused, naming the
+/// layout found; the right names pass.
+#[test]
+fn dataset_name_that_does_not_fit_the_folder_is_refused() {
+    let (Some(lmo), Some(ycbv), Some(csv)) = (
+        bipose_testkit::shared_data("lmo"),
+        bipose_testkit::shared_data("ycbv"),
+        bipose_testkit::shared_data("bop-results/gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv"),
+    ) else {
+        return;
+    };
+    let d = tmp("dataset-name-fit");
+    let eval = |name: &str, root: &Path| {
+        [
+            "eval",
+            "--dataset",
+            name,
+            "--root",
+            s(root),
+            "--results",
+            s(&csv),
+            "--no-bop-ar",
+            "--out",
+            s(&d.join("eval")),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let fails = |args: Vec<String>, needle: &str| {
+        fails_with(&args.iter().map(String::as_str).collect::<Vec<_>>(), needle)
+    };
+    fails(
+        eval("ycbv", &lmo),
+        "does not hold YCB-Video (ycbv): it is a BOP root whose objects [1, 5, 6, 8, 9, 10, 11, 12] are those of LM-O",
+    );
+    fails(
+        eval("lmo", &ycbv),
+        "does not hold LM-O (occ-linemod): it is a YCB-Video original root",
+    );
+    fails(
+        eval("linemod", &lmo),
+        "does not hold LineMOD (linemod): it is a BOP root",
+    );
+    let a = eval("lmo", &lmo);
+    ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let _ = std::fs::remove_dir_all(&d);
+}

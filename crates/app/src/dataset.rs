@@ -438,7 +438,77 @@ pub fn open_real(root: &Path, opts: &OpenOptions) -> AppResult<DatasetSource> {
         test_list: opts.test_list.clone(),
         ycb_symmetric: opts.ycb_symmetric,
     };
-    Ok(DatasetSource::open(&cfg)?)
+    let src = DatasetSource::open(&cfg)?;
+    if let Some(n) = &opts.name {
+        check_name_fits(n, root, &src)?;
+    }
+    Ok(src)
+}
+
+/// The object ids of the named datasets whose name changes how a folder is read (BOP's
+/// symmetric-object list, LM-O's protocol in `Linemod_preprocessed`, YCB-Video's symmetric set).
+const KNOWN_OBJECTS: [(&str, &str, &[u32]); 3] = [
+    (
+        "lm",
+        "LineMOD (linemod)",
+        &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15],
+    ),
+    ("lmo", "LM-O (occ-linemod)", &[1, 5, 6, 8, 9, 10, 11, 12]),
+    (
+        "ycbv",
+        "YCB-Video (ycbv)",
+        &[
+            1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21,
+        ],
+    ),
+];
+
+/// Refuses a dataset name that does not fit the folder: a layout the dataset never comes in
+/// (LineMOD as a YCB-Video original root, YCB-Video as `Linemod_preprocessed`), or a BOP root
+/// whose objects are not the named dataset's (or are exactly another known dataset's). The name
+/// picks the symmetric-object list, so a wrong one scores silently with the wrong list. Names
+/// other than `lm`, `lmo` and `ycbv` (and their aliases) are not checked.
+fn check_name_fits(name: &str, root: &Path, src: &DatasetSource) -> AppResult<()> {
+    let name = canonical_name(name);
+    let Some(&(_, label, named)) = KNOWN_OBJECTS.iter().find(|k| k.0 == name) else {
+        return Ok(());
+    };
+    let refuse = |found: String| {
+        Err(AppError::Input {
+            what: format!("dataset `{name}`"),
+            detail: format!(
+                "{} does not hold {label}: it is {found}. The dataset name picks the symmetric-object \
+                 list and the protocol; name the folder's own dataset, or use --dataset bop:DIR for \
+                 any BOP folder",
+                root.display()
+            ),
+        })
+    };
+    match src.layout() {
+        Layout::YcbvOriginal if name != "ycbv" => {
+            refuse("a YCB-Video original root (classes.txt, image_sets/, -meta.mat frames)".into())
+        }
+        Layout::Densefusion if name == "ycbv" => {
+            refuse("a DenseFusion Linemod_preprocessed root (data/, models/models_info.yml)".into())
+        }
+        Layout::Bop => {
+            let ids = src.object_ids();
+            let other = KNOWN_OBJECTS
+                .iter()
+                .find(|k| k.0 != name && k.2 == ids.as_slice() && k.2 != named);
+            let foreign: Vec<u32> = ids.iter().copied().filter(|o| !named.contains(o)).collect();
+            match (other, foreign.is_empty()) {
+                (Some(&(_, other_label, _)), _) => refuse(format!(
+                    "a BOP root whose objects {ids:?} are those of {other_label}"
+                )),
+                (None, false) => refuse(format!(
+                    "a BOP root with objects {foreign:?}, which {label} does not have (its objects: {named:?})"
+                )),
+                (None, true) => Ok(()),
+            }
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Salt of the draw that picks a real sample in a mixed stream.
