@@ -131,10 +131,20 @@ impl Texture {
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
         let (i, j) = (x0 as i64, y0 as i64);
-        let t = |a: i64, b: i64| {
-            let c = self.texel(a, b);
-            Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)
-        };
+        let to64 = |c: [f32; 3]| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64);
+        if i >= 0 && j >= 0 && i + 1 < self.width as i64 && j + 1 < self.height as i64 {
+            // All four texels inside (no wrap): read them by index; the same sums as below.
+            let k = j as usize * self.width + i as usize;
+            let (c00, c10) = (to64(self.texels[k]), to64(self.texels[k + 1]));
+            let (c01, c11) = (
+                to64(self.texels[k + self.width]),
+                to64(self.texels[k + self.width + 1]),
+            );
+            let top = c00 * (1.0 - fx) + c10 * fx;
+            let bottom = c01 * (1.0 - fx) + c11 * fx;
+            return top * (1.0 - fy) + bottom * fy;
+        }
+        let t = |a: i64, b: i64| to64(self.texel(a, b));
         let top = t(i, j) * (1.0 - fx) + t(i + 1, j) * fx;
         let bottom = t(i, j + 1) * (1.0 - fx) + t(i + 1, j + 1) * fx;
         top * (1.0 - fy) + bottom * fy
@@ -166,6 +176,32 @@ mod tests {
         assert_eq!(t.sample(0.75, 0.25), Vector3::new(1.0, 1.0, 1.0));
         // Wrapping: u + 1 reads the same.
         assert_eq!(t.sample(1.25, 0.75), t.sample(0.25, 0.75));
+    }
+
+    #[test]
+    fn inner_samples_equal_the_wrapping_rule_bit_for_bit() {
+        let px: Vec<u8> = (0..5 * 4 * 3).map(|k| (k * 37 % 251) as u8).collect();
+        let t = Texture::from_rgb8(5, 4, &px).unwrap();
+        for a in 0..40 {
+            for b in 0..40 {
+                let (u, v) = (a as f64 / 37.0 - 0.05, b as f64 / 39.0 - 0.02);
+                let x = u * 5.0 - 0.5;
+                let y = (1.0 - v) * 4.0 - 0.5;
+                let (i, j) = (x.floor() as i64, y.floor() as i64);
+                let (fx, fy) = (x - x.floor(), y - y.floor());
+                let c = |a: i64, b: i64| {
+                    let c = t.texel(a, b);
+                    Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)
+                };
+                let top = c(i, j) * (1.0 - fx) + c(i + 1, j) * fx;
+                let bottom = c(i, j + 1) * (1.0 - fx) + c(i + 1, j + 1) * fx;
+                let want = top * (1.0 - fy) + bottom * fy;
+                let got = t.sample(u, v);
+                for k in 0..3 {
+                    assert_eq!(got[k].to_bits(), want[k].to_bits(), "({u}, {v})");
+                }
+            }
+        }
     }
 
     #[test]
