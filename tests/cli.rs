@@ -1666,3 +1666,140 @@ fn dataset_name_that_does_not_fit_the_folder_is_refused() {
     ok(&a.iter().map(String::as_str).collect::<Vec<_>>());
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// A checkpoint's objects are matched to a dataset's by number, so a checkpoint of another
+/// dataset is refused, naming both objects: by diameter for the shipped checkpoints (they
+/// predate stored names, which the error says), by name where both have one. New checkpoints
+/// store the names the training data has (procedural objects here).
+#[test]
+fn checkpoint_of_another_dataset_is_refused_naming_both_objects() {
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights");
+    // New checkpoints store names; the shipped ones load without them.
+    let dir = tmp("object-identity");
+    let data = dataset(&dir);
+    let cfg = run_config(&dir, 1);
+    let run_dir = dir.join("run");
+    ok(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run_dir),
+        "--root",
+        s(&data),
+        "--set",
+        "train.val_samples=0",
+    ]);
+    let objects = json(&run_dir.join("last/objects.json"));
+    for o in objects.as_array().unwrap() {
+        assert!(
+            o["name"].as_str().is_some_and(|n| !n.is_empty()),
+            "no name stored: {}",
+            o["obj_id"]
+        );
+    }
+    let (Some(ycbv), Some(lmo_models)) = (
+        bipose_testkit::shared_data("ycbv"),
+        bipose_testkit::shared_data("lmo/models"),
+    ) else {
+        return;
+    };
+    let infer_ycbv = |ck: &Path, obj: &str| {
+        [
+            "infer",
+            "--checkpoint",
+            s(ck),
+            "--dataset",
+            "ycbv",
+            "--root",
+            s(&ycbv),
+            "--instance",
+            "49/1",
+            "--object",
+            obj,
+            "--no-icp",
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let fails = |args: Vec<String>, needle: &str| {
+        fails_with(&args.iter().map(String::as_str).collect::<Vec<_>>(), needle)
+    };
+    let lmo_ck = weights.join("synth-lmo");
+    fails(
+        infer_ycbv(&lmo_ck, "6"),
+        "its object 6 was trained on another object than object 6 of",
+    );
+    fails(
+        infer_ycbv(&lmo_ck, "6"),
+        "trained on (diameter 154.5 mm; the checkpoint stores no object names",
+    );
+    fails(infer_ycbv(&lmo_ck, "6"), "is (007_tuna_fish_can, diameter");
+    // eval refuses it too, before estimating anything.
+    let eval_out = dir.join("eval");
+    let ev = [
+        "eval",
+        "--dataset",
+        "ycbv",
+        "--root",
+        s(&ycbv),
+        "--checkpoint",
+        s(&lmo_ck),
+        "--limit",
+        "2",
+        "--out",
+        s(&eval_out),
+    ];
+    fails_with(&ev, "was trained on another object than object");
+    // The right checkpoint runs.
+    ok(&infer_ycbv(&weights.join("ycbv"), "6")
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>());
+    // A stored name that differs from the dataset's is refused although the diameter fits.
+    let named = dir.join("ycbv-named");
+    std::fs::create_dir_all(&named).unwrap();
+    for f in ["config.json", "weights.safetensors", "state.json"] {
+        std::fs::copy(weights.join("ycbv/best").join(f), named.join(f)).unwrap();
+    }
+    let mut objs = json(&weights.join("ycbv/best/objects.json"));
+    for o in objs.as_array_mut().unwrap() {
+        if o["obj_id"] == 6 {
+            o["name"] = serde_json::json!("024_bowl");
+        }
+    }
+    std::fs::write(named.join("objects.json"), objs.to_string()).unwrap();
+    fails(
+        infer_ycbv(&named, "6"),
+        "trained on (024_bowl, diameter 89.8 mm), object 6 of",
+    );
+    // --model: a mesh of another object than the checkpoint's.
+    let mesh = lmo_models.join("obj_000005.ply");
+    let cam = dir.join("camera.json");
+    std::fs::write(
+        &cam,
+        r#"{"fx": 500, "fy": 500, "cx": 160, "cy": 120, "width": 320, "height": 240, "depth_scale": 1}"#,
+    )
+    .unwrap();
+    fails_with(
+        &[
+            "infer",
+            "--checkpoint",
+            s(&lmo_ck),
+            "--rgb",
+            "rgb.png",
+            "--depth",
+            "depth.png",
+            "--bbox",
+            "1,1,10,10",
+            "--camera",
+            s(&cam),
+            "--object",
+            "1",
+            "--model",
+            s(&mesh),
+        ],
+        "obj_000005.ply is (diameter 201.4 mm)",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -511,6 +511,32 @@ fn check_name_fits(name: &str, root: &Path, src: &DatasetSource) -> AppResult<()
     }
 }
 
+/// The name of object `obj` where the dataset has one: a YCB-Video class (`classes.txt`).
+/// BOP and LineMOD roots number their objects only.
+pub fn object_name(src: &DatasetSource, obj: u32) -> Option<String> {
+    match src {
+        DatasetSource::Ycb { ds, .. } => ds.class_name(obj).map(str::to_string),
+        _ => None,
+    }
+}
+
+/// Checks that the checkpoint's object `obj` is the dataset's object `obj`
+/// ([`crate::run_dir::check_checkpoint_object`]: name and diameter).
+pub fn check_dataset_object(
+    ck: &crate::run_dir::LoadedCheckpoint,
+    src: &DatasetSource,
+    obj: u32,
+) -> AppResult<()> {
+    let name = object_name(src, obj);
+    crate::run_dir::check_checkpoint_object(
+        ck,
+        obj,
+        &format!("object {obj} of {}", src.root().display()),
+        name.as_deref(),
+        src.diameter(obj)?,
+    )
+}
+
 /// Salt of the draw that picks a real sample in a mixed stream.
 const MIX_SALT: u64 = 0x7265_616c_6d69_7821;
 
@@ -645,6 +671,31 @@ pub fn ensure_synth_test_set(
 }
 
 impl Source {
+    /// The objects' names where the data has them (stored in checkpoints): the generator's
+    /// model names (procedural objects, YCB-Video classes; BOP `obj_NNNNNN` file stems are
+    /// numbers, not names) or the dataset's ([`object_name`]).
+    pub fn object_names(&self) -> BTreeMap<u32, String> {
+        let bop_stem = |n: &str| {
+            n.strip_prefix("obj_")
+                .is_some_and(|d| d.bytes().all(|b| b.is_ascii_digit()))
+        };
+        let mut out = BTreeMap::new();
+        for &o in &self.obj_ids {
+            let name = match &self.kind {
+                Kind::Synth { models, .. } => models
+                    .iter()
+                    .find(|m| m.obj_id == o)
+                    .map(|m| m.name.clone())
+                    .filter(|n| !n.is_empty() && !bop_stem(n)),
+                Kind::Real { .. } => object_name(&self.src, o),
+            };
+            if let Some(n) = name {
+                out.insert(o, n);
+            }
+        }
+        out
+    }
+
     /// Opens the source (generating a synthetic test split where missing).
     pub fn open(
         cfg: &DatasetConfig,

@@ -825,6 +825,10 @@ fn checkpoint_estimates(
     if let Some(l) = opts.limit {
         insts.truncate(l);
     }
+    let scored: BTreeSet<u32> = insts.iter().map(|i| i.key.obj_id).collect();
+    for &o in &scored {
+        crate::dataset::check_dataset_object(&ck, src, o)?;
+    }
     let net = &ck.net;
     let store = &ck.store;
     let mut caches = HashMap::new();

@@ -208,12 +208,22 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             available: net.cfg.object_ids.clone(),
         });
     }
+    if let InferInput::Dataset { root, name, .. } = &opts.input {
+        crate::dataset::check_dataset_object(&ck, &open_dataset(root, name)?, obj_id)?;
+    }
     let icp_points = net.cfg.pose.icp_points;
     let t_mesh = Instant::now();
     let (model, fine_model): (ObjectModel, Option<ObjectModel>) = match &opts.model {
         Some(p) => {
             let mesh = bipose_data::mesh::load_mesh(p, 0.001)?;
             let d = mesh.diameter();
+            crate::run_dir::check_checkpoint_object(
+                &ck,
+                obj_id,
+                &format!("the mesh {}", p.display()),
+                None,
+                d,
+            )?;
             let build = |n| {
                 bipose_data::object_model::build_object_model(
                     obj_id, &mesh, n, MODEL_SEED, d, false,

@@ -157,6 +157,52 @@ pub fn checkpoint_object(ck: &LoadedCheckpoint, obj_id: u32) -> AppResult<&Objec
         })
 }
 
+/// Largest relative difference of two diameters of the same object (meshes of another
+/// resolution, a diameter computed from another point set); the objects of two datasets that
+/// share an id differ by far more (LM-O's driller, 261 mm, against YCB-V's gelatin box, 114 mm).
+pub const SAME_OBJECT_DIAMETER_TOLERANCE: f64 = 0.05;
+
+/// Refuses to run the checkpoint's network for object `obj_id` on an object that is not the one
+/// it was trained on: `what` (e.g. `object 8 of DIR`) is named `name` (when the data has a name)
+/// and measures `diameter_m`. The diameter is compared always (every checkpoint stores it); the
+/// name when both the checkpoint and the data have one (checkpoints written before names were
+/// stored have none, and are then checked by the diameter alone, as the error says).
+pub fn check_checkpoint_object(
+    ck: &LoadedCheckpoint,
+    obj_id: u32,
+    what: &str,
+    name: Option<&str>,
+    diameter_m: f64,
+) -> AppResult<()> {
+    let stored = checkpoint_object(ck, obj_id)?;
+    let stored_name = ck.names.get(&obj_id).map(String::as_str);
+    let rel = (stored.diameter - diameter_m).abs() / stored.diameter.max(diameter_m).max(1e-9);
+    let names_differ = matches!((stored_name, name), (Some(a), Some(b)) if a != b);
+    if rel <= SAME_OBJECT_DIAMETER_TOLERANCE && !names_differ {
+        return Ok(());
+    }
+    let trained = match stored_name {
+        Some(n) => format!("{n}, diameter {:.1} mm", stored.diameter * 1e3),
+        None => format!(
+            "diameter {:.1} mm; the checkpoint stores no object names (written before they were \
+             recorded), so the diameter is compared",
+            stored.diameter * 1e3
+        ),
+    };
+    let given = match name {
+        Some(n) => format!("{n}, diameter {:.1} mm", diameter_m * 1e3),
+        None => format!("diameter {:.1} mm", diameter_m * 1e3),
+    };
+    Err(AppError::Input {
+        what: format!("checkpoint {}", ck.dir.display()),
+        detail: format!(
+            "its object {obj_id} was trained on another object than {what}: trained on ({trained}), \
+             {what} is ({given}). Objects are matched by number, so this network would estimate \
+             the pose of the wrong object; use a checkpoint trained on this dataset"
+        ),
+    })
+}
+
 /// Loads a checkpoint folder (see [`resolve_checkpoint`] for what `path` may name).
 pub fn load_checkpoint(path: &Path) -> AppResult<LoadedCheckpoint> {
     let dir = resolve_checkpoint(path)?;

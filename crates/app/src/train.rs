@@ -777,12 +777,13 @@ impl Trainer {
         } else {
             self.run.root.join(name)
         };
-        checkpoint::save(
+        checkpoint::save_named(
             &dir,
             &self.net,
             &self.store,
             with_optimizer.then_some(&self.adam),
             &self.objects,
+            &self.source.object_names(),
             Some(&self.state),
         )?;
         Ok(())

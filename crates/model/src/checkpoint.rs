@@ -3,8 +3,10 @@
 //! - `weights.safetensors`: every parameter under its hierarchical name (metadata: the preset,
 //!   the epoch and step counters);
 //! - `optimizer.safetensors` (optional): Adam's moments and step counts;
-//! - `objects.json`: the model points, normals and colours the network was trained with
-//!   ([`StoredObject`]);
+//! - `objects.json`: the model points, normals and colours the network was trained with, each
+//!   object's diameter and, in checkpoints written since names were added, its name
+//!   ([`StoredObject`]; the diameter and name let a dataset's object be checked against the one
+//!   the network learnt);
 //! - `state.json` (optional): the training counters ([`TrainState`]).
 //!
 //! [`save`] replaces a folder atomically: it is written completely as `NAME.tmp<pid>/`, the old
@@ -93,6 +95,11 @@ pub struct StoredObject {
     pub normals: Vec<[f32; 3]>,
     /// `[N][3]` colours, 0..1.
     pub colors: Vec<[f32; 3]>,
+    /// The object's name when the training data had one (a YCB-Video class such as
+    /// `009_gelatin_box`, a procedural object's name); absent in older checkpoints and for BOP
+    /// meshes, which carry only a number.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
 }
 
 fn rows(a: &Array2<f32>) -> Vec<[f32; 3]> {
@@ -119,6 +126,7 @@ impl StoredObject {
             points: rows(&m.points),
             normals: rows(&m.normals),
             colors: rows(&m.colors),
+            name: None,
         }
     }
 
@@ -153,6 +161,8 @@ pub struct Loaded {
     pub metadata: BTreeMap<String, String>,
     /// The objects' model points, by id.
     pub objects: BTreeMap<u32, ObjectModel>,
+    /// The objects' names, by id, where `objects.json` has them ([`StoredObject::name`]).
+    pub names: BTreeMap<u32, String>,
     /// The counters (absent in a checkpoint written without them).
     pub state: Option<TrainState>,
 }
@@ -186,13 +196,27 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
 }
 
 /// Writes a complete checkpoint (config, weights, optimiser state when given, objects, counters
-/// when given) into `dir`, replacing it atomically (module doc).
+/// when given) into `dir`, replacing it atomically (module doc). The objects are stored without
+/// names; [`save_named`] adds them.
 pub fn save(
     dir: &Path,
     net: &Network,
     store: &ParamStore,
     adam: Option<&Adam>,
     objects: &[ObjectModel],
+    state: Option<&TrainState>,
+) -> Result<()> {
+    save_named(dir, net, store, adam, objects, &BTreeMap::new(), state)
+}
+
+/// [`save`] with the objects' names (by id; objects without an entry are stored unnamed).
+pub fn save_named(
+    dir: &Path,
+    net: &Network,
+    store: &ParamStore,
+    adam: Option<&Adam>,
+    objects: &[ObjectModel],
+    names: &BTreeMap<u32, String>,
     state: Option<&TrainState>,
 ) -> Result<()> {
     let parent = dir
@@ -210,7 +234,7 @@ pub fn save(
         std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
     }
     std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
-    if let Err(e) = write_folder(&tmp, net, store, adam, objects, state) {
+    if let Err(e) = write_folder(&tmp, net, store, adam, objects, names, state) {
         // E.g. the disk is full: free what was written; `dir` is untouched.
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(e);
@@ -233,6 +257,7 @@ fn write_folder(
     store: &ParamStore,
     adam: Option<&Adam>,
     objects: &[ObjectModel],
+    names: &BTreeMap<u32, String>,
     state: Option<&TrainState>,
 ) -> Result<()> {
     let mut meta = BTreeMap::new();
@@ -248,7 +273,13 @@ fn write_folder(
         write_atomic(&opt, &a.to_safetensors(store, &opt)?)?;
     }
     net.cfg.save(&tmp.join(CONFIG_FILE))?;
-    let stored: Vec<StoredObject> = objects.iter().map(StoredObject::from_model).collect();
+    let stored: Vec<StoredObject> = objects
+        .iter()
+        .map(|m| StoredObject {
+            name: names.get(&m.obj_id).cloned(),
+            ..StoredObject::from_model(m)
+        })
+        .collect();
     write_json(&tmp.join(OBJECTS_FILE), &stored)?;
     if let Some(s) = state {
         write_json(&tmp.join(STATE_FILE), s)?;
@@ -292,6 +323,7 @@ pub fn load(dir: &Path) -> Result<Loaded> {
     let stored: Vec<StoredObject> = read_json(&obj_path)?;
     let n = cfg.n_points;
     let mut objects = BTreeMap::new();
+    let mut names = BTreeMap::new();
     for s in stored {
         if s.points.len() != n || s.normals.len() != n || s.colors.len() != n {
             return Err(ModelError::ConfigFile {
@@ -306,6 +338,9 @@ pub fn load(dir: &Path) -> Result<Loaded> {
             });
         }
         objects.insert(s.obj_id, s.to_model());
+        if let Some(n) = &s.name {
+            names.insert(s.obj_id, n.clone());
+        }
     }
     let sp = dir.join(STATE_FILE);
     let state = if sp.is_file() {
@@ -319,6 +354,7 @@ pub fn load(dir: &Path) -> Result<Loaded> {
         store,
         metadata,
         objects,
+        names,
         state,
     })
 }
