@@ -229,6 +229,9 @@ pub struct PoseConfig {
     /// `icp_init = seeded`: the best seeded fit is accepted when its score is at most this;
     /// above it the wide search runs as a fallback (same score units as `icp_tie`).
     pub icp_accept: f64,
+    /// `icp_init = seeded` with `icp_points > 0`: how many of the best coarse seeds are refined
+    /// again on the fine point sets (≥ 1).
+    pub icp_fine_seeds: usize,
 }
 
 /// The name of a fusion rule in a config file (`pose.fusion`).
@@ -277,6 +280,8 @@ struct PoseConfigFile {
     icp_tie: f64,
     #[serde(default = "default_icp_accept")]
     icp_accept: f64,
+    #[serde(default = "default_icp_fine_seeds")]
+    icp_fine_seeds: usize,
 }
 
 /// Written for rules without an angle.
@@ -312,6 +317,7 @@ impl From<PoseConfigFile> for PoseConfig {
             icp_points: f.icp_points,
             icp_tie: f.icp_tie,
             icp_accept: f.icp_accept,
+            icp_fine_seeds: f.icp_fine_seeds,
         }
     }
 }
@@ -347,8 +353,13 @@ impl From<PoseConfig> for PoseConfigFile {
             icp_points: p.icp_points,
             icp_tie: p.icp_tie,
             icp_accept: p.icp_accept,
+            icp_fine_seeds: p.icp_fine_seeds,
         }
     }
+}
+
+fn default_icp_fine_seeds() -> usize {
+    bipose_pose::seeded::FINE_SEEDS
 }
 
 fn default_top_k() -> usize {
@@ -507,6 +518,7 @@ impl ModelConfig {
                 icp_points: 0,
                 icp_tie: bipose_pose::refine::FIT_TIE,
                 icp_accept: DEFAULT_ICP_ACCEPT,
+                icp_fine_seeds: bipose_pose::seeded::FINE_SEEDS,
             },
             broadcast_as_bias: true,
             accumulate: 8,
@@ -704,6 +716,9 @@ impl ModelConfig {
             return bad("object_ids", "must list at least one object".into());
         }
         let pc = &self.pose;
+        if pc.icp_fine_seeds == 0 {
+            return bad("pose.icp_fine_seeds", "must be ≥ 1, got 0".into());
+        }
         if !(pc.icp_accept.is_finite() && pc.icp_accept >= 0.0) {
             return bad(
                 "pose.icp_accept",

@@ -270,7 +270,7 @@ pub fn register_seeded(
     let params = SeededParams {
         refine: refine_params(cfg),
         accept: cfg.icp_accept,
-        fine_seeds: bipose_pose::seeded::FINE_SEEDS,
+        fine_seeds: cfg.icp_fine_seeds,
     };
     refine_seeded(
         &seeds_of(inf, sample, model),
