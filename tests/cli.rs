@@ -1803,3 +1803,82 @@ fn checkpoint_of_another_dataset_is_refused_naming_both_objects() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `$BIPOSE_DATA` gives the root of every command's named dataset, under the name or BOP's
+/// folder name (`occ-linemod` finds `lmo/`); `infer --dataset` uses it too. An explicit `--root`
+/// that does not exist is the error, not the checkpoint run's dataset.root.
+#[test]
+fn bipose_data_finds_the_root_under_bop_folder_names_for_eval_and_infer() {
+    let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights");
+    let o = bin()
+        .args([
+            "eval",
+            "--dataset",
+            "linemod",
+            "--root",
+            "/nonexistent",
+            "--checkpoint",
+            s(&weights.join("synth-lm")),
+        ])
+        .env_remove("BIPOSE_DATA")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("error: --root: /nonexistent does not exist"),
+        "{err}"
+    );
+    assert!(!err.contains("out/synth-lm"), "{err}");
+    let (Some(lmo), Some(ycbv), Some(csv)) = (
+        bipose_testkit::shared_data("lmo"),
+        bipose_testkit::shared_data("ycbv"),
+        bipose_testkit::shared_data("bop-results/gt-pbrreal-rgb-mmodel_lmo-test_lmo.csv"),
+    ) else {
+        return;
+    };
+    let d = tmp("bipose-data");
+    let data = d.join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(&lmo, data.join("lmo")).unwrap();
+        std::os::unix::fs::symlink(&ycbv, data.join("ycbv")).unwrap();
+    }
+    let run_env = |args: &[&str]| {
+        let o = bin().args(args).env("BIPOSE_DATA", &data).output().unwrap();
+        let (out, err) = (
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        );
+        assert!(o.status.success(), "bipose {args:?}:\n{out}\n{err}");
+        out + &err
+    };
+    let out = run_env(&[
+        "eval",
+        "--dataset",
+        "occ-linemod",
+        "--results",
+        s(&csv),
+        "--no-bop-ar",
+        "--out",
+        s(&d.join("eval")),
+    ]);
+    assert!(
+        out.contains(&format!("{}", data.join("lmo").display())),
+        "{out}"
+    );
+    let out = run_env(&[
+        "infer",
+        "--checkpoint",
+        s(&weights.join("ycbv")),
+        "--dataset",
+        "ycbv",
+        "--instance",
+        "49/1",
+        "--object",
+        "6",
+        "--no-icp",
+    ]);
+    assert!(out.contains("gt_error"), "{out}");
+    std::fs::remove_dir_all(&d).unwrap();
+}

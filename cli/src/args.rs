@@ -260,7 +260,8 @@ pub struct InferArgs {
     /// --instance is read with the layout's mask; prints the error against its GT.
     #[arg(long, conflicts_with_all = ["rgb", "depth", "camera", "mask", "bbox"], requires = "instance")]
     pub dataset: Option<String>,
-    /// With --dataset: the dataset root (BOP, Linemod_preprocessed or YCB-Video original).
+    /// With --dataset: the dataset root (BOP, Linemod_preprocessed or YCB-Video original; else
+    /// $BIPOSE_DATA/<name>).
     #[arg(long, requires = "dataset")]
     pub root: Option<PathBuf>,
     /// With --dataset: the mask source (as eval's --masks: gt, folder:, detections:, ycb-labels:).
@@ -496,10 +497,10 @@ impl InferArgs {
             (Some(d), ..) => {
                 let (name, root) = match d.strip_prefix("bop:") {
                     Some(dir) => (None, PathBuf::from(dir)),
-                    None => match self.root {
-                        Some(r) => (Some(d), r),
-                        None => anyhow::bail!("infer --dataset {d} needs --root DIR"),
-                    },
+                    None => {
+                        let root = bipose_app::dataset::named_root(&d, self.root.as_deref())?;
+                        (Some(d), root)
+                    }
                 };
                 let inst = self.instance.unwrap_or_default();
                 let image = inst

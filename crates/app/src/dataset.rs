@@ -307,20 +307,61 @@ pub fn parse_synth_value(
     Ok(cfg)
 }
 
-/// Picks the dataset root: `--root`, else `$BIPOSE_DATA/<name>`, else the config's `root`. For a
-/// BOP dataset the folder must exist; a synthetic one is generated where it is missing. The error
-/// names all three places.
+/// The folder names a dataset is looked up under in `$BIPOSE_DATA`: its name, its BOP name, and
+/// for the named datasets their other names, BOP's folder names first (`occ-linemod` → `lmo`,
+/// `linemod` → `lm`) and then the original releases' folders (`Linemod_preprocessed`,
+/// `YCB_Video_Dataset`).
+pub fn data_folder_names(name: &str, bop_name: Option<&str>) -> Vec<String> {
+    let mut out = vec![name.to_string()];
+    out.extend(bop_name.map(str::to_string));
+    let more: &[&str] = match canonical_name(name).as_str() {
+        "lm" => &["linemod", "lm", "Linemod_preprocessed"],
+        "lmo" => &["occ-linemod", "lmo", "Linemod_preprocessed"],
+        "ycbv" => &["ycbv", "YCB_Video_Dataset"],
+        _ => &[],
+    };
+    out.extend(more.iter().map(|s| s.to_string()));
+    let mut seen = std::collections::BTreeSet::new();
+    out.retain(|n| seen.insert(n.clone()));
+    out
+}
+
+/// Picks the dataset root: `--root`, else `$BIPOSE_DATA/<name>` (or another of its folder names,
+/// [`data_folder_names`]), else the config's `root`. For a real dataset the folder must exist; a
+/// synthetic one is generated where it is missing. A `--root` that does not exist is the error
+/// (it overrides the others); without one, the error names all three places.
 pub fn resolve_root(cfg: &DatasetConfig, cli_root: Option<&Path>) -> AppResult<PathBuf> {
-    let env = std::env::var_os("BIPOSE_DATA").map(|d| PathBuf::from(d).join(&cfg.name));
     let must_exist = cfg.kind == DatasetKind::Real;
     let ok = |p: &Path| !must_exist || p.is_dir();
     if let Some(r) = cli_root {
         if ok(r) {
             return Ok(r.to_path_buf());
         }
-    } else if let Some(e) = env.as_deref().filter(|e| e.is_dir()) {
-        return Ok(e.to_path_buf());
-    } else if let Some(c) = cfg.root.as_deref().filter(|c| ok(c)) {
+        return Err(AppError::Input {
+            what: "--root".into(),
+            detail: format!(
+                "{} {} (the root of dataset `{}`; --root is used instead of $BIPOSE_DATA and the \
+                 config's dataset.root)",
+                r.display(),
+                if r.exists() {
+                    "is not a folder"
+                } else {
+                    "does not exist"
+                },
+                cfg.name
+            ),
+        });
+    }
+    let names = data_folder_names(&cfg.name, cfg.bop_name.as_deref());
+    let data = std::env::var_os("BIPOSE_DATA").map(PathBuf::from);
+    let env: Vec<PathBuf> = data
+        .iter()
+        .flat_map(|d| names.iter().map(move |n| d.join(n)))
+        .collect();
+    if let Some(e) = env.iter().find(|e| e.is_dir()) {
+        return Ok(e.clone());
+    }
+    if let Some(c) = cfg.root.as_deref().filter(|c| ok(c)) {
         return Ok(c.to_path_buf());
     }
     let show = |p: Option<&Path>, unset: &str| match p {
@@ -328,12 +369,51 @@ pub fn resolve_root(cfg: &DatasetConfig, cli_root: Option<&Path>) -> AppResult<P
         Some(p) => format!("{} does not exist", p.display()),
         None => unset.to_string(),
     };
+    let env_text = if data.is_none() {
+        format!(
+            "BIPOSE_DATA not set; it would be looked up as {}",
+            names
+                .iter()
+                .map(|n| format!("$BIPOSE_DATA/{n}"))
+                .collect::<Vec<_>>()
+                .join(" or ")
+        )
+    } else {
+        env.iter()
+            .map(|e| show(Some(e), ""))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     Err(AppError::NoDataset {
         name: cfg.name.clone(),
-        root: show(cli_root, "not given"),
-        env: show(env.as_deref(), "BIPOSE_DATA not set"),
+        root: "not given".into(),
+        env: env_text,
         config: show(cfg.root.as_deref(), "not set"),
     })
+}
+
+/// The root of the named dataset `name` (`linemod`, `occ-linemod` / `lmo`, `ycbv`, any BOP
+/// folder name) without a config: `--root`, else `$BIPOSE_DATA/<name>` ([`resolve_root`]).
+pub fn named_root(name: &str, cli_root: Option<&Path>) -> AppResult<PathBuf> {
+    let cfg = DatasetConfig {
+        name: name.to_string(),
+        bop_name: None,
+        root: None,
+        kind: DatasetKind::Real,
+        train_splits: vec![],
+        test_split: "test".into(),
+        objects: vec![],
+        mask: MaskKind::Visib,
+        val_every: 0,
+        min_visib_fract: 0.0,
+        augment: None,
+        ycb_symmetric: Default::default(),
+        synth: None,
+        frame_reuse: 1,
+        render_window: false,
+        real_mix: None,
+    };
+    resolve_root(&cfg, cli_root)
 }
 
 /// The preprocessing of a network with `n_points` points and `crop_size`² crops.
@@ -1084,14 +1164,42 @@ mod tests {
     #[test]
     fn missing_root_names_all_three_places() {
         let cfg = synth_cfg(Some(PathBuf::from("/nonexistent/cfg-root")));
-        let err = resolve_root(&cfg, Some(Path::new("/nonexistent/cli-root")))
-            .unwrap_err()
-            .to_string();
+        let err = resolve_root(&cfg, None).unwrap_err().to_string();
         assert!(
             err.contains("--root") && err.contains("BIPOSE_DATA") && err.contains("dataset.root"),
             "{err}"
         );
-        assert!(err.contains("/nonexistent/cli-root"), "{err}");
+        assert!(err.contains("/nonexistent/cfg-root"), "{err}");
+        // An explicit --root that does not exist is the error, not the config's root.
+        let err = resolve_root(&cfg, Some(Path::new("/nonexistent/cli-root")))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("--root: /nonexistent/cli-root does not exist"),
+            "{err}"
+        );
+        assert!(!err.contains("cfg-root"), "{err}");
+    }
+
+    #[test]
+    fn bipose_data_folders_include_bop_and_original_names() {
+        assert_eq!(
+            data_folder_names("occ-linemod", None),
+            ["occ-linemod", "lmo", "Linemod_preprocessed"]
+        );
+        assert_eq!(
+            data_folder_names("lmo", None),
+            ["lmo", "occ-linemod", "Linemod_preprocessed"]
+        );
+        assert_eq!(
+            data_folder_names("linemod", Some("lm")),
+            ["linemod", "lm", "Linemod_preprocessed"]
+        );
+        assert_eq!(
+            data_folder_names("ycbv", None),
+            ["ycbv", "YCB_Video_Dataset"]
+        );
+        assert_eq!(data_folder_names("synth-lmo", None), ["synth-lmo"]);
     }
 
     #[test]

@@ -56,13 +56,13 @@ pub enum AppError {
         detail: String,
     },
     /// No dataset root was found.
-    #[error("dataset `{name}` not found: tried --root ({root}), $BIPOSE_DATA/{name} ({env}), the config's dataset.root ({config})")]
+    #[error("dataset `{name}` not found: tried --root ({root}), $BIPOSE_DATA ({env}), the config's dataset.root ({config})")]
     NoDataset {
         /// The dataset name.
         name: String,
         /// What `--root` gave.
         root: String,
-        /// What `$BIPOSE_DATA/<name>` gave.
+        /// What `$BIPOSE_DATA/<name>` (and the dataset's other folder names) gave.
         env: String,
         /// What the config's field gave.
         config: String,
