@@ -10,6 +10,11 @@
 //! samples alternate in one process on one rayon pool of `--threads` threads; the table shows
 //! the median of `--samples` (≥ 7) samples, GFLOP/s = 2·m·k·n / t. The last line is exactly
 //! `gflops=<number>` for our kernel.
+//!
+//! `--network` instead times our kernel alone on the products the `paper` network's training
+//! step spends most of its GEMM time in (the slowest shapes of the `profile` example of
+//! `bipose-model`), with the same-run FMA peak measured before and after, and prints the share
+//! of the peak per shape; the last line is `worst_share=<percent>`.
 
 #![allow(clippy::unwrap_used)]
 
@@ -62,6 +67,7 @@ fn main() {
     let mut samples = 9usize;
     let (mut ta, mut tb) = (false, false);
     let mut ours = Kernel::Avx512;
+    let mut network = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut num = |name: &str| -> usize {
@@ -75,6 +81,7 @@ fn main() {
             "--n" => n = num("--n"),
             "--threads" => threads = num("--threads"),
             "--samples" => samples = num("--samples").max(7),
+            "--network" => network = true,
             "--ta" => ta = true,
             "--tb" => tb = true,
             "--kernel" => {
@@ -92,6 +99,10 @@ fn main() {
         .num_threads(threads)
         .build()
         .unwrap();
+    if network {
+        network_shapes(&pool, ours, threads, samples);
+        return;
+    }
     let a_store = if ta { filled(k, m, 1) } else { filled(m, k, 1) };
     let b_store = if tb { filled(n, k, 2) } else { filled(k, n, 2) };
     let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
@@ -191,4 +202,74 @@ fn main() {
     }
     println!("load average at end: {}", loadavg());
     println!("gflops={:.1}", flops / med[0] / 1e9);
+}
+
+/// The slowest GEMM shapes of one `paper` training step (`cargo run --release -p bipose-model
+/// --example profile -- --preset paper`): `(m, k, n, A transposed, B transposed)`.
+const NETWORK_SHAPES: [(usize, usize, usize, bool, bool); 10] = [
+    (1000, 512, 1024, false, true),
+    (1024, 1000, 512, true, false),
+    (1000, 1024, 512, false, false),
+    (1024, 1000, 1000, true, false),
+    (1000, 1024, 1000, false, false),
+    (1000, 1000, 1024, false, true),
+    (512, 1000, 1024, true, false),
+    (1000, 256, 512, false, true),
+    (1000, 512, 512, false, false),
+    (128, 128, 64, true, false),
+];
+
+/// `--network`: our kernel on [`NETWORK_SHAPES`], share of the same-run FMA peak per shape.
+fn network_shapes(pool: &rayon::ThreadPool, kern: Kernel, threads: usize, samples: usize) {
+    let peak = || -> f64 {
+        pool.broadcast(|_| fma_peak_gflops(0.3).map_or(0.0, |p| p.1))
+            .iter()
+            .sum()
+    };
+    let p0 = peak();
+    println!(
+        "{kern:?} kernel, {threads} thread(s), load average at start: {}",
+        loadavg()
+    );
+    println!("| m × k × n | operands | median ms | GFLOP/s | share of peak |");
+    println!("|---|---|---:|---:|---:|");
+    let mut rows = Vec::new();
+    for (m, k, n, ta, tb) in NETWORK_SHAPES {
+        let a_store = if ta { filled(k, m, 1) } else { filled(m, k, 1) };
+        let b_store = if tb { filled(n, k, 2) } else { filled(k, n, 2) };
+        let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
+        let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
+        let mut c = Array2::<f32>::zeros((m, n));
+        let run = |reps: usize, c: &mut Array2<f32>| -> f64 {
+            pool.install(|| {
+                let t = Instant::now();
+                for _ in 0..reps {
+                    gemm_with(kern, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
+                }
+                t.elapsed().as_secs_f64() / reps as f64
+            })
+        };
+        run(1, &mut c);
+        let reps = ((0.03 / run(1, &mut c).max(1e-7)).ceil() as usize).max(1);
+        let t = median((0..samples).map(|_| run(reps, &mut c)).collect());
+        rows.push((m, k, n, ta, tb, t, 2.0 * (m * k * n) as f64 / t / 1e9));
+    }
+    let p1 = peak();
+    let peak = 0.5 * (p0 + p1);
+    let mut worst = f64::INFINITY;
+    for (m, k, n, ta, tb, t, gf) in rows {
+        let share = 100.0 * gf / peak;
+        worst = worst.min(share);
+        println!(
+            "| {m} × {k} × {n} | {}·{} | {:.3} | {gf:.1} | {share:.0} % |",
+            if ta { "Aᵀ" } else { "A" },
+            if tb { "Bᵀ" } else { "B" },
+            t * 1e3
+        );
+    }
+    println!(
+        "FMA peak of the {threads} thread(s), same run: {p0:.1} before, {p1:.1} after (GFLOP/s); load average at end: {}",
+        loadavg()
+    );
+    println!("worst_share={worst:.0}");
 }
