@@ -1882,3 +1882,37 @@ fn bipose_data_finds_the_root_under_bop_folder_names_for_eval_and_infer() {
     assert!(out.contains("gt_error"), "{out}");
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// Epochs are counted from 1 on the console (`epoch 1/1`), while `metrics.jsonl` keeps its
+/// 0-based `epoch` index.
+#[test]
+fn train_console_counts_epochs_from_one() {
+    let dir = tmp("epoch-count");
+    let data = dataset(&dir);
+    let cfg = run_config(&dir, 1);
+    let run_dir = dir.join("run");
+    let (_, err) = ok_with_stderr(&[
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run_dir),
+        "--root",
+        s(&data),
+    ]);
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| l.trim_start().starts_with("epoch"))
+        .collect();
+    assert!(!lines.is_empty(), "{err}");
+    for l in &lines {
+        assert!(
+            l.trim_start().starts_with("epoch   1/1") || l.starts_with("epoch 1/1"),
+            "{l}\n{err}"
+        );
+    }
+    let log = std::fs::read_to_string(run_dir.join("metrics.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert_eq!(first["epoch"].as_u64(), Some(0), "{first}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -63,14 +63,16 @@ pub fn bar(len: u64, template: &str) -> ProgressBar {
     pb
 }
 
-fn epoch_line(r: &EpochRecord) -> String {
+/// The line printed after each epoch; `epochs` is the run's epoch count. Epochs are counted
+/// from 1 here as everywhere on the console (`metrics.jsonl`'s `epoch` is the 0-based index).
+fn epoch_line(r: &EpochRecord, epochs: usize) -> String {
     let val = match (r.val_ad_pct, r.val_ad_mean_mm) {
         (Some(a), Some(m)) => format!(", val ADD(-S)<0.1d {a:.1} % (mean {m:.1} mm)"),
         _ => String::new(),
     };
     format!(
-        "epoch {:>3}: loss {:.4} (L_d {:.4}, L_s {:.4}, L_m {:.4}, L_att {:.4}), lr {:.1e}, {:.1} samples/s, {} skipped, {:.1} s{val}",
-        r.epoch, r.loss, r.loss_pose, r.loss_s2m, r.loss_m2s, r.loss_att, r.lr, r.samples_per_s, r.skipped, r.seconds
+        "epoch {:>3}/{epochs}: loss {:.4} (L_d {:.4}, L_s {:.4}, L_m {:.4}, L_att {:.4}), lr {:.1e}, {:.1} samples/s, {} skipped, {:.1} s{val}",
+        r.epoch + 1, r.loss, r.loss_pose, r.loss_s2m, r.loss_m2s, r.loss_att, r.lr, r.samples_per_s, r.skipped, r.seconds
     )
 }
 
@@ -142,7 +144,7 @@ impl TrainDisplay {
                 if let Some(pb) = self.bar.take() {
                     pb.finish_and_clear();
                 }
-                eprintln!("{}", epoch_line(r));
+                eprintln!("{}", epoch_line(r, self.epoch.1.max(r.epoch + 1)));
             }
         }
     }
@@ -177,6 +179,17 @@ pub fn eval_display() -> impl FnMut(&EvalEvent) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn epoch_lines_count_from_one() {
+        let r = EpochRecord {
+            epoch: 0,
+            loss: 1.0,
+            ..EpochRecord::default()
+        };
+        let line = epoch_line(&r, 3);
+        assert!(line.starts_with("epoch   1/3: loss 1.0000"), "{line}");
+    }
 
     #[test]
     fn eta_is_minutes_and_seconds_of_the_remaining_samples() {

@@ -71,7 +71,7 @@ pub const BEST: &str = "best";
 /// One line of `metrics.jsonl`.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct EpochRecord {
-    /// The epoch (0-based).
+    /// The epoch, a 0-based index (the console counts from 1: `epoch k/N` is index k − 1).
     pub epoch: usize,
     /// Optimiser steps after this epoch.
     pub global_step: u64,

@@ -459,8 +459,8 @@ fn resume_from_last(
         .collect();
     run.write_metrics(&kept)?;
     write_json(&run.run_config_path(), cfg)?;
-    // Counted from 1, as the progress bar and the interruption message count epochs (the
-    // per-epoch lines and metrics.jsonl give the 0-based index).
+    // Counted from 1, as every console line counts epochs (metrics.jsonl's `epoch` is the
+    // 0-based index).
     progress(&TrainEvent::Status(match &state.partial_epoch {
         None => format!(
             "resuming after {} of {} epochs (step {})",
@@ -733,7 +733,9 @@ impl Trainer {
         };
         if val.is_some() {
             progress(&TrainEvent::Status(format!(
-                "epoch {epoch} ({} samples): {}",
+                "epoch {}/{} ({} samples): {}",
+                epoch + 1,
+                self.cfg.train.epochs,
                 self.samples_total,
                 rec.diag.line()
             )));
