@@ -6,6 +6,7 @@
 //! - [`gccn`]: the GCCN-style variant, the attention computed from the encoders' own features;
 //! - [`invariant`]: rotation-invariant point descriptors, an optional PSN input (ours);
 //! - [`loss`]: `L_att = mean (M − W)²` (paper) or the row KL divergence against the PPF target `W`.
+#![deny(missing_docs)]
 
 pub mod attention_map;
 pub mod error;

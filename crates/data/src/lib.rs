@@ -23,6 +23,7 @@
 //! let b = CropBox::from_bbox([0, 0, 41, 40], 640, 480);
 //! assert_eq!((b.width(), b.height()), (80, 40));
 //! ```
+#![deny(missing_docs)]
 
 pub mod augment;
 pub mod bop;

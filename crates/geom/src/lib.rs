@@ -8,6 +8,7 @@
 //! Modules: [`pose`] (the `ModelToCamera` and `CameraToModel` types), [`camera`] (pinhole intrinsics),
 //! [`rotation`] (random rotations, quaternions, angular error), [`symmetry`]
 //! (BOP object symmetries), [`kdtree`] (nearest neighbours).
+#![deny(missing_docs)]
 
 pub mod camera;
 pub mod error;

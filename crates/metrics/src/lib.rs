@@ -18,6 +18,7 @@
 //! assert!((recall(&d, 0.02) - 2.0 / 3.0).abs() < 1e-12);
 //! assert!((ycb_auc(&d, 0.1) - 200.0 / 3.0).abs() < 1e-9);
 //! ```
+#![deny(missing_docs)]
 
 pub mod auc;
 pub mod bop19;

@@ -9,6 +9,7 @@
 //! - [`ModelCache::build`] then [`Estimator::estimate`] (a sample → camera-frame pose, refined
 //!   when asked, + timings) or [`infer()`] (the network's pose alone), in [`estimate`];
 //! - [`checkpoint::save`] / [`checkpoint::load`].
+#![deny(missing_docs)]
 
 pub mod checkpoint;
 pub mod config;

@@ -9,6 +9,7 @@
 //!
 //! Point sets are stored as rows: a set of N points with C channels is a `[N, C]` matrix, so a 1×1
 //! Conv1d is `X·Wᵀ + b` with `W` in PyTorch's `[out, in]` layout.
+#![deny(missing_docs)]
 
 pub mod colour_cnn;
 pub mod convnext;

@@ -11,6 +11,7 @@
 //! (mean residual `(1/N) Σ ‖Rᵀ(x − t) − c‖`, and the truncated scene-to-model fit of the
 //! best-residual fusion), [`regression`] (per-point quaternion + offset poses), [`ransac`]
 //! (triplet Kabsch candidates), [`fusion`], [`mod@kabsch`], [`icp`], [`refine`], [`error`].
+#![deny(missing_docs)]
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod candidates;

@@ -8,6 +8,7 @@
 //! search), [`normals`] (PCA normals of clouds and depth maps), [`target`]
 //! (the point pair feature and the attention target W), [`mod@pair_pose`] (the
 //! Drost point-pair pose), [`error`].
+#![deny(missing_docs)]
 #![cfg_attr(test, allow(clippy::unwrap_used))]
 
 pub mod error;

@@ -41,6 +41,7 @@
 //! assert_eq!(frame.depth_mm.len(), 160 * 120);
 //! assert!(frame.targets[0].info.px_count_visib > 0);
 //! ```
+#![deny(missing_docs)]
 
 pub mod background;
 pub mod colour_check;

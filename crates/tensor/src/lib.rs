@@ -15,6 +15,7 @@
 //! let grads = g.backward(y.sum_all()).unwrap();
 //! assert_eq!(grads.params().get(w).unwrap().shape(), &[3, 2]);
 //! ```
+#![deny(missing_docs)]
 
 pub mod accumulate;
 pub mod adam;

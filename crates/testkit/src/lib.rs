@@ -21,6 +21,7 @@
 //! assert!((p[0].norm() - 0.1).abs() < 1e-12 && (n[0] - p[0] / 0.1).norm() < 1e-12);
 //! let _u: f64 = r.random();
 //! ```
+#![deny(missing_docs)]
 
 use std::f64::consts::TAU;
 use std::path::{Path, PathBuf};
