@@ -1916,3 +1916,41 @@ fn train_console_counts_epochs_from_one() {
     assert_eq!(first["epoch"].as_u64(), Some(0), "{first}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The first `train` of a synthetic config renders its test set into the config's own root and
+/// says so first: what (frames, objects, size), where, and when it is done.
+#[test]
+fn first_synthetic_train_says_what_test_set_it_renders_and_where() {
+    let dir = tmp("render-test-set");
+    let root = dir.join("own-root");
+    let cfg = serde_json::json!({
+        "name": "cli-render",
+        "model": {"preset": "tiny"},
+        "dataset": {"name": "cli-render-data", "kind": "synth", "objects": [1, 2], "root": root,
+                    "synth": synth_json()},
+        "train": {"epochs": 1, "samples_per_epoch": 4, "val_samples": 0, "lr": 1e-3,
+                  "lr_milestones": [[0, 1.0]], "seed": 3}
+    });
+    let p = dir.join("run.json");
+    std::fs::write(&p, cfg.to_string()).unwrap();
+    let o = bin()
+        .args(["train", "--config", s(&p), "--out", s(&dir.join("run"))])
+        .env_remove("BIPOSE_DATA")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("rendering the synthetic test set once"))
+        .unwrap_or_else(|| panic!("no rendering line:\n{err}"));
+    assert!(
+        line.contains("6 frames (3 per object)")
+            && line.contains("320×240")
+            && line.contains(s(&root)),
+        "{line}"
+    );
+    assert!(err.contains("rendered the test set in"), "{err}");
+    assert!(root.join("test_targets_bop19.json").is_file());
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -135,6 +135,22 @@ impl TrainDisplay {
                     ));
                 }
             }
+            TrainEvent::Rendering(d, t) => {
+                self.log
+                    .tick(|| format!("rendering the test set: {d}/{t} frames"));
+                let pb = self.bar.get_or_insert_with(|| {
+                    bar(
+                        *t as u64,
+                        "rendering test set [{bar:30}] {pos}/{len} frames (ETA {eta})",
+                    )
+                });
+                pb.set_length(*t as u64);
+                pb.set_position(*d as u64);
+                if d >= t {
+                    pb.finish_and_clear();
+                    self.bar = None;
+                }
+            }
             TrainEvent::Validating(d, t) => {
                 if let Some(pb) = &self.bar {
                     pb.set_message(format!("validating {d}/{t}"));

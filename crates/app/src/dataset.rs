@@ -750,6 +750,92 @@ pub fn ensure_synth_test_set(
     Ok(true)
 }
 
+/// The generator config of the test split that [`Source::open`] would render at `root` for
+/// `cfg` (a synthetic dataset whose own root lacks it), or `None` when there is nothing to render.
+pub fn pending_synth_test_set(cfg: &DatasetConfig, root: &Path) -> Option<SynthConfig> {
+    if cfg.kind != DatasetKind::Synth || has_synth_test_set(root) || !is_own_root(cfg, root) {
+        return None;
+    }
+    cfg.synth.clone()
+}
+
+/// One line saying what [`render_synth_test_set`] renders, where, and how much.
+pub fn describe_synth_test_set(cfg: &SynthConfig, root: &Path) -> String {
+    let models = match &cfg.models {
+        bipose_synth::ModelSource::Procedural => "the procedural objects".to_string(),
+        bipose_synth::ModelSource::Dir(d) => format!("the meshes of {}", d.display()),
+    };
+    let objects = if cfg.obj_ids.is_empty() {
+        format!("every object of {models}")
+    } else {
+        format!(
+            "{} objects {:?} of {models}",
+            cfg.obj_ids.len(),
+            cfg.obj_ids
+        )
+    };
+    let frames = if cfg.obj_ids.is_empty() {
+        format!("{} frames per object", cfg.test_per_object)
+    } else {
+        format!(
+            "{} frames ({} per object)",
+            cfg.obj_ids.len() * cfg.test_per_object,
+            cfg.test_per_object
+        )
+    };
+    format!(
+        "rendering the synthetic test set once (later runs reuse it): {frames}, {objects}, \
+         {}×{} RGB-D with masks, seed {}, into {}",
+        cfg.camera.width,
+        cfg.camera.height,
+        cfg.seed,
+        root.display()
+    )
+}
+
+/// [`ensure_synth_test_set`] with `progress(done, total)` (frames) called on this thread about
+/// ten times a second while the generator runs on another.
+pub fn render_synth_test_set(
+    cfg: &SynthConfig,
+    root: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> AppResult<bool> {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    let (done, total, finished) = (
+        AtomicUsize::new(0),
+        AtomicUsize::new(0),
+        AtomicBool::new(false),
+    );
+    std::thread::scope(|scope| {
+        let worker = scope.spawn(|| {
+            let r = ensure_synth_test_set(cfg, root, &|d, t| {
+                done.store(d, Ordering::Relaxed);
+                total.store(t, Ordering::Relaxed);
+            });
+            finished.store(true, Ordering::Release);
+            r
+        });
+        while !finished.load(Ordering::Acquire) {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            let t = total.load(Ordering::Relaxed);
+            if t > 0 {
+                progress(done.load(Ordering::Relaxed), t);
+            }
+        }
+        let r = worker.join().unwrap_or_else(|_| {
+            Err(AppError::Input {
+                what: root.display().to_string(),
+                detail: "the test-set generator stopped unexpectedly".into(),
+            })
+        });
+        let t = total.load(Ordering::Relaxed);
+        if r.is_ok() && t > 0 {
+            progress(t, t);
+        }
+        r
+    })
+}
+
 impl Source {
     /// The objects' names where the data has them (stored in checkpoints): the generator's
     /// model names (procedural objects, YCB-Video classes; BOP `obj_NNNNNN` file stems are

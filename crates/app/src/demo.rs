@@ -161,8 +161,8 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
     )));
     let t0 = Instant::now();
     let synth = cfg.dataset.synth.clone().unwrap_or_else(demo_synth);
-    crate::dataset::ensure_synth_test_set(&synth, &data, &|d, t| {
-        let _ = (d, t);
+    crate::dataset::render_synth_test_set(&synth, &data, &mut |d, t| {
+        progress(&DemoEvent::Train(TrainEvent::Rendering(d, t)));
     })?;
     let gen_s = t0.elapsed().as_secs_f64();
 

@@ -158,6 +158,9 @@ pub enum TrainEvent {
     },
     /// Validation: `(done, total)` samples.
     Validating(usize, usize),
+    /// The synthetic test set is being rendered (the first run of a synthetic config; a status
+    /// line says what and where first): `(done, total)` frames.
+    Rendering(usize, usize),
     /// An epoch finished (the record written to `metrics.jsonl`).
     EpochEnd(EpochRecord),
 }
@@ -401,6 +404,19 @@ fn open_source(
         cfg.dataset.name,
         root.display()
     )));
+    if let Some(sc) = crate::dataset::pending_synth_test_set(&cfg.dataset, &root) {
+        progress(&TrainEvent::Status(
+            crate::dataset::describe_synth_test_set(&sc, &root),
+        ));
+        let t0 = Instant::now();
+        crate::dataset::render_synth_test_set(&sc, &root, &mut |d, t| {
+            progress(&TrainEvent::Rendering(d, t));
+        })?;
+        progress(&TrainEvent::Status(format!(
+            "rendered the test set in {:.1} s",
+            t0.elapsed().as_secs_f64()
+        )));
+    }
     let mut src = Source::open(
         &cfg.dataset,
         &root,
