@@ -1954,3 +1954,48 @@ fn first_synthetic_train_says_what_test_set_it_renders_and_where() {
     assert!(root.join("test_targets_bop19.json").is_file());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Every `--help` line fits 100 columns (clap wraps the doc comments; without a terminal the
+/// width is 100), and `masks` takes its folder as `--root` (`--dataset`, a dataset name
+/// elsewhere, is a hidden old name).
+#[test]
+fn help_lines_fit_100_columns_and_masks_takes_root() {
+    for c in [
+        "",
+        "train",
+        "eval",
+        "infer",
+        "synth",
+        "masks",
+        "demo",
+        "sensor-fit",
+        "export-samples",
+    ] {
+        let args: Vec<&str> = [c, "--help"]
+            .into_iter()
+            .filter(|a| !a.is_empty())
+            .collect();
+        let o = bin().args(&args).env_remove("COLUMNS").output().unwrap();
+        assert!(o.status.success(), "{args:?}");
+        let out = String::from_utf8_lossy(&o.stdout);
+        for l in out.lines() {
+            assert!(
+                l.chars().count() <= 100,
+                "bipose {args:?}: a {}-character line:\n{l}",
+                l.chars().count()
+            );
+        }
+    }
+    let help = ok(&["masks", "--help"]);
+    assert!(help.contains("--root <DIR>"), "{help}");
+    assert!(!help.contains("alias: --dataset"), "{help}");
+    fails_with(
+        &[
+            "masks",
+            "--check-gt-info",
+            "--dataset",
+            "/nonexistent/old-flag",
+        ],
+        "/nonexistent/old-flag",
+    );
+}

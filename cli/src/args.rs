@@ -365,8 +365,9 @@ impl SynthArgs {
 
 #[derive(Args, Debug)]
 pub struct MasksArgs {
-    /// BOP dataset root.
-    #[arg(long, visible_alias = "dataset")]
+    /// BOP dataset root (a folder; elsewhere --dataset is a dataset name, so this flag is
+    /// --root, and the old --dataset still works).
+    #[arg(long, alias = "dataset", value_name = "DIR")]
     pub root: PathBuf,
     /// Split (test, train, ...).
     #[arg(long, default_value = "test")]

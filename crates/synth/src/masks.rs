@@ -1,5 +1,5 @@
 //! Masks and `scene_gt_info` for a BOP dataset that has RGB-D frames, GT
-//! poses and models but no masks (`bipose masks --dataset <dir>`).
+//! poses and models but no masks (`bipose masks --root <dir>`).
 //!
 //! # Maths (bop_toolkit `visibility.estimate_visib_mask_gt`, mode `bop19`)
 //! Each GT instance is rendered alone at its pose with the image's `cam_K`,
