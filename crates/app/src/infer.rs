@@ -67,7 +67,7 @@ pub enum InferInput {
         /// `(scene_id, im_id)` as results files name them.
         image: (u32, u32),
         /// Predicted masks instead of the layout's.
-        masks: Option<std::sync::Arc<dyn crate::eval::MaskProvider>>,
+        masks: Option<std::sync::Arc<dyn crate::masks::MaskProvider>>,
     },
 }
 

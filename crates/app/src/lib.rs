@@ -6,6 +6,7 @@
 //! | [`error`] | [`AppError`], the one error type of the application |
 //! | [`overrides`] | `--set key.path=value` on JSON configs |
 //! | [`dataset`] | the dataset part of a run config, root resolution, the sample source of training and validation |
+//! | [`masks`] | predicted instance masks (`--masks`) of `bipose eval` and `bipose infer` |
 //! | [`run_config`] | the run config of `bipose train` (network, dataset, schedule), validated |
 //! | [`diagnostics`] | per-branch validation diagnostics of training (accuracy, correspondence errors, attention) |
 //! | [`run_dir`] | the run folder: `run_config.json`, `metrics.jsonl`, `last/`, `best/` checkpoints |
@@ -29,6 +30,7 @@ pub mod eval;
 pub mod export_samples;
 pub mod infer;
 pub mod learning_curve;
+pub mod masks;
 pub mod overrides;
 pub mod plot;
 pub mod recall_plot;
