@@ -23,10 +23,10 @@
 use crate::dataset::{preprocess_config, MODEL_SEED};
 use crate::error::{AppError, AppResult};
 use crate::plot::{draw_overlay_annotated, save_png, OverlayOptions};
-use crate::run_dir::load_checkpoint;
+use crate::run_dir::{load_checkpoint, LoadedCheckpoint};
 use bipose_data::bop::json::CameraJson;
 use bipose_data::frame::{load_depth_mm, load_mask, load_rgb};
-use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, SampleOrigin};
+use bipose_data::{Frame, Mask, MaskRule, ObjectInfo, ObjectModel, Sample, SampleOrigin};
 use bipose_geom::{CameraIntrinsics, ModelToCamera};
 use bipose_model::estimate::Estimator;
 use bipose_model::network::{ModelCache, ModelInput};
@@ -188,101 +188,22 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
     let checkpoint_ms = t_all.elapsed().as_secs_f64() * 1e3;
     let net = &ck.net;
     let store = &ck.store;
-    let obj_id = match opts.object {
-        Some(o) => o,
-        None if net.cfg.object_ids.len() == 1 => net.cfg.object_ids[0],
-        None => {
-            return Err(AppError::Input {
-                what: "--object".into(),
-                detail: format!(
-                    "the checkpoint {} has several objects {:?}: say which one with --object ID",
-                    opts.checkpoint.display(),
-                    net.cfg.object_ids
-                ),
-            });
-        }
-    };
-    if net.cfg.class_of(obj_id).is_err() {
-        return Err(AppError::UnknownObject {
-            obj_id,
-            available: net.cfg.object_ids.clone(),
-        });
-    }
-    if let InferInput::Dataset { root, name, .. } = &opts.input {
-        crate::dataset::check_dataset_object(&ck, &open_dataset(root, name)?, obj_id)?;
-    }
-    let icp_points = net.cfg.pose.icp_points;
+    let obj_id = infer_object(opts, &ck)?;
     let t_mesh = Instant::now();
-    let (model, fine_model): (ObjectModel, Option<ObjectModel>) = match &opts.model {
-        Some(p) => {
-            let mesh = bipose_data::mesh::load_mesh(p, 0.001)?;
-            let d = mesh.diameter();
-            crate::run_dir::check_checkpoint_object(
-                &ck,
-                obj_id,
-                &format!("the mesh {}", p.display()),
-                None,
-                d,
-            )?;
-            let build = |n| {
-                bipose_data::object_model::build_object_model(
-                    obj_id, &mesh, n, MODEL_SEED, d, false,
-                )
-            };
-            let fine = match icp_points {
-                0 => None,
-                n => Some(build(n)?),
-            };
-            (build(net.cfg.n_points)?, fine)
-        }
-        None => {
-            // With a dataset instance, the fine ICP stage samples the dataset's mesh as `eval`
-            // does, so both commands run the same pipeline; with files, the stored points.
-            let fine = match (&opts.input, icp_points) {
-                (InferInput::Dataset { root, name, .. }, n) if n > 0 => {
-                    Some(open_dataset(root, name)?.object_model(obj_id, n, MODEL_SEED)?)
-                }
-                _ => None,
-            };
-            (
-                crate::run_dir::checkpoint_object(&ck, obj_id)?.clone(),
-                fine,
-            )
-        }
-    };
+    let (model, fine_model) = object_models(opts, &ck, obj_id)?;
     let mesh_ms = t_mesh.elapsed().as_secs_f64() * 1e3;
     let t0 = Instant::now();
     let (frame, mask, bbox, gt) = load_input(&opts.input, obj_id)?;
     let load_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = Instant::now();
-    let info = ObjectInfo {
+    let (sample, fine_sample) = infer_samples(
+        opts,
+        &ck,
+        (&frame, &mask, bbox),
         obj_id,
-        diameter: model.diameter,
-        symmetric: model.symmetric,
-        bbox,
-        origin: SampleOrigin {
-            scene_id: 0,
-            im_id: 0,
-            gt_idx: 0,
-        },
-    };
-    let mut rng = bipose_tensor::seeded_rng(opts.seed);
-    let mut sample_with = |n: usize| {
-        let mut pre = preprocess_config(n, net.cfg.crop_size);
-        pre.depth_filter = net.cfg.depth_filter;
-        bipose_data::make_sample(&frame, &mask, None, &info, &pre, &mut rng).map_err(|e| match e {
-            bipose_data::DataError::EmptyMask { what: _, detail } => AppError::Input {
-                what: "crop".into(),
-                detail: format!("no valid depth inside the object region ({detail})"),
-            },
-            other => other.into(),
-        })
-    };
-    let sample = sample_with(net.cfg.n_points)?;
-    let fine_sample = match &fine_model {
-        Some(m) => Some(sample_with(m.points.nrows())?),
-        None => None,
-    };
+        &model,
+        fine_model.as_ref(),
+    )?;
     let pre_ms = t1.elapsed().as_secs_f64() * 1e3;
     let t2 = Instant::now();
     let cache = ModelCache::build(
@@ -316,19 +237,7 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&pose.cam_r_model));
     let overlay = match &opts.overlay {
         Some(p) => {
-            let pts: Vec<Vector3<f64>> = model
-                .points
-                .outer_iter()
-                .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
-                .collect();
-            let opts = OverlayOptions {
-                obj_id: Some(obj_id),
-                score: Some(est.score),
-                axes: true,
-                ..OverlayOptions::default()
-            };
-            let (img, _) = draw_overlay_annotated(&frame.rgb, &frame.camera, &pose, &pts, &opts)?;
-            save_png(p, &img)?;
+            write_overlay(p, &frame, &model, obj_id, est.score, &pose)?;
             Some(p.clone())
         }
         None => None,
@@ -358,6 +267,149 @@ pub fn run(opts: &InferOptions) -> AppResult<InferOutput> {
             te_mm: (pose.cam_t_model - g.cam_t_model).norm() * 1000.0,
         }),
     })
+}
+
+/// The object to estimate: `--object`, or the checkpoint's only object; checked against the
+/// checkpoint and, for a dataset instance, against the dataset's object.
+fn infer_object(opts: &InferOptions, ck: &LoadedCheckpoint) -> AppResult<u32> {
+    let net = &ck.net;
+    let obj_id = match opts.object {
+        Some(o) => o,
+        None if net.cfg.object_ids.len() == 1 => net.cfg.object_ids[0],
+        None => {
+            return Err(AppError::Input {
+                what: "--object".into(),
+                detail: format!(
+                    "the checkpoint {} has several objects {:?}: say which one with --object ID",
+                    opts.checkpoint.display(),
+                    net.cfg.object_ids
+                ),
+            });
+        }
+    };
+    if net.cfg.class_of(obj_id).is_err() {
+        return Err(AppError::UnknownObject {
+            obj_id,
+            available: net.cfg.object_ids.clone(),
+        });
+    }
+    if let InferInput::Dataset { root, name, .. } = &opts.input {
+        crate::dataset::check_dataset_object(ck, &open_dataset(root, name)?, obj_id)?;
+    }
+    Ok(obj_id)
+}
+
+/// The object model the network sees and the fine ICP stage's denser one (`pose.icp_points`,
+/// when non-zero): sampled from `--model`'s mesh (checked against the checkpoint), else the
+/// checkpoint's stored points with, for a dataset instance, the dataset's mesh for the fine stage.
+fn object_models(
+    opts: &InferOptions,
+    ck: &LoadedCheckpoint,
+    obj_id: u32,
+) -> AppResult<(ObjectModel, Option<ObjectModel>)> {
+    let net = &ck.net;
+    let icp_points = net.cfg.pose.icp_points;
+    Ok(match &opts.model {
+        Some(p) => {
+            let mesh = bipose_data::mesh::load_mesh(p, 0.001)?;
+            let d = mesh.diameter();
+            crate::run_dir::check_checkpoint_object(
+                ck,
+                obj_id,
+                &format!("the mesh {}", p.display()),
+                None,
+                d,
+            )?;
+            let build = |n| {
+                bipose_data::object_model::build_object_model(
+                    obj_id, &mesh, n, MODEL_SEED, d, false,
+                )
+            };
+            let fine = match icp_points {
+                0 => None,
+                n => Some(build(n)?),
+            };
+            (build(net.cfg.n_points)?, fine)
+        }
+        None => {
+            // With a dataset instance, the fine ICP stage samples the dataset's mesh as `eval`
+            // does, so both commands run the same pipeline; with files, the stored points.
+            let fine = match (&opts.input, icp_points) {
+                (InferInput::Dataset { root, name, .. }, n) if n > 0 => {
+                    Some(open_dataset(root, name)?.object_model(obj_id, n, MODEL_SEED)?)
+                }
+                _ => None,
+            };
+            (crate::run_dir::checkpoint_object(ck, obj_id)?.clone(), fine)
+        }
+    })
+}
+
+/// The network's sample of the frame's object region and, with a fine model, the fine ICP
+/// stage's denser one (both from the one `--seed` generator, network sample first).
+fn infer_samples(
+    opts: &InferOptions,
+    ck: &LoadedCheckpoint,
+    (frame, mask, bbox): (&Frame, &Mask, Option<[i64; 4]>),
+    obj_id: u32,
+    model: &ObjectModel,
+    fine_model: Option<&ObjectModel>,
+) -> AppResult<(Sample, Option<Sample>)> {
+    let net = &ck.net;
+    let info = ObjectInfo {
+        obj_id,
+        diameter: model.diameter,
+        symmetric: model.symmetric,
+        bbox,
+        origin: SampleOrigin {
+            scene_id: 0,
+            im_id: 0,
+            gt_idx: 0,
+        },
+    };
+    let mut rng = bipose_tensor::seeded_rng(opts.seed);
+    let mut sample_with = |n: usize| {
+        let mut pre = preprocess_config(n, net.cfg.crop_size);
+        pre.depth_filter = net.cfg.depth_filter;
+        bipose_data::make_sample(frame, mask, None, &info, &pre, &mut rng).map_err(|e| match e {
+            bipose_data::DataError::EmptyMask { what: _, detail } => AppError::Input {
+                what: "crop".into(),
+                detail: format!("no valid depth inside the object region ({detail})"),
+            },
+            other => other.into(),
+        })
+    };
+    let sample = sample_with(net.cfg.n_points)?;
+    let fine_sample = match fine_model {
+        Some(m) => Some(sample_with(m.points.nrows())?),
+        None => None,
+    };
+    Ok((sample, fine_sample))
+}
+
+/// Writes `--overlay`: the model's points at the estimated pose over the colour image, with the
+/// object id, the score and the axes.
+fn write_overlay(
+    path: &Path,
+    frame: &Frame,
+    model: &ObjectModel,
+    obj_id: u32,
+    score: f64,
+    pose: &ModelToCamera,
+) -> AppResult<()> {
+    let pts: Vec<Vector3<f64>> = model
+        .points
+        .outer_iter()
+        .map(|r| Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64))
+        .collect();
+    let opts = OverlayOptions {
+        obj_id: Some(obj_id),
+        score: Some(score),
+        axes: true,
+        ..OverlayOptions::default()
+    };
+    let (img, _) = draw_overlay_annotated(&frame.rgb, &frame.camera, pose, &pts, &opts)?;
+    save_png(path, &img)
 }
 
 /// The frame, the object's mask, the crop box (for `--bbox`) and the GT pose (a dataset

@@ -62,12 +62,13 @@ use instances::{add_scores, layout_masks, select_instances};
 use report::{results_match_line, write_outputs, Provenance};
 
 use crate::error::{AppError, AppResult};
+use bipose_data::DatasetSource;
 use bipose_data::{InstanceRef, Layout};
 use bipose_metrics::bop19::Outcome;
-use bipose_metrics::csv::read_bop_csv;
+use bipose_metrics::csv::{read_bop_csv, BopEstimate};
 use bipose_metrics::table::{build_table, Table};
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Progress of an evaluation.
 #[derive(Debug, Clone)]
@@ -151,46 +152,8 @@ fn run_inner(
     }
     let root = eval_root(opts)?;
     let src = open_eval_source(opts, &root)?;
-    if opts.data.keyframes.is_some() && src.layout() != Layout::YcbvOriginal {
-        return Err(AppError::Input {
-            what: "--keyframes".into(),
-            detail: format!(
-                "only for a YCB-Video original root; {} is {:?}",
-                root.display(),
-                src.layout()
-            ),
-        });
-    }
-    if src.layout() != Layout::Bop && opts.split != "test" {
-        return Err(AppError::Input {
-            what: "--split".into(),
-            detail: format!(
-                "`{}`: {} is a {:?} root, whose scored instances are its test list; \
-                 --split picks a split folder of a BOP root only (leave it out here)",
-                opts.split,
-                root.display(),
-                src.layout()
-            ),
-        });
-    }
-    let masks = match (&opts.results, &opts.data.masks) {
-        (Some(csv), _) => format!("none (the estimates are read from {})", csv.display()),
-        (None, Some(m)) => m.describe(),
-        (None, None) => layout_masks(&src, false),
-    };
-    progress(&EvalEvent::Status(match &opts.results {
-        Some(csv) => format!(
-            "{} ({:?} layout); estimates from {}",
-            root.display(),
-            src.layout(),
-            csv.display()
-        ),
-        None => format!(
-            "{} ({:?} layout); masks: {masks}",
-            root.display(),
-            src.layout()
-        ),
-    }));
+    check_layout_options(opts, &root, &src)?;
+    let masks = announce_source(opts, &root, &src, progress);
     let (mut insts, used_targets) = select_instances(opts, &src, progress)?;
     std::fs::create_dir_all(&opts.out).map_err(crate::run_dir::io_err(&opts.out))?;
     let mut files = Vec::new();
@@ -219,22 +182,7 @@ fn run_inner(
         }
     }
     let keys: Vec<InstanceRef> = insts.iter().map(|i| i.key).collect();
-    let bop19 = if src.layout() != Layout::Bop {
-        Bop19Step {
-            skipped: Some(format!(
-                "BOP19 needs a BOP root; this is a {:?} root",
-                src.layout()
-            )),
-            ..Bop19Step::default()
-        }
-    } else if bop.enabled {
-        bop19_step(opts, &root, &keys, &est.list, progress)
-    } else {
-        Bop19Step {
-            skipped: Some("turned off (--no-bop-ar)".into()),
-            ..Bop19Step::default()
-        }
-    };
+    let bop19 = bop19_for(opts, bop, &root, &src, &keys, &est.list, progress);
     let about = Provenance {
         layout: src.layout(),
         masks: masks.clone(),
@@ -266,4 +214,90 @@ fn run_inner(
         bop19_skipped: bop19.skipped,
         results_warning,
     })
+}
+
+/// Refuses the options a non-BOP layout does not take: `--keyframes` off a YCB-Video original
+/// root, `--split` off a BOP root.
+fn check_layout_options(opts: &EvalOptions, root: &Path, src: &DatasetSource) -> AppResult<()> {
+    if opts.data.keyframes.is_some() && src.layout() != Layout::YcbvOriginal {
+        return Err(AppError::Input {
+            what: "--keyframes".into(),
+            detail: format!(
+                "only for a YCB-Video original root; {} is {:?}",
+                root.display(),
+                src.layout()
+            ),
+        });
+    }
+    if src.layout() != Layout::Bop && opts.split != "test" {
+        return Err(AppError::Input {
+            what: "--split".into(),
+            detail: format!(
+                "`{}`: {} is a {:?} root, whose scored instances are its test list; \
+                 --split picks a split folder of a BOP root only (leave it out here)",
+                opts.split,
+                root.display(),
+                src.layout()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Which masks the estimates use (the line of `table.json`), with the status line that names
+/// the root, its layout and where the estimates come from.
+fn announce_source(
+    opts: &EvalOptions,
+    root: &Path,
+    src: &DatasetSource,
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> String {
+    let masks = match (&opts.results, &opts.data.masks) {
+        (Some(csv), _) => format!("none (the estimates are read from {})", csv.display()),
+        (None, Some(m)) => m.describe(),
+        (None, None) => layout_masks(src, false),
+    };
+    progress(&EvalEvent::Status(match &opts.results {
+        Some(csv) => format!(
+            "{} ({:?} layout); estimates from {}",
+            root.display(),
+            src.layout(),
+            csv.display()
+        ),
+        None => format!(
+            "{} ({:?} layout); masks: {masks}",
+            root.display(),
+            src.layout()
+        ),
+    }));
+    masks
+}
+
+/// Step 5 as the layout and `--no-bop-ar` allow: [`bop19_step`] on a BOP root with BOP19 on,
+/// else why it was skipped.
+fn bop19_for(
+    opts: &EvalOptions,
+    bop: BopArOptions,
+    root: &Path,
+    src: &DatasetSource,
+    keys: &[InstanceRef],
+    estimates: &[BopEstimate],
+    progress: &mut dyn FnMut(&EvalEvent),
+) -> Bop19Step {
+    if src.layout() != Layout::Bop {
+        Bop19Step {
+            skipped: Some(format!(
+                "BOP19 needs a BOP root; this is a {:?} root",
+                src.layout()
+            )),
+            ..Bop19Step::default()
+        }
+    } else if bop.enabled {
+        bop19_step(opts, root, keys, estimates, progress)
+    } else {
+        Bop19Step {
+            skipped: Some("turned off (--no-bop-ar)".into()),
+            ..Bop19Step::default()
+        }
+    }
 }

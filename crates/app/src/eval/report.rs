@@ -177,7 +177,31 @@ pub(super) fn write_outputs(
     progress: &mut dyn FnMut(&EvalEvent),
 ) -> AppResult<Vec<PathBuf>> {
     let mut files = Vec::new();
-    let tj = opts.out.join("table.json");
+    files.push(write_table_json(&opts.out, table, bop19, about)?);
+    files.push(write_table_md(&opts.out, table, bop19, about)?);
+    files.push(write_instances_json(&opts.out, insts, results)?);
+    files.extend(write_curves(&opts.out, table, records, obj_ids)?);
+    if let Some(out) = &bop19.outcome {
+        let bp = opts.out.join("bop_recall.png");
+        match recall_plot::save_recall_png(&bp, out) {
+            Ok(()) => files.push(bp),
+            Err(e) => progress(&EvalEvent::Status(format!(
+                "bop_recall.png not written: {e}"
+            ))),
+        }
+    }
+    Ok(files)
+}
+
+/// `table.json`: the ADD table with the BOP19 outcome (`bop19`), why it is missing
+/// (`bop19_skipped`) and how the numbers were made (`data`).
+fn write_table_json(
+    out: &Path,
+    table: &Table,
+    bop19: &Bop19Step,
+    about: &Provenance,
+) -> AppResult<PathBuf> {
+    let tj = out.join("table.json");
     let mut tv = serde_json::to_value(table).map_err(|e| AppError::Json {
         path: tj.clone(),
         detail: e.to_string(),
@@ -200,8 +224,17 @@ pub(super) fn write_outputs(
         );
     }
     write_json(&tj, &tv)?;
-    files.push(tj);
-    let tm = opts.out.join("table.md");
+    Ok(tj)
+}
+
+/// `table.md`: a provenance line, the ADD table and the BOP19 text (or why it is missing).
+fn write_table_md(
+    out: &Path,
+    table: &Table,
+    bop19: &Bop19Step,
+    about: &Provenance,
+) -> AppResult<PathBuf> {
+    let tm = out.join("table.md");
     let mut md = format!(
         "{:?} layout; masks: {}; symmetric (ADD-S): {:?}; {}\n\n",
         about.layout,
@@ -220,16 +253,35 @@ pub(super) fn write_outputs(
         (None, None) => {}
     }
     crate::run_dir::write_atomic(&tm, md.as_bytes())?;
-    files.push(tm);
+    Ok(tm)
+}
+
+/// `instances.json`: per scored instance, its key and errors (ADD, ADD-S in mm, rotation and
+/// translation errors; `null` for a miss).
+fn write_instances_json(
+    out: &Path,
+    insts: &[InstanceRef],
+    results: &[InstanceResult],
+) -> AppResult<PathBuf> {
     let per: Vec<serde_json::Value> = insts
         .iter()
         .zip(results)
         .map(|(i, r)| serde_json::json!({"scene_id": i.scene_id, "im_id": i.im_id, "gt_idx": i.gt_idx, "obj_id": i.obj_id,
             "add_mm": finite_mm(r.record.add_m), "adi_mm": finite_mm(r.record.adi_m), "re_deg": finite(r.re_deg), "te_mm": finite(r.te_mm)}))
         .collect();
-    let ij = opts.out.join("instances.json");
+    let ij = out.join("instances.json");
     write_json(&ij, &per)?;
-    files.push(ij);
+    Ok(ij)
+}
+
+/// `curves.png` (accuracy vs threshold: ADD-S and ADD over all instances, ADD(-S) per object)
+/// and its legend `curves.json`.
+fn write_curves(
+    out: &Path,
+    table: &Table,
+    records: &[ObjectRecord],
+    obj_ids: &[u32],
+) -> AppResult<[PathBuf; 2]> {
     let mut curves = vec![
         Curve {
             label: "ALL ADD-S".into(),
@@ -257,29 +309,18 @@ pub(super) fn write_outputs(
             distances_m,
         });
     }
-    let png = opts.out.join("curves.png");
+    let png = out.join("curves.png");
     save_png(&png, &draw_curves(&curves, table.auc_max_m, 800, 560)?)?;
-    files.push(png);
     let legend: Vec<serde_json::Value> = curves
         .iter()
         .map(|c| serde_json::json!({"label": c.label, "rgb": c.color, "auc_pct": c.auc_pct, "legend": c.legend()}))
         .collect();
-    let lj = opts.out.join("curves.json");
+    let lj = out.join("curves.json");
     write_json(
         &lj,
         &serde_json::json!({"x": "threshold, metres (0 .. 0.1, grid every 0.01)", "y": "accuracy (0 .. 1, grid every 0.1)", "curves": legend}),
     )?;
-    files.push(lj);
-    if let Some(out) = &bop19.outcome {
-        let bp = opts.out.join("bop_recall.png");
-        match recall_plot::save_recall_png(&bp, out) {
-            Ok(()) => files.push(bp),
-            Err(e) => progress(&EvalEvent::Status(format!(
-                "bop_recall.png not written: {e}"
-            ))),
-        }
-    }
-    Ok(files)
+    Ok([png, lj])
 }
 
 fn finite(v: f64) -> Option<f64> {
