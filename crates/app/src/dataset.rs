@@ -872,27 +872,7 @@ impl Source {
     ) -> AppResult<Self> {
         cfg.validate()?;
         if cfg.kind == DatasetKind::Synth {
-            let sc = cfg.synth.clone().ok_or_else(|| AppError::Config {
-                key: "dataset.synth".into(),
-                detail: "missing".into(),
-            })?;
-            if !has_synth_test_set(root) && !is_own_root(cfg, root) {
-                return Err(AppError::Input {
-                    what: root.display().to_string(),
-                    detail: format!(
-                        "holds no generated test split (test_targets_bop19.json, models/models_info.json); \
-                         the config generates its own test set (seed {}, {} frames per object) only into \
-                         dataset.root ({}) or $BIPOSE_DATA/{}; make this folder with the set's script \
-                         (e.g. scripts/{}.sh --val) or drop --root",
-                        sc.seed,
-                        sc.test_per_object,
-                        cfg.root.as_deref().map_or("unset".into(), |r| r.display().to_string()),
-                        cfg.name,
-                        cfg.name
-                    ),
-                });
-            }
-            ensure_synth_test_set(&sc, root, progress)?;
+            prepare_synth_root(cfg, root, progress)?;
         }
         let src = open_real(
             root,
@@ -910,23 +890,7 @@ impl Source {
                 detail: "a synthetic set's folder must hold its generated BOP test split".into(),
             });
         }
-        let available = src.object_ids();
-        let obj_ids: Vec<u32> = if cfg.objects.is_empty() {
-            available.clone()
-        } else {
-            cfg.objects.clone()
-        };
-        for &o in &obj_ids {
-            if !available.contains(&o) {
-                return Err(AppError::Config {
-                    key: "dataset.objects".into(),
-                    detail: format!(
-                        "object {o} is not in {} (it has {available:?})",
-                        root.display()
-                    ),
-                });
-            }
-        }
+        let obj_ids = checked_objects(cfg, &src, root)?;
         let mut models = BTreeMap::new();
         let mut symmetries = BTreeMap::new();
         for &o in &obj_ids {
@@ -934,68 +898,8 @@ impl Source {
             symmetries.insert(o, symmetry_rotations(&src, o));
         }
         let kind = match cfg.kind {
-            DatasetKind::Synth => {
-                let mut sc = cfg.synth.clone().unwrap_or_default();
-                sc.out = root.to_path_buf();
-                let all = bipose_synth::load_models(&sc)?;
-                let targets: Vec<usize> = obj_ids
-                    .iter()
-                    .filter_map(|o| all.iter().position(|m| m.obj_id == *o))
-                    .collect();
-                if targets.len() != obj_ids.len() {
-                    return Err(AppError::Config {
-                        key: "dataset.objects".into(),
-                        detail: format!("the generator's models lack some of {obj_ids:?}"),
-                    });
-                }
-                let mix = match &cfg.real_mix {
-                    Some(m) => Some(Box::new(open_mix(m, &obj_ids)?)),
-                    None => None,
-                };
-                Kind::Synth {
-                    cfg: Box::new(sc),
-                    models: all,
-                    targets,
-                    mix,
-                }
-            }
-            DatasetKind::Real => {
-                let mut train = Vec::new();
-                let mut val = Vec::new();
-                let mut n = 0usize;
-                for id in src.train_instances(&cfg.train_splits)? {
-                    if !obj_ids.contains(&id.obj_id()) {
-                        continue;
-                    }
-                    if cfg.min_visib_fract > 0.0
-                        && src.visib_fract(&id)?.unwrap_or(1.0) < cfg.min_visib_fract
-                    {
-                        continue;
-                    }
-                    if cfg.val_every > 0 && n % cfg.val_every == cfg.val_every - 1 {
-                        val.push(id);
-                    } else {
-                        train.push(id);
-                    }
-                    n += 1;
-                }
-                if train.is_empty() {
-                    return Err(AppError::Input {
-                        what: "dataset".into(),
-                        detail: format!(
-                            "no training instance of objects {obj_ids:?} in splits {:?} of {} ({:?} layout)",
-                            cfg.train_splits,
-                            root.display(),
-                            src.layout()
-                        ),
-                    });
-                }
-                Kind::Real {
-                    train,
-                    val,
-                    augment: cfg.augment.clone().unwrap_or_else(AugmentConfig::real_data),
-                }
-            }
+            DatasetKind::Synth => synth_kind(cfg, root, &obj_ids)?,
+            DatasetKind::Real => real_kind(cfg, &src, root, &obj_ids)?,
         };
         Ok(Self {
             root: root.to_path_buf(),
@@ -1190,6 +1094,131 @@ impl Source {
             }
         }
     }
+}
+
+/// A synthetic set's root before it is opened: it must hold a generated test split unless it is
+/// the config's own root (`dataset.root` or `$BIPOSE_DATA/<name>`); the missing test split is
+/// generated there.
+fn prepare_synth_root(
+    cfg: &DatasetConfig,
+    root: &Path,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> AppResult<()> {
+    let sc = cfg.synth.clone().ok_or_else(|| AppError::Config {
+        key: "dataset.synth".into(),
+        detail: "missing".into(),
+    })?;
+    if !has_synth_test_set(root) && !is_own_root(cfg, root) {
+        return Err(AppError::Input {
+            what: root.display().to_string(),
+            detail: format!(
+                "holds no generated test split (test_targets_bop19.json, models/models_info.json); \
+                 the config generates its own test set (seed {}, {} frames per object) only into \
+                 dataset.root ({}) or $BIPOSE_DATA/{}; make this folder with the set's script \
+                 (e.g. scripts/{}.sh --val) or drop --root",
+                sc.seed,
+                sc.test_per_object,
+                cfg.root.as_deref().map_or("unset".into(), |r| r.display().to_string()),
+                cfg.name,
+                cfg.name
+            ),
+        });
+    }
+    ensure_synth_test_set(&sc, root, progress)?;
+    Ok(())
+}
+
+/// The objects of a run (`dataset.objects`, or all the dataset has), each checked to be in it.
+fn checked_objects(cfg: &DatasetConfig, src: &DatasetSource, root: &Path) -> AppResult<Vec<u32>> {
+    let available = src.object_ids();
+    let obj_ids: Vec<u32> = if cfg.objects.is_empty() {
+        available.clone()
+    } else {
+        cfg.objects.clone()
+    };
+    for &o in &obj_ids {
+        if !available.contains(&o) {
+            return Err(AppError::Config {
+                key: "dataset.objects".into(),
+                detail: format!(
+                    "object {o} is not in {} (it has {available:?})",
+                    root.display()
+                ),
+            });
+        }
+    }
+    Ok(obj_ids)
+}
+
+/// The sample source of a synthetic set: the generator's models at `root`, the targets among
+/// them, and the real-data mix (`dataset.real_mix`).
+fn synth_kind(cfg: &DatasetConfig, root: &Path, obj_ids: &[u32]) -> AppResult<Kind> {
+    let mut sc = cfg.synth.clone().unwrap_or_default();
+    sc.out = root.to_path_buf();
+    let all = bipose_synth::load_models(&sc)?;
+    let targets: Vec<usize> = obj_ids
+        .iter()
+        .filter_map(|o| all.iter().position(|m| m.obj_id == *o))
+        .collect();
+    if targets.len() != obj_ids.len() {
+        return Err(AppError::Config {
+            key: "dataset.objects".into(),
+            detail: format!("the generator's models lack some of {obj_ids:?}"),
+        });
+    }
+    let mix = match &cfg.real_mix {
+        Some(m) => Some(Box::new(open_mix(m, obj_ids)?)),
+        None => None,
+    };
+    Ok(Kind::Synth {
+        cfg: Box::new(sc),
+        models: all,
+        targets,
+        mix,
+    })
+}
+
+/// The sample source of a real dataset: its training instances of `obj_ids` (above
+/// `dataset.min_visib_fract`), every `dataset.val_every`-th one held out for validation.
+fn real_kind(
+    cfg: &DatasetConfig,
+    src: &DatasetSource,
+    root: &Path,
+    obj_ids: &[u32],
+) -> AppResult<Kind> {
+    let mut train = Vec::new();
+    let mut val = Vec::new();
+    let mut n = 0usize;
+    for id in src.train_instances(&cfg.train_splits)? {
+        if !obj_ids.contains(&id.obj_id()) {
+            continue;
+        }
+        if cfg.min_visib_fract > 0.0 && src.visib_fract(&id)?.unwrap_or(1.0) < cfg.min_visib_fract {
+            continue;
+        }
+        if cfg.val_every > 0 && n % cfg.val_every == cfg.val_every - 1 {
+            val.push(id);
+        } else {
+            train.push(id);
+        }
+        n += 1;
+    }
+    if train.is_empty() {
+        return Err(AppError::Input {
+            what: "dataset".into(),
+            detail: format!(
+                "no training instance of objects {obj_ids:?} in splits {:?} of {} ({:?} layout)",
+                cfg.train_splits,
+                root.display(),
+                src.layout()
+            ),
+        });
+    }
+    Ok(Kind::Real {
+        train,
+        val,
+        augment: cfg.augment.clone().unwrap_or_else(AugmentConfig::real_data),
+    })
 }
 
 #[cfg(test)]

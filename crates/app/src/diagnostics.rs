@@ -20,7 +20,7 @@ use bipose_data::{ObjectModel, Sample};
 use bipose_geom::kdtree::KdTree3;
 use bipose_geom::rotation::rotation_error_deg;
 use bipose_geom::ModelToCamera;
-use bipose_model::targets::correspondence_targets;
+use bipose_model::targets::{correspondence_targets, CorrespondenceTargets};
 use bipose_model::{Inference, ModelConfig, ModelInput, SceneInput};
 use nalgebra::Vector3;
 use ndarray::{Array2, ArrayView2};
@@ -247,69 +247,85 @@ pub fn sample_diagnostics(
         &gt_c,
         pr_has_attention(inf),
     );
-    let two = |a: &bipose_tensor::Array| -> Array2<f32> {
-        a.clone()
-            .into_dimensionality::<ndarray::Ix2>()
-            .unwrap_or_else(|_| Array2::zeros((0, 3)))
-    };
     let pr = &inf.predictions;
     let (a, b) = correspondence_errors(
         pr.s2m_xyz.view(),
         pr.s2m_nrm.view(),
-        two(&tg.s2m_xyz).view(),
-        two(&tg.s2m_nrm).view(),
+        as_2d(&tg.s2m_xyz).view(),
+        as_2d(&tg.s2m_nrm).view(),
     );
     out.s2m_xyz_mm = 1000.0 * a;
     out.s2m_nrm_deg = b;
     let (a, b) = correspondence_errors(
         pr.m2s_xyz.view(),
         pr.m2s_nrm.view(),
-        two(&tg.m2s_xyz).view(),
-        two(&tg.m2s_nrm).view(),
+        as_2d(&tg.m2s_xyz).view(),
+        as_2d(&tg.m2s_nrm).view(),
     );
     out.m2s_xyz_mm = 1000.0 * a;
     out.m2s_nrm_deg = b;
     if let Some(m) = &pr.attention {
-        let scene_model = rows(two(&tg.s2m_xyz).view());
-        let model_rows = rows(model.points.view());
-        if let Some((h, hit)) = attention_stats(m, &scene_model, &model_rows, thr) {
-            out.att_entropy = Some(h);
-            out.att_log_n = Some((m.ncols() as f64).ln());
-            out.att_hit = Some(hit);
-        }
-        let power = match cfg.attention.loss {
-            bipose_attention::AttentionLoss::Kl => cfg.attention.kl_target_power,
-            bipose_attention::AttentionLoss::Mse => 1.0,
-        };
-        if let Some(p) = tg
-            .attention
-            .as_ref()
-            .and_then(|w| bipose_attention::row_distribution(w, power).ok())
-        {
-            let n = p.shape()[0].max(1) as f64;
-            let h: f64 = p
-                .iter()
-                .map(|&v| {
-                    if v > 0.0 {
-                        -(v as f64) * (v as f64).ln()
-                    } else {
-                        0.0
-                    }
-                })
-                .sum();
-            out.att_target_entropy = Some(h / n);
-            if let Ok(p2) = p.into_dimensionality::<ndarray::Ix2>() {
-                out.att_target_hit =
-                    attention_stats(&p2, &scene_model, &model_rows, thr).map(|(_, hit)| hit);
-            }
-        }
-        if cfg.attention.psn_input == bipose_attention::PsnInput::Invariant {
-            out.att_descriptor_hit = descriptor_map(cfg, sample, model)
-                .and_then(|m| attention_stats(&m, &scene_model, &model_rows, thr))
-                .map(|(_, hit)| hit);
-        }
+        attention_diagnostics(&mut out, cfg, m, &tg, sample, model, thr);
     }
     out
+}
+
+/// A target tensor as `[N, 3]` rows (empty when it is not two-dimensional).
+fn as_2d(a: &bipose_tensor::Array) -> Array2<f32> {
+    a.clone()
+        .into_dimensionality::<ndarray::Ix2>()
+        .unwrap_or_else(|_| Array2::zeros((0, 3)))
+}
+
+/// The attention part of [`sample_diagnostics`]: the predicted map `m`'s entropy and hit rate,
+/// the target distribution's, and (invariant PSN input) the descriptor map's hit rate.
+fn attention_diagnostics(
+    out: &mut SampleDiagnostics,
+    cfg: &ModelConfig,
+    m: &Array2<f32>,
+    tg: &CorrespondenceTargets,
+    sample: &Sample,
+    model: &ObjectModel,
+    thr: f64,
+) {
+    let scene_model = rows(as_2d(&tg.s2m_xyz).view());
+    let model_rows = rows(model.points.view());
+    if let Some((h, hit)) = attention_stats(m, &scene_model, &model_rows, thr) {
+        out.att_entropy = Some(h);
+        out.att_log_n = Some((m.ncols() as f64).ln());
+        out.att_hit = Some(hit);
+    }
+    let power = match cfg.attention.loss {
+        bipose_attention::AttentionLoss::Kl => cfg.attention.kl_target_power,
+        bipose_attention::AttentionLoss::Mse => 1.0,
+    };
+    if let Some(p) = tg
+        .attention
+        .as_ref()
+        .and_then(|w| bipose_attention::row_distribution(w, power).ok())
+    {
+        let n = p.shape()[0].max(1) as f64;
+        let h: f64 = p
+            .iter()
+            .map(|&v| {
+                if v > 0.0 {
+                    -(v as f64) * (v as f64).ln()
+                } else {
+                    0.0
+                }
+            })
+            .sum();
+        out.att_target_entropy = Some(h / n);
+        if let Ok(p2) = p.into_dimensionality::<ndarray::Ix2>() {
+            out.att_target_hit =
+                attention_stats(&p2, &scene_model, &model_rows, thr).map(|(_, hit)| hit);
+        }
+    }
+    if cfg.attention.psn_input == bipose_attention::PsnInput::Invariant {
+        out.att_descriptor_hit = descriptor_map(cfg, sample, model)
+            .and_then(|m| attention_stats(&m, &scene_model, &model_rows, thr))
+            .map(|(_, hit)| hit);
+    }
 }
 
 /// `[N, M]` one-hot rows: scene point i → the model point whose invariant descriptor

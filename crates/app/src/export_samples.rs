@@ -594,12 +594,8 @@ fn shard_bytes(
     Ok(serialize(&tensors, meta))
 }
 
-/// Exports the shards of `opts.shard_range` (all by default); see the module doc.
-pub fn run(
-    opts: &ExportOptions,
-    progress: &mut dyn FnMut(&ExportEvent),
-) -> AppResult<ExportReport> {
-    let start = Instant::now();
+/// Refuses `--samples 0` and `--shard-size 0`.
+fn check_sizes(opts: &ExportOptions) -> AppResult<()> {
     let input = |what: &str, detail: String| AppError::Input {
         what: what.into(),
         detail,
@@ -610,29 +606,29 @@ pub fn run(
     if opts.shard_size == 0 {
         return Err(input("--shard-size", "must be > 0".into()));
     }
-    let mut cfg = opts.config.clone();
-    if let Some(s) = opts.seed {
-        cfg.train.seed = s;
-    }
+    Ok(())
+}
+
+/// The number of shards of the export and the ones to write (`--shard-range`, all by default),
+/// checked to lie inside.
+fn shard_range(opts: &ExportOptions) -> AppResult<(usize, Range<usize>)> {
     let shards = opts.samples.div_ceil(opts.shard_size);
     let range = opts.shard_range.clone().unwrap_or(0..shards);
     if range.start >= range.end || range.end > shards {
-        return Err(input(
-            "--shard-range",
-            format!(
+        return Err(AppError::Input {
+            what: "--shard-range".into(),
+            detail: format!(
                 "{}..{} is outside the {shards} shards of {} samples in shards of {} (0..{shards})",
                 range.start, range.end, opts.samples, opts.shard_size
             ),
-        ));
+        });
     }
-    let root = resolve_root(&cfg.dataset, opts.root.as_deref())?;
-    let pre = cfg.model_config(&[])?;
-    progress(&ExportEvent::Status(format!(
-        "dataset {} at {}",
-        cfg.dataset.name,
-        root.display()
-    )));
-    let src = Source::open(&cfg.dataset, &root, pre.n_points, pre.crop_size, &|_, _| {})?;
+    Ok((shards, range))
+}
+
+/// The samples of one epoch: `train.samples_per_epoch`, or the dataset's stored training
+/// instances when it is 0 (an error when there are none).
+fn samples_per_epoch(cfg: &RunConfig, src: &Source) -> AppResult<usize> {
     let per_epoch = if cfg.train.samples_per_epoch > 0 {
         cfg.train.samples_per_epoch
     } else {
@@ -644,6 +640,51 @@ pub fn run(
             detail: "0 and the dataset has no stored training instances".into(),
         });
     }
+    Ok(per_epoch)
+}
+
+/// The epochs' permutations of the stored instances that the samples `r` draw from, as
+/// `bipose train` shuffles them; the permutations of earlier epochs are dropped.
+fn update_orders(
+    orders: &mut HashMap<usize, Vec<usize>>,
+    src: &Source,
+    plan: &Plan,
+    r: &Range<usize>,
+) {
+    let per_epoch = plan.per_epoch;
+    orders.retain(|e, _| *e >= r.start / per_epoch);
+    if let Some(n) = src.train_len() {
+        for e in r.start / per_epoch..=(r.end - 1) / per_epoch {
+            orders.entry(e).or_insert_with(|| {
+                let mut o: Vec<usize> = (0..n).collect();
+                o.shuffle(&mut seeded_rng(sample_seed(plan.seed, e as u64, u64::MAX)));
+                o
+            });
+        }
+    }
+}
+
+/// Exports the shards of `opts.shard_range` (all by default); see the module doc.
+pub fn run(
+    opts: &ExportOptions,
+    progress: &mut dyn FnMut(&ExportEvent),
+) -> AppResult<ExportReport> {
+    let start = Instant::now();
+    check_sizes(opts)?;
+    let mut cfg = opts.config.clone();
+    if let Some(s) = opts.seed {
+        cfg.train.seed = s;
+    }
+    let (shards, range) = shard_range(opts)?;
+    let root = resolve_root(&cfg.dataset, opts.root.as_deref())?;
+    let pre = cfg.model_config(&[])?;
+    progress(&ExportEvent::Status(format!(
+        "dataset {} at {}",
+        cfg.dataset.name,
+        root.display()
+    )));
+    let src = Source::open(&cfg.dataset, &root, pre.n_points, pre.crop_size, &|_, _| {})?;
+    let per_epoch = samples_per_epoch(&cfg, &src)?;
     if let (Some((n, share)), Some(m)) = (src.real_mix(), &cfg.dataset.real_mix) {
         progress(&ExportEvent::Status(format!(
             "mixing in {n} real training instances of {} ({:.0} % of the samples)",
@@ -682,17 +723,7 @@ pub fn run(
     let mut orders: HashMap<usize, Vec<usize>> = HashMap::new();
     for &j in &todo {
         let r = plan.shard_samples(j);
-        // The epochs' permutations of the stored instances, as `bipose train` shuffles them.
-        orders.retain(|e, _| *e >= r.start / per_epoch);
-        if let Some(n) = src.train_len() {
-            for e in r.start / per_epoch..=(r.end - 1) / per_epoch {
-                orders.entry(e).or_insert_with(|| {
-                    let mut o: Vec<usize> = (0..n).collect();
-                    o.shuffle(&mut seeded_rng(sample_seed(plan.seed, e as u64, u64::MAX)));
-                    o
-                });
-            }
-        }
+        update_orders(&mut orders, &src, &plan, &r);
         let mut drawn = Vec::with_capacity(r.len());
         let idx: Vec<usize> = r.clone().collect();
         for part in idx.chunks(chunk) {

@@ -287,6 +287,47 @@ pub fn draw_overlay(
     Ok((img, inside))
 }
 
+/// The estimate's model axes `R·(L e_k) + t` projected from the origin (x red, y green, z
+/// blue), each over a dark outline; `L` is `opts.axis_length_m` or half the farthest point's
+/// distance from the model origin. Nothing when the origin is behind the camera.
+fn draw_axes<DB: DrawingBackend>(
+    pic: &DrawingArea<DB, plotters::coord::Shift>,
+    camera: &CameraIntrinsics,
+    pose: &ModelToCamera,
+    points: &[Vector3<f64>],
+    opts: &OverlayOptions,
+) -> AppResult<()> {
+    let len = opts.axis_length_m.unwrap_or_else(|| {
+        0.5 * points
+            .iter()
+            .map(|p| p.norm())
+            .filter(|n| n.is_finite())
+            .fold(0.0, f64::max)
+    });
+    if let (true, Some(o)) = (len > 0.0, project(camera, pose, &Vector3::zeros())) {
+        let o = (clamp_px(o.0), clamp_px(o.1));
+        let segs: Vec<_> = AXIS_COLORS
+            .iter()
+            .enumerate()
+            .filter_map(|(k, c)| {
+                let mut e = Vector3::zeros();
+                e[k] = len;
+                project(camera, pose, &e).map(|q| ((clamp_px(q.0), clamp_px(q.1)), *c))
+            })
+            .collect();
+        // Dark outlines first so every axis stays visible over points of its colour.
+        for (q, _) in &segs {
+            pic.draw(&PathElement::new(vec![o, *q], BLACK.stroke_width(5)))
+                .map_err(|e| draw_err("overlay", e))?;
+        }
+        for (q, c) in &segs {
+            pic.draw(&PathElement::new(vec![o, *q], rgb(*c).stroke_width(3)))
+                .map_err(|e| draw_err("overlay", e))?;
+        }
+    }
+    Ok(())
+}
+
 /// Like [`draw_overlay`] plus a caption strip below the image (object id, score, `t` in mm, a
 /// colour key), optionally the ground-truth pose's points in a second colour (drawn first, so
 /// the estimate stays on top) and the estimate's model axes `R·(L e_k) + t` projected from the
@@ -321,34 +362,7 @@ pub fn draw_overlay_annotated(
         }
         let inside = draw_dots(&pic, camera, pose, points, opts.color, (w, h))?;
         if opts.axes {
-            let len = opts.axis_length_m.unwrap_or_else(|| {
-                0.5 * points
-                    .iter()
-                    .map(|p| p.norm())
-                    .filter(|n| n.is_finite())
-                    .fold(0.0, f64::max)
-            });
-            if let (true, Some(o)) = (len > 0.0, project(camera, pose, &Vector3::zeros())) {
-                let o = (clamp_px(o.0), clamp_px(o.1));
-                let segs: Vec<_> = AXIS_COLORS
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(k, c)| {
-                        let mut e = Vector3::zeros();
-                        e[k] = len;
-                        project(camera, pose, &e).map(|q| ((clamp_px(q.0), clamp_px(q.1)), *c))
-                    })
-                    .collect();
-                // Dark outlines first so every axis stays visible over points of its colour.
-                for (q, _) in &segs {
-                    pic.draw(&PathElement::new(vec![o, *q], BLACK.stroke_width(5)))
-                        .map_err(|e| draw_err("overlay", e))?;
-                }
-                for (q, c) in &segs {
-                    pic.draw(&PathElement::new(vec![o, *q], rgb(*c).stroke_width(3)))
-                        .map_err(|e| draw_err("overlay", e))?;
-                }
-            }
+            draw_axes(&pic, camera, pose, points, opts)?;
         }
         let t = pose.cam_t_model * 1e3;
         let mut caption = Vec::new();

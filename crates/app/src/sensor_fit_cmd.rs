@@ -209,9 +209,20 @@ fn num(x: f64, d: usize) -> String {
     }
 }
 
-/// The table rows: (name, value of a total).
-#[allow(clippy::type_complexity)]
-fn rows() -> Vec<(&'static str, Box<dyn Fn(&ObjectFit) -> String>)> {
+/// A table row: its name and how a total gives its value.
+type Row = (&'static str, Box<dyn Fn(&ObjectFit) -> String>);
+
+/// The table rows: (name, value of a total): the missing-depth rows, the outlier rows, then the
+/// noise and quantisation rows.
+fn rows() -> Vec<Row> {
+    let mut out = missing_rows();
+    out.extend(outlier_rows());
+    out.extend(noise_rows());
+    out
+}
+
+/// The rows of missing depth: instances, in-mask missing share, by distance inside and angle.
+fn missing_rows() -> Vec<Row> {
     vec![
         ("instances", Box::new(|t| t.instances.to_string())),
         ("in-mask missing %", Box::new(|t| pct(t.missing_share))),
@@ -235,6 +246,12 @@ fn rows() -> Vec<(&'static str, Box<dyn Fn(&ObjectFit) -> String>)> {
                     .join(" / ")
             }),
         ),
+    ]
+}
+
+/// The rows of outliers (behind / in front of the render) and of label / render disagreement.
+fn outlier_rows() -> Vec<Row> {
+    vec![
         (
             "> 10 mm behind % (median, p90 mm)",
             Box::new(|t| behind(&t.outliers[0])),
@@ -287,6 +304,12 @@ fn rows() -> Vec<(&'static str, Box<dyn Fn(&ObjectFit) -> String>)> {
                 )
             }),
         ),
+    ]
+}
+
+/// The rows of the noise model (σ, its depth dependence, correlation) and of depth quantisation.
+fn noise_rows() -> Vec<Row> {
+    vec![
         ("noise σ mm (1.4826·MAD)", Box::new(|t| num(t.sigma_mm, 2))),
         (
             "σ(z) = a + b·z²: a mm, b mm/m²",
