@@ -273,6 +273,37 @@ fn setup_triangle(p: [[f64; 3]; 3], width: usize, height: usize) -> Option<Trian
     })
 }
 
+/// Steps the barycentrics `λ0, λ1, λ2` and `1/z` of triangle `s` over the rows `v_lo..=v_hi` and
+/// the columns `u0..=u_end` (`u0` the triangle's own first column, so every caller computes the
+/// same bits at a pixel whatever it clips) and calls `visit(v, u, λ1, λ2, 1/z)` at each pixel
+/// centre the triangle covers. The one scanline loop of the rasterisers in this module.
+#[inline(always)]
+fn scan_covered(
+    s: &TriangleSetup,
+    (v_lo, v_hi): (usize, usize),
+    u_end: usize,
+    mut visit: impl FnMut(usize, usize, f64, f64, f64),
+) {
+    let u0 = s.bbox.0;
+    let uf = u0 as f64;
+    for v in v_lo..=v_hi {
+        let vf = v as f64;
+        let mut l0 = s.l[0][0] * uf + s.l[0][1] * vf + s.l[0][2];
+        let mut l1 = s.l[1][0] * uf + s.l[1][1] * vf + s.l[1][2];
+        let mut l2 = s.l[2][0] * uf + s.l[2][1] * vf + s.l[2][2];
+        let mut iz = s.inv_z[0] * uf + s.inv_z[1] * vf + s.inv_z[2];
+        for u in u0..=u_end {
+            if l0 >= -COVER_EPS && l1 >= -COVER_EPS && l2 >= -COVER_EPS && iz > 0.0 {
+                visit(v, u, l1, l2, iz);
+            }
+            l0 += s.l[0][0];
+            l1 += s.l[1][0];
+            l2 += s.l[2][0];
+            iz += s.inv_z[0];
+        }
+    }
+}
+
 /// Rasterises `mesh` at `pose` into `fb` with instance id `instance`, keeping
 /// the nearest surface per pixel; a pixel is sampled at its centre as
 /// [`FrameBuffer::pixel_centre`] says. Vertices closer than `near` metres cull
@@ -313,34 +344,19 @@ pub fn rasterize_mesh(
             continue;
         };
         stats.drawn += 1;
-        let (u0, u1, v0, v1) = s.bbox;
-        let uf = u0 as f64;
-        for v in v0..=v1 {
-            let vf = v as f64;
-            let mut l0 = s.l[0][0] * uf + s.l[0][1] * vf + s.l[0][2];
-            let mut l1 = s.l[1][0] * uf + s.l[1][1] * vf + s.l[1][2];
-            let mut l2 = s.l[2][0] * uf + s.l[2][1] * vf + s.l[2][2];
-            let mut iz = s.inv_z[0] * uf + s.inv_z[1] * vf + s.inv_z[2];
-            let row = v * w;
-            for idx in row + u0..=row + u1 {
-                if l0 >= -COVER_EPS && l1 >= -COVER_EPS && l2 >= -COVER_EPS && iz > 0.0 {
-                    let z = 1.0 / iz;
-                    let zf = z as f32;
-                    if zf < fb.depth[idx] {
-                        fb.depth[idx] = zf;
-                        fb.instance[idx] = instance;
-                        fb.triangle[idx] = t as u32;
-                        fb.bary[idx] =
-                            [(l1 * s.inv_zi[1] * z) as f32, (l2 * s.inv_zi[2] * z) as f32];
-                        stats.pixels_written += 1;
-                    }
-                }
-                l0 += s.l[0][0];
-                l1 += s.l[1][0];
-                l2 += s.l[2][0];
-                iz += s.inv_z[0];
+        let (_, u1, v0, v1) = s.bbox;
+        scan_covered(&s, (v0, v1), u1, |v, u, l1, l2, iz| {
+            let idx = v * w + u;
+            let z = 1.0 / iz;
+            let zf = z as f32;
+            if zf < fb.depth[idx] {
+                fb.depth[idx] = zf;
+                fb.instance[idx] = instance;
+                fb.triangle[idx] = t as u32;
+                fb.bary[idx] = [(l1 * s.inv_zi[1] * z) as f32, (l2 * s.inv_zi[2] * z) as f32];
+                stats.pixels_written += 1;
             }
-        }
+        });
     }
     stats
 }
@@ -399,30 +415,20 @@ pub fn rasterize_depth_in_rect(
         if u1 < ru0 || u0 > ru1 || v1 < rv0 || v0 > rv1 {
             continue;
         }
-        let uf = u0 as f64;
-        let u_end = u1.min(ru1);
-        for v in v0.max(rv0)..=v1.min(rv1) {
-            let vf = v as f64;
-            let mut l0 = s.l[0][0] * uf + s.l[0][1] * vf + s.l[0][2];
-            let mut l1 = s.l[1][0] * uf + s.l[1][1] * vf + s.l[1][2];
-            let mut l2 = s.l[2][0] * uf + s.l[2][1] * vf + s.l[2][2];
-            let mut iz = s.inv_z[0] * uf + s.inv_z[1] * vf + s.inv_z[2];
-            let row = v * w;
-            for u in u0..=u_end {
-                if u >= ru0 && l0 >= -COVER_EPS && l1 >= -COVER_EPS && l2 >= -COVER_EPS && iz > 0.0
-                {
+        scan_covered(
+            &s,
+            (v0.max(rv0), v1.min(rv1)),
+            u1.min(ru1),
+            |v, u, _, _, iz| {
+                if u >= ru0 {
                     let zf = (1.0 / iz) as f32;
-                    let d = &mut depth[row + u];
+                    let d = &mut depth[v * w + u];
                     if zf < *d {
                         *d = zf;
                     }
                 }
-                l0 += s.l[0][0];
-                l1 += s.l[1][0];
-                l2 += s.l[2][0];
-                iz += s.inv_z[0];
-            }
-        }
+            },
+        );
     }
 }
 
@@ -496,28 +502,14 @@ pub fn rasterize_depth_region(
         let Some(s) = setup_triangle([*a, *b, *c], width, height) else {
             continue;
         };
-        let (u0, u1, v0, v1) = s.bbox;
-        let uf = u0 as f64;
-        for v in v0..=v1 {
-            let vf = v as f64;
-            let mut l0 = s.l[0][0] * uf + s.l[0][1] * vf + s.l[0][2];
-            let mut l1 = s.l[1][0] * uf + s.l[1][1] * vf + s.l[1][2];
-            let mut l2 = s.l[2][0] * uf + s.l[2][1] * vf + s.l[2][2];
-            let mut iz = s.inv_z[0] * uf + s.inv_z[1] * vf + s.inv_z[2];
-            let row = v * width;
-            for d in &mut depth[row + u0..=row + u1] {
-                if l0 >= -COVER_EPS && l1 >= -COVER_EPS && l2 >= -COVER_EPS && iz > 0.0 {
-                    let zf = (1.0 / iz) as f32;
-                    if zf < *d {
-                        *d = zf;
-                    }
-                }
-                l0 += s.l[0][0];
-                l1 += s.l[1][0];
-                l2 += s.l[2][0];
-                iz += s.inv_z[0];
+        let (_, u1, v0, v1) = s.bbox;
+        scan_covered(&s, (v0, v1), u1, |v, u, _, _, iz| {
+            let zf = (1.0 / iz) as f32;
+            let d = &mut depth[v * width + u];
+            if zf < *d {
+                *d = zf;
             }
-        }
+        });
     }
     for d in &mut depth {
         if !d.is_finite() {
