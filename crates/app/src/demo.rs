@@ -26,6 +26,7 @@ use crate::run_dir::write_json;
 use crate::train::{TrainEvent, TrainOptions, TrainReport};
 use bipose_synth::SynthConfig;
 use serde::Serialize;
+use std::path::Path;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -141,17 +142,61 @@ pub struct DemoReport {
     pub table_markdown: String,
 }
 
-/// Runs the demo; see the module doc.
-pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResult<DemoReport> {
-    let t_all = Instant::now();
-    let out = &opts.out;
-    std::fs::create_dir_all(out).map_err(crate::run_dir::io_err(out))?;
+/// The demo's run config ([`demo_config`]) with `opts.sets` applied.
+fn demo_run_config(opts: &DemoOptions) -> AppResult<RunConfig> {
     let base =
         serde_json::to_string(&demo_config()).map_err(|e| crate::error::AppError::Config {
             key: "demo".into(),
             detail: e.to_string(),
         })?;
-    let mut cfg = RunConfig::from_json(&base, std::path::Path::new("demo config"), &opts.sets)?;
+    RunConfig::from_json(&base, std::path::Path::new("demo config"), &opts.sets)
+}
+
+/// Step 3's options: the best checkpoint of `run_dir` on the BOP test split at `data`, into
+/// `OUT/eval`.
+fn eval_options(opts: &DemoOptions, data: &Path, run_dir: &Path) -> EvalOptions {
+    EvalOptions {
+        dataset: DatasetArg::Bop(data.to_path_buf()),
+        root: None,
+        checkpoint: Some(run_dir.to_path_buf()),
+        results: None,
+        all_instances: false,
+        split: "test".into(),
+        out: opts.out.join("eval"),
+        limit: None,
+        objects: Vec::new(),
+        icp: opts.icp,
+        pose_sets: Vec::new(),
+        data: Default::default(),
+    }
+}
+
+/// Step 4's options: object `obj` in the first test frame of its scene, with its visible mask,
+/// the overlay written to `OUT/overlay.png`.
+fn infer_options(opts: &DemoOptions, data: &Path, run_dir: &Path, obj: u32) -> InferOptions {
+    let scene = data.join("test").join(format!("{obj:06}"));
+    InferOptions {
+        checkpoint: run_dir.to_path_buf(),
+        input: InferInput::Files {
+            rgb: scene.join("rgb").join("000000.png"),
+            depth: scene.join("depth").join("000000.png"),
+            region: Region::Mask(scene.join("mask_visib").join("000000_000000.png")),
+            camera: data.join("camera.json"),
+        },
+        object: Some(obj),
+        model: None,
+        overlay: Some(opts.out.join("overlay.png")),
+        seed: 0,
+        icp: Some(opts.icp),
+    }
+}
+
+/// Runs the demo; see the module doc.
+pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResult<DemoReport> {
+    let t_all = Instant::now();
+    let out = &opts.out;
+    std::fs::create_dir_all(out).map_err(crate::run_dir::io_err(out))?;
+    let mut cfg = demo_run_config(opts)?;
     let data = out.join("data");
     cfg.dataset.root = Some(data.clone());
 
@@ -185,40 +230,13 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
     let train_s = t1.elapsed().as_secs_f64();
 
     let t2 = Instant::now();
-    let eopts = EvalOptions {
-        dataset: DatasetArg::Bop(data.clone()),
-        root: None,
-        checkpoint: Some(run_dir.clone()),
-        results: None,
-        all_instances: false,
-        split: "test".into(),
-        out: out.join("eval"),
-        limit: None,
-        objects: Vec::new(),
-        icp: opts.icp,
-        pose_sets: Vec::new(),
-        data: Default::default(),
-    };
+    let eopts = eval_options(opts, &data, &run_dir);
     let er: EvalReport = crate::eval::run(&eopts, &mut |e| progress(&DemoEvent::Eval(e.clone())))?;
     let eval_s = t2.elapsed().as_secs_f64();
 
     let t3 = Instant::now();
     let obj = synth.obj_ids.first().copied().unwrap_or(1);
-    let scene = data.join("test").join(format!("{obj:06}"));
-    let iopts = InferOptions {
-        checkpoint: run_dir.clone(),
-        input: InferInput::Files {
-            rgb: scene.join("rgb").join("000000.png"),
-            depth: scene.join("depth").join("000000.png"),
-            region: Region::Mask(scene.join("mask_visib").join("000000_000000.png")),
-            camera: data.join("camera.json"),
-        },
-        object: Some(obj),
-        model: None,
-        overlay: Some(out.join("overlay.png")),
-        seed: 0,
-        icp: Some(opts.icp),
-    };
+    let iopts = infer_options(opts, &data, &run_dir, obj);
     let inf = crate::infer::run(&iopts)?;
     let infer_s = t3.elapsed().as_secs_f64();
 

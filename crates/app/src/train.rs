@@ -677,16 +677,7 @@ impl Trainer {
         self.state.global_step += 1;
         p.loss_sum = p.loss_sum.add(&out.total());
         p.seen += samples.len();
-        let n = p.seen.max(1) as f32;
-        let sum = &p.loss_sum;
-        let mean = LossBreakdown {
-            total: sum.total / n,
-            pose: sum.pose / n,
-            s2m: sum.s2m / n,
-            m2s: sum.m2s / n,
-            att: sum.att / n,
-            rot: sum.rot / n,
-        };
+        let mean = mean_loss(p);
         progress(&TrainEvent::Step {
             done: p.next_sample,
             total: per_epoch,
@@ -873,6 +864,20 @@ pub fn run(opts: &TrainOptions, progress: &mut dyn FnMut(&TrainEvent)) -> AppRes
         seconds: start.elapsed().as_secs_f64(),
         interrupted,
     })
+}
+
+/// The epoch's mean loss so far: its running sums over the samples seen (at least one).
+fn mean_loss(p: &PartialEpoch) -> LossBreakdown {
+    let n = p.seen.max(1) as f32;
+    let sum = &p.loss_sum;
+    LossBreakdown {
+        total: sum.total / n,
+        pose: sum.pose / n,
+        s2m: sum.s2m / n,
+        m2s: sum.m2s / n,
+        att: sum.att / n,
+        rot: sum.rot / n,
+    }
 }
 
 #[cfg(test)]

@@ -47,6 +47,9 @@ impl NoEstimate {
     }
 }
 
+/// One instance's estimate with its seconds and what registration did.
+type Estimated = (InstanceRef, BopEstimate, f64, Registered);
+
 /// One instance's estimate (with its seconds and what registration did) or why there is none.
 type InstanceOutcome = Result<Estimated, NoEstimate>;
 
@@ -179,9 +182,6 @@ fn restrict_to_checkpoint(
     }
     Ok(())
 }
-
-/// One instance's estimate with its seconds and what registration did.
-type Estimated = (InstanceRef, BopEstimate, f64, Registered);
 
 /// What estimating one instance needs, built once per evaluation: the estimator, the model
 /// caches of the checkpoint's objects, the preprocessing configs and the fine ICP models.
