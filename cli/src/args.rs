@@ -195,7 +195,7 @@ pub struct EvalArgs {
     #[arg(long, default_value = "test")]
     pub split: String,
     /// Output folder (table.json, table.md, instances.json, curves.png, and with --checkpoint
-    /// results.csv, the estimates; --results writes no CSV); default eval-<dataset>.
+    /// results.csv, the estimates; --results writes no CSV); default runs/eval-<dataset>.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Score only the first N GT instances.

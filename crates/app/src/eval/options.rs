@@ -233,12 +233,12 @@ fn pose_keys(pose: &PoseConfig) -> Vec<String> {
     }
 }
 
-/// The default output folder of an evaluation: `eval-<dataset>` in the current folder.
+/// The default output folder of an evaluation: `runs/eval-<dataset>` (under the current folder).
 pub fn default_out(dataset: &DatasetArg) -> PathBuf {
     match dataset {
-        DatasetArg::Named(n) => PathBuf::from(format!("eval-{n}")),
+        DatasetArg::Named(n) => PathBuf::from(format!("runs/eval-{n}")),
         DatasetArg::Bop(d) => PathBuf::from(format!(
-            "eval-{}",
+            "runs/eval-{}",
             d.file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "bop".into())
