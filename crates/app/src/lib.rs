@@ -20,6 +20,7 @@
 //! | [`train`], [`eval`], [`infer`], [`demo`] | the run loops of the commands; each estimates through `bipose_model::estimate` (network → pose step → optional registration) |
 //!
 //! Modules import downwards in this table only (no module imports one that imports it back).
+#![deny(missing_docs)]
 
 pub mod bop_ar;
 pub mod dataset;
