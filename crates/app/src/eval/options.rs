@@ -251,6 +251,23 @@ pub fn default_out(dataset: &DatasetArg) -> PathBuf {
 mod tests {
     use super::*;
 
+    /// The default output lands under `runs/`, which git ignores (no untracked folder).
+    #[test]
+    fn default_out_is_under_runs() {
+        assert_eq!(
+            default_out(&DatasetArg::Named("ycbv".into())),
+            PathBuf::from("runs/eval-ycbv")
+        );
+        assert_eq!(
+            default_out(&DatasetArg::Bop(PathBuf::from("out/synth-lmo-val"))),
+            PathBuf::from("runs/eval-synth-lmo-val")
+        );
+        let ignore =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../.gitignore"))
+                .unwrap();
+        assert!(ignore.lines().any(|l| l.trim() == "/runs"), "{ignore}");
+    }
+
     #[test]
     fn dataset_names_parse() {
         assert_eq!(
