@@ -143,30 +143,15 @@ mod tests {
 
     /// A 40 mm cube (12 triangles) centred at the origin.
     fn cube() -> Mesh {
-        let h = 20.0;
-        let positions: Vec<Vector3<f64>> = (0..8)
-            .map(|c| {
-                let s = |b: usize| if c >> b & 1 == 1 { h } else { -h };
-                Vector3::new(s(0), s(1), s(2))
-            })
-            .collect();
-        let quads = [
-            [0, 1, 3, 2],
-            [4, 6, 7, 5],
-            [0, 4, 5, 1],
-            [2, 3, 7, 6],
-            [0, 2, 6, 4],
-            [1, 5, 7, 3],
-        ];
-        let faces = quads
-            .iter()
-            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .collect();
-        Mesh {
-            positions,
-            faces,
-            ..Mesh::default()
-        }
+        let mut b = bipose_synth::primitives::MeshBuilder::new();
+        b.add_box(
+            &nalgebra::Matrix3::identity(),
+            &Vector3::zeros(),
+            &Vector3::repeat(20.0),
+            &[Vector3::repeat(0.5); 6],
+            1,
+        );
+        b.finish()
     }
 
     fn camera() -> CameraIntrinsics {
