@@ -132,21 +132,17 @@ impl Texture {
         let (fx, fy) = (x - x0, y - y0);
         let (i, j) = (x0 as i64, y0 as i64);
         let to64 = |c: [f32; 3]| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64);
-        if i >= 0 && j >= 0 && i + 1 < self.width as i64 && j + 1 < self.height as i64 {
-            // All four texels inside (no wrap): read them by index; the same sums as below.
-            let k = j as usize * self.width + i as usize;
-            let (c00, c10) = (to64(self.texels[k]), to64(self.texels[k + 1]));
-            let (c01, c11) = (
-                to64(self.texels[k + self.width]),
-                to64(self.texels[k + self.width + 1]),
-            );
-            let top = c00 * (1.0 - fx) + c10 * fx;
-            let bottom = c01 * (1.0 - fx) + c11 * fx;
-            return top * (1.0 - fy) + bottom * fy;
-        }
-        let t = |a: i64, b: i64| to64(self.texel(a, b));
-        let top = t(i, j) * (1.0 - fx) + t(i + 1, j) * fx;
-        let bottom = t(i, j + 1) * (1.0 - fx) + t(i + 1, j + 1) * fx;
+        let [c00, c10, c01, c11] =
+            if i >= 0 && j >= 0 && i + 1 < self.width as i64 && j + 1 < self.height as i64 {
+                // All four texels inside (no wrap): read them by index.
+                let k = j as usize * self.width + i as usize;
+                [k, k + 1, k + self.width, k + self.width + 1].map(|k| to64(self.texels[k]))
+            } else {
+                [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)]
+                    .map(|(a, b)| to64(self.texel(a, b)))
+            };
+        let top = c00 * (1.0 - fx) + c10 * fx;
+        let bottom = c01 * (1.0 - fx) + c11 * fx;
         top * (1.0 - fy) + bottom * fy
     }
 
