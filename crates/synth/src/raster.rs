@@ -273,6 +273,31 @@ fn setup_triangle(p: [[f64; 3]; 3], width: usize, height: usize) -> Option<Trian
     })
 }
 
+/// Why a face is not rasterised before its setup.
+enum FaceSkip {
+    /// A vertex index outside the projected vertices.
+    MissingVertex,
+    /// A vertex closer than the near plane (or at a NaN depth).
+    NearPlane,
+}
+
+/// The projected corners `(u, v, z)` of `face`, or why it is skipped.
+fn face_corners(
+    projected: &[[f64; 3]],
+    face: &[u32; 3],
+    near: f64,
+) -> Result<[[f64; 3]; 3], FaceSkip> {
+    let corner = |k: usize| projected.get(face[k] as usize).copied();
+    let (Some(a), Some(b), Some(c)) = (corner(0), corner(1), corner(2)) else {
+        return Err(FaceSkip::MissingVertex);
+    };
+    // `!(z >= near)` also catches NaN depths.
+    if !(a[2] >= near && b[2] >= near && c[2] >= near) {
+        return Err(FaceSkip::NearPlane);
+    }
+    Ok([a, b, c])
+}
+
 /// Steps the barycentrics `λ0, λ1, λ2` and `1/z` of triangle `s` over the rows `v_lo..=v_hi` and
 /// the columns `u0..=u_end` (`u0` the triangle's own first column, so every caller computes the
 /// same bits at a pixel whatever it clips) and calls `visit(v, u, λ1, λ2, 1/z)` at each pixel
@@ -326,20 +351,18 @@ pub fn rasterize_mesh(
     let projected = project_vertices(camera, mesh, pose, [c, c]);
     let mut stats = RasterStats::default();
     for (t, face) in mesh.faces.iter().enumerate() {
-        let (Some(a), Some(b), Some(c)) = (
-            projected.get(face[0] as usize),
-            projected.get(face[1] as usize),
-            projected.get(face[2] as usize),
-        ) else {
-            stats.skipped += 1;
-            continue;
+        let p = match face_corners(&projected, face, near) {
+            Ok(p) => p,
+            Err(FaceSkip::MissingVertex) => {
+                stats.skipped += 1;
+                continue;
+            }
+            Err(FaceSkip::NearPlane) => {
+                stats.culled_near += 1;
+                continue;
+            }
         };
-        // `!(z >= near)` also catches NaN depths.
-        if !(a[2] >= near && b[2] >= near && c[2] >= near) {
-            stats.culled_near += 1;
-            continue;
-        }
-        let Some(s) = setup_triangle([*a, *b, *c], w, h) else {
+        let Some(s) = setup_triangle(p, w, h) else {
             stats.skipped += 1;
             continue;
         };
@@ -390,16 +413,10 @@ pub fn rasterize_depth_in_rect(
     let projected = project_vertices(camera, mesh, pose, [c, c]);
     let (fu0, fu1, fv0, fv1) = (ru0 as f64, ru1 as f64, rv0 as f64, rv1 as f64);
     for face in &mesh.faces {
-        let (Some(a), Some(b), Some(c)) = (
-            projected.get(face[0] as usize),
-            projected.get(face[1] as usize),
-            projected.get(face[2] as usize),
-        ) else {
+        let Ok(p) = face_corners(&projected, face, near) else {
             continue;
         };
-        if !(a[2] >= near && b[2] >= near && c[2] >= near) {
-            continue;
-        }
+        let [a, b, c] = &p;
         // Outside the rectangle (NaN coordinates fall through to the setup, which rejects them).
         if a[0].max(b[0]).max(c[0]) < fu0
             || a[0].min(b[0]).min(c[0]) > fu1
@@ -408,7 +425,7 @@ pub fn rasterize_depth_in_rect(
         {
             continue;
         }
-        let Some(s) = setup_triangle([*a, *b, *c], w, h) else {
+        let Some(s) = setup_triangle(p, w, h) else {
             continue;
         };
         let (u0, u1, v0, v1) = s.bbox;
@@ -489,17 +506,10 @@ pub fn rasterize_depth_region(
     // [V] projected vertices (u − x0 − c, v − y0 − c, z).
     let projected = project_vertices(camera, mesh, pose, [x0 as f64 + c, y0 as f64 + c]);
     for face in &mesh.faces {
-        let (Some(a), Some(b), Some(c)) = (
-            projected.get(face[0] as usize),
-            projected.get(face[1] as usize),
-            projected.get(face[2] as usize),
-        ) else {
+        let Ok(p) = face_corners(&projected, face, near) else {
             continue;
         };
-        if !(a[2] >= near && b[2] >= near && c[2] >= near) {
-            continue;
-        }
-        let Some(s) = setup_triangle([*a, *b, *c], width, height) else {
+        let Some(s) = setup_triangle(p, width, height) else {
             continue;
         };
         let (_, u1, v0, v1) = s.bbox;
