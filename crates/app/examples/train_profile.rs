@@ -19,7 +19,7 @@ use std::time::Instant;
 use bipose_app::dataset::Source;
 use bipose_app::run_config::RunConfig;
 use bipose_model::{train_step, Network, TrainItem};
-use bipose_tensor::gemm::fma_peak_gflops;
+use bipose_tensor::gemm::fma_peak_pool_gflops;
 use bipose_tensor::{profile, seeded_rng, Adam, AdamConfig, ParamStore};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -65,9 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for k in 0..2 {
         step(k, &mut store, &mut adam);
     }
-    let peak = rayon::broadcast(|_| fma_peak_gflops(0.3).map_or(0.0, |(_, g)| g))
-        .iter()
-        .sum::<f64>();
+    let peak = fma_peak_pool_gflops(0.3);
     let load0 = profile::loadavg();
     profile::take();
     profile::enable(true);

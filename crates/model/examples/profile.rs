@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use bipose_model::synthetic::{object, pose, sample};
 use bipose_model::{train_step, ModelConfig, Network, TrainItem};
-use bipose_tensor::gemm::fma_peak_gflops;
+use bipose_tensor::gemm::fma_peak_pool_gflops;
 use bipose_tensor::profile;
 use bipose_tensor::{seeded_rng, Adam, AdamConfig, ParamStore};
 
@@ -49,9 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = train_step(&net, &store, &items, 0)?; // warm-up (allocations, caches)
     adam.step(&mut store, &out.grads, 1e-4)?;
 
-    let peak = rayon::broadcast(|_| fma_peak_gflops(0.3).map_or(0.0, |(_, g)| g))
-        .iter()
-        .sum::<f64>();
+    let peak = fma_peak_pool_gflops(0.3);
     let load0 = profile::loadavg();
     profile::take();
     profile::enable(true);

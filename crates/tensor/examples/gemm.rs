@@ -20,14 +20,9 @@
 
 use std::time::Instant;
 
-use bipose_tensor::gemm::{fma_peak_gflops, gemm_with, Epilogue, Kernel};
+use bipose_tensor::gemm::{fma_peak_gflops, fma_peak_pool_gflops, gemm_with, Epilogue, Kernel};
+use bipose_tensor::profile::loadavg;
 use ndarray::{Array2, ArrayView2};
-
-fn loadavg() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "n/a".into())
-}
 
 /// CPU time (ns) of all this process's threads so far, from `/proc/self/task/*/schedstat`
 /// (0 where unavailable). Unlike wall time it excludes time spent waiting for a CPU, so it shows
@@ -221,11 +216,7 @@ const NETWORK_SHAPES: [(usize, usize, usize, bool, bool); 10] = [
 
 /// `--network`: our kernel on [`NETWORK_SHAPES`], share of the same-run FMA peak per shape.
 fn network_shapes(pool: &rayon::ThreadPool, kern: Kernel, threads: usize, samples: usize) {
-    let peak = || -> f64 {
-        pool.broadcast(|_| fma_peak_gflops(0.3).map_or(0.0, |p| p.1))
-            .iter()
-            .sum()
-    };
+    let peak = || pool.install(|| fma_peak_pool_gflops(0.3));
     let p0 = peak();
     println!(
         "{kern:?} kernel, {threads} thread(s), load average at start: {}",

@@ -88,6 +88,15 @@ pub fn fma_peak_gflops(seconds: f64) -> Option<(Kernel, f64)> {
     None
 }
 
+/// The same-run FMA peak of the current rayon pool: [`fma_peak_gflops`] on every thread of the
+/// pool at once, summed (0 where no packed kernel is available). Call it inside
+/// `pool.install(…)` for another pool than the global one.
+pub fn fma_peak_pool_gflops(seconds: f64) -> f64 {
+    rayon::broadcast(|_| fma_peak_gflops(seconds).map_or(0.0, |p| p.1))
+        .iter()
+        .sum()
+}
+
 /// Products with at least this many multiply-adds (`m·n·k`) are split across rayon threads.
 pub const PAR_MIN_FLOPS: usize = 1 << 21;
 /// Smallest row (or column) block handed to one thread by the fallback path.
