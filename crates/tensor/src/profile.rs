@@ -264,7 +264,10 @@ fn lock() -> std::sync::MutexGuard<'static, Option<Record>> {
     RECORD.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// Adds `seconds` to the row of op `name` (a label, or the full type name of an op's backward
+/// closure from [`op_name_of`], shortened here so that the hot path only passes a pointer).
 pub(crate) fn add_op(phase: Phase, name: &'static str, seconds: f64) {
+    let name = short_name(name);
     lock()
         .get_or_insert_with(Record::default)
         .ops
@@ -305,10 +308,11 @@ impl Drop for Scope {
     }
 }
 
-/// A short op name from the type name of its backward closure, e.g.
-/// `bipose_tensor::ops::matmul::<impl bipose_tensor::graph::Var>::linear::{{closure}}` → `linear`.
+/// The label of an op: the type name of its backward closure, e.g.
+/// `bipose_tensor::ops::matmul::<impl bipose_tensor::graph::Var>::linear::{{closure}}`, which the
+/// tables shorten to `linear` ([`add_op`]). Free to take on every push: no parsing until recorded.
 pub(crate) fn op_name_of<F>() -> &'static str {
-    short_name(std::any::type_name::<F>())
+    std::any::type_name::<F>()
 }
 
 fn short_name(full: &'static str) -> &'static str {
