@@ -57,6 +57,40 @@ fn run_config(dir: &Path, epochs: usize) -> PathBuf {
     p
 }
 
+/// Trains the one-epoch test config (`run_config(dir, 1)`) on a freshly generated dataset in
+/// `dir`, with extra `--set` assignments; returns the dataset root and the run folder.
+fn train_small(dir: &Path, sets: &[&str]) -> (PathBuf, PathBuf) {
+    let data = dataset(dir);
+    let cfg = run_config(dir, 1);
+    let run_dir = dir.join("run");
+    let mut args = vec![
+        "train",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&run_dir),
+        "--root",
+        s(&data),
+    ];
+    for set in sets {
+        args.extend(["--set", set]);
+    }
+    ok(&args);
+    (data, run_dir)
+}
+
+/// The first test frame of the generated dataset: RGB, depth, the first visible mask and the
+/// camera file.
+fn first_frame(data: &Path) -> (PathBuf, PathBuf, PathBuf, PathBuf) {
+    let scene = data.join("test/000001");
+    (
+        scene.join("rgb/000000.png"),
+        scene.join("depth/000000.png"),
+        scene.join("mask_visib/000000_000000.png"),
+        data.join("camera.json"),
+    )
+}
+
 /// Generates the small dataset with `bipose synth`.
 fn dataset(dir: &Path) -> PathBuf {
     let sc = dir.join("synth.json");
@@ -87,18 +121,7 @@ fn help_lists_the_subcommands() {
 #[test]
 fn train_eval_infer_end_to_end() {
     let dir = tmp("e2e");
-    let data = dataset(&dir);
-    let cfg = run_config(&dir, 1);
-    let run_dir = dir.join("run");
-    ok(&[
-        "train",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&run_dir),
-        "--root",
-        s(&data),
-    ]);
+    let (data, run_dir) = train_small(&dir, &[]);
     for f in [
         "run_config.json",
         "metrics.jsonl",
@@ -494,13 +517,7 @@ fn bad_inputs_give_one_line_errors() {
         "--set",
         "train.val_samples=0",
     ]);
-    let scene = data.join("test/000001");
-    let (rgb, depth, mask, cam) = (
-        scene.join("rgb/000000.png"),
-        scene.join("depth/000000.png"),
-        scene.join("mask_visib/000000_000000.png"),
-        data.join("camera.json"),
-    );
+    let (rgb, depth, mask, cam) = first_frame(&data);
     let infer = |ck: &Path, extra: &[&str]| {
         let mut a = vec![
             "infer",
@@ -1474,29 +1491,8 @@ fn infer_object_defaults_to_a_single_object_checkpoint_and_reports_every_stage()
         "{object_help}"
     );
     let dir = tmp("infer-one-object");
-    let data = dataset(&dir);
-    let cfg = run_config(&dir, 1);
-    let run_dir = dir.join("run");
-    ok(&[
-        "train",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&run_dir),
-        "--root",
-        s(&data),
-        "--set",
-        "dataset.objects=[1]",
-        "--set",
-        "train.val_samples=0",
-    ]);
-    let scene = data.join("test/000001");
-    let (rgb, depth, mask, cam) = (
-        scene.join("rgb/000000.png"),
-        scene.join("depth/000000.png"),
-        scene.join("mask_visib/000000_000000.png"),
-        data.join("camera.json"),
-    );
+    let (data, run_dir) = train_small(&dir, &["dataset.objects=[1]", "train.val_samples=0"]);
+    let (rgb, depth, mask, cam) = first_frame(&data);
     let files = [
         "--rgb",
         s(&rgb),
@@ -1676,20 +1672,7 @@ fn checkpoint_of_another_dataset_is_refused_naming_both_objects() {
     let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights");
     // New checkpoints store names; the shipped ones load without them.
     let dir = tmp("object-identity");
-    let data = dataset(&dir);
-    let cfg = run_config(&dir, 1);
-    let run_dir = dir.join("run");
-    ok(&[
-        "train",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&run_dir),
-        "--root",
-        s(&data),
-        "--set",
-        "train.val_samples=0",
-    ]);
+    let (_, run_dir) = train_small(&dir, &["train.val_samples=0"]);
     let objects = json(&run_dir.join("last/objects.json"));
     for o in objects.as_array().unwrap() {
         assert!(
