@@ -232,6 +232,8 @@ pub struct PoseConfig {
     /// `icp_init = seeded` with `icp_points > 0`: how many of the best coarse seeds are refined
     /// again on the fine point sets (≥ 1).
     pub icp_fine_seeds: usize,
+    /// ICP iteration cap per pass of the two-pass refinement (≥ 1).
+    pub icp_iterations: usize,
 }
 
 /// The name of a fusion rule in a config file (`pose.fusion`).
@@ -282,6 +284,8 @@ struct PoseConfigFile {
     icp_accept: f64,
     #[serde(default = "default_icp_fine_seeds")]
     icp_fine_seeds: usize,
+    #[serde(default = "default_icp_iterations")]
+    icp_iterations: usize,
 }
 
 /// Written for rules without an angle.
@@ -318,6 +322,7 @@ impl From<PoseConfigFile> for PoseConfig {
             icp_tie: f.icp_tie,
             icp_accept: f.icp_accept,
             icp_fine_seeds: f.icp_fine_seeds,
+            icp_iterations: f.icp_iterations,
         }
     }
 }
@@ -354,12 +359,17 @@ impl From<PoseConfig> for PoseConfigFile {
             icp_tie: p.icp_tie,
             icp_accept: p.icp_accept,
             icp_fine_seeds: p.icp_fine_seeds,
+            icp_iterations: p.icp_iterations,
         }
     }
 }
 
 fn default_icp_fine_seeds() -> usize {
     bipose_pose::seeded::FINE_SEEDS
+}
+
+fn default_icp_iterations() -> usize {
+    bipose_pose::refine::ICP_ITERATIONS
 }
 
 fn default_top_k() -> usize {
@@ -519,6 +529,7 @@ impl ModelConfig {
                 icp_tie: bipose_pose::refine::FIT_TIE,
                 icp_accept: DEFAULT_ICP_ACCEPT,
                 icp_fine_seeds: bipose_pose::seeded::FINE_SEEDS,
+                icp_iterations: bipose_pose::refine::ICP_ITERATIONS,
             },
             broadcast_as_bias: true,
             accumulate: 8,
@@ -718,6 +729,9 @@ impl ModelConfig {
         let pc = &self.pose;
         if pc.icp_fine_seeds == 0 {
             return bad("pose.icp_fine_seeds", "must be ≥ 1, got 0".into());
+        }
+        if pc.icp_iterations == 0 {
+            return bad("pose.icp_iterations", "must be ≥ 1, got 0".into());
         }
         if !(pc.icp_accept.is_finite() && pc.icp_accept >= 0.0) {
             return bad(

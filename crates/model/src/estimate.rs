@@ -183,6 +183,7 @@ pub fn refine_params(cfg: &PoseConfig) -> RefineParams {
         starts: cfg.icp_starts.max(1),
         colour_weight: cfg.icp_colour_weight,
         tie: cfg.icp_tie,
+        max_iterations: cfg.icp_iterations,
         ..RefineParams::default()
     }
 }

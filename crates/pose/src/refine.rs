@@ -19,7 +19,9 @@
 //!    chromaticity is missing). Chromaticity is `rgb / (r + g + b)` ([`chromaticity`]), so white
 //!    shading leaves it unchanged; it separates near-symmetric poses geometry cannot.
 //! 4. **Fine stage** (optional second set, e.g. 1024 scene and 1024 model points): the
-//!    [`RefineParams::fine_candidates`] best poses are refined again on it and rescored there.
+//!    [`RefineParams::fine_candidates`] best poses are refined again on it and rescored there,
+//!    less those that are the same fit as a better one (rotation within 1°, translation within
+//!    0.005·d): starts that converged together would be refined to the same pose twice.
 //! 5. **Tie rule.** Of the poses whose score is within `tie` of the best, the one whose rotation is
 //!    nearest to `R₀` wins (the network's rotation has seen the colours; geometry alone cannot tell
 //!    near-symmetric poses apart).
@@ -61,6 +63,9 @@ pub const MIN_CHROMA_SUM: f64 = 0.15;
 pub const CHROMA_TAU: f64 = 0.2;
 /// Default of [`RefineParams::tie`]: scores within this much of the best count as a tie.
 pub const FIT_TIE: f64 = 0.01;
+/// Default of [`RefineParams::max_iterations`].
+pub const ICP_ITERATIONS: usize = 30;
+
 /// Default of [`RefineParams::fine_candidates`].
 pub const FINE_CANDIDATES: usize = 8;
 /// Seed of the fixed sample of start rotations ([`start_rotations`]).
@@ -177,7 +182,7 @@ pub struct RefineParams {
     pub tie: f64,
     /// Best poses of the search refined again on the fine set (default [`FINE_CANDIDATES`]).
     pub fine_candidates: usize,
-    /// ICP iteration cap per pass (default 30).
+    /// ICP iteration cap per pass (default [`ICP_ITERATIONS`]).
     pub max_iterations: usize,
     /// ICP convergence, radians and metres (default 1e-7).
     pub convergence: f64,
@@ -190,7 +195,7 @@ impl Default for RefineParams {
             colour_weight: 0.0,
             tie: FIT_TIE,
             fine_candidates: FINE_CANDIDATES,
-            max_iterations: 30,
+            max_iterations: ICP_ITERATIONS,
             convergence: 1e-7,
         }
     }
@@ -293,6 +298,36 @@ pub(crate) struct Scored {
     pub(crate) iterations: usize,
 }
 
+/// Whether two refined poses are the same fit: rotations within [`SAME_POSE_DEG`] and
+/// translations within [`SAME_POSE_DIAMETERS`] diameters `d` (ICP from either converges to the
+/// other's pose, so refining both on the fine set is the same work twice).
+pub(crate) fn same_fit(a: &ModelToCamera, b: &ModelToCamera, d: f64) -> bool {
+    (a.cam_t_model - b.cam_t_model).norm() <= SAME_POSE_DIAMETERS * d
+        && rotation_error_deg(&a.cam_r_model, &b.cam_r_model) <= SAME_POSE_DEG
+}
+
+/// Rotation tolerance of [`same_fit`], degrees.
+pub const SAME_POSE_DEG: f64 = 1.0;
+/// Translation tolerance of [`same_fit`], in diameters.
+pub const SAME_POSE_DIAMETERS: f64 = 0.005;
+
+/// The first `k` (≥ 1) of `sorted` (best score first) for the fine stage, less those that are
+/// the same fit ([`same_fit`]) as a better one before them: duplicates are dropped, not
+/// replaced, so the fine stage does at most the work it did before and reaches the same poses.
+pub(crate) fn distinct_best(
+    sorted: &[Scored],
+    k: usize,
+    d: f64,
+) -> Vec<(usize, ModelToCamera, usize)> {
+    let mut out: Vec<(usize, ModelToCamera, usize)> = Vec::with_capacity(k);
+    for s in sorted.iter().take(k.max(1)) {
+        if out.iter().all(|t| !same_fit(&t.1, &s.pose, d)) {
+            out.push((s.start, s.pose, s.iterations));
+        }
+    }
+    out
+}
+
 /// Refines each `(start, pose, iterations so far)` on `set` and scores it.
 pub(crate) fn refine_scored(
     set: &RegistrationSet<'_>,
@@ -383,11 +418,8 @@ pub fn refine_multi_start(
     };
     let fine_ran = if let Some(f) = fine {
         found.sort_by(|a, b| a.score.total_cmp(&b.score));
-        let best = found
-            .iter()
-            .take(p.fine_candidates.max(1))
-            .map(|s| (s.start, s.pose, s.iterations));
-        found = refine_scored(f, best, p)?;
+        let best = distinct_best(&found, p.fine_candidates, coarse.d());
+        found = refine_scored(f, best.into_iter(), p)?;
         true
     } else {
         false
@@ -436,6 +468,39 @@ pub(crate) fn pick_with_tie(scored: &[Scored], base: &ModelToCamera, tie: f64) -
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn distinct_best_drops_fits_that_converged_together() {
+        let at = |deg: f64, x: f64, score: f64, start: usize| Scored {
+            score,
+            pose: ModelToCamera::new(
+                *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), deg.to_radians())
+                    .matrix(),
+                Vector3::new(x, 0.0, 0.5),
+            ),
+            start,
+            iterations: start,
+        };
+        let d = 0.2;
+        let sorted = [
+            at(0.0, 0.0, 0.1, 4),
+            at(0.5, 0.0005, 0.11, 7), // the same fit as start 4
+            at(180.0, 0.0, 0.2, 2),   // a flip: another fit
+            at(0.0, 0.01, 0.3, 9),    // 1 cm away (the tolerance is 1 mm): another fit
+            at(90.0, 0.0, 0.4, 1),    // beyond k
+        ];
+        let starts: Vec<usize> = distinct_best(&sorted, 4, d).iter().map(|t| t.0).collect();
+        assert_eq!(starts, vec![4, 2, 9], "duplicates dropped, not replaced");
+        assert_eq!(
+            distinct_best(&sorted, 0, d).len(),
+            1,
+            "k = 0 still takes the best"
+        );
+        assert!(distinct_best(&[], 3, d).is_empty());
+        assert!(same_fit(&sorted[0].pose, &sorted[1].pose, d));
+        assert!(!same_fit(&sorted[0].pose, &sorted[2].pose, d));
+    }
+
     use super::*;
 
     #[test]

@@ -11,7 +11,8 @@
 //!    other near-symmetric objects are confused by).
 //! 2. Each seed is refined with the two-pass ICP ([`crate::refine::refine_two_pass`]) and scored
 //!    with [`crate::refine::fit_score`]; with a fine point set, the `fine_seeds` best are
-//!    refined and scored again on it. The best wins; scores within `tie` of the best go to the
+//!    refined and scored again on it, less those that converged to the same fit as a better
+//!    seed (the network's fused pose and its branch poses often do). The best wins; scores within `tie` of the best go to the
 //!    earliest seed (the network's fused pose before its alternatives).
 //! 3. **Fallback**: when the best seeded score is above `accept` (the fit is bad by the same
 //!    residual score), the wide search runs from the fallback base, and whichever of the two scores
@@ -48,7 +49,9 @@ use bipose_geom::ModelToCamera;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use crate::error::PoseError;
-use crate::refine::{refine_multi_start, refine_scored, RefineParams, RegistrationSet};
+use crate::refine::{
+    distinct_best, refine_multi_start, refine_scored, RefineParams, RegistrationSet,
+};
 
 /// Where a seed comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -228,11 +231,8 @@ pub fn refine_seeded(
     let mut found = refine_scored(coarse, finite.into_iter(), r)?;
     if let Some(f) = fine {
         found.sort_by(|a, b| a.score.total_cmp(&b.score).then(a.start.cmp(&b.start)));
-        let best = found
-            .iter()
-            .take(p.fine_seeds.max(1))
-            .map(|s| (s.start, s.pose, s.iterations));
-        found = refine_scored(f, best, r)?;
+        let best = distinct_best(&found, p.fine_seeds, coarse.d());
+        found = refine_scored(f, best.into_iter(), r)?;
     }
     let best_score = found.iter().map(|s| s.score).fold(f64::INFINITY, f64::min);
     // Ties go to the earliest seed (the network's fused pose first).
