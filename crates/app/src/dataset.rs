@@ -28,10 +28,10 @@ use bipose_data::{
     DatasetSource, Frame, InstanceId, Layout, Mask, ObjectInfo, ObjectModel, PreprocessConfig,
     RawInstance, Sample, SampleOrigin, YcbSymmetric,
 };
+use bipose_geom::symmetry::SymmetryTransform;
 use bipose_synth::seed::mix64;
 use bipose_synth::{RenderedFrame, SynthConfig, SynthModel};
 use bipose_tensor::seeded_rng;
-use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -453,17 +453,12 @@ pub fn rendered_to_frame(rf: &RenderedFrame) -> AppResult<(Frame, Mask)> {
     ))
 }
 
-/// Model-frame rotations of an object's symmetry set (identity first), for
+/// An object's model-frame symmetries `x ↦ r·x + t` (metres, identity first), for
 /// `SymmetricTargets::NearestSymmetry`; empty for an asymmetric object and for layouts without
 /// `models_info.json` symmetries (LineMOD's and YCB-Video's own layouts).
-pub fn symmetry_rotations(src: &DatasetSource, obj_id: u32) -> Vec<Matrix3<f64>> {
+pub fn symmetry_transforms(src: &DatasetSource, obj_id: u32) -> Vec<SymmetryTransform> {
     match src.bop().and_then(|ds| ds.models_info().get(&obj_id)) {
-        Some(info) if info.symmetries.is_symmetric() => info
-            .symmetries
-            .transformations(0.05)
-            .into_iter()
-            .map(|t| t.r)
-            .collect(),
+        Some(info) if info.symmetries.is_symmetric() => info.symmetries.transformations(0.05),
         _ => Vec::new(),
     }
 }
@@ -700,8 +695,8 @@ pub struct Source {
     pub obj_ids: Vec<u32>,
     /// The network-side model points by object id.
     pub models: BTreeMap<u32, ObjectModel>,
-    /// Symmetry rotations by object id.
-    pub symmetries: BTreeMap<u32, Vec<Matrix3<f64>>>,
+    /// Symmetries (model frame, metres) by object id.
+    pub symmetries: BTreeMap<u32, Vec<SymmetryTransform>>,
     /// Preprocessing of the samples.
     pub pre: PreprocessConfig,
     kind: Kind,
@@ -895,7 +890,7 @@ impl Source {
         let mut symmetries = BTreeMap::new();
         for &o in &obj_ids {
             models.insert(o, src.object_model(o, n_points, MODEL_SEED)?);
-            symmetries.insert(o, symmetry_rotations(&src, o));
+            symmetries.insert(o, symmetry_transforms(&src, o));
         }
         let kind = match cfg.kind {
             DatasetKind::Synth => synth_kind(cfg, root, &obj_ids)?,

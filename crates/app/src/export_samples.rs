@@ -418,7 +418,7 @@ fn side_files(opts: &ExportOptions, cfg: &RunConfig, src: &Source, plan: &Plan) 
             s.iter()
                 .map(|m| {
                     (0..3)
-                        .map(|r| (0..3).map(|c| m[(r, c)]).collect())
+                        .map(|r| (0..3).map(|c| m.r[(r, c)]).collect())
                         .collect()
                 })
                 .collect()

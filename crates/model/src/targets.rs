@@ -14,6 +14,7 @@
 use crate::config::{ModelConfig, PpfConfig};
 use crate::error::{ModelError, Result};
 use crate::quat::quat_to_matrix;
+use bipose_geom::symmetry::SymmetryTransform;
 use bipose_geom::ModelToCamera;
 use bipose_ppf::{ppf_target, PpfTargetParams};
 use bipose_tensor::Array;
@@ -143,21 +144,63 @@ pub fn mean_regression_pose(quat: &Array, trans: &Array) -> Result<ModelToCamera
     Ok(ModelToCamera::new(r / n as f64, t / n as f64))
 }
 
-/// The symmetry-equivalent GT pose `(R·S, t)` nearest (Frobenius norm of the rotation difference)
-/// to `estimate`; `symmetries` are model-frame rotations about the model origin (the identity is
-/// always a candidate).
+/// The symmetry-equivalent GT pose `(R·S_r, R·S_t + t)` whose rotation is nearest (Frobenius
+/// norm of the difference) to `estimate`'s; `symmetries` are the object's model-frame
+/// symmetries `x ↦ S_r·x + S_t` (metres; the identity is always a candidate). The translation
+/// part matters: an axis of symmetry that misses the model origin by a few millimetres moves
+/// the equivalent pose's translation by as much.
 pub fn nearest_symmetric_pose(
     gt: &ModelToCamera,
-    symmetries: &[Matrix3<f64>],
+    symmetries: &[SymmetryTransform],
     estimate: &ModelToCamera,
 ) -> ModelToCamera {
     let mut best = (f64::INFINITY, *gt);
-    for s in std::iter::once(Matrix3::identity()).chain(symmetries.iter().copied()) {
-        let r = gt.cam_r_model * s;
+    for s in std::iter::once(SymmetryTransform::identity()).chain(symmetries.iter().copied()) {
+        let r = gt.cam_r_model * s.r;
         let d = (r - estimate.cam_r_model).norm();
         if d < best.0 {
-            best = (d, ModelToCamera::new(r, gt.cam_t_model));
+            best = (
+                d,
+                ModelToCamera::new(r, gt.cam_r_model * s.t + gt.cam_t_model),
+            );
         }
     }
     best.1
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    #[test]
+    fn nearest_symmetric_pose_keeps_the_model_points_where_they_were() {
+        // A half-turn about a model axis parallel to z through (0.01, 0, 0): x ↦ S_r·x + S_t.
+        let s_r = *Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI).matrix();
+        let o = Vector3::new(0.01, 0.0, 0.0);
+        let sym = SymmetryTransform {
+            r: s_r,
+            t: o - s_r * o,
+        };
+        let gt = ModelToCamera::new(
+            *Rotation3::from_euler_angles(0.3, -0.2, 0.5).matrix(),
+            Vector3::new(0.02, -0.01, 0.7),
+        );
+        // An estimate near the flipped pose picks the symmetric one ...
+        let near_flip = ModelToCamera::new(gt.cam_r_model * s_r, gt.cam_t_model);
+        let p = nearest_symmetric_pose(&gt, &[sym], &near_flip);
+        assert!((p.cam_r_model - gt.cam_r_model * s_r).norm() < 1e-12);
+        // ... which maps every point of the symmetric object where the GT pose maps it.
+        for x in [Vector3::new(0.03, 0.0, 0.0), Vector3::new(0.0, 0.02, 0.05)] {
+            let mirrored = s_r * x + sym.t;
+            assert!((p.apply(&mirrored) - gt.apply(&x)).norm() < 1e-12);
+        }
+        assert!(
+            (p.cam_t_model - gt.cam_t_model).norm() > 0.01,
+            "the offset moved t"
+        );
+        // An estimate near the GT pose keeps it.
+        assert_eq!(nearest_symmetric_pose(&gt, &[sym], &gt), gt);
+    }
 }

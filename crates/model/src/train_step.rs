@@ -21,7 +21,6 @@ use bipose_attention::{attention_kl, attention_loss, row_distribution, Attention
 use bipose_data::{ObjectModel, Sample};
 use bipose_nn::Fwd;
 use bipose_tensor::{Graph, ParamGrads, ParamStore, Var};
-use nalgebra::Matrix3;
 use ndarray::{s, Array2, Axis};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -33,9 +32,9 @@ pub struct TrainItem<'a> {
     pub sample: &'a Sample,
     /// The object's model points.
     pub model: &'a ObjectModel,
-    /// Model-frame symmetry rotations of the object (only used by
+    /// Model-frame symmetries of the object (only used by
     /// `SymmetricTargets::NearestSymmetry`; may be empty).
-    pub symmetries: &'a [Matrix3<f64>],
+    pub symmetries: &'a [bipose_geom::symmetry::SymmetryTransform],
 }
 
 /// Timings of one sample's step, milliseconds.

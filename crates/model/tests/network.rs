@@ -482,7 +482,10 @@ fn symmetric_objects_switch_to_adds_and_pseudo_targets() {
     let flip =
         *nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), std::f64::consts::PI)
             .matrix();
-    let syms = [flip];
+    let syms = [bipose_geom::symmetry::SymmetryTransform {
+        r: flip,
+        t: nalgebra::Vector3::zeros(),
+    }];
     let mut losses = Vec::new();
     for (epoch, rule) in [
         (0, SymmetricTargets::SelfPose),
