@@ -437,6 +437,30 @@ fn open_source(
     Ok(src)
 }
 
+/// Network config fields that `--resume --set model.…` may change: they say how the weights are
+/// trained and how poses are made from the outputs, not what the weights are.
+const RESUMABLE_CHANGES: [&str; 2] = ["loss", "pose"];
+
+/// The top-level fields in which two network configs differ (as written in `config.json`).
+fn network_config_changes(a: &ModelConfig, b: &ModelConfig) -> Vec<String> {
+    let (Ok(serde_json::Value::Object(a)), Ok(serde_json::Value::Object(b))) =
+        (serde_json::to_value(a), serde_json::to_value(b))
+    else {
+        return if a == b {
+            Vec::new()
+        } else {
+            vec!["the config".into()]
+        };
+    };
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .cloned()
+        .collect()
+}
+
 /// Replaces the fresh network, optimiser and counters with those of `RUN/last/`, checks that
 /// the checkpoint belongs to `mcfg`, drops the metrics lines after the checkpoint and rewrites
 /// the run config (which `--set` may have changed).
@@ -448,14 +472,25 @@ fn resume_from_last(
     progress: &mut dyn FnMut(&TrainEvent),
 ) -> AppResult<(Network, ParamStore, TrainState)> {
     let last = run.checkpoint(LAST);
-    let ck = load_checkpoint(&last)?;
-    if ck.net.cfg != *mcfg {
+    let mut ck = load_checkpoint(&last)?;
+    let differs = network_config_changes(&ck.net.cfg, mcfg);
+    if differs
+        .iter()
+        .any(|k| !RESUMABLE_CHANGES.contains(&k.as_str()))
+    {
         return Err(AppError::Checkpoint {
             path: last,
             expected: format!("network config `{}` of the run config", mcfg.name),
-            got: format!("`{}` (differs)", ck.net.cfg.name),
+            got: format!(
+                "one that differs in {} (only {} may change on resume)",
+                differs.join(", "),
+                RESUMABLE_CHANGES.join(" and ")
+            ),
         });
     }
+    // The losses and the pose step may change (fine-tuning with another loss); the weights
+    // mean the same.
+    ck.net.cfg = mcfg.clone();
     if !bipose_model::checkpoint::load_optimizer(&ck.dir, &ck.store, adam)? {
         return Err(AppError::Checkpoint {
             path: ck.dir.clone(),
@@ -908,5 +943,29 @@ mod bad_step_tests {
             v => panic!("expected Stop, got {v:?}"),
         }
         assert_eq!(g.total(), 5);
+    }
+}
+
+#[cfg(test)]
+mod resume_tests {
+    use super::{network_config_changes, RESUMABLE_CHANGES};
+    use bipose_model::config::{ModelConfig, SymmetricTargets};
+
+    #[test]
+    fn a_resume_may_change_the_loss_and_pose_step_but_not_the_network() {
+        let a = ModelConfig::tiny();
+        assert!(network_config_changes(&a, &a).is_empty());
+        let mut b = a.clone();
+        b.loss.symmetric_targets = SymmetricTargets::NearestSymmetry;
+        b.pose.icp_accept = 0.6;
+        assert_eq!(network_config_changes(&a, &b), vec!["loss", "pose"]);
+        assert!(network_config_changes(&a, &b)
+            .iter()
+            .all(|k| RESUMABLE_CHANGES.contains(&k.as_str())));
+        b.n_points += 1;
+        assert_eq!(
+            network_config_changes(&a, &b),
+            vec!["loss", "n_points", "pose"]
+        );
     }
 }
