@@ -275,18 +275,24 @@ mod tests {
 
     #[test]
     fn shipped_configs_are_the_shipped_weights_recipes() {
-        // configs/synth-lm(o).json extend the paper recipes; resolved, they must still be the
-        // configs the weights in weights/ were trained with (a changed base would break
-        // "reproduce the weights with this config").
+        // configs/synth-lm(o).json extend the paper recipes, synth-ycbv-fitted.json the YCB-V
+        // render recipe; resolved, they must still be the configs the weights in weights/ were
+        // trained with (a changed base would break "reproduce the weights with this config").
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        for name in ["synth-lm", "synth-lmo"] {
-            let cfg = RunConfig::load(&root.join(format!("configs/{name}.json")), &[]).unwrap();
-            let shipped =
-                RunConfig::load(&root.join(format!("weights/{name}/run_config.json")), &[])
-                    .unwrap();
+        for (config, weights) in [
+            ("synth-lm", "synth-lm"),
+            ("synth-lmo", "synth-lmo"),
+            ("synth-ycbv-fitted", "ycbv"),
+        ] {
+            let cfg = RunConfig::load(&root.join(format!("configs/{config}.json")), &[]).unwrap();
+            let shipped = RunConfig::load(
+                &root.join(format!("weights/{weights}/run_config.json")),
+                &[],
+            )
+            .unwrap();
             assert_eq!(
                 cfg, shipped,
-                "configs/{name}.json vs weights/{name}/run_config.json"
+                "configs/{config}.json vs weights/{weights}/run_config.json"
             );
         }
     }
