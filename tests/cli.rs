@@ -1300,9 +1300,9 @@ fn masks_check_gt_info_on_lmo_prints_the_agreement() {
 
 /// The shipped YCB-V weights on real frames: the network alone (`eval --no-icp`) on the first
 /// 20 GT instances of video 49 (frames 1–5, GT label masks). The network is deterministic, so the
-/// score is a fixed number (ADD(-S) AUC 65.6 %, ADD-S AUC 90.2 % when this test was written); the
-/// floors are above what the same run scored after 24 000 samples (ADD(-S) AUC 52.6 % on all
-/// of video 49), so a checkpoint that loads but predicts badly fails.
+/// score is a fixed number (ADD(-S) AUC 78.8 %, ADD-S AUC 94.3 % with the 480 000-sample weights);
+/// the floors are above what the weights before them scored (65.6 % / 90.2 %), so a checkpoint
+/// that loads but predicts badly fails.
 #[test]
 fn shipped_ycbv_weights_estimate_real_frames() {
     let Some(root) = bipose_testkit::shared_data("ycbv") else {
@@ -1336,7 +1336,7 @@ fn shipped_ycbv_weights_estimate_real_frames() {
     let ad_auc = all["ad_auc_pct"].as_f64().unwrap();
     let adi_auc = all["adi_auc_pct"].as_f64().unwrap();
     assert!(
-        ad_auc >= 60.0 && adi_auc >= 85.0,
+        ad_auc >= 70.0 && adi_auc >= 92.0,
         "ADD(-S) AUC {ad_auc} %, ADD-S AUC {adi_auc} %"
     );
     std::fs::remove_dir_all(&d).unwrap();
