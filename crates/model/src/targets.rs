@@ -156,13 +156,10 @@ pub fn nearest_symmetric_pose(
 ) -> ModelToCamera {
     let mut best = (f64::INFINITY, *gt);
     for s in std::iter::once(SymmetryTransform::identity()).chain(symmetries.iter().copied()) {
-        let r = gt.cam_r_model * s.r;
-        let d = (r - estimate.cam_r_model).norm();
+        let pose = s.apply_to_pose(gt);
+        let d = (pose.cam_r_model - estimate.cam_r_model).norm();
         if d < best.0 {
-            best = (
-                d,
-                ModelToCamera::new(r, gt.cam_r_model * s.t + gt.cam_t_model),
-            );
+            best = (d, pose);
         }
     }
     best.1
