@@ -65,7 +65,6 @@ pub const CHROMA_TAU: f64 = 0.2;
 pub const FIT_TIE: f64 = 0.01;
 /// Default of [`RefineParams::max_iterations`].
 pub const ICP_ITERATIONS: usize = 30;
-
 /// Default of [`RefineParams::fine_candidates`].
 pub const FINE_CANDIDATES: usize = 8;
 /// Seed of the fixed sample of start rotations ([`start_rotations`]).
@@ -468,39 +467,6 @@ pub(crate) fn pick_with_tie(scored: &[Scored], base: &ModelToCamera, tie: f64) -
 
 #[cfg(test)]
 mod tests {
-
-    #[test]
-    fn distinct_best_drops_fits_that_converged_together() {
-        let at = |deg: f64, x: f64, score: f64, start: usize| Scored {
-            score,
-            pose: ModelToCamera::new(
-                *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), deg.to_radians())
-                    .matrix(),
-                Vector3::new(x, 0.0, 0.5),
-            ),
-            start,
-            iterations: start,
-        };
-        let d = 0.2;
-        let sorted = [
-            at(0.0, 0.0, 0.1, 4),
-            at(0.5, 0.0005, 0.11, 7), // the same fit as start 4
-            at(180.0, 0.0, 0.2, 2),   // a flip: another fit
-            at(0.0, 0.01, 0.3, 9),    // 1 cm away (the tolerance is 1 mm): another fit
-            at(90.0, 0.0, 0.4, 1),    // beyond k
-        ];
-        let starts: Vec<usize> = distinct_best(&sorted, 4, d).iter().map(|t| t.0).collect();
-        assert_eq!(starts, vec![4, 2, 9], "duplicates dropped, not replaced");
-        assert_eq!(
-            distinct_best(&sorted, 0, d).len(),
-            1,
-            "k = 0 still takes the best"
-        );
-        assert!(distinct_best(&[], 3, d).is_empty());
-        assert!(same_fit(&sorted[0].pose, &sorted[1].pose, d));
-        assert!(!same_fit(&sorted[0].pose, &sorted[2].pose, d));
-    }
-
     use super::*;
 
     #[test]
@@ -550,5 +516,37 @@ mod tests {
         assert!((a.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         assert!(chromaticity([0.05, 0.05, 0.04]).is_none());
         assert!(chromaticity([f64::NAN, 0.5, 0.5]).is_none());
+    }
+
+    #[test]
+    fn distinct_best_drops_fits_that_converged_together() {
+        let at = |deg: f64, x: f64, score: f64, start: usize| Scored {
+            score,
+            pose: ModelToCamera::new(
+                *nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), deg.to_radians())
+                    .matrix(),
+                Vector3::new(x, 0.0, 0.5),
+            ),
+            start,
+            iterations: start,
+        };
+        let d = 0.2;
+        let sorted = [
+            at(0.0, 0.0, 0.1, 4),
+            at(0.5, 0.0005, 0.11, 7), // the same fit as start 4
+            at(180.0, 0.0, 0.2, 2),   // a flip: another fit
+            at(0.0, 0.01, 0.3, 9),    // 1 cm away (the tolerance is 1 mm): another fit
+            at(90.0, 0.0, 0.4, 1),    // beyond k
+        ];
+        let starts: Vec<usize> = distinct_best(&sorted, 4, d).iter().map(|t| t.0).collect();
+        assert_eq!(starts, vec![4, 2, 9], "duplicates dropped, not replaced");
+        assert_eq!(
+            distinct_best(&sorted, 0, d).len(),
+            1,
+            "k = 0 still takes the best"
+        );
+        assert!(distinct_best(&[], 3, d).is_empty());
+        assert!(same_fit(&sorted[0].pose, &sorted[1].pose, d));
+        assert!(!same_fit(&sorted[0].pose, &sorted[2].pose, d));
     }
 }

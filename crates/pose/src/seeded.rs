@@ -12,8 +12,9 @@
 //! 2. Each seed is refined with the two-pass ICP ([`crate::refine::refine_two_pass`]) and scored
 //!    with [`crate::refine::fit_score`]; with a fine point set, the `fine_seeds` best are
 //!    refined and scored again on it, less those that converged to the same fit as a better
-//!    seed (the network's fused pose and its branch poses often do). The best wins; scores within `tie` of the best go to the
-//!    earliest seed (the network's fused pose before its alternatives).
+//!    seed (the network's fused pose and its branch poses often do). The best wins; scores
+//!    within `tie` of the best go to the earliest seed (the network's fused pose before its
+//!    alternatives).
 //! 3. **Fallback**: when the best seeded score is above `accept` (the fit is bad by the same
 //!    residual score), the wide search runs from the fallback base, and whichever of the two scores
 //!    better wins. [`SeededOutcome::winner`] says which seed won, or that the fallback did.
