@@ -504,19 +504,7 @@ fn bad_inputs_give_one_line_errors() {
     );
 
     // A trained checkpoint for the checkpoint errors.
-    let data = dataset(&dir);
-    let run_dir = dir.join("run");
-    ok(&[
-        "train",
-        "--config",
-        s(&cfg),
-        "--out",
-        s(&run_dir),
-        "--root",
-        s(&data),
-        "--set",
-        "train.val_samples=0",
-    ]);
+    let (data, run_dir) = train_small(&dir, &["train.val_samples=0"]);
     let (rgb, depth, mask, cam) = first_frame(&data);
     let infer = |ck: &Path, extra: &[&str]| {
         let mut a = vec![
