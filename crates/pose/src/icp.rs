@@ -5,7 +5,10 @@
 //! `S = T⁻¹` (camera → model), `y_k = S·x_k`. Each iteration:
 //!
 //! 1. nearest model point `j(k)` of every `y_k` (KD-tree over the model,
-//!    built once); pairs farther than `max_correspondence_dist` are dropped;
+//!    built once, [`IcpModel`]; after the first iteration most lookups are certified
+//!    exactly from the point's previous nearest model point and its model neighbours,
+//!    without a tree query, see `NearestCache`); pairs farther than
+//!    `max_correspondence_dist` are dropped;
 //! 2. linearise a small motion `ΔS ≈ (I + [ω]ₓ, δ)` of the scene points and
 //!    minimise `Σ_k (n_jᵀ(y_k + ω × y_k + δ − m_j))²`, i.e. the 6×6 normal
 //!    equations of the rows `a_k = [y_k × n_j, n_j]`, `b_k = −n_jᵀ(y_k − m_j)`
@@ -83,13 +86,208 @@ struct Linearisation {
     inliers: usize,
 }
 
+/// The model side of ICP, prepared once and reused by every ICP run against it: the points
+/// with a usable normal (unit normals) and the KD-tree over them. Building the tree is the
+/// part of an ICP call that does not depend on the scene or the start, so a multi-start search
+/// builds it once per point set instead of once per start and pass.
+#[derive(Debug)]
+pub struct IcpModel {
+    pts: Vec<Vector3<f64>>,
+    nrm: Vec<Vector3<f64>>,
+    tree: KdTree3,
+    /// Per kept point, its [`NEIGHBOURS`] nearest other kept points (empty when there are
+    /// too few points for a full list).
+    neighbours: Vec<u32>,
+    /// Per kept point, the distance to the farthest of its listed neighbours.
+    span: Vec<f64>,
+    all_kept: bool,
+}
+
+impl IcpModel {
+    /// Keeps the model points whose normal is non-zero (with the normal made unit) and builds
+    /// the KD-tree over them.
+    ///
+    /// # Errors
+    /// [`PoseError::LengthMismatch`] (normals vs points), [`PoseError::NonFinite`] (a normal),
+    /// [`PoseError::TooFew`] (no point with a non-zero normal) and KD-tree errors (a point
+    /// that is not finite).
+    pub fn new(model_pts: &[Vector3<f64>], model_nrm: &[Vector3<f64>]) -> Result<Self, PoseError> {
+        if model_nrm.len() != model_pts.len() {
+            return Err(PoseError::LengthMismatch {
+                what: "icp: model normals vs points",
+                expected: model_pts.len(),
+                got: model_nrm.len(),
+            });
+        }
+        if let Some(index) = model_nrm
+            .iter()
+            .position(|v| !v.iter().all(|c| c.is_finite()))
+        {
+            return Err(PoseError::NonFinite {
+                what: "icp model normal",
+                index,
+            });
+        }
+        // Model points without a usable normal cannot measure a point-to-plane
+        // residual (it would be 0, a fake perfect fit): they are left out.
+        let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = model_pts
+            .iter()
+            .zip(model_nrm)
+            .filter_map(|(p, n)| n.try_normalize(f64::MIN_POSITIVE).map(|u| (*p, u)))
+            .unzip();
+        if pts.is_empty() {
+            return Err(PoseError::TooFew {
+                what: "icp model points with a non-zero normal",
+                needed: 1,
+                got: 0,
+            });
+        }
+        let tree = KdTree3::new(&pts)?;
+        let (mut neighbours, mut span) = (Vec::new(), Vec::new());
+        if pts.len() > NEIGHBOURS {
+            neighbours.reserve(pts.len() * NEIGHBOURS);
+            span.reserve(pts.len());
+            for (c, p) in pts.iter().enumerate() {
+                let mut far = 0.0f64;
+                let mut taken = 0;
+                for (i, _) in tree.k_nearest(p, NEIGHBOURS + 1) {
+                    if i != c && taken < NEIGHBOURS {
+                        neighbours.push(i as u32);
+                        far = far.max((p - pts[i]).norm());
+                        taken += 1;
+                    }
+                }
+                // A duplicate of `c` may have taken its own place in the list: pad with `c`
+                // (never nearer than itself) so every list has NEIGHBOURS entries.
+                neighbours.extend(std::iter::repeat_n(c as u32, NEIGHBOURS - taken));
+                span.push(far);
+            }
+        }
+        let all_kept = pts.len() == model_pts.len();
+        Ok(Self {
+            pts,
+            nrm,
+            tree,
+            neighbours,
+            span,
+            all_kept,
+        })
+    }
+
+    /// The KD-tree over the model points, when every point was kept (so its indices are the
+    /// input's); `None` when some had a zero normal.
+    pub fn tree_of_all_points(&self) -> Option<&KdTree3> {
+        self.all_kept.then_some(&self.tree)
+    }
+}
+
+/// Model neighbours kept per point by [`IcpModel`] for the certified lookups of
+/// [`NearestCache`].
+const NEIGHBOURS: usize = 8;
+/// Steps of the walk over the neighbour lists before a lookup falls back to a KD-tree query.
+const WALK_STEPS: usize = 4;
+
+/// Per scene point, the last exact nearest model point `j` found, at position `y` and distance
+/// `r1`; lookups after the first try two exact shortcuts before a KD-tree query:
+///
+/// - **a certified walk**: from `j`, move to the nearest of the current point's
+///   [`NEIGHBOURS`] model neighbours while one is nearer to `y'`. At a point `c` (distance `r`)
+///   nearer than all of its neighbours, every model point outside the list is at least
+///   `ρ_c − r` from `y'` (`ρ_c`: the distance from `m_c` to its farthest listed neighbour), so
+///   `2·r < ρ_c` proves `c` the nearest model point. A point on the surface is nearer to its
+///   sample than half the span of the sample's neighbours, so this holds for most points; ICP
+///   moves them little between iterations, so the walk is short;
+/// - **outliers stay outliers**: a point that has moved by `δ = ‖y' − y‖` since is at least
+///   `r1 − δ` from every model point, so `r1 − δ > max_d` leaves it out.
+///
+/// Both give what a query would (the distances are computed the same way on every path), so an
+/// ICP run gives the same result with or without the cache, bit for bit (short of exact ties
+/// between two model points, where either may be returned).
+pub(crate) struct NearestCache {
+    y: Vec<Vector3<f64>>,
+    j: Vec<u32>,
+    r1: Vec<f64>,
+    /// Whether point `k` has been looked up (its `y`, `j`, `r1` hold).
+    filled: Vec<bool>,
+    /// Whether stored answers may be reused (off: every lookup is a KD-tree query).
+    reuse: bool,
+    /// KD-tree queries made.
+    queries: usize,
+}
+
+impl NearestCache {
+    /// An empty cache for `n` scene points; `reuse = false` makes every lookup a query.
+    pub(crate) fn new(n: usize, reuse: bool) -> Self {
+        Self {
+            y: vec![Vector3::zeros(); n],
+            j: vec![0; n],
+            r1: vec![0.0; n],
+            filled: vec![false; n],
+            reuse,
+            queries: 0,
+        }
+    }
+
+    /// The certified walk from the stored nearest point of scene point `k`; `None` when it
+    /// cannot certify within [`WALK_STEPS`] steps.
+    fn walk(&self, model: &IcpModel, k: usize, y: &Vector3<f64>) -> Option<(usize, f64)> {
+        let mut c = self.j[k] as usize;
+        let mut r = (y - model.pts[c]).norm();
+        for _ in 0..WALK_STEPS {
+            let list = model.neighbours.get(c * NEIGHBOURS..(c + 1) * NEIGHBOURS)?;
+            let mut best = (c, r);
+            for &i in list {
+                let d = (y - model.pts[i as usize]).norm();
+                if d < best.1 {
+                    best = (i as usize, d);
+                }
+            }
+            if best.0 == c {
+                return (2.0 * r < model.span[c]).then_some((c, r));
+            }
+            (c, r) = best;
+        }
+        None
+    }
+
+    /// The nearest model point of scene point `k` now at `y` and its distance, or `None` when
+    /// it is provably farther than `max_d`.
+    pub(crate) fn nearest(
+        &mut self,
+        model: &IcpModel,
+        k: usize,
+        y: &Vector3<f64>,
+        max_d: f64,
+    ) -> Option<(usize, f64)> {
+        let found = if self.reuse && self.filled.get(k).copied().unwrap_or(false) {
+            if self.r1[k] - (y - self.y[k]).norm() > max_d {
+                return None;
+            }
+            self.walk(model, k, y)
+        } else {
+            None
+        };
+        let (j, d) = found.unwrap_or_else(|| {
+            self.queries += 1;
+            let (j, _) = model.tree.nearest(y);
+            (j, (y - model.pts[j]).norm())
+        });
+        if let Some(f) = self.filled.get_mut(k) {
+            *f = true;
+            self.y[k] = *y;
+            self.j[k] = j as u32;
+            self.r1[k] = d;
+        }
+        Some((j, d))
+    }
+}
+
 fn linearise(
-    tree: &KdTree3,
-    pts: &[Vector3<f64>],
-    nrm: &[Vector3<f64>],
+    model: &IcpModel,
     scene: &[Vector3<f64>],
     s: &CameraToModel,
     max_d: f64,
+    cache: &mut NearestCache,
 ) -> Linearisation {
     let mut lin = Linearisation {
         ata: Matrix6::zeros(),
@@ -97,16 +295,18 @@ fn linearise(
         sum_sq: 0.0,
         inliers: 0,
     };
-    for x in scene {
+    for (k, x) in scene.iter().enumerate() {
         let y = s.apply(x);
-        let (j, d) = tree.nearest(&y);
+        let Some((j, d)) = cache.nearest(model, k, &y, max_d) else {
+            continue;
+        };
         if d > max_d {
             continue;
         }
-        let n = nrm[j];
+        let n = model.nrm[j];
         let c = y.cross(&n);
         let a = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
-        let r = n.dot(&(y - pts[j]));
+        let r = n.dot(&(y - model.pts[j]));
         lin.ata += a * a.transpose();
         lin.atb -= a * r;
         lin.sum_sq += r * r;
@@ -117,7 +317,8 @@ fn linearise(
 
 /// Point-to-plane ICP of `scene_pts` (camera frame) against the model
 /// (`model_pts`, unit `model_nrm`, model frame), starting from `init`.
-/// Model points whose normal is zero are ignored.
+/// Model points whose normal is zero are ignored. Several runs against the same model should
+/// prepare it once with [`IcpModel::new`] and call [`icp_with_model`].
 ///
 /// # Shapes
 /// `model_pts`, `model_nrm`: M each; `scene_pts`: N; one pose in, one out.
@@ -142,6 +343,17 @@ pub fn icp_point_to_plane(
             got: model_nrm.len(),
         });
     }
+    check_run(scene_pts, init, p)?;
+    let model = IcpModel::new(model_pts, model_nrm)?;
+    icp_with_model(&model, scene_pts, init, p)
+}
+
+/// The checks of one ICP run that do not depend on the model.
+fn check_run(
+    scene_pts: &[Vector3<f64>],
+    init: &ModelToCamera,
+    p: &IcpParams,
+) -> Result<(), PoseError> {
     if scene_pts.len() < 6 {
         return Err(PoseError::TooFew {
             what: "icp scene points",
@@ -161,40 +373,47 @@ pub fn icp_point_to_plane(
             index: 0,
         });
     }
-    for (what, a) in [
-        ("icp model normal", model_nrm),
-        ("icp scene point", scene_pts),
-    ] {
-        if let Some(index) = a.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
-            return Err(PoseError::NonFinite { what, index });
-        }
-    }
-    // Model points without a usable normal cannot measure a point-to-plane
-    // residual (it would be 0, a fake perfect fit): they are left out.
-    let (pts, nrm): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = model_pts
+    if let Some(index) = scene_pts
         .iter()
-        .zip(model_nrm)
-        .filter_map(|(p, n)| n.try_normalize(f64::MIN_POSITIVE).map(|u| (*p, u)))
-        .unzip();
-    if pts.is_empty() {
-        return Err(PoseError::TooFew {
-            what: "icp model points with a non-zero normal",
-            needed: 1,
-            got: 0,
+        .position(|v| !v.iter().all(|c| c.is_finite()))
+    {
+        return Err(PoseError::NonFinite {
+            what: "icp scene point",
+            index,
         });
     }
-    let tree = KdTree3::new(&pts)?;
-    let model_pts = &pts[..];
+    Ok(())
+}
+
+/// [`icp_point_to_plane`] against a prepared model: the same iterations and the same result.
+///
+/// # Errors
+/// As [`icp_point_to_plane`], less the model's own (checked by [`IcpModel::new`]).
+pub fn icp_with_model(
+    model: &IcpModel,
+    scene_pts: &[Vector3<f64>],
+    init: &ModelToCamera,
+    p: &IcpParams,
+) -> Result<IcpOutcome, PoseError> {
+    let mut cache = NearestCache::new(scene_pts.len(), true);
+    icp_run(model, scene_pts, init, p, &mut cache)
+}
+
+/// The body of [`icp_with_model`], with the nearest-neighbour cache of `scene_pts`
+/// ([`NearestCache`], for `scene_pts.len()` points) supplied: runs against the same scene
+/// (the passes of one start, its score) share what it holds.
+pub(crate) fn icp_run(
+    model: &IcpModel,
+    scene_pts: &[Vector3<f64>],
+    init: &ModelToCamera,
+    p: &IcpParams,
+    cache: &mut NearestCache,
+) -> Result<IcpOutcome, PoseError> {
+    check_run(scene_pts, init, p)?;
+    let max_d = p.max_correspondence_dist;
     let mut s = init.inverse();
     let mut iterations = 0;
-    let mut lin = linearise(
-        &tree,
-        model_pts,
-        &nrm,
-        scene_pts,
-        &s,
-        p.max_correspondence_dist,
-    );
+    let mut lin = linearise(model, scene_pts, &s, max_d, cache);
     while iterations < p.max_iterations {
         if lin.inliers < 6 {
             return Err(PoseError::TooFew {
@@ -222,14 +441,7 @@ pub fn icp_point_to_plane(
         let dr = axis_angle(&omega, omega.norm());
         s = s.then_in_model(&dr, &delta);
         iterations += 1;
-        lin = linearise(
-            &tree,
-            model_pts,
-            &nrm,
-            scene_pts,
-            &s,
-            p.max_correspondence_dist,
-        );
+        lin = linearise(model, scene_pts, &s, max_d, cache);
         if omega.norm() < p.convergence && delta.norm() < p.convergence {
             break;
         }
@@ -277,6 +489,63 @@ mod tests {
             nrm.push(n);
         }
         (pts, nrm)
+    }
+
+    /// The nearest-neighbour cache changes nothing but the number of KD-tree queries: from
+    /// random starts (near and far, with outliers beyond the cutoff), ICP with and without it
+    /// returns the same pose, iterations and residual bit for bit, and the cache skips most
+    /// queries.
+    #[test]
+    fn nearest_cache_gives_the_same_icp_bit_for_bit_with_fewer_queries() {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let (mp, mn) = box_surface(&mut rng, 1500);
+        let model = IcpModel::new(&mp, &mn).unwrap();
+        let (mut with, mut without) = (0usize, 0usize);
+        for case in 0..24 {
+            let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.02, 0.01, 0.6));
+            let (sp, _) = box_surface(&mut rng, 400);
+            let mut scene: Vec<_> = sp.iter().map(|p| gt.apply(p)).collect();
+            for _ in 0..20 {
+                // Points of the background, far from the model.
+                scene.push(gt.apply(&Vector3::new(0.3, rng.random::<f64>() * 0.1, 0.2)));
+            }
+            let angle = if case % 2 == 0 { 0.05 } else { 0.3 };
+            let axis = Vector3::new(rng.random(), rng.random(), rng.random::<f64>() + 0.1);
+            let init = ModelToCamera::new(
+                axis_angle(&axis.normalize(), angle) * gt.cam_r_model,
+                gt.cam_t_model + Vector3::new(0.004, -0.003, 0.002),
+            );
+            let p = IcpParams {
+                max_correspondence_dist: 0.015,
+                ..IcpParams::default()
+            };
+            let mut ca = NearestCache::new(scene.len(), true);
+            let mut cb = NearestCache::new(scene.len(), false);
+            let a = icp_run(&model, &scene, &init, &p, &mut ca);
+            let b = icp_run(&model, &scene, &init, &p, &mut cb);
+            with += ca.queries;
+            without += cb.queries;
+            match (a, b) {
+                (Ok(a), Ok(b)) => assert_eq!(a, b, "case {case}"),
+                (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                (a, b) => panic!("case {case}: {a:?} vs {b:?}"),
+            }
+        }
+        eprintln!("queries with the cache {with}, without {without}");
+        assert!(without > 0);
+        assert!(
+            (with as f64) < 0.6 * without as f64,
+            "queries with the cache {with}, without {without}"
+        );
+        // The wrapper that prepares the model runs the same ICP.
+        let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.0, 0.0, 0.5));
+        let scene: Vec<_> = mp.iter().step_by(3).map(|p| gt.apply(p)).collect();
+        let init = ModelToCamera::new(gt.cam_r_model, gt.cam_t_model + Vector3::new(0.003, 0.0, 0.0));
+        let p = IcpParams::default();
+        assert_eq!(
+            icp_point_to_plane(&mp, &mn, &scene, &init, &p).unwrap(),
+            icp_with_model(&model, &scene, &init, &p).unwrap()
+        );
     }
 
     #[test]

@@ -32,7 +32,7 @@ pub use candidates::{
 };
 pub use error::PoseError;
 pub use fusion::{fuse, fuse_best_residual, fuse_with_fit, Fusion, FusionOutcome};
-pub use icp::{icp_point_to_plane, IcpOutcome, IcpParams};
+pub use icp::{icp_point_to_plane, icp_with_model, IcpModel, IcpOutcome, IcpParams};
 pub use kabsch::kabsch;
 pub use ransac::{kabsch_candidates, TripletParams};
 pub use refine::{refine_multi_start, RefineOutcome, RefineParams, RegistrationSet};

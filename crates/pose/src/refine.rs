@@ -50,7 +50,7 @@
 //! ```
 
 use crate::error::PoseError;
-use crate::icp::{icp_point_to_plane, IcpParams};
+use crate::icp::{icp_run, IcpModel, IcpParams, NearestCache};
 use bipose_geom::rotation::{random_rotation, rotation_error_deg};
 use bipose_geom::{KdTree3, ModelToCamera};
 use nalgebra::{Matrix3, Vector3};
@@ -223,6 +223,24 @@ pub fn refine_two_pass(
     pose: &ModelToCamera,
     p: &RefineParams,
 ) -> (ModelToCamera, usize) {
+    match IcpModel::new(set.model_points, set.model_normals) {
+        Ok(model) => {
+            let mut cache = NearestCache::new(set.scene_points.len(), true);
+            refine_two_pass_with(&model, &mut cache, set, pose, p)
+        }
+        Err(_) => (*pose, 0),
+    }
+}
+
+/// [`refine_two_pass`] against the set's model prepared once ([`IcpModel`]), with the scene's
+/// nearest-neighbour cache shared by both passes.
+fn refine_two_pass_with(
+    model: &IcpModel,
+    cache: &mut NearestCache,
+    set: &RegistrationSet<'_>,
+    pose: &ModelToCamera,
+    p: &RefineParams,
+) -> (ModelToCamera, usize) {
     let d = set.d();
     let mut cur = *pose;
     let mut iterations = 0;
@@ -232,13 +250,7 @@ pub fn refine_two_pass(
             max_correspondence_dist: k * d,
             convergence: p.convergence,
         };
-        if let Ok(out) = icp_point_to_plane(
-            set.model_points,
-            set.model_normals,
-            set.scene_points,
-            &cur,
-            &params,
-        ) {
+        if let Ok(out) = icp_run(model, set.scene_points, &cur, &params, cache) {
             if out.pose.is_finite() && (out.pose.cam_t_model - cur.cam_t_model).norm() < 0.5 * d {
                 cur = out.pose;
                 iterations += out.iterations;
@@ -256,6 +268,17 @@ pub fn fit_score(
     pose: &ModelToCamera,
     colour_weight: f64,
 ) -> f64 {
+    score_with(set, pose, colour_weight, |_, q| tree.nearest(q))
+}
+
+/// [`fit_score`] with the nearest model point of scene point `k` at `q` (model frame) from
+/// `nearest(k, q)`.
+fn score_with(
+    set: &RegistrationSet<'_>,
+    pose: &ModelToCamera,
+    colour_weight: f64,
+    mut nearest: impl FnMut(usize, &Vector3<f64>) -> (usize, f64),
+) -> f64 {
     if set.scene_points.is_empty() || !pose.is_finite() {
         return f64::INFINITY;
     }
@@ -268,7 +291,7 @@ pub fn fit_score(
         .enumerate()
         .map(|(k, x)| {
             let q = rt * (x - pose.cam_t_model);
-            let (j, dist) = tree.nearest(&q);
+            let (j, dist) = nearest(k, &q);
             let n = set.model_normals[j];
             let e = if n.norm() > 0.5 {
                 n.dot(&(q - set.model_points[j])).abs()
@@ -327,18 +350,43 @@ pub(crate) fn distinct_best(
     out
 }
 
-/// Refines each `(start, pose, iterations so far)` on `set` and scores it.
+/// Refines each `(start, pose, iterations so far)` on `set` and scores it. The model side of
+/// ICP and the scoring tree are built once for all poses.
 pub(crate) fn refine_scored(
     set: &RegistrationSet<'_>,
     poses: impl Iterator<Item = (usize, ModelToCamera, usize)>,
     p: &RefineParams,
 ) -> Result<Vec<Scored>, PoseError> {
-    let tree = KdTree3::new(set.model_points)?;
+    // A model ICP cannot use (no point with a normal) leaves every pose as it is, as a failed
+    // ICP pass does; the scoring tree still needs valid points.
+    let icp_model = IcpModel::new(set.model_points, set.model_normals).ok();
+    let own_tree;
+    let tree = match icp_model.as_ref().and_then(IcpModel::tree_of_all_points) {
+        Some(t) => t,
+        None => {
+            own_tree = KdTree3::new(set.model_points)?;
+            &own_tree
+        }
+    };
     Ok(poses
         .map(|(start, pose, it0)| {
-            let (pose, it) = refine_two_pass(set, &pose, p);
+            let mut cache = NearestCache::new(set.scene_points.len(), true);
+            let (pose, it) = match &icp_model {
+                Some(m) => refine_two_pass_with(m, &mut cache, set, &pose, p),
+                None => (pose, 0),
+            };
+            // The ICP cache indexes the ICP model's points: the same as the set's when every
+            // point was kept, and then it finds the score's nearest points too.
+            let score = match icp_model.as_ref().filter(|m| m.tree_of_all_points().is_some()) {
+                Some(m) => score_with(set, &pose, p.colour_weight, |k, q| {
+                    cache
+                        .nearest(m, k, q, f64::INFINITY)
+                        .unwrap_or_else(|| tree.nearest(q))
+                }),
+                None => fit_score(set, tree, &pose, p.colour_weight),
+            };
             Scored {
-                score: fit_score(set, &tree, &pose, p.colour_weight),
+                score,
                 pose,
                 start,
                 iterations: it0 + it,
@@ -548,5 +596,63 @@ mod tests {
         assert!(distinct_best(&[], 3, d).is_empty());
         assert!(same_fit(&sorted[0].pose, &sorted[1].pose, d));
         assert!(!same_fit(&sorted[0].pose, &sorted[2].pose, d));
+    }
+
+    /// The scores of a search (ICP's nearest-neighbour cache reused for the score) equal
+    /// [`fit_score`] at the same poses, with colours and with a background point far away.
+    #[test]
+    fn search_scores_equal_fit_score() {
+        use rand::Rng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut mp, mut mn, mut mc) = (Vec::new(), Vec::new(), Vec::new());
+        for a in 0..16 {
+            for b in 0..12 {
+                let (u, v) = (a as f64 * 0.004, b as f64 * 0.003);
+                for (p, n) in [
+                    (Vector3::new(u, v, 0.0), Vector3::z()),
+                    (Vector3::new(u, 0.0, v), Vector3::y()),
+                    (Vector3::new(0.0, v, u * 0.5), Vector3::x()),
+                ] {
+                    mp.push(p);
+                    mn.push(n);
+                    mc.push(chromaticity([u * 10.0 + 0.2, v * 10.0 + 0.2, 0.3]));
+                }
+            }
+        }
+        let gt = ModelToCamera::new(
+            random_rotation(&mut rng),
+            Vector3::new(0.01, -0.02, 0.7),
+        );
+        let mut scene: Vec<_> = mp
+            .iter()
+            .step_by(2)
+            .map(|p| gt.apply(&(p + Vector3::new(0.0005, 0.0, 0.0))))
+            .collect();
+        scene.push(gt.apply(&Vector3::new(0.3, 0.3, 0.3)));
+        let sc: Vec<_> = (0..scene.len())
+            .map(|_| chromaticity([rng.random(), rng.random(), rng.random()]))
+            .collect();
+        let set = RegistrationSet {
+            model_points: &mp,
+            model_normals: &mn,
+            model_chroma: &mc,
+            scene_points: &scene,
+            scene_chroma: &sc,
+            diameter: 0.1,
+        };
+        let p = RefineParams {
+            colour_weight: 0.5,
+            ..RefineParams::default()
+        };
+        let starts = start_rotations(12)
+            .into_iter()
+            .enumerate()
+            .map(|(i, r)| (i, ModelToCamera::new(gt.cam_r_model * r, gt.cam_t_model), 0));
+        let tree = KdTree3::new(&mp).unwrap();
+        let found = refine_scored(&set, starts, &p).unwrap();
+        assert_eq!(found.len(), 12);
+        for f in &found {
+            assert_eq!(f.score, fit_score(&set, &tree, &f.pose, 0.5), "start {}", f.start);
+        }
     }
 }
