@@ -20,7 +20,7 @@
 #
 # An epoch is 8000 samples. The shipped best/ is the last epoch's
 # weights (last/ without Adam's state): no checkpoint was picked among others. Scored with
-# scripts/eval-weights.sh on the 400-frame validation splits. Run folder: runs/w9-SET.
+# scripts/eval-weights.sh on the 400-frame validation splits. Run folder: runs/weights-SET.
 # Renders out/SET-val (scripts/SET.sh --val) if it is missing, for scripts/eval-weights.sh.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -28,7 +28,7 @@ cd "$root"
 set_name="${1:?usage: scripts/train-weights.sh synth-lm|synth-lmo}"
 case "$set_name" in synth-lm|synth-lmo) ;; *) echo "train-weights: unknown set $set_name" >&2; exit 2 ;; esac
 bin="${BIN:-./target/release/bipose}"
-run="runs/w9-$set_name"
+run="runs/weights-$set_name"
 val="out/$set_name-val"
 [ -d "$val" ] || scripts/"$set_name".sh --val
 export RAYON_NUM_THREADS=1
