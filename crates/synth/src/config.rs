@@ -116,6 +116,13 @@ pub struct DepthNoise {
     /// Log-normal spread of the outlier depth.
     #[serde(default = "legacy::outlier_log_sigma")]
     pub outlier_log_sigma: f64,
+    /// Sensor smoothing of the surface itself: the clean depth is filtered with a Gaussian of
+    /// this σ, pixels, along rows and then along columns, each pass averaging only the
+    /// neighbours within `edge_threshold_mm` of the pixel (so object and background do not
+    /// mix; that is the bleed's part). Structured-light sensors match image windows, which
+    /// rounds creases and corners of the surface; 0: off.
+    #[serde(default = "legacy::smooth_sigma_px")]
+    pub smooth_sigma_px: f64,
 }
 
 /// The values of the parts added by the real-depth fit in [`DepthNoise::legacy`] (off): what a
@@ -166,6 +173,9 @@ mod legacy {
     pub fn outlier_log_sigma() -> f64 {
         0.5
     }
+    pub fn smooth_sigma_px() -> f64 {
+        0.0
+    }
 }
 
 impl Default for DepthNoise {
@@ -196,6 +206,7 @@ impl Default for DepthNoise {
             outlier_prob: FIT_OUTLIER_PROB,
             outlier_median_mm: FIT_OUTLIER_MEDIAN_MM,
             outlier_log_sigma: FIT_OUTLIER_LOG_SIGMA,
+            smooth_sigma_px: 0.0,
         }
     }
 }
@@ -271,12 +282,14 @@ impl DepthNoise {
             outlier_prob: legacy::outlier_prob(),
             outlier_median_mm: legacy::outlier_median_mm(),
             outlier_log_sigma: legacy::outlier_log_sigma(),
+            smooth_sigma_px: legacy::smooth_sigma_px(),
         }
     }
 
     /// Whether any part beyond the legacy model is on.
     pub fn has_real_sensor_parts(&self) -> bool {
         (self.correlated_radius_px > 0 && self.correlated_share > 0.0)
+            || self.smooth_sigma_px > 0.0
             || self.disparity_step_mm > 0.0
             || self.dropout_radius_px > 0
             || self.base_dropout > 0.0
@@ -591,11 +604,13 @@ impl SynthConfig {
             && n.disparity_step_mm >= 0.0
             && n.disparity_step_mm.is_finite()
             && n.outlier_median_mm >= 0.0
-            && n.outlier_log_sigma >= 0.0)
+            && n.outlier_log_sigma >= 0.0
+            && (0.0..=20.0).contains(&n.smooth_sigma_px))
         {
             return Err(SynthError::config(
                 "depth_noise",
-                "radii and bands ≤ 64 px, positive decays, non-negative steps and outlier depths",
+                "radii and bands ≤ 64 px, positive decays, non-negative steps and outlier depths, \
+                 smooth_sigma_px in 0..=20",
                 format!("{n:?}"),
             ));
         }

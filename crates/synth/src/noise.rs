@@ -236,6 +236,51 @@ fn chamfer(set: &[bool], w: usize, h: usize) -> Vec<f32> {
     crate::sensor_fit::distance_to(set, w, h)
 }
 
+/// The edge-aware Gaussian smoothing of `depth_to_mm`'s `smooth_sigma_px`: a pass along rows,
+/// then one along columns; each output pixel is the Gaussian-weighted mean of the finite
+/// neighbours in its row (column) within `edge_m` of it, itself included. Empty pixels (∞) stay
+/// empty and are never averaged in.
+pub fn smooth_surface(z: &[f32], w: usize, h: usize, sigma: f64, edge_m: f32) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil() as usize;
+    let g: Vec<f32> = (0..=r)
+        .map(|k| (-((k * k) as f64) / (2.0 * sigma * sigma)).exp() as f32)
+        .collect();
+    let pass = |src: &[f32], along_rows: bool| -> Vec<f32> {
+        let (len, lines, step, line_step) = if along_rows {
+            (w, h, 1, w)
+        } else {
+            (h, w, w, 1)
+        };
+        let mut out = src.to_vec();
+        for line in 0..lines {
+            let base = line * line_step;
+            for a in 0..len {
+                let i = base + a * step;
+                let c = src[i];
+                if !c.is_finite() {
+                    continue;
+                }
+                let (mut num, mut den) = (c * g[0], g[0]);
+                for (k, &gk) in g.iter().enumerate().skip(1) {
+                    for b in [a.checked_sub(k), (a + k < len).then_some(a + k)]
+                        .into_iter()
+                        .flatten()
+                    {
+                        let v = src[base + b * step];
+                        if v.is_finite() && (v - c).abs() <= edge_m {
+                            num += gk * v;
+                            den += gk;
+                        }
+                    }
+                }
+                out[i] = num / den;
+            }
+        }
+        out
+    };
+    pass(&pass(z, true), false)
+}
+
 /// The real-sensor model of [`depth_to_mm`].
 fn depth_to_mm_sensor(
     depth_m: &[f32],
@@ -249,7 +294,7 @@ fn depth_to_mm_sensor(
     let n = depth_m.len().min(w * h);
     let valid = |z: f32| z.is_finite() && z > 0.0 && (z as f64) <= params.max_range_m;
     // Clean depth with empty = +∞ (far), so that a bleed into nothing is a hole.
-    let z: Vec<f32> = (0..n)
+    let mut z: Vec<f32> = (0..n)
         .map(|i| {
             if valid(depth_m[i]) {
                 depth_m[i]
@@ -259,6 +304,9 @@ fn depth_to_mm_sensor(
         })
         .collect();
     let edge_m = (params.edge_threshold_mm / 1000.0) as f32;
+    if params.smooth_sigma_px > 0.0 && n == w * h {
+        z = smooth_surface(&z, w, h, params.smooth_sigma_px, edge_m);
+    }
     // Depth-edge pixels: a 4-neighbour missing or farther/nearer by more than δ_e.
     let mut edge = vec![false; n];
     for i in 0..n {
@@ -462,4 +510,53 @@ pub fn color_to_rgb8(color: &[[f32; 3]], params: &ColorNoise, rng: &mut impl Rng
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::smooth_surface;
+
+    #[test]
+    fn surface_smoothing_keeps_planes_and_steps_and_rounds_creases() {
+        let (w, h) = (40usize, 30usize);
+        // A tilted plane (linear in u and v) is its own Gaussian mean away from the border.
+        let plane: Vec<f32> = (0..w * h)
+            .map(|i| 0.8 + 0.001 * (i % w) as f32 + 0.0005 * (i / w) as f32)
+            .collect();
+        let out = smooth_surface(&plane, w, h, 2.0, 0.02);
+        for v in 8..h - 8 {
+            for u in 8..w - 8 {
+                assert!((out[v * w + u] - plane[v * w + u]).abs() < 1e-5);
+            }
+        }
+        // A 5 cm step (beyond the 2 cm edge threshold) between two flat sides stays a step,
+        // and the empty pixels stay empty.
+        let mut step: Vec<f32> = (0..w * h)
+            .map(|i| if i % w < 20 { 0.8 } else { 0.85 })
+            .collect();
+        step[5 * w + 5] = f32::INFINITY;
+        let out = smooth_surface(&step, w, h, 2.0, 0.02);
+        for i in 0..w * h {
+            if i == 5 * w + 5 {
+                assert!(out[i].is_infinite());
+            } else {
+                assert!((out[i] - step[i]).abs() < 1e-6, "pixel {i}: {}", out[i]);
+            }
+        }
+        // A crease (a roof 1 cm high over 10 pixels, under the threshold) is rounded: its
+        // ridge sinks, its flanks keep their slope away from it.
+        let roof: Vec<f32> = (0..w * h)
+            .map(|i| 0.8 - 0.001 * ((i % w) as f32 - 20.0).abs())
+            .collect();
+        let out = smooth_surface(&roof, w, h, 3.0, 0.02);
+        let ridge = 15 * w + 20;
+        assert!(
+            roof[ridge] - out[ridge] > 0.0015,
+            "{} vs {}",
+            out[ridge],
+            roof[ridge]
+        );
+        let flank = 15 * w + 30;
+        assert!((out[flank] - roof[flank]).abs() < 1e-5);
+    }
 }

@@ -3,13 +3,20 @@
 //! image, the same image with the object's pixels (inside its GT label) replaced by the mesh's
 //! texture rendered at the GT pose (`albedo.png`), the real depth with the object's pixels
 //! replaced by the depth rendered at the GT pose (`depth_render.png`, the YCB-V 0.1 mm units),
+//! the same rendered depth after the sensor's surface smoothing
+//! (`bipose_synth::noise::smooth_surface`, σ = `SWAP_SMOOTH` px, default 5; `depth_smooth.png`),
 //! the label mask and the GT rotation. Feeding the network each combination shows whether the
 //! real colour or the real depth moves its pose away from what it does on renders.
 //!
 //! `SWAP_OUT=DIR SWAP_OBJ=6 SWAP_VIDEO=0049 cargo test --release -p bipose-synth --test
-//! real_frame_swaps -- --ignored`
+//! real_frame_swaps -- --ignored write_swap_inputs`
+//!
+//! `smoothing_residual` (also ignored; it prints) fits that σ: on every object of the training
+//! videos 0000–0002, the spread of `real − smoothed render` inside the label (the median absolute
+//! deviation from the median, over pixels with both depths and within 2 cm) for σ = 0…8 px.
 
 use bipose_data::ycb::YcbVideo;
+use bipose_synth::noise::smooth_surface;
 use bipose_synth::raster::{rasterize_mesh, FrameBuffer, NO_INSTANCE};
 use bipose_synth::sensor_fit::ycb_entry;
 
@@ -22,10 +29,10 @@ fn write_swap_inputs() {
     let out = std::path::PathBuf::from(std::env::var("SWAP_OUT").expect("SWAP_OUT"));
     let obj: u32 = std::env::var("SWAP_OBJ").map_or(6, |s| s.parse().expect("SWAP_OBJ"));
     let video = std::env::var("SWAP_VIDEO").unwrap_or_else(|_| "0049".into());
+    let sigma: f64 = std::env::var("SWAP_SMOOTH").map_or(5.0, |s| s.parse().expect("SWAP_SMOOTH"));
     let ds = YcbVideo::open(&root).expect("ycbv");
     let mesh = ds.model_mesh(obj).expect("mesh");
-    let list = std::fs::read_to_string(root.join("image_sets/val.txt"))
-        .expect("val.txt")
+    let list = std::fs::read_to_string(root.join("image_sets/val.txt")).expect("val.txt")
         + &std::fs::read_to_string(root.join("image_sets/train.txt")).expect("train.txt");
     for line in list.lines().filter(|l| l.starts_with(&format!("{video}/"))) {
         let f = ds.load_frame(&ycb_entry(line)).expect("frame");
@@ -52,15 +59,42 @@ fn write_swap_inputs() {
             } else {
                 f64::from(f.frame.depth_mm[i])
             };
-            depth.put_pixel(x, y, image::Luma([(10.0 * z_mm).round().min(65535.0) as u16]));
+            depth.put_pixel(
+                x,
+                y,
+                image::Luma([(10.0 * z_mm).round().min(65535.0) as u16]),
+            );
             if !on {
                 continue;
             }
             let [b1, b2] = fb.bary[i];
-            let bary = [1.0 - f64::from(b1) - f64::from(b2), f64::from(b1), f64::from(b2)];
+            let bary = [
+                1.0 - f64::from(b1) - f64::from(b2),
+                f64::from(b1),
+                f64::from(b2),
+            ];
             if let Some(a) = mesh.albedo_at(fb.triangle[i] as usize, bary) {
                 let c = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
                 albedo.put_pixel(x, y, image::Rgb([c(a.x), c(a.y), c(a.z)]));
+            }
+        }
+        // The rendered depth of the object's pixels, smoothed as the sensor model does (the
+        // object alone: every other pixel is empty, so nothing else is averaged in).
+        let alone: Vec<f32> = (0..w * h)
+            .map(|i| {
+                if mask[i] && fb.instance[i] != NO_INSTANCE {
+                    fb.depth[i]
+                } else {
+                    f32::INFINITY
+                }
+            })
+            .collect();
+        let smooth = smooth_surface(&alone, w, h, sigma, 0.02);
+        let mut depth_smooth = depth.clone();
+        for (i, z) in smooth.iter().enumerate() {
+            if z.is_finite() {
+                let v = (10_000.0 * f64::from(*z)).round().min(65535.0) as u16;
+                depth_smooth.put_pixel((i % w) as u32, (i / w) as u32, image::Luma([v]));
             }
         }
         let dir = out.join(line.replace('/', "-"));
@@ -68,10 +102,78 @@ fn write_swap_inputs() {
         f.frame.rgb.save(dir.join("real.png")).expect("write");
         albedo.save(dir.join("albedo.png")).expect("write");
         depth.save(dir.join("depth_render.png")).expect("write");
+        depth_smooth
+            .save(dir.join("depth_smooth.png"))
+            .expect("write");
         label.save(dir.join("mask.png")).expect("write");
         let r = gt.cam_r_model;
         let rows: Vec<String> = (0..9).map(|e| format!("{}", r[(e / 3, e % 3)])).collect();
         std::fs::write(dir.join("gt_rotation.txt"), rows.join(" ") + "\n").expect("write");
         std::fs::write(dir.join("entry.txt"), format!("{line}\n")).expect("write");
     }
+}
+
+#[test]
+#[ignore = "prints the fit of the surface smoothing's sigma (benchmarks/sensor-fit.md)"]
+fn smoothing_residual() {
+    let Some(root) = bipose_testkit::shared_data("ycbv") else {
+        return;
+    };
+    let ds = YcbVideo::open(&root).expect("ycbv");
+    let list = std::fs::read_to_string(root.join("image_sets/train.txt")).expect("train.txt");
+    let sigmas = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0];
+    let mut spread = vec![Vec::new(); sigmas.len()];
+    let mut meshes = std::collections::BTreeMap::new();
+    for line in list.lines().filter(|l| !l.trim().is_empty()) {
+        let f = ds.load_frame(&ycb_entry(line)).expect("frame");
+        let cam = &f.frame.camera;
+        let (w, h) = (f.frame.rgb.width() as usize, f.frame.rgb.height() as usize);
+        for (&c, pose) in f.meta.cls_indexes.iter().zip(&f.meta.poses) {
+            let mesh = meshes
+                .entry(c)
+                .or_insert_with(|| ds.model_mesh(c).expect("mesh"));
+            let mask = f.class_mask(c).pixels;
+            let mut fb = FrameBuffer::for_camera(cam);
+            rasterize_mesh(&mut fb, cam, mesh, pose, 1, 0.05);
+            let alone: Vec<f32> = (0..w * h)
+                .map(|i| {
+                    if mask[i] && fb.instance[i] != NO_INSTANCE {
+                        fb.depth[i]
+                    } else {
+                        f32::INFINITY
+                    }
+                })
+                .collect();
+            for (k, &s) in sigmas.iter().enumerate() {
+                let z = if s > 0.0 {
+                    smooth_surface(&alone, w, h, s, 0.02)
+                } else {
+                    alone.clone()
+                };
+                let mut dz: Vec<f64> = (0..w * h)
+                    .filter(|&i| z[i].is_finite() && f.frame.depth_mm[i] > 0.0)
+                    .map(|i| f64::from(f.frame.depth_mm[i]) - 1000.0 * f64::from(z[i]))
+                    .filter(|d| d.abs() < 20.0)
+                    .collect();
+                if dz.len() < 50 {
+                    continue;
+                }
+                let med = median(&mut dz);
+                let mut dev: Vec<f64> = dz.iter().map(|d| (d - med).abs()).collect();
+                spread[k].push(median(&mut dev));
+            }
+        }
+    }
+    for (s, v) in sigmas.iter().zip(&spread) {
+        println!(
+            "sigma {s} px: mean over {} objects of the median |real - smoothed render - median| = {:.3} mm",
+            v.len(),
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        );
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
