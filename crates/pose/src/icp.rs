@@ -540,7 +540,10 @@ mod tests {
         // The wrapper that prepares the model runs the same ICP.
         let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.0, 0.0, 0.5));
         let scene: Vec<_> = mp.iter().step_by(3).map(|p| gt.apply(p)).collect();
-        let init = ModelToCamera::new(gt.cam_r_model, gt.cam_t_model + Vector3::new(0.003, 0.0, 0.0));
+        let init = ModelToCamera::new(
+            gt.cam_r_model,
+            gt.cam_t_model + Vector3::new(0.003, 0.0, 0.0),
+        );
         let p = IcpParams::default();
         assert_eq!(
             icp_point_to_plane(&mp, &mn, &scene, &init, &p).unwrap(),

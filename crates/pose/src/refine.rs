@@ -377,7 +377,10 @@ pub(crate) fn refine_scored(
             };
             // The ICP cache indexes the ICP model's points: the same as the set's when every
             // point was kept, and then it finds the score's nearest points too.
-            let score = match icp_model.as_ref().filter(|m| m.tree_of_all_points().is_some()) {
+            let score = match icp_model
+                .as_ref()
+                .filter(|m| m.tree_of_all_points().is_some())
+            {
                 Some(m) => score_with(set, &pose, p.colour_weight, |k, q| {
                     cache
                         .nearest(m, k, q, f64::INFINITY)
@@ -619,10 +622,7 @@ mod tests {
                 }
             }
         }
-        let gt = ModelToCamera::new(
-            random_rotation(&mut rng),
-            Vector3::new(0.01, -0.02, 0.7),
-        );
+        let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.01, -0.02, 0.7));
         let mut scene: Vec<_> = mp
             .iter()
             .step_by(2)
@@ -652,7 +652,12 @@ mod tests {
         let found = refine_scored(&set, starts, &p).unwrap();
         assert_eq!(found.len(), 12);
         for f in &found {
-            assert_eq!(f.score, fit_score(&set, &tree, &f.pose, 0.5), "start {}", f.start);
+            assert_eq!(
+                f.score,
+                fit_score(&set, &tree, &f.pose, 0.5),
+                "start {}",
+                f.start
+            );
         }
     }
 }
