@@ -275,14 +275,16 @@ mod tests {
 
     #[test]
     fn shipped_configs_are_the_shipped_weights_recipes() {
-        // configs/synth-lm(o).json extend the paper recipes, synth-ycbv-fitted.json the YCB-V
+        // configs/synth-lm(o).json extend the paper recipes, synth-ycbv-smooth.json the YCB-V
         // render recipe; resolved, they must still be the configs the weights in weights/ were
         // trained with (a changed base would break "reproduce the weights with this config").
+        // weights/ycbv ran its first 60 epochs with synth-ycbv-fitted.json and was resumed
+        // with synth-ycbv-smooth.json (its run config is the one it ended with).
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
         for (config, weights) in [
             ("synth-lm", "synth-lm"),
             ("synth-lmo", "synth-lmo"),
-            ("synth-ycbv-fitted", "ycbv"),
+            ("synth-ycbv-smooth", "ycbv"),
         ] {
             let cfg = RunConfig::load(&root.join(format!("configs/{config}.json")), &[]).unwrap();
             let shipped = RunConfig::load(
