@@ -11,15 +11,18 @@
 #                         at 240 000 samples, committed as weights/in-progress/psn-inv-d-240k-s1,
 #                         in history at e718982)
 #   stage 2  epochs 30–39 the config as committed: lr 1e-3 for 30–36, 1e-4 for 37–39
-#   One `bipose train --config configs/synth-lmo.json` runs the same 40 epochs with the same
-#   learning rates (the milestones after epoch 29 do not change epochs 0–29).
+#   stage 3  epochs 40–75 (2026-12-25, 2 threads): lr 1e-3 for 40–49 and 56–69, 1e-4 for 50–55
+#                         and 70–75
+#   One `bipose train --config configs/synth-lmo.json` runs the same 76 epochs with the same
+#   learning rates (later milestones do not change earlier epochs); stages 1–2 ran on 1 thread,
+#   stage 3 on 2, so only the same split reproduces the bits.
 #
 # synth-lm (since 2026-12-22; the same attention as synth-lmo):
 #   one stage, configs/synth-lm.json as committed: 30 epochs of 8000 samples, lr 1e-3, 1e-4 for
 #   26–29, window renders (the recipe of scripts/ablation-tables.sh at 240 000 samples)
 #
-# An epoch is 8000 samples. The shipped best/ is the last epoch's
-# weights (last/ without Adam's state): no checkpoint was picked among others. Scored with
+# An epoch is 8000 samples. synth-lm's best/ is the last epoch's weights (last/ without Adam's
+# state); synth-lmo's is epoch 70, the best of the 32-sample validation of its run. Scored with
 # scripts/eval-weights.sh on the 400-frame validation splits. Run folder: runs/weights-SET.
 # Renders out/SET-val (scripts/SET.sh --val) if it is missing, for scripts/eval-weights.sh.
 set -euo pipefail
@@ -37,6 +40,7 @@ if [ "$set_name" = synth-lmo ]; then
     "$bin" train --config configs/synth-lmo.json --set train.epochs=30 --out "$run"
   fi
   "$bin" train --resume "$run" --set train.epochs=40
+  RAYON_NUM_THREADS=2 "$bin" train --resume "$run" --set train.epochs=76
   exit 0
 fi
 if [ ! -f "$run/last/state.json" ]; then
