@@ -80,15 +80,7 @@ fn write_swap_inputs() {
         }
         // The rendered depth of the object's pixels, smoothed as the sensor model does (the
         // object alone: every other pixel is empty, so nothing else is averaged in).
-        let alone: Vec<f32> = (0..w * h)
-            .map(|i| {
-                if mask[i] && fb.instance[i] != NO_INSTANCE {
-                    fb.depth[i]
-                } else {
-                    f32::INFINITY
-                }
-            })
-            .collect();
+        let alone = object_depth(&fb, &mask);
         let smooth = smooth_surface(&alone, w, h, sigma, 0.02);
         let mut depth_smooth = depth.clone();
         for (i, z) in smooth.iter().enumerate() {
@@ -135,15 +127,7 @@ fn smoothing_residual() {
             let mask = f.class_mask(c).pixels;
             let mut fb = FrameBuffer::for_camera(cam);
             rasterize_mesh(&mut fb, cam, mesh, pose, 1, 0.05);
-            let alone: Vec<f32> = (0..w * h)
-                .map(|i| {
-                    if mask[i] && fb.instance[i] != NO_INSTANCE {
-                        fb.depth[i]
-                    } else {
-                        f32::INFINITY
-                    }
-                })
-                .collect();
+            let alone = object_depth(&fb, &mask);
             for (k, &s) in sigmas.iter().enumerate() {
                 let z = if s > 0.0 {
                     smooth_surface(&alone, w, h, s, 0.02)
@@ -171,6 +155,23 @@ fn smoothing_residual() {
             v.iter().sum::<f64>() / v.len().max(1) as f64
         );
     }
+}
+
+/// The rendered depth (metres) of the pixels inside the label where the render shows the
+/// object; every other pixel empty (∞).
+fn object_depth(fb: &FrameBuffer, mask: &[bool]) -> Vec<f32> {
+    fb.depth
+        .iter()
+        .zip(&fb.instance)
+        .zip(mask)
+        .map(|((&z, &inst), &m)| {
+            if m && inst != NO_INSTANCE {
+                z
+            } else {
+                f32::INFINITY
+            }
+        })
+        .collect()
 }
 
 fn median(v: &mut [f64]) -> f64 {
