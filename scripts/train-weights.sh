@@ -18,11 +18,15 @@
 #   stage 3 on 2, so only the same split reproduces the bits.
 #
 # synth-lm (since 2026-12-22; the same attention as synth-lmo):
-#   one stage, configs/synth-lm.json as committed: 30 epochs of 8000 samples, lr 1e-3, 1e-4 for
-#   26–29, window renders (the recipe of scripts/ablation-tables.sh at 240 000 samples)
+#   stage 1  epochs 0–29  configs/synth-lm.json with train.epochs=30: lr 1e-3, 1e-4 for 26–29,
+#                         window renders (the recipe of scripts/ablation-tables.sh at 240 000
+#                         samples), 1 thread
+#   stage 2  epochs 30–45 (2026-12-25, 2 threads): lr 1e-3 for 30–39, 1e-4 for 40–45
 #
 # An epoch is 8000 samples. synth-lm's best/ is the last epoch's weights (last/ without Adam's
-# state); synth-lmo's is epoch 70, the best of the 32-sample validation of its run. Scored with
+# state); synth-lmo's is epoch 70, the best of the 32-sample validation of its run.
+# The schedules are the configs' (later milestones do not change earlier epochs); the thread
+# split of the stages is what reproduces the bits. Scored with
 # scripts/eval-weights.sh on the 400-frame validation splits. Run folder: runs/weights-SET.
 # Renders out/SET-val (scripts/SET.sh --val) if it is missing, for scripts/eval-weights.sh.
 set -euo pipefail
@@ -44,7 +48,6 @@ if [ "$set_name" = synth-lmo ]; then
   exit 0
 fi
 if [ ! -f "$run/last/state.json" ]; then
-  "$bin" train --config configs/synth-lm.json --out "$run"
-else
-  "$bin" train --resume "$run"
+  "$bin" train --config configs/synth-lm.json --set train.epochs=30 --out "$run"
 fi
+RAYON_NUM_THREADS=2 "$bin" train --resume "$run" --set train.epochs=46
