@@ -345,7 +345,8 @@ pub fn icp_point_to_plane(
     }
     check_run(scene_pts, init, p)?;
     let model = IcpModel::new(model_pts, model_nrm)?;
-    icp_with_model(&model, scene_pts, init, p)
+    let mut cache = NearestCache::new(scene_pts.len(), true);
+    iterate(&model, scene_pts, init, p, &mut cache)
 }
 
 /// The checks of one ICP run that do not depend on the model.
@@ -410,6 +411,17 @@ pub(crate) fn icp_run(
     cache: &mut NearestCache,
 ) -> Result<IcpOutcome, PoseError> {
     check_run(scene_pts, init, p)?;
+    iterate(model, scene_pts, init, p, cache)
+}
+
+/// The iterations of [`icp_run`], on inputs [`check_run`] has accepted.
+fn iterate(
+    model: &IcpModel,
+    scene_pts: &[Vector3<f64>],
+    init: &ModelToCamera,
+    p: &IcpParams,
+    cache: &mut NearestCache,
+) -> Result<IcpOutcome, PoseError> {
     let max_d = p.max_correspondence_dist;
     let mut s = init.inverse();
     let mut iterations = 0;

@@ -368,6 +368,11 @@ pub(crate) fn refine_scored(
             &own_tree
         }
     };
+    // The ICP cache indexes the ICP model's points: the same as the set's when every point
+    // was kept, and then it finds the score's nearest points too.
+    let scoring_model = icp_model
+        .as_ref()
+        .filter(|m| m.tree_of_all_points().is_some());
     Ok(poses
         .map(|(start, pose, it0)| {
             let mut cache = NearestCache::new(set.scene_points.len(), true);
@@ -375,12 +380,7 @@ pub(crate) fn refine_scored(
                 Some(m) => refine_two_pass_with(m, &mut cache, set, &pose, p),
                 None => (pose, 0),
             };
-            // The ICP cache indexes the ICP model's points: the same as the set's when every
-            // point was kept, and then it finds the score's nearest points too.
-            let score = match icp_model
-                .as_ref()
-                .filter(|m| m.tree_of_all_points().is_some())
-            {
+            let score = match scoring_model {
                 Some(m) => score_with(set, &pose, p.colour_weight, |k, q| {
                     cache
                         .nearest(m, k, q, f64::INFINITY)
