@@ -157,7 +157,8 @@ pub struct TrainArgs {
     pub config: Option<PathBuf>,
     /// Override a config value: key.path=value (JSON or text); `model.X` edits the network config.
     /// With --resume: the schedule (train.epochs, train.lr_milestones, ...), the data, and of the
-    /// network config only model.loss.* and model.pose.* (fine-tuning with another loss)
+    /// network config only model.loss.*, model.pose.* and model.crop_size (fine-tuning with another
+    /// loss or at another colour resolution)
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Continue the run in this folder from its last checkpoint.

@@ -438,8 +438,10 @@ fn open_source(
 }
 
 /// Network config fields that `--resume --set model.…` may change: they say how the weights are
-/// trained and how poses are made from the outputs, not what the weights are.
-const RESUMABLE_CHANGES: [&str; 2] = ["loss", "pose"];
+/// trained, how poses are made from the outputs and at which resolution the colour crop is
+/// taken (the colour CNN is convolutional with bilinear upsampling, so its weights apply at any
+/// crop size that is a multiple of 8), not what the weights are.
+const RESUMABLE_CHANGES: [&str; 3] = ["crop_size", "loss", "pose"];
 
 /// The top-level fields in which two network configs differ (as written in `config.json`).
 fn network_config_changes(a: &ModelConfig, b: &ModelConfig) -> Vec<String> {
@@ -488,8 +490,8 @@ fn resume_from_last(
             ),
         });
     }
-    // The losses and the pose step may change (fine-tuning with another loss); the weights
-    // mean the same.
+    // The losses, the pose step and the crop size may change (fine-tuning with another loss or
+    // at another colour resolution); the weights mean the same.
     ck.net.cfg = mcfg.clone();
     if !bipose_model::checkpoint::load_optimizer(&ck.dir, &ck.store, adam)? {
         return Err(AppError::Checkpoint {
@@ -952,7 +954,7 @@ mod resume_tests {
     use bipose_model::config::{ModelConfig, SymmetricTargets};
 
     #[test]
-    fn a_resume_may_change_the_loss_and_pose_step_but_not_the_network() {
+    fn a_resume_may_change_the_loss_pose_step_and_crop_but_not_the_network() {
         let a = ModelConfig::tiny();
         assert!(network_config_changes(&a, &a).is_empty());
         let mut b = a.clone();
@@ -967,5 +969,10 @@ mod resume_tests {
             network_config_changes(&a, &b),
             vec!["loss", "n_points", "pose"]
         );
+        // A finer colour crop keeps the weights' shapes: resumable.
+        let mut c = a.clone();
+        c.crop_size = 2 * a.crop_size;
+        assert_eq!(network_config_changes(&a, &c), vec!["crop_size"]);
+        assert!(RESUMABLE_CHANGES.contains(&"crop_size"));
     }
 }

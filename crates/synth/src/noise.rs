@@ -240,45 +240,80 @@ fn chamfer(set: &[bool], w: usize, h: usize) -> Vec<f32> {
 /// then one along columns; each output pixel is the Gaussian-weighted mean of the finite
 /// neighbours in its row (column) within `edge_m` of it, itself included. Empty pixels (∞) stay
 /// empty and are never averaged in.
+///
+/// Each pass works a whole line (a row of the image) at a time: for every tap `k` it adds the
+/// neighbour `k` before, then the one `k` after, to every pixel of the line, so the loops run
+/// over contiguous memory and vectorise, and each pixel's sums are formed in the same order as
+/// a pixel-by-pixel filter would (`g₀·z`, then `k = 1` before / after, `k = 2`, …): the same bits.
 pub fn smooth_surface(z: &[f32], w: usize, h: usize, sigma: f64, edge_m: f32) -> Vec<f32> {
+    let n = (w * h).min(z.len());
+    if n < w * h || w == 0 || h == 0 {
+        return z.to_vec();
+    }
     let r = (3.0 * sigma).ceil() as usize;
     let g: Vec<f32> = (0..=r)
         .map(|k| (-((k * k) as f64) / (2.0 * sigma * sigma)).exp() as f32)
         .collect();
-    let pass = |src: &[f32], along_rows: bool| -> Vec<f32> {
-        let (len, lines, step, line_step) = if along_rows {
-            (w, h, 1, w)
-        } else {
-            (h, w, w, 1)
-        };
-        let mut out = src.to_vec();
-        for line in 0..lines {
-            let base = line * line_step;
-            for a in 0..len {
-                let i = base + a * step;
-                let c = src[i];
-                if !c.is_finite() {
-                    continue;
-                }
-                let (mut num, mut den) = (c * g[0], g[0]);
-                for (k, &gk) in g.iter().enumerate().skip(1) {
-                    for b in [a.checked_sub(k), (a + k < len).then_some(a + k)]
-                        .into_iter()
-                        .flatten()
-                    {
-                        let v = src[base + b * step];
-                        if v.is_finite() && (v - c).abs() <= edge_m {
-                            num += gk * v;
-                            den += gk;
-                        }
-                    }
-                }
-                out[i] = num / den;
+    let (mut num, mut den) = (vec![0.0f32; w], vec![0.0f32; w]);
+    // One neighbour line `nb` (aligned with the centre line `c`) added with weight `gk`: only
+    // where it lies within `edge_m` of the centre (never for an empty centre or neighbour:
+    // |∞ − x| and ∞ − ∞ fail the test).
+    let add = |num: &mut [f32], den: &mut [f32], c: &[f32], nb: &[f32], gk: f32| {
+        for (((nm, dn), &cv), &v) in num.iter_mut().zip(den.iter_mut()).zip(c).zip(nb) {
+            let near = (v - cv).abs() <= edge_m;
+            *nm = if near { *nm + gk * v } else { *nm };
+            *dn = if near { *dn + gk } else { *dn };
+        }
+    };
+    let finish = |out: &mut [f32], c: &[f32], num: &[f32], den: &[f32]| {
+        for (((o, &cv), &nm), &dn) in out.iter_mut().zip(c).zip(num).zip(den) {
+            *o = if cv.is_finite() { nm / dn } else { cv };
+        }
+    };
+    let start = |num: &mut [f32], den: &mut [f32], c: &[f32]| {
+        for ((nm, dn), &cv) in num.iter_mut().zip(den.iter_mut()).zip(c) {
+            *nm = cv * g[0];
+            *dn = g[0];
+        }
+    };
+    // Along rows: the neighbours of pixel u are u − k and u + k of the same row.
+    let mut rows = vec![0.0f32; w * h];
+    for (line, out) in z[..n].chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        start(&mut num, &mut den, line);
+        for (k, &gk) in g.iter().enumerate().skip(1).take_while(|&(k, _)| k < w) {
+            add(&mut num[k..], &mut den[k..], &line[k..], &line[..w - k], gk);
+            add(
+                &mut num[..w - k],
+                &mut den[..w - k],
+                &line[..w - k],
+                &line[k..],
+                gk,
+            );
+        }
+        finish(out, line, &num, &den);
+    }
+    // Along columns: the neighbours of row a are rows a − k and a + k.
+    let mut out = vec![0.0f32; w * h];
+    for a in 0..h {
+        let c = &rows[a * w..(a + 1) * w];
+        start(&mut num, &mut den, c);
+        for (k, &gk) in g.iter().enumerate().skip(1) {
+            if let Some(b) = a.checked_sub(k) {
+                add(&mut num, &mut den, c, &rows[b * w..(b + 1) * w], gk);
+            }
+            if a + k < h {
+                add(
+                    &mut num,
+                    &mut den,
+                    c,
+                    &rows[(a + k) * w..(a + k + 1) * w],
+                    gk,
+                );
             }
         }
-        out
-    };
-    pass(&pass(z, true), false)
+        finish(&mut out[a * w..(a + 1) * w], c, &num, &den);
+    }
+    out
 }
 
 /// The real-sensor model of [`depth_to_mm`].
@@ -515,6 +550,122 @@ pub fn color_to_rgb8(color: &[[f32; 3]], params: &ColorNoise, rng: &mut impl Rng
 #[cfg(test)]
 mod tests {
     use super::smooth_surface;
+
+    /// The filter written pixel by pixel (the definition [`smooth_surface`] must equal).
+    fn smooth_surface_per_pixel(
+        z: &[f32],
+        w: usize,
+        h: usize,
+        sigma: f64,
+        edge_m: f32,
+    ) -> Vec<f32> {
+        let r = (3.0 * sigma).ceil() as usize;
+        let g: Vec<f32> = (0..=r)
+            .map(|k| (-((k * k) as f64) / (2.0 * sigma * sigma)).exp() as f32)
+            .collect();
+        let pass = |src: &[f32], along_rows: bool| -> Vec<f32> {
+            let (len, lines, step, line_step) = if along_rows {
+                (w, h, 1, w)
+            } else {
+                (h, w, w, 1)
+            };
+            let mut out = src.to_vec();
+            for line in 0..lines {
+                let base = line * line_step;
+                for a in 0..len {
+                    let i = base + a * step;
+                    let c = src[i];
+                    if !c.is_finite() {
+                        continue;
+                    }
+                    let (mut num, mut den) = (c * g[0], g[0]);
+                    for (k, &gk) in g.iter().enumerate().skip(1) {
+                        for b in [a.checked_sub(k), (a + k < len).then_some(a + k)]
+                            .into_iter()
+                            .flatten()
+                        {
+                            let v = src[base + b * step];
+                            if v.is_finite() && (v - c).abs() <= edge_m {
+                                num += gk * v;
+                                den += gk;
+                            }
+                        }
+                    }
+                    out[i] = num / den;
+                }
+            }
+            out
+        };
+        pass(&pass(z, true), false)
+    }
+
+    /// `cargo test --release -p bipose-synth --lib -- --ignored smoothing_speed --nocapture`:
+    /// the line-wise filter against the per-pixel one on a 640 × 480 depth image (σ = 5 px, a
+    /// sixth of it empty), alternated for 5 rounds, medians.
+    #[test]
+    #[ignore = "prints a timing"]
+    fn smoothing_speed() {
+        let (w, h) = (640usize, 480usize);
+        let z: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (u, v) = (i % w, i / w);
+                if v < h / 6 {
+                    f32::INFINITY
+                } else {
+                    0.9 + 0.0002 * u as f32 + if u > w / 2 { 0.05 } else { 0.0 }
+                }
+            })
+            .collect();
+        let time = |f: &dyn Fn() -> Vec<f32>| {
+            let t = std::time::Instant::now();
+            std::hint::black_box(f());
+            t.elapsed().as_secs_f64() * 1e3
+        };
+        let (mut lines, mut pixels) = (Vec::new(), Vec::new());
+        for _ in 0..5 {
+            lines.push(time(&|| smooth_surface(&z, w, h, 5.0, 0.02)));
+            pixels.push(time(&|| smooth_surface_per_pixel(&z, w, h, 5.0, 0.02)));
+        }
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        let (a, b) = (med(&mut lines), med(&mut pixels));
+        println!(
+            "640x480, sigma 5 px: by lines {a:.2} ms, per pixel {b:.2} ms, {:.2}x",
+            b / a
+        );
+    }
+
+    #[test]
+    fn surface_smoothing_by_lines_equals_the_per_pixel_filter_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        // Noisy surfaces with steps, holes and lines shorter than the kernel.
+        for (w, h, sigma) in [
+            (64, 48, 5.0),
+            (7, 50, 5.0),
+            (33, 3, 2.5),
+            (1, 9, 1.0),
+            (40, 40, 0.7),
+        ] {
+            let z: Vec<f32> = (0..w * h)
+                .map(|i| {
+                    if rng.gen::<f32>() < 0.08 {
+                        f32::INFINITY
+                    } else {
+                        let step = if (i % w) * 3 > w { 0.05 } else { 0.0 };
+                        0.7 + step + 0.004 * rng.gen::<f32>()
+                    }
+                })
+                .collect();
+            let a = smooth_surface(&z, w, h, sigma, 0.02);
+            let b = smooth_surface_per_pixel(&z, w, h, sigma, 0.02);
+            for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+                assert_eq!(x.to_bits(), y.to_bits(), "{w}×{h} pixel {i}: {x} vs {y}");
+            }
+        }
+    }
 
     #[test]
     fn surface_smoothing_keeps_planes_and_steps_and_rounds_creases() {
