@@ -178,3 +178,150 @@ fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
+
+/// Colour evidence for a pose against the GT: on every frame of a real video, the textured mesh
+/// rendered at the GT pose and at the pose of a results CSV (`COLOUR_CSV`, BOP format, mm) for
+/// object `COLOUR_OBJ`, compared with the real image inside the GT label where the render shows
+/// the object: the correlation of grey values (real against texture) and the mean truncated
+/// chromaticity difference (`min(L1, 0.2) / 0.2`, as the registration score takes it, 1 where
+/// either colour is too dark), over all those pixels and over the pixels whose model point lies
+/// within `COLOUR_BAND_MM` of the model's mid-height along z (a can's label without its lids).
+///
+/// `COLOUR_CSV=… COLOUR_OBJ=6 cargo test --release -p bipose-synth --test real_frame_swaps --
+/// --ignored colour_at_gt_and_estimate --nocapture`
+#[test]
+#[ignore = "prints colour agreement at the GT and at an estimate (benchmarks/ycbv.md)"]
+fn colour_at_gt_and_estimate() {
+    use bipose_geom::ModelToCamera;
+    use nalgebra::{Matrix3, Vector3};
+    let Some(root) = bipose_testkit::shared_data("ycbv") else {
+        return;
+    };
+    let csv = std::fs::read_to_string(std::env::var("COLOUR_CSV").expect("COLOUR_CSV"))
+        .expect("results CSV");
+    let obj: u32 = std::env::var("COLOUR_OBJ").map_or(6, |s| s.parse().expect("COLOUR_OBJ"));
+    let video = std::env::var("COLOUR_VIDEO").unwrap_or_else(|_| "0049".into());
+    let band_m = std::env::var("COLOUR_BAND_MM").map_or(12.0, |s| s.parse().expect("mm")) / 1000.0;
+    let ds = YcbVideo::open(&root).expect("ycbv");
+    let mesh = ds.model_mesh(obj).expect("mesh");
+    let (z_lo, z_hi) = mesh
+        .positions
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.z), b.max(p.z))
+        });
+    let z_mid = 0.5 * (z_lo + z_hi);
+    let scene: u32 = video.parse().expect("video number");
+    let mut wins = [0usize; 4];
+    let mut frames = 0;
+    for line in csv.lines().skip(1) {
+        let c: Vec<&str> = line.split(',').collect();
+        if c.len() < 6 || c[0].parse::<u32>() != Ok(scene) || c[2].parse::<u32>() != Ok(obj) {
+            continue;
+        }
+        let im: u32 = c[1].parse().expect("im_id");
+        let num =
+            |s: &str| -> Vec<f64> { s.split(' ').map(|v| v.parse().expect("number")).collect() };
+        let (r, t) = (num(c[4]), num(c[5]));
+        let est = ModelToCamera::new(
+            Matrix3::from_row_slice(&r),
+            Vector3::new(t[0], t[1], t[2]) / 1000.0,
+        );
+        let f = ds
+            .load_frame(&ycb_entry(&format!("{video}/{im:06}")))
+            .expect("frame");
+        let Some(k) = f.meta.cls_indexes.iter().position(|&x| x == obj) else {
+            continue;
+        };
+        let mask = f.class_mask(obj).pixels;
+        let at = |pose: &ModelToCamera| {
+            let cam = &f.frame.camera;
+            let w = f.frame.rgb.width() as usize;
+            let mut fb = FrameBuffer::for_camera(cam);
+            rasterize_mesh(&mut fb, cam, &mesh, pose, 1, 0.05);
+            let mut all = ColourAgreement::default();
+            let mut band = ColourAgreement::default();
+            for i in 0..mask.len() {
+                if !mask[i] || fb.instance[i] == NO_INSTANCE {
+                    continue;
+                }
+                let t = fb.triangle[i] as usize;
+                let [b1, b2] = fb.bary[i];
+                let bary = [
+                    1.0 - f64::from(b1) - f64::from(b2),
+                    f64::from(b1),
+                    f64::from(b2),
+                ];
+                let Some(a) = mesh.albedo_at(t, bary) else {
+                    continue;
+                };
+                let p = f.frame.rgb.get_pixel((i % w) as u32, (i / w) as u32);
+                let real = [0, 1, 2].map(|c| f64::from(p[c]) / 255.0);
+                let tex = [a.x, a.y, a.z];
+                all.push(real, tex);
+                let fc = mesh.faces[t];
+                let z: f64 = (0..3)
+                    .map(|q| bary[q] * mesh.positions[fc[q] as usize].z)
+                    .sum();
+                if (z - z_mid).abs() <= band_m {
+                    band.push(real, tex);
+                }
+            }
+            (all.finish(), band.finish())
+        };
+        let (g, e) = (at(&f.meta.poses[k]), at(&est));
+        println!(
+            "{video}/{im}: all pixels  GT corr {:+.3} chroma {:.3} | estimate corr {:+.3} chroma {:.3};  band  GT corr {:+.3} chroma {:.3} | estimate corr {:+.3} chroma {:.3}",
+            g.0[0], g.0[1], e.0[0], e.0[1], g.1[0], g.1[1], e.1[0], e.1[1]
+        );
+        frames += 1;
+        wins[0] += usize::from(g.0[0] > e.0[0]);
+        wins[1] += usize::from(g.0[1] < e.0[1]);
+        wins[2] += usize::from(g.1[0] > e.1[0]);
+        wins[3] += usize::from(g.1[1] < e.1[1]);
+    }
+    println!(
+        "GT agrees better in: all pixels {}/{frames} (corr), {}/{frames} (chroma); band {}/{frames} (corr), {}/{frames} (chroma)",
+        wins[0], wins[1], wins[2], wins[3]
+    );
+}
+
+/// Running sums of [`colour_at_gt_and_estimate`]'s two measures.
+#[derive(Default)]
+struct ColourAgreement {
+    grey: Vec<(f64, f64)>,
+    chroma: f64,
+}
+
+impl ColourAgreement {
+    fn push(&mut self, real: [f64; 3], tex: [f64; 3]) {
+        let grey = |c: [f64; 3]| (c[0] + c[1] + c[2]) / 3.0;
+        self.grey.push((grey(real), grey(tex)));
+        let chroma = |c: [f64; 3]| {
+            let s = c[0] + c[1] + c[2];
+            (s >= 0.15).then(|| c.map(|x| x / s))
+        };
+        self.chroma += match (chroma(real), chroma(tex)) {
+            (Some(a), Some(b)) => {
+                ((a[0] - b[0]).abs() + (a[1] - b[1]).abs() + (a[2] - b[2]).abs()).min(0.2) / 0.2
+            }
+            _ => 1.0,
+        };
+    }
+
+    /// `[grey correlation, mean truncated chromaticity difference]`.
+    fn finish(&self) -> [f64; 2] {
+        let n = self.grey.len().max(1) as f64;
+        let (ma, mb) = self
+            .grey
+            .iter()
+            .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x / n, b + y / n));
+        let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+        for &(x, y) in &self.grey {
+            sab += (x - ma) * (y - mb);
+            saa += (x - ma) * (x - ma);
+            sbb += (y - mb) * (y - mb);
+        }
+        [sab / (saa * sbb).sqrt().max(1e-12), self.chroma / n]
+    }
+}
