@@ -325,3 +325,154 @@ impl ColourAgreement {
         [sab / (saa * sbb).sqrt().max(1e-12), self.chroma / n]
     }
 }
+
+/// A rendered twin of a real YCB-Video video: the same frames, GT poses, label masks and meta
+/// files, with every GT object's pixels replaced by the generator's own rendering at its GT pose
+/// (all objects z-buffered together): colour = the mesh's texture (`TWIN_COLOUR=albedo`, the
+/// default) or the real colour (`real`); depth = the rendered depth with the generator's depth
+/// model `TWIN_NOISE` (`clean`: none; `fitted`: the fitted sensor model, `DepthNoise::default()`;
+/// `smooth`: the fitted model with the surface smoothing of σ = 5 px, the training recipe of the
+/// shipped YCB-V weights) or the real depth (`real`). Label pixels the render does not cover get
+/// no depth (so no real depth of an object leaks in); pixels outside every label keep the real
+/// image. Scoring a checkpoint on the twin and on the real video (same instances, same poses,
+/// same occlusion) measures the sim-to-real gap per object.
+///
+/// `TWIN_OUT=DIR TWIN_NOISE=smooth cargo test --release -p bipose-synth --test real_frame_swaps
+/// -- --ignored write_rendered_twin`, then `bipose eval --dataset ycbv --root DIR …`.
+#[test]
+#[ignore = "writes a rendered twin of a real video (benchmarks/ycbv.md)"]
+fn write_rendered_twin() {
+    use bipose_synth::config::DepthNoise;
+    use bipose_synth::noise::depth_to_mm;
+    use bipose_synth::seed::frame_rng;
+    use bipose_synth::sensor_fit::{render_gt, ycb_fit_frame, YcbMeshes};
+    let Some(root) = bipose_testkit::shared_data("ycbv") else {
+        return;
+    };
+    let out = std::path::PathBuf::from(std::env::var("TWIN_OUT").expect("TWIN_OUT"));
+    let video = std::env::var("TWIN_VIDEO").unwrap_or_else(|_| "0049".into());
+    let colour = std::env::var("TWIN_COLOUR").unwrap_or_else(|_| "albedo".into());
+    let noise_kind = std::env::var("TWIN_NOISE").unwrap_or_else(|_| "smooth".into());
+    let noise = match noise_kind.as_str() {
+        "clean" | "real" => DepthNoise {
+            enabled: false,
+            ..DepthNoise::default()
+        },
+        "fitted" => DepthNoise::default(),
+        "smooth" => DepthNoise {
+            smooth_sigma_px: 5.0,
+            ..DepthNoise::default()
+        },
+        other => panic!("TWIN_NOISE: clean, fitted, smooth or real, not {other}"),
+    };
+    assert!(
+        colour == "albedo" || colour == "real",
+        "TWIN_COLOUR: albedo or real"
+    );
+    let ds = YcbVideo::open(&root).expect("ycbv");
+    std::fs::create_dir_all(out.join("image_sets")).expect("out dir");
+    std::fs::create_dir_all(out.join("data").join(&video)).expect("out dir");
+    std::fs::copy(root.join("classes.txt"), out.join("classes.txt")).expect("classes");
+    let models = out.join("models");
+    if !models.exists() {
+        std::os::unix::fs::symlink(root.join("models").canonicalize().expect("models"), &models)
+            .expect("models link");
+    }
+    let mut lines = Vec::new();
+    for set in ["val", "train", "keyframe"] {
+        let list =
+            std::fs::read_to_string(root.join(format!("image_sets/{set}.txt"))).unwrap_or_default();
+        let mine: Vec<&str> = list
+            .lines()
+            .filter(|l| l.starts_with(&format!("{video}/")))
+            .collect();
+        let text: String = mine.iter().map(|l| format!("{l}\n")).collect();
+        std::fs::write(out.join(format!("image_sets/{set}.txt")), text).expect("list");
+        lines.extend(mine.iter().map(|l| l.to_string()));
+    }
+    lines.sort();
+    lines.dedup();
+    let mut meshes = YcbMeshes::default();
+    for (n, line) in lines.iter().enumerate() {
+        let entry = ycb_entry(line);
+        let f = ds.load_frame(&entry).expect("frame");
+        meshes.load(&ds, &f.meta.cls_indexes).expect("meshes");
+        let fit = ycb_fit_frame(&ds, &entry, &meshes).expect("frame");
+        let cam = &fit.camera;
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let gt = render_gt(&fit);
+        let labelled: Vec<bool> = (0..w * h)
+            .map(|i| fit.objects.iter().any(|o| o.mask[i]))
+            .collect();
+        let depth = if noise_kind == "real" {
+            fit.depth_mm
+                .iter()
+                .map(|&z| z.round() as u16)
+                .collect::<Vec<u16>>()
+        } else {
+            let clean: Vec<f32> = (0..w * h)
+                .map(|i| {
+                    if gt.instance[i] != NO_INSTANCE {
+                        gt.depth_m[i]
+                    } else if labelled[i] || fit.depth_mm[i] <= 0.0 {
+                        f32::INFINITY
+                    } else {
+                        fit.depth_mm[i] / 1000.0
+                    }
+                })
+                .collect();
+            let mut rng = frame_rng(0x7_1A5 + n as u64);
+            depth_to_mm(&clean, &gt.normal, cam, &noise, &mut rng)
+        };
+        // The colour: the texture where an object is drawn (the same z-buffer as `render_gt`).
+        let mut rgb = f.frame.rgb.clone();
+        if colour == "albedo" {
+            let mut fb = FrameBuffer::for_camera(cam);
+            for (k, o) in fit.objects.iter().enumerate() {
+                rasterize_mesh(&mut fb, cam, o.mesh, &o.pose, k as u16 + 1, 0.05);
+            }
+            for i in 0..w * h {
+                let inst = fb.instance[i];
+                if inst == NO_INSTANCE {
+                    continue;
+                }
+                let mesh = fit.objects[inst as usize - 1].mesh;
+                let [b1, b2] = fb.bary[i];
+                let bary = [
+                    1.0 - f64::from(b1) - f64::from(b2),
+                    f64::from(b1),
+                    f64::from(b2),
+                ];
+                if let Some(a) = mesh.albedo_at(fb.triangle[i] as usize, bary) {
+                    let c = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+                    rgb.put_pixel(
+                        (i % w) as u32,
+                        (i / w) as u32,
+                        image::Rgb([c(a.x), c(a.y), c(a.z)]),
+                    );
+                }
+            }
+        }
+        let mut png = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(w as u32, h as u32);
+        for (i, &z) in depth.iter().enumerate() {
+            // The YCB-V depth unit: 0.1 mm (`factor_depth` 10 000 per metre).
+            let v = (10 * u32::from(z)).min(65535) as u16;
+            png.put_pixel((i % w) as u32, (i / w) as u32, image::Luma([v]));
+        }
+        let src = root.join(&entry);
+        let dst = out.join(&entry);
+        for suffix in ["-meta.mat", "-label.png", "-box.txt"] {
+            let name = |p: &std::path::Path| format!("{}{suffix}", p.display());
+            std::fs::copy(name(&src), name(&dst)).expect("copy");
+        }
+        rgb.save(format!("{}-color.png", dst.display()))
+            .expect("write");
+        png.save(format!("{}-depth.png", dst.display()))
+            .expect("write");
+    }
+    println!(
+        "{} frames of video {video} written to {}",
+        lines.len(),
+        out.display()
+    );
+}
