@@ -41,12 +41,51 @@ pub struct Mesh {
 }
 
 impl Mesh {
-    /// Largest distance between two vertices (O(n²); metres).
+    /// Largest distance between two vertices (in the mesh's unit), exactly the maximum over all
+    /// pairs. The pairs are visited by decreasing distance `rᵢ` from the bounding-box centre `c`
+    /// and a pair is skipped once `rᵢ + rⱼ` (which bounds `‖pᵢ − pⱼ‖`) falls below the best
+    /// distance found so far, so only the vertices near the hull are paired: a few thousand
+    /// pairs instead of the n²/2 of a 16 000-vertex scan.
     pub fn diameter(&self) -> f64 {
         let p = &self.positions;
+        if p.len() < 2 {
+            return 0.0;
+        }
+        let (lo, hi) = p.iter().fold(
+            (
+                Vector3::repeat(f64::INFINITY),
+                Vector3::repeat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), x| (lo.inf(x), hi.sup(x)),
+        );
+        let c = (lo + hi) / 2.0;
+        let mut order: Vec<(f64, usize)> = p
+            .iter()
+            .enumerate()
+            .map(|(i, x)| ((x - c).norm(), i))
+            .collect();
+        if order.iter().any(|(r, _)| !r.is_finite()) {
+            // Non-finite coordinates: no bound holds; the plain scan gives the same answer as ever.
+            let mut best = 0.0f64;
+            for i in 0..p.len() {
+                for j in i + 1..p.len() {
+                    best = best.max((p[i] - p[j]).norm_squared());
+                }
+            }
+            return best.sqrt();
+        }
+        order.sort_by(|a, b| b.0.total_cmp(&a.0));
+        // The bound with a relative margin far above rounding, so a skipped pair is never longer.
+        let margin = 1.0 + 1e-9;
         let mut best = 0.0f64;
-        for i in 0..p.len() {
-            for j in i + 1..p.len() {
+        for (a, &(ra, i)) in order.iter().enumerate() {
+            if (ra + order.get(a + 1).map_or(0.0, |o| o.0)) * margin < best.sqrt() {
+                break;
+            }
+            for &(rb, j) in &order[a + 1..] {
+                if (ra + rb) * margin < best.sqrt() {
+                    break;
+                }
                 best = best.max((p[i] - p[j]).norm_squared());
             }
         }
@@ -188,4 +227,90 @@ pub fn write_ply(
         ply::PlyFormat::Ascii
     };
     ply::write_ply_format(path, mesh, scale_from_metres, format)
+}
+
+#[cfg(test)]
+mod diameter_tests {
+    use super::Mesh;
+    use nalgebra::Vector3;
+    use rand::{Rng, SeedableRng};
+
+    fn scan(p: &[Vector3<f64>]) -> f64 {
+        let mut best = 0.0f64;
+        for i in 0..p.len() {
+            for j in i + 1..p.len() {
+                best = best.max((p[i] - p[j]).norm_squared());
+            }
+        }
+        best.sqrt()
+    }
+
+    #[test]
+    fn pruned_diameter_equals_the_full_scan_bit_for_bit() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let mut clouds: Vec<Vec<Vector3<f64>>> = vec![
+            vec![],
+            vec![Vector3::new(1.0, 2.0, 3.0)],
+            vec![Vector3::zeros(); 5],
+            // A cube's corners: many pairs tie for the diameter.
+            (0..8)
+                .map(|k| Vector3::new((k & 1) as f64, ((k >> 1) & 1) as f64, ((k >> 2) & 1) as f64))
+                .collect(),
+        ];
+        for n in [2, 3, 50, 700] {
+            // Flat boxes off the origin and points on a sphere.
+            clouds.push(
+                (0..n)
+                    .map(|_| {
+                        Vector3::new(
+                            rng.gen::<f64>() * 0.2,
+                            rng.gen::<f64>() * 0.05,
+                            rng.gen::<f64>(),
+                        )
+                        .add_scalar(3.0)
+                    })
+                    .collect(),
+            );
+            clouds.push(
+                (0..n)
+                    .map(|_| {
+                        let v = Vector3::new(
+                            rng.gen::<f64>() - 0.5,
+                            rng.gen::<f64>() - 0.5,
+                            rng.gen::<f64>() - 0.5,
+                        );
+                        v / v.norm().max(1e-9) * 0.08
+                    })
+                    .collect(),
+            );
+        }
+        for pts in clouds {
+            let m = Mesh {
+                positions: pts.clone(),
+                ..Mesh::default()
+            };
+            assert_eq!(
+                m.diameter().to_bits(),
+                scan(&pts).to_bits(),
+                "{} points",
+                pts.len()
+            );
+        }
+    }
+
+    #[test]
+    fn pruned_diameter_equals_the_full_scan_on_the_ycbv_meshes() {
+        let Some(root) = bipose_testkit::shared_data("ycbv") else {
+            return;
+        };
+        let ds = crate::ycb::YcbVideo::open(&root).expect("ycbv");
+        for cls in [1, 6, 13, 15, 19] {
+            let m = ds.model_mesh(cls).expect("mesh");
+            assert_eq!(
+                m.diameter().to_bits(),
+                scan(&m.positions).to_bits(),
+                "class {cls}"
+            );
+        }
+    }
 }
