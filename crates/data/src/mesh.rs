@@ -41,55 +41,9 @@ pub struct Mesh {
 }
 
 impl Mesh {
-    /// Largest distance between two vertices (in the mesh's unit), exactly the maximum over all
-    /// pairs. The pairs are visited by decreasing distance `rᵢ` from the bounding-box centre `c`
-    /// and a pair is skipped once `rᵢ + rⱼ` (which bounds `‖pᵢ − pⱼ‖`) falls below the best
-    /// distance found so far, so only the vertices near the hull are paired: a few thousand
-    /// pairs instead of the n²/2 of a 16 000-vertex scan.
+    /// Largest distance between two vertices (in the mesh's unit): [`diameter_of`] its positions.
     pub fn diameter(&self) -> f64 {
-        let p = &self.positions;
-        if p.len() < 2 {
-            return 0.0;
-        }
-        let (lo, hi) = p.iter().fold(
-            (
-                Vector3::repeat(f64::INFINITY),
-                Vector3::repeat(f64::NEG_INFINITY),
-            ),
-            |(lo, hi), x| (lo.inf(x), hi.sup(x)),
-        );
-        let c = (lo + hi) / 2.0;
-        let mut order: Vec<(f64, usize)> = p
-            .iter()
-            .enumerate()
-            .map(|(i, x)| ((x - c).norm(), i))
-            .collect();
-        if order.iter().any(|(r, _)| !r.is_finite()) {
-            // Non-finite coordinates: no bound holds; the plain scan gives the same answer as ever.
-            let mut best = 0.0f64;
-            for i in 0..p.len() {
-                for j in i + 1..p.len() {
-                    best = best.max((p[i] - p[j]).norm_squared());
-                }
-            }
-            return best.sqrt();
-        }
-        order.sort_by(|a, b| b.0.total_cmp(&a.0));
-        // The bound with a relative margin far above rounding, so a skipped pair is never longer.
-        let margin = 1.0 + 1e-9;
-        let mut best = 0.0f64;
-        for (a, &(ra, i)) in order.iter().enumerate() {
-            if (ra + order.get(a + 1).map_or(0.0, |o| o.0)) * margin < best.sqrt() {
-                break;
-            }
-            for &(rb, j) in &order[a + 1..] {
-                if (ra + rb) * margin < best.sqrt() {
-                    break;
-                }
-                best = best.max((p[i] - p[j]).norm_squared());
-            }
-        }
-        best.sqrt()
+        diameter_of(&self.positions)
     }
 
     /// Whether the mesh has a texture image and a texture coordinate per vertex.
@@ -227,6 +181,56 @@ pub fn write_ply(
         ply::PlyFormat::Ascii
     };
     ply::write_ply_format(path, mesh, scale_from_metres, format)
+}
+
+/// Largest distance between two of `p` (0 for fewer than two), exactly the maximum over all
+/// pairs. The pairs are visited by decreasing distance `rᵢ` from the bounding-box centre `c`
+/// and a pair is skipped once `rᵢ + rⱼ` (which bounds `‖pᵢ − pⱼ‖`) falls below the best
+/// distance found so far, so only the vertices near the hull are paired: a few thousand pairs
+/// instead of the n²/2 of a 16 000-vertex scan.
+pub fn diameter_of(p: &[Vector3<f64>]) -> f64 {
+    if p.len() < 2 {
+        return 0.0;
+    }
+    let (lo, hi) = p.iter().fold(
+        (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), x| (lo.inf(x), hi.sup(x)),
+    );
+    let c = (lo + hi) / 2.0;
+    let mut order: Vec<(f64, usize)> = p
+        .iter()
+        .enumerate()
+        .map(|(i, x)| ((x - c).norm(), i))
+        .collect();
+    if order.iter().any(|(r, _)| !r.is_finite()) {
+        // Non-finite coordinates: no bound holds; the plain scan.
+        let mut best = 0.0f64;
+        for i in 0..p.len() {
+            for j in i + 1..p.len() {
+                best = best.max((p[i] - p[j]).norm_squared());
+            }
+        }
+        return best.sqrt();
+    }
+    order.sort_by(|a, b| b.0.total_cmp(&a.0));
+    // The bound with a relative margin far above rounding, so a skipped pair is never longer.
+    let margin = 1.0 + 1e-9;
+    let mut best = 0.0f64;
+    for (a, &(ra, i)) in order.iter().enumerate() {
+        if (ra + order.get(a + 1).map_or(0.0, |o| o.0)) * margin < best.sqrt() {
+            break;
+        }
+        for &(rb, j) in &order[a + 1..] {
+            if (ra + rb) * margin < best.sqrt() {
+                break;
+            }
+            best = best.max((p[i] - p[j]).norm_squared());
+        }
+    }
+    best.sqrt()
 }
 
 #[cfg(test)]

@@ -2,8 +2,9 @@
 //! symmetries of a mesh, in millimetres (BOP definitions).
 //!
 //! # Maths
-//! - Diameter: `max_{i<j} ‖x_i − x_j‖` over all vertices (exact, O(V²), split
-//!   over rayon workers by the first index).
+//! - Diameter: `max_{i<j} ‖x_i − x_j‖` over all vertices (exact; the pairs that
+//!   the triangle inequality cannot rule out are scanned, see
+//!   [`bipose_data::mesh::diameter_of`]).
 //! - Bounding box: `min_x = min_i x_i`, `size_x = max_i x_i − min_i x_i` (same for y, z).
 //! - Symmetries: a continuous symmetry is an axis through an offset point; a
 //!   discrete one is a row-major 4×4 transform `[R t; 0 1]` with `t` in mm.
@@ -16,7 +17,6 @@
 //! ```
 
 use nalgebra::{Matrix4, Vector3};
-use rayon::prelude::*;
 
 use bipose_data::bop::json::{ContinuousSymmetryJson, ModelInfoJson};
 use bipose_data::mesh::Mesh;
@@ -37,20 +37,10 @@ pub enum Symmetry {
     Discrete(Vec<Matrix4<f64>>),
 }
 
-/// The largest distance between two of `points` (0 for fewer than two).
+/// The largest distance between two of `points` (0 for fewer than two): exactly the maximum
+/// over all pairs ([`bipose_data::mesh::diameter_of`]).
 pub fn exact_diameter(points: &[Vector3<f64>]) -> f64 {
-    let best = (0..points.len())
-        .into_par_iter()
-        .with_min_len(64)
-        .map(|i| {
-            let a = points[i];
-            points[i + 1..]
-                .iter()
-                .map(|b| (a - b).norm_squared())
-                .fold(0.0f64, f64::max)
-        })
-        .reduce(|| 0.0, f64::max);
-    best.sqrt()
+    bipose_data::mesh::diameter_of(points)
 }
 
 /// The `models_info.json` entry of `mesh` (positions in metres; output in mm).

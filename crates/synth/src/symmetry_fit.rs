@@ -33,6 +33,7 @@ use nalgebra::{Matrix3, Matrix4, Rotation3, SymmetricEigen, Unit, Vector3};
 use rayon::prelude::*;
 
 use bipose_data::mesh::{sample_surface, Mesh};
+use bipose_geom::KdTree3;
 
 use crate::model_info::Symmetry;
 
@@ -57,23 +58,35 @@ pub struct SymmetryFit {
     pub within_tolerance: bool,
 }
 
+/// `r(T)` of the module doc: the mean distance from `T(p)` to its nearest reference point,
+/// the nearest found by `tree` (built over `reference`) and its distance recomputed from the
+/// two points, as a scan over `reference` computes it ([`nearest_distances`]). The distances are
+/// summed in query order, so the mean does not depend on the thread count.
 fn residual(
     query: &[Vector3<f64>],
     reference: &[Vector3<f64>],
+    tree: &KdTree3,
     t: &(dyn Fn(&Vector3<f64>) -> Vector3<f64> + Sync),
 ) -> f64 {
-    let sum: f64 = query
+    let d = nearest_distances(query, reference, tree, t);
+    d.iter().sum::<f64>() / query.len().max(1) as f64
+}
+
+/// `min_{q ∈ reference} ‖T(p) − q‖` for every `p` of `query`, in query order.
+fn nearest_distances(
+    query: &[Vector3<f64>],
+    reference: &[Vector3<f64>],
+    tree: &KdTree3,
+    t: &(dyn Fn(&Vector3<f64>) -> Vector3<f64> + Sync),
+) -> Vec<f64> {
+    query
         .par_iter()
         .map(|p| {
             let x = t(p);
-            reference
-                .iter()
-                .map(|q| (x - q).norm_squared())
-                .fold(f64::INFINITY, f64::min)
-                .sqrt()
+            let (j, _) = tree.nearest(&x);
+            (x - reference[j]).norm_squared().sqrt()
         })
-        .sum();
-    sum / query.len().max(1) as f64
+        .collect()
 }
 
 /// Fits the symmetry of `mesh` (see the module doc). A mesh that cannot be sampled (no
@@ -94,6 +107,9 @@ pub fn fit_symmetry(mesh: &Mesh) -> SymmetryFit {
     let query = q.points;
     let mut reference = r.points;
     reference.extend_from_slice(&mesh.positions);
+    let Ok(tree) = KdTree3::new(&reference) else {
+        return none;
+    };
     let n = query.len() as f64;
     let c = query.iter().sum::<Vector3<f64>>() / n;
     let mut cov = Matrix3::zeros();
@@ -103,7 +119,7 @@ pub fn fit_symmetry(mesh: &Mesh) -> SymmetryFit {
     }
     let eig = SymmetricEigen::new(cov / n);
     let diameter = mesh.diameter();
-    let floor = residual(&query, &reference, &|p| *p);
+    let floor = residual(&query, &reference, &tree, &|p| *p);
     let tol = KAPPA * floor + EPS * diameter;
     let rotate = |axis: &Vector3<f64>, angle: f64| {
         let r = *Rotation3::from_axis_angle(&Unit::new_normalize(*axis), angle).matrix();
@@ -123,9 +139,9 @@ pub fn fit_symmetry(mesh: &Mesh) -> SymmetryFit {
             std::f64::consts::FRAC_PI_2,
         ]
         .iter()
-        .map(|&t| residual(&query, &reference, &rotate(&a, t)))
+        .map(|&t| residual(&query, &reference, &tree, &rotate(&a, t)))
         .fold(0.0f64, f64::max);
-        let half = residual(&query, &reference, &rotate(&a, std::f64::consts::PI));
+        let half = residual(&query, &reference, &tree, &rotate(&a, std::f64::consts::PI));
         axes.push((a, cont, half));
     }
     let flip = |a: &Vector3<f64>| {
@@ -185,5 +201,63 @@ pub fn fit_symmetry(mesh: &Mesh) -> SymmetryFit {
         floor,
         axes,
         within_tolerance: false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::nearest_distances;
+    use bipose_data::mesh::{sample_surface, Mesh};
+    use bipose_geom::KdTree3;
+    use nalgebra::{Rotation3, Unit, Vector3};
+
+    /// The distances by the tree equal a scan's, bit for bit, at the identity and under the
+    /// rotations the fit tries.
+    fn tree_equals_scan(mesh: &Mesh) {
+        let query = sample_surface(mesh, 600, 17).expect("sample").points;
+        let mut reference = sample_surface(mesh, 2400, 29).expect("sample").points;
+        reference.extend_from_slice(&mesh.positions);
+        let tree = KdTree3::new(&reference).expect("tree");
+        let c = query.iter().sum::<Vector3<f64>>() / query.len() as f64;
+        for (axis, angle) in [
+            (Vector3::z(), 0.0),
+            (Vector3::z(), std::f64::consts::FRAC_PI_3),
+            (Vector3::new(1.0, 2.0, 0.5), std::f64::consts::PI),
+            (Vector3::x(), std::f64::consts::FRAC_PI_2),
+        ] {
+            let r = *Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle).matrix();
+            let t = move |p: &Vector3<f64>| r * (p - c) + c;
+            let by_tree = nearest_distances(&query, &reference, &tree, &t);
+            for (p, d) in query.iter().zip(&by_tree) {
+                let x = t(p);
+                let scan = reference
+                    .iter()
+                    .map(|q| (x - q).norm_squared())
+                    .fold(f64::INFINITY, f64::min)
+                    .sqrt();
+                assert_eq!(d.to_bits(), scan.to_bits(), "{d} vs {scan}");
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_distances_by_tree_equal_the_scan() {
+        let mut b = crate::primitives::MeshBuilder::new();
+        let c = Vector3::repeat(0.5);
+        b.add_cylinder(
+            &nalgebra::Matrix3::identity(),
+            &Vector3::zeros(),
+            0.03,
+            0.1,
+            48,
+            &[c, c],
+            c,
+            c,
+        );
+        tree_equals_scan(&b.finish());
+        if let Some(root) = bipose_testkit::shared_data("ycbv") {
+            let ds = bipose_data::ycb::YcbVideo::open(&root).expect("ycbv");
+            tree_equals_scan(&ds.model_mesh(13).expect("bowl"));
+        }
     }
 }
