@@ -67,15 +67,8 @@ fn write_swap_inputs() {
             if !on {
                 continue;
             }
-            let [b1, b2] = fb.bary[i];
-            let bary = [
-                1.0 - f64::from(b1) - f64::from(b2),
-                f64::from(b1),
-                f64::from(b2),
-            ];
-            if let Some(a) = mesh.albedo_at(fb.triangle[i] as usize, bary) {
-                let c = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-                albedo.put_pixel(x, y, image::Rgb([c(a.x), c(a.y), c(a.z)]));
+            if let Some(c) = albedo_rgb8(&mesh, &fb, i) {
+                albedo.put_pixel(x, y, image::Rgb(c));
             }
         }
         // The rendered depth of the object's pixels, smoothed as the sensor model does (the
@@ -155,6 +148,19 @@ fn smoothing_residual() {
             v.iter().sum::<f64>() / v.len().max(1) as f64
         );
     }
+}
+
+/// The mesh's texture colour (8-bit) at pixel `i` of `fb`, where `mesh` is drawn there.
+fn albedo_rgb8(mesh: &bipose_data::Mesh, fb: &FrameBuffer, i: usize) -> Option<[u8; 3]> {
+    let [b1, b2] = fb.bary[i];
+    let bary = [
+        1.0 - f64::from(b1) - f64::from(b2),
+        f64::from(b1),
+        f64::from(b2),
+    ];
+    let a = mesh.albedo_at(fb.triangle[i] as usize, bary)?;
+    let c = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    Some([c(a.x), c(a.y), c(a.z)])
 }
 
 /// The rendered depth (metres) of the pixels inside the label where the render shows the
@@ -437,19 +443,8 @@ fn write_rendered_twin() {
                     continue;
                 }
                 let mesh = fit.objects[inst as usize - 1].mesh;
-                let [b1, b2] = fb.bary[i];
-                let bary = [
-                    1.0 - f64::from(b1) - f64::from(b2),
-                    f64::from(b1),
-                    f64::from(b2),
-                ];
-                if let Some(a) = mesh.albedo_at(fb.triangle[i] as usize, bary) {
-                    let c = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-                    rgb.put_pixel(
-                        (i % w) as u32,
-                        (i / w) as u32,
-                        image::Rgb([c(a.x), c(a.y), c(a.z)]),
-                    );
+                if let Some(c) = albedo_rgb8(mesh, &fb, i) {
+                    rgb.put_pixel((i % w) as u32, (i / w) as u32, image::Rgb(c));
                 }
             }
         }
