@@ -5,9 +5,11 @@
 # and clean depth or the fitted sensor model with surface smoothing; see the ignored test
 # `write_rendered_twin` in crates/synth/tests/real_frame_swaps.rs). Prints one markdown row per
 # checkpoint: ADD(-S) AUC per object on real / clean twin / sensor-model twin, and the largest
-# |twin − real| per object.
+# |twin − real| per object. With ROWS=3 it also scores registration alone (our multi-start ICP from
+# the scene centroid, no network) and the default (network + seeded registration) on the same three
+# splits and prints the three rows (ADD(-S) AUC over all instances, real / clean / sensor model).
 #
-# Usage: scripts/eval-twin.sh OUT CHECKPOINT...   (VIDEO=0049 by default)
+# Usage: [ROWS=3] scripts/eval-twin.sh OUT CHECKPOINT...   (VIDEO=0049 by default)
 # Needs a release build and ../shared/data/ycbv ($BIPOSE_SHARED_DATA).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -42,5 +44,24 @@ gap = max(max(abs(auc[s][o] - auc["real"][o]) for s in ("clean", "smooth")) for 
 print("| checkpoint | " + " | ".join(objs) + " | ALL | largest per-object gap |")
 print("|---|" + "---:|" * (len(objs) + 2))
 print(f"| `{ck}` | " + " | ".join(cells) + f" | {gap:.1f} |")
+PY
+  [ "${ROWS:-1}" = 3 ] || continue
+  for split in real clean smooth; do
+    r="$data/ycbv"; [ "$split" != real ] && r="out/twin-$video-$split"
+    for row in "register|centroid" "default|seeded"; do
+      "$bin" eval --dataset ycbv --root "$r" --checkpoint "$ck" --set pose.icp=true \
+        --set "pose.icp_init=${row#*|}" --out "$out/$tag-$split-${row%%|*}" > "$out/$tag-$split-${row%%|*}.log" 2>&1
+    done
+  done
+  python3 - "$ck" "$out/$tag" <<'PY'
+import json, sys
+ck, base = sys.argv[1], sys.argv[2]
+def auc(split, row):
+    d = f"{base}-{split}" + ("" if row == "network" else f"-{row}")
+    return json.load(open(f"{d}/table.json"))["all"]["ad_auc_pct"]
+print(f"| `{ck}`: row | real | clean twin | sensor-model twin |")
+print("|---|---:|---:|---:|")
+for row, name in (("network", "network alone"), ("register", "registration alone"), ("default", "network + registration")):
+    print(f"| {name} | " + " | ".join(f"{auc(s, row):.2f}" for s in ("real", "clean", "smooth")) + " |")
 PY
 done
