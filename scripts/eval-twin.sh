@@ -27,16 +27,28 @@ for noise in clean smooth; do
   fi
 done
 mkdir -p "$out"
+rows=("network|--no-icp")
+if [ "${ROWS:-1}" = 3 ]; then
+  rows+=("register|--set pose.icp=true --set pose.icp_init=centroid"
+         "default|--set pose.icp=true --set pose.icp_init=seeded")
+fi
 for ck in "$@"; do
   tag="$(echo "$ck" | tr '/.' '__')"
   for split in real clean smooth; do
     r="$data/ycbv"; [ "$split" != real ] && r="out/twin-$video-$split"
-    "$bin" eval --dataset ycbv --root "$r" --checkpoint "$ck" --no-icp --out "$out/$tag-$split" > "$out/$tag-$split.log" 2>&1
+    for row in "${rows[@]}"; do
+      name="$out/$tag-$split-${row%%|*}"
+      # shellcheck disable=SC2086 # the row's options are words
+      "$bin" eval --dataset ycbv --root "$r" --checkpoint "$ck" ${row#*|} --out "$name" > "$name.log" 2>&1
+    done
   done
-  python3 - "$ck" "$out/$tag" <<'PY'
+  python3 - "$ck" "$out/$tag" "${#rows[@]}" <<'PY'
 import json, sys
-ck, base = sys.argv[1], sys.argv[2]
-t = {s: json.load(open(f"{base}-{s}/table.json")) for s in ("real", "clean", "smooth")}
+ck, base, n_rows = sys.argv[1], sys.argv[2], int(sys.argv[3])
+splits = ("real", "clean", "smooth")
+def table(split, row):
+    return json.load(open(f"{base}-{split}-{row}/table.json"))
+t = {s: table(s, "network") for s in splits}
 objs = [r["label"] for r in t["real"]["rows"]]
 auc = {s: {r["label"]: r["ad_auc_pct"] for r in t[s]["rows"]} | {"ALL": t[s]["all"]["ad_auc_pct"]} for s in t}
 cells = [f"{auc['real'][o]:.2f} / {auc['clean'][o]:.2f} / {auc['smooth'][o]:.2f}" for o in objs + ["ALL"]]
@@ -44,24 +56,10 @@ gap = max(max(abs(auc[s][o] - auc["real"][o]) for s in ("clean", "smooth")) for 
 print("| checkpoint | " + " | ".join(objs) + " | ALL | largest per-object gap |")
 print("|---|" + "---:|" * (len(objs) + 2))
 print(f"| `{ck}` | " + " | ".join(cells) + f" | {gap:.1f} |")
-PY
-  [ "${ROWS:-1}" = 3 ] || continue
-  for split in real clean smooth; do
-    r="$data/ycbv"; [ "$split" != real ] && r="out/twin-$video-$split"
-    for row in "register|centroid" "default|seeded"; do
-      "$bin" eval --dataset ycbv --root "$r" --checkpoint "$ck" --set pose.icp=true \
-        --set "pose.icp_init=${row#*|}" --out "$out/$tag-$split-${row%%|*}" > "$out/$tag-$split-${row%%|*}.log" 2>&1
-    done
-  done
-  python3 - "$ck" "$out/$tag" <<'PY'
-import json, sys
-ck, base = sys.argv[1], sys.argv[2]
-def auc(split, row):
-    d = f"{base}-{split}" + ("" if row == "network" else f"-{row}")
-    return json.load(open(f"{d}/table.json"))["all"]["ad_auc_pct"]
-print(f"| `{ck}`: row | real | clean twin | sensor-model twin |")
-print("|---|---:|---:|---:|")
-for row, name in (("network", "network alone"), ("register", "registration alone"), ("default", "network + registration")):
-    print(f"| {name} | " + " | ".join(f"{auc(s, row):.2f}" for s in ("real", "clean", "smooth")) + " |")
+if n_rows == 3:
+    print(f"| `{ck}`: row | real | clean twin | sensor-model twin |")
+    print("|---|---:|---:|---:|")
+    for row, name in (("network", "network alone"), ("register", "registration alone"), ("default", "network + registration")):
+        print(f"| {name} | " + " | ".join(f"{table(s, row)['all']['ad_auc_pct']:.2f}" for s in splits) + " |")
 PY
 done

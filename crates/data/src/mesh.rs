@@ -206,27 +206,36 @@ pub fn diameter_of(p: &[Vector3<f64>]) -> f64 {
         .map(|(i, x)| ((x - c).norm(), i))
         .collect();
     if order.iter().any(|(r, _)| !r.is_finite()) {
-        // Non-finite coordinates: no bound holds; the plain scan.
-        let mut best = 0.0f64;
-        for i in 0..p.len() {
-            for j in i + 1..p.len() {
-                best = best.max((p[i] - p[j]).norm_squared());
-            }
-        }
-        return best.sqrt();
+        // Non-finite coordinates: no bound holds.
+        return diameter_scan(p);
     }
     order.sort_by(|a, b| b.0.total_cmp(&a.0));
     // The bound with a relative margin far above rounding, so a skipped pair is never longer.
     let margin = 1.0 + 1e-9;
-    let mut best = 0.0f64;
+    // The largest squared distance so far, and its square root (the bound's other side).
+    let (mut best, mut best_len) = (0.0f64, 0.0f64);
     for (a, &(ra, i)) in order.iter().enumerate() {
-        if (ra + order.get(a + 1).map_or(0.0, |o| o.0)) * margin < best.sqrt() {
+        if (ra + order.get(a + 1).map_or(0.0, |o| o.0)) * margin < best_len {
             break;
         }
         for &(rb, j) in &order[a + 1..] {
-            if (ra + rb) * margin < best.sqrt() {
+            if (ra + rb) * margin < best_len {
                 break;
             }
+            let d2 = (p[i] - p[j]).norm_squared();
+            if d2 > best {
+                (best, best_len) = (d2, d2.sqrt());
+            }
+        }
+    }
+    best_len
+}
+
+/// [`diameter_of`] by scanning every pair (its definition; used where no bound holds).
+fn diameter_scan(p: &[Vector3<f64>]) -> f64 {
+    let mut best = 0.0f64;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
             best = best.max((p[i] - p[j]).norm_squared());
         }
     }
@@ -235,19 +244,9 @@ pub fn diameter_of(p: &[Vector3<f64>]) -> f64 {
 
 #[cfg(test)]
 mod diameter_tests {
-    use super::Mesh;
+    use super::{diameter_scan as scan, Mesh};
     use nalgebra::Vector3;
     use rand::{Rng, SeedableRng};
-
-    fn scan(p: &[Vector3<f64>]) -> f64 {
-        let mut best = 0.0f64;
-        for i in 0..p.len() {
-            for j in i + 1..p.len() {
-                best = best.max((p[i] - p[j]).norm_squared());
-            }
-        }
-        best.sqrt()
-    }
 
     #[test]
     fn pruned_diameter_equals_the_full_scan_bit_for_bit() {
@@ -267,9 +266,9 @@ mod diameter_tests {
                 (0..n)
                     .map(|_| {
                         Vector3::new(
-                            rng.gen::<f64>() * 0.2,
-                            rng.gen::<f64>() * 0.05,
-                            rng.gen::<f64>(),
+                            rng.random::<f64>() * 0.2,
+                            rng.random::<f64>() * 0.05,
+                            rng.random::<f64>(),
                         )
                         .add_scalar(3.0)
                     })
@@ -279,9 +278,9 @@ mod diameter_tests {
                 (0..n)
                     .map(|_| {
                         let v = Vector3::new(
-                            rng.gen::<f64>() - 0.5,
-                            rng.gen::<f64>() - 0.5,
-                            rng.gen::<f64>() - 0.5,
+                            rng.random::<f64>() - 0.5,
+                            rng.random::<f64>() - 0.5,
+                            rng.random::<f64>() - 0.5,
                         );
                         v / v.norm().max(1e-9) * 0.08
                     })

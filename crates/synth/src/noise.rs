@@ -246,8 +246,8 @@ fn chamfer(set: &[bool], w: usize, h: usize) -> Vec<f32> {
 /// over contiguous memory and vectorise, and each pixel's sums are formed in the same order as
 /// a pixel-by-pixel filter would (`g₀·z`, then `k = 1` before / after, `k = 2`, …): the same bits.
 pub fn smooth_surface(z: &[f32], w: usize, h: usize, sigma: f64, edge_m: f32) -> Vec<f32> {
-    let n = (w * h).min(z.len());
-    if n < w * h || w == 0 || h == 0 {
+    let n = w * h;
+    if z.len() < n || n == 0 {
         return z.to_vec();
     }
     let r = (3.0 * sigma).ceil() as usize;
@@ -651,11 +651,11 @@ mod tests {
         ] {
             let z: Vec<f32> = (0..w * h)
                 .map(|i| {
-                    if rng.gen::<f32>() < 0.08 {
+                    if rng.random::<f32>() < 0.08 {
                         f32::INFINITY
                     } else {
                         let step = if (i % w) * 3 > w { 0.05 } else { 0.0 };
-                        0.7 + step + 0.004 * rng.gen::<f32>()
+                        0.7 + step + 0.004 * rng.random::<f32>()
                     }
                 })
                 .collect();

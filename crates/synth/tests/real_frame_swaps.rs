@@ -150,15 +150,19 @@ fn smoothing_residual() {
     }
 }
 
-/// The mesh's texture colour (8-bit) at pixel `i` of `fb`, where `mesh` is drawn there.
-fn albedo_rgb8(mesh: &bipose_data::Mesh, fb: &FrameBuffer, i: usize) -> Option<[u8; 3]> {
+/// The barycentric weights of pixel `i` of `fb` on its triangle (all three).
+fn bary_at(fb: &FrameBuffer, i: usize) -> [f64; 3] {
     let [b1, b2] = fb.bary[i];
-    let bary = [
+    [
         1.0 - f64::from(b1) - f64::from(b2),
         f64::from(b1),
         f64::from(b2),
-    ];
-    let a = mesh.albedo_at(fb.triangle[i] as usize, bary)?;
+    ]
+}
+
+/// The mesh's texture colour (8-bit) at pixel `i` of `fb`, where `mesh` is drawn there.
+fn albedo_rgb8(mesh: &bipose_data::Mesh, fb: &FrameBuffer, i: usize) -> Option<[u8; 3]> {
+    let a = mesh.albedo_at(fb.triangle[i] as usize, bary_at(fb, i))?;
     let c = |v: f64| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
     Some([c(a.x), c(a.y), c(a.z)])
 }
@@ -252,12 +256,7 @@ fn colour_at_gt_and_estimate() {
                     continue;
                 }
                 let t = fb.triangle[i] as usize;
-                let [b1, b2] = fb.bary[i];
-                let bary = [
-                    1.0 - f64::from(b1) - f64::from(b2),
-                    f64::from(b1),
-                    f64::from(b2),
-                ];
+                let bary = bary_at(&fb, i);
                 let Some(a) = mesh.albedo_at(t, bary) else {
                     continue;
                 };
