@@ -16,6 +16,16 @@
 //! 3. `S ← Rot(ω)·S + δ` with the exact rotation `Rot(ω)` (Rodrigues);
 //! 4. stop when `‖ω‖ < convergence` (radians) and `‖δ‖ < convergence` (metres).
 //!
+//! Near convergence the nearest-point pairs often flip between two to eight sets, and the
+//! iterations then cycle through the same poses (steps of a few hundredths of a degree and
+//! millimetre, far above `convergence`) until the cap: on synth-lmo-val about half of all runs
+//! end so. Each iteration is a function of the pose alone, so once the pose is within
+//! `convergence` (every rotation entry; every translation coordinate, metres) of one of the last
+//! [`CYCLE_MAX`] poses, the later poses repeat the cycle: the run stops there and returns the
+//! pose (and its statistics) of the cycle the capped run would have ended on; `iterations` counts
+//! the updates applied until then. The result is the capped run's to within the cycle's
+//! convergence (the rounding of composing the updates keeps a cycle from repeating bit for bit).
+//!
 //! The returned pose is `T = S⁻¹`; `rmse` is the point-to-plane RMS over the
 //! inliers at that pose.
 //!
@@ -76,6 +86,19 @@ pub struct IcpOutcome {
     pub rmse: f64,
     /// Fraction of scene points with a model point within `max_correspondence_dist`.
     pub inlier_fraction: f64,
+}
+
+/// Longest cycle of poses that [`iterate`] recognises (module doc).
+pub const CYCLE_MAX: usize = 8;
+
+/// Whether two scene-to-model maps differ by less than `tol` in every rotation entry and
+/// every translation coordinate (metres): the same pose to within ICP's convergence test.
+fn repeats(a: &CameraToModel, b: &CameraToModel, tol: f64) -> bool {
+    a.model_r_cam
+        .iter()
+        .chain(a.model_t_cam.iter())
+        .zip(b.model_r_cam.iter().chain(b.model_t_cam.iter()))
+        .all(|(x, y)| (x - y).abs() < tol)
 }
 
 /// Inlier statistics and the normal equations at the scene-to-model map `s`.
@@ -346,7 +369,7 @@ pub fn icp_point_to_plane(
     check_run(scene_pts, init, p)?;
     let model = IcpModel::new(model_pts, model_nrm)?;
     let mut cache = NearestCache::new(scene_pts.len(), true);
-    iterate(&model, scene_pts, init, p, &mut cache)
+    iterate(&model, scene_pts, init, p, &mut cache, CYCLE_MAX).map(|(out, _)| out)
 }
 
 /// The checks of one ICP run that do not depend on the model.
@@ -411,21 +434,29 @@ pub(crate) fn icp_run(
     cache: &mut NearestCache,
 ) -> Result<IcpOutcome, PoseError> {
     check_run(scene_pts, init, p)?;
-    iterate(model, scene_pts, init, p, cache)
+    iterate(model, scene_pts, init, p, cache, CYCLE_MAX).map(|(out, _)| out)
 }
 
-/// The iterations of [`icp_run`], on inputs [`check_run`] has accepted.
+/// The iterations of [`icp_run`], on inputs [`check_run`] has accepted, recognising cycles of
+/// up to `cycle_max` (≤ [`CYCLE_MAX`]; 0: iterate to the cap); also says whether the run ended
+/// on a cycle.
 fn iterate(
     model: &IcpModel,
     scene_pts: &[Vector3<f64>],
     init: &ModelToCamera,
     p: &IcpParams,
     cache: &mut NearestCache,
-) -> Result<IcpOutcome, PoseError> {
+    cycle_max: usize,
+) -> Result<(IcpOutcome, bool), PoseError> {
+    let cycle_max = cycle_max.min(CYCLE_MAX);
+    let mut cycled = false;
     let max_d = p.max_correspondence_dist;
     let mut s = init.inverse();
     let mut iterations = 0;
     let mut lin = linearise(model, scene_pts, &s, max_d, cache);
+    // The pose after update `i` (0: the start) in `recent[i % CYCLE_MAX]`, with its inlier
+    // statistics, for the last CYCLE_MAX updates: a repeat means a cycle (module doc).
+    let mut recent = [(s, lin.sum_sq, lin.inliers); CYCLE_MAX];
     while iterations < p.max_iterations {
         if lin.inliers < 6 {
             return Err(PoseError::TooFew {
@@ -457,6 +488,22 @@ fn iterate(
         if omega.norm() < p.convergence && delta.norm() < p.convergence {
             break;
         }
+        // The pose after update `i = iterations` equal to the one after update `i − q` (q ≥ 2;
+        // q = 1 is the convergence test above): from
+        // here on the poses repeat with period `q`, and the cap's pose is the one after update
+        // `i − q + (max_iterations − i) mod q`, still held in `recent`.
+        let i = iterations;
+        if let Some(q) = (2..=i.min(cycle_max))
+            .find(|&q| repeats(&recent[(i - q) % CYCLE_MAX].0, &s, p.convergence))
+        {
+            let (pose, sum_sq, inliers) = recent[(i - q + (p.max_iterations - i) % q) % CYCLE_MAX];
+            s = pose;
+            lin.sum_sq = sum_sq;
+            lin.inliers = inliers;
+            cycled = true;
+            break;
+        }
+        recent[i % CYCLE_MAX] = (s, lin.sum_sq, lin.inliers);
     }
     if lin.inliers == 0 {
         return Err(PoseError::TooFew {
@@ -466,12 +513,15 @@ fn iterate(
         });
     }
     let rmse = (lin.sum_sq / lin.inliers as f64).sqrt();
-    Ok(IcpOutcome {
-        pose: s.inverse(),
-        iterations,
-        rmse,
-        inlier_fraction: lin.inliers as f64 / scene_pts.len() as f64,
-    })
+    Ok((
+        IcpOutcome {
+            pose: s.inverse(),
+            iterations,
+            rmse,
+            inlier_fraction: lin.inliers as f64 / scene_pts.len() as f64,
+        },
+        cycled,
+    ))
 }
 
 #[cfg(test)]
@@ -561,6 +611,93 @@ mod tests {
             icp_point_to_plane(&mp, &mn, &scene, &init, &p).unwrap(),
             icp_with_model(&model, &scene, &init, &p).unwrap()
         );
+    }
+
+    /// Runs that end on a cycle return the capped run's pose: noisy scenes of a curved surface
+    /// against a sparse model, some points near the cutoff (so the nearest-point pairs and the
+    /// inliers flip between sets), from near and far starts, with and without the cycle exit.
+    /// Runs that cycle agree with the capped run to within the cycle's convergence, the others
+    /// bit for bit.
+    #[test]
+    fn a_cycle_exit_returns_the_capped_runs_pose() {
+        // Points and outward normals of an ellipsoid with semi-axes 5, 3.5 and 2 cm: curved,
+        // so the tangent plane changes with the nearest model point.
+        let ellipsoid = |rng: &mut ChaCha8Rng, n: usize| {
+            let h = Vector3::new(0.05, 0.035, 0.02);
+            (0..n)
+                .map(|_| {
+                    let u = Vector3::new(rng.random::<f64>(), rng.random(), rng.random()) * 2.0
+                        - Vector3::repeat(1.0);
+                    let u = if u.norm() > 1e-6 {
+                        u.normalize()
+                    } else {
+                        Vector3::z()
+                    };
+                    let p = u.component_mul(&h);
+                    let n = u.component_div(&h).normalize();
+                    (p, n)
+                })
+                .unzip::<_, _, Vec<_>, Vec<_>>()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mp, mn) = ellipsoid(&mut rng, 150);
+        let model = IcpModel::new(&mp, &mn).unwrap();
+        let mut cycled = 0;
+        let cases = 40;
+        for case in 0..cases {
+            let gt = ModelToCamera::new(random_rotation(&mut rng), Vector3::new(0.01, 0.0, 0.6));
+            // Every fifth point lifted off the surface to about the correspondence cutoff, so
+            // that points enter and leave the inliers as the pose moves.
+            let (sp, sn) = ellipsoid(&mut rng, 600);
+            let scene: Vec<_> = sp
+                .iter()
+                .zip(&sn)
+                .enumerate()
+                .map(|(k, (p, n))| {
+                    let noise = Vector3::new(rng.random(), rng.random(), rng.random::<f64>());
+                    let lift = if k % 5 == 0 {
+                        0.019 + 0.002 * rng.random::<f64>()
+                    } else {
+                        0.0
+                    };
+                    gt.apply(&(p + n * lift)) + (noise - Vector3::repeat(0.5)) * 2e-3
+                })
+                .collect();
+            let angle = if case % 2 == 0 { 0.03 } else { 0.3 };
+            let axis = Vector3::new(rng.random(), rng.random(), rng.random::<f64>() + 0.1);
+            let init = ModelToCamera::new(
+                axis_angle(&axis.normalize(), angle) * gt.cam_r_model,
+                gt.cam_t_model + Vector3::new(0.003, -0.002, 0.002),
+            );
+            let p = IcpParams {
+                max_correspondence_dist: 0.02,
+                max_iterations: 30 + case % 3,
+                ..IcpParams::default()
+            };
+            let run = |cycle_max| {
+                let mut cache = NearestCache::new(scene.len(), true);
+                iterate(&model, &scene, &init, &p, &mut cache, cycle_max).unwrap()
+            };
+            let (fast, ended_on_cycle) = run(CYCLE_MAX);
+            let (capped, never) = run(0);
+            assert!(!never);
+            cycled += usize::from(ended_on_cycle);
+            let re = rotation_error_deg(&fast.pose.cam_r_model, &capped.pose.cam_r_model);
+            let te = (fast.pose.cam_t_model - capped.pose.cam_t_model).norm();
+            assert!(re < 1e-4 && te < 1e-7, "case {case}: {re}° {te} m");
+            assert!((fast.rmse - capped.rmse).abs() < 1e-9, "case {case}");
+            assert!(fast.iterations <= capped.iterations, "case {case}");
+            if ended_on_cycle {
+                assert_eq!(
+                    capped.iterations, p.max_iterations,
+                    "case {case}: a cycle to the cap"
+                );
+            } else {
+                assert_eq!(fast, capped, "case {case}");
+            }
+            assert!((fast.inlier_fraction - capped.inlier_fraction).abs() < 0.01);
+        }
+        assert!(cycled >= 5, "{cycled} of {cases} runs ended on a cycle");
     }
 
     #[test]
