@@ -16,6 +16,13 @@
 //! rooted on the way out. kiddo documents that coordinates equal to `f64::MAX` are
 //! reserved, so [`KdTree3::new`] rejects them together with non-finite ones.
 //!
+//! **Small sets are scanned**: up to [`SCAN_MAX`] points, [`KdTree3::nearest`] compares the
+//! query with every point (eight at a time, vectorised) instead of walking the tree. The
+//! distance is the tree's bit for bit (the same squared differences summed in the same order,
+//! the least rooted), and for the network's 128 points the scan is several times faster than a
+//! tree query; this is the inner loop of the pose step's residual, which scores every pose
+//! candidate against them.
+//!
 //! ```
 //! use bipose_geom::kdtree::KdTree3;
 //! use nalgebra::Vector3;
@@ -36,6 +43,68 @@ use std::num::NonZeroUsize;
 pub struct KdTree3 {
     tree: ImmutableKdTree<f64, 3>,
     len: usize,
+    /// Up to [`SCAN_MAX`] points: their coordinates as columns `[x, y, z]`, padded to a
+    /// multiple of [`SCAN_LANES`] with points at infinity (never nearest); else empty.
+    scan: [Vec<f64>; 3],
+}
+
+/// Point sets up to this size answer [`KdTree3::nearest`] by a scan (module doc).
+pub const SCAN_MAX: usize = 512;
+
+/// f64 lanes per step of the scan (one AVX-512 register, two AVX2 ones).
+const SCAN_LANES: usize = 8;
+
+/// The least squared distance from `q` to the padded columns `[x, y, z]`, as [`scan_nearest`]
+/// computes it (without the index, which the vector loop then need not carry).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
+fn scan_least(cols: &[Vec<f64>; 3], q: &Vector3<f64>) -> f64 {
+    let [xs, ys, zs] = cols;
+    let mut best = [f64::INFINITY; SCAN_LANES];
+    for ((x, y), z) in xs
+        .chunks_exact(SCAN_LANES)
+        .zip(ys.chunks_exact(SCAN_LANES))
+        .zip(zs.chunks_exact(SCAN_LANES))
+    {
+        for l in 0..SCAN_LANES {
+            let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z - z[l]);
+            let d2 = dx * dx + dy * dy + dz * dz;
+            best[l] = if d2 < best[l] { d2 } else { best[l] };
+        }
+    }
+    best.iter()
+        .fold(f64::INFINITY, |a, &b| if b < a { b } else { a })
+}
+
+/// The nearest of the padded columns `[x, y, z]` to `q`: its index (the first of equally near
+/// ones) and squared distance `(qx − x)² + (qy − y)² + (qz − z)²`, summed left to right as
+/// kiddo's squared Euclidean metric sums it.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
+fn scan_nearest(cols: &[Vec<f64>; 3], q: &Vector3<f64>) -> (usize, f64) {
+    let [xs, ys, zs] = cols;
+    let mut best = [f64::INFINITY; SCAN_LANES];
+    let mut at = [0usize; SCAN_LANES];
+    for (c, ((x, y), z)) in xs
+        .chunks_exact(SCAN_LANES)
+        .zip(ys.chunks_exact(SCAN_LANES))
+        .zip(zs.chunks_exact(SCAN_LANES))
+        .enumerate()
+    {
+        for l in 0..SCAN_LANES {
+            let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z - z[l]);
+            let d2 = dx * dx + dy * dy + dz * dz;
+            if d2 < best[l] {
+                best[l] = d2;
+                at[l] = c * SCAN_LANES + l;
+            }
+        }
+    }
+    let mut out = (at[0], best[0]);
+    for l in 1..SCAN_LANES {
+        if best[l] < out.1 || (best[l] == out.1 && at[l] < out.0) {
+            out = (at[l], best[l]);
+        }
+    }
+    out
 }
 
 impl std::fmt::Debug for KdTree3 {
@@ -72,9 +141,18 @@ impl KdTree3 {
                 n_points: points.len(),
                 detail: e.to_string(),
             })?;
+        let mut scan: [Vec<f64>; 3] = Default::default();
+        if points.len() <= SCAN_MAX {
+            let padded = points.len().next_multiple_of(SCAN_LANES);
+            for (c, col) in scan.iter_mut().enumerate() {
+                col.extend(points.iter().map(|p| p[c]));
+                col.resize(padded, f64::INFINITY);
+            }
+        }
         Ok(Self {
             tree,
             len: points.len(),
+            scan,
         })
     }
 
@@ -91,6 +169,25 @@ impl KdTree3 {
     /// Index of the stored point nearest to `q` and its Euclidean distance. Among
     /// equidistant points (duplicates) any one may be returned.
     pub fn nearest(&self, q: &Vector3<f64>) -> (usize, f64) {
+        if !self.scan[0].is_empty() {
+            let (i, d2) = scan_nearest(&self.scan, q);
+            return (i, d2.sqrt());
+        }
+        self.tree_nearest(q)
+    }
+
+    /// The distance from `q` to the nearest stored point: [`KdTree3::nearest`]'s distance,
+    /// bit for bit, faster on scanned sets.
+    pub fn nearest_distance(&self, q: &Vector3<f64>) -> f64 {
+        if self.scan[0].is_empty() {
+            self.tree_nearest(q).1
+        } else {
+            scan_least(&self.scan, q).sqrt()
+        }
+    }
+
+    /// [`KdTree3::nearest`] by the tree walk, whatever the size.
+    fn tree_nearest(&self, q: &Vector3<f64>) -> (usize, f64) {
         let r = self
             .tree
             .query(&[q.x, q.y, q.z])
@@ -257,6 +354,39 @@ mod tests {
             tree.within(&Vector3::new(0.1, 0.2, 0.3), 1e-9, 10).len(),
             10
         );
+    }
+
+    /// The scan of small sets gives the tree's distance bit for bit and, without ties, its
+    /// point; with duplicates the first of them. Sizes around the lane width and the limit.
+    #[test]
+    fn the_scan_of_small_sets_gives_the_trees_answers() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        for n in [1usize, 5, 8, 9, 128, 333, SCAN_MAX] {
+            let pts: Vec<_> = (0..n)
+                .map(|_| Vector3::new(rng.random(), rng.random(), rng.random::<f64>()) * 0.2)
+                .collect();
+            let tree = KdTree3::new(&pts).expect("valid");
+            assert!(!tree.scan[0].is_empty(), "n = {n} is scanned");
+            for _ in 0..300 {
+                let q = Vector3::new(rng.random(), rng.random(), rng.random::<f64>()) * 0.4
+                    - Vector3::repeat(0.1);
+                let (i, d) = tree.nearest(&q);
+                let (ti, td) = tree.tree_nearest(&q);
+                assert_eq!(d.to_bits(), td.to_bits(), "n = {n}");
+                assert_eq!(tree.nearest_distance(&q).to_bits(), td.to_bits(), "n = {n}");
+                assert_eq!(i, ti, "n = {n}");
+            }
+        }
+        let dup = [Vector3::new(1.0, 0.0, 0.0), Vector3::x(), Vector3::zeros()];
+        let tree = KdTree3::new(&dup).expect("valid");
+        assert_eq!(tree.nearest(&Vector3::new(0.9, 0.0, 0.0)).0, 0);
+        // Above the limit the tree answers.
+        let big: Vec<_> = (0..=SCAN_MAX)
+            .map(|k| Vector3::new(k as f64, 0.0, 0.0))
+            .collect();
+        let tree = KdTree3::new(&big).expect("valid");
+        assert!(tree.scan[0].is_empty());
+        assert_eq!(tree.nearest(&Vector3::new(7.2, 0.0, 0.0)).0, 7);
     }
 
     #[test]

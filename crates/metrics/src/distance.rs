@@ -74,7 +74,10 @@ pub fn adi(est: &ModelToCamera, gt: &ModelToCamera, pts: &[Vector3<f64>]) -> f64
         // Only non-finite or ±f64::MAX coordinates fail; such a pose is a failure.
         return f64::INFINITY;
     };
-    let sum: f64 = pts.iter().map(|x| tree.nearest(&gt.apply(x)).1).sum();
+    let sum: f64 = pts
+        .iter()
+        .map(|x| tree.nearest_distance(&gt.apply(x)))
+        .sum();
     sum / pts.len() as f64
 }
 
@@ -101,7 +104,10 @@ pub fn adi_with_tree(
     }
     // Estimate-frame coordinates of the GT-posed points: R̂ᵀ(R x + t − t̂).
     let (rr, rt) = est.relative_to(gt);
-    let sum: f64 = pts.iter().map(|x| tree.nearest(&(rr * x + rt)).1).sum();
+    let sum: f64 = pts
+        .iter()
+        .map(|x| tree.nearest_distance(&(rr * x + rt)))
+        .sum();
     sum / pts.len() as f64
 }
 

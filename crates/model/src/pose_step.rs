@@ -31,8 +31,9 @@ use crate::predictions::Predictions;
 use bipose_data::{ObjectModel, Sample};
 use bipose_geom::ModelToCamera;
 use bipose_pose::{
-    correspondence_candidates, fuse_with_fit, kabsch_candidates, regression_candidates,
-    CandidateParams, FitSet, FpsSource, Fusion, FusionOutcome, TripletParams,
+    correspondence_candidates, fuse_ranked, fuse_with_fit, kabsch_candidates,
+    regression_candidates, CandidateParams, FitSet, FpsSource, Fusion, FusionOutcome,
+    TripletParams,
 };
 use bipose_ppf::OrientedPoint;
 use nalgebra::Vector3;
@@ -171,13 +172,28 @@ pub fn pose_step(
         None
     };
     let all: Vec<ModelToCamera> = branches.iter().flatten().copied().collect();
-    let out = fuse_with(pc, &all, fit.as_ref())?;
     let mut branch_poses = [None, None, None];
-    for (b, c) in branches.iter().enumerate() {
-        if !c.is_empty() {
-            branch_poses[b] = fuse_with(pc, c, fit.as_ref()).ok().map(|o| o.pose);
+    let out = if let (Some(fit), Fusion::BestResidual { top_k, angle_deg }) = (&fit, pc.fusion) {
+        // One residual per candidate, shared by the fusion of all of them and of each branch
+        // (`all` is the branches one after another).
+        let res = fit.residuals(&all);
+        let mut at = 0;
+        for (b, c) in branches.iter().enumerate() {
+            let r = &res[at..at + c.len()];
+            at += c.len();
+            if !c.is_empty() {
+                branch_poses[b] = fuse_ranked(c, r, top_k, angle_deg).ok().map(|o| o.pose);
+            }
         }
-    }
+        fuse_ranked(&all, &res, top_k, angle_deg)?
+    } else {
+        for (b, c) in branches.iter().enumerate() {
+            if !c.is_empty() {
+                branch_poses[b] = fuse_with(pc, c, fit.as_ref()).ok().map(|o| o.pose);
+            }
+        }
+        fuse_with(pc, &all, fit.as_ref())?
+    };
     Ok(PoseStepOutcome {
         pose: out.pose,
         num_candidates: [branches[0].len(), branches[1].len(), branches[2].len()],

@@ -168,6 +168,22 @@ pub fn fuse_best_residual(
     top_k: usize,
     angle_deg: f64,
 ) -> Result<FusionOutcome, PoseError> {
+    fuse_ranked(cands, &fit.residuals(cands), top_k, angle_deg)
+}
+
+/// [`fuse_best_residual`] with the candidates' residuals already computed (`residuals[k]` of
+/// `cands[k]`, e.g. a slice of one [`FitSet::residuals`] call over several candidate sets): the
+/// same pose.
+///
+/// # Errors
+/// [`PoseError::TooFew`] (no candidates), [`PoseError::LengthMismatch`] (`residuals` not one per
+/// candidate) and those of [`fuse`] on the kept ones.
+pub fn fuse_ranked(
+    cands: &[ModelToCamera],
+    residuals: &[f64],
+    top_k: usize,
+    angle_deg: f64,
+) -> Result<FusionOutcome, PoseError> {
     if cands.is_empty() {
         return Err(PoseError::TooFew {
             what: "fusion candidates",
@@ -175,7 +191,14 @@ pub fn fuse_best_residual(
             got: 0,
         });
     }
-    let order = ranking(&fit.residuals(cands));
+    if residuals.len() != cands.len() {
+        return Err(PoseError::LengthMismatch {
+            what: "fusion residuals",
+            expected: cands.len(),
+            got: residuals.len(),
+        });
+    }
+    let order = ranking(residuals);
     let best = cands[order[0]];
     let kept: Vec<ModelToCamera> = order
         .iter()
@@ -334,6 +357,21 @@ mod tests {
         };
         let out = fuse_with_fit(&c, &f, Some(&fit)).unwrap();
         assert_eq!(out, fuse_best_residual(&c, &fit, 10, 10.0).unwrap());
+        // With the residuals given, a slice of them for a slice of the candidates: the same.
+        let res = fit.residuals(&c);
+        assert_eq!(out, fuse_ranked(&c, &res, 10, 10.0).unwrap());
+        assert_eq!(
+            fuse_ranked(&c[20..], &res[20..], 10, 10.0).unwrap(),
+            fuse_best_residual(&c[20..], &fit, 10, 10.0).unwrap()
+        );
+        assert!(matches!(
+            fuse_ranked(&c, &res[1..], 10, 10.0),
+            Err(PoseError::LengthMismatch { .. })
+        ));
+        assert!(matches!(
+            fuse_ranked(&[], &[], 10, 10.0),
+            Err(PoseError::TooFew { .. })
+        ));
         assert_eq!(out.num_used, 3);
         assert!(rotation_error_deg(&out.pose.cam_r_model, &p.cam_r_model) < 0.5);
         let mean = fuse(&c, &Fusion::MeanSo3).unwrap();

@@ -31,7 +31,7 @@ pub use candidates::{
     FpsSource, ScoredPose,
 };
 pub use error::PoseError;
-pub use fusion::{fuse, fuse_best_residual, fuse_with_fit, Fusion, FusionOutcome};
+pub use fusion::{fuse, fuse_best_residual, fuse_ranked, fuse_with_fit, Fusion, FusionOutcome};
 pub use icp::{icp_point_to_plane, icp_with_model, IcpModel, IcpOutcome, IcpParams};
 pub use kabsch::kabsch;
 pub use ransac::{kabsch_candidates, TripletParams};

@@ -234,7 +234,7 @@ impl FitSet {
         let sum: f64 = self
             .scene
             .iter()
-            .map(|x| self.tree.nearest(&(rt * (x - t))).1.min(self.trunc))
+            .map(|x| self.tree.nearest_distance(&(rt * (x - t))).min(self.trunc))
             .sum();
         sum / self.scene.len() as f64
     }
