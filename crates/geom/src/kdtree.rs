@@ -54,10 +54,11 @@ pub const SCAN_MAX: usize = 512;
 /// f64 lanes per step of the scan (one AVX-512 register, two AVX2 ones).
 const SCAN_LANES: usize = 8;
 
-/// The least squared distance from `q` to the padded columns `[x, y, z]`, as [`scan_nearest`]
-/// computes it (without the index, which the vector loop then need not carry).
+/// Per lane `l`, the least squared distance from `q` to the points `8c + l` of the padded
+/// columns `[x, y, z]`: `(qx − x)² + (qy − y)² + (qz − z)²`, summed left to right as kiddo's
+/// squared Euclidean metric sums it ([`squared_distance`]).
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
-fn scan_least(cols: &[Vec<f64>; 3], q: &Vector3<f64>) -> f64 {
+fn scan_lanes(cols: &[Vec<f64>; 3], q: &Vector3<f64>) -> [f64; SCAN_LANES] {
     let [xs, ys, zs] = cols;
     let mut best = [f64::INFINITY; SCAN_LANES];
     for ((x, y), z) in xs
@@ -66,45 +67,45 @@ fn scan_least(cols: &[Vec<f64>; 3], q: &Vector3<f64>) -> f64 {
         .zip(zs.chunks_exact(SCAN_LANES))
     {
         for l in 0..SCAN_LANES {
-            let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z - z[l]);
-            let d2 = dx * dx + dy * dy + dz * dz;
+            let d2 = squared_distance(q, x[l], y[l], z[l]);
             best[l] = if d2 < best[l] { d2 } else { best[l] };
         }
     }
-    best.iter()
+    best
+}
+
+/// The squared distance of the scan, one formula for every path.
+#[inline(always)]
+fn squared_distance(q: &Vector3<f64>, x: f64, y: f64, z: f64) -> f64 {
+    let (dx, dy, dz) = (q.x - x, q.y - y, q.z - z);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// The least of the lanes' minima.
+fn least(lanes: &[f64; SCAN_LANES]) -> f64 {
+    lanes
+        .iter()
         .fold(f64::INFINITY, |a, &b| if b < a { b } else { a })
 }
 
-/// The nearest of the padded columns `[x, y, z]` to `q`: its index (the first of equally near
-/// ones) and squared distance `(qx − x)² + (qy − y)² + (qz − z)²`, summed left to right as
-/// kiddo's squared Euclidean metric sums it.
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512vl+fma", "x86_64+avx2+fma"))]
+/// The nearest point of the padded columns to `q`: the first index at the least squared
+/// distance, and that distance. The lanes' minima come from the vectorised [`scan_lanes`]; the
+/// index from a second look at the lanes holding the least one only (a point in eight).
 fn scan_nearest(cols: &[Vec<f64>; 3], q: &Vector3<f64>) -> (usize, f64) {
+    let lanes = scan_lanes(cols, q);
+    let d2 = least(&lanes);
     let [xs, ys, zs] = cols;
-    let mut best = [f64::INFINITY; SCAN_LANES];
-    let mut at = [0usize; SCAN_LANES];
-    for (c, ((x, y), z)) in xs
-        .chunks_exact(SCAN_LANES)
-        .zip(ys.chunks_exact(SCAN_LANES))
-        .zip(zs.chunks_exact(SCAN_LANES))
-        .enumerate()
-    {
-        for l in 0..SCAN_LANES {
-            let (dx, dy, dz) = (q.x - x[l], q.y - y[l], q.z - z[l]);
-            let d2 = dx * dx + dy * dy + dz * dz;
-            if d2 < best[l] {
-                best[l] = d2;
-                at[l] = c * SCAN_LANES + l;
-            }
+    let mut at = usize::MAX;
+    for (l, _) in lanes.iter().enumerate().filter(|(_, &v)| v == d2) {
+        if let Some(i) = (l..xs.len())
+            .step_by(SCAN_LANES)
+            .find(|&i| squared_distance(q, xs[i], ys[i], zs[i]) == d2)
+        {
+            at = at.min(i);
         }
     }
-    let mut out = (at[0], best[0]);
-    for l in 1..SCAN_LANES {
-        if best[l] < out.1 || (best[l] == out.1 && at[l] < out.0) {
-            out = (at[l], best[l]);
-        }
-    }
-    out
+    // A NaN query matches no lane; the tree's answer is then as arbitrary as the first point.
+    (if at == usize::MAX { 0 } else { at }, d2)
 }
 
 impl std::fmt::Debug for KdTree3 {
@@ -182,7 +183,7 @@ impl KdTree3 {
         if self.scan[0].is_empty() {
             self.tree_nearest(q).1
         } else {
-            scan_least(&self.scan, q).sqrt()
+            least(&scan_lanes(&self.scan, q)).sqrt()
         }
     }
 
