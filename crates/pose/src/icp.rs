@@ -553,6 +553,20 @@ mod tests {
         (pts, nrm)
     }
 
+    /// `gt` turned by `angle` (radians) about a random axis and moved by `shift`: an ICP start.
+    fn turned(
+        rng: &mut ChaCha8Rng,
+        gt: &ModelToCamera,
+        angle: f64,
+        shift: Vector3<f64>,
+    ) -> ModelToCamera {
+        let axis = Vector3::new(rng.random(), rng.random(), rng.random::<f64>() + 0.1);
+        ModelToCamera::new(
+            axis_angle(&axis.normalize(), angle) * gt.cam_r_model,
+            gt.cam_t_model + shift,
+        )
+    }
+
     /// The nearest-neighbour cache changes nothing but the number of KD-tree queries: from
     /// random starts (near and far, with outliers beyond the cutoff), ICP with and without it
     /// returns the same pose, iterations and residual bit for bit, and the cache skips most
@@ -572,11 +586,7 @@ mod tests {
                 scene.push(gt.apply(&Vector3::new(0.3, rng.random::<f64>() * 0.1, 0.2)));
             }
             let angle = if case % 2 == 0 { 0.05 } else { 0.3 };
-            let axis = Vector3::new(rng.random(), rng.random(), rng.random::<f64>() + 0.1);
-            let init = ModelToCamera::new(
-                axis_angle(&axis.normalize(), angle) * gt.cam_r_model,
-                gt.cam_t_model + Vector3::new(0.004, -0.003, 0.002),
-            );
+            let init = turned(&mut rng, &gt, angle, Vector3::new(0.004, -0.003, 0.002));
             let p = IcpParams {
                 max_correspondence_dist: 0.015,
                 ..IcpParams::default()
@@ -664,11 +674,7 @@ mod tests {
                 })
                 .collect();
             let angle = if case % 2 == 0 { 0.03 } else { 0.3 };
-            let axis = Vector3::new(rng.random(), rng.random(), rng.random::<f64>() + 0.1);
-            let init = ModelToCamera::new(
-                axis_angle(&axis.normalize(), angle) * gt.cam_r_model,
-                gt.cam_t_model + Vector3::new(0.003, -0.002, 0.002),
-            );
+            let init = turned(&mut rng, &gt, angle, Vector3::new(0.003, -0.002, 0.002));
             let p = IcpParams {
                 max_correspondence_dist: 0.02,
                 max_iterations: 30 + case % 3,
