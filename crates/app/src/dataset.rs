@@ -132,6 +132,11 @@ pub struct DatasetConfig {
     /// Synthetic: real training frames mixed into the rendered stream (`None`: renders only).
     #[serde(default)]
     pub real_mix: Option<RealMix>,
+    /// Synthetic: how often each object is the training target, relative to the others
+    /// (object id → a whole number ≥ 1; objects not named count 1). `{"6": 4}` makes object 6
+    /// the target of four times as many renders as each other object. Empty: every object alike.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub object_weights: std::collections::BTreeMap<u32, u32>,
 }
 
 /// Real training frames mixed into a synthetic training stream: each training sample is,
@@ -412,6 +417,7 @@ pub fn named_root(name: &str, cli_root: Option<&Path>) -> AppResult<PathBuf> {
         frame_reuse: 1,
         render_window: false,
         real_mix: None,
+        object_weights: Default::default(),
     };
     resolve_root(&cfg, cli_root)
 }
@@ -1145,6 +1151,34 @@ fn checked_objects(cfg: &DatasetConfig, src: &DatasetSource, root: &Path) -> App
     Ok(obj_ids)
 }
 
+/// The training targets with each object's index repeated by its `dataset.object_weights`
+/// entry (1 when it has none), so that a uniform draw from the list follows the weights.
+fn weighted_targets(
+    targets: &[usize],
+    obj_ids: &[u32],
+    weights: &std::collections::BTreeMap<u32, u32>,
+) -> AppResult<Vec<usize>> {
+    for (id, w) in weights {
+        if !obj_ids.contains(id) {
+            return Err(AppError::Config {
+                key: format!("dataset.object_weights.{id}"),
+                detail: format!("object {id} is not one of the training objects {obj_ids:?}"),
+            });
+        }
+        if *w == 0 {
+            return Err(AppError::Config {
+                key: format!("dataset.object_weights.{id}"),
+                detail: "must be ≥ 1 (leave an object out with dataset.objects)".into(),
+            });
+        }
+    }
+    Ok(targets
+        .iter()
+        .zip(obj_ids)
+        .flat_map(|(&t, id)| std::iter::repeat_n(t, weights.get(id).copied().unwrap_or(1) as usize))
+        .collect())
+}
+
 /// The sample source of a synthetic set: the generator's models at `root`, the targets among
 /// them, and the real-data mix (`dataset.real_mix`).
 fn synth_kind(cfg: &DatasetConfig, root: &Path, obj_ids: &[u32]) -> AppResult<Kind> {
@@ -1161,6 +1195,7 @@ fn synth_kind(cfg: &DatasetConfig, root: &Path, obj_ids: &[u32]) -> AppResult<Ki
             detail: format!("the generator's models lack some of {obj_ids:?}"),
         });
     }
+    let targets = weighted_targets(&targets, obj_ids, &cfg.object_weights)?;
     let mix = match &cfg.real_mix {
         Some(m) => Some(Box::new(open_mix(m, obj_ids)?)),
         None => None,
@@ -1239,6 +1274,33 @@ mod tests {
             frame_reuse: 1,
             render_window: false,
             real_mix: None,
+            object_weights: Default::default(),
+        }
+    }
+
+    #[test]
+    fn object_weights_repeat_targets_and_name_bad_entries() {
+        let ids = [3u32, 6, 9];
+        let targets = [0usize, 4, 7];
+        let none = std::collections::BTreeMap::new();
+        assert_eq!(
+            weighted_targets(&targets, &ids, &none).unwrap(),
+            vec![0, 4, 7]
+        );
+        let w: std::collections::BTreeMap<u32, u32> = serde_json::from_str(r#"{"6": 3}"#).unwrap();
+        assert_eq!(
+            weighted_targets(&targets, &ids, &w).unwrap(),
+            vec![0, 4, 4, 4, 7]
+        );
+        for (bad, key) in [
+            (r#"{"5": 2}"#, "dataset.object_weights.5"),
+            (r#"{"9": 0}"#, "dataset.object_weights.9"),
+        ] {
+            let w: std::collections::BTreeMap<u32, u32> = serde_json::from_str(bad).unwrap();
+            match weighted_targets(&targets, &ids, &w) {
+                Err(AppError::Config { key: k, .. }) => assert_eq!(k, key),
+                other => panic!("{bad}: {other:?}"),
+            }
         }
     }
 

@@ -82,6 +82,7 @@ pub fn demo_config() -> RunConfig {
             frame_reuse: 4,
             render_window: false,
             real_mix: None,
+            object_weights: Default::default(),
         },
         train: TrainSettings {
             epochs: 20,

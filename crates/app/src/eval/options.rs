@@ -150,6 +150,7 @@ pub fn eval_root(opts: &EvalOptions) -> AppResult<PathBuf> {
         frame_reuse: 1,
         render_window: false,
         real_mix: None,
+        object_weights: Default::default(),
     };
     crate::dataset::resolve_root(&dcfg, opts.root.as_deref())
 }
