@@ -54,6 +54,9 @@ pub struct DepthFilter {
     pub min_keep_frac: f64,
 }
 
+// Not derived: off, but with the measured values, so that `enabled = true` alone turns on the
+// filter of `robust()` (a derived default would zero the windows).
+#[allow(clippy::derivable_impls)]
 impl Default for DepthFilter {
     fn default() -> Self {
         Self {
