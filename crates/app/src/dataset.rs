@@ -135,8 +135,8 @@ pub struct DatasetConfig {
     /// Synthetic: how often each object is the training target, relative to the others
     /// (object id → a whole number ≥ 1; objects not named count 1). `{"6": 4}` makes object 6
     /// the target of four times as many renders as each other object. Empty: every object alike.
-    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
-    pub object_weights: std::collections::BTreeMap<u32, u32>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub object_weights: BTreeMap<u32, u32>,
 }
 
 /// Real training frames mixed into a synthetic training stream: each training sample is,
@@ -1156,7 +1156,7 @@ fn checked_objects(cfg: &DatasetConfig, src: &DatasetSource, root: &Path) -> App
 fn weighted_targets(
     targets: &[usize],
     obj_ids: &[u32],
-    weights: &std::collections::BTreeMap<u32, u32>,
+    weights: &BTreeMap<u32, u32>,
 ) -> AppResult<Vec<usize>> {
     for (id, w) in weights {
         if !obj_ids.contains(id) {
@@ -1282,12 +1282,12 @@ mod tests {
     fn object_weights_repeat_targets_and_name_bad_entries() {
         let ids = [3u32, 6, 9];
         let targets = [0usize, 4, 7];
-        let none = std::collections::BTreeMap::new();
+        let none = BTreeMap::new();
         assert_eq!(
             weighted_targets(&targets, &ids, &none).unwrap(),
             vec![0, 4, 7]
         );
-        let w: std::collections::BTreeMap<u32, u32> = serde_json::from_str(r#"{"6": 3}"#).unwrap();
+        let w: BTreeMap<u32, u32> = serde_json::from_str(r#"{"6": 3}"#).unwrap();
         assert_eq!(
             weighted_targets(&targets, &ids, &w).unwrap(),
             vec![0, 4, 4, 4, 7]
@@ -1296,7 +1296,7 @@ mod tests {
             (r#"{"5": 2}"#, "dataset.object_weights.5"),
             (r#"{"9": 0}"#, "dataset.object_weights.9"),
         ] {
-            let w: std::collections::BTreeMap<u32, u32> = serde_json::from_str(bad).unwrap();
+            let w: BTreeMap<u32, u32> = serde_json::from_str(bad).unwrap();
             match weighted_targets(&targets, &ids, &w) {
                 Err(AppError::Config { key: k, .. }) => assert_eq!(k, key),
                 other => panic!("{bad}: {other:?}"),

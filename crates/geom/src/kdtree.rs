@@ -170,21 +170,27 @@ impl KdTree3 {
     /// Index of the stored point nearest to `q` and its Euclidean distance. Among
     /// equidistant points (duplicates) any one may be returned.
     pub fn nearest(&self, q: &Vector3<f64>) -> (usize, f64) {
-        if !self.scan[0].is_empty() {
+        if self.scanned() {
             let (i, d2) = scan_nearest(&self.scan, q);
-            return (i, d2.sqrt());
+            (i, d2.sqrt())
+        } else {
+            self.tree_nearest(q)
         }
-        self.tree_nearest(q)
     }
 
     /// The distance from `q` to the nearest stored point: [`KdTree3::nearest`]'s distance,
     /// bit for bit, faster on scanned sets.
     pub fn nearest_distance(&self, q: &Vector3<f64>) -> f64 {
-        if self.scan[0].is_empty() {
-            self.tree_nearest(q).1
-        } else {
+        if self.scanned() {
             least(&scan_lanes(&self.scan, q)).sqrt()
+        } else {
+            self.tree_nearest(q).1
         }
+    }
+
+    /// Whether [`KdTree3::nearest`] scans (at most [`SCAN_MAX`] points).
+    fn scanned(&self) -> bool {
+        !self.scan[0].is_empty()
     }
 
     /// [`KdTree3::nearest`] by the tree walk, whatever the size.
@@ -367,7 +373,7 @@ mod tests {
                 .map(|_| Vector3::new(rng.random(), rng.random(), rng.random::<f64>()) * 0.2)
                 .collect();
             let tree = KdTree3::new(&pts).expect("valid");
-            assert!(!tree.scan[0].is_empty(), "n = {n} is scanned");
+            assert!(tree.scanned(), "n = {n} is scanned");
             for _ in 0..300 {
                 let q = Vector3::new(rng.random(), rng.random(), rng.random::<f64>()) * 0.4
                     - Vector3::repeat(0.1);
@@ -386,7 +392,7 @@ mod tests {
             .map(|k| Vector3::new(k as f64, 0.0, 0.0))
             .collect();
         let tree = KdTree3::new(&big).expect("valid");
-        assert!(tree.scan[0].is_empty());
+        assert!(!tree.scanned());
         assert_eq!(tree.nearest(&Vector3::new(7.2, 0.0, 0.0)).0, 7);
     }
 

@@ -92,12 +92,20 @@ fn triplet_params(pc: &PoseConfig, inlier: f64, seed: u64) -> TripletParams {
     }
 }
 
+/// The fusion of `cands` by `pc.fusion`; `best_residual` ranks them by `residuals` (one per
+/// candidate) when given.
 fn fuse_with(
     pc: &PoseConfig,
     cands: &[ModelToCamera],
     fit: Option<&FitSet>,
+    residuals: Option<&[f64]>,
 ) -> Result<FusionOutcome> {
-    Ok(fuse_with_fit(cands, &pc.fusion, fit)?)
+    Ok(match (residuals, pc.fusion) {
+        (Some(r), Fusion::BestResidual { top_k, angle_deg }) => {
+            fuse_ranked(cands, r, top_k, angle_deg)?
+        }
+        _ => fuse_with_fit(cands, &pc.fusion, fit)?,
+    })
 }
 
 /// The pose from the network's predictions.
@@ -172,28 +180,19 @@ pub fn pose_step(
         None
     };
     let all: Vec<ModelToCamera> = branches.iter().flatten().copied().collect();
+    // One residual per candidate (the fit set exists for best_residual only), shared by the
+    // fusion of all of them and of each branch: `all` is the branches one after another.
+    let res = fit.as_ref().map(|f| f.residuals(&all));
+    let out = fuse_with(pc, &all, fit.as_ref(), res.as_deref())?;
     let mut branch_poses = [None, None, None];
-    let out = if let (Some(fit), Fusion::BestResidual { top_k, angle_deg }) = (&fit, pc.fusion) {
-        // One residual per candidate, shared by the fusion of all of them and of each branch
-        // (`all` is the branches one after another).
-        let res = fit.residuals(&all);
-        let mut at = 0;
-        for (b, c) in branches.iter().enumerate() {
-            let r = &res[at..at + c.len()];
-            at += c.len();
-            if !c.is_empty() {
-                branch_poses[b] = fuse_ranked(c, r, top_k, angle_deg).ok().map(|o| o.pose);
-            }
+    let mut at = 0;
+    for (b, c) in branches.iter().enumerate() {
+        let r = res.as_ref().map(|r| &r[at..at + c.len()]);
+        at += c.len();
+        if !c.is_empty() {
+            branch_poses[b] = fuse_with(pc, c, fit.as_ref(), r).ok().map(|o| o.pose);
         }
-        fuse_ranked(&all, &res, top_k, angle_deg)?
-    } else {
-        for (b, c) in branches.iter().enumerate() {
-            if !c.is_empty() {
-                branch_poses[b] = fuse_with(pc, c, fit.as_ref()).ok().map(|o| o.pose);
-            }
-        }
-        fuse_with(pc, &all, fit.as_ref())?
-    };
+    }
     Ok(PoseStepOutcome {
         pose: out.pose,
         num_candidates: [branches[0].len(), branches[1].len(), branches[2].len()],

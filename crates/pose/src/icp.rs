@@ -489,9 +489,9 @@ fn iterate(
             break;
         }
         // The pose after update `i = iterations` equal to the one after update `i − q` (q ≥ 2;
-        // q = 1 is the convergence test above): from
-        // here on the poses repeat with period `q`, and the cap's pose is the one after update
-        // `i − q + (max_iterations − i) mod q`, still held in `recent`.
+        // q = 1 is the convergence test above): from here on the poses repeat with period `q`,
+        // and the cap's pose is the one after update `i − q + (max_iterations − i) mod q`,
+        // still held in `recent`.
         let i = iterations;
         if let Some(q) = (2..=i.min(cycle_max))
             .find(|&q| repeats(&recent[(i - q) % CYCLE_MAX].0, &s, p.convergence))
