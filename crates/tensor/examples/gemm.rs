@@ -15,12 +15,20 @@
 //! step spends most of its GEMM time in (the slowest shapes of the `profile` example of
 //! `bipose-model`), with the same-run FMA peak measured before and after, and prints the share
 //! of the peak per shape; the last line is `worst_share=<percent>`.
+//!
+//! `--blockings 512,768/256,768/…` times our kernel on the same shapes under each column / row
+//! block (`NC,MC`, see `bipose_tensor::gemm::Blocking`), alternated sample by sample in one
+//! process, checks that the products are bit-identical, and prints each blocking's time
+//! relative to the first.
 
 #![allow(clippy::unwrap_used)]
 
 use std::time::Instant;
 
-use bipose_tensor::gemm::{fma_peak_gflops, fma_peak_pool_gflops, gemm_with, Epilogue, Kernel};
+use bipose_tensor::gemm::{
+    blocking, fma_peak_gflops, fma_peak_pool_gflops, gemm_with, set_blocking, CacheSizes, Epilogue,
+    Kernel,
+};
 use bipose_tensor::profile::loadavg;
 use ndarray::{Array2, ArrayView2};
 
@@ -63,6 +71,7 @@ fn main() {
     let (mut ta, mut tb) = (false, false);
     let mut ours = Kernel::Avx512;
     let mut network = false;
+    let mut blockings: Vec<(usize, usize)> = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         let mut num = |name: &str| -> usize {
@@ -77,6 +86,12 @@ fn main() {
             "--threads" => threads = num("--threads"),
             "--samples" => samples = num("--samples").max(7),
             "--network" => network = true,
+            "--blockings" => {
+                blockings = it
+                    .next()
+                    .map(|v| parse_blockings(v))
+                    .unwrap_or_else(|| panic!("--blockings needs NC,MC/NC,MC…"))
+            }
             "--ta" => ta = true,
             "--tb" => tb = true,
             "--kernel" => {
@@ -94,6 +109,10 @@ fn main() {
         .num_threads(threads)
         .build()
         .unwrap();
+    if !blockings.is_empty() {
+        compare_blockings(&pool, ours, threads, samples, &blockings);
+        return;
+    }
     if network {
         network_shapes(&pool, ours, threads, samples);
         return;
@@ -114,6 +133,7 @@ fn main() {
         if tb { " B=transposed view" } else { "" },
         loadavg()
     );
+    println!("{}", blocking_line(ours));
     // (wall seconds, CPU seconds of all threads) per call.
     let run = |kern: Kernel, reps: usize, c: &mut Array2<f32>| -> (f64, f64) {
         pool.install(|| {
@@ -199,6 +219,136 @@ fn main() {
     println!("gflops={:.1}", flops / med[0] / 1e9);
 }
 
+/// `NC,MC/NC,MC/…` as pairs.
+fn parse_blockings(v: &str) -> Vec<(usize, usize)> {
+    v.split('/')
+        .map(|p| {
+            let (n, m) = p
+                .split_once(',')
+                .unwrap_or_else(|| panic!("--blockings: {p} is not NC,MC"));
+            (n.trim().parse().unwrap(), m.trim().parse().unwrap())
+        })
+        .collect()
+}
+
+/// `--blockings`: our kernel on [`NETWORK_SHAPES`] under each column / row block (`NC,MC`), the
+/// blockings alternated sample by sample in this process (the products are bit-identical under
+/// all of them: checked here); median ms per blocking and its time relative to the first.
+fn compare_blockings(
+    pool: &rayon::ThreadPool,
+    kern: Kernel,
+    threads: usize,
+    samples: usize,
+    blockings: &[(usize, usize)],
+) {
+    println!(
+        "{kern:?} kernel, {threads} thread(s), host {}; load average at start: {}",
+        blocking_line(kern),
+        loadavg()
+    );
+    let names: Vec<String> = blockings
+        .iter()
+        .map(|&b| {
+            set_blocking(Some(b));
+            let bl = blocking(kern).unwrap();
+            format!("NC {} × MC {}", bl.nc, bl.mc)
+        })
+        .collect();
+    set_blocking(None);
+    print!("| m × k × n | operands |");
+    for n in &names {
+        print!(" {n} ms |");
+    }
+    println!(" time / first |");
+    println!("|---|---|{}---:|", "---:|".repeat(names.len()));
+    let mut total = vec![0.0; blockings.len()];
+    for (m, k, n, ta, tb) in NETWORK_SHAPES {
+        let a_store = if ta { filled(k, m, 1) } else { filled(m, k, 1) };
+        let b_store = if tb { filled(n, k, 2) } else { filled(k, n, 2) };
+        let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
+        let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
+        let mut outs: Vec<Array2<f32>> = vec![Array2::<f32>::zeros((m, n)); blockings.len()];
+        let run = |reps: usize, c: &mut Array2<f32>| -> f64 {
+            pool.install(|| {
+                let t = Instant::now();
+                for _ in 0..reps {
+                    gemm_with(kern, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
+                }
+                t.elapsed().as_secs_f64() / reps as f64
+            })
+        };
+        set_blocking(Some(blockings[0]));
+        run(1, &mut outs[0]);
+        let reps = ((0.03 / run(1, &mut outs[0]).max(1e-7)).ceil() as usize).max(1);
+        let mut times = vec![Vec::new(); blockings.len()];
+        for _ in 0..samples {
+            for (i, &bl) in blockings.iter().enumerate() {
+                set_blocking(Some(bl));
+                times[i].push(run(reps, &mut outs[i]));
+            }
+        }
+        set_blocking(None);
+        assert!(
+            outs.iter().all(|o| o == &outs[0]),
+            "blockings gave different products for {m}×{k}×{n}"
+        );
+        let med: Vec<f64> = times.into_iter().map(median).collect();
+        print!(
+            "| {m} × {k} × {n} | {}·{} |",
+            if ta { "Aᵀ" } else { "A" },
+            if tb { "Bᵀ" } else { "B" }
+        );
+        for (i, t) in med.iter().enumerate() {
+            total[i] += t;
+            print!(" {:.3} |", t * 1e3);
+        }
+        let rel: Vec<String> = med
+            .iter()
+            .skip(1)
+            .map(|t| format!("{:.3}", t / med[0]))
+            .collect();
+        println!(" {} |", rel.join(" / "));
+    }
+    let rel: Vec<String> = total
+        .iter()
+        .skip(1)
+        .map(|t| format!("{:.3}", t / total[0]))
+        .collect();
+    println!(
+        "sum of medians, time relative to {}: {}; load average at end: {}",
+        names[0],
+        rel.join(" / "),
+        loadavg()
+    );
+}
+
+/// The block sizes of `kern` and the caches they come from, one line.
+fn blocking_line(kern: Kernel) -> String {
+    let caches = match CacheSizes::of_host() {
+        Some(c) => format!(
+            "L1d {} KiB, L2 {} KiB, L3 share {} KiB",
+            c.l1d >> 10,
+            c.l2 >> 10,
+            c.l3_share >> 10
+        ),
+        None => "cache sizes not readable".into(),
+    };
+    match blocking(kern) {
+        Some(b) => format!(
+            "blocking KC {} × NC {} × MC {} ({caches}{})",
+            b.kc,
+            b.nc,
+            b.mc,
+            if std::env::var_os("BIPOSE_GEMM_BLOCKING").is_some() {
+                "; BIPOSE_GEMM_BLOCKING set"
+            } else {
+                ""
+            }
+        ),
+        None => format!("{kern:?}: no packed blocking ({caches})"),
+    }
+}
+
 /// The slowest GEMM shapes of one `paper` training step (`cargo run --release -p bipose-model
 /// --example profile -- --preset paper`): `(m, k, n, A transposed, B transposed)`.
 const NETWORK_SHAPES: [(usize, usize, usize, bool, bool); 10] = [
@@ -222,6 +372,7 @@ fn network_shapes(pool: &rayon::ThreadPool, kern: Kernel, threads: usize, sample
         "{kern:?} kernel, {threads} thread(s), load average at start: {}",
         loadavg()
     );
+    println!("{}", blocking_line(kern));
     println!("| m × k × n | operands | median ms | GFLOP/s | share of peak |");
     println!("|---|---|---:|---:|---:|");
     let mut rows = Vec::new();

@@ -4,7 +4,7 @@
 //! ```text
 //! split C into one block of whole row panels per rayon thread (or of whole column panels, for
 //! short outputs); per thread, independently:
-//!   for ic in 0..m step MC                  (row block of A and C, 768 rows)
+//!   for ic in 0..m step MC                  (row block of A and C, ≤ 768 rows)
 //!     for pc in 0..k step KC                (depth block)
 //!       pack A[ic.., pc..] into MR-high micro-panels (once per row and depth block)
 //!       for jc in 0..n step NC              (column block of B and C)
@@ -12,10 +12,11 @@
 //!         for each row panel ir (MR rows):   the A micro-panel stays in L1
 //!           for each column panel jr (NR columns): micro-kernel on the MR × NR tile of C
 //! ```
-//! The B micro-panels stream from the packed B block, sized to stay in the L2 of each core
-//! (KC × NC floats: AVX-512 256 × 512 = 512 KiB for the 1–2 MiB L2 of the Xeon hosts; AVX2
-//! 256 × 256 = 256 KiB, half the 512 KiB L2 of a Zen 3 core). Each A micro-panel is read from the
-//! packed A block once per column block and then reused for every column panel.
+//! The B micro-panels stream from the packed B block, sized to stay in the L2 of each core: NC
+//! and MC come from the host's cache sizes read at run time ([`Blocking`]: KC × NC floats fill
+//! half of L2, e.g. 256 × 512 = 512 KiB of a Zen 5's 1 MiB, 256 × 256 of a Zen 3's 512 KiB),
+//! and a product is bit-identical under any of them. Each A micro-panel is read from the packed
+//! A block once per column block and then reused for every column panel.
 //!
 //! One fork and one join per product: each thread packs the panels it needs itself (no shared
 //! buffer, no barrier inside the product). On the 2-vCPU Zen 3 host, (1000×512)·(512×1024) on 2
@@ -44,6 +45,7 @@
 // The GEMM is the crate's unsafe code: SIMD intrinsics and raw-pointer packing / tile stores.
 #![allow(unsafe_code)]
 
+mod blocking;
 mod fallback;
 #[cfg(target_arch = "x86_64")]
 mod kernel_avx2;
@@ -52,12 +54,15 @@ mod kernel_avx512;
 mod pack;
 
 use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
 
 use ndarray::{Array2, ArrayView2, ArrayViewMut2};
 use rayon::prelude::*;
 
 use pack::MatPtr;
+
+pub use blocking::{Blocking, CacheSizes};
 
 /// The FMA throughput of the core this thread runs on, in GFLOP/s, at the widest SIMD width a
 /// packed kernel uses here: independent `zmm` (AVX-512F) or, without AVX-512, `ymm` (AVX2+FMA)
@@ -476,8 +481,10 @@ pub(crate) trait Micro {
     const NR: usize;
     /// Depth block.
     const KC: usize;
-    /// Column block (a multiple of `NR`).
+    /// Column block (a multiple of `NR`) where the host's caches cannot be read.
     const NC: usize;
+    /// The kernel this is.
+    const KERNEL: Kernel;
     /// Computes one tile over a packed depth block `kc` and stores it with its epilogue.
     ///
     /// # Safety
@@ -661,9 +668,81 @@ unsafe fn drive_split<K: Micro>(
     });
 }
 
-/// Rows of A packed together per depth block (the A block: `MC_PANELS_ROWS × KC` floats,
-/// 768 rows × 256 = 768 KiB for both kernels; it streams from L2/L3 once per column block).
+/// Rows of A packed together per depth block where the host's caches cannot be read (the A
+/// block: `MC_PANELS_ROWS × KC` floats, 768 rows × 256 = 768 KiB for both kernels; it streams
+/// from L2/L3 once per column block).
 const MC_PANELS_ROWS: usize = 768;
+
+/// The host's cache sizes, read once.
+fn host_caches() -> Option<CacheSizes> {
+    static CACHES: OnceLock<Option<CacheSizes>> = OnceLock::new();
+    *CACHES.get_or_init(CacheSizes::of_host)
+}
+
+/// The block sizes of a micro-kernel on this host ([`Blocking::for_caches`], or
+/// `BIPOSE_GEMM_BLOCKING=NC,MC`).
+fn blocking_for<K: Micro>() -> Blocking {
+    let fixed = Blocking {
+        kc: K::KC,
+        nc: K::NC,
+        mc: MC_PANELS_ROWS,
+    };
+    let b = Blocking::for_caches(K::MR, K::NR, K::KC, host_caches().as_ref(), fixed);
+    match std::env::var("BIPOSE_GEMM_BLOCKING") {
+        Ok(s) => b.with_override(&s, K::MR, K::NR).unwrap_or(b),
+        Err(_) => b,
+    }
+}
+
+/// Column and row block set by [`set_blocking`] (0: none).
+static FORCED_NC: AtomicUsize = AtomicUsize::new(0);
+static FORCED_MC: AtomicUsize = AtomicUsize::new(0);
+
+/// Sets (`Some((nc, mc))`) or clears (`None`) a process-wide column and row block for the
+/// packed driver, rounded to each kernel's panel sizes, in place of the host's
+/// ([`blocking`]). For benchmarks that compare blockings in one process: the products stay
+/// bit-identical under any blocking (see [`Blocking`]), only their speed changes.
+pub fn set_blocking(nc_mc: Option<(usize, usize)>) {
+    let (nc, mc) = nc_mc.map_or((0, 0), |(n, m)| (n.max(1), m.max(1)));
+    FORCED_NC.store(nc, Ordering::Relaxed);
+    FORCED_MC.store(mc, Ordering::Relaxed);
+}
+
+/// The block sizes the packed driver uses for `kernel` now: decided once per process from the
+/// host's caches ([`Blocking::for_caches`]; `BIPOSE_GEMM_BLOCKING=NC,MC` overrides them), or
+/// those of [`set_blocking`]; `None` for the fallback path, which has its own.
+pub fn blocking(kernel: Kernel) -> Option<Blocking> {
+    static BLOCKS: [OnceLock<Blocking>; 2] = [OnceLock::new(), OnceLock::new()];
+    let (b, mr, nr) = match kernel.clamped() {
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 => {
+            use kernel_avx512::Avx512 as K;
+            (*BLOCKS[0].get_or_init(blocking_for::<K>), K::MR, K::NR)
+        }
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 => {
+            use kernel_avx2::Avx2 as K;
+            (*BLOCKS[1].get_or_init(blocking_for::<K>), K::MR, K::NR)
+        }
+        _ => {
+            let _ = &BLOCKS;
+            return None;
+        }
+    };
+    let (nc, mc) = (
+        FORCED_NC.load(Ordering::Relaxed),
+        FORCED_MC.load(Ordering::Relaxed),
+    );
+    Some(if nc == 0 {
+        b
+    } else {
+        Blocking {
+            kc: b.kc,
+            nc: (nc / nr).max(1) * nr,
+            mc: (mc / mr).max(1) * mr,
+        }
+    })
+}
 
 /// The serial packed driver (see the module doc for the loop nest): A is packed once per
 /// (row block, depth block) and B once per (row block, depth block, column block).
@@ -696,11 +775,16 @@ unsafe fn drive<K: Micro>(
         unsafe { drive_split::<K>(m, n, k, alpha, a, b, beta, c, epi, threads) };
         return;
     }
-    debug_assert!(K::NC.is_multiple_of(K::NR) && MC_PANELS_ROWS.is_multiple_of(K::MR));
+    let bl = blocking(K::KERNEL).unwrap_or(Blocking {
+        kc: K::KC,
+        nc: K::NC,
+        mc: MC_PANELS_ROWS,
+    });
+    debug_assert!(bl.nc.is_multiple_of(K::NR) && bl.mc.is_multiple_of(K::MR));
     let (mr_max, nr_max) = (K::MR, K::NR);
-    let nc_max = K::NC.min(n.div_ceil(nr_max) * nr_max);
-    let kc_max = K::KC.min(k);
-    let mc_max = MC_PANELS_ROWS.min(m.div_ceil(mr_max) * mr_max);
+    let nc_max = bl.nc.min(n.div_ceil(nr_max) * nr_max);
+    let kc_max = bl.kc.min(k);
+    let mc_max = bl.mc.min(m.div_ceil(mr_max) * mr_max);
     // One buffer for the packed B block (kc·nc) and, 64-byte aligned after it, the packed A
     // block (mc·kc); reused across calls on this thread.
     let b_len = (kc_max * nc_max).next_multiple_of(16);
@@ -822,5 +906,49 @@ mod tests {
         gemm(1.0, a1, bb.view(), 0.0, c1.view_mut());
         let r1 = naive(&a1, &bb.view());
         assert!(c1.iter().zip(r1.iter()).all(|(x, y)| (x - y).abs() < 1e-3));
+    }
+
+    #[test]
+    fn products_are_bit_identical_under_every_blocking() {
+        use rand::Rng;
+        let mut rng = crate::seeded_rng(7);
+        let mut fill = |r: usize, c: usize| {
+            Array2::from_shape_simple_fn((r, c), || rng.random_range(-1.0f32..1.0))
+        };
+        // Deep enough for two depth blocks, wider and taller than the small blocks below.
+        let (a, b, bias) = (fill(203, 600), fill(600, 170), fill(1, 170));
+        let epi = Epilogue {
+            bias: bias.as_slice(),
+            relu: true,
+        };
+        for kern in [Kernel::Avx512, Kernel::Avx2] {
+            if !kern.is_available() {
+                continue;
+            }
+            let product = |serial: bool| {
+                let mut c = Array2::from_elem((203, 170), 0.5f32);
+                run_kernel(
+                    kern,
+                    1.5,
+                    a.view(),
+                    b.view(),
+                    0.25,
+                    c.view_mut(),
+                    epi,
+                    serial,
+                );
+                c
+            };
+            let host = (product(true), product(false));
+            for bl in [(1, 1), (32, 12), (64, 96), (4096, 4096)] {
+                set_blocking(Some(bl));
+                let got = (product(true), product(false));
+                set_blocking(None);
+                assert!(got.0 == host.0 && got.1 == host.1, "{kern:?} {bl:?}");
+            }
+            let b0 = blocking(kern).unwrap();
+            assert!(b0.nc.is_multiple_of(16) && b0.mc > 0 && b0.kc == 256, "{b0:?}");
+        }
+        assert_eq!(blocking(Kernel::Fallback), None);
     }
 }
