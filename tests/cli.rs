@@ -12,7 +12,7 @@ use std::process::{Command, Output};
 mod common;
 use common::{bin, json, ok, ok_with_stderr, run, s, shared};
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> bipose_testkit::ScratchDir {
     common::tmp("cli", name)
 }
 

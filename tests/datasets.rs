@@ -23,7 +23,7 @@ use bipose_testkit::require_paths;
 mod common;
 use common::{json, ok_all as ok, run, s, shared};
 
-fn tmp(name: &str) -> PathBuf {
+fn tmp(name: &str) -> bipose_testkit::ScratchDir {
     common::tmp("datasets", name)
 }
 

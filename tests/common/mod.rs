@@ -10,12 +10,10 @@ pub fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_bipose"))
 }
 
-/// A fresh, empty scratch folder `bipose-<suite>-<name>-<pid>` under the temp dir.
-pub fn tmp(suite: &str, name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("bipose-{suite}-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh, empty scratch folder `bipose-<suite>-<name>-…` under the temp dir, removed when
+/// dropped (kept with `BIPOSE_KEEP_SCRATCH=1`).
+pub fn tmp(suite: &str, name: &str) -> bipose_testkit::ScratchDir {
+    bipose_testkit::ScratchDir::new(&format!("{suite}-{name}"))
 }
 
 /// Runs `bipose args…` to completion.

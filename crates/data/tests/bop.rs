@@ -239,9 +239,11 @@ fn lmo_rgb_frames_and_missing_depth() {
     assert!(err.to_string().contains("000004"), "{err}");
 }
 
-/// Writes a tiny BOP dataset (2×3 images) with depth and masks, returning its root.
-fn write_fixture() -> std::path::PathBuf {
-    let root = common::temp_dir("bop-fixture").join("tiny");
+/// Writes a tiny BOP dataset (2×3 images) with depth and masks in a scratch folder (removed
+/// when dropped), returning the folder and the dataset's root.
+fn write_fixture() -> (bipose_testkit::ScratchDir, std::path::PathBuf) {
+    let scratch = common::temp_dir("bop-fixture");
+    let root = scratch.join("tiny");
     let scene = root.join("test/000001");
     for d in ["rgb", "depth", "mask_visib"] {
         std::fs::create_dir_all(scene.join(d)).unwrap();
@@ -323,12 +325,12 @@ fn write_fixture() -> std::path::PathBuf {
     let mask = image::GrayImage::from_raw(3, 2, vec![0, 255, 255, 255, 255, 0]).unwrap();
     mask.save(scene.join("mask_visib/000000_000000.png"))
         .unwrap();
-    root
+    (scratch, root)
 }
 
 #[test]
 fn bop_fixture_round_trip() {
-    let root = write_fixture();
+    let (_scratch, root) = write_fixture();
     let ds = BopDataset::open(&root).expect("open fixture");
     assert_eq!(ds.name(), "tiny");
     assert_eq!(ds.object_ids(), vec![7]);
@@ -353,12 +355,11 @@ fn bop_fixture_round_trip() {
     assert_eq!(m.count(), 4);
     assert_eq!(m.bbox(), Some([0, 0, 3, 2]));
     assert_eq!(ds.instances("test").unwrap().len(), 1);
-    std::fs::remove_dir_all(root.parent().unwrap()).ok();
 }
 
 #[test]
 fn bop_bad_input_is_an_error() {
-    let root = write_fixture();
+    let (_scratch, root) = write_fixture();
     let scene = root.join("test/000001");
     // Depth of the wrong bit depth.
     image::GrayImage::new(3, 2)
@@ -399,5 +400,4 @@ fn bop_bad_input_is_an_error() {
     let err = BopDataset::open(&root).expect_err("negative diameter");
     assert!(err.to_string().contains("diameter"), "{err}");
     assert!(BopDataset::open(&root.join("nope")).is_err());
-    std::fs::remove_dir_all(root.parent().unwrap()).ok();
 }

@@ -44,8 +44,7 @@ fn ply_vertex_and_face_counts_over_the_limits_are_header_errors() {
 
 #[test]
 fn images_wider_than_the_limit_are_rejected_from_the_header() {
-    let dir = std::env::temp_dir().join(format!("bipose-image-limits-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
+    let dir = bipose_testkit::ScratchDir::new("image-limits");
     let wide = dir.join("wide.png");
     image::GrayImage::new(MAX_IMAGE_SIDE + 1, 1)
         .save(&wide)
@@ -69,5 +68,4 @@ fn images_wider_than_the_limit_are_rejected_from_the_header() {
         load_gray8(&ok).expect("at the limit").width(),
         MAX_IMAGE_SIDE
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -39,8 +39,11 @@ const GT_02: &str = "0:
   obj_id: 5
 ";
 
-fn write_fixture() -> std::path::PathBuf {
-    let root = common::temp_dir("linemod").join("Linemod_preprocessed");
+/// A tiny Linemod_preprocessed folder in a scratch folder (removed when dropped): the folder
+/// and the dataset's root.
+fn write_fixture() -> (bipose_testkit::ScratchDir, std::path::PathBuf) {
+    let scratch = common::temp_dir("linemod");
+    let root = scratch.join("Linemod_preprocessed");
     for obj in ["01", "02"] {
         for sub in ["rgb", "depth", "mask"] {
             std::fs::create_dir_all(root.join("data").join(obj).join(sub)).unwrap();
@@ -106,12 +109,12 @@ fn write_fixture() -> std::path::PathBuf {
         ..Default::default()
     };
     write_ply(&root.join("models/obj_01.ply"), &mesh, 1000.0, false).unwrap();
-    root
+    (scratch, root)
 }
 
 #[test]
 fn linemod_fixture_reads() {
-    let root = write_fixture();
+    let (scratch, root) = write_fixture();
     let ds = LinemodPreprocessed::open(&root).expect("open");
     assert_eq!(ds.objects().unwrap(), vec![1, 2]);
     assert_eq!(ds.frame_list(1, "train").unwrap(), vec![0, 3]);
@@ -144,7 +147,7 @@ fn linemod_fixture_reads() {
         .iter()
         .all(|v| (-1e-6..=0.05 + 1e-6).contains(&(*v as f64))));
     assert!(!om.symmetric && LinemodPreprocessed::is_symmetric(10));
-    std::fs::remove_dir_all(root.parent().unwrap()).ok();
+    drop(scratch);
 }
 
 #[test]
@@ -164,7 +167,7 @@ fn gt_yml_round_trip() {
 
 #[test]
 fn linemod_bad_input_is_an_error() {
-    let root = write_fixture();
+    let (scratch, root) = write_fixture();
     std::fs::write(
         root.join("data/02/gt.yml"),
         "0:\n- cam_R_m2c: [1, 0\n  obj_id: [",
@@ -186,6 +189,6 @@ fn linemod_bad_input_is_an_error() {
     );
     let err = ds.instance_gt(1, 5).expect_err("no entry");
     assert!(err.to_string().contains("gt.yml"), "{err}");
-    std::fs::remove_dir_all(root.parent().unwrap()).ok();
+    drop(scratch);
     assert!(LinemodPreprocessed::open(&root).is_err());
 }

@@ -150,10 +150,24 @@ fn bad_rle_strings_are_typed_errors() {
     ));
 }
 
-fn temp_file(tag: &str, name: &str, text: &str) -> PathBuf {
-    let p = common::temp_dir(tag).join(name);
-    std::fs::write(&p, text).unwrap();
-    p
+/// A file in its own scratch folder (both removed when dropped).
+struct TempFile {
+    path: PathBuf,
+    _dir: bipose_testkit::ScratchDir,
+}
+
+impl std::ops::Deref for TempFile {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+fn temp_file(tag: &str, name: &str, text: &str) -> TempFile {
+    let dir = common::temp_dir(tag);
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    TempFile { path, _dir: dir }
 }
 
 fn entry(scene: u32, im: u32, obj: u32, score: f64, seg: &str) -> String {
@@ -163,9 +177,9 @@ fn entry(scene: u32, im: u32, obj: u32, score: f64, seg: &str) -> String {
     )
 }
 
-fn open_detections(tag: &str, entries: &[String]) -> (PathBuf, PredictedMasks) {
+fn open_detections(tag: &str, entries: &[String]) -> (TempFile, PredictedMasks) {
     let p = temp_file(tag, "det.json", &format!("[{}]", entries.join(",\n")));
-    let pm = PredictedMasks::open(&MaskSourceSpec::Detections(p.clone())).unwrap();
+    let pm = PredictedMasks::open(&MaskSourceSpec::Detections(p.to_path_buf())).unwrap();
     (p, pm)
 }
 
@@ -225,7 +239,7 @@ fn bad_detection_files_are_typed_errors_naming_file_and_entry() {
             expected,
             got,
         } => {
-            assert_eq!(path, &p);
+            assert_eq!(path, &p.path);
             assert_eq!(field, "[1].segmentation.size");
             assert!(expected.contains("[480, 640]") && got == "[4, 3]", "{e}");
         }
@@ -319,7 +333,7 @@ fn bad_detection_files_are_typed_errors_naming_file_and_entry() {
     assert!(matches!(e, DataError::Missing { .. }), "{e:?}");
     // an empty list is a source without detections
     let p = temp_file("empty", "det.json", "[]");
-    let pm = PredictedMasks::open(&MaskSourceSpec::Detections(p)).unwrap();
+    let pm = PredictedMasks::open(&MaskSourceSpec::Detections(p.to_path_buf())).unwrap();
     assert!(pm.mask(1, 1, 1, 3, 4).unwrap().is_none());
 }
 
@@ -345,7 +359,7 @@ fn folder_of_mask_pngs() {
         &folder_mask_path(&dir, 2, 4, 5),
         &image::GrayImage::new(4, 6),
     );
-    let pm = PredictedMasks::open(&MaskSourceSpec::Folder(dir.clone())).unwrap();
+    let pm = PredictedMasks::open(&MaskSourceSpec::Folder(dir.to_path_buf())).unwrap();
     let m = pm.mask(2, 3, 5, 8, 6).unwrap().unwrap();
     assert_eq!(m.count(), 2);
     assert!(m.get(2, 3) && m.get(7, 5));
@@ -369,7 +383,7 @@ fn ycb_label_images_nested_layout() {
     img.put_pixel(2, 1, image::Luma([3]));
     img.put_pixel(4, 3, image::Luma([21]));
     write_gray(&dir.join("0048/000001-label.png"), &img);
-    let pm = PredictedMasks::open(&MaskSourceSpec::YcbLabels(dir.clone())).unwrap();
+    let pm = PredictedMasks::open(&MaskSourceSpec::YcbLabels(dir.to_path_buf())).unwrap();
     assert_eq!(pm.mask(48, 1, 3, 5, 4).unwrap().unwrap().count(), 2);
     assert_eq!(pm.mask(48, 1, 21, 5, 4).unwrap().unwrap().count(), 1);
     assert!(pm.mask(48, 1, 4, 5, 4).unwrap().is_none());

@@ -22,7 +22,7 @@
 
 use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use bipose_data::bop::{read_models_info, BopScene};
 use bipose_data::frame::{load_depth_mm, load_mask, write_depth_png, MaskRule};
@@ -41,26 +41,8 @@ use rand_chacha::ChaCha8Rng;
 use bipose_testkit::shared_data as shared;
 
 /// A fresh temporary folder, removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        use std::sync::atomic::{AtomicU64, Ordering};
-        static N: AtomicU64 = AtomicU64::new(0);
-        let k = N.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!(
-            "bipose-reliability-{tag}-{}-{k}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&p).expect("create temp dir");
-        Self(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+fn temp_dir(tag: &str) -> bipose_testkit::ScratchDir {
+    bipose_testkit::ScratchDir::new(&format!("reliability-{tag}"))
 }
 
 /// Values that break parsers: boundaries, overflow, non-finite literals.
@@ -289,8 +271,8 @@ fn real_ply_cut(path: &Path, nv: usize) -> Option<Vec<u8>> {
         faces,
         ..Default::default()
     };
-    let dir = TempDir::new("plycut");
-    let out = dir.0.join("cut.ply");
+    let dir = temp_dir("plycut");
+    let out = dir.join("cut.ply");
     write_ply(&out, &cut, 1.0, false).ok()?;
     std::fs::read(&out).ok()
 }
@@ -496,8 +478,8 @@ property float z\nelement junk 1\nproperty list ushort double v\nend_header\n"
 /// like positions); this test keeps it fixed.
 #[test]
 fn ply_non_finite_normals_are_rejected_or_zeroed() {
-    let dir = TempDir::new("nan-normals");
-    let p = dir.0.join("nan.ply");
+    let dir = temp_dir("nan-normals");
+    let p = dir.join("nan.ply");
     let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
 property float nx\nproperty float ny\nproperty float nz\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\
 0 0 0 nan 0 1\n1 0 0 inf 0 0\n0 1 0 0 0 1\n3 0 1 2\n";
@@ -546,22 +528,22 @@ fn models_info_json() -> String {
 
 #[test]
 fn bop_scene_mutants_never_panic() {
-    let dir = TempDir::new("bopscene");
+    let dir = temp_dir("bopscene");
     let files = [
         ("scene_camera.json", scene_camera_json()),
         ("scene_gt.json", scene_gt_json()),
         ("scene_gt_info.json", scene_gt_info_json()),
     ];
     for (name, text) in &files {
-        std::fs::write(dir.0.join(name), text).expect("write fixture");
+        std::fs::write(dir.join(name), text).expect("write fixture");
     }
-    let ok = BopScene::read(&dir.0, 2).expect("fixture scene reads");
+    let ok = BopScene::read(&dir, 2).expect("fixture scene reads");
     assert_eq!(ok.im_ids(), vec![0, 3]);
     for (k, (name, text)) in files.iter().enumerate() {
-        let path = dir.0.join(name);
+        let path = dir.join(name);
         fuzz_bounded(name, text.as_bytes(), 10 + k as u64, 700, true, |m| {
             std::fs::write(&path, m).expect("write mutant");
-            if let Ok(scene) = BopScene::read(&dir.0, 2) {
+            if let Ok(scene) = BopScene::read(&dir, 2) {
                 for (&im, list) in &scene.gt {
                     for g in 0..list.len() {
                         let pose = scene.pose(im, g).expect("listed instance has a pose");
@@ -581,8 +563,8 @@ fn bop_scene_mutants_never_panic() {
 
 #[test]
 fn models_info_mutants_never_panic() {
-    let dir = TempDir::new("modelsinfo");
-    let path = dir.0.join("models_info.json");
+    let dir = temp_dir("modelsinfo");
+    let path = dir.join("models_info.json");
     let text = models_info_json();
     std::fs::write(&path, &text).expect("write fixture");
     let ok = read_models_info(&path).expect("fixture reads");
@@ -621,8 +603,8 @@ cam_t_m2c: [-105.3577, -117.5229, 1014.8497]\n  obj_bb: [244, 150, 44, 58]\n  ob
 
 #[test]
 fn gt_yml_mutants_never_panic() {
-    let dir = TempDir::new("gtyml");
-    let p = dir.0.join("gt.yml");
+    let dir = temp_dir("gtyml");
+    let p = dir.join("gt.yml");
     std::fs::write(&p, gt_yml_fixture()).expect("write fixture");
     let ok = read_gt_yml(&p).expect("fixture reads");
     assert_eq!(ok.len(), 2);
@@ -648,8 +630,8 @@ fn gt_yml_alias_expansion_is_bounded() {
         let refs = vec![format!("*a{}", k - 1); 9].join(", ");
         y.push_str(&format!("a{k}: &a{k} [{refs}]\n"));
     }
-    let dir = TempDir::new("gtyml-bomb");
-    let p = dir.0.join("gt.yml");
+    let dir = temp_dir("gtyml-bomb");
+    let p = dir.join("gt.yml");
     std::fs::write(&p, &y).expect("write bomb");
     let t = std::time::Instant::now();
     let r = read_gt_yml(&p);
@@ -665,8 +647,8 @@ fn gt_yml_alias_expansion_is_bounded() {
 /// `read_gt_yml` and return `DataError::Field` naming the frame and entry.
 #[test]
 fn gt_yml_non_finite_values_are_rejected() {
-    let dir = TempDir::new("gtyml-nan");
-    let p = dir.0.join("gt.yml");
+    let dir = temp_dir("gtyml-nan");
+    let p = dir.join("gt.yml");
     for bad in ["[.nan, 0, 1000]", "[0, .inf, 1000]", "[0, 0, -.inf]"] {
         let y = format!("0:\n- cam_R_m2c: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n  cam_t_m2c: {bad}\n  obj_bb: [0, 0, 1, 1]\n  obj_id: 1\n");
         std::fs::write(&p, y).expect("write");
@@ -683,8 +665,8 @@ fn gt_yml_non_finite_values_are_rejected() {
 
 #[test]
 fn meta_mat_fixture_reads() {
-    let dir = TempDir::new("meta-ok");
-    let p = dir.0.join("x-meta.mat");
+    let dir = temp_dir("meta-ok");
+    let p = dir.join("x-meta.mat");
     std::fs::write(&p, meta_fixture()).expect("write fixture");
     let m = read_meta(&p).expect("fixture reads");
     assert_eq!(m.cls_indexes, vec![1, 13]);
@@ -700,8 +682,8 @@ fn meta_mat_fixture_reads() {
 // builds with debug assertions; it now runs in every profile.
 #[test]
 fn meta_mat_mutants_never_panic() {
-    let dir = TempDir::new("meta-fuzz");
-    let p = dir.0.join("x-meta.mat");
+    let dir = temp_dir("meta-fuzz");
+    let p = dir.join("x-meta.mat");
     fuzz_bounded("meta.mat", &meta_fixture(), 30, 3000, false, |m| {
         std::fs::write(&p, m).expect("write mutant");
         if let Ok(meta) = read_meta(&p) {
@@ -721,8 +703,8 @@ fn meta_mat_mutants_never_panic() {
 /// 0); this test keeps it fixed.
 #[test]
 fn depth_scale_overflowing_f32_never_gives_nan_depth() {
-    let dir = TempDir::new("depth-scale");
-    let p = dir.0.join("d.png");
+    let dir = temp_dir("depth-scale");
+    let p = dir.join("d.png");
     write_depth_png(&p, &[0.0, 1000.0, 0.0, 2000.0], 2, 2, 1.0).expect("write depth");
     let (d, _, _) = load_depth_mm(&p, 1e39).expect("loads");
     assert!(d.iter().all(|v| !v.is_nan()), "depth with NaN: {d:?}");
@@ -744,8 +726,8 @@ fn depth_scale_overflowing_f32_never_gives_nan_depth() {
 /// `[profile.dev.package.matfile] overflow-checks = false` in the root Cargo.toml.
 #[test]
 fn meta_mat_dimension_product_overflow_is_an_error() {
-    let dir = TempDir::new("meta-overflow");
-    let p = dir.0.join("x-meta.mat");
+    let dir = temp_dir("meta-overflow");
+    let p = dir.join("x-meta.mat");
     let mut f = mat_header();
     f.extend(mat_double("poses", &[65536, 65536, 1], &[0.0; 12]));
     f.extend(mat_double("cls_indexes", &[1, 1], &[1.0]));
@@ -826,8 +808,8 @@ property float z\nend_header\n0 0 0 0 0 1\n1 1 1\n";
 
 #[test]
 fn depth_png_mutants_never_panic() {
-    let dir = TempDir::new("png");
-    let src = dir.0.join("src.png");
+    let dir = temp_dir("png");
+    let src = dir.join("src.png");
     let (w, h) = (16u32, 12u32);
     let depth: Vec<f32> = (0..w * h)
         .map(|i| if i % 7 == 0 { 0.0 } else { 500.0 + i as f32 })
@@ -837,7 +819,7 @@ fn depth_png_mutants_never_panic() {
     let (back, bw, bh) = load_depth_mm(&src, 1.0).expect("fixture loads");
     assert_eq!((bw, bh), (w, h));
     assert!(back.iter().zip(&depth).all(|(a, b)| (a - b).abs() < 0.5));
-    let p = dir.0.join("mutant.png");
+    let p = dir.join("mutant.png");
     fuzz_bounded("depth png", &png, 40, 2500, false, |m| {
         std::fs::write(&p, m).expect("write mutant");
         if let Ok((d, w, h)) = load_depth_mm(&p, 1.0) {
@@ -901,8 +883,8 @@ fn png_header_claiming_a_huge_image_is_an_error() {
         ],
     );
     chunk(&mut png, b"IEND", &[]);
-    let dir = TempDir::new("huge-png");
-    let p = dir.0.join("huge.png");
+    let dir = temp_dir("huge-png");
+    let p = dir.join("huge.png");
     std::fs::write(&p, &png).expect("write");
     let t = std::time::Instant::now();
     assert!(load_depth_mm(&p, 1.0).is_err());

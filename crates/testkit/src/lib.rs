@@ -7,6 +7,8 @@
 //!   [`bipose_geom::rotation::random_rotation`], re-exported as [`random_rotation`]).
 //! - Synthetic clouds with exact outward normals: [`sphere_surface`], [`box_surface`],
 //!   [`ellipsoid_surface`].
+//! - [`ScratchDir`]: a fresh temporary folder removed with everything in it when dropped
+//!   (kept with `BIPOSE_KEEP_SCRATCH=1`, to look at a failing test's files).
 //! - [`shared_data`]: the `../shared/data` locator of the data-dependent tests. A missing
 //!   folder skips the test (`None`, with `skipping: <path> not found` on stderr), unless
 //!   `BIPOSE_REQUIRE_DATA=1` is set, where it panics with the missing path;
@@ -307,5 +309,59 @@ mod tests {
             .expect_err("required data must panic");
         let msg = err.downcast_ref::<String>().cloned().unwrap_or_default();
         assert!(msg.contains("no-such-file-for-bipose-tests.json"), "{msg}");
+    }
+}
+
+/// A fresh, empty folder under the temp dir, `bipose-<tag>-<pid>-<n>-<nanos>`, removed with
+/// its contents when dropped (unless `BIPOSE_KEEP_SCRATCH` is set). Derefs to its [`Path`].
+#[derive(Debug)]
+pub struct ScratchDir {
+    path: PathBuf,
+}
+
+impl ScratchDir {
+    /// Creates the folder.
+    ///
+    /// # Panics
+    /// When the folder cannot be created (a test helper).
+    pub fn new(tag: &str) -> Self {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static N: AtomicU64 = AtomicU64::new(0);
+        let k = N.fetch_add(1, Ordering::Relaxed);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let path =
+            std::env::temp_dir().join(format!("bipose-{tag}-{}-{k}-{nanos}", std::process::id()));
+        if let Err(e) = std::fs::create_dir_all(&path) {
+            panic!("cannot create the scratch folder {}: {e}", path.display());
+        }
+        Self { path }
+    }
+
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl std::ops::Deref for ScratchDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<Path> for ScratchDir {
+    fn as_ref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        if std::env::var_os("BIPOSE_KEEP_SCRATCH").is_none() {
+            let _ = std::fs::remove_dir_all(&self.path);
+        }
     }
 }

@@ -947,7 +947,10 @@ mod tests {
                 assert!(got.0 == host.0 && got.1 == host.1, "{kern:?} {bl:?}");
             }
             let b0 = blocking(kern).unwrap();
-            assert!(b0.nc.is_multiple_of(16) && b0.mc > 0 && b0.kc == 256, "{b0:?}");
+            assert!(
+                b0.nc.is_multiple_of(16) && b0.mc > 0 && b0.kc == 256,
+                "{b0:?}"
+            );
         }
         assert_eq!(blocking(Kernel::Fallback), None);
     }
