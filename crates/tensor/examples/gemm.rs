@@ -219,6 +219,42 @@ fn main() {
     println!("gflops={:.1}", flops / med[0] / 1e9);
 }
 
+/// The row-major operand stores of an `m × k × n` product; A is stored `[k, m]` when `ta` (the
+/// product uses its transposed view), B `[n, k]` when `tb`.
+fn shape_operands(m: usize, k: usize, n: usize, ta: bool, tb: bool) -> (Array2<f32>, Array2<f32>) {
+    (
+        if ta { filled(k, m, 1) } else { filled(m, k, 1) },
+        if tb { filled(n, k, 2) } else { filled(k, n, 2) },
+    )
+}
+
+/// The store itself or its transposed view.
+fn view_of(store: &Array2<f32>, transposed: bool) -> ArrayView2<'_, f32> {
+    if transposed {
+        store.t()
+    } else {
+        store.view()
+    }
+}
+
+/// Seconds per product of `reps` products `C = A·B` with `kern` on `pool`.
+fn time_gemm(
+    pool: &rayon::ThreadPool,
+    kern: Kernel,
+    a: ArrayView2<f32>,
+    b: ArrayView2<f32>,
+    c: &mut Array2<f32>,
+    reps: usize,
+) -> f64 {
+    pool.install(|| {
+        let t = Instant::now();
+        for _ in 0..reps {
+            gemm_with(kern, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
+        }
+        t.elapsed().as_secs_f64() / reps as f64
+    })
+}
+
 /// `NC,MC/NC,MC/…` as pairs.
 fn parse_blockings(v: &str) -> Vec<(usize, usize)> {
     v.split('/')
@@ -263,20 +299,10 @@ fn compare_blockings(
     println!("|---|---|{}---:|", "---:|".repeat(names.len()));
     let mut total = vec![0.0; blockings.len()];
     for (m, k, n, ta, tb) in NETWORK_SHAPES {
-        let a_store = if ta { filled(k, m, 1) } else { filled(m, k, 1) };
-        let b_store = if tb { filled(n, k, 2) } else { filled(k, n, 2) };
-        let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
-        let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
+        let (a_store, b_store) = shape_operands(m, k, n, ta, tb);
+        let (a, b) = (view_of(&a_store, ta), view_of(&b_store, tb));
         let mut outs: Vec<Array2<f32>> = vec![Array2::<f32>::zeros((m, n)); blockings.len()];
-        let run = |reps: usize, c: &mut Array2<f32>| -> f64 {
-            pool.install(|| {
-                let t = Instant::now();
-                for _ in 0..reps {
-                    gemm_with(kern, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
-                }
-                t.elapsed().as_secs_f64() / reps as f64
-            })
-        };
+        let run = |reps: usize, c: &mut Array2<f32>| time_gemm(pool, kern, a, b, c, reps);
         set_blocking(Some(blockings[0]));
         run(1, &mut outs[0]);
         let reps = ((0.03 / run(1, &mut outs[0]).max(1e-7)).ceil() as usize).max(1);
@@ -377,20 +403,10 @@ fn network_shapes(pool: &rayon::ThreadPool, kern: Kernel, threads: usize, sample
     println!("|---|---|---:|---:|---:|");
     let mut rows = Vec::new();
     for (m, k, n, ta, tb) in NETWORK_SHAPES {
-        let a_store = if ta { filled(k, m, 1) } else { filled(m, k, 1) };
-        let b_store = if tb { filled(n, k, 2) } else { filled(k, n, 2) };
-        let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
-        let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
+        let (a_store, b_store) = shape_operands(m, k, n, ta, tb);
+        let (a, b) = (view_of(&a_store, ta), view_of(&b_store, tb));
         let mut c = Array2::<f32>::zeros((m, n));
-        let run = |reps: usize, c: &mut Array2<f32>| -> f64 {
-            pool.install(|| {
-                let t = Instant::now();
-                for _ in 0..reps {
-                    gemm_with(kern, 1.0, a, b, 0.0, c.view_mut(), Epilogue::default());
-                }
-                t.elapsed().as_secs_f64() / reps as f64
-            })
-        };
+        let run = |reps: usize, c: &mut Array2<f32>| time_gemm(pool, kern, a, b, c, reps);
         run(1, &mut c);
         let reps = ((0.03 / run(1, &mut c).max(1e-7)).ceil() as usize).max(1);
         let t = median((0..samples).map(|_| run(reps, &mut c)).collect());
