@@ -315,7 +315,7 @@ fn compare_blockings(
         }
         set_blocking(None);
         assert!(
-            outs.iter().all(|o| o == &outs[0]),
+            outs.iter().all(|o| *o == outs[0]),
             "blockings gave different products for {m}×{k}×{n}"
         );
         let med: Vec<f64> = times.into_iter().map(median).collect();
