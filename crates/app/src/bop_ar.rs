@@ -169,7 +169,7 @@ mod tests {
     /// errors, a pose 30 mm behind it fails the tight thresholds.
     #[test]
     fn gt_scores_one_and_a_shift_along_the_axis_less() {
-        let dir = std::env::temp_dir().join(format!("bipose-bop-ar-{}", std::process::id()));
+        let dir = bipose_testkit::ScratchDir::new("bop-ar");
         let depth_dir = dir.join("test/000001/depth");
         std::fs::create_dir_all(&depth_dir).expect("dir");
         let cam = camera();
@@ -263,6 +263,5 @@ mod tests {
         let out = score(&data, &[est(gt)], &p, true).expect("ok");
         let why = out.vsd_skipped.as_deref().expect("skipped");
         assert!(why.contains("objects [1] have no triangles"), "{why}");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -814,8 +814,7 @@ mod tests {
 
     #[test]
     fn camera_errors_name_the_file_the_layout_and_the_file_given_instead() {
-        let d = std::env::temp_dir().join(format!("bipose-infer-camera-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
+        let d = bipose_testkit::ScratchDir::new("infer-camera");
         let err = |name: &str, bytes: &[u8]| {
             let p = d.join(name);
             std::fs::write(&p, bytes).unwrap();
@@ -853,7 +852,6 @@ mod tests {
         )
         .unwrap();
         assert_eq!(read_camera_json(&good).unwrap().width, 5);
-        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]

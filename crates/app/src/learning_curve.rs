@@ -185,8 +185,7 @@ mod tests {
 
     #[test]
     fn the_picture_is_a_png_of_the_right_size_with_ink() {
-        let dir = std::env::temp_dir().join(format!("bipose-lc-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = bipose_testkit::ScratchDir::new("lc");
         let p = dir.join(LEARNING_CURVE_FILE);
         write(
             &p,
@@ -203,6 +202,5 @@ mod tests {
             .count();
         assert!(dark > 1000, "axes, text and the fused line: {dark}");
         assert!(red > 50, "the regression line: {red}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -371,13 +371,11 @@ mod tests {
         out.vsd_skipped = None;
         let img = draw_recall(&out).expect("draws");
         assert!(not_white(&img) != skipped);
-        let dir = std::env::temp_dir().join(format!("bipose-recall-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
+        let dir = bipose_testkit::ScratchDir::new("recall");
         let p = dir.join("bop_recall.png");
         save_recall_png(&p, &out).expect("saved");
         let back = image::open(&p).expect("png").to_rgb8();
         assert_eq!(back.dimensions(), (WIDTH, HEIGHT));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -51,8 +51,7 @@ mod tests {
 
     #[test]
     fn writes_replaces_and_leaves_no_temporary_file() {
-        let dir = std::env::temp_dir().join(format!("bipose-geom-io-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = bipose_testkit::ScratchDir::new("geom-io");
         let p = dir.join("a.json");
         write_atomic(&p, b"one").unwrap();
         write_atomic(&p, b"two").unwrap();
@@ -62,13 +61,11 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names.len(), 1, "{names:?}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn a_failed_write_leaves_the_destination_and_no_temporary_file() {
-        let dir = std::env::temp_dir().join(format!("bipose-geom-io-f-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = bipose_testkit::ScratchDir::new("geom-io-f");
         // The destination is a non-empty folder: the rename fails.
         let p = dir.join("taken");
         std::fs::create_dir_all(p.join("x")).unwrap();
@@ -80,6 +77,5 @@ mod tests {
             .collect();
         assert_eq!(names.len(), 1, "{names:?}");
         assert!(write_atomic(Path::new("/"), b"x").is_err());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -325,8 +325,7 @@ mod tests {
     fn round_trip_through_a_file() {
         let mut rng = ChaCha8Rng::seed_from_u64(71);
         let rows = random_rows(&mut rng, 200);
-        let dir = std::env::temp_dir().join(format!("bipose-metrics-csv-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("temp dir");
+        let dir = bipose_testkit::ScratchDir::new("metrics-csv");
         let path = dir.join("est_lmo-test.csv");
         write_bop_csv(&path, &rows).expect("write");
         let text = std::fs::read_to_string(&path).expect("read back");
@@ -343,7 +342,6 @@ mod tests {
             assert!((a.pose.cam_r_model - b.pose.cam_r_model).abs().max() < 1e-15);
             assert!((a.pose.cam_t_model - b.pose.cam_t_model).norm() < 1e-12);
         }
-        std::fs::remove_dir_all(&dir).expect("cleanup");
     }
 
     #[test]

@@ -303,13 +303,11 @@ mod tests {
         assert_eq!(t.rows[0].add_mean_m, None);
         let back = Table::from_json(&t.to_json().expect("serialise")).expect("parse");
         assert_eq!(back, t);
-        let dir = std::env::temp_dir().join(format!("bipose-metrics-table-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
+        let dir = bipose_testkit::ScratchDir::new("metrics-table");
         let p = dir.join("scores.json");
         t.write_json(&p).expect("write");
         let text = std::fs::read_to_string(&p).expect("read");
         assert_eq!(Table::from_json(&text).expect("parse"), t);
-        std::fs::remove_dir_all(&dir).expect("cleanup");
     }
 
     #[test]

@@ -13,14 +13,9 @@ use bipose_synth::masks::{compute_masks, compute_masks_with, MaskParams};
 use bipose_synth::raster::PixelCentre;
 use bipose_synth::{generate_dataset, SynthReport};
 
-fn temp_dir(tag: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos())
-        .unwrap_or(0);
-    let p = std::env::temp_dir().join(format!("bipose-synth-{tag}-{}-{nanos}", std::process::id()));
-    std::fs::create_dir_all(&p).expect("create temp dir");
-    p
+/// A fresh scratch folder, removed when dropped.
+fn temp_dir(tag: &str) -> bipose_testkit::ScratchDir {
+    bipose_testkit::ScratchDir::new(&format!("synth-{tag}"))
 }
 
 fn small_cfg(out: &Path) -> SynthConfig {

@@ -130,8 +130,7 @@ fn a_tilted_quad_renders_its_texture_blocks_perspective_correctly() {
 
 #[test]
 fn an_obj_with_mtl_and_png_loads_textured_and_bad_textures_name_the_file() {
-    let dir = std::env::temp_dir().join(format!("bipose-obj-tex-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = bipose_testkit::ScratchDir::new("obj-tex");
     let obj = "mtllib m.mtl\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nusemtl mat\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
     std::fs::write(dir.join("q.obj"), obj).expect("obj");
     std::fs::write(dir.join("m.mtl"), "newmtl mat\nmap_Kd tex.png\n").expect("mtl");
@@ -176,7 +175,6 @@ fn an_obj_with_mtl_and_png_loads_textured_and_bad_textures_name_the_file() {
         bipose_data::mesh::obj::read_obj_report(&dir.join("p.obj")).expect("plain obj");
     assert!(!mesh.is_textured());
     assert_eq!(why, Some(bipose_data::mesh::obj::Untextured::NoTexcoords));
-    std::fs::remove_dir_all(&dir).expect("cleanup");
 }
 
 /// BOP's `models_info.json` diameters of ycbv (mm), objects 1–21.

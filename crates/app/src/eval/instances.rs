@@ -230,7 +230,7 @@ mod tests {
     /// bop_toolkit's target selection: of repeated instances, the `inst_count` most visible.
     #[test]
     fn targets_take_the_most_visible_repeated_instances() {
-        let root = std::env::temp_dir().join(format!("bipose-targets-{}", std::process::id()));
+        let root = bipose_testkit::ScratchDir::new("targets");
         let scene = root.join("test/000001");
         std::fs::create_dir_all(&scene).unwrap();
         std::fs::create_dir_all(root.join("models")).unwrap();
@@ -283,6 +283,5 @@ mod tests {
         assert_eq!(picked, vec![(0, 1), (0, 3), (1, 0)]);
         let (all, used) = gt_instances(&ds, "test", true).unwrap();
         assert!(!used && all.len() == 5);
-        std::fs::remove_dir_all(&root).ok();
     }
 }
