@@ -263,6 +263,7 @@ pub fn run(opts: &DemoOptions, progress: &mut dyn FnMut(&DemoEvent)) -> AppResul
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::dataset::{DatasetConfig, Source};

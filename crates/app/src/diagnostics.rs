@@ -212,8 +212,8 @@ pub fn sample_diagnostics(
     let all = &model.eval_points;
     let mut out = SampleDiagnostics::default();
     let on = [cfg.pose.use_regression, cfg.pose.use_s2m, cfg.pose.use_m2s];
-    for b in 0..3 {
-        if on[b] {
+    for (b, &on_b) in on.iter().enumerate() {
+        if on_b {
             out.hit[b] = Some(inf.branch_poses[b].is_some_and(|p| ad(&p, all) < thr));
             if !model.symmetric {
                 out.rot_err_deg[b] = inf.branch_poses[b]

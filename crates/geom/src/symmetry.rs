@@ -258,6 +258,7 @@ impl Symmetries {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use std::f64::consts::{FRAC_PI_2, PI};

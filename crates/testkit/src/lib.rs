@@ -303,7 +303,10 @@ mod tests {
     fn a_list_with_one_missing_path_skips_or_panics_naming_it() {
         let here = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
         let missing = shared_data_root().join("no-such-file-for-bipose-tests.json");
-        assert_eq!(all_found_or_skip(&[here.clone()], true), Some(()));
+        assert_eq!(
+            all_found_or_skip(std::slice::from_ref(&here), true),
+            Some(())
+        );
         assert!(all_found_or_skip(&[here.clone(), missing.clone()], false).is_none());
         let err = std::panic::catch_unwind(|| all_found_or_skip(&[here, missing], true))
             .expect_err("required data must panic");

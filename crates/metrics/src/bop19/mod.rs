@@ -175,6 +175,38 @@ fn pairwise_sum(a: &[f64]) -> f64 {
     }
 }
 
+/// `min_s max_i d²(s, i)`: the smallest, over the symmetries, of the largest squared distance
+/// over the points (the core of MSSD and MSPD). A symmetry's scan stops as soon as its maximum
+/// reaches the best so far, and a symmetry with a NaN distance is skipped; ∞ when none is
+/// complete.
+pub(crate) fn min_over_symmetries_of_max_sq<I, F>(symmetries: &[SymmetryMm], mut d2_of: F) -> f64
+where
+    F: FnMut(&SymmetryMm) -> I,
+    I: Iterator<Item = f64>,
+{
+    let mut best2 = f64::INFINITY;
+    for s in symmetries {
+        let mut worst2: f64 = 0.0;
+        let mut complete = true;
+        for d2 in d2_of(s) {
+            if d2 > worst2 {
+                worst2 = d2;
+                if worst2 >= best2 {
+                    complete = false;
+                    break;
+                }
+            } else if d2.is_nan() {
+                complete = false;
+                break;
+            }
+        }
+        if complete && worst2 < best2 {
+            best2 = worst2;
+        }
+    }
+    best2
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -290,36 +322,4 @@ mod tests {
         assert_eq!(t[0], SymmetryMm::identity());
         assert!((t[1].t_mm - Vector3::new(2.0, 4.0, 0.0)).norm() < 1e-12);
     }
-}
-
-/// `min_s max_i d²(s, i)`: the smallest, over the symmetries, of the largest squared distance
-/// over the points (the core of MSSD and MSPD). A symmetry's scan stops as soon as its maximum
-/// reaches the best so far, and a symmetry with a NaN distance is skipped; ∞ when none is
-/// complete.
-pub(crate) fn min_over_symmetries_of_max_sq<I, F>(symmetries: &[SymmetryMm], mut d2_of: F) -> f64
-where
-    F: FnMut(&SymmetryMm) -> I,
-    I: Iterator<Item = f64>,
-{
-    let mut best2 = f64::INFINITY;
-    for s in symmetries {
-        let mut worst2: f64 = 0.0;
-        let mut complete = true;
-        for d2 in d2_of(s) {
-            if d2 > worst2 {
-                worst2 = d2;
-                if worst2 >= best2 {
-                    complete = false;
-                    break;
-                }
-            } else if d2.is_nan() {
-                complete = false;
-                break;
-            }
-        }
-        if complete && worst2 < best2 {
-            best2 = worst2;
-        }
-    }
-    best2
 }

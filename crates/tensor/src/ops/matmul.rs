@@ -466,6 +466,7 @@ fn relu_mask(g: &Array, y: &Array) -> Array {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use crate::{Array, Graph};
     use ndarray::IxDyn;

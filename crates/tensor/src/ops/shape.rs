@@ -354,6 +354,7 @@ pub fn concat<'g>(xs: &[Var<'g>], axis: usize) -> Result<Var<'g>> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod gather_columns_t_tests {
     use crate::{concat, Array, Graph};
     use ndarray::IxDyn;
