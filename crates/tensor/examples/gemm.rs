@@ -117,10 +117,8 @@ fn main() {
         network_shapes(&pool, ours, threads, samples);
         return;
     }
-    let a_store = if ta { filled(k, m, 1) } else { filled(m, k, 1) };
-    let b_store = if tb { filled(n, k, 2) } else { filled(k, n, 2) };
-    let a: ArrayView2<f32> = if ta { a_store.t() } else { a_store.view() };
-    let b: ArrayView2<f32> = if tb { b_store.t() } else { b_store.view() };
+    let (a_store, b_store) = shape_operands(m, k, n, ta, tb);
+    let (a, b) = (view_of(&a_store, ta), view_of(&b_store, tb));
     let mut c = Array2::<f32>::zeros((m, n));
     let flops = 2.0 * (m as f64) * (k as f64) * (n as f64);
     let paths = [
@@ -149,11 +147,7 @@ fn main() {
     // Warm-up and repetition count per path (≥ 50 ms per sample).
     let reps: Vec<usize> = paths
         .iter()
-        .map(|(kern, _)| {
-            run(*kern, 1, &mut c);
-            let one = run(*kern, 1, &mut c).0.max(1e-7);
-            ((0.05 / one).ceil() as usize).max(1)
-        })
+        .map(|(kern, _)| reps_for(0.05, |r| run(*kern, r, &mut c).0))
         .collect();
     let mut times = vec![Vec::new(); paths.len()];
     let mut cpu = vec![Vec::new(); paths.len()];
@@ -237,6 +231,13 @@ fn view_of(store: &Array2<f32>, transposed: bool) -> ArrayView2<'_, f32> {
     }
 }
 
+/// Repetitions for a sample of at least `seconds`, from `run(reps)` (seconds per product): one
+/// warm-up call, then one timed call.
+fn reps_for(seconds: f64, mut run: impl FnMut(usize) -> f64) -> usize {
+    run(1);
+    ((seconds / run(1).max(1e-7)).ceil() as usize).max(1)
+}
+
 /// Seconds per product of `reps` products `C = A·B` with `kern` on `pool`.
 fn time_gemm(
     pool: &rayon::ThreadPool,
@@ -304,8 +305,7 @@ fn compare_blockings(
         let mut outs: Vec<Array2<f32>> = vec![Array2::<f32>::zeros((m, n)); blockings.len()];
         let run = |reps: usize, c: &mut Array2<f32>| time_gemm(pool, kern, a, b, c, reps);
         set_blocking(Some(blockings[0]));
-        run(1, &mut outs[0]);
-        let reps = ((0.03 / run(1, &mut outs[0]).max(1e-7)).ceil() as usize).max(1);
+        let reps = reps_for(0.03, |r| run(r, &mut outs[0]));
         let mut times = vec![Vec::new(); blockings.len()];
         for _ in 0..samples {
             for (i, &bl) in blockings.iter().enumerate() {
@@ -407,8 +407,7 @@ fn network_shapes(pool: &rayon::ThreadPool, kern: Kernel, threads: usize, sample
         let (a, b) = (view_of(&a_store, ta), view_of(&b_store, tb));
         let mut c = Array2::<f32>::zeros((m, n));
         let run = |reps: usize, c: &mut Array2<f32>| time_gemm(pool, kern, a, b, c, reps);
-        run(1, &mut c);
-        let reps = ((0.03 / run(1, &mut c).max(1e-7)).ceil() as usize).max(1);
+        let reps = reps_for(0.03, |r| run(r, &mut c));
         let t = median((0..samples).map(|_| run(reps, &mut c)).collect());
         rows.push((m, k, n, ta, tb, t, 2.0 * (m * k * n) as f64 / t / 1e9));
     }

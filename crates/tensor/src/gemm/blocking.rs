@@ -134,45 +134,41 @@ const NC_PANELS: (usize, usize) = (4, 128);
 const MC_ROWS: (usize, usize) = (96, 768);
 
 impl Blocking {
-    /// The block sizes for a kernel with micro-tile `mr × nr` and depth block `kc` on a host
-    /// with `caches` (module doc); `fixed` when `caches` is `None`.
-    pub fn for_caches(
-        mr: usize,
-        nr: usize,
-        kc: usize,
-        caches: Option<&CacheSizes>,
-        fixed: Self,
-    ) -> Self {
+    /// The block sizes for a kernel with micro-tile `mr × nr` on a host with `caches` (module
+    /// doc), keeping `fixed.kc`; `fixed` when `caches` is `None`.
+    pub fn for_caches(mr: usize, nr: usize, caches: Option<&CacheSizes>, fixed: Self) -> Self {
         let Some(c) = caches else {
             return fixed;
         };
         let floats = |bytes: usize| bytes / std::mem::size_of::<f32>();
-        let nc_panels = (floats(c.l2 / 2) / kc / nr).clamp(NC_PANELS.0, NC_PANELS.1);
+        let nc_panels = (floats(c.l2 / 2) / fixed.kc / nr).clamp(NC_PANELS.0, NC_PANELS.1);
         let mc = if c.l3_share == 0 {
             fixed.mc
         } else {
-            (floats(c.l3_share / 2) / kc).clamp(MC_ROWS.0, MC_ROWS.1)
+            (floats(c.l3_share / 2) / fixed.kc).clamp(MC_ROWS.0, MC_ROWS.1)
         };
+        fixed.with_sizes(nc_panels * nr, mc, mr, nr)
+    }
+
+    /// `self` with column block `nc` and row block `mc` rounded down to whole `nr`-wide and
+    /// `mr`-high panels (at least one each).
+    pub fn with_sizes(self, nc: usize, mc: usize, mr: usize, nr: usize) -> Self {
         Self {
-            kc,
-            nc: nc_panels * nr,
+            kc: self.kc,
+            nc: (nc / nr).max(1) * nr,
             mc: (mc / mr).max(1) * mr,
         }
     }
 
-    /// `self` with `NC,MC` from an override string (`"512,768"`), rounded down to whole panels
-    /// (at least one); `None` when it does not parse.
+    /// `self` with `NC,MC` from an override string (`"512,768"`), rounded as
+    /// [`Blocking::with_sizes`] rounds; `None` when it does not parse.
     pub fn with_override(self, s: &str, mr: usize, nr: usize) -> Option<Self> {
         let (nc, mc) = s.split_once(',')?;
         let (nc, mc) = (
             nc.trim().parse::<usize>().ok()?,
             mc.trim().parse::<usize>().ok()?,
         );
-        Some(Self {
-            kc: self.kc,
-            nc: (nc / nr).max(1) * nr,
-            mc: (mc / mr).max(1) * mr,
-        })
+        Some(self.with_sizes(nc, mc, mr, nr))
     }
 }
 
@@ -243,7 +239,7 @@ mod tests {
                 l2,
                 l3_share,
             };
-            Blocking::for_caches(12, 32, 256, Some(&c), fixed)
+            Blocking::for_caches(12, 32, Some(&c), fixed)
         };
         // Zen 5 (1 MiB L2, 16 MiB L3 share): a 512 KiB B block, the largest A block.
         assert_eq!(
@@ -274,7 +270,7 @@ mod tests {
                 mc: 768
             }
         );
-        assert_eq!(Blocking::for_caches(12, 32, 256, None, fixed), fixed);
+        assert_eq!(Blocking::for_caches(12, 32, None, fixed), fixed);
         // Overrides round to whole panels.
         assert_eq!(
             fixed.with_override("100,50", 12, 32),

@@ -18,7 +18,7 @@ impl Micro for Avx2 {
     const MR: usize = MR;
     const NR: usize = NR;
     const KC: usize = 256;
-    const KERNEL: super::Kernel = super::Kernel::Avx2;
+    const SLOT: usize = 1;
     const NC: usize = 256;
 
     #[inline(always)]

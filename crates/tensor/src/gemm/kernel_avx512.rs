@@ -26,7 +26,7 @@ impl Micro for Avx512 {
     const MR: usize = MR;
     const NR: usize = NR;
     const KC: usize = 256;
-    const KERNEL: super::Kernel = super::Kernel::Avx512;
+    const SLOT: usize = 0;
     const NC: usize = 512;
 
     #[inline(always)]

@@ -483,8 +483,8 @@ pub(crate) trait Micro {
     const KC: usize;
     /// Column block (a multiple of `NR`) where the host's caches cannot be read.
     const NC: usize;
-    /// The kernel this is.
-    const KERNEL: Kernel;
+    /// Index of this kernel's host blocking in the per-process table of [`blocking_of`].
+    const SLOT: usize;
     /// Computes one tile over a packed depth block `kc` and stores it with its epilogue.
     ///
     /// # Safety
@@ -687,7 +687,7 @@ fn blocking_for<K: Micro>() -> Blocking {
         nc: K::NC,
         mc: MC_PANELS_ROWS,
     };
-    let b = Blocking::for_caches(K::MR, K::NR, K::KC, host_caches().as_ref(), fixed);
+    let b = Blocking::for_caches(K::MR, K::NR, host_caches().as_ref(), fixed);
     match std::env::var("BIPOSE_GEMM_BLOCKING") {
         Ok(s) => b.with_override(&s, K::MR, K::NR).unwrap_or(b),
         Err(_) => b,
@@ -708,40 +708,28 @@ pub fn set_blocking(nc_mc: Option<(usize, usize)>) {
     FORCED_MC.store(mc, Ordering::Relaxed);
 }
 
+/// The block sizes of micro-kernel `K` now: its host blocking (decided once per process by
+/// [`blocking_for`]), or that of [`set_blocking`] rounded to `K`'s panels.
+fn blocking_of<K: Micro>() -> Blocking {
+    static BLOCKS: [OnceLock<Blocking>; 2] = [OnceLock::new(), OnceLock::new()];
+    let b = *BLOCKS[K::SLOT].get_or_init(blocking_for::<K>);
+    match FORCED_NC.load(Ordering::Relaxed) {
+        0 => b,
+        nc => b.with_sizes(nc, FORCED_MC.load(Ordering::Relaxed), K::MR, K::NR),
+    }
+}
+
 /// The block sizes the packed driver uses for `kernel` now: decided once per process from the
 /// host's caches ([`Blocking::for_caches`]; `BIPOSE_GEMM_BLOCKING=NC,MC` overrides them), or
 /// those of [`set_blocking`]; `None` for the fallback path, which has its own.
 pub fn blocking(kernel: Kernel) -> Option<Blocking> {
-    static BLOCKS: [OnceLock<Blocking>; 2] = [OnceLock::new(), OnceLock::new()];
-    let (b, mr, nr) = match kernel.clamped() {
+    match kernel.clamped() {
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx512 => {
-            use kernel_avx512::Avx512 as K;
-            (*BLOCKS[0].get_or_init(blocking_for::<K>), K::MR, K::NR)
-        }
+        Kernel::Avx512 => Some(blocking_of::<kernel_avx512::Avx512>()),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 => {
-            use kernel_avx2::Avx2 as K;
-            (*BLOCKS[1].get_or_init(blocking_for::<K>), K::MR, K::NR)
-        }
-        _ => {
-            let _ = &BLOCKS;
-            return None;
-        }
-    };
-    let (nc, mc) = (
-        FORCED_NC.load(Ordering::Relaxed),
-        FORCED_MC.load(Ordering::Relaxed),
-    );
-    Some(if nc == 0 {
-        b
-    } else {
-        Blocking {
-            kc: b.kc,
-            nc: (nc / nr).max(1) * nr,
-            mc: (mc / mr).max(1) * mr,
-        }
-    })
+        Kernel::Avx2 => Some(blocking_of::<kernel_avx2::Avx2>()),
+        _ => None,
+    }
 }
 
 /// The serial packed driver (see the module doc for the loop nest): A is packed once per
@@ -775,11 +763,7 @@ unsafe fn drive<K: Micro>(
         unsafe { drive_split::<K>(m, n, k, alpha, a, b, beta, c, epi, threads) };
         return;
     }
-    let bl = blocking(K::KERNEL).unwrap_or(Blocking {
-        kc: K::KC,
-        nc: K::NC,
-        mc: MC_PANELS_ROWS,
-    });
+    let bl = blocking_of::<K>();
     debug_assert!(bl.nc.is_multiple_of(K::NR) && bl.mc.is_multiple_of(K::MR));
     let (mr_max, nr_max) = (K::MR, K::NR);
     let nc_max = bl.nc.min(n.div_ceil(nr_max) * nr_max);
